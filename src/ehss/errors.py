@@ -1,0 +1,62 @@
+"""The package's error hierarchy.
+
+Every error says what was wrong and what to change. Errors raised by a running simulation carry
+the time, the state and the partial :class:`~ehss.simulation.result.Result`, so nothing already
+computed is lost (see :class:`SimulationError`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class EhssError(Exception):
+    """Base class of every error raised on purpose by ehss."""
+
+
+class ParameterError(EhssError, ValueError):
+    """A parameter, gain or setting is invalid (negative mass, k_b <= 0, NaN, ...).
+
+    ``field`` names the offending parameter and ``value`` its value.
+    """
+
+    def __init__(self, message: str, *, field: str | None = None, value: Any = None):
+        super().__init__(message)
+        self.field = field
+        self.value = value
+
+
+class ConfigError(EhssError, ValueError):
+    """A scenario file or configuration mapping is invalid; ``path`` names the field."""
+
+    def __init__(self, message: str, *, path: str | None = None):
+        super().__init__(message)
+        self.path = path
+
+
+class SimulationError(EhssError, RuntimeError):
+    """A run stopped early.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time [s] at which the run stopped.
+    state : dict
+        Named plant/observer state at that time.
+    result : Result or None
+        Everything logged up to the stop (``result.status`` says why it stopped).
+    """
+
+    def __init__(self, message: str, *, time: float, state: dict | None = None, result=None):
+        super().__init__(message)
+        self.time = time
+        self.state = state or {}
+        self.result = result
+
+
+class DivergenceError(SimulationError):
+    """The state became NaN/Inf or left its physical limits."""
+
+
+class ConstraintViolationError(SimulationError):
+    """The output constraint |z_1| < k_b of a barrier (BLF) controller was reached."""

@@ -1,0 +1,363 @@
+"""The compiled closed-loop simulation kernel.
+
+One fixed-step loop composes the compiled laws (plant (5), observer (8)/(29)/ESO, controller
+BC/(31)/(58)/PID) over the joint state X = [plant | observer | controller] (layout in
+:mod:`ehss._layout`). The same :func:`simulate_into` is called by the single-run API, by the
+batch runner (in a ``prange`` over scenarios) and can be stepped by a real-time loop through
+:func:`closed_loop_rhs`; there is no other copy of the maths.
+
+Two modes
+---------
+continuous (``I_SAMPLED = 0``)
+    The continuous study of Sect. 4: classical RK4 on the joint plant + observer + controller
+    state, the control law evaluated at every RK4 stage (the closed loop is one ODE, as in a
+    Simulink model of continuous blocks with a fixed-step ode4 solver). Memory for numeric
+    derivatives and measured velocity is updated after the first stage of each step, as a
+    Simulink Derivative block updates at major time steps.
+sampled (``I_SAMPLED = 1``)
+    Sampled-data control: every m = T_s/dt steps the measurements are sampled, the law is
+    evaluated, the observer and controller states take one forward-Euler step of length T_s
+    (what a discrete-time integrator on a target computer does) and the control is held (ZOH)
+    while the plant is integrated by RK4 at dt.
+
+Signals depend only on time, so each step evaluates them at t + dt/2 and t + dt only and carries
+the latter over to the next step.
+
+Status codes (stats[S_STATUS]): ST_OK, ST_NONFINITE (NaN/Inf), ST_LIMIT (a state beyond its
+physical limit), ST_BARRIER (|z_1| >= k_b for a barrier law in 'raise' mode).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ehss import _layout as L
+from ehss._jit import inline_law, law
+from ehss.controllers.laws import control_law
+from ehss.observers.laws import observer_deriv, observer_injections
+from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
+from ehss.plant.valve import flow_from_voltage, voltage_from_flow
+from ehss.signals import eval_signals
+
+
+def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
+    """Evaluate the whole loop at (t, X): measurements, observer injections, control law, valve,
+    plant and observer derivatives.
+
+    Writes dX (all blocks), aux (controller terms), inj (observer injections) and
+    io = [Q_cmd, Q_applied, u, v_measured] and returns nothing.
+    """
+    for i in range(L.NX):
+        dX[i] = 0.0
+    x1 = X[L.X_X1]
+    x2 = X[L.X_X2]
+    x3 = X[L.X_X3]
+    y1 = x1
+    y3 = x3
+    h = t - mem[L.M_T]
+    valid = mem[L.M_N] > 0.5 and h > 0.0
+    vm = 0.0
+    if valid:
+        vraw = (y1 - mem[L.M_X1]) / h
+        tau = P[L.P_VTAU]
+        if tau > 0.0:
+            vm = mem[L.M_V] + (h / (tau + h)) * (vraw - mem[L.M_V])
+        else:
+            vm = vraw
+    feed = I[L.I_FEED]
+    y2 = x2 if feed == L.FEED_TRUE else vm
+    obs = I[L.I_OBS]
+    observer_injections(obs, X, y1, y2, y3, P, I[L.I_SIGNS] == 1, inj)
+    if feed == L.FEED_TRUE:
+        c1 = x1
+        c2 = x2
+        c3 = x3
+    elif feed == L.FEED_OBSERVER:
+        c1 = X[L.X_XH1]
+        c2 = X[L.X_XH2]
+        c3 = X[L.X_XH3]
+    else:
+        c1 = y1
+        c2 = vm
+        c3 = y3
+    d1h = 0.0
+    d2h = 0.0
+    dd1h = 0.0
+    if I[L.I_USE_EST] == 1:
+        d1h = X[L.X_DH1]
+        d2h = X[L.X_DH2]
+        if I[L.I_EST_RATE] == 1:
+            dd1h = inj[L.O_R1]
+    Q = control_law(I[L.I_CTRL], c1, c2, c3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+    ps = P[L.P_PS]
+    qr = P[L.P_QR]
+    umax = P[L.P_UMAX]
+    dpr = P[L.P_DPR]
+    if I[L.I_VALVE] == 1:
+        u = voltage_from_flow(Q, y3, ps, qr, umax, dpr)  # (4) on the measured p_L
+        Qa = flow_from_voltage(u, x3, ps, qr, umax, dpr)  # (3) on the true p_L
+        Qo = flow_from_voltage(u, y3, ps, qr, umax, dpr)
+    else:
+        Qa = Q
+        Qo = Q
+        u = voltage_from_flow(Q, x3, ps, qr, umax, dpr)
+    plant_deriv(X, Qa, sv, P, I, dX)
+    if obs != L.OBS_NONE:
+        observer_deriv(X, Qo, P, inj, dX)
+    io[0] = Q
+    io[1] = Qa
+    io[2] = u
+    io[3] = vm
+
+
+closed_loop_rhs = inline_law(_closed_loop_rhs)
+"""The closed loop, inlined (numba IR) into the kernel's single RK4 stage site."""
+closed_loop_rhs_call = law(_closed_loop_rhs)
+"""The same function compiled as a callable (sample instants, initialisation, real-time use)."""
+
+
+@inline_law
+def _held_flow(X, Qh, uh, P, I):
+    if I[L.I_VALVE] == 1:
+        return flow_from_voltage(uh, X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
+    return Qh
+
+
+@inline_law
+def _write_log(row, t, X, sv, aux, inj, io, d1, d2):
+    row[L.L_T] = t
+    row[L.L_YD] = sv[L.SV_YD]
+    row[L.L_DYD] = sv[L.SV_DYD]
+    row[L.L_X1] = X[L.X_X1]
+    row[L.L_X2] = X[L.X_X2]
+    row[L.L_X3] = X[L.X_X3]
+    row[L.L_XH1] = X[L.X_XH1]
+    row[L.L_XH2] = X[L.X_XH2]
+    row[L.L_XH3] = X[L.X_XH3]
+    row[L.L_DH1] = X[L.X_DH1]
+    row[L.L_DH2] = X[L.X_DH2]
+    row[L.L_D1] = d1
+    row[L.L_D2] = d2
+    row[L.L_QL] = io[1]
+    row[L.L_U] = io[2]
+    row[L.L_ALPHA1] = aux[L.A_ALPHA1]
+    row[L.L_ALPHA2] = aux[L.A_ALPHA2]
+    row[L.L_DALPHA1] = aux[L.A_DALPHA1]
+    row[L.L_DALPHA2] = aux[L.A_DALPHA2]
+    row[L.L_BARRIER] = aux[L.A_BARRIER]
+    row[L.L_Z2] = aux[L.A_Z2]
+    row[L.L_Z3] = aux[L.A_Z3]
+    row[L.L_INJ1] = inj[L.O_V1]
+    row[L.L_INJ2] = inj[L.O_V2]
+    row[L.L_INJ3] = inj[L.O_V3]
+    row[L.L_INJR1] = inj[L.O_R1]
+    row[L.L_INJR2] = inj[L.O_R2]
+    row[L.L_TH2] = X[L.X_TH2]
+    row[L.L_TH3] = X[L.X_TH3]
+    row[L.L_TH4] = X[L.X_TH4]
+
+
+@inline_law
+def _check(X, t, sv, P, I, stats):
+    """Post-step checks; returns a status code and updates the violation counters."""
+    for i in range(L.NX):
+        if not math.isfinite(X[i]):
+            return L.ST_NONFINITE
+    if (
+        abs(X[L.X_X1]) > P[L.P_X1LIM]
+        or abs(X[L.X_X2]) > P[L.P_X2LIM]
+        or abs(X[L.X_X3]) > P[L.P_X3LIM]
+    ):
+        return L.ST_LIMIT
+    z1 = abs(X[L.X_X1] - sv[L.SV_YD])
+    if z1 > stats[L.S_MAXZ1]:
+        stats[L.S_MAXZ1] = z1
+    kb = P[L.P_KB]
+    if kb > 0.0 and z1 >= kb:
+        if stats[L.S_NVIOL] == 0.0:
+            stats[L.S_FIRSTVIOL] = t
+        stats[L.S_NVIOL] += 1.0
+        if I[L.I_BARRIER] == 1 and I[L.I_ONVIOL] == 0:
+            return L.ST_BARRIER
+    return L.ST_OK
+
+
+@law
+def init_command_filters(t0, X, S, P, I, W):
+    """Start the command filters (mode 'filter') at the analytic alpha, alpha-dot of t0."""
+    if I[L.I_DERIV] != L.DERIV_FILTER:
+        return
+    sv = W[0]
+    tmp = W[1]
+    mem = W[2]
+    dX = W[3]
+    aux = W[4]
+    inj = W[5]
+    io = W[6]
+    for i in range(W.shape[1]):
+        mem[i] = 0.0
+    eval_signals(S, t0, sv, tmp)
+    I[L.I_DERIV] = L.DERIV_ANALYTIC
+    closed_loop_rhs_call(t0, X, sv, P, I, mem, dX, aux, inj, io)
+    I[L.I_DERIV] = L.DERIV_FILTER
+    X[L.X_A1C] = aux[L.A_ALPHA1]
+    X[L.X_DA1C] = aux[L.A_DALPHA1]
+    X[L.X_A2C] = aux[L.A_ALPHA2]
+    X[L.X_DA2C] = aux[L.A_DALPHA2]
+
+
+NW = 20  # rows of the kernel workspace
+WCOLS = 16  # its width (>= NX, NSV, NM, NA)
+
+
+def workspace() -> np.ndarray:
+    """Scratch memory for :func:`simulate_into` (the kernel itself never allocates)."""
+    return np.zeros((NW, WCOLS))
+
+
+@law
+def simulate_into(t0, X, S, P, I, log, stats, W):
+    """Run one scenario from state X at t0 for I[I_NSTEPS] steps of P[P_DT].
+
+    X is advanced in place (on a failure it holds the offending state); ``log`` (n_log x NL)
+    receives one row every I[I_LOG_EVERY] steps, the last at the final time; ``stats`` (NS)
+    receives the status, the failing step, the violation counters and the number of rows logged;
+    ``W`` is the scratch workspace from :func:`workspace`.
+
+    Compiled without numba's reference-counting runtime (``_nrt=False``): the loop passes
+    arrays between inlined laws on every RK4 stage, and the atomic reference counts numba would
+    otherwise emit cost ten times the arithmetic. Nothing in it allocates.
+    """
+    dt = P[L.P_DT]
+    n = I[L.I_NSTEPS]
+    every = I[L.I_LOG_EVERY]
+    sampled = I[L.I_SAMPLED] == 1
+    m = I[L.I_M]
+    ts = P[L.P_TS]
+    nlog_max = log.shape[0]
+    for i in range(L.NS):
+        stats[i] = 0.0
+    stats[L.S_FIRSTVIOL] = -1.0
+
+    init_command_filters(t0, X, S, P, I, W)
+    for r in range(W.shape[0]):
+        for c in range(W.shape[1]):
+            W[r, c] = 0.0
+    sv0 = W[0]
+    svh = W[1]
+    sv1 = W[2]
+    tmp = W[3]
+    mem = W[4]
+    k1 = W[5]
+    k2 = W[6]
+    k3 = W[7]
+    k4 = W[8]
+    Xt = W[9]
+    aux = W[10]
+    inj = W[12]
+    io = W[14]
+    dXs = W[16]
+    eval_signals(S, t0, sv0, tmp)
+    nlog = 0
+    Qh = 0.0
+    uh = 0.0
+    status = L.ST_OK
+    k = 0
+    while True:
+        t = t0 + k * dt
+        if sampled:
+            if k % m == 0:
+                closed_loop_rhs_call(t, X, sv0, P, I, mem, dXs, aux, inj, io)
+                mem[L.M_T] = t
+                mem[L.M_A1] = aux[L.A_ALPHA1]
+                mem[L.M_A2] = aux[L.A_ALPHA2]
+                mem[L.M_X1] = X[L.X_X1]
+                mem[L.M_V] = io[3]
+                mem[L.M_N] += 1.0
+                Qh = io[0]
+                uh = io[2]
+                for i in range(L.X_OBS, L.NX):  # forward Euler of observer + controller states
+                    X[i] += ts * dXs[i]
+            Qa = _held_flow(X, Qh, uh, P, I)
+            plant_deriv(X, Qa, sv0, P, I, k1)
+            if k % every == 0 or k == n:
+                if nlog < nlog_max:
+                    io[1] = Qa
+                    d1, d2 = lumped_uncertainty(X, k1, Qa, P)
+                    _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2)
+                    nlog += 1
+            if k == n:
+                break
+            eval_signals(S, t + 0.5 * dt, svh, tmp)
+            eval_signals(S, t + dt, sv1, tmp)
+            for i in range(L.X_OBS):
+                Xt[i] = X[i] + 0.5 * dt * k1[i]
+            for i in range(L.X_OBS, L.NX):
+                Xt[i] = X[i]
+            plant_deriv(Xt, _held_flow(Xt, Qh, uh, P, I), svh, P, I, k2)
+            for i in range(L.X_OBS):
+                Xt[i] = X[i] + 0.5 * dt * k2[i]
+            plant_deriv(Xt, _held_flow(Xt, Qh, uh, P, I), svh, P, I, k3)
+            for i in range(L.X_OBS):
+                Xt[i] = X[i] + dt * k3[i]
+            plant_deriv(Xt, _held_flow(Xt, Qh, uh, P, I), sv1, P, I, k4)
+            for i in range(L.X_OBS):
+                X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        else:
+            # classical RK4; one call site for the four stages keeps the inlined kernel small
+            for s in range(4):
+                if s == 0:
+                    for i in range(L.NX):
+                        Xt[i] = X[i]
+                    ti = t
+                    svs = sv0
+                    ks = k1
+                elif s == 1:
+                    eval_signals(S, t + 0.5 * dt, svh, tmp)
+                    eval_signals(S, t + dt, sv1, tmp)
+                    for i in range(L.NX):
+                        Xt[i] = X[i] + 0.5 * dt * k1[i]
+                    ti = t + 0.5 * dt
+                    svs = svh
+                    ks = k2
+                elif s == 2:
+                    for i in range(L.NX):
+                        Xt[i] = X[i] + 0.5 * dt * k2[i]
+                    ks = k3
+                else:
+                    for i in range(L.NX):
+                        Xt[i] = X[i] + dt * k3[i]
+                    ti = t + dt
+                    svs = sv1
+                    ks = k4
+                closed_loop_rhs(ti, Xt, svs, P, I, mem, ks, aux, inj, io)
+                if s == 0:
+                    if k % every == 0 or k == n:
+                        if nlog < nlog_max:
+                            d1, d2 = lumped_uncertainty(X, k1, io[1], P)
+                            _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2)
+                            nlog += 1
+                    if k == n:
+                        break
+                    # memory of numeric derivatives / measured velocity: updated at major steps
+                    mem[L.M_T] = t
+                    mem[L.M_A1] = aux[L.A_ALPHA1]
+                    mem[L.M_A2] = aux[L.A_ALPHA2]
+                    mem[L.M_X1] = X[L.X_X1]
+                    mem[L.M_V] = io[3]
+                    mem[L.M_N] += 1.0
+            if k == n:
+                break
+            for i in range(L.NX):
+                X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        for i in range(L.NSV):
+            sv0[i] = sv1[i]
+        k += 1
+        status = _check(X, t0 + k * dt, sv0, P, I, stats)
+        if status != L.ST_OK:
+            break
+    stats[L.S_STATUS] = status
+    stats[L.S_STEP] = k
+    stats[L.S_NLOG] = nlog

@@ -1,5 +1,37 @@
-"""ehss: electro-hydraulic servo systems toolkit."""
+"""ehss: electro-hydraulic servo systems toolkit.
+
+Model the actuator (Table 1, (3)-(5)), estimate its states and lumped uncertainties (ESMO (8),
+(29)/(57), linear ESO), control it (BC, OCNCS (31), ESMO-RABC (57)-(58), PID), simulate, score
+(Tables 2-3 metrics) and reproduce the paper's study.
+
+>>> import ehss
+>>> result = ehss.simulate(ehss.paper_setup("ESMO-OCNCS", sim=ehss.SimSettings(duration=0.1)))
+>>> result.status
+'ok'
+"""
 
 from ehss._version import __version__
+from ehss.controllers import BC, OCNCS, PID, RABC
+from ehss.errors import (
+    ConfigError,
+    ConstraintViolationError,
+    DivergenceError,
+    EhssError,
+    ParameterError,
+    SimulationError,
+)
+from ehss.metrics import compute_metrics
+from ehss.observers import ESMO, ESO, ESMOSign
+from ehss.plant import Friction, HydraulicParameters, Limits, Mismatch, Plant, Uncertainty
+from ehss.signals import BandLimitedNoise, Chirp, Constant, Ramp, Signal, Sine, Step
+from ehss.simulation import InitialState, Result, Scenario, SimSettings, load_result, simulate
+from ehss.studies.paper import CONTROLLERS, PAPER_TABLES, paper_setup
 
-__all__ = ["__version__"]
+__all__ = [
+    "BC", "CONTROLLERS", "ESMO", "ESO", "OCNCS", "PAPER_TABLES", "PID", "RABC",
+    "BandLimitedNoise", "Chirp", "ConfigError", "Constant", "ConstraintViolationError",
+    "DivergenceError", "ESMOSign", "EhssError", "Friction", "HydraulicParameters",
+    "InitialState", "Limits", "Mismatch", "ParameterError", "Plant", "Ramp", "Result",
+    "Scenario", "Signal", "SimSettings", "simulate", "Sine", "SimulationError", "Step",
+    "Uncertainty", "__version__", "compute_metrics", "load_result", "paper_setup",
+]

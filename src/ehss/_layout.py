@@ -59,6 +59,7 @@ I_NSTEPS = 11  # number of integration steps
 I_BARRIER = 12  # 1: the controller is a barrier (BLF) law: enforce |z1| < k_b
 I_EST_RATE = 13  # 1: analytic alpha_2-dot includes d(Delta_hat_1)/dt from the observer
 I_FRICTION = 14  # 1: friction F_F enters the true plant
+I_OBS_SIGNS = 15  # 1: the ESMO (8) with its printed signs
 NI = 16
 
 CTRL_NONE, CTRL_BC, CTRL_OCNCS, CTRL_RABC, CTRL_PID = 0, 1, 2, 3, 4

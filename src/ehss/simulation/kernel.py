@@ -69,7 +69,7 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     feed = I[L.I_FEED]
     y2 = x2 if feed == L.FEED_TRUE else vm
     obs = I[L.I_OBS]
-    observer_injections(obs, X, y1, y2, y3, P, I[L.I_SIGNS] == 1, inj)
+    observer_injections(obs, X, y1, y2, y3, P, I[L.I_OBS_SIGNS] == 1, inj)
     if feed == L.FEED_TRUE:
         c1 = x1
         c2 = x2

@@ -1,0 +1,143 @@
+"""Generic, validated conversion between nested configuration mappings (TOML, JSON) and the
+frozen dataclasses of the API. Errors name the offending field by its dotted path."""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any
+
+from ehss.errors import ConfigError, ParameterError
+
+
+def to_dict(obj) -> Any:
+    """A JSON-able mapping of a (nested) config dataclass; signals become lists of terms."""
+    from ehss.signals import Signal, _Term
+
+    if isinstance(obj, Signal):
+        return obj.to_list()
+    if isinstance(obj, _Term):
+        return [obj.to_dict()]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out = {}
+        if hasattr(obj, "type_name"):
+            out["type"] = obj.type_name
+        for f in dataclasses.fields(obj):
+            out[f.name] = to_dict(getattr(obj, f.name))
+        return out
+    if isinstance(obj, dict):
+        return {k: to_dict(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def _type_ok(value, hint) -> bool:
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_type_ok(value, a) for a in typing.get_args(hint))
+    if hint is type(None):
+        return value is None
+    if hint is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
+    if origin is dict or hint is dict:
+        return isinstance(value, dict)
+    return True
+
+
+def from_dict(cls, data, path: str):
+    """Build dataclass ``cls`` from mapping ``data``; unknown or mistyped fields raise
+    :class:`ConfigError` naming ``path.field``."""
+    from ehss.signals import Signal, as_signal
+
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a table/mapping, got {data!r}", path=path)
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    kwargs = {}
+    for key, value in data.items():
+        if key == "type":
+            continue
+        if key not in names:
+            raise ConfigError(
+                f"{path}.{key}: unknown field; valid fields: {', '.join(sorted(names))}",
+                path=f"{path}.{key}",
+            )
+        hint = hints.get(key)
+        sub = f"{path}.{key}"
+        if hint is not None and _is_signal(hint):
+            try:
+                kwargs[key] = as_signal(value)
+            except ParameterError as exc:
+                raise ConfigError(f"{sub}: {exc}", path=sub) from None
+            continue
+        dc = _dataclass_in(hint)
+        if dc is not None and isinstance(value, dict):
+            kwargs[key] = from_dict(_resolve(dc, value, sub), value, sub)
+            continue
+        if hint is not None and not _type_ok(value, hint):
+            raise ConfigError(
+                f"{sub}: expected {_hint_name(hint)}, got {value!r} ({type(value).__name__})",
+                path=sub,
+            )
+        kwargs[key] = tuple(value) if isinstance(value, list) else value
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        field = f"{path}.{exc.field}" if exc.field else path
+        raise ConfigError(f"{field}: {exc}", path=field) from None
+    except TypeError as exc:  # pragma: no cover - missing required fields
+        raise ConfigError(f"{path}: {exc}", path=path) from None
+    _ = Signal
+
+
+def _is_signal(hint) -> bool:
+    from ehss.signals import Signal
+
+    return hint is Signal or (
+        typing.get_origin(hint) in (typing.Union, types.UnionType)
+        and Signal in typing.get_args(hint)
+    )
+
+
+def _dataclass_in(hint):
+    if hint is None:
+        return None
+    if dataclasses.is_dataclass(hint):
+        return hint
+    for a in typing.get_args(hint):
+        if dataclasses.is_dataclass(a):
+            return a
+    return None
+
+
+def _resolve(base, value, path):
+    """Polymorphic configs (controllers, observers) choose their class by ``type``."""
+    registry = getattr(base, "registry", None)
+    if registry is None:
+        return base
+    name = value.get("type")
+    reg = registry()
+    if name is None:
+        raise ConfigError(
+            f"{path}.type: missing; choose one of {', '.join(sorted(reg))}", path=f"{path}.type"
+        )
+    if name not in reg:
+        raise ConfigError(
+            f"{path}.type: unknown {name!r}; choose one of {', '.join(sorted(reg))}",
+            path=f"{path}.type",
+        )
+    return reg[name]
+
+
+def _hint_name(hint) -> str:
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return " or ".join(_hint_name(a) for a in typing.get_args(hint))
+    return getattr(hint, "__name__", str(hint))

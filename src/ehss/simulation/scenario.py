@@ -1,0 +1,211 @@
+"""A scenario: everything that defines one closed-loop run, validated at construction, and its
+packing into the flat arrays of the compiled kernel."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ehss import _layout as L
+from ehss._config import from_dict, to_dict
+from ehss._validate import choice, finite, positive
+from ehss.controllers import OCNCS, Controller
+from ehss.errors import ParameterError
+from ehss.observers import Observer
+from ehss.plant import Plant, Uncertainty
+from ehss.signals import Signal, Sine, as_signal
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Integration and logging settings.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time [s].
+    dt : float
+        Fixed RK4 step [s] (down to 1e-7 s).
+    mode : {'continuous', 'sampled'}
+        'continuous': the law at every RK4 stage (the paper's simulation study); 'sampled': the
+        controller and observer at ``Ts`` with zero-order hold, the plant at ``dt``.
+    Ts : float or None
+        Control period [s] for mode 'sampled'; must be a whole multiple of dt.
+    log_rate : float or None
+        Logging rate [Hz]; ``None`` logs every step. The log always ends at ``duration``.
+    t0 : float
+        Start time [s].
+    """
+
+    duration: float = 5.0
+    dt: float = 1e-6
+    mode: str = "continuous"
+    Ts: float | None = None
+    log_rate: float | None = 1000.0
+    t0: float = 0.0
+
+    def __post_init__(self):
+        positive("duration", self.duration, "s")
+        positive("dt", self.dt, "s")
+        choice("mode", self.mode, ("continuous", "sampled"))
+        finite("t0", self.t0)
+        if self.log_rate is not None:
+            positive("log_rate", self.log_rate, "Hz")
+        if self.mode == "sampled":
+            if self.Ts is None:
+                raise ParameterError(
+                    "mode 'sampled' needs Ts, the control period [s] (e.g. Ts = 1e-3)", field="Ts"
+                )
+            positive("Ts", self.Ts, "s")
+            m = round(self.Ts / self.dt)
+            if m < 1 or abs(m * self.dt - self.Ts) > 1e-9 * self.Ts:
+                raise ParameterError(
+                    f"Ts = {self.Ts!r} s is not a whole multiple of dt = {self.dt!r} s; "
+                    f"choose dt = Ts/n, e.g. dt = {self.Ts / max(1, math.ceil(self.Ts / self.dt))!r}",
+                    field="Ts", value=self.Ts,
+                )
+        elif self.Ts is not None:
+            positive("Ts", self.Ts, "s")
+        if self.steps > 2**62:
+            raise ParameterError("duration/dt is too large", field="dt", value=self.dt)
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    @property
+    def steps_per_sample(self) -> int:
+        return int(round(self.Ts / self.dt)) if self.mode == "sampled" else 1
+
+    @property
+    def log_every(self) -> int:
+        if self.log_rate is None:
+            return 1
+        return max(1, int(round(1.0 / (self.log_rate * self.dt))))
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial plant and observer state. ``x1 = None`` starts on the reference, x1(0) = y_d(0);
+    the plant starts at rest (x2 = 0, x3 = 0) unless told otherwise; ``x_hat1 = None`` starts the
+    observer at the initial position, the other estimates at zero."""
+
+    x1: float | None = None
+    x2: float = 0.0
+    x3: float = 0.0
+    x_hat1: float | None = None
+    x_hat2: float = 0.0
+    x_hat3: float = 0.0
+    Delta_hat1: float = 0.0
+    Delta_hat2: float = 0.0
+
+    def __post_init__(self):
+        for n in ("x1", "x_hat1"):
+            if getattr(self, n) is not None:
+                finite(n, getattr(self, n))
+        for n in ("x2", "x3", "x_hat2", "x_hat3", "Delta_hat1", "Delta_hat2"):
+            finite(n, getattr(self, n))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop run: plant, uncertainties, reference, observer, controller, settings."""
+
+    controller: Controller = field(default_factory=OCNCS)
+    observer: Observer | None = None
+    plant: Plant = field(default_factory=Plant)
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
+    reference: Signal = field(default_factory=lambda: Signal((Sine(0.01, 1.0),)))
+    sim: SimSettings = field(default_factory=SimSettings)
+    initial: InitialState = field(default_factory=InitialState)
+    seed: int = 0
+    name: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "reference", as_signal(self.reference))
+        if not self.reference.smooth:
+            raise ParameterError(
+                "reference must be smooth with bounded derivatives up to third order "
+                "(Assumption 1): use Sine/Constant terms, not Step, Ramp or Chirp",
+                field="reference",
+            )
+        if not isinstance(self.controller, Controller):
+            raise ParameterError("controller must be a Controller (BC, OCNCS, RABC, PID)",
+                                 field="controller", value=self.controller)
+        if self.observer is not None and not isinstance(self.observer, Observer):
+            raise ParameterError("observer must be an Observer (ESMO, ESMOSign, ESO) or None",
+                                 field="observer", value=self.observer)
+        if self.observer is None:
+            if self.controller.use_estimates:
+                raise ParameterError(
+                    f"{self.controller.type_name} has use_estimates=True but the scenario has no "
+                    "observer: add one (e.g. observer=ESMO.paper_simulation()) or set "
+                    "use_estimates=False",
+                    field="observer",
+                )
+            if self.controller.feed == "observer":
+                raise ParameterError(
+                    "feed='observer' needs an observer; add one or use feed='true'/'measured'",
+                    field="observer",
+                )
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
+            raise ParameterError(f"seed must be an integer, got {self.seed!r}", field="seed")
+
+    # ------------------------------------------------------------------ config round trip
+    def to_dict(self) -> dict:
+        d = to_dict(self)
+        d["observer"] = to_dict(self.observer) if self.observer is not None else None
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict, path: str = "scenario") -> Scenario:
+        data = dict(data)
+        obs = data.get("observer")
+        if obs in (None, {}, "none"):
+            data.pop("observer", None)
+        return from_dict(cls, data, path)
+
+    # ------------------------------------------------------------------ packing
+    def initial_state(self) -> np.ndarray:
+        X = np.zeros(L.NX)
+        yd0 = float(self.reference(self.sim.t0))
+        ini = self.initial
+        X[L.X_X1] = yd0 if ini.x1 is None else ini.x1
+        X[L.X_X2] = ini.x2
+        X[L.X_X3] = ini.x3
+        X[L.X_XH1] = X[L.X_X1] if ini.x_hat1 is None else ini.x_hat1
+        X[L.X_XH2] = ini.x_hat2
+        X[L.X_XH3] = ini.x_hat3
+        X[L.X_DH1] = ini.Delta_hat1
+        X[L.X_DH2] = ini.Delta_hat2
+        nom = self.plant.params
+        X[L.X_TH2] = nom.theta2
+        X[L.X_TH3] = nom.theta3
+        X[L.X_TH4] = nom.theta4
+        return X
+
+    def pack(self):
+        """(P, I, S, X0): the parameter vector, switches, signal table and initial state."""
+        P = np.zeros(L.NP)
+        I = np.zeros(L.NI, dtype=np.int64)
+        self.plant.pack(P, I)
+        self.controller.pack(P, I)
+        if self.observer is not None:
+            self.observer.pack(P, I)
+        sim = self.sim
+        P[L.P_DT] = sim.dt
+        P[L.P_TS] = sim.Ts if sim.mode == "sampled" else sim.dt
+        I[L.I_SAMPLED] = 1 if sim.mode == "sampled" else 0
+        I[L.I_M] = sim.steps_per_sample
+        I[L.I_NSTEPS] = sim.steps
+        I[L.I_LOG_EVERY] = sim.log_every
+        rows = self.reference.rows(L.SIG_REF) + self.uncertainty.rows()
+        S = np.asarray(rows, dtype=np.float64) if rows else np.zeros((0, L.SIG_COLS))
+        return P, I, S, self.initial_state()
+
+    def replace(self, **changes) -> Scenario:
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)

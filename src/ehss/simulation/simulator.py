@@ -1,0 +1,122 @@
+"""Run a :class:`~ehss.simulation.scenario.Scenario` through the compiled kernel and wrap the
+output in a :class:`~ehss.simulation.result.Result`."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ehss import _layout as L
+from ehss._version import __version__
+from ehss.errors import ConstraintViolationError, DivergenceError, ParameterError
+from ehss.simulation.kernel import simulate_into, workspace
+from ehss.simulation.result import Result
+from ehss.simulation.scenario import Scenario
+
+_STATE_NAMES = ("x1", "x2", "x3", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1", "Delta_hat2")
+
+
+def check_initial_constraint(scenario: Scenario, X0: np.ndarray) -> None:
+    """Refuse to start a barrier law at |z_1(0)| >= k_b (the BLF (33) is undefined there)."""
+    c = scenario.controller
+    if not c.barrier:
+        return
+    yd0 = float(scenario.reference(scenario.sim.t0))
+    z10 = X0[L.X_X1] - yd0
+    if abs(z10) >= c.kb:
+        raise ParameterError(
+            f"|z1(0)| = |x1(0) - y_d(0)| = |{X0[L.X_X1]!r} - {yd0!r}| = {abs(z10)!r} m is not "
+            f"below k_b = {c.kb!r} m: the barrier law (31) is undefined there. Start closer to "
+            f"the reference (initial.x1) or enlarge kb.",
+            field="initial.x1", value=float(X0[L.X_X1]),
+        )
+
+
+def log_to_signals(log: np.ndarray) -> dict[str, np.ndarray]:
+    sig = {name: np.ascontiguousarray(log[:, i]) for i, name in enumerate(L.LOG_NAMES)}
+    sig["y"] = sig["x1"].copy()
+    sig["z1"] = sig["x1"] - sig["y_d"]
+    return sig
+
+
+def build_result(scenario, log, stats, wall=None) -> Result:
+    nlog = int(stats[L.S_NLOG])
+    status = int(stats[L.S_STATUS])
+    st = {
+        L.ST_OK: "ok",
+        L.ST_NONFINITE: "diverged",
+        L.ST_LIMIT: "diverged",
+        L.ST_BARRIER: "constraint_violated",
+    }[status]
+    dt = scenario.sim.dt
+    s = {
+        "steps": int(stats[L.S_STEP]),
+        "kb_violation_steps": int(stats[L.S_NVIOL]),
+        "kb_first_violation": (
+            None if stats[L.S_FIRSTVIOL] < 0 else float(stats[L.S_FIRSTVIOL])
+        ),
+        "kb_violation_time": float(stats[L.S_NVIOL]) * dt,
+        "max_abs_z1": float(stats[L.S_MAXZ1]),
+    }
+    if wall is not None:
+        s["wall_time_s"] = wall
+        s["ns_per_step"] = wall / max(1, s["steps"]) * 1e9
+    cfg = scenario.to_dict()
+    return Result.from_signals(
+        log_to_signals(log[:nlog]), config=cfg, seed=scenario.seed, version=__version__,
+        status=st, stats=s,
+    )
+
+
+def simulate(scenario: Scenario, *, raise_on_failure: bool = True) -> Result:
+    """Simulate one scenario.
+
+    Raises
+    ------
+    ParameterError
+        Before starting, when a barrier law would start at |z_1(0)| >= k_b.
+    DivergenceError, ConstraintViolationError
+        When the run stops early (NaN/Inf, a state beyond its limit, or |z_1| >= k_b for a
+        barrier law with ``on_violation='raise'``). The exception carries ``time``, ``state`` and
+        the partial ``result`` with everything logged so far. With ``raise_on_failure=False``
+        the partial result is returned instead (``result.status`` says why it stopped).
+    """
+    if not isinstance(scenario, Scenario):
+        raise ParameterError("simulate() expects a Scenario", value=scenario)
+    P, I, S, X = scenario.pack()
+    check_initial_constraint(scenario, X)
+    n_log = scenario.sim.steps // scenario.sim.log_every + 2
+    log = np.zeros((n_log, L.NL))
+    stats = np.zeros(L.NS)
+    t_start = time.perf_counter()
+    simulate_into(scenario.sim.t0, X, S, P, I, log, stats, workspace())
+    wall = time.perf_counter() - t_start
+    result = build_result(scenario, log, stats, wall)
+    status = int(stats[L.S_STATUS])
+    if status != L.ST_OK:
+        t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
+        state = {n: float(X[i]) for i, n in enumerate(_STATE_NAMES)}
+        why = {
+            L.ST_NONFINITE: "the state became NaN/Inf",
+            L.ST_LIMIT: "a state left its physical limits (plant.limits)",
+            L.ST_BARRIER: (
+                f"|z1| reached k_b = {scenario.controller.kb!r} m (use "
+                "controller.on_violation='record' to continue and record violations)"
+            ),
+        }[status]
+        msg = (
+            f"run stopped at t = {t_fail:.9g} s: {why}; state x1 = {state['x1']:.6g} m, "
+            f"x2 = {state['x2']:.6g} m/s, x3 = {state['x3']:.6g} Pa. "
+            f"{len(result)} logged samples up to t = {result.t[-1] if len(result) else 0:.6g} s "
+            "are kept in the error's .result"
+        )
+        result = Result(
+            signals=result.signals, units=result.units, config=result.config,
+            seed=result.seed, version=result.version, status=result.status, message=msg,
+            stats=result.stats,
+        )
+        if raise_on_failure:
+            cls = ConstraintViolationError if status == L.ST_BARRIER else DivergenceError
+            raise cls(msg, time=t_fail, state=state, result=result)
+    return result

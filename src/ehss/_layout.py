@@ -41,7 +41,26 @@ P_ESO_WP = 49  # linear ESO bandwidth of the pressure chain [rad/s]
 # simulator
 P_DT = 50  # integration step [s]
 P_TS = 51  # control period [s] (sampled-data mode)
-NP = 64
+# bench realism (ehss.plant.realistic, ehss.plant.signal_chain)
+P_BETA = 52  # true effective bulk modulus beta_e [Pa] (two-chamber model)
+P_CIL = 53  # true internal leakage C_il [m^3/(s Pa)] (two-chamber model)
+P_V0 = 54  # chamber volume at the centred rod V_0 [m^3]
+P_PR = 55  # return pressure p_r [Pa]
+P_CEL = 56  # external leakage C_el [m^3/(s Pa)]
+P_KQ = 57  # valve gain K_q = Q_r/(u_max sqrt(dp_r)) of the true valve
+P_SP_TAU = 58  # spool: first-order time constant [s]
+P_SP_W = 59  # spool: second-order natural frequency [rad/s]
+P_SP_Z = 60  # spool: second-order damping [-]
+P_FS = 61  # static (breakaway) friction force F_s [N]
+P_FSV = 62  # Stribeck velocity v_s [m/s]
+P_XMIN, P_XMAX, P_KSTOP, P_CSTOP = 63, 64, 65, 66  # end stops
+P_DELAY = 67  # computation delay of the sampled controller [s]
+P_SENS_X = 72  # displacement sensor (ehss.plant.signal_chain.Sensor.to_array(), 8 entries)
+P_SENS_P1 = 80  # pressure sensor of chamber 1
+P_SENS_P2 = 88  # pressure sensor of chamber 2
+P_ACT = 96  # D/A + valve conditioning (Actuator.to_array(), 4 entries)
+SENSOR_LEN = 8
+NP = 104
 
 # ----------------------------------------------------------------------------- I (int64)
 I_CTRL = 0  # controller kind (CTRL_*)
@@ -60,7 +79,16 @@ I_BARRIER = 12  # 1: the controller is a barrier (BLF) law: enforce |z1| < k_b
 I_EST_RATE = 13  # 1: analytic alpha_2-dot includes d(Delta_hat_1)/dt from the observer
 I_FRICTION = 14  # 1: friction F_F enters the true plant
 I_OBS_SIGNS = 15  # 1: the ESMO (8) with its printed signs
-NI = 16
+I_PLANT = 16  # PLANT_LOAD_PRESSURE (5) or PLANT_TWO_CHAMBER
+I_SPOOL = 17  # 0: no spool dynamics; 1 or 2: first/second-order spool
+I_ENDSTOP = 18  # 1: end stops at the stroke limits
+I_SENSORS = 19  # 1: sampled measurements go through the sensor chain (sampled mode)
+I_ACTUATOR = 20  # 1: the command goes through the D/A (sampled mode)
+I_DELAY = 21  # computation delay in integration steps (sampled mode, 0..m)
+I_KEY_X, I_KEY_P1, I_KEY_P2 = 22, 23, 24  # noise keys of the three sensors (counter-based RNG)
+NI = 32
+
+PLANT_LOAD_PRESSURE, PLANT_TWO_CHAMBER = 0, 1
 
 CTRL_NONE, CTRL_BC, CTRL_OCNCS, CTRL_RABC, CTRL_PID = 0, 1, 2, 3, 4
 OBS_NONE, OBS_ESMO_SIGN, OBS_ESMO_SAT, OBS_ESO = 0, 1, 2, 3
@@ -75,7 +103,10 @@ X_CTRL = 8  # controller block
 X_A1C, X_DA1C, X_A2C, X_DA2C = 8, 9, 10, 11  # command-filter states (mode 'filter')
 X_TH2, X_TH3, X_TH4 = 12, 13, 14  # RABC adaptive estimates theta_hat_2..4
 X_PID = 15  # PID integral of the position error [m s]
-NX = 16
+X_P1, X_P2 = 16, 17  # two-chamber model: chamber pressures [Pa] (then x3 = p1 - p2)
+X_SP, X_DSP = 18, 19  # spool: effective opening u_eff [V] and its rate [V/s]
+X_PLANT_EXTRA = 16  # first index of the extra plant states (integrated with the plant)
+NX = 20
 
 # ----------------------------------------------------------------------------- time signals
 # Each row of the signal table S is one term added to a channel:
@@ -92,6 +123,8 @@ NSV = 8
 # last sample time, alpha1, alpha2, x1, filtered velocity, number of samples taken
 M_T, M_A1, M_A2, M_X1, M_V, M_N = 0, 1, 2, 3, 4, 5
 M_QL, M_U = 6, 7  # held control (sampled mode)
+M_Y1, M_Y3 = 8, 9  # sampled sensor readings x1 [m], p_L [Pa] (I_SENSORS)
+M_QP, M_UP = 10, 11  # pending command during the computation delay
 NM = 16
 
 # ----------------------------------------------------------------------------- aux outputs
@@ -118,4 +151,5 @@ LOG_NAMES = (
 ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER = 0, 1, 2, 3
 # stats vector returned by the kernel
 S_STATUS, S_STEP, S_NVIOL, S_FIRSTVIOL, S_MAXZ1, S_NLOG = 0, 1, 2, 3, 4, 5
+S_NFAULT = 6  # sensor readings flagged (wire break / over-range) and replaced by the last good one
 NS = 8

@@ -717,9 +717,14 @@ def compute_metrics(
 
     if window is not None:
         try:
-            t0, t1 = (float(w) for w in window)
+            w0, w1 = window
+            # None leaves that end open: (0.5, None) is "from 0.5 s to the end"
+            t0 = float(ta[0]) if w0 is None else float(w0)
+            t1 = float(ta[-1]) if w1 is None else float(w1)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"window must be a pair of numbers (t0, t1), got {window!r}") from exc
+            raise ValueError(
+                f"window must be a pair (t0, t1) of numbers or None, got {window!r}"
+            ) from exc
         if not (math.isfinite(t0) and math.isfinite(t1)) or t0 > t1:
             raise ValueError(f"window must be finite with t0 <= t1, got ({t0}, {t1})")
         sel = (ta >= t0) & (ta <= t1)

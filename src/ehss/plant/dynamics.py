@@ -10,7 +10,8 @@
 with the *true* theta (the nominal parameters times the mismatch factors). The sign of Delta_2:
 (5) prints ``- Delta_2`` under the brace, but defines Delta_2 = -Delta theta_3 x_2 - Delta theta_4
 x_3 and uses x_3-dot = ... + Delta_2 in (9) and (47); we follow (9)/(47), so Delta_2 enters with +.
-Friction F_F = F_c tanh(x_2/v_s) + F_v x_2 (Coulomb smoothed over v_s, plus viscous) is optional.
+Friction F_F (Coulomb + Stribeck + viscous, :func:`ehss.plant.realistic.friction_force`) and end
+stops are optional.
 
 The lumped uncertainties an observer sees are everything the nominal model does not contain:
 Delta_1,total = x_2-dot - (theta_1^n x_3 - theta_2^n x_2) and Delta_2,total = x_3-dot -
@@ -20,30 +21,73 @@ they are what the simulator logs as the truth ``Delta1``, ``Delta2``.
 
 from __future__ import annotations
 
-import math
-
 from ehss import _layout as L
 from ehss._jit import inline_law, law
+from ehss.plant.realistic import (
+    end_stop_force,
+    friction_force,
+    spool_first_order_deriv,
+    spool_second_order_deriv,
+    two_chamber_deriv,
+    valve_flows,
+)
+from ehss.plant.valve import flow_from_voltage
 
 
 @inline_law
-def friction_force(v, Fc, Fv, vs):
-    """Coulomb (smoothed by tanh over v_s) plus viscous friction [N]."""
-    return Fc * math.tanh(v / vs) + Fv * v
+def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
+    """Derivative of the plant states for the commanded load flow Q_cmd [m^3/s] (input 'flow')
+    or valve voltage u_cmd [V] (input 'valve'); returns the load flow actually delivered.
 
-
-@inline_law
-def plant_deriv(X, Q_L, sv, P, I, dX):
-    """Derivative of the plant block X[0:3] for the applied load flow Q_L [m^3/s], (5)."""
+    Load-pressure model (5) (``I_PLANT = PLANT_LOAD_PRESSURE``): x3 = p_L is a state and the
+    valve delivers (3). Two-chamber model (``PLANT_TWO_CHAMBER``, see
+    :mod:`ehss.plant.realistic`): p1, p2 are states with rod-dependent volumes, the valve
+    delivers Q1, Q2 through its two metering edges, and x3 = p1 - p2 is integrated alongside
+    (its derivative is dp1 - dp2, so it stays equal to p1 - p2). Optional spool dynamics between
+    the command and the effective opening, Coulomb + Stribeck + viscous friction and end stops.
+    """
+    x1 = X[L.X_X1]
     x2 = X[L.X_X2]
     x3 = X[L.X_X3]
-    a = P[L.P_TH1] * x3 - P[L.P_TH2] * x2 + sv[L.SV_DELTA1] + sv[L.SV_MU]
+    # valve opening
+    u_eff = u_cmd
+    spool = I[L.I_SPOOL]
+    if spool == 1:
+        u_eff = X[L.X_SP]
+        dX[L.X_SP] = spool_first_order_deriv(u_eff, u_cmd, P[L.P_SP_TAU], P[L.P_UMAX])
+    elif spool == 2:
+        u_eff = X[L.X_SP]
+        dX[L.X_SP], dX[L.X_DSP] = spool_second_order_deriv(
+            u_eff, X[L.X_DSP], u_cmd, P[L.P_SP_W], P[L.P_SP_Z], P[L.P_UMAX]
+        )
+    # forces beyond (5): load, friction, end stops
     F = sv[L.SV_FL]
     if I[L.I_FRICTION] == 1:
-        F += friction_force(x2, P[L.P_FC], P[L.P_FV], P[L.P_FVS])
+        F += friction_force(x2, P[L.P_FC], P[L.P_FS], P[L.P_FSV], P[L.P_FV], P[L.P_FVS])
+    if I[L.I_ENDSTOP] == 1:
+        F += end_stop_force(x1, x2, P[L.P_XMIN], P[L.P_XMAX], P[L.P_KSTOP], P[L.P_CSTOP])
     dX[L.X_X1] = x2
-    dX[L.X_X2] = a - F / P[L.P_MASS]
-    dX[L.X_X3] = -P[L.P_TH3] * x2 - P[L.P_TH4] * x3 + P[L.P_TH5] * Q_L + sv[L.SV_DELTA2]
+    dX[L.X_X2] = (
+        P[L.P_TH1] * x3 - P[L.P_TH2] * x2 + sv[L.SV_DELTA1] + sv[L.SV_MU] - F / P[L.P_MASS]
+    )
+    if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
+        p1 = X[L.X_P1]
+        p2 = X[L.X_P2]
+        Q1, Q2 = valve_flows(u_eff, p1, p2, P[L.P_PS], P[L.P_PR], P[L.P_KQ])
+        dp1, dp2 = two_chamber_deriv(
+            x1, x2, p1, p2, Q1, Q2, P[L.P_AP], P[L.P_BETA], P[L.P_V0], P[L.P_CIL], P[L.P_CEL]
+        )
+        d2 = sv[L.SV_DELTA2]  # a lumped pressure-rate disturbance, split over the chambers
+        dX[L.X_P1] = dp1 + 0.5 * d2
+        dX[L.X_P2] = dp2 - 0.5 * d2
+        dX[L.X_X3] = dX[L.X_P1] - dX[L.X_P2]
+        return 0.5 * (Q1 + Q2)
+    if I[L.I_VALVE] == 1:
+        Qa = flow_from_voltage(u_eff, x3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
+    else:
+        Qa = Q_cmd
+    dX[L.X_X3] = -P[L.P_TH3] * x2 - P[L.P_TH4] * x3 + P[L.P_TH5] * Qa + sv[L.SV_DELTA2]
+    return Qa
 
 
 @law

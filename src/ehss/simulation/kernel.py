@@ -38,6 +38,8 @@ from ehss._jit import inline_law, law
 from ehss.controllers.laws import control_law
 from ehss.observers.laws import observer_deriv, observer_injections
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
+from ehss.plant.rng import rng_normal_at
+from ehss.plant.signal_chain import actuate, sense
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals
 
@@ -54,8 +56,12 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     x1 = X[L.X_X1]
     x2 = X[L.X_X2]
     x3 = X[L.X_X3]
-    y1 = x1
-    y3 = x3
+    if I[L.I_SENSORS] == 1:  # readings taken by the kernel at the sample instant
+        y1 = mem[L.M_Y1]
+        y3 = mem[L.M_Y3]
+    else:
+        y1 = x1
+        y3 = x3
     h = t - mem[L.M_T]
     valid = mem[L.M_N] > 0.5 and h > 0.0
     vm = 0.0
@@ -97,13 +103,11 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     dpr = P[L.P_DPR]
     if I[L.I_VALVE] == 1:
         u = voltage_from_flow(Q, y3, ps, qr, umax, dpr)  # (4) on the measured p_L
-        Qa = flow_from_voltage(u, x3, ps, qr, umax, dpr)  # (3) on the true p_L
-        Qo = flow_from_voltage(u, y3, ps, qr, umax, dpr)
+        Qo = flow_from_voltage(u, y3, ps, qr, umax, dpr)  # what the observer believes
     else:
-        Qa = Q
         Qo = Q
-        u = voltage_from_flow(Q, x3, ps, qr, umax, dpr)
-    plant_deriv(X, Qa, sv, P, I, dX)
+        u = voltage_from_flow(Q, x3, ps, qr, umax, dpr)  # logged only
+    Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != L.OBS_NONE:
         observer_deriv(X, Qo, P, inj, dX)
     io[0] = Q
@@ -112,17 +116,62 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     io[3] = vm
 
 
+@law
+def sample_sensors(X, P, I, mem, stats, n_sample):
+    """Take the sampled readings of x1 and p_L = p1 - p2 through the bench sensor chain
+    (:func:`ehss.plant.signal_chain.sense`) into mem[M_Y1], mem[M_Y3]. A flagged reading (wire
+    break, over-range) is not scaled: the last good value is kept and the fault counted."""
+    x1 = X[L.X_X1]
+    if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
+        p1 = X[L.X_P1]
+        p2 = X[L.X_P2]
+    else:  # the load-pressure model has no chamber pressures: split p_L symmetrically
+        p1 = 0.5 * (P[L.P_PS] + X[L.X_X3])
+        p2 = 0.5 * (P[L.P_PS] - X[L.X_X3])
+    n1 = rng_normal_at(np.uint64(I[L.I_KEY_X]), np.uint64(n_sample))
+    n2 = rng_normal_at(np.uint64(I[L.I_KEY_P1]), np.uint64(n_sample))
+    n3 = rng_normal_at(np.uint64(I[L.I_KEY_P2]), np.uint64(n_sample))
+    r1, s1 = _sense(x1, P, L.P_SENS_X, n1)
+    r2, s2 = _sense(p1, P, L.P_SENS_P1, n2)
+    r3, s3 = _sense(p2, P, L.P_SENS_P2, n3)
+    first = mem[L.M_N] < 0.5
+    if s1 == 0:
+        mem[L.M_Y1] = r1
+    elif first:
+        mem[L.M_Y1] = x1
+        stats[L.S_NFAULT] += 1.0
+    else:
+        stats[L.S_NFAULT] += 1.0
+    if s2 == 0 and s3 == 0:
+        mem[L.M_Y3] = r2 - r3
+    elif first:
+        mem[L.M_Y3] = X[L.X_X3]
+        stats[L.S_NFAULT] += 1.0
+    else:
+        stats[L.S_NFAULT] += 1.0
+
+
+@inline_law
+def _sense(value, P, o, noise):
+    return sense(
+        value, P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], noise, P[o + 5], P[o + 6], P[o + 7]
+    )
+
+
+@inline_law
+def apply_actuator(u, P, I):
+    """The commanded voltage as the D/A delivers it (clamp and 12-bit quantisation)."""
+    if I[L.I_ACTUATOR] == 1:
+        o = L.P_ACT
+        ua, _ = actuate(u, P[o], P[o + 1], P[o + 2], P[o + 3])
+        return ua
+    return u
+
+
 closed_loop_rhs = inline_law(_closed_loop_rhs)
 """The closed loop, inlined (numba IR) into the kernel's single RK4 stage site."""
 closed_loop_rhs_call = law(_closed_loop_rhs)
 """The same function compiled as a callable (sample instants, initialisation, real-time use)."""
-
-
-@inline_law
-def _held_flow(X, Qh, uh, P, I):
-    if I[L.I_VALVE] == 1:
-        return flow_from_voltage(uh, X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
-    return Qh
 
 
 @inline_law
@@ -209,7 +258,7 @@ def init_command_filters(t0, X, S, P, I, W):
 
 
 NW = 20  # rows of the kernel workspace
-WCOLS = 16  # its width (>= NX, NSV, NM, NA)
+WCOLS = 24  # its width (>= NX, NSV, NM, NA)
 
 
 def workspace() -> np.ndarray:
@@ -268,23 +317,29 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     while True:
         t = t0 + k * dt
         if sampled:
-            if k % m == 0:
+            j = k % m
+            if j == 0:
+                if I[L.I_SENSORS] == 1:
+                    sample_sensors(X, P, I, mem, stats, k // m)
                 closed_loop_rhs_call(t, X, sv0, P, I, mem, dXs, aux, inj, io)
                 mem[L.M_T] = t
                 mem[L.M_A1] = aux[L.A_ALPHA1]
                 mem[L.M_A2] = aux[L.A_ALPHA2]
-                mem[L.M_X1] = X[L.X_X1]
+                mem[L.M_X1] = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
                 mem[L.M_V] = io[3]
                 mem[L.M_N] += 1.0
-                Qh = io[0]
-                uh = io[2]
-                for i in range(L.X_OBS, L.NX):  # forward Euler of observer + controller states
+                mem[L.M_QP] = io[0]
+                mem[L.M_UP] = apply_actuator(io[2], P, I)
+                for i in range(L.X_OBS, L.X_PLANT_EXTRA):  # forward Euler of observer + controller
                     X[i] += ts * dXs[i]
-            Qa = _held_flow(X, Qh, uh, P, I)
-            plant_deriv(X, Qa, sv0, P, I, k1)
+            if j == I[L.I_DELAY]:  # the new command reaches the valve after the computation delay
+                Qh = mem[L.M_QP]
+                uh = mem[L.M_UP]
+            Qa = plant_deriv(X, Qh, uh, sv0, P, I, k1)
             if k % every == 0 or k == n:
                 if nlog < nlog_max:
                     io[1] = Qa
+                    io[2] = uh
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
                     _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2)
                     nlog += 1
@@ -292,18 +347,20 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                 break
             eval_signals(S, t + 0.5 * dt, svh, tmp)
             eval_signals(S, t + dt, sv1, tmp)
-            for i in range(L.X_OBS):
-                Xt[i] = X[i] + 0.5 * dt * k1[i]
-            for i in range(L.X_OBS, L.NX):
+            for i in range(L.NX):
                 Xt[i] = X[i]
-            plant_deriv(Xt, _held_flow(Xt, Qh, uh, P, I), svh, P, I, k2)
+            for s in range(1, 4):
+                kp = k1 if s == 1 else (k2 if s == 2 else k3)
+                ks = k2 if s == 1 else (k3 if s == 2 else k4)
+                h = 0.5 * dt if s < 3 else dt
+                for i in range(L.X_OBS):
+                    Xt[i] = X[i] + h * kp[i]
+                for i in range(L.X_PLANT_EXTRA, L.NX):
+                    Xt[i] = X[i] + h * kp[i]
+                plant_deriv(Xt, Qh, uh, svh if s < 3 else sv1, P, I, ks)
             for i in range(L.X_OBS):
-                Xt[i] = X[i] + 0.5 * dt * k2[i]
-            plant_deriv(Xt, _held_flow(Xt, Qh, uh, P, I), svh, P, I, k3)
-            for i in range(L.X_OBS):
-                Xt[i] = X[i] + dt * k3[i]
-            plant_deriv(Xt, _held_flow(Xt, Qh, uh, P, I), sv1, P, I, k4)
-            for i in range(L.X_OBS):
+                X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            for i in range(L.X_PLANT_EXTRA, L.NX):
                 X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         else:
             # classical RK4; one call site for the four stages keeps the inlined kernel small

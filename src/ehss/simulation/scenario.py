@@ -14,7 +14,7 @@ from ehss._validate import choice, finite, positive
 from ehss.controllers import OCNCS, Controller
 from ehss.errors import ParameterError
 from ehss.observers import Observer
-from ehss.plant import Plant, Uncertainty
+from ehss.plant import Bench, Plant, Uncertainty
 from ehss.signals import Signal, Sine, as_signal
 
 
@@ -120,6 +120,7 @@ class Scenario:
     reference: Signal = field(default_factory=lambda: Signal((Sine(0.01, 1.0),)))
     sim: SimSettings = field(default_factory=SimSettings)
     initial: InitialState = field(default_factory=InitialState)
+    bench: Bench | None = None
     seed: int = 0
     name: str = ""
 
@@ -150,21 +151,24 @@ class Scenario:
                     "feed='observer' needs an observer; add one or use feed='true'/'measured'",
                     field="observer",
                 )
+        if self.bench is not None and self.sim.mode != "sampled":
+            raise ParameterError(
+                "a bench signal chain samples at T_s: set sim.mode = 'sampled' and sim.Ts",
+                field="bench",
+            )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ParameterError(f"seed must be an integer, got {self.seed!r}", field="seed")
 
     # ------------------------------------------------------------------ config round trip
     def to_dict(self) -> dict:
-        d = to_dict(self)
-        d["observer"] = to_dict(self.observer) if self.observer is not None else None
-        return d
+        return to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict, path: str = "scenario") -> Scenario:
         data = dict(data)
-        obs = data.get("observer")
-        if obs in (None, {}, "none"):
-            data.pop("observer", None)
+        for key in ("observer", "bench"):
+            if data.get(key, 0) in (None, {}, "none"):
+                data.pop(key, None)
         return from_dict(cls, data, path)
 
     # ------------------------------------------------------------------ packing
@@ -180,6 +184,7 @@ class Scenario:
         X[L.X_XH3] = ini.x_hat3
         X[L.X_DH1] = ini.Delta_hat1
         X[L.X_DH2] = ini.Delta_hat2
+        X[L.X_P1], X[L.X_P2] = self.plant.initial_pressures(X[L.X_X3])
         nom = self.plant.params
         X[L.X_TH2] = nom.theta2
         X[L.X_TH3] = nom.theta3
@@ -195,6 +200,8 @@ class Scenario:
         if self.observer is not None:
             self.observer.pack(P, I)
         sim = self.sim
+        if self.bench is not None:
+            self.bench.pack(P, I, self.seed, sim.dt, sim.Ts)
         P[L.P_DT] = sim.dt
         P[L.P_TS] = sim.Ts if sim.mode == "sampled" else sim.dt
         I[L.I_SAMPLED] = 1 if sim.mode == "sampled" else 0

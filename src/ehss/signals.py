@@ -72,14 +72,42 @@ def _term(row, t, out4):
 @law
 def eval_signals(S, t, sv, tmp):
     """Evaluate the signal table ``S`` at time ``t`` into the signal vector ``sv`` (layout SV_*);
-    ``tmp`` is a scratch array of length 4 (no allocation in the hot loop)."""
+    ``tmp`` is a scratch array of length 4 (no allocation in the hot loop).
+
+    Sine rows that share frequency and phase with the previous sine row reuse its sin/cos (the
+    paper's y_d, Delta_1 and Delta_2 are all 1 Hz sines), and only the reference needs the
+    derivatives; both only skip repeated work, the values are identical.
+    """
     for i in range(L.NSV):
         sv[i] = 0.0
+    last_f = -1.0
+    last_p = 0.0
+    s = 0.0
+    c = 0.0
     for r in range(S.shape[0]):
-        if int(S[r, 1]) == L.SK_NONE:
+        kind = int(S[r, 1])
+        if kind == L.SK_NONE:
+            continue
+        ch = int(S[r, 0])
+        if kind == L.SK_SINE:
+            a = S[r, 2]
+            f = S[r, 3]
+            if f != last_f or S[r, 4] != last_p:
+                ph = 2.0 * math.pi * f * t + S[r, 4]
+                s = math.sin(ph)
+                c = math.cos(ph)
+                last_f = f
+                last_p = S[r, 4]
+            if ch == L.SIG_REF:
+                w = 2.0 * math.pi * f
+                sv[L.SV_YD] += a * s
+                sv[L.SV_DYD] += a * w * c
+                sv[L.SV_DDYD] -= a * w * w * s
+                sv[L.SV_DDDYD] -= a * w * w * w * c
+            else:
+                sv[ch] += a * s
             continue
         _term(S[r], t, tmp)
-        ch = int(S[r, 0])
         if ch == L.SIG_REF:
             sv[L.SV_YD] += tmp[0]
             sv[L.SV_DYD] += tmp[1]

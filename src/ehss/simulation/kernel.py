@@ -117,6 +117,21 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
 
 
 @law
+def active_states(I):
+    """Number of leading entries of X that the configured loop actually integrates (the rest
+    keep derivative zero); the RK4 loops stop there."""
+    if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER or I[L.I_SPOOL] != 0:
+        return L.NX
+    if I[L.I_CTRL] == L.CTRL_PID:
+        return L.X_PID + 1
+    if I[L.I_CTRL] == L.CTRL_RABC:
+        return L.X_TH4 + 1
+    if I[L.I_DERIV] == L.DERIV_FILTER:
+        return L.X_DA2C + 1
+    return L.X_CTRL
+
+
+@law
 def sample_sensors(X, P, I, mem, stats, n_sample):
     """Take the sampled readings of x1 and p_L = p1 - p2 through the bench sensor chain
     (:func:`ehss.plant.signal_chain.sense`) into mem[M_Y1], mem[M_Y3]. A flagged reading (wire
@@ -290,6 +305,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
         stats[i] = 0.0
     stats[L.S_FIRSTVIOL] = -1.0
 
+    nxa = active_states(I)
     init_command_filters(t0, X, S, P, I, W)
     for r in range(W.shape[0]):
         for c in range(W.shape[1]):
@@ -366,7 +382,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
             # classical RK4; one call site for the four stages keeps the inlined kernel small
             for s in range(4):
                 if s == 0:
-                    for i in range(L.NX):
+                    for i in range(nxa):
                         Xt[i] = X[i]
                     ti = t
                     svs = sv0
@@ -374,17 +390,17 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                 elif s == 1:
                     eval_signals(S, t + 0.5 * dt, svh, tmp)
                     eval_signals(S, t + dt, sv1, tmp)
-                    for i in range(L.NX):
+                    for i in range(nxa):
                         Xt[i] = X[i] + 0.5 * dt * k1[i]
                     ti = t + 0.5 * dt
                     svs = svh
                     ks = k2
                 elif s == 2:
-                    for i in range(L.NX):
+                    for i in range(nxa):
                         Xt[i] = X[i] + 0.5 * dt * k2[i]
                     ks = k3
                 else:
-                    for i in range(L.NX):
+                    for i in range(nxa):
                         Xt[i] = X[i] + dt * k3[i]
                     ti = t + dt
                     svs = sv1
@@ -407,7 +423,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     mem[L.M_N] += 1.0
             if k == n:
                 break
-            for i in range(L.NX):
+            for i in range(nxa):
                 X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         for i in range(L.NSV):
             sv0[i] = sv1[i]

@@ -63,7 +63,7 @@ class SimSettings:
             if m < 1 or abs(m * self.dt - self.Ts) > 1e-9 * self.Ts:
                 raise ParameterError(
                     f"Ts = {self.Ts!r} s is not a whole multiple of dt = {self.dt!r} s; "
-                    f"choose dt = Ts/n, e.g. dt = {self.Ts / max(1, math.ceil(self.Ts / self.dt))!r}",
+                    f"choose dt = Ts/n, e.g. dt = {self.Ts / math.ceil(self.Ts / self.dt)!r}",
                     field="Ts", value=self.Ts,
                 )
         elif self.Ts is not None:

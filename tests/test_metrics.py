@@ -411,8 +411,16 @@ def test_bad_window():
         compute_metrics(t, y_d, y_d, window=(5.0, 6.0))
     with pytest.raises(ValueError, match=r"t0 <= t1"):
         compute_metrics(t, y_d, y_d, window=(0.8, 0.2))
-    with pytest.raises(ValueError, match=r"pair of numbers"):
+    with pytest.raises(ValueError, match=r"pair \(t0, t1\) of numbers or None"):
         compute_metrics(t, y_d, y_d, window=(0.1, 0.2, 0.3))
+
+
+def test_open_window_ends():
+    t = np.arange(100) / 100.0
+    y_d = np.sin(2 * np.pi * t)
+    y = y_d + np.where(t < 0.5, 1.0, 0.0)
+    assert compute_metrics(t, y, y_d, window=(0.5, None))["pe"] == 0.0
+    assert compute_metrics(t, y, y_d, window=(None, 0.49))["pe"] == 1.0
 
 
 def test_non_increasing_time():

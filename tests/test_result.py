@@ -127,7 +127,7 @@ def test_access(result):
     with pytest.raises(KeyError, match=r"no signal 'nope'.*available: t, y_d"):
         result["nope"]
     text = repr(result)
-    assert text == "Result(status='ok', 32 signals, 801 samples, t=[0, 2] s)"
+    assert text == f"Result(status='ok', {len(SIGNAL_UNITS)} signals, 801 samples, t=[0, 2] s)"
     with pytest.raises(TypeError):
         iter(result)
 

@@ -86,6 +86,7 @@ I_SENSORS = 19  # 1: sampled measurements go through the sensor chain (sampled m
 I_ACTUATOR = 20  # 1: the command goes through the D/A (sampled mode)
 I_DELAY = 21  # computation delay in integration steps (sampled mode, 0..m)
 I_KEY_X, I_KEY_P1, I_KEY_P2 = 22, 23, 24  # noise keys of the three sensors (counter-based RNG)
+I_OBS_DISC = 25  # sampled mode: 0 forward Euler; 1 semi-implicit ESMO (29) step
 NI = 32
 
 PLANT_LOAD_PRESSURE, PLANT_TWO_CHAMBER = 0, 1
@@ -137,14 +138,14 @@ NO = 5
 (
     L_T, L_YD, L_DYD, L_X1, L_X2, L_X3, L_XH1, L_XH2, L_XH3, L_DH1, L_DH2, L_D1, L_D2, L_QL, L_U,
     L_ALPHA1, L_ALPHA2, L_DALPHA1, L_DALPHA2, L_BARRIER, L_Z2, L_Z3,
-    L_INJ1, L_INJ2, L_INJ3, L_INJR1, L_INJR2, L_TH2, L_TH3, L_TH4,
-) = range(30)
-NL = 30
+    L_INJ1, L_INJ2, L_INJ3, L_INJR1, L_INJR2, L_TH2, L_TH3, L_TH4, L_Y1M, L_Y3M,
+) = range(32)
+NL = 32
 LOG_NAMES = (
     "t", "y_d", "dy_d", "x1", "x2", "x3", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1",
     "Delta_hat2", "Delta1", "Delta2", "Q_L", "u", "alpha1", "alpha2", "dalpha1", "dalpha2",
     "barrier", "z2", "z3", "inj1", "inj2", "inj3", "inj_rate1", "inj_rate2", "theta_hat2",
-    "theta_hat3", "theta_hat4",
+    "theta_hat3", "theta_hat4", "y_measured", "p_L_measured",
 )
 
 # ----------------------------------------------------------------------------- kernel status

@@ -36,8 +36,10 @@ so one derivative function (:func:`observer_deriv`) serves every observer and on
 
 from __future__ import annotations
 
+import math
+
 from ehss import _layout as L
-from ehss._jit import inline_law
+from ehss._jit import inline_law, law
 
 
 @inline_law
@@ -122,3 +124,72 @@ def observer_deriv(X, Q_L, P, inj, dX):
     dX[L.X_XH3] = -th3 * xh2 - th4 * xh3 + th5 * Q_L + inj[L.O_V3] + X[L.X_DH2]
     dX[L.X_DH1] = inj[L.O_R1]
     dX[L.X_DH2] = inj[L.O_R2]
+
+
+@inline_law
+def implicit_sat(r, c, d):
+    """The e that solves e + c e/(|e| + d) = r (c >= 0, d > 0): the backward-Euler step of a
+    saturation injection, unique because the left side is strictly increasing and odd."""
+    a = abs(r)
+    b = d + c - a
+    q = math.sqrt(b * b + 4.0 * a * d)
+    e = 2.0 * a * d / (b + q) if b >= 0.0 else 0.5 * (q - b)
+    return e if r >= 0.0 else -e
+
+
+@law
+def esmo_sat_discrete_step(X, y1, y3, Q_L, T, P, inj):
+    """One sample of the ESMO (29) at period T, semi-implicit: the model terms by forward
+    Euler, the saturation injections by backward (implicit) Euler.
+
+    Why. On a 1 ms target the experimental gains make the injections stiff far beyond T:
+    the pressure chain linearises to s^2 + (L_3/delta_3) s + L_5 L_3/delta_3 (about 1.6e7 rad/s
+    for L_3 = 30, L_5 = 4e9, delta_3 = 5e-4), so forward Euler turns the injection into a relay
+    that pumps energy into x_hat_3, Delta_hat_2 and diverges. Evaluating the injections at the
+    end of the step (Acary & Brogliato's implicit discretisation of sliding modes) makes each
+    correction a monotone projection of the prediction onto the measurement, stable for any
+    gain, and leaves the continuous-time law (29) unchanged as T -> 0.
+
+    Steps: prediction x_hat^- = x_hat + T f(x_hat, Q_L) + T Delta_hat; position chain
+    e_1 + T L_1 s_1(e_1) = y_1 - x_hat_1^- gives e_1^+, v_2eq = L_1 s_1(e_1^+),
+    v_2 = L_2 s_2(v_2eq); pressure chain e_3 + T L_3 (1 + T L_5) s_3(e_3) = y_3 - x_hat_3^-
+    gives e_3^+ and v_3 = L_3 s_3(e_3^+); then x_hat_1 = y_1 - e_1^+,
+    x_hat_2 = x_hat_2^- + T v_2, Delta_hat_1 += T L_4 v_2, Delta_hat_2 += T L_5 v_3,
+    x_hat_3 = y_3 - e_3^+ (= x_hat_3^- + T v_3 + T (Delta_hat_2^+ - Delta_hat_2)).
+    """
+    th1 = P[L.P_M_TH1]
+    th2 = P[L.P_M_TH2]
+    th3 = P[L.P_M_TH3]
+    th4 = P[L.P_M_TH4]
+    th5 = P[L.P_M_TH5]
+    L1 = P[L.P_L1]
+    L2 = P[L.P_L2]
+    L3 = P[L.P_L3]
+    L4 = P[L.P_L4]
+    L5 = P[L.P_L5]
+    d1 = P[L.P_D1]
+    d2 = P[L.P_D2]
+    d3 = P[L.P_D3]
+    xh1 = X[L.X_XH1]
+    xh2 = X[L.X_XH2]
+    xh3 = X[L.X_XH3]
+    dh1 = X[L.X_DH1]
+    dh2 = X[L.X_DH2]
+    p1 = xh1 + T * xh2
+    p2 = xh2 + T * (th1 * xh3 - th2 * xh2 + dh1)
+    p3 = xh3 + T * (-th3 * xh2 - th4 * xh3 + th5 * Q_L + dh2)
+    e1 = implicit_sat(y1 - p1, T * L1, d1)
+    v2eq = L1 * e1 / (abs(e1) + d1)
+    v2 = L2 * v2eq / (abs(v2eq) + d2)
+    e3 = implicit_sat(y3 - p3, T * L3 * (1.0 + T * L5), d3)
+    v3 = L3 * e3 / (abs(e3) + d3)
+    X[L.X_XH1] = y1 - e1
+    X[L.X_XH2] = p2 + T * v2
+    X[L.X_XH3] = y3 - e3
+    X[L.X_DH1] = dh1 + T * L4 * v2
+    X[L.X_DH2] = dh2 + T * L5 * v3
+    inj[L.O_V1] = v2eq
+    inj[L.O_V2] = v2
+    inj[L.O_V3] = v3
+    inj[L.O_R1] = L4 * v2
+    inj[L.O_R2] = L5 * v3

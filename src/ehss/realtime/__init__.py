@@ -1,1 +1,243 @@
+"""Run a sampled-data controller in a real-time loop against a bench.
 
+The controller is the compiled :func:`ehss.simulation.kernel.control_sample` of a scenario, the
+very function the simulator calls at each sample instant in ``mode='sampled'``: observer
+injections, the control law, the numeric-derivative memory, the D/A, and one forward-Euler step
+of the observer and controller states. What changes on a bench is where the readings come from
+and where the command goes, through a :class:`BenchIO`:
+
+* a real bench implements ``read() -> (x1 [m], p_L [Pa])`` (already converted to SI by its
+  drivers) and ``write(u [V], Q_L [m^3/s])`` (a valve-driven bench uses ``u``);
+* :class:`SimulatedBench` integrates the scenario's plant between samples with the simulator's
+  own plant step and reads it through the scenario's sensor chain, so a loop against it
+  reproduces ``ehss.simulate`` of the same sampled scenario sample for sample.
+
+The clock and the sleep are injected (``RealtimeLoop(clock=..., sleep=...)``); ``paced=False``
+runs as fast as possible (tests, hardware-in-the-loop rehearsals).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol
+
+import numpy as np
+
+from ehss import _layout as L
+from ehss._version import __version__
+from ehss.errors import ParameterError
+from ehss.plant.dynamics import plant_deriv
+from ehss.signals import eval_signals
+from ehss.simulation.kernel import (
+    control_sample,
+    init_command_filters,
+    plant_step,
+    sample_sensors,
+    workspace,
+)
+from ehss.simulation.result import Result
+from ehss.simulation.scenario import Scenario
+
+
+class BenchIO(Protocol):
+    def read(self) -> tuple[float, float]:
+        """Current readings: x1 [m], p_L [Pa]."""
+
+    def write(self, u: float, Q_L: float) -> None:
+        """Apply the command: valve voltage u [V] (and the load flow Q_L it stands for)."""
+
+
+class SampledController:
+    """The observer + controller of a sampled scenario, stepped one sample at a time.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Must use ``sim.mode = 'sampled'`` and a controller fed by measurements or the observer
+        (a bench has no true states to feed).
+    """
+
+    def __init__(self, scenario: Scenario):
+        if scenario.sim.mode != "sampled":
+            raise ParameterError(
+                "a real-time controller runs at T_s: use sim.mode='sampled' with sim.Ts",
+                field="sim.mode", value=scenario.sim.mode,
+            )
+        if scenario.controller.feed == "true":
+            raise ParameterError(
+                "a bench has no true states: use controller.feed='measured' or 'observer'",
+                field="controller.feed", value="true",
+            )
+        self.scenario = scenario
+        self.Ts = float(scenario.sim.Ts)
+        self.reset()
+
+    def reset(self) -> None:
+        P, I, S, X = self.scenario.pack()
+        I[L.I_SENSORS] = 1  # readings arrive through mem[M_Y1], mem[M_Y3]
+        self.P, self.I, self.S, self.X = P, I, S, X
+        self._W = workspace()
+        init_command_filters(self.scenario.sim.t0, X, S, P, I, self._W)
+        self._W[:] = 0.0
+        self._mem = self._W[4]
+        self._sv = self._W[0]
+        self._tmp = self._W[3]
+        self._aux = self._W[10]
+        self._inj = self._W[12]
+        self._io = self._W[14]
+        self._dX = self._W[16]
+
+    def step(self, t: float, x1: float, p_L: float) -> tuple[float, float]:
+        """One control instant at time t [s] with readings x1 [m], p_L [Pa]; returns the
+        voltage u [V] to apply (after the D/A when the scenario has a bench) and Q_L [m^3/s]."""
+        self._mem[L.M_Y1] = x1
+        self._mem[L.M_Y3] = p_L
+        eval_signals(self.S, t, self._sv, self._tmp)
+        control_sample(t, self.X, self._sv, self.P, self.I, self._mem, self._dX, self._aux,
+                       self._inj, self._io)
+        return float(self._mem[L.M_UP]), float(self._mem[L.M_QP])
+
+    @property
+    def terms(self) -> dict[str, float]:
+        """The law's internal terms and the observer estimates after the last step."""
+        a, X = self._aux, self.X
+        return {
+            "y_d": float(self._sv[L.SV_YD]), "z1": float(a[L.A_Z1]), "z2": float(a[L.A_Z2]),
+            "z3": float(a[L.A_Z3]), "alpha1": float(a[L.A_ALPHA1]),
+            "alpha2": float(a[L.A_ALPHA2]), "barrier": float(a[L.A_BARRIER]),
+            "x_hat1": float(X[L.X_XH1]), "x_hat2": float(X[L.X_XH2]),
+            "x_hat3": float(X[L.X_XH3]), "Delta_hat1": float(X[L.X_DH1]),
+            "Delta_hat2": float(X[L.X_DH2]),
+        }
+
+
+class SimulatedBench:
+    """The scenario's plant as a bench: integrated at ``sim.dt`` between samples by the
+    simulator's plant step, read through the scenario's sensor chain (ideal sensors when the
+    scenario has no ``bench``)."""
+
+    def __init__(self, scenario: Scenario):
+        P, I, S, X = scenario.pack()
+        self.P, self.I, self.S, self.X = P, I, S, X
+        self.dt = scenario.sim.dt
+        self.t0 = scenario.sim.t0
+        self._k = 0  # integration steps taken
+        self._W = workspace()
+        self._mem = self._W[4]
+        self._stats = np.zeros(L.NS)
+        self._n = 0
+        self._Q = 0.0
+        self._u = 0.0
+
+    def read(self) -> tuple[float, float]:
+        if self.I[L.I_SENSORS] == 1:
+            sample_sensors(self.X, self.P, self.I, self._mem, self._stats, self._n)
+            self._mem[L.M_N] += 1.0
+            y1, y3 = float(self._mem[L.M_Y1]), float(self._mem[L.M_Y3])
+        else:
+            y1, y3 = float(self.X[L.X_X1]), float(self.X[L.X_X3])
+        self._n += 1
+        return y1, y3
+
+    def write(self, u: float, Q_L: float) -> None:
+        self._u = u
+        self._Q = Q_L
+
+    def advance(self, duration: float) -> None:
+        """Integrate the plant for ``duration`` [s] under the held command."""
+        W = self._W
+        sv0, svh, sv1, tmp = W[0], W[1], W[2], W[3]
+        k1, k2, k3, k4, Xt = W[5], W[6], W[7], W[8], W[9]
+        n = int(round(duration / self.dt))
+        dt = self.dt
+        for _ in range(n):
+            t = self.t0 + self._k * dt
+            if self._k == 0:
+                eval_signals(self.S, t, sv0, tmp)
+            else:  # carried over from the previous step, as the simulator does
+                sv0[:] = sv1
+            plant_deriv(self.X, self._Q, self._u, sv0, self.P, self.I, k1)
+            eval_signals(self.S, t + 0.5 * dt, svh, tmp)
+            eval_signals(self.S, t + dt, sv1, tmp)
+            plant_step(dt, self.X, self._Q, self._u, svh, sv1, self.P, self.I, k1, k2, k3, k4, Xt)
+            self._k += 1
+
+    @property
+    def t(self) -> float:
+        """Simulated time of the bench [s]."""
+        return self.t0 + self._k * self.dt
+
+    @property
+    def true_position(self) -> float:
+        return float(self.X[L.X_X1])
+
+
+class RealtimeLoop:
+    """Read, compute, write every T_s, against a :class:`BenchIO`.
+
+    ``clock`` (seconds, monotonic) and ``sleep`` are injected; with ``paced=False`` the loop
+    does not wait for the wall clock. Timing is recorded: the computation time of each sample
+    and its lateness against the schedule; a sample whose work exceeds T_s is an overrun.
+    """
+
+    def __init__(self, controller: SampledController, bench: BenchIO, *,
+                 clock=time.monotonic, sleep=time.sleep, paced: bool = True):
+        self.controller = controller
+        self.bench = bench
+        self.clock = clock
+        self.sleep = sleep
+        self.paced = paced
+
+    def run(self, duration: float) -> Result:
+        if not duration > 0:
+            raise ParameterError(f"duration must be > 0 s, got {duration!r}", field="duration")
+        c = self.controller
+        Ts = c.Ts
+        n = int(round(duration / Ts)) + 1
+        t0 = c.scenario.sim.t0
+        names = ("t", "y_d", "y", "z1", "u", "Q_L", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1",
+                 "Delta_hat2", "alpha1", "alpha2", "barrier", "compute_time", "lateness")
+        log = {k: np.zeros(n) for k in names}
+        advance = getattr(self.bench, "advance", None)
+        start = self.clock()
+        overruns = 0
+        for k in range(n):
+            t = t0 + k * Ts
+            if self.paced:
+                wait = start + k * Ts - self.clock()
+                if wait > 0:
+                    self.sleep(wait)
+            began = self.clock()
+            x1, p_L = self.bench.read()
+            u, Q = c.step(t, x1, p_L)
+            self.bench.write(u, Q)
+            done = self.clock()
+            terms = c.terms
+            y = getattr(self.bench, "true_position", x1)
+            log["t"][k] = t
+            log["y"][k] = y
+            log["u"][k] = u
+            log["Q_L"][k] = Q
+            for key in ("y_d", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1", "Delta_hat2",
+                        "alpha1", "alpha2", "barrier"):
+                log[key][k] = terms[key]
+            log["z1"][k] = y - terms["y_d"]
+            log["compute_time"][k] = done - began
+            log["lateness"][k] = began - (start + k * Ts) if self.paced else 0.0
+            if done - began > Ts:
+                overruns += 1
+            if advance is not None and k < n - 1:
+                advance(Ts)
+        ct = log["compute_time"]
+        stats = {
+            "samples": n, "overruns": overruns, "compute_time_max_s": float(ct.max()),
+            "compute_time_mean_s": float(ct.mean()), "paced": self.paced,
+            "lateness_max_s": float(log["lateness"].max()),
+        }
+        return Result.from_signals(
+            log, config=c.scenario.to_dict(), seed=c.scenario.seed, version=__version__,
+            units={"compute_time": "s", "lateness": "s"}, stats=stats,
+        )
+
+
+__all__ = ["BenchIO", "RealtimeLoop", "SampledController", "SimulatedBench"]

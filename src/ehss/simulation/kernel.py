@@ -36,7 +36,7 @@ import numpy as np
 from ehss import _layout as L
 from ehss._jit import inline_law, law
 from ehss.controllers.laws import control_law
-from ehss.observers.laws import observer_deriv, observer_injections
+from ehss.observers.laws import esmo_sat_discrete_step, observer_deriv, observer_injections
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
 from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, sense
@@ -49,7 +49,7 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     plant and observer derivatives.
 
     Writes dX (all blocks), aux (controller terms), inj (observer injections) and
-    io = [Q_cmd, Q_applied, u, v_measured] and returns nothing.
+    io = [Q_cmd, Q_applied, u, v_measured, Q_observer] and returns nothing.
     """
     for i in range(L.NX):
         dX[i] = 0.0
@@ -114,6 +114,7 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     io[1] = Qa
     io[2] = u
     io[3] = vm
+    io[4] = Qo
 
 
 @law
@@ -189,8 +190,64 @@ closed_loop_rhs_call = law(_closed_loop_rhs)
 """The same function compiled as a callable (sample instants, initialisation, real-time use)."""
 
 
+@law
+def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
+    """One instant of the sampled-data controller: evaluate observer injections and the law on
+    the sampled measurements, remember what the numeric derivatives and the velocity difference
+    need, queue the command (through the D/A when configured) in mem[M_QP], mem[M_UP], and take
+    one step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
+    :func:`ehss.observers.laws.esmo_sat_discrete_step` when I[I_OBS_DISC] = 1) and of the
+    controller states (forward Euler).
+
+    The kernel calls it every T_s in sampled mode and :mod:`ehss.realtime` calls it on a bench;
+    with ``I[I_SENSORS] = 1`` the readings are mem[M_Y1] (x1 [m]) and mem[M_Y3] (p_L [Pa]).
+    """
+    closed_loop_rhs_call(t, X, sv, P, I, mem, dXs, aux, inj, io)
+    mem[L.M_T] = t
+    mem[L.M_A1] = aux[L.A_ALPHA1]
+    mem[L.M_A2] = aux[L.A_ALPHA2]
+    mem[L.M_X1] = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
+    mem[L.M_V] = io[3]
+    mem[L.M_N] += 1.0
+    mem[L.M_QP] = io[0]
+    mem[L.M_UP] = apply_actuator(io[2], P, I)
+    ts = P[L.P_TS]
+    if I[L.I_OBS] == L.OBS_ESMO_SAT and I[L.I_OBS_DISC] == 1:
+        # semi-implicit ESMO step on the same readings; the controller states by forward Euler
+        y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
+        y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
+        esmo_sat_discrete_step(X, y1, y3, io[4], ts, P, inj)
+        first = L.X_CTRL
+    else:
+        first = L.X_OBS
+    for i in range(first, L.X_PLANT_EXTRA):  # forward Euler of observer + controller states
+        X[i] += ts * dXs[i]
+
+
+@law
+def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
+    """One RK4 step of the plant states alone under the held command (Qh [m^3/s], uh [V]);
+    ``k1`` must hold the plant derivative at the start of the step, svh/sv1 the signals at
+    t + dt/2 and t + dt. Observer and controller states are left as they are."""
+    for i in range(L.NX):
+        Xt[i] = X[i]
+    for s in range(1, 4):
+        kp = k1 if s == 1 else (k2 if s == 2 else k3)
+        ks = k2 if s == 1 else (k3 if s == 2 else k4)
+        h = 0.5 * dt if s < 3 else dt
+        for i in range(L.X_OBS):
+            Xt[i] = X[i] + h * kp[i]
+        for i in range(L.X_PLANT_EXTRA, L.NX):
+            Xt[i] = X[i] + h * kp[i]
+        plant_deriv(Xt, Qh, uh, svh if s < 3 else sv1, P, I, ks)
+    for i in range(L.X_OBS):
+        X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    for i in range(L.X_PLANT_EXTRA, L.NX):
+        X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
 @inline_law
-def _write_log(row, t, X, sv, aux, inj, io, d1, d2):
+def _write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, I):
     row[L.L_T] = t
     row[L.L_YD] = sv[L.SV_YD]
     row[L.L_DYD] = sv[L.SV_DYD]
@@ -221,6 +278,12 @@ def _write_log(row, t, X, sv, aux, inj, io, d1, d2):
     row[L.L_TH2] = X[L.X_TH2]
     row[L.L_TH3] = X[L.X_TH3]
     row[L.L_TH4] = X[L.X_TH4]
+    if I[L.I_SENSORS] == 1:  # the last sampled readings (what the paper's metrics use)
+        row[L.L_Y1M] = mem[L.M_Y1]
+        row[L.L_Y3M] = mem[L.M_Y3]
+    else:
+        row[L.L_Y1M] = X[L.X_X1]
+        row[L.L_Y3M] = X[L.X_X3]
 
 
 @inline_law
@@ -299,7 +362,6 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     every = I[L.I_LOG_EVERY]
     sampled = I[L.I_SAMPLED] == 1
     m = I[L.I_M]
-    ts = P[L.P_TS]
     nlog_max = log.shape[0]
     for i in range(L.NS):
         stats[i] = 0.0
@@ -321,6 +383,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     k4 = W[8]
     Xt = W[9]
     aux = W[10]
+    svc = W[11]
     inj = W[12]
     io = W[14]
     dXs = W[16]
@@ -337,17 +400,10 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
             if j == 0:
                 if I[L.I_SENSORS] == 1:
                     sample_sensors(X, P, I, mem, stats, k // m)
-                closed_loop_rhs_call(t, X, sv0, P, I, mem, dXs, aux, inj, io)
-                mem[L.M_T] = t
-                mem[L.M_A1] = aux[L.A_ALPHA1]
-                mem[L.M_A2] = aux[L.A_ALPHA2]
-                mem[L.M_X1] = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
-                mem[L.M_V] = io[3]
-                mem[L.M_N] += 1.0
-                mem[L.M_QP] = io[0]
-                mem[L.M_UP] = apply_actuator(io[2], P, I)
-                for i in range(L.X_OBS, L.X_PLANT_EXTRA):  # forward Euler of observer + controller
-                    X[i] += ts * dXs[i]
+                # the sample instant as a real-time loop counts it: t0 + n T_s
+                tc = t0 + (k // m) * P[L.P_TS]
+                eval_signals(S, tc, svc, tmp)
+                control_sample(tc, X, svc, P, I, mem, dXs, aux, inj, io)
             if j == I[L.I_DELAY]:  # the new command reaches the valve after the computation delay
                 Qh = mem[L.M_QP]
                 uh = mem[L.M_UP]
@@ -357,27 +413,13 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     io[1] = Qa
                     io[2] = uh
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
-                    _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2)
+                    _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, I)
                     nlog += 1
             if k == n:
                 break
             eval_signals(S, t + 0.5 * dt, svh, tmp)
             eval_signals(S, t + dt, sv1, tmp)
-            for i in range(L.NX):
-                Xt[i] = X[i]
-            for s in range(1, 4):
-                kp = k1 if s == 1 else (k2 if s == 2 else k3)
-                ks = k2 if s == 1 else (k3 if s == 2 else k4)
-                h = 0.5 * dt if s < 3 else dt
-                for i in range(L.X_OBS):
-                    Xt[i] = X[i] + h * kp[i]
-                for i in range(L.X_PLANT_EXTRA, L.NX):
-                    Xt[i] = X[i] + h * kp[i]
-                plant_deriv(Xt, Qh, uh, svh if s < 3 else sv1, P, I, ks)
-            for i in range(L.X_OBS):
-                X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            for i in range(L.X_PLANT_EXTRA, L.NX):
-                X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
         else:
             # classical RK4; one call site for the four stages keeps the inlined kernel small
             for s in range(4):
@@ -410,7 +452,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     if k % every == 0 or k == n:
                         if nlog < nlog_max:
                             d1, d2 = lumped_uncertainty(X, k1, io[1], P)
-                            _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2)
+                            _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, I)
                             nlog += 1
                     if k == n:
                         break

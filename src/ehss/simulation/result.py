@@ -83,6 +83,8 @@ SIGNAL_UNITS: dict[str, str] = {
     "theta_hat2": "1/s",
     "theta_hat3": "Pa/m",
     "theta_hat4": "1/s",
+    "y_measured": "m",
+    "p_L_measured": "Pa",
 }
 
 #: Allowed values of :attr:`Result.status`.

@@ -37,6 +37,12 @@ class SimSettings:
         Logging rate [Hz]; ``None`` logs every step. The log always ends at ``duration``.
     t0 : float
         Start time [s].
+    observer_discretisation : {'implicit', 'euler'}
+        Sampled mode only: how the observer steps at T_s. 'implicit' (default) takes the ESMO
+        (29) injections by backward Euler (stable at 1 ms with the experimental gains; see
+        :func:`ehss.observers.laws.esmo_sat_discrete_step`); 'euler' is plain forward Euler,
+        what a discrete-time integrator block computes, which chatters and can diverge with
+        those gains. Other observers always step by forward Euler.
     """
 
     duration: float = 5.0
@@ -45,11 +51,13 @@ class SimSettings:
     Ts: float | None = None
     log_rate: float | None = 1000.0
     t0: float = 0.0
+    observer_discretisation: str = "implicit"
 
     def __post_init__(self):
         positive("duration", self.duration, "s")
         positive("dt", self.dt, "s")
         choice("mode", self.mode, ("continuous", "sampled"))
+        choice("observer_discretisation", self.observer_discretisation, ("implicit", "euler"))
         finite("t0", self.t0)
         if self.log_rate is not None:
             positive("log_rate", self.log_rate, "Hz")
@@ -205,6 +213,7 @@ class Scenario:
         P[L.P_DT] = sim.dt
         P[L.P_TS] = sim.Ts if sim.mode == "sampled" else sim.dt
         I[L.I_SAMPLED] = 1 if sim.mode == "sampled" else 0
+        I[L.I_OBS_DISC] = 1 if sim.observer_discretisation == "implicit" else 0
         I[L.I_M] = sim.steps_per_sample
         I[L.I_NSTEPS] = sim.steps
         I[L.I_LOG_EVERY] = sim.log_every

@@ -1,0 +1,318 @@
+"""A SIMULATED bench for the paper's experimental study (Sect. 4.2, Tables 4-5, Figs 9-13).
+
+This is not the paper's bench: it is the two-chamber plant driven through its servo valve, read
+through the bench signal chain (Sect. 4.2) and controlled at T_s = 1 ms by the four
+controllers with their *experimental* gains of Sect. 4 i-iv, each fed only by what the sensors
+give (``feed='measured'``: x_1 and p_L from the sensors, x_2 by backward difference of x_1).
+
+Bench uncertainties (defaults of :func:`bench_plant` / :func:`bench_signal_chain`, listed in
+:data:`BENCH_UNCERTAINTIES` and written into every report):
+
+* parameter mismatch (Remark 4: B_p, beta_e, C_il are estimates): true/nominal B_p x1.3,
+  beta_e x0.85, C_il x2.0 (the controllers and the ESMO keep Table 1);
+* friction F_F (Remark 4): Coulomb 150 N, static 250 N, Stribeck velocity 5 mm/s;
+* load force F_L of the loading cylinder (Remark 4, "a 2 V control signal"): a constant
+  800 N opposing force. The paper gives no force; 800 N is chosen so that the BC's mean error
+  comes close to Table 5's -3.1e-4 m (a calibration against one published number, stated as such);
+* sensor noise: displacement 5 um std (about 2.6 LSB of the 16-bit A/D over the +-50 mm span),
+  chamber pressures 20 kPa std each; 4-20 mA -> 2-10 V -> 16-bit A/D as in Sect. 4.2;
+* 12-bit D/A (+-10 V) in front of the valve;
+* computation delay 0.2 ms (inside T_s = 1 ms);
+* spool dynamics: second order, 1000 Hz, zeta 0.7. Measured (2 s runs, all other uncertainties
+  on): with a 200 Hz or 400 Hz second-order spool (or a 300 Hz first-order one) the OCNCS and
+  the ESMO-OCNCS violate k_b (their barrier loop with k_2 = 400 is faster than the spool);
+  from 1000 Hz on they stay bounded (the OCNCS holds k_b; the ESMO-OCNCS still exceeds it in
+  the start-up transient). 1000 Hz is therefore the slowest tested spool at which all four stay
+  stable (no divergence, bounded error). The paper's valve is not named, so this is a modelling
+  choice, not a fact;
+* the ESMO steps at T_s by the semi-implicit discretisation of
+  :func:`ehss.observers.laws.esmo_sat_discrete_step` (``sim.observer_discretisation``); with
+  plain forward Euler the experimental gains (L_5 = 4e9) make it chatter and drift.
+
+Metrics are computed on the true x_1 (the simulation's, not the noisy sensor reading) against
+y_d over the window t >= 0.5 s.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+import math
+from pathlib import Path
+
+from ehss._version import __version__
+from ehss.controllers import BC, OCNCS, RABC
+from ehss.errors import ParameterError
+from ehss.observers import ESMO
+from ehss.plant import Bench, Friction, Mismatch, Plant, SpoolDynamics, Uncertainty
+from ehss.plant.signal_chain import Sensor
+from ehss.signals import Constant, Sine
+from ehss.simulation.scenario import Scenario, SimSettings
+from ehss.studies.paper import CONTROLLERS
+
+__all__ = [
+    "BENCH_UNCERTAINTIES", "CONTROLLERS", "PAPER_TABLES_EXPERIMENT", "bench_plant",
+    "bench_signal_chain", "experiment_setup", "run_experiment_study",
+]
+
+#: Tables 4 and 5 as published (experimental study); CI as (low, high).
+PAPER_TABLES_EXPERIMENT = {
+    "BC": dict(pe=0.0015, rmse=7.0124e-4, r2=0.9925, nse=0.9902, rsr=1.0153,
+               mean=-3.1117e-4, median=-3.0722e-4, skewness=-0.1066, kurtosis=1.7345, cv=2.02,
+               ci_low=-3.3831e-4, ci_high=-2.8341e-4),
+    "OCNCS": dict(pe=4.6075e-4, rmse=2.3704e-4, r2=0.9992, nse=0.9989, rsr=1.0035,
+                  mean=-1.3154e-4, median=-1.298e-4, skewness=-0.0173, kurtosis=1.5474,
+                  cv=1.4995, ci_low=-1.4062e-4, ci_high=-1.2277e-4),
+    "ESMO-RABC": dict(pe=1.1513e-4, rmse=5.323e-5, r2=1.0, nse=0.999, rsr=1.0045,
+                      mean=5.7202e-6, median=5.6463e-6, skewness=-0.0209, kurtosis=1.1874,
+                      cv=9.2542, ci_low=3.4615e-6, ci_high=7.8823e-6),
+    "ESMO-OCNCS": dict(pe=9.6837e-5, rmse=3.7659e-5, r2=1.0, nse=1.0, rsr=1.0033,
+                       mean=-2.0344e-5, median=-1.5603e-5, skewness=-0.218, kurtosis=1.9164,
+                       cv=-1.5581, ci_low=-2.17e-5, ci_high=-1.9016e-5),
+}
+for _row in PAPER_TABLES_EXPERIMENT.values():
+    _row["kb_violations"] = None  # not reported (Fig. 9 shows the BC leaves k_b)
+
+TABLE4_KEYS = ("pe", "rmse", "r2", "nse", "rsr")
+TABLE5_KEYS = ("mean", "median", "skewness", "kurtosis", "cv", "ci_low", "ci_high")
+
+KB = 0.001
+TS = 1e-3
+DT = 1e-4
+LOAD_FORCE = 800.0  # [N], see the module docstring
+DELAY = 2e-4  # [s]
+X_NOISE = 5e-6  # [m]
+P_NOISE = 2e4  # [Pa]
+
+#: The bench uncertainties and their magnitudes (what the reports list).
+BENCH_UNCERTAINTIES = {
+    "parameter_mismatch": {"B_p": 1.3, "beta_e": 0.85, "C_il": 2.0,
+                           "note": "true/nominal factors (Remark 4); controllers keep Table 1"},
+    "friction": {"coulomb_N": 150.0, "static_N": 250.0, "stribeck_velocity_m_s": 0.005},
+    "load_force": {"F_L_N": LOAD_FORCE, "profile": "constant",
+                   "note": "loading cylinder on a constant 2 V command (Remark 4); magnitude "
+                           "chosen so that the BC's mean error is near Table 5"},
+    "sensor_noise": {"displacement_std_m": X_NOISE, "pressure_std_Pa": P_NOISE,
+                     "chain": "4-20 mA -> 2-10 V -> 16-bit A/D"},
+    "actuator": {"dac_bits": 12, "range_V": [-10.0, 10.0]},
+    "computation_delay_s": DELAY,
+    "spool": {"order": 2, "bandwidth_hz": 1000.0, "zeta": 0.7,
+              "note": "OCNCS/ESMO-OCNCS violate k_b with 200-400 Hz spools; 1000 Hz is the "
+                      "slowest tested at which all four stay stable"},
+}
+
+
+def bench_plant(**overrides) -> Plant:
+    """The two-chamber plant, valve input, with the bench's mismatch, friction and spool."""
+    kw = dict(
+        model="two_chamber", input="valve",
+        mismatch=Mismatch(B_p=1.3, beta_e=0.85, C_il=2.0),
+        friction=Friction(coulomb=150.0, static=250.0, stribeck_velocity=0.005),
+        spool=SpoolDynamics(order=2, bandwidth_hz=1000.0, zeta=0.7),
+    )
+    kw.update(overrides)
+    return Plant(**kw)
+
+
+def bench_signal_chain(*, x_noise: float = X_NOISE, p_noise: float = P_NOISE,
+                       delay: float = DELAY) -> Bench:
+    """Sensors (4-20 mA, 2-10 V, 16-bit A/D, seeded noise), 12-bit D/A and the delay."""
+    return Bench(
+        displacement=Sensor(lo=-0.05, hi=0.05, unit="m", noise_std=x_noise),
+        pressure_1=Sensor(lo=0.0, hi=25e6, unit="Pa", noise_std=p_noise),
+        pressure_2=Sensor(lo=0.0, hi=25e6, unit="Pa", noise_std=p_noise),
+        delay=delay,
+    )
+
+
+def _controller(name: str, derivative: str, velocity_tau: float):
+    opts = dict(feed="measured", kb=KB, derivative=derivative, velocity_tau=velocity_tau)
+    if name == "BC":
+        return BC.paper_experiment(**opts), None
+    if name == "OCNCS":
+        return OCNCS.paper_experiment(on_violation="record", **opts), None
+    if name == "ESMO-RABC":
+        return RABC.paper_experiment(**opts), ESMO.paper_experiment()
+    if name == "ESMO-OCNCS":
+        return (OCNCS.paper_experiment(use_estimates=True, on_violation="record", **opts),
+                ESMO.paper_experiment())
+    raise ParameterError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}",
+                         field="controller", value=name)
+
+
+def experiment_setup(name: str, *, duration: float = 5.0, seed: int = 0,
+                     derivative: str = "analytic", velocity_tau: float = 0.0,
+                     **overrides) -> Scenario:
+    """The simulated-bench scenario of controller ``name`` (one of :data:`CONTROLLERS`).
+
+    ``overrides`` replace Scenario fields (``plant``, ``bench``, ``uncertainty``, ``sim``,
+    ``controller``, ``observer``, ``reference``, ``initial``).
+    """
+    ctrl, obs = _controller(name, derivative, velocity_tau)
+    kw = dict(
+        controller=ctrl, observer=obs, plant=bench_plant(),
+        uncertainty=Uncertainty(load_force=Constant(LOAD_FORCE)),
+        reference=Sine(0.01, 1.0), bench=bench_signal_chain(),
+        sim=SimSettings(duration=duration, dt=DT, mode="sampled", Ts=TS, log_rate=1000.0),
+        name=name, seed=seed,
+    )
+    kw.update(overrides)
+    return Scenario(**kw)
+
+
+# ----------------------------------------------------------------------------- study
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    return f"{v:.4g}"
+
+
+def _ratio(ours, paper):
+    if ours is None or paper in (None, 0) or not math.isfinite(ours):
+        return None
+    return ours / paper
+
+
+def _write_csv(path: Path, rows: dict, keys) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["controller"] + [c for k in keys for c in (k, f"{k}_paper", f"{k}_ratio")])
+        for name, r in rows.items():
+            line = [name]
+            for k in keys:
+                o, p = r["metrics"].get(k), r["paper"].get(k)
+                line += [o, p, _ratio(o, p)]
+            w.writerow(line)
+
+
+def _md_table(rows: dict, keys) -> str:
+    head = "| controller | " + " | ".join(f"{k} ours / paper (ratio)" for k in keys) + " |"
+    sep = "|" + "---|" * (len(keys) + 1)
+    lines = [head, sep]
+    for name, r in rows.items():
+        cells = []
+        for k in keys:
+            o, p = r["metrics"].get(k), r["paper"].get(k)
+            q = _ratio(o, p)
+            cells.append(f"{_fmt(o)} / {_fmt(p)} ({_fmt(q)})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _html_table(rows: dict, keys) -> str:
+    th = "".join(f"<th>{k}<br>ours / paper (ratio)</th>" for k in keys)
+    out = [f"<table><tr><th>controller</th>{th}</tr>"]
+    for name, r in rows.items():
+        tds = ""
+        for k in keys:
+            o, p = r["metrics"].get(k), r["paper"].get(k)
+            tds += f"<td>{_fmt(o)} / {_fmt(p)} ({_fmt(_ratio(o, p))})</td>"
+        out.append(f"<tr><td>{html.escape(name)}</td>{tds}</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _uncertainty_lines() -> list[str]:
+    return [f"{k}: {json.dumps(v)}" for k, v in BENCH_UNCERTAINTIES.items()]
+
+
+DISCLAIMER = ("This is a SIMULATED bench, not the paper's experimental rig: a two-chamber "
+              "plant model with the uncertainties listed below, compared with the published "
+              "experimental Tables 4 and 5.")
+
+
+def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 5.0,
+                         window=(0.5, None), seed: int = 0, figures: bool = True) -> dict:
+    """Simulate the four controllers on the simulated bench and write ``results.json``,
+    ``table4.csv``, ``table5.csv``, ``fig9..fig12_<name>.png/.svg`` (tracking and error with
+    +-k_b), ``fig13_esmo.png/.svg`` (ESMO estimates of the ESMO-OCNCS), ``report.md`` and a
+    self-contained ``report.html`` into ``out_dir``. Returns the results dict."""
+    from ehss.simulation import simulate
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, results, derivs = {}, {}, {}
+    n_samples = None
+    sc = None
+    for name in controllers:
+        sc = experiment_setup(name, duration=duration, seed=seed)
+        res = simulate(sc, raise_on_failure=False)
+        results[name] = res
+        derivs[name] = sc.controller.derivative
+        if len(res) >= 3 and res.status != "diverged":
+            m = res.metrics(window=window, kb=KB)
+            n_samples = m["n"]
+        else:
+            m = {k: None for k in TABLE4_KEYS + TABLE5_KEYS}
+        m["status"] = res.status
+        m["max_abs_u"] = float(abs(res["u"]).max()) if len(res) else None
+        rows[name] = {"metrics": m, "paper": dict(PAPER_TABLES_EXPERIMENT.get(name, {}))}
+
+    w0, w1 = window if window is not None else (None, None)
+    data = dict(rows)
+    data["assumptions"] = {
+        "study": "simulated bench (Sect. 4.2 analogue), not the paper's rig",
+        "integration_step_s": DT, "integrator": "RK4", "Ts_s": TS, "mode": "sampled (ZOH)",
+        "derivative": derivs, "feed": "measured", "velocity": "backward difference of x1",
+        "initial_state": "plant at rest on the reference (x1 = y_d(0)); observer at x_hat1 = x1",
+        "window_s": [w0, w1], "samples": n_samples, "valve": True, "plant_model": "two_chamber",
+        "duration_s": duration, "seed": seed, "kb_m": KB, "reference": "0.01 sin(2 pi t) m",
+        "metrics_on": "true x1 vs y_d (not the noisy sensor reading)",
+        "uncertainties": BENCH_UNCERTAINTIES,
+    }
+    data["version"] = __version__
+    (out / "results.json").write_text(json.dumps(data, indent=2, default=str))
+    _write_csv(out / "table4.csv", rows, TABLE4_KEYS)
+    _write_csv(out / "table5.csv", rows, TABLE5_KEYS)
+
+    figs = []
+    if figures:
+        from ehss.reports.plots import plot_estimates, plot_tracking_and_error, save_figure
+
+        fig_no = {"BC": 9, "OCNCS": 10, "ESMO-RABC": 11, "ESMO-OCNCS": 12}
+        for name, res in results.items():
+            if len(res) < 2:
+                continue
+            stem = f"fig{fig_no.get(name, 0)}_{name.lower()}"
+            fig = plot_tracking_and_error(res, kb=KB,
+                                          title=f"{name} on the simulated bench (cf. Fig. "
+                                                f"{fig_no.get(name)})")
+            save_figure(fig, out / stem)
+            figs.append(stem)
+        est = results.get("ESMO-OCNCS") or results.get("ESMO-RABC")
+        if est is not None and len(est) >= 2:
+            fig = plot_estimates(est, title="ESMO estimates on the simulated bench (cf. Fig. 13)")
+            save_figure(fig, out / "fig13_esmo")
+            figs.append("fig13_esmo")
+
+    unc = "\n".join(f"- {s}" for s in _uncertainty_lines())
+    md = (f"# Experimental study (Tables 4-5 analogue) on a SIMULATED bench\n\n{DISCLAIMER}\n\n"
+          f"Two-chamber plant through the valve, T_s = {TS} s, dt = {DT} s, feed = measured, "
+          f"duration {duration} s, window {window}, seed {seed}, ehss {__version__}.\n\n"
+          f"## Uncertainties included\n\n{unc}\n\n"
+          f"## Table 4 (ours / paper, ratio ours/paper)\n\n{_md_table(rows, TABLE4_KEYS)}\n\n"
+          f"## Table 5 (ours / paper, ratio ours/paper)\n\n{_md_table(rows, TABLE5_KEYS)}\n\n"
+          "## Status\n\n" + "\n".join(
+              f"- {n}: {r['metrics']['status']}, k_b violations (samples in window): "
+              f"{r['metrics'].get('kb_violations')}" for n, r in rows.items()) + "\n\n"
+          "## Figures\n\n" + "\n".join(f"![{s}]({s}.png)" for s in figs) + "\n")
+    (out / "report.md").write_text(md)
+
+    imgs = ""
+    for s in figs:
+        svg = (out / f"{s}.svg").read_text()
+        svg = svg[svg.find("<svg"):]
+        imgs += f"<figure>{svg}<figcaption>{html.escape(s)}</figcaption></figure>\n"
+    lis = "".join(f"<li>{html.escape(s)}</li>" for s in _uncertainty_lines())
+    doc = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>ehss simulated bench"
+           "</title><style>table{border-collapse:collapse}td,th{border:1px solid #999;"
+           "padding:3px 6px;font-size:13px}figure svg{max-width:100%;height:auto}</style>"
+           f"</head><body><h1>Experimental study on a SIMULATED bench</h1>"
+           f"<p><strong>{html.escape(DISCLAIMER)}</strong></p><h2>Uncertainties included</h2>"
+           f"<ul>{lis}</ul><h2>Table 4</h2>{_html_table(rows, TABLE4_KEYS)}<h2>Table 5</h2>"
+           f"{_html_table(rows, TABLE5_KEYS)}<h2>Figures</h2>{imgs}</body></html>")
+    (out / "report.html").write_text(doc)
+    return data

@@ -1,0 +1,79 @@
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ehss
+from ehss.studies.experiment import (
+    BENCH_UNCERTAINTIES,
+    CONTROLLERS,
+    PAPER_TABLES_EXPERIMENT,
+    experiment_setup,
+    run_experiment_study,
+)
+from ehss.studies.paper import PAPER_TABLES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_paper_tables_keys():
+    assert set(PAPER_TABLES_EXPERIMENT) == set(CONTROLLERS)
+    for name in CONTROLLERS:
+        assert set(PAPER_TABLES_EXPERIMENT[name]) == set(PAPER_TABLES[name])
+    assert PAPER_TABLES_EXPERIMENT["ESMO-OCNCS"]["pe"] == 9.6837e-5
+    assert PAPER_TABLES_EXPERIMENT["BC"]["ci_low"] == -3.3831e-4
+
+
+def test_setup_unknown_name():
+    with pytest.raises(ehss.ParameterError):
+        experiment_setup("PID")
+
+
+def test_study_writes_everything(tmp_path):
+    data = run_experiment_study(tmp_path, duration=1.0, window=(0.5, None))
+    for f in ("results.json", "table4.csv", "table5.csv", "report.md", "report.html",
+              "fig13_esmo.png", "fig13_esmo.svg"):
+        assert (tmp_path / f).is_file(), f
+    for stem in ("fig9_bc", "fig10_ocncs", "fig11_esmo-rabc", "fig12_esmo-ocncs"):
+        assert (tmp_path / f"{stem}.png").is_file() and (tmp_path / f"{stem}.svg").is_file()
+    js = json.loads((tmp_path / "results.json").read_text())
+    assert js["version"] == ehss.__version__
+    for name in CONTROLLERS:
+        assert set(js[name]) >= {"metrics", "paper"}
+        for k in ("pe", "rmse", "r2", "nse", "rsr", "mean", "median", "skewness", "kurtosis",
+                  "cv", "ci_low", "ci_high"):
+            assert isinstance(js[name]["metrics"][k], float)
+            assert k in js[name]["paper"]
+    a = js["assumptions"]
+    for k in ("integration_step_s", "Ts_s", "derivative", "feed", "initial_state", "window_s",
+              "samples", "valve", "uncertainties"):
+        assert k in a, k
+    assert a["samples"] == 501 and a["valve"] is True
+    assert set(a["uncertainties"]) == set(BENCH_UNCERTAINTIES)
+    html = (tmp_path / "report.html").read_text()
+    assert "SIMULATED" in html and "<svg" in html and "<img" not in html
+    assert "SIMULATED" in (tmp_path / "report.md").read_text()
+    head = (tmp_path / "table4.csv").read_text().splitlines()[0]
+    assert head.startswith("controller,pe,pe_paper,pe_ratio")
+    assert data["BC"]["metrics"]["pe"] == js["BC"]["metrics"]["pe"]
+
+
+def test_example_loads_and_runs():
+    with open(ROOT / "examples" / "bench.toml", "rb") as f:
+        sc = ehss.Scenario.from_dict(tomllib.load(f))
+    assert sc.to_dict() == experiment_setup("ESMO-OCNCS", duration=2.0).to_dict()
+    r = ehss.simulate(sc.replace(sim=sc.sim.__class__(**{**sc.to_dict()["sim"],
+                                                         "duration": 0.3})))
+    assert r.status == "ok" and np.all(np.isfinite(r["x1"]))
+
+
+def test_noise_reproducible_by_seed():
+    def run(seed):
+        return ehss.simulate(experiment_setup("BC", duration=0.3, seed=seed))
+
+    a, b, c = run(1), run(1), run(2)
+    for k in ("x1", "x3", "u"):
+        np.testing.assert_array_equal(a[k], b[k])
+    assert not np.array_equal(a["u"], c["u"])

@@ -139,8 +139,8 @@ def implicit_sat(r, c, d):
 
 @law
 def esmo_sat_discrete_step(X, y1, y3, Q_L, T, P, inj):
-    """One sample of the ESMO (29) at period T, semi-implicit: the model terms by forward
-    Euler, the saturation injections by backward (implicit) Euler.
+    """One sample of the ESMO (29) at period T, semi-implicit: the design model by one RK4 step
+    with the inputs held, the saturation injections by backward (implicit) Euler.
 
     Why. On a 1 ms target the experimental gains make the injections stiff far beyond T:
     the pressure chain linearises to s^2 + (L_3/delta_3) s + L_5 L_3/delta_3 (about 1.6e7 rad/s
@@ -148,9 +148,13 @@ def esmo_sat_discrete_step(X, y1, y3, Q_L, T, P, inj):
     that pumps energy into x_hat_3, Delta_hat_2 and diverges. Evaluating the injections at the
     end of the step (Acary & Brogliato's implicit discretisation of sliding modes) makes each
     correction a monotone projection of the prediction onto the measurement, stable for any
-    gain, and leaves the continuous-time law (29) unchanged as T -> 0.
+    gain, and leaves the continuous-time law (29) unchanged as T -> 0. The model part is not
+    stepped by forward Euler either: the design model's hydraulic resonance (sqrt(theta_1
+    theta_3) ~ 227 rad/s, damping (theta_2 + theta_4)/2 ~ 10 1/s) grows by |1 + j w T| per
+    step under forward Euler (about e^25 per second at 1 ms), faster than the weak velocity
+    injection (L_2 = 0.8) can correct; RK4 is accurate there (w T ~ 0.23).
 
-    Steps: prediction x_hat^- = x_hat + T f(x_hat, Q_L) + T Delta_hat; position chain
+    Steps: prediction x_hat^- = RK4 step of f(x_hat, Q_L) + Delta_hat; position chain
     e_1 + T L_1 s_1(e_1) = y_1 - x_hat_1^- gives e_1^+, v_2eq = L_1 s_1(e_1^+),
     v_2 = L_2 s_2(v_2eq); pressure chain e_3 + T L_3 (1 + T L_5) s_3(e_3) = y_3 - x_hat_3^-
     gives e_3^+ and v_3 = L_3 s_3(e_3^+); then x_hat_1 = y_1 - e_1^+,
@@ -175,9 +179,24 @@ def esmo_sat_discrete_step(X, y1, y3, Q_L, T, P, inj):
     xh3 = X[L.X_XH3]
     dh1 = X[L.X_DH1]
     dh2 = X[L.X_DH2]
-    p1 = xh1 + T * xh2
-    p2 = xh2 + T * (th1 * xh3 - th2 * xh2 + dh1)
-    p3 = xh3 + T * (-th3 * xh2 - th4 * xh3 + th5 * Q_L + dh2)
+    # prediction: one RK4 step of the design model (5) with Delta_hat and Q_L held
+    u3 = th5 * Q_L + dh2
+    a1 = xh2
+    a2 = th1 * xh3 - th2 * xh2 + dh1
+    a3 = -th3 * xh2 - th4 * xh3 + u3
+    h = 0.5 * T
+    b2 = th1 * (xh3 + h * a3) - th2 * (xh2 + h * a2) + dh1
+    b3 = -th3 * (xh2 + h * a2) - th4 * (xh3 + h * a3) + u3
+    b1 = xh2 + h * a2
+    c2 = th1 * (xh3 + h * b3) - th2 * (xh2 + h * b2) + dh1
+    c3 = -th3 * (xh2 + h * b2) - th4 * (xh3 + h * b3) + u3
+    c1 = xh2 + h * b2
+    q2 = th1 * (xh3 + T * c3) - th2 * (xh2 + T * c2) + dh1
+    q3 = -th3 * (xh2 + T * c2) - th4 * (xh3 + T * c3) + u3
+    q1 = xh2 + T * c2
+    p1 = xh1 + T / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + q1)
+    p2 = xh2 + T / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + q2)
+    p3 = xh3 + T / 6.0 * (a3 + 2.0 * b3 + 2.0 * c3 + q3)
     e1 = implicit_sat(y1 - p1, T * L1, d1)
     v2eq = L1 * e1 / (abs(e1) + d1)
     v2 = L2 * v2eq / (abs(v2eq) + d2)

@@ -190,6 +190,17 @@ closed_loop_rhs_call = law(_closed_loop_rhs)
 """The same function compiled as a callable (sample instants, initialisation, real-time use)."""
 
 
+@inline_law
+def command_filter_backward_euler(X, xf, alpha, T, P):
+    """One backward-Euler step of alpha_c'' = w^2 (alpha - alpha_c) - 2 zeta w alpha_c'."""
+    w = P[L.P_WF]
+    z = P[L.P_ZF]
+    a = X[xf]
+    d = (X[xf + 1] + T * w * w * (alpha - a)) / (1.0 + 2.0 * z * w * T + w * w * T * T)
+    X[xf] = a + T * d
+    X[xf + 1] = d
+
+
 @law
 def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     """One instant of the sampled-data controller: evaluate observer injections and the law on
@@ -197,7 +208,7 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     need, queue the command (through the D/A when configured) in mem[M_QP], mem[M_UP], and take
     one step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
     :func:`ehss.observers.laws.esmo_sat_discrete_step` when I[I_OBS_DISC] = 1) and of the
-    controller states (forward Euler).
+    controller states (forward Euler; the command filters of mode 'filter' by backward Euler).
 
     The kernel calls it every T_s in sampled mode and :mod:`ehss.realtime` calls it on a bench;
     with ``I[I_SENSORS] = 1`` the readings are mem[M_Y1] (x1 [m]) and mem[M_Y3] (p_L [Pa]).
@@ -221,7 +232,13 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     else:
         first = L.X_OBS
     for i in range(first, L.X_PLANT_EXTRA):  # forward Euler of observer + controller states
-        X[i] += ts * dXs[i]
+        if i < L.X_A1C or i > L.X_DA2C or I[L.I_DERIV] != L.DERIV_FILTER:
+            X[i] += ts * dXs[i]
+    if I[L.I_DERIV] == L.DERIV_FILTER:
+        # the command filters by backward Euler: stable for any omega_f T_s (forward Euler is
+        # unstable once omega_f T_s > 2 zeta_f, e.g. the default 1e4 rad/s at 1 ms)
+        command_filter_backward_euler(X, L.X_A1C, aux[L.A_ALPHA1], ts, P)
+        command_filter_backward_euler(X, L.X_A2C, aux[L.A_ALPHA2], ts, P)
 
 
 @law

@@ -138,6 +138,9 @@ class _Term:
     def table(self, channel: int = L.SIG_REF) -> np.ndarray:
         return Signal((self,)).table(channel)
 
+    def derivatives(self, t) -> np.ndarray:
+        return Signal((self,)).derivatives(t)
+
     def to_dict(self) -> dict:
         d = {"type": type(self).__name__}
         d.update(self.__dict__)

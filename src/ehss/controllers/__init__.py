@@ -15,7 +15,9 @@ feed : {'true', 'observer', 'measured'}
     estimates x_hat_1..3, or measurements (x_1 and p_L measured, velocity by differentiating x_1,
     optionally low-pass filtered with time constant ``velocity_tau``).
 signs : {'corrected', 'paper'}
-    'paper' uses the printed signs of the BC (Sect. 4 i) and of Q_L in (58), which are unstable.
+    'paper' uses the printed signs of the BC (Sect. 4 i), which are unstable, and of Q_L in (58),
+    whose +theta_1 z2 leaves an uncancelled 2 theta_1 z2 z3 in V-dot (harmless in practice since
+    theta_1^2 << k2 k3, but not what the Lyapunov argument needs).
 kb : float
     Output-constraint bound k_b [m]. For the OCNCS it is the barrier of (33); for the others it
     is only the bound against which violations are counted.
@@ -208,11 +210,15 @@ class PID(Controller):
     """PID position controller on the load flow, the industrial baseline:
     Q_L = kp e + ki int e + kd e-dot + kff A_p y_d-dot with e = y_d - x_1.
 
-    Default gains give a position loop of about 60 rad/s on Table 1's cylinder
-    (kp = A_p * 60 rad/s) with velocity feed-forward.
+    Default gains: kp = A_p * 10 rad/s, ki = 1 m^2/s^2, velocity feed-forward. Pure P
+    control of the flow closes s^3 + (theta_2 + theta_4) s^2 + (theta_1 theta_3 + theta_2
+    theta_4) s + theta_1 theta_5 k_p, stable (Routh) only for
+    k_p < (theta_2 + theta_4)(theta_1 theta_3 + theta_2 theta_4)/(theta_1 theta_5), i.e.
+    kp/A_p < 20 rad/s on Table 1's lightly damped cylinder, so higher gains need damping
+    (``kd`` acts on the velocity error).
     """
 
-    kp: float = 0.1128
+    kp: float = 0.0188
     ki: float = 1.0
     kd: float = 0.0
     kff: float = 1.0

@@ -110,6 +110,32 @@ def _project(rate, value, nominal, rel):
 
 
 @inline_law
+def _clamp(value, nominal, rel):
+    lo = nominal * (1.0 - rel)
+    hi = nominal * (1.0 + rel)
+    if lo > hi:
+        lo, hi = hi, lo
+    if value < lo:
+        return lo
+    if value > hi:
+        return hi
+    return value
+
+
+@inline_law
+def clamp_adaptive(X, P, I):
+    """Keep theta_hat_2..4 inside nominal (1 +- P_THPROJ) after an integration step: the rate
+    projection of :func:`_project` stops the drift at the bound, this removes the overshoot a
+    finite step can make past it (a discrete projection onto the same set)."""
+    if I[L.I_CTRL] != L.CTRL_RABC:
+        return
+    rel = P[L.P_THPROJ]
+    X[L.X_TH2] = _clamp(X[L.X_TH2], P[L.P_M_TH2], rel)
+    X[L.X_TH3] = _clamp(X[L.X_TH3], P[L.P_M_TH3], rel)
+    X[L.X_TH4] = _clamp(X[L.X_TH4], P[L.P_M_TH4], rel)
+
+
+@inline_law
 def backstepping_law(kind, x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
     """BC, OCNCS (31) and RABC (58) share this three-step backstepping design.
 

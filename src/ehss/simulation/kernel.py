@@ -35,7 +35,7 @@ import numpy as np
 
 from ehss import _layout as L
 from ehss._jit import inline_law, law
-from ehss.controllers.laws import control_law
+from ehss.controllers.laws import clamp_adaptive, control_law
 from ehss.observers.laws import esmo_sat_discrete_step, observer_deriv, observer_injections
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
 from ehss.plant.rng import rng_normal_at
@@ -234,6 +234,7 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     for i in range(first, L.X_PLANT_EXTRA):  # forward Euler of observer + controller states
         if i < L.X_A1C or i > L.X_DA2C or I[L.I_DERIV] != L.DERIV_FILTER:
             X[i] += ts * dXs[i]
+    clamp_adaptive(X, P, I)
     if I[L.I_DERIV] == L.DERIV_FILTER:
         # the command filters by backward Euler: stable for any omega_f T_s (forward Euler is
         # unstable once omega_f T_s > 2 zeta_f, e.g. the default 1e4 rad/s at 1 ms)
@@ -484,6 +485,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                 break
             for i in range(nxa):
                 X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            clamp_adaptive(X, P, I)
         for i in range(L.NSV):
             sv0[i] = sv1[i]
         k += 1

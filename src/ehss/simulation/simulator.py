@@ -23,10 +23,11 @@ def check_initial_constraint(scenario: Scenario, X0: np.ndarray) -> None:
     if not c.barrier:
         return
     yd0 = float(scenario.reference(scenario.sim.t0))
-    z10 = X0[L.X_X1] - yd0
+    x10 = float(X0[L.X_X1])
+    z10 = x10 - yd0
     if abs(z10) >= c.kb:
         raise ParameterError(
-            f"|z1(0)| = |x1(0) - y_d(0)| = |{X0[L.X_X1]!r} - {yd0!r}| = {abs(z10)!r} m is not "
+            f"|z1(0)| = |x1(0) - y_d(0)| = |{x10!r} - {yd0!r}| = {abs(z10)!r} m is not "
             f"below k_b = {c.kb!r} m: the barrier law (31) is undefined there. Start closer to "
             f"the reference (initial.x1) or enlarge kb.",
             field="initial.x1", value=float(X0[L.X_X1]),

@@ -40,6 +40,14 @@ PAPER_TABLES = {
 for _row in PAPER_TABLES.values():
     _row["kb_violations"] = None  # the paper reports no count (Figs 3-6 show BC exceeds k_b)
 
+#: Whether |z_1| < k_b held in the paper's simulation (Sect. 4.1 on Figs 3-6): the BC "can't
+#: constrain the tracking error within k_b = 0.001 m", the OCNCS "robustly confines" it and the
+#: two ESMO-based laws track within a few 1e-5 m (Table 2).
+PAPER_KB_HELD = {"BC": False, "OCNCS": True, "ESMO-RABC": True, "ESMO-OCNCS": True}
+
+#: The reference amplitude [m] and frequency [Hz] of Sect. 4 (y_d = 0.01 sin(2 pi t)).
+PAPER_REFERENCE = (0.01, 1.0)
+
 
 def paper_uncertainty() -> Uncertainty:
     """Delta_1 = 2 sin(2 pi t) [m/s^2], Delta_2 = 2e9 sin(2 pi t) [Pa/s] (Sect. 4)."""
@@ -51,7 +59,7 @@ def paper_setup(name: str, *, sim: SimSettings | None = None, derivative: str = 
     """The scenario of controller ``name`` (one of :data:`CONTROLLERS`) in the simulation
     study; ``sim`` overrides the settings, ``derivative`` and ``controller_options`` the
     controller's options (e.g. ``feed``)."""
-    opts = dict(derivative=derivative, kb=0.001, **controller_options)
+    opts = {"derivative": derivative, "kb": 0.001, **controller_options}
     if name == "BC":
         ctrl, obs = BC.paper_simulation(**opts), None
     elif name == "OCNCS":
@@ -70,7 +78,7 @@ def paper_setup(name: str, *, sim: SimSettings | None = None, derivative: str = 
         observer=obs,
         plant=Plant(),
         uncertainty=paper_uncertainty(),
-        reference=Sine(0.01, 1.0),
+        reference=Sine(*PAPER_REFERENCE),
         sim=sim or SimSettings(duration=5.0, dt=1e-6, log_rate=1000.0),
         name=name,
     )

@@ -77,3 +77,22 @@ def test_noise_reproducible_by_seed():
     for k in ("x1", "x3", "u"):
         np.testing.assert_array_equal(a[k], b[k])
     assert not np.array_equal(a["u"], c["u"])
+
+
+def test_cli_reproduce_experiment_writes_the_study(tmp_path, capsys):
+    from ehss.cli.main import main
+
+    out = tmp_path / "exp"
+    rc = main(["reproduce", "--experiment", "--out", str(out), "--duration", "1.0",
+               "--no-figures", "-q"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "Table 4 (simulated bench)" in text and "Table 5 (simulated bench)" in text
+    data = json.loads((out / "results.json").read_text())
+    for name in ("BC", "OCNCS", "ESMO-RABC", "ESMO-OCNCS"):
+        assert set(data[name]) >= {"metrics", "paper"}
+        assert data[name]["metrics"]["status"] == "ok"
+        # scored on the sensor reading, the true position beside it
+        assert data[name]["metrics"]["pe_true_x1"] > 0
+    assert "sensor" in data["assumptions"]["metrics_on"]
+    assert (out / "table4.csv").exists() and (out / "table5.csv").exists()

@@ -345,7 +345,8 @@ class Signal:
 
 
 def as_signal(x) -> Signal:
-    """Accept a Signal, a term, a number (constant) or None (zero)."""
+    """Accept a Signal, a term, a list of term tables, one term table, a number (constant) or
+    None (zero)."""
     if x is None:
         return Signal(())
     if isinstance(x, Signal):
@@ -356,4 +357,6 @@ def as_signal(x) -> Signal:
         return Signal((Constant(float(x)),)) if x != 0 else Signal(())
     if isinstance(x, list | tuple):
         return Signal.from_list(x)
+    if isinstance(x, dict):  # one term written as a table: {type = "Sine", ...}
+        return Signal.from_list([x])
     raise ParameterError(f"cannot interpret {x!r} as a time signal", value=x)

@@ -29,8 +29,8 @@ Bench uncertainties (defaults of :func:`bench_plant` / :func:`bench_signal_chain
   :func:`ehss.observers.laws.esmo_sat_discrete_step` (``sim.observer_discretisation``); with
   plain forward Euler the experimental gains (L_5 = 4e9) make it chatter and drift.
 
-Metrics are computed on the true x_1 (the simulation's, not the noisy sensor reading) against
-y_d over the window t >= 0.5 s.
+Metrics are computed, as (59) defines them, on the displacement sensor's reading against y_d
+over the window t >= 0.5 s; the peak and RMS error of the true x_1 are reported beside them.
 """
 
 from __future__ import annotations
@@ -230,6 +230,7 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
     ``table4.csv``, ``table5.csv``, ``fig9..fig12_<name>.png/.svg`` (tracking and error with
     +-k_b), ``fig13_esmo.png/.svg`` (ESMO estimates of the ESMO-OCNCS), ``report.md`` and a
     self-contained ``report.html`` into ``out_dir``. Returns the results dict."""
+    from ehss.metrics import compute_metrics
     from ehss.simulation import simulate
 
     out = Path(out_dir)
@@ -243,7 +244,12 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
         results[name] = res
         derivs[name] = sc.controller.derivative
         if len(res) >= 3 and res.status != "diverged":
-            m = res.metrics(window=window, kb=KB)
+            # R_out of (59) is the displacement sensor signal: score the sampled reading
+            m = compute_metrics(res["t"], res["y_measured"], res["y_d"], kb=KB, window=window)
+            m_true = res.metrics(window=window, kb=KB)
+            m["pe_true_x1"] = m_true["pe"]
+            m["rmse_true_x1"] = m_true["rmse"]
+            m["kb_violations_true_x1"] = m_true["kb_violations"]
             n_samples = m["n"]
         else:
             m = {k: None for k in TABLE4_KEYS + TABLE5_KEYS}
@@ -260,7 +266,8 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
         "initial_state": "plant at rest on the reference (x1 = y_d(0)); observer at x_hat1 = x1",
         "window_s": [w0, w1], "samples": n_samples, "valve": True, "plant_model": "two_chamber",
         "duration_s": duration, "seed": seed, "kb_m": KB, "reference": "0.01 sin(2 pi t) m",
-        "metrics_on": "true x1 vs y_d (not the noisy sensor reading)",
+        "metrics_on": "the displacement sensor reading vs y_d, as (59) defines R_out; the same "
+                      "metrics of the true x1 are under pe_true_x1, rmse_true_x1",
         "uncertainties": BENCH_UNCERTAINTIES,
     }
     data["version"] = __version__
@@ -316,3 +323,25 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
            f"{_html_table(rows, TABLE5_KEYS)}<h2>Figures</h2>{imgs}</body></html>")
     (out / "report.html").write_text(doc)
     return data
+
+
+def table_text(data: dict) -> str:
+    """Tables 4 and 5 as text: each cell 'ours / paper (ratio)', plus whether |z1| < k_b held
+    (on the sensor reading) over the window."""
+    lines = []
+    for title, keys in (("Table 4 (simulated bench)", TABLE4_KEYS),
+                        ("Table 5 (simulated bench)", TABLE5_KEYS)):
+        lines.append(f"{title}: ours / paper (ours/paper)")
+        for name in CONTROLLERS:
+            if name not in data:
+                continue
+            m, p = data[name]["metrics"], data[name]["paper"]
+            cells = []
+            for k in keys:
+                r = _ratio(m.get(k), p.get(k))
+                rtxt = "-" if r is None else f"{r:.3g}"
+                cells.append(f"{k}={_fmt(m.get(k))} / {_fmt(p.get(k))} ({rtxt})")
+            held = m.get("kb_violations") == 0
+            lines.append(f"  {name:11s} " + "  ".join(cells) + f"  |z1|<kb held: {held}")
+        lines.append("")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,453 @@
+"""The ``ehss`` command.
+
+::
+
+    ehss reproduce --out results/paper        # Sect. 4: Tables 2-3, Figs 3-7, report
+    ehss simulate examples/paper_esmo_ocncs.toml --out out/esmo_ocncs
+    ehss compare examples/paper_comparison.toml --out out/compare
+    ehss --version
+
+Exit codes: 0 success; 1 a simulation stopped early (everything else is still written); 2 a
+bad command line or configuration (one line on stderr naming the offending field, no
+traceback); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from ehss._version import __version__
+from ehss.errors import ConfigError, EhssError, ParameterError
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+# ----------------------------------------------------------------------------- helpers
+class _Progress:
+    """Progress lines on stderr, each stamped with the elapsed time."""
+
+    def __init__(self, quiet: bool = False):
+        self.quiet = quiet
+        self.t0 = time.perf_counter()
+
+    def __call__(self, message: str) -> None:
+        if not self.quiet:
+            print(f"[{time.perf_counter() - self.t0:6.1f} s] {message}", file=sys.stderr,
+                  flush=True)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _error(message: str) -> None:
+    print(f"ehss: error: {_one_line(message)}", file=sys.stderr)
+
+
+def _positive_float(name: str):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+        return v
+    return parse
+
+
+def _window(text: str) -> tuple[float, float]:
+    parts = text.replace(":", ",").split(",")
+    try:
+        t0, t1 = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"window must be T0,T1 in seconds (e.g. 3,5), got {text!r}") from None
+    if not t0 < t1:
+        raise argparse.ArgumentTypeError(f"window needs T0 < T1, got {text!r}")
+    return t0, t1
+
+
+def _controllers(text: str) -> tuple[str, ...]:
+    from ehss.studies.paper import CONTROLLERS
+
+    names = tuple(p.strip() for p in text.split(",") if p.strip())
+    bad = [n for n in names if n not in CONTROLLERS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown controller(s) {', '.join(bad) or repr(text)}; choose from "
+            f"{', '.join(CONTROLLERS)} (comma-separated)")
+    return names
+
+
+def _derivative(text: str):
+    from ehss.studies.reproduce import parse_derivative
+
+    try:
+        return parse_derivative(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+# ----------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    from ehss.simulation.result import FORMATS
+    from ehss.studies.paper import CONTROLLERS
+    from ehss.studies.reproduce import DERIVATIVE_MODES, INITIAL_MODES
+
+    p = argparse.ArgumentParser(
+        prog="ehss",
+        description="Electro-hydraulic servo systems: simulate scenarios, compare controllers "
+                    "and reproduce the paper's simulation study (ESMO-based OCNCS).",
+        epilog="Run 'ehss COMMAND --help' for the options of a command. Exit codes: 0 ok, "
+               "1 a run stopped early (results still written), 2 bad command line or config.",
+    )
+    p.add_argument("--version", action="version", version=f"ehss {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    r = sub.add_parser(
+        "reproduce", help="the paper's simulation study: Tables 2-3, Figs 3-7, report",
+        description="Run BC, OCNCS, ESMO-RABC and ESMO-OCNCS under the conditions of Sect. 4, "
+                    "print Tables 2-3 beside the published values and write results.json, "
+                    "table2.csv, table3.csv, the figures, the sensitivity study and "
+                    "report.html/report.md into --out.")
+    r.add_argument("--out", type=Path, default=Path("results/paper"), metavar="DIR",
+                   help="output directory (default: results/paper)")
+    r.add_argument("--controllers", type=_controllers, default=CONTROLLERS, metavar="LIST",
+                   help=f"comma-separated subset of {','.join(CONTROLLERS)} (default: all)")
+    r.add_argument("--duration", type=_positive_float("duration"), default=5.0, metavar="S",
+                   help="simulated time per run [s] (default: 5)")
+    r.add_argument("--dt", type=_positive_float("dt"), default=1e-6, metavar="S",
+                   help="RK4 step [s] (default: 1e-6)")
+    r.add_argument("--window", type=_window, default=None, metavar="T0,T1",
+                   help="metric window [s] (default: the last 2 s of the run)")
+    r.add_argument("--derivative", type=_derivative, default="numeric", metavar="MODE",
+                   help=f"virtual-control derivatives: one of {', '.join(DERIVATIVE_MODES)} "
+                        "for all, or NAME=MODE,... per controller (default: numeric)")
+    r.add_argument("--initial", choices=INITIAL_MODES, default="rest",
+                   help="plant at rest on the reference, or on the reference trajectory "
+                        "(default: rest)")
+    r.add_argument("--log-rate", type=_positive_float("log-rate"), default=1000.0,
+                   metavar="HZ", help="logging rate [Hz]; sets the sample count (default: 1000)")
+    r.add_argument("--format", choices=FORMATS, default="npz",
+                   help="file format of each run's saved result (default: npz)")
+    r.add_argument("--sensitivity", nargs="?", const="full", default="quick",
+                   choices=("none", "quick", "full"),
+                   help="sensitivity study to run and report: none, quick (default) or full "
+                        "(adds dt = 1e-7 and a 10 kHz log); the bare flag means full")
+    r.add_argument("--experiment", action="store_true",
+                   help="the experimental study instead (Tables 4-5 analogue on a simulated "
+                        "bench: two-chamber plant, sensors, 1 ms sampled control)")
+    r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    r.set_defaults(func=cmd_reproduce)
+
+    for name, helptext, func in (
+        ("simulate", "run one scenario from a TOML file", cmd_simulate),
+        ("compare", "run several controllers ([[controllers]]) on one scenario", cmd_compare),
+    ):
+        s = sub.add_parser(name, help=helptext, description=helptext + ". Numbers are SI; "
+                           "strings with units ('1 us', '8 MPa', '30 L/min') are converted. "
+                           "See examples/README.md.")
+        s.add_argument("config", type=Path, metavar="CONFIG.toml", help="scenario file")
+        s.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="output directory (default: out/<config name>)")
+        s.add_argument("--format", choices=FORMATS, default="npz",
+                       help="result file format (default: npz)")
+        s.add_argument("--duration", type=_positive_float("duration"), default=None,
+                       metavar="S", help="override sim.duration [s]")
+        s.add_argument("--dt", type=_positive_float("dt"), default=None, metavar="S",
+                       help="override sim.dt [s]")
+        s.add_argument("--window", type=_window, default=None, metavar="T0,T1",
+                       help="metric window [s] (default: [metrics] window, else the whole run)")
+        s.add_argument("--no-figures", action="store_true", help="skip the figures")
+        s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+        s.set_defaults(func=func)
+    return p
+
+
+# ----------------------------------------------------------------------------- commands
+def cmd_experiment(args: argparse.Namespace) -> int:
+    import time
+
+    from ehss.studies.experiment import run_experiment_study, table_text
+
+    say = _Progress(args.quiet)
+    out = args.out if args.out != Path("results/paper") else Path("results/experiment")
+    window = args.window if args.window is not None else (0.5, None)
+    say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms")
+    t0 = time.perf_counter()
+    data = run_experiment_study(out, controllers=args.controllers, duration=args.duration,
+                                window=window, figures=not args.no_figures)
+    print(table_text(data), end="")
+    print(f"wrote {out} in {time.perf_counter() - t0:.1f} s (report: {out / 'report.html'})")
+    failed = [n for n in args.controllers if data[n]["metrics"]["status"] != "ok"]
+    for name in failed:
+        _error(f"{name} did not finish: {data[name]['metrics']['status']}")
+    return EXIT_RUN_FAILED if failed else EXIT_OK
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from ehss.studies.reproduce import ReproduceSettings, format_tables, reproduce
+
+    if args.experiment:
+        return cmd_experiment(args)
+
+    settings = ReproduceSettings(
+        controllers=args.controllers, duration=args.duration, dt=args.dt, window=args.window,
+        derivative=args.derivative, initial=args.initial, log_rate=args.log_rate,
+        result_format=args.format,
+    )
+    say = _Progress(args.quiet)
+    command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
+    rep = reproduce(settings, args.out, sensitivity=args.sensitivity,
+                    figures=not args.no_figures, progress=say, command=command)
+    print(format_tables(rep), end="")
+    st = rep.sensitivity
+    if st is not None:
+        from ehss.studies.sensitivity import conclusions
+
+        verdict = conclusions(st).get("verdict per row", [])
+        if verdict:
+            print("Sensitivity (details in report.md):")
+            for line in verdict:
+                print("  - " + line)
+            print()
+    print(f"wrote {len(rep.files)} files into {args.out} in {rep.wall_s:.1f} s "
+          f"(report: {args.out / 'report.html'})")
+    if rep.failed:
+        for name in rep.failed:
+            _error(f"{name} did not finish: {rep.runs[name].error}")
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def _run_all(scenarios: dict, say) -> dict:
+    from ehss.errors import SimulationError
+    from ehss.simulation import simulate
+
+    out = {}
+    n = len(scenarios)
+    for i, (label, sc) in enumerate(scenarios.items(), 1):
+        say(f"[{i}/{n}] {label}: simulating {sc.sim.duration:g} s at dt = {sc.sim.dt:g} s ...")
+        t0 = time.perf_counter()
+        try:
+            res, err = simulate(sc), None
+        except SimulationError as exc:
+            res, err = exc.result, str(exc)
+        except ParameterError as exc:
+            res, err = None, str(exc)
+        out[label] = (sc, res, err, time.perf_counter() - t0)
+        say(f"[{i}/{n}] {label}: {'ok' if err is None else 'FAILED'} in "
+            f"{out[label][3]:.2f} s")
+    return out
+
+
+def _fit_window(window, sc, say=None):
+    """The metric window for a run of ``sc``: the whole run when none is given; one that
+    starts after the run ends (a shortened --duration) falls back to the whole run."""
+    t0, t1 = sc.sim.t0, sc.sim.t0 + sc.sim.duration
+    if window is None:
+        return (t0, t1)
+    if window[0] >= t1:
+        if say is not None:
+            say(f"metric window {window[0]:g}-{window[1]:g} s lies after the run's end "
+                f"({t1:g} s): scoring the whole run")
+        return (t0, t1)
+    return (window[0], min(window[1], t1))
+
+
+def _metrics_entry(sc, res, err, wall, window) -> dict:
+    from ehss.metrics import METRIC_KEYS
+    from ehss.studies.reproduce import _json_num, score
+
+    w = _fit_window(window, sc)
+    m = score(res, w, sc.controller.kb)
+    steps = res.stats.get("kb_violation_steps") if res is not None else None
+    return {
+        "metrics": {k: (_json_num(m[k]) if m else None) for k in METRIC_KEYS},
+        "extra_metrics": ({k: _json_num(v) for k, v in m.items() if k not in METRIC_KEYS}
+                          if m else {}),
+        "window_s": list(w),
+        "kb_held_whole_run": (None if res is None else
+                              bool(res.status == "ok" and err is None and steps == 0)),
+        "status": "not_started" if res is None else res.status,
+        "message": err or "",
+        "wall_time_s": round(wall, 4),
+    }
+
+
+def _print_metrics(entries: dict) -> None:
+    from ehss.studies.reproduce import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS, _fmt
+
+    keys = TABLE2_KEYS + TABLE3_KEYS + ("kb_violations",)
+    rows = [["metric"] + list(entries)]
+    for k in keys:
+        rows.append([KEY_LABELS[k]] + [_fmt(e["metrics"][k], k) for e in entries.values()])
+    rows.append(["|z1| < k_b whole run"] + [_fmt(e["kb_held_whole_run"])
+                                            for e in entries.values()])
+    rows.append(["status"] + [e["status"] for e in entries.values()])
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for j, r in enumerate(rows):
+        print("  ".join(c.ljust(widths[i]) for i, c in enumerate(r)).rstrip())
+        if j == 0:
+            print("  ".join("-" * w for w in widths))
+
+
+def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) -> list[Path]:
+    from ehss._version import __version__ as version
+
+    out.mkdir(parents=True, exist_ok=True)
+    files: list[Path] = []
+    entries = {}
+    single = len(runs) == 1
+    for label, (sc, res, err, wall) in runs.items():
+        _fit_window(window, sc, say)
+        entries[label] = _metrics_entry(sc, res, err, wall, window)
+        entries[label]["scenario"] = sc.to_dict()
+        if res is not None:
+            name = "result" if single else f"runs/{label}"
+            files.append(res.save(out / f"{name}.{fmt}"))
+            entries[label]["result_file"] = files[-1].name
+    doc = ({"version": version, **next(iter(entries.values()))} if single
+           else {"version": version, "runs": entries})
+    (out / "metrics.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n",
+                                      encoding="utf-8")
+    files.append(out / "metrics.json")
+    if not single:
+        files += _write_compare_tables(entries, out)
+    if figures:
+        say("drawing figures ...")
+        files += _figures(runs, window, out, single)
+    _print_metrics(entries)
+    return files
+
+
+def _write_compare_tables(entries: dict, out: Path) -> list[Path]:
+    import csv
+
+    from ehss.studies.reproduce import TABLE2_KEYS, TABLE3_KEYS, _csv
+
+    paths = []
+    for fname, keys in (("table2.csv", TABLE2_KEYS + ("kb_violations",)),
+                        ("table3.csv", TABLE3_KEYS)):
+        path = out / fname
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["label", *keys, "n", "window_start_s", "window_end_s",
+                        "kb_held_whole_run", "status"])
+            for label, e in entries.items():
+                x = e["extra_metrics"]
+                w.writerow([label, *(_csv(e["metrics"][k]) for k in keys), _csv(x.get("n")),
+                            _csv(e["window_s"][0]), _csv(e["window_s"][1]),
+                            _csv(e["kb_held_whole_run"]), e["status"]])
+        paths.append(path)
+    return paths
+
+
+def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
+    from ehss.reports.plots import save_figure
+    from ehss.reports.report import figure_comparison, figure_estimates, figure_tracking
+
+    files: list[Path] = []
+    ok = {label: res for label, (sc, res, err, wall) in runs.items()
+          if res is not None and len(res) >= 2}
+    for label, res in ok.items():
+        sc = runs[label][0]
+        stem = "tracking" if single else f"tracking_{label}"
+        w = _fit_window(window, sc)
+        files += save_figure(figure_tracking(res, label or "run", w), out / stem,
+                             ("png", "svg"))
+        if sc.observer is not None:
+            stem = "estimates" if single else f"estimates_{label}"
+            files += save_figure(figure_estimates(res, label or "run"), out / stem,
+                                 ("png", "svg"))
+    if len(ok) > 1:
+        files += save_figure(figure_comparison(ok, window), out / "tracking_errors",
+                             ("png", "svg"))
+    return files
+
+
+def _overrides(args) -> dict:
+    return {"duration": args.duration, "dt": args.dt}
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from ehss.cli.config import load_scenario
+
+    cfg = load_scenario(args.config, _overrides(args))
+    say = _Progress(args.quiet)
+    sc = cfg.scenario
+    label = sc.name or args.config.stem
+    runs = _run_all({label: sc}, say)
+    out = args.out or Path("out") / args.config.stem
+    files = _write_outputs(runs, args.window or cfg.window, out, args.format,
+                           not args.no_figures, say)
+    print(f"wrote {len(files)} files into {out}")
+    err = runs[label][2]
+    if err is not None:
+        _error(f"{label} did not finish: {err}")
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from ehss.cli.config import load_compare
+
+    cfg = load_compare(args.config, _overrides(args))
+    say = _Progress(args.quiet)
+    runs = _run_all(cfg.scenarios, say)
+    out = args.out or Path("out") / args.config.stem
+    files = _write_outputs(runs, args.window or cfg.window, out, args.format,
+                           not args.no_figures, say)
+    print(f"wrote {len(files)} files into {out}")
+    failed = [label for label, (_, _, err, _) in runs.items() if err is not None]
+    for label in failed:
+        _error(f"{label} did not finish: {runs[label][2]}")
+    return EXIT_RUN_FAILED if failed else EXIT_OK
+
+
+# ----------------------------------------------------------------------------- entry point
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``ehss`` command; returns the exit code (see the module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors
+        return int(exc.code or 0) if isinstance(exc.code, int | None) else EXIT_USAGE
+    if args.command is None:
+        parser.print_help()
+        return EXIT_USAGE
+    args.argv = argv
+    try:
+        return args.func(args)
+    except (ConfigError, ParameterError) as exc:
+        where = getattr(args, "config", None)
+        _error(f"{where}: {exc}" if where is not None and str(where) not in str(exc) else exc)
+        return EXIT_USAGE
+    except EhssError as exc:
+        _error(exc)
+        return EXIT_RUN_FAILED
+    except BrokenPipeError:  # stdout closed early (ehss ... | head): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
+    except OSError as exc:
+        _error(f"{exc.filename or ''}: {exc.strerror or exc}")
+        return EXIT_RUN_FAILED
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

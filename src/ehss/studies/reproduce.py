@@ -1,0 +1,761 @@
+"""Reproduce the paper's simulation study (Sect. 4): the four controllers under one set of
+conditions, Tables 2-3 next to the published values, Figs 3-7 and a report.
+
+Usage (the same as ``ehss reproduce --out results/paper``; ``tests/test_reproduce.py`` runs
+it)::
+
+    from ehss.studies.reproduce import ReproduceSettings, format_tables, reproduce
+
+    rep = reproduce(ReproduceSettings(), "results/paper")   # sensitivity='quick' by default
+    print(format_tables(rep))                               # Tables 2-3: ours, paper, ratio
+
+What the paper does not state, and what this module chooses by default (the sensitivity study,
+:mod:`ehss.studies.sensitivity`, measures the effect of each alternative and the report shows it):
+
+========================  ==================================================================
+integration               RK4 at ``dt = 1e-6`` s, the law at every stage (one continuous ODE,
+                          a Simulink ode4 model of continuous blocks)
+virtual-control rates     ``derivative='numeric'`` for every controller: the backward
+                          difference of alpha_1, alpha_2 (a Simulink Derivative block), which
+                          at dt = 1e-6 s is the exact time derivative the proof of (31), (49),
+                          differentiates
+signals fed               the true states x_1, x_2, x_3 to every law; the ESMO-based laws also
+                          get Delta_hat_1, Delta_hat_2 (Sect. 4 iii-iv)
+initial state             plant at rest on the reference, x = [y_d(0), 0, 0]; observer at
+                          x_hat = [x_1(0), 0, 0, 0, 0]
+run and metric window     5 s simulated, metrics on the last 2 s, [3, 5] s
+samples                   logged at 1 kHz, so the window holds n = 2001 samples
+valve                     off: Q_L is the plant input, as in the paper's simulation study
+========================  ==================================================================
+
+Why these: every published row has PE = sqrt(2) RMSE and kurtosis 1.5 (a pure sinusoid: no
+start-up transient in the scored record) and CI half-widths that imply n ~ 2000 samples for the
+published sample standard deviations (see :func:`ehss.studies.sensitivity.paper_consistency`).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ehss._version import __version__
+from ehss.errors import ConfigError, EhssError, ParameterError, SimulationError
+from ehss.metrics import METRIC_KEYS
+from ehss.signals import Signal, Sine
+from ehss.simulation import InitialState, Result, Scenario, SimSettings, simulate
+from ehss.simulation.result import FORMATS
+from ehss.studies.paper import CONTROLLERS, PAPER_KB_HELD, PAPER_TABLES, paper_setup
+
+__all__ = [
+    "DERIVATIVE_MODES",
+    "FIGURE_NUMBERS",
+    "INITIAL_MODES",
+    "TABLE2_KEYS",
+    "TABLE3_KEYS",
+    "Reproduction",
+    "ReproduceSettings",
+    "Run",
+    "format_tables",
+    "parse_derivative",
+    "reproduce",
+    "run_controller",
+    "run_many",
+    "score",
+    "trajectory_initial_state",
+]
+
+#: Table 2 columns (fit indicators) and Table 3 columns (error statistics), in the paper's order.
+TABLE2_KEYS: tuple[str, ...] = ("pe", "rmse", "r2", "nse", "rsr")
+TABLE3_KEYS: tuple[str, ...] = (
+    "mean", "median", "skewness", "kurtosis", "cv", "ci_low", "ci_high",
+)
+#: Column headers with units, as printed in the paper.
+KEY_LABELS: dict[str, str] = {
+    "pe": "PE of |z1| [m]", "rmse": "RMSE [m]", "r2": "R-squared", "nse": "NSE", "rsr": "RSR",
+    "mean": "mean [m]", "median": "median [m]", "skewness": "skewness", "kurtosis": "kurtosis",
+    "cv": "CV", "ci_low": "CI low [m]", "ci_high": "CI high [m]",
+    "kb_violations": "samples with |z1| >= k_b",
+}
+#: The paper's figure of each controller's tracking performance (simulation study).
+FIGURE_NUMBERS: dict[str, int] = {"BC": 3, "OCNCS": 4, "ESMO-RABC": 5, "ESMO-OCNCS": 6}
+DERIVATIVE_MODES: tuple[str, ...] = ("analytic", "numeric", "filter")
+#: ``'rest'``: x = [y_d(0), 0, 0]; ``'trajectory'``: on the reference trajectory (no transient).
+INITIAL_MODES: tuple[str, ...] = ("rest", "trajectory")
+DEFAULT_WINDOW_LENGTH = 2.0  # [s]: the last 2 s of the run are scored (n ~ 2000 at 1 kHz)
+# the signals each law is given, per ``feed`` option, for the assumptions record
+_FEED_TEXT = {
+    "true": "true states x1, x2, x3",
+    "observer": "ESMO estimates x_hat1, x_hat2, x_hat3",
+    "measured": "measured x1, p_L and the differentiated x1",
+}
+
+
+def parse_derivative(text: str | Mapping[str, str]) -> str | dict[str, str]:
+    """``'numeric'`` (every controller) or ``'BC=numeric,ESMO-OCNCS=analytic'`` (per controller,
+    the others keep the default) into the form :class:`ReproduceSettings` takes."""
+    if isinstance(text, Mapping):
+        out = dict(text)
+    elif "=" not in text:
+        if text not in DERIVATIVE_MODES:
+            raise ConfigError(
+                f"derivative: unknown mode {text!r}; choose one of {', '.join(DERIVATIVE_MODES)}"
+                " or give NAME=MODE pairs (e.g. BC=numeric,ESMO-OCNCS=analytic)",
+                path="derivative",
+            )
+        return text
+    else:
+        out = {}
+        for part in text.split(","):
+            name, _, mode = part.partition("=")
+            out[name.strip()] = mode.strip()
+    for name, mode in out.items():
+        if name not in CONTROLLERS:
+            raise ConfigError(
+                f"derivative: unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}",
+                path="derivative",
+            )
+        if mode not in DERIVATIVE_MODES:
+            raise ConfigError(
+                f"derivative: unknown mode {mode!r} for {name}; choose one of "
+                f"{', '.join(DERIVATIVE_MODES)}",
+                path="derivative",
+            )
+    return out
+
+
+@dataclass(frozen=True)
+class ReproduceSettings:
+    """The conditions of one reproduction of Sect. 4 (defaults: see the module docstring).
+
+    Parameters
+    ----------
+    controllers : sequence of str
+        Subset of :data:`~ehss.studies.paper.CONTROLLERS`, run in this order.
+    duration : float
+        Simulated time per run [s].
+    dt : float
+        RK4 step [s].
+    log_rate : float
+        Logging rate [Hz]; sets the number of samples in the metric window.
+    window : (float, float) or None
+        Metric window [s]; ``None`` scores the last 2 s of the run (the whole run if shorter).
+    derivative : str or mapping
+        Virtual-control derivative mode for every controller, or per controller (missing ones
+        use ``'numeric'``).
+    initial : {'rest', 'trajectory'}
+        Plant at rest on the reference, or on the reference trajectory
+        (:func:`trajectory_initial_state`).
+    result_format : {'npz', 'csv', 'parquet', 'mat'}
+        File format of each run's saved :class:`~ehss.simulation.result.Result`.
+    mode, Ts : str, float or None
+        Simulator mode ('continuous' or 'sampled') and control period [s] (sensitivity only).
+    delta2_sign : {1, -1}
+        +1: Delta_2 enters x_3-dot with + as in (9), (47) (default); -1: with - as printed
+        in the brace of (5).
+    valve : bool
+        Put the servo valve (3)-(4) between the law's Q_L and the plant.
+    overrides : mapping of str to mapping
+        Controller fields replaced per controller name (``{'BC': {'k1': 130.0}}``) or for all
+        (key ``'*'``); e.g. ``feed``, ``signs``, ``estimate_rate``, gains.
+    label : str
+        Free text naming this set of conditions (the sensitivity study sets it).
+    """
+
+    controllers: tuple[str, ...] = CONTROLLERS
+    duration: float = 5.0
+    dt: float = 1e-6
+    log_rate: float = 1000.0
+    window: tuple[float, float] | None = None
+    derivative: str | Mapping[str, str] = "numeric"
+    initial: str = "rest"
+    result_format: str = "npz"
+    mode: str = "continuous"
+    Ts: float | None = None
+    delta2_sign: int = 1
+    valve: bool = False
+    overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    label: str = "default"
+
+    def __post_init__(self):
+        ctrls = tuple(self.controllers)
+        if not ctrls:
+            raise ConfigError("controllers: choose at least one", path="controllers")
+        for name in ctrls:
+            if name not in CONTROLLERS:
+                raise ConfigError(
+                    f"controllers: unknown {name!r}; choose from {', '.join(CONTROLLERS)}",
+                    path="controllers",
+                )
+        if len(set(ctrls)) != len(ctrls):
+            raise ConfigError("controllers: each controller may appear once", path="controllers")
+        object.__setattr__(self, "controllers", ctrls)
+        object.__setattr__(self, "derivative", parse_derivative(self.derivative))
+        if self.initial not in INITIAL_MODES:
+            raise ConfigError(
+                f"initial: choose one of {', '.join(INITIAL_MODES)}, got {self.initial!r}",
+                path="initial",
+            )
+        if self.result_format not in FORMATS:
+            raise ConfigError(
+                f"format: choose one of {', '.join(FORMATS)}, got {self.result_format!r}",
+                path="format",
+            )
+        if self.delta2_sign not in (1, -1):
+            raise ConfigError("delta2_sign must be +1 or -1", path="delta2_sign")
+        for name, value in (("duration", self.duration), ("dt", self.dt),
+                            ("log_rate", self.log_rate)):
+            if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+                raise ConfigError(f"{name} must be a positive number, got {value!r}", path=name)
+        if self.window is not None:
+            w = tuple(float(v) for v in self.window)
+            if len(w) != 2 or not all(math.isfinite(v) for v in w) or w[0] >= w[1]:
+                raise ConfigError(
+                    f"window must be two times t0 < t1 [s], got {self.window!r}", path="window"
+                )
+            if w[0] >= self.duration:
+                raise ConfigError(
+                    f"window starts at {w[0]:g} s, after the run ends ({self.duration:g} s); "
+                    "lengthen the run (--duration) or move the window",
+                    path="window",
+                )
+            object.__setattr__(self, "window", w)
+        # a frozen copy of the override tables
+        object.__setattr__(
+            self, "overrides", {k: dict(v) for k, v in dict(self.overrides).items()}
+        )
+        self.sim()  # validates dt/duration/mode/Ts together
+
+    # ------------------------------------------------------------------ derived
+    def replace(self, **changes) -> ReproduceSettings:
+        return dataclasses.replace(self, **changes)
+
+    def derivative_for(self, name: str) -> str:
+        if isinstance(self.derivative, str):
+            return self.derivative
+        return self.derivative.get(name, "numeric")
+
+    def metric_window(self) -> tuple[float, float]:
+        """The scored window [s]: ``window``, or the last 2 s of the run."""
+        if self.window is not None:
+            return self.window
+        return (max(0.0, self.duration - DEFAULT_WINDOW_LENGTH), self.duration)
+
+    def sim(self) -> SimSettings:
+        try:
+            return SimSettings(duration=self.duration, dt=self.dt, log_rate=self.log_rate,
+                               mode=self.mode, Ts=self.Ts)
+        except ParameterError as exc:
+            raise ConfigError(f"{exc.field or 'sim'}: {exc}", path=exc.field) from None
+
+    def scenario(self, name: str) -> Scenario:
+        """The scenario of controller ``name`` under these conditions."""
+        sc = paper_setup(name, sim=self.sim(), derivative=self.derivative_for(name))
+        changes = {**self.overrides.get("*", {}), **self.overrides.get(name, {})}
+        if changes:
+            fields = {f.name for f in dataclasses.fields(sc.controller)}
+            known = {k: v for k, v in changes.items() if k in fields}
+            try:
+                sc = sc.replace(controller=dataclasses.replace(sc.controller, **known))
+            except ParameterError as exc:
+                raise ConfigError(f"overrides.{name}: {exc}", path=f"overrides.{name}") from None
+        if self.delta2_sign < 0:
+            d2 = Signal(tuple(Sine(-t.amplitude, t.frequency, t.phase)
+                              for t in sc.uncertainty.delta2.terms))
+            sc = sc.replace(uncertainty=dataclasses.replace(sc.uncertainty, delta2=d2))
+        if self.valve:
+            sc = sc.replace(plant=dataclasses.replace(sc.plant, input="valve"))
+        if self.initial == "trajectory":
+            sc = sc.replace(initial=trajectory_initial_state(sc))
+        return sc
+
+    def assumptions(self) -> dict:
+        """The choices the paper leaves open, as recorded in results.json and the report."""
+        w = self.metric_window()
+        per = {name: self.scenario(name) for name in self.controllers}
+        n_window = int(math.floor((w[1] - w[0]) * self.log_rate + 1e-9)) + 1
+        first = next(iter(per.values()))
+        return {
+            "integration": {
+                "method": "classical RK4, fixed step",
+                "dt_s": self.dt,
+                "mode": self.mode,
+                "law_evaluation": ("at every RK4 stage (continuous)" if self.mode == "continuous"
+                                   else f"sampled every Ts = {self.Ts} s, zero-order hold"),
+                "Ts_s": self.Ts,
+            },
+            "duration_s": self.duration,
+            "derivative": {name: self.derivative_for(name) for name in self.controllers},
+            "signals_fed": {
+                name: _FEED_TEXT[sc.controller.feed]
+                + (" + Delta_hat1, Delta_hat2 from the ESMO" if sc.controller.use_estimates
+                   else "")
+                for name, sc in per.items()
+            },
+            "initial_state": {
+                "mode": self.initial,
+                "plant": _initial_text(first, plant=True),
+                "observer": _initial_text(first, plant=False),
+            },
+            "metric_window_s": list(w),
+            "log_rate_hz": self.log_rate,
+            "sample_count": n_window,
+            "valve": "on: u through (4), Q_L through (3)" if self.valve
+            else "off: Q_L is the plant input",
+            "delta2_sign": ("+ (as in (9), (47))" if self.delta2_sign > 0
+                            else "- (as printed in (5))"),
+            "kb_m": first.controller.kb,
+            "controller_overrides": self.overrides,
+        }
+
+
+def _initial_text(sc: Scenario, *, plant: bool) -> str:
+    x = sc.initial_state()
+    if plant:
+        return (f"x1 = {x[0]:.6g} m (y_d(0)), x2 = {x[1]:.6g} m/s, x3 = {x[2]:.6g} Pa")
+    return (f"x_hat = [{x[3]:.6g} m, {x[4]:.6g} m/s, {x[5]:.6g} Pa], "
+            f"Delta_hat = [{x[6]:.6g} m/s^2, {x[7]:.6g} Pa/s]")
+
+
+def trajectory_initial_state(sc: Scenario) -> InitialState:
+    """Start the plant on the reference trajectory so that z = 0 at t0 (no start-up transient).
+
+    x_1 = y_d, x_2 = y_d-dot and, from (5) with x_2-dot = y_d-ddot,
+    x_3 = (y_d-ddot + theta_2 x_2 - Delta_1)/theta_1 (true parameters); the observer starts at
+    the true state with Delta_hat = Delta. Delta_1(t0) counts delta1 + mu - F_L/m; friction is
+    left out (zero in the paper's study).
+    """
+    t0 = sc.sim.t0
+    yd, dyd, ddyd, _ = (float(v) for v in sc.reference.derivatives(t0))
+    true = sc.plant.true_params
+    unc = sc.uncertainty
+    d1 = float(unc.delta1(t0)) + float(unc.mu(t0)) - float(unc.load_force(t0)) / true.m
+    d2 = float(unc.delta2(t0))
+    x2 = dyd
+    x3 = (ddyd + true.theta2 * x2 - d1) / true.theta1
+    return InitialState(x1=yd, x2=x2, x3=x3, x_hat1=yd, x_hat2=x2, x_hat3=x3,
+                        Delta_hat1=d1, Delta_hat2=d2)
+
+
+# ---------------------------------------------------------------------------------- runs
+@dataclass
+class Run:
+    """One controller's run: its scenario, the (possibly partial) result and why it stopped."""
+
+    name: str
+    scenario: Scenario
+    result: Result | None
+    error: str | None = None
+    wall_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None and self.result is not None and self.result.status == "ok"
+
+    @property
+    def kb_held(self) -> bool | None:
+        """|z_1| < k_b at every integration step of the whole run (None if it did not run)."""
+        if self.result is None:
+            return None
+        steps = self.result.stats.get("kb_violation_steps")
+        if steps is None:  # fall back on the logged samples
+            kb = self.scenario.controller.kb
+            return bool(np.all(np.abs(self.result["z1"]) < kb))
+        return self.ok and steps == 0
+
+    @property
+    def max_abs_z1(self) -> float | None:
+        if self.result is None:
+            return None
+        v = self.result.stats.get("max_abs_z1")
+        return float(v) if v is not None else float(np.max(np.abs(self.result["z1"])))
+
+
+def run_controller(settings: ReproduceSettings, name: str) -> Run:
+    """Simulate controller ``name``; a run that stops early is returned with its partial result
+    and the error message instead of raising."""
+    sc = settings.scenario(name)
+    t0 = time.perf_counter()
+    try:
+        res = simulate(sc)
+        err = None
+    except SimulationError as exc:
+        res, err = exc.result, str(exc)
+    except ParameterError as exc:  # refused to start
+        res, err = None, str(exc)
+    return Run(name, sc, res, err, time.perf_counter() - t0)
+
+
+def run_many(jobs: Sequence[tuple[ReproduceSettings, str]],
+             progress: Callable[[int, int], None] | None = None) -> list[Run]:
+    """Run several (settings, controller) pairs in parallel over scenarios
+    (:func:`ehss.simulation.batch.simulate_batch`: the same kernel, the same results as
+    :func:`run_controller`), a few at a time so that ``progress(done, total)`` keeps coming."""
+    from ehss.simulation import batch
+    from ehss.simulation.simulator import check_initial_constraint
+
+    scenarios = [s.scenario(name) for s, name in jobs]
+    runs: list[Run | None] = [None] * len(jobs)
+    todo = []
+    for k, sc in enumerate(scenarios):
+        try:
+            check_initial_constraint(sc, sc.initial_state())
+            todo.append(k)
+        except ParameterError as exc:  # refused to start: no result
+            runs[k] = Run(jobs[k][1], sc, None, str(exc))
+    step = 2 * max(1, batch.numba.get_num_threads())
+    done = len(jobs) - len(todo)
+    for a in range(0, len(todo), step):
+        idx = todo[a:a + step]
+        t0 = time.perf_counter()
+        results = batch.simulate_batch([scenarios[k] for k in idx])
+        wall = (time.perf_counter() - t0) / max(1, len(idx))
+        for k, res in zip(idx, results, strict=True):
+            err = None if res.status == "ok" else (res.message or res.status)
+            runs[k] = Run(jobs[k][1], scenarios[k], res, err, wall)
+        done += len(idx)
+        if progress is not None:
+            progress(done, len(jobs))
+    return [r for r in runs if r is not None]
+
+
+def score(result: Result | None, window: tuple[float, float], kb: float) -> dict | None:
+    """Tables 2-3 metrics of ``result`` on ``window`` (None when fewer than 3 samples lie in
+    the window, e.g. a run that stopped before it)."""
+    if result is None:
+        return None
+    t = result.t
+    if np.count_nonzero((t >= window[0]) & (t <= window[1])) < 3:
+        return None
+    return result.metrics(window=window, kb=kb)
+
+
+def ratio(ours: Any, paper: Any) -> float | None:
+    """ours / paper, or None where either is missing, non-finite or the paper's value is 0."""
+    if ours is None or paper is None:
+        return None
+    try:
+        o, p = float(ours), float(paper)
+    except (TypeError, ValueError):
+        return None
+    if not (math.isfinite(o) and math.isfinite(p)) or p == 0.0:
+        return None
+    return o / p
+
+
+# ------------------------------------------------------------------------- reproduction
+@dataclass
+class Reproduction:
+    """Everything one reproduction produced (see :func:`reproduce`)."""
+
+    settings: ReproduceSettings
+    runs: dict[str, Run]
+    metrics: dict[str, dict | None]
+    window: tuple[float, float]
+    wall_s: float = 0.0
+    sensitivity: Any = None  # ehss.studies.sensitivity.SensitivityStudy
+    files: list[Path] = field(default_factory=list)
+    figures: dict[str, list[Path]] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+    command: str = ""
+
+    @property
+    def failed(self) -> list[str]:
+        return [name for name, run in self.runs.items() if not run.ok]
+
+    def row(self, name: str) -> dict:
+        """results.json entry of controller ``name``."""
+        run = self.runs[name]
+        m = self.metrics.get(name)
+        paper = PAPER_TABLES[name]
+        metrics = {k: (_json_num(m[k]) if m is not None else None) for k in METRIC_KEYS}
+        extra = {}
+        if m is not None:
+            extra = {k: _json_num(v) for k, v in m.items() if k not in METRIC_KEYS}
+        return {
+            "metrics": metrics,
+            "paper": {k: _json_num(paper.get(k)) for k in METRIC_KEYS},
+            "ratio": {k: _json_num(ratio(metrics[k], paper.get(k))) for k in METRIC_KEYS},
+            "extra_metrics": extra,
+            "kb_held_whole_run": run.kb_held,
+            "kb_held_paper": PAPER_KB_HELD.get(name),
+            "max_abs_z1_whole_run": _json_num(run.max_abs_z1),
+            "status": run.result.status if run.result is not None else "not_started",
+            "message": run.error or "",
+            "wall_time_s": round(run.wall_s, 4),
+            "result_file": next((str(p.name) for p in self.files
+                                 if p.stem == _slug(name) and p.parent.name == "runs"), None),
+            "scenario": run.scenario.to_dict(),
+        }
+
+    def to_json(self) -> dict:
+        out: dict[str, Any] = {"version": __version__}
+        for name in self.settings.controllers:
+            out[name] = self.row(name)
+        out["assumptions"] = self.settings.assumptions()
+        out["window_s"] = list(self.window)
+        out["wall_time_s"] = round(self.wall_s, 3)
+        out["timings_s"] = {k: round(v, 3) for k, v in self.timings.items()}
+        if self.sensitivity is not None:
+            out["sensitivity"] = self.sensitivity.to_json()
+        return out
+
+
+def _json_num(v: Any) -> Any:
+    """JSON-safe number: NaN/inf become None (strict JSON has neither)."""
+    if isinstance(v, bool) or v is None:
+        return v
+    if isinstance(v, int | np.integer):
+        return int(v)
+    if isinstance(v, float | np.floating):
+        f = float(v)
+        return f if math.isfinite(f) else None
+    return v
+
+
+def _slug(name: str) -> str:
+    return name.lower().replace("-", "_")
+
+
+def reproduce(
+    settings: ReproduceSettings | None = None,
+    out: str | Path = "results/paper",
+    *,
+    sensitivity: str = "quick",
+    figures: bool = True,
+    report: bool = True,
+    progress: Callable[[str], None] | None = None,
+    command: str = "",
+) -> Reproduction:
+    """Run the study, score it against Tables 2-3 and write every output file into ``out``.
+
+    Writes ``results.json``, ``table2.csv``, ``table3.csv``, ``runs/<controller>.<format>``,
+    the figures ``fig3_bc`` ... ``fig7_esmo_estimates`` (PNG and SVG), the sensitivity tables
+    (``sensitivity.csv``) and ``report.html`` / ``report.md``. Runs that stop early are kept
+    (partial results) and reported; use :attr:`Reproduction.failed` to see which.
+
+    Parameters
+    ----------
+    sensitivity : {'none', 'quick', 'full'}
+        How much of :mod:`ehss.studies.sensitivity` to run and report.
+    progress : callable, optional
+        Called with one line of text per step (the CLI prints it to stderr).
+    """
+    from ehss.studies import sensitivity as sens
+
+    settings = settings or ReproduceSettings()
+    if sensitivity not in sens.LEVELS:
+        raise ConfigError(
+            f"sensitivity: choose one of {', '.join(sens.LEVELS)}, got {sensitivity!r}",
+            path="sensitivity",
+        )
+    say = progress or (lambda _msg: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    window = settings.metric_window()
+    runs: dict[str, Run] = {}
+    metrics: dict[str, dict | None] = {}
+    rep = Reproduction(settings, runs, metrics, window, command=command)
+    n = len(settings.controllers)
+    for i, name in enumerate(settings.controllers, 1):
+        say(f"[{i}/{n}] {name}: simulating {settings.duration:g} s at dt = {settings.dt:g} s "
+            f"({settings.derivative_for(name)} derivatives) ...")
+        run = run_controller(settings, name)
+        runs[name] = run
+        metrics[name] = score(run.result, window, run.scenario.controller.kb)
+        if run.result is not None:
+            path = out / "runs" / f"{_slug(name)}.{settings.result_format}"
+            rep.files.append(run.result.save(path))
+        m = metrics[name]
+        pe = f"PE = {m['pe']:.4g} m" if m is not None else "no metrics"
+        state = "ok" if run.ok else f"FAILED: {run.error}"
+        say(f"[{i}/{n}] {name}: {state} in {run.wall_s:.2f} s, {pe}")
+    rep.timings["simulation"] = time.perf_counter() - t_start
+
+    if sensitivity != "none":
+        t0 = time.perf_counter()
+        rep.sensitivity = sens.run_sensitivity(settings, level=sensitivity, main=rep,
+                                               progress=say)
+        rep.timings["sensitivity"] = time.perf_counter() - t0
+        rep.files += rep.sensitivity.write(out)
+
+    rep.files += write_tables(rep, out)
+    if figures:
+        t0 = time.perf_counter()
+        say("drawing figures ...")
+        rep.figures = make_figures(rep, out)
+        rep.files += [p for paths in rep.figures.values() for p in paths]
+        rep.timings["figures"] = time.perf_counter() - t0
+    rep.wall_s = time.perf_counter() - t_start
+    rep.files.append(write_json(rep, out))
+    if report:
+        from ehss.reports.report import write_report
+
+        t0 = time.perf_counter()
+        rep.files += write_report(rep, out)
+        rep.timings["report"] = time.perf_counter() - t0
+        rep.wall_s = time.perf_counter() - t_start
+        write_json(rep, out)  # again, with the final timings
+    return rep
+
+
+# ------------------------------------------------------------------------------ outputs
+def write_json(rep: Reproduction, out: Path) -> Path:
+    path = out / "results.json"
+    path.write_text(json.dumps(rep.to_json(), indent=2, allow_nan=False) + "\n",
+                    encoding="utf-8")
+    return path
+
+
+def write_tables(rep: Reproduction, out: Path) -> list[Path]:
+    """table2.csv and table3.csv: one row per controller, ours / paper / ratio per metric."""
+    paths = []
+    for fname, keys in (("table2.csv", TABLE2_KEYS + ("kb_violations",)),
+                        ("table3.csv", TABLE3_KEYS)):
+        path = out / fname
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            header = ["controller"]
+            for k in keys:
+                header += [k, f"{k}_paper", f"{k}_ratio"]
+            header += ["n", "window_start_s", "window_end_s", "kb_held_whole_run", "status"]
+            w.writerow(header)
+            for name in rep.settings.controllers:
+                row = rep.row(name)
+                line: list[Any] = [name]
+                for k in keys:
+                    line += [_csv(row["metrics"][k]), _csv(row["paper"][k]),
+                             _csv(row["ratio"][k])]
+                extra = row["extra_metrics"]
+                line += [_csv(extra.get("n")), _csv(extra.get("t_start")),
+                         _csv(extra.get("t_end")), _csv(row["kb_held_whole_run"]), row["status"]]
+                w.writerow(line)
+        paths.append(path)
+    return paths
+
+
+def _csv(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def make_figures(rep: Reproduction, out: Path) -> dict[str, list[Path]]:
+    """Figs 3-6 (tracking and error with +-k_b, plus a zoom of the error), Fig 7 (ESMO
+    estimates of the ESMO-based OCNCS) and an overlay of the four tracking errors."""
+    from ehss.reports.report import figure_tracking
+
+    figs: dict[str, list[Path]] = {}
+    results = {}
+    for name, run in rep.runs.items():
+        if run.result is None or len(run.result) < 2:
+            continue
+        results[name] = run.result
+        num = FIGURE_NUMBERS[name]
+        fig = figure_tracking(run.result, name, rep.window, figure_number=num,
+                              paper_pe=PAPER_TABLES[name]["pe"])
+        figs[f"fig{num}"] = _save(fig, out / f"fig{num}_{_slug(name)}")
+    est = rep.runs.get("ESMO-OCNCS")
+    if est is not None and est.result is not None and len(est.result) >= 2:
+        from ehss.reports.report import figure_estimates
+
+        fig = figure_estimates(est.result, "ESMO-OCNCS")
+        figs["fig7"] = _save(fig, out / "fig7_esmo_estimates")
+    if len(results) > 1:
+        from ehss.reports.report import figure_comparison
+
+        fig = figure_comparison(results, rep.window,
+                                {n: PAPER_TABLES[n]["pe"] for n in results})
+        figs["comparison"] = _save(fig, out / "tracking_errors")
+    return figs
+
+
+def _save(fig, stem: Path) -> list[Path]:
+    from ehss.reports.plots import save_figure
+
+    return save_figure(fig, stem, ("png", "svg"))
+
+
+# ------------------------------------------------------------------------ console tables
+def _fmt(v: Any, key: str = "") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    f = float(v)
+    if not math.isfinite(f):
+        return str(f)
+    if key in ("r2", "nse", "rsr", "kurtosis") and 0.5 < abs(f) < 2:
+        return f"{f:.6f}"
+    return f"{f:.4g}"
+
+
+def table_cells(rep: Reproduction, keys: Sequence[str]) -> list[tuple[str, list[list[str]]]]:
+    """Per controller, three rows (ours, paper, ratio) of formatted cells for ``keys``."""
+    out = []
+    for name in rep.settings.controllers:
+        row = rep.row(name)
+        ours = [_fmt(row["metrics"][k], k) for k in keys]
+        paper = [_fmt(row["paper"][k], k) for k in keys]
+        rat = [f"{row['ratio'][k]:.4g}" if row["ratio"][k] is not None else "-"
+               for k in keys]
+        out.append((name, [ours, paper, rat]))
+    return out
+
+
+def format_tables(rep: Reproduction) -> str:
+    """Tables 2 and 3 as text: each cell holds our value, the paper's and their ratio."""
+    w = rep.window
+    lines = []
+    n_by = {name: (rep.metrics[name] or {}).get("n") for name in rep.settings.controllers}
+    ns = sorted({v for v in n_by.values() if v is not None})
+    n_txt = ", ".join(str(v) for v in ns) if ns else "-"
+    for title, keys in (("Table 2: performance indicators", TABLE2_KEYS),
+                        ("Table 3: statistics of the tracking error z1 = y - y_d",
+                         TABLE3_KEYS)):
+        lines.append(f"{title}  (window {w[0]:g}-{w[1]:g} s, n = {n_txt} samples)")
+        head = ["controller", ""] + [KEY_LABELS[k] for k in keys]
+        if keys is TABLE2_KEYS:
+            head.append("|z1| < k_b whole run")
+        rows = [head]
+        for name, (ours, paper, rat) in table_cells(rep, keys):
+            extra = []
+            if keys is TABLE2_KEYS:
+                held = rep.runs[name].kb_held
+                pk = PAPER_KB_HELD.get(name)
+                extra = [[_fmt(held)], [_fmt(pk)], [""]]
+            rows.append([name, "ours"] + ours + (extra[0] if extra else []))
+            rows.append(["", "paper"] + paper + (extra[1] if extra else []))
+            rows.append(["", "ratio"] + rat + (extra[2] if extra else []))
+        widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+        for j, r in enumerate(rows):
+            lines.append("  ".join(c.ljust(widths[i]) for i, c in enumerate(r)).rstrip())
+            if j == 0 or (j % 3 == 0):
+                lines.append("  ".join("-" * widths[i] for i in range(len(head))))
+        lines.append("")
+    for name in rep.failed:
+        lines.append(f"{name} did not finish: {rep.runs[name].error}")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def load_results_json(path: str | Path) -> dict:
+    """Read a results.json written by :func:`reproduce`."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise EhssError(f"cannot read {str(path)!r}: {exc}") from exc

@@ -1,0 +1,312 @@
+"""The reproduction of Sect. 4 (ehss.studies.reproduce, ehss.studies.sensitivity,
+ehss.reports.report): analytic checks first, then a complete coarse run that must write every
+file, then the golden Table 2 at the default settings.
+
+Budget: the coarse run (dt = 1e-5 s, 2 s, quick sensitivity, figures) and the default-settings
+golden run (dt = 1e-6 s, 5 s, four runs) keep this file well under 90 s once numba has cached
+the kernel.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+import ehss
+from ehss.errors import ConfigError
+from ehss.metrics import METRIC_KEYS
+from ehss.studies.paper import CONTROLLERS, PAPER_TABLES
+from ehss.studies.reproduce import (
+    FIGURE_NUMBERS,
+    ReproduceSettings,
+    format_tables,
+    parse_derivative,
+    reproduce,
+    run_controller,
+    run_many,
+    score,
+    trajectory_initial_state,
+)
+from ehss.studies.sensitivity import (
+    VARIANTS,
+    conclusions,
+    fit_phasor,
+    has_paper_shape,
+    linear_prediction,
+    paper_consistency,
+)
+
+# ---------------------------------------------------------------------------- analytic checks
+
+
+def test_paper_rows_imply_about_2000_samples_and_pure_sinusoids():
+    """CI half-width = 1.96 sigma / sqrt(n) with sigma = |CV mean| gives n ~ 2000 in every row,
+    and PE/RMSE = sqrt(2) (within the printed rounding and 0.1 %): a steady sinusoid."""
+    cons = paper_consistency()
+    for name in CONTROLLERS:
+        c = cons[name]
+        assert 1900 < c["implied_n"] < 2200, name
+        lo, hi = c["pe_over_rmse_range"]
+        assert lo / 1.001 <= math.sqrt(2) <= hi * 1.001, name
+        assert c["kurtosis"] == pytest.approx(1.5, abs=1e-3)
+        assert c["sigma_over_rmse"] == pytest.approx(1.0, abs=0.03)
+    # the OCNCS row's NSE, RSR and R-squared contradict its own RMSE and PE; the others agree
+    assert set(cons["OCNCS"]["inconsistent"]) == {"nse", "rsr", "r2"}
+    for name in ("BC", "ESMO-RABC", "ESMO-OCNCS"):
+        assert cons[name]["inconsistent"] == [], name
+
+
+def test_linear_prediction_matches_the_quasi_static_formula():
+    """At a low frequency the BC's error is (Delta_1 + theta_1 Delta_2 / k3) / (1 + k1 k2 +
+    theta_1^2 k1 / k3) (exact derivatives), and the OCNCS's kb^2 (Delta_1 + theta_1 Delta_2/k3)
+    to first order."""
+    sc = ehss.paper_setup("BC", derivative="numeric")
+    sc = sc.replace(reference=ehss.Sine(0.01, 1e-4),
+                    uncertainty=ehss.Uncertainty(delta1=ehss.Sine(2.0, 1e-4),
+                                                 delta2=ehss.Sine(2e9, 1e-4)))
+    th1 = sc.plant.params.theta1
+    c = sc.controller
+    qs = (2.0 + th1 * 2e9 / c.k3) / (1 + c.k1 * c.k2 + th1**2 * c.k1 / c.k3)
+    pred = linear_prediction(sc)
+    assert pred["amplitude"] == pytest.approx(qs, rel=1e-6)
+    assert pred["in_phase"] == pytest.approx(qs, rel=1e-6)
+
+    oc = ehss.paper_setup("OCNCS", derivative="numeric")
+    oc = oc.replace(reference=sc.reference, uncertainty=sc.uncertainty)
+    kb2 = oc.controller.kb ** 2
+    assert linear_prediction(oc)["amplitude"] == pytest.approx(
+        kb2 * (2.0 + th1 * 2e9 / oc.controller.k3), rel=1e-3)
+    # the printed signs and a sampled law are outside the model
+    assert linear_prediction(ehss.paper_setup("BC", signs="paper")) is None
+
+
+def test_fit_phasor_recovers_sine_and_cosine():
+    t = np.linspace(0, 2, 2001)
+    x = 3.0 * np.sin(2 * np.pi * t) - 0.5 * np.cos(2 * np.pi * t) + 0.1
+    z = fit_phasor(t, x, 1.0)
+    assert z.real == pytest.approx(3.0) and z.imag == pytest.approx(-0.5)
+
+
+def test_has_paper_shape():
+    assert has_paper_shape({"pe": math.sqrt(2), "rmse": 1.0})
+    assert not has_paper_shape({"pe": 3.0, "rmse": 1.0})
+    assert not has_paper_shape(None)
+
+
+def test_trajectory_initial_state_starts_with_z_equal_to_zero():
+    """On the trajectory x2(0) = y_d-dot(0) and x3(0) holds x2-dot = y_d-ddot: no transient."""
+    s = ReproduceSettings(controllers=("OCNCS",), duration=0.3, dt=1e-5, initial="trajectory")
+    sc = s.scenario("OCNCS")
+    ini = trajectory_initial_state(sc)
+    assert ini.x2 == pytest.approx(0.01 * 2 * np.pi)
+    p = sc.plant.params
+    assert ini.x3 == pytest.approx(p.theta2 * ini.x2 / p.theta1)
+    rest = run_controller(s.replace(initial="rest"), "OCNCS").result
+    traj = run_controller(s, "OCNCS").result
+    # from rest the error peaks early (the start-up transient); on the trajectory it does not
+    assert np.max(np.abs(rest["z1"][:100])) > 1.5 * np.max(np.abs(traj["z1"][:100]))
+
+
+def test_settings_validation_and_derivative_parsing():
+    assert parse_derivative("numeric") == "numeric"
+    assert parse_derivative("BC=analytic, ESMO-OCNCS=filter") == {
+        "BC": "analytic", "ESMO-OCNCS": "filter"}
+    s = ReproduceSettings(derivative="BC=analytic")
+    assert s.derivative_for("BC") == "analytic" and s.derivative_for("OCNCS") == "numeric"
+    assert s.metric_window() == (3.0, 5.0)
+    assert ReproduceSettings(duration=1.0).metric_window() == (0.0, 1.0)
+    for bad in (dict(controllers=("LQR",)), dict(derivative="euler"),
+                dict(derivative="XX=numeric"), dict(window=(6.0, 7.0)),
+                dict(window=(2.0, 1.0)), dict(initial="moving"), dict(result_format="xls"),
+                dict(dt=-1e-6), dict(controllers=("BC", "BC"))):
+        with pytest.raises(ConfigError):
+            ReproduceSettings(**bad)
+
+
+def test_run_many_equals_run_controller():
+    """The batch path of the sensitivity study gives the single-run result bit for bit."""
+    s = ReproduceSettings(duration=0.2, dt=1e-5)
+    jobs = [(s, "BC"), (s.replace(derivative="analytic"), "ESMO-OCNCS")]
+    batch = run_many(jobs)
+    for (settings, name), run in zip(jobs, batch, strict=True):
+        single = run_controller(settings, name).result
+        assert np.array_equal(single["z1"], run.result["z1"])
+
+
+# ---------------------------------------------------------------------- a complete coarse run
+
+COARSE = ReproduceSettings(duration=2.0, dt=1e-5, window=(1.0, 2.0))
+
+
+@pytest.fixture(scope="module")
+def coarse(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    lines: list[str] = []
+    rep = reproduce(COARSE, out, sensitivity="quick", progress=lines.append,
+                    command="ehss reproduce (test)")
+    return rep, out, lines
+
+
+def test_coarse_run_writes_every_file(coarse):
+    rep, out, lines = coarse
+    assert not rep.failed
+    expected = ["results.json", "table2.csv", "table3.csv", "report.html", "report.md",
+                "sensitivity.csv", "tracking_errors.png", "tracking_errors.svg",
+                "fig7_esmo_estimates.png", "fig7_esmo_estimates.svg"]
+    for name in CONTROLLERS:
+        slug = name.lower().replace("-", "_")
+        expected += [f"runs/{slug}.npz", f"fig{FIGURE_NUMBERS[name]}_{slug}.png",
+                     f"fig{FIGURE_NUMBERS[name]}_{slug}.svg"]
+    for rel in expected:
+        path = out / rel
+        assert path.is_file() and path.stat().st_size > 0, rel
+    assert set(rep.files) >= {out / rel for rel in expected}
+    assert any("ESMO-OCNCS" in ln for ln in lines)  # progress reported
+    # the saved runs load back and score to the same table
+    res = ehss.load_result(out / "runs" / "esmo_ocncs.npz")
+    m = score(res, rep.window, 1e-3)
+    assert m["pe"] == rep.metrics["ESMO-OCNCS"]["pe"]
+
+
+def test_results_json_layout(coarse):
+    rep, out, _ = coarse
+    data = json.loads((out / "results.json").read_text())
+    assert data["version"] == ehss.__version__
+    for name in CONTROLLERS:
+        entry = data[name]
+        assert set(entry["metrics"]) == set(METRIC_KEYS)
+        assert set(entry["paper"]) == set(METRIC_KEYS)
+        for k in METRIC_KEYS:
+            assert entry["paper"][k] == PAPER_TABLES[name].get(k)
+        assert entry["metrics"]["pe"] == pytest.approx(rep.metrics[name]["pe"])
+        assert entry["ratio"]["pe"] == pytest.approx(
+            entry["metrics"]["pe"] / entry["paper"]["pe"])
+        assert entry["kb_held_whole_run"] is True
+        assert entry["status"] == "ok"
+    a = data["assumptions"]
+    assert a["integration"]["dt_s"] == COARSE.dt
+    assert set(a["derivative"]) == set(CONTROLLERS)
+    assert set(a["signals_fed"]) == set(CONTROLLERS)
+    assert "Delta_hat" in a["signals_fed"]["ESMO-OCNCS"]
+    assert a["metric_window_s"] == [1.0, 2.0]
+    assert a["sample_count"] == 1001
+    assert a["valve"].startswith("off")
+    assert "plant" in a["initial_state"]
+    assert data["sensitivity"]["rows"]
+
+
+def test_tables_csv_parse(coarse):
+    rep, out, _ = coarse
+    for fname, key in (("table2.csv", "pe"), ("table3.csv", "kurtosis")):
+        with open(out / fname, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        assert [r["controller"] for r in rows] == list(CONTROLLERS)
+        for r in rows:
+            ours, paper, ratio = (float(r[key]), float(r[f"{key}_paper"]),
+                                  float(r[f"{key}_ratio"]))
+            assert ratio == pytest.approx(ours / paper)
+            assert int(r["n"]) == 1001
+    with open(out / "sensitivity.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["controller"] for r in rows} == set(CONTROLLERS)
+    assert {r["variant"] for r in rows} >= {"default", "analytic", "dt_1e-5", "sampled_1ms"}
+
+
+def test_console_tables_hold_ours_paper_and_ratio(coarse):
+    rep, _, _ = coarse
+    text = format_tables(rep)
+    assert "Table 2" in text and "Table 3" in text
+    assert text.count("ours") == text.count("paper") == text.count("ratio") == 2 * 4
+    assert "|z1| < k_b whole run" in text
+
+
+def test_report_is_self_contained_and_generated_from_the_numbers(coarse):
+    rep, out, _ = coarse
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(rep.figures)
+    assert not re.search(r'<img[^>]+src="(?!data:)', html)  # no external image
+    for word in ("Table 2", "Table 3", "Sensitivity", "Conditions", "Why the default"):
+        assert word in html
+    md = (out / "report.md").read_text()
+    for m in re.finditer(r"!\[[^\]]*\]\(([^)]+)\)", md):
+        assert (out / m.group(1)).is_file()
+    # the sentences quote the computed values
+    for name in CONTROLLERS:
+        d = rep.sensitivity.get("default", name)
+        assert f"{name}: PE / paper = {d.ratio('pe'):.3g} by default" in md
+    text = conclusions(rep.sensitivity)
+    assert text["sample count"] and text["verdict per row"]
+
+
+def test_sensitivity_rows_cover_the_variants(coarse):
+    rep, _, _ = coarse
+    st = rep.sensitivity
+    quick = [v for v in VARIANTS if v.level == "quick"]
+    for v in quick:
+        for name in CONTROLLERS:
+            if v.applies(name) and v.key != "report_window":
+                assert st.get(v.key, name) is not None, (v.key, name)
+    # a row that only rescores the default run reuses it: same PE on the same window
+    assert (st.get("log_500hz", "BC").metrics["n"] - 1) * 2 == st.get(
+        "default", "BC").metrics["n"] - 1
+    # the printed BC diverges, the sampled OCNCS reaches k_b
+    assert st.get("signs_paper", "BC").status == "diverged"
+    assert st.get("sampled_1ms", "OCNCS").status != "ok"
+
+
+# --------------------------------------------------------------------- failure handling
+
+def test_a_failed_run_is_reported_and_the_others_are_written(tmp_path):
+    """At dt = 1 ms the ESMO-OCNCS reaches k_b; the BC still runs and every file is written."""
+    s = ReproduceSettings(controllers=("BC", "ESMO-OCNCS"), duration=1.0, dt=1e-3)
+    rep = reproduce(s, tmp_path, sensitivity="none", figures=True)
+    assert rep.failed == ["ESMO-OCNCS"]
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["BC"]["status"] == "ok"
+    assert data["ESMO-OCNCS"]["status"] == "constraint_violated"
+    assert "k_b" in data["ESMO-OCNCS"]["message"]
+    assert data["ESMO-OCNCS"]["kb_held_whole_run"] is False
+    assert (tmp_path / "runs" / "bc.npz").is_file()
+    assert (tmp_path / "runs" / "esmo_ocncs.npz").is_file()  # the partial result
+    assert (tmp_path / "report.html").is_file()
+    assert "did not finish" in format_tables(rep)
+
+
+# ------------------------------------------------------------------------------ golden data
+
+#: Table 2 at the default settings (dt = 1e-6 s, 5 s from rest, numeric derivatives, window
+#: 3-5 s, 2001 samples), computed once with this code. Tolerances: a 1e-15 m change of x1(0)
+#: moves PE by at most 7e-5 (relative, ESMO-RABC, whose saturation widths are narrow); rtol =
+#: 2e-3 leaves a 30x margin for platform floating point and still catches any change of the
+#: model (the command filter instead of the numeric derivative moves PE by 0.6 %). Values near
+#: 1 are pinned as their distance from 1.
+GOLDEN_TABLE2 = {
+    "BC": dict(pe=2.8268694755e-04, rmse=1.9984098814e-04, one_minus_nse=7.991277750e-04,
+               rsr_minus_one=2.8219095372e-02),
+    "OCNCS": dict(pe=3.9517103727e-05, rmse=2.7946784504e-05, one_minus_nse=1.562826551e-05,
+                  rsr_minus_one=3.9497047633e-03),
+    "ESMO-RABC": dict(pe=5.9900667427e-05, rmse=4.0311388056e-05,
+                      one_minus_nse=3.251641022e-05, rsr_minus_one=1.5613993836e-03),
+    "ESMO-OCNCS": dict(pe=1.2044659222e-06, rmse=8.508995692e-07,
+                       one_minus_nse=1.44878418e-08, rsr_minus_one=8.8205264126e-06),
+}
+
+
+@pytest.mark.slow
+def test_golden_table2_at_the_default_settings(tmp_path):
+    rep = reproduce(ReproduceSettings(), tmp_path, sensitivity="none", figures=False,
+                    report=False)
+    assert not rep.failed
+    for name, g in GOLDEN_TABLE2.items():
+        m = rep.metrics[name]
+        assert m["n"] == 2001
+        assert m["pe"] == pytest.approx(g["pe"], rel=2e-3), name
+        assert m["rmse"] == pytest.approx(g["rmse"], rel=2e-3), name
+        assert 1 - m["nse"] == pytest.approx(g["one_minus_nse"], rel=1e-2), name
+        assert m["rsr"] - 1 == pytest.approx(g["rsr_minus_one"], rel=1e-2), name
+        assert rep.runs[name].kb_held

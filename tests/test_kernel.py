@@ -256,3 +256,16 @@ def test_chirp_derivatives_are_consistent():
     assert c(1.2) == pytest.approx(0.02 * math.sin(psi), abs=1e-12)
     # inactive outside [start, start + duration]
     assert c.derivatives(np.array([0.1, 1.25])) == pytest.approx(np.zeros((4, 2)))
+
+
+def test_tuple_conversions_match_the_layout():
+    # ehss/simulation/_tuples.py is written out (numba cannot cache generated code)
+    import numpy as np
+
+    from ehss import _layout as Lay
+    from ehss.simulation._tuples import params_tuple, switches_tuple
+
+    P = np.arange(Lay.NP, dtype=np.float64)
+    I_ = np.arange(Lay.NI, dtype=np.int64)
+    assert params_tuple(P) == tuple(P)
+    assert switches_tuple(I_) == tuple(I_)

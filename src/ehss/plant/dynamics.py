@@ -67,9 +67,10 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     if I[L.I_ENDSTOP] == 1:
         F += end_stop_force(x1, x2, P[L.P_XMIN], P[L.P_XMAX], P[L.P_KSTOP], P[L.P_CSTOP])
     dX[L.X_X1] = x2
-    dX[L.X_X2] = (
-        P[L.P_TH1] * x3 - P[L.P_TH2] * x2 + sv[L.SV_DELTA1] + sv[L.SV_MU] - F / P[L.P_MASS]
-    )
+    a = P[L.P_TH1] * x3 - P[L.P_TH2] * x2 + sv[L.SV_DELTA1] + sv[L.SV_MU]
+    if F != 0.0:  # skips a division per stage in the paper's study (no force terms)
+        a -= F / P[L.P_MASS]
+    dX[L.X_X2] = a
     if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
         p1 = X[L.X_P1]
         p2 = X[L.X_P2]

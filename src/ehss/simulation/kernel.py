@@ -42,6 +42,7 @@ from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, sense
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals
+from ehss.simulation._tuples import params_tuple, switches_tuple
 
 
 def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
@@ -49,10 +50,12 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     plant and observer derivatives.
 
     Writes dX (all blocks), aux (controller terms), inj (observer injections) and
-    io = [Q_cmd, Q_applied, u, v_measured, Q_observer] and returns nothing.
+    io = [Q_cmd, Q_applied, u, v_measured, Q_observer] and returns nothing. For 'flow' input the
+    valve voltage u is not needed by the loop and is left to :func:`_write_log`.
+
+    dX is not cleared: each configured block writes every entry it owns on every call, and the
+    entries of absent blocks must be zero on entry (the kernel zeroes its workspace once).
     """
-    for i in range(L.NX):
-        dX[i] = 0.0
     x1 = X[L.X_X1]
     x2 = X[L.X_X2]
     x3 = X[L.X_X3]
@@ -65,14 +68,14 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     h = t - mem[L.M_T]
     valid = mem[L.M_N] > 0.5 and h > 0.0
     vm = 0.0
-    if valid:
+    feed = I[L.I_FEED]
+    if valid and feed != L.FEED_TRUE:  # velocity by differentiating x1
         vraw = (y1 - mem[L.M_X1]) / h
         tau = P[L.P_VTAU]
         if tau > 0.0:
             vm = mem[L.M_V] + (h / (tau + h)) * (vraw - mem[L.M_V])
         else:
             vm = vraw
-    feed = I[L.I_FEED]
     y2 = x2 if feed == L.FEED_TRUE else vm
     obs = I[L.I_OBS]
     observer_injections(obs, X, y1, y2, y3, P, I[L.I_OBS_SIGNS] == 1, inj)
@@ -106,7 +109,7 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
         Qo = flow_from_voltage(u, y3, ps, qr, umax, dpr)  # what the observer believes
     else:
         Qo = Q
-        u = voltage_from_flow(Q, x3, ps, qr, umax, dpr)  # logged only
+        u = 0.0  # not used by a 'flow' plant; _write_log computes (4) for the record
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != L.OBS_NONE:
         observer_deriv(X, Qo, P, inj, dX)
@@ -214,6 +217,9 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     with ``I[I_SENSORS] = 1`` the readings are mem[M_Y1] (x1 [m]) and mem[M_Y3] (p_L [Pa]).
     """
     closed_loop_rhs_call(t, X, sv, P, I, mem, dXs, aux, inj, io)
+    if I[L.I_VALVE] == 0:  # 'flow' input: record the voltage (4) of the held command
+        y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
+        io[2] = voltage_from_flow(io[0], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
     mem[L.M_T] = t
     mem[L.M_A1] = aux[L.A_ALPHA1]
     mem[L.M_A2] = aux[L.A_ALPHA2]
@@ -265,7 +271,7 @@ def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
 
 
 @inline_law
-def _write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, I):
+def _write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
     row[L.L_T] = t
     row[L.L_YD] = sv[L.SV_YD]
     row[L.L_DYD] = sv[L.SV_DYD]
@@ -280,7 +286,12 @@ def _write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, I):
     row[L.L_D1] = d1
     row[L.L_D2] = d2
     row[L.L_QL] = io[1]
-    row[L.L_U] = io[2]
+    if I[L.I_VALVE] == 1 or I[L.I_SAMPLED] == 1:
+        row[L.L_U] = io[2]
+    else:  # continuous 'flow' input: the voltage (4) that would demand this flow
+        row[L.L_U] = voltage_from_flow(
+            io[1], X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
+        )
     row[L.L_ALPHA1] = aux[L.A_ALPHA1]
     row[L.L_ALPHA2] = aux[L.A_ALPHA2]
     row[L.L_DALPHA1] = aux[L.A_DALPHA1]
@@ -305,9 +316,10 @@ def _write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, I):
 
 
 @inline_law
-def _check(X, t, sv, P, I, stats):
-    """Post-step checks; returns a status code and updates the violation counters."""
-    for i in range(L.NX):
+def _check(X, t, sv, P, I, stats, nxa):
+    """Post-step checks on the first ``nxa`` (active) states; returns a status code and updates
+    the violation counters."""
+    for i in range(nxa):
         if not math.isfinite(X[i]):
             return L.ST_NONFINITE
     if (
@@ -406,32 +418,41 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     io = W[14]
     dXs = W[16]
     eval_signals(S, t0, sv0, tmp)
+    Pt = params_tuple(P)  # see ehss.simulation._tuples: parameter reads hoisted out of the loop
+    It = switches_tuple(I)
     nlog = 0
     Qh = 0.0
     uh = 0.0
     status = L.ST_OK
     k = 0
+    j = 0  # steps since the last control instant (sampled mode)
+    n_sample = 0  # control instants taken
+    next_log = 0  # step of the next log row (no integer division in the loop)
     while True:
         t = t0 + k * dt
         if sampled:
-            j = k % m
+            if j == m:
+                j = 0
             if j == 0:
                 if I[L.I_SENSORS] == 1:
-                    sample_sensors(X, P, I, mem, stats, k // m)
+                    sample_sensors(X, P, I, mem, stats, n_sample)
                 # the sample instant as a real-time loop counts it: t0 + n T_s
-                tc = t0 + (k // m) * P[L.P_TS]
+                tc = t0 + n_sample * P[L.P_TS]
+                n_sample += 1
                 eval_signals(S, tc, svc, tmp)
                 control_sample(tc, X, svc, P, I, mem, dXs, aux, inj, io)
             if j == I[L.I_DELAY]:  # the new command reaches the valve after the computation delay
                 Qh = mem[L.M_QP]
                 uh = mem[L.M_UP]
             Qa = plant_deriv(X, Qh, uh, sv0, P, I, k1)
-            if k % every == 0 or k == n:
+            j += 1
+            if k == next_log or k == n:
+                next_log += every
                 if nlog < nlog_max:
                     io[1] = Qa
                     io[2] = uh
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
-                    _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, I)
+                    _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                     nlog += 1
             if k == n:
                 break
@@ -441,9 +462,9 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
         else:
             # classical RK4; one call site for the four stages keeps the inlined kernel small
             for s in range(4):
+                Xs = Xt
                 if s == 0:
-                    for i in range(nxa):
-                        Xt[i] = X[i]
+                    Xs = X
                     ti = t
                     svs = sv0
                     ks = k1
@@ -465,12 +486,13 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     ti = t + dt
                     svs = sv1
                     ks = k4
-                closed_loop_rhs(ti, Xt, svs, P, I, mem, ks, aux, inj, io)
+                closed_loop_rhs(ti, Xs, svs, Pt, It, mem, ks, aux, inj, io)
                 if s == 0:
-                    if k % every == 0 or k == n:
+                    if k == next_log or k == n:
+                        next_log += every
                         if nlog < nlog_max:
                             d1, d2 = lumped_uncertainty(X, k1, io[1], P)
-                            _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, I)
+                            _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                             nlog += 1
                     if k == n:
                         break
@@ -489,7 +511,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
         for i in range(L.NSV):
             sv0[i] = sv1[i]
         k += 1
-        status = _check(X, t0 + k * dt, sv0, P, I, stats)
+        status = _check(X, t0 + k * dt, sv0, P, I, stats, nxa)
         if status != L.ST_OK:
             break
     stats[L.S_STATUS] = status

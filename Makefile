@@ -26,7 +26,7 @@ lint: venv
 	$(BIN)/ruff check src tests benchmarks
 
 bench: venv
-	$(BIN)/python benchmarks/bench_single_run.py
+	$(BIN)/python benchmarks/bench_single.py
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info

@@ -25,7 +25,17 @@ from ehss.metrics import compute_metrics
 from ehss.observers import ESMO, ESO, ESMOSign
 from ehss.plant import Friction, HydraulicParameters, Limits, Mismatch, Plant, Uncertainty
 from ehss.signals import BandLimitedNoise, Chirp, Constant, Ramp, Signal, Sine, Step
-from ehss.simulation import InitialState, Result, Scenario, SimSettings, load_result, simulate
+from ehss.simulation import (
+    InitialState,
+    Result,
+    Scenario,
+    SimSettings,
+    load_batch,
+    load_metrics,
+    load_result,
+    simulate,
+    simulate_batch,
+)
 from ehss.studies.paper import CONTROLLERS, PAPER_TABLES, paper_setup
 
 __all__ = [
@@ -34,5 +44,6 @@ __all__ = [
     "DivergenceError", "ESMOSign", "EhssError", "Friction", "HydraulicParameters",
     "InitialState", "Limits", "Mismatch", "ParameterError", "Plant", "Ramp", "Result",
     "Scenario", "Signal", "SimSettings", "simulate", "Sine", "SimulationError", "Step",
-    "Uncertainty", "__version__", "compute_metrics", "load_result", "paper_setup",
+    "Uncertainty", "__version__", "compute_metrics", "load_batch", "load_metrics", "load_result",
+    "paper_setup", "simulate_batch",
 ]

@@ -41,7 +41,7 @@ from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
 from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, sense
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
-from ehss.signals import eval_signals
+from ehss.signals import eval_signals as _eval_signals_call
 from ehss.simulation._tuples import params_tuple, switches_tuple
 
 
@@ -186,6 +186,9 @@ def apply_actuator(u, P, I):
         return ua
     return u
 
+
+# The kernel inlines the signal evaluation too (same function, compiled in place).
+eval_signals = inline_law(_eval_signals_call.py_func)
 
 closed_loop_rhs = inline_law(_closed_loop_rhs)
 """The closed loop, inlined (numba IR) into the kernel's single RK4 stage site."""
@@ -374,6 +377,28 @@ def workspace() -> np.ndarray:
     return np.zeros((NW, WCOLS))
 
 
+@inline_law
+def _axpy(Xt, X, h, k, full):
+    """Xt = X + h k over the plant and observer blocks, or all of X when ``full``. Fixed loop
+    bounds let LLVM unroll and vectorise; entries of absent blocks have k = 0."""
+    if full:
+        for i in range(L.NX):
+            Xt[i] = X[i] + h * k[i]
+    else:
+        for i in range(L.X_CTRL):
+            Xt[i] = X[i] + h * k[i]
+
+
+@inline_law
+def _rk4_update(X, dt, k1, k2, k3, k4, full):
+    if full:
+        for i in range(L.NX):
+            X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    else:
+        for i in range(L.X_CTRL):
+            X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
 @law
 def simulate_into(t0, X, S, P, I, log, stats, W):
     """Run one scenario from state X at t0 for I[I_NSTEPS] steps of P[P_DT].
@@ -398,6 +423,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     stats[L.S_FIRSTVIOL] = -1.0
 
     nxa = active_states(I)
+    full = nxa > L.X_CTRL
     init_command_filters(t0, X, S, P, I, W)
     for r in range(W.shape[0]):
         for c in range(W.shape[1]):
@@ -471,18 +497,15 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                 elif s == 1:
                     eval_signals(S, t + 0.5 * dt, svh, tmp)
                     eval_signals(S, t + dt, sv1, tmp)
-                    for i in range(nxa):
-                        Xt[i] = X[i] + 0.5 * dt * k1[i]
+                    _axpy(Xt, X, 0.5 * dt, k1, full)
                     ti = t + 0.5 * dt
                     svs = svh
                     ks = k2
                 elif s == 2:
-                    for i in range(nxa):
-                        Xt[i] = X[i] + 0.5 * dt * k2[i]
+                    _axpy(Xt, X, 0.5 * dt, k2, full)
                     ks = k3
                 else:
-                    for i in range(nxa):
-                        Xt[i] = X[i] + dt * k3[i]
+                    _axpy(Xt, X, dt, k3, full)
                     ti = t + dt
                     svs = sv1
                     ks = k4
@@ -505,8 +528,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     mem[L.M_N] += 1.0
             if k == n:
                 break
-            for i in range(nxa):
-                X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            _rk4_update(X, dt, k1, k2, k3, k4, full)
             clamp_adaptive(X, P, I)
         for i in range(L.NSV):
             sv0[i] = sv1[i]

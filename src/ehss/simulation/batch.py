@@ -1,0 +1,615 @@
+"""Many scenarios at once: the compiled kernel in parallel over scenarios, results or metrics
+streamed chunk by chunk.
+
+:func:`simulate_batch` packs a chunk of scenarios into stacked arrays, runs the very same
+:func:`~ehss.simulation.kernel.simulate_into` that :func:`~ehss.simulation.simulate` runs, once
+per scenario, in a numba ``prange`` over worker threads, and turns each scenario's log into a
+:class:`~ehss.simulation.result.Result` (or only into its metrics, :func:`ehss.compute_metrics`).
+There is no second copy of any law: a batch result equals the single-run result of the same
+scenario bit for bit, whatever the number of threads or the chunking.
+
+Scenarios may differ in anything: parameters, uncertainties, gains, controllers, observers,
+references (signal tables of different lengths are padded with ``SK_NONE`` rows, which the kernel
+skips), durations, steps and log rates (each scenario gets a log of its own length).
+
+Memory stays bounded by a chunk: the logs of one chunk live in one buffer (``chunk_size``
+scenarios, by default as many as fit in :data:`CHUNK_BYTES`), and with ``out`` every chunk is
+written to disk and dropped before the next one runs.
+
+On-disk layout under ``out``
+----------------------------
+``manifest.json``
+    What the batch holds: ``kind`` ('results' or 'metrics'), the number of scenarios, the chunk
+    files, the window, the ehss version.
+``metrics-00000.parquet`` ... (``metrics_only=True``)
+    One row per scenario, the columns of :data:`METRIC_COLUMNS`, in scenario order.
+``results-00000.npz`` ... (``metrics_only=False``)
+    ``rows`` (all logged rows of the chunk, kernel log layout, float64), ``offsets``
+    (row offsets per scenario), ``index`` (scenario numbers) and ``meta`` (a JSON list of each
+    result's config, seed, version, status, message and stats). Read back with
+    :func:`load_batch` (a lazy sequence of Results); every round trip is exact.
+
+Load balancing: each chunk's scenarios are dealt to the threads longest-first by their step
+count (an LPT schedule), so scenarios of different lengths keep both cores busy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from ehss import _layout as L
+from ehss._version import __version__
+from ehss.errors import ConfigError, EhssError, ParameterError
+from ehss.metrics import compute_metrics
+from ehss.simulation.kernel import NW, WCOLS, simulate_into
+from ehss.simulation.result import Result
+from ehss.simulation.scenario import Scenario
+from ehss.simulation.simulator import build_result, check_initial_constraint, log_to_signals
+
+__all__ = [
+    "CHUNK_BYTES",
+    "METRIC_COLUMNS",
+    "BatchResults",
+    "load_batch",
+    "load_metrics",
+    "simulate_batch",
+]
+
+#: Default memory budget of one chunk's log buffer [bytes] (sets the default ``chunk_size``).
+CHUNK_BYTES = 64 * 2**20
+
+_ROW_BYTES = L.NL * 8
+_STATUS_NAMES = {
+    L.ST_OK: "ok",
+    L.ST_NONFINITE: "diverged",
+    L.ST_LIMIT: "diverged",
+    L.ST_BARRIER: "constraint_violated",
+}
+_WHY = {
+    L.ST_NONFINITE: "the state became NaN/Inf",
+    L.ST_LIMIT: "a state left its physical limits (plant.limits)",
+    L.ST_BARRIER: "|z1| reached k_b (use controller.on_violation='record' to continue)",
+}
+_METRIC_KEYS = (
+    "pe", "rmse", "r2", "nse", "rsr", "rsr_hydrology", "mean", "median", "skewness",
+    "kurtosis", "cv", "ci_low", "ci_high", "kb_violations", "kb_violation_episodes",
+    "kb_violation_time", "kb_first_violation", "n", "t_start", "t_end",
+)
+#: Columns of the metrics table of ``simulate_batch(..., metrics_only=True)``: the scenario's
+#: number, name and seed, why the run ended, the kernel's counters over *every* integration
+#: step (``steps``, ``max_abs_z1`` [m], ``kb_violation_steps``, ``kb_first_violation_step_time``
+#: [s], NaN if none) and the keys of :func:`ehss.compute_metrics` on the logged samples (NaN,
+#: or -1 for the counts, where fewer than 3 samples are left to score: a run that stopped early,
+#: a very short run or a window that selects too little).
+METRIC_COLUMNS: tuple[str, ...] = (
+    "index", "name", "seed", "status", "steps", "max_abs_z1", "kb_violation_steps",
+    "kb_first_violation_step_time", *_METRIC_KEYS,
+)
+_INT_COLUMNS = frozenset({"index", "seed", "steps", "kb_violation_steps", "kb_violations",
+                          "kb_violation_episodes", "n"})
+_STR_COLUMNS = frozenset({"name", "status"})
+
+
+# ----------------------------------------------------------------------------- compiled driver
+@njit(parallel=True, cache=True, nogil=True)
+def _run_chunk(t0, X, S, P, I, rows, offsets, stats, W, order, starts):  # pragma: no cover
+    """Run scenario ``order[starts[w]:starts[w + 1]]`` on worker ``w`` (one ``prange``
+    iteration per worker), each through :func:`simulate_into` with its own log slice; ``W``
+    holds one kernel workspace per worker (the kernel clears it at the start of a run)."""
+    for w in prange(starts.shape[0] - 1):
+        for j in range(starts[w], starts[w + 1]):
+            i = order[j]
+            simulate_into(t0[i], X[i], S[i], P[i], I[i], rows[offsets[i]:offsets[i + 1]],
+                          stats[i], W[w])
+
+
+def _padded_zeros(shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
+    """Zeros whose base address and rows (the last axis) start on a 64-byte cache line.
+
+    Each thread writes its scenario's state row X[i] at every step; rows sharing a cache line
+    with another thread's row would be invalidated back and forth (false sharing, measured:
+    1.5x instead of 2x on two threads with unpadded 20-entry rows). The returned array has the
+    last axis padded to a whole number of cache lines; the kernel only uses its first entries.
+    """
+    item = np.dtype(dtype).itemsize
+    per_line = 64 // item
+    width = -(-shape[-1] // per_line) * per_line
+    full = (*shape[:-1], width)
+    count = int(np.prod(full))
+    buf = np.zeros(count + per_line, dtype=dtype)
+    off = (-buf.ctypes.data % 64) // item
+    return buf[off : off + count].reshape(full)
+
+
+def _schedule(cost: np.ndarray, workers: int) -> tuple[np.ndarray, np.ndarray]:
+    """Longest-processing-time-first assignment of items to ``workers`` bins.
+
+    Returns (order, starts): bin ``w`` runs items ``order[starts[w]:starts[w + 1]]``.
+    """
+    workers = max(1, min(workers, cost.size))
+    bins: list[list[int]] = [[] for _ in range(workers)]
+    load = np.zeros(workers)
+    for i in np.argsort(-cost, kind="stable"):
+        w = int(np.argmin(load))
+        bins[w].append(int(i))
+        load[w] += cost[i]
+    order = np.fromiter((i for b in bins for i in b), dtype=np.int64, count=cost.size)
+    starts = np.zeros(workers + 1, dtype=np.int64)
+    starts[1:] = np.cumsum([len(b) for b in bins])
+    return order, starts
+
+
+# ----------------------------------------------------------------------------- validation
+def _check_window(window) -> tuple[float, float] | None:
+    if window is None:
+        return None
+    try:
+        t0, t1 = (float(w) for w in window)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"window must be a pair (t0, t1) of times [s], got {window!r}", field="window",
+            value=window,
+        ) from None
+    if not (math.isfinite(t0) and math.isfinite(t1)) or t0 > t1:
+        raise ParameterError(
+            f"window must be finite with t0 <= t1, got ({t0!r}, {t1!r})", field="window",
+            value=window,
+        )
+    return t0, t1
+
+
+def _check_scenarios(scenarios, window) -> list[Scenario]:
+    if isinstance(scenarios, Scenario):
+        raise ParameterError(
+            "simulate_batch() expects a sequence of Scenarios; for one scenario use "
+            "ehss.simulate(scenario) or pass [scenario]", field="scenarios",
+        )
+    try:
+        items = list(scenarios)
+    except TypeError:
+        raise ParameterError(
+            f"simulate_batch() expects a sequence of Scenarios, got {type(scenarios).__name__}",
+            field="scenarios",
+        ) from None
+    for k, sc in enumerate(items):
+        if not isinstance(sc, Scenario):
+            raise ParameterError(
+                f"scenarios[{k}] is a {type(sc).__name__}, not a Scenario", field=f"scenarios[{k}]",
+                value=sc,
+            )
+        if window is not None:
+            start, end = sc.sim.t0, sc.sim.t0 + sc.sim.duration
+            if window[1] < start or window[0] > end:
+                raise ParameterError(
+                    f"window {window} does not overlap scenarios[{k}] (t = [{start!r}, {end!r}] "
+                    "s); choose a window inside every scenario's run", field="window",
+                    value=window,
+                )
+        if sc.controller.barrier and sc.initial.x1 is not None:
+            try:
+                check_initial_constraint(sc, sc.initial_state())
+            except ParameterError as exc:
+                raise ParameterError(
+                    f"scenarios[{k}]: {exc}", field=f"scenarios[{k}].{exc.field}", value=exc.value
+                ) from None
+    return items
+
+
+def _check_threads(threads) -> int | None:
+    if threads is None:
+        return None
+    top = numba.config.NUMBA_NUM_THREADS
+    if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or not (
+        1 <= threads <= top
+    ):
+        raise ParameterError(
+            f"threads must be an integer from 1 to {top} (numba's NUMBA_NUM_THREADS), got "
+            f"{threads!r}", field="threads", value=threads,
+        )
+    return int(threads)
+
+
+def _log_rows(sc: Scenario) -> int:
+    """Rows of the kernel log of ``sc`` (as :func:`ehss.simulate` allocates them)."""
+    return sc.sim.steps // sc.sim.log_every + 2
+
+
+# ----------------------------------------------------------------------------- one chunk
+class _Chunk:
+    """The stacked kernel arrays of some scenarios and the outputs of their runs."""
+
+    def __init__(self, scenarios: Sequence[Scenario], first: int):
+        n = len(scenarios)
+        self.scenarios = scenarios
+        self.first = first
+        packed = [sc.pack() for sc in scenarios]
+        nrows = max((p[2].shape[0] for p in packed), default=0)
+        self.P = np.zeros((n, L.NP))
+        self.I = np.zeros((n, L.NI), dtype=np.int64)
+        self.S = np.zeros((n, nrows, L.SIG_COLS))  # zero rows are SK_NONE: skipped
+        self.X = _padded_zeros((n, L.NX))  # rows of whole cache lines: no false sharing
+        self.t0 = np.zeros(n)
+        for k, ((P, I, S, X0), sc) in enumerate(zip(packed, scenarios, strict=True)):
+            self.P[k] = P
+            self.I[k] = I
+            self.S[k, : S.shape[0]] = S
+            self.X[k, : L.NX] = X0
+            self.t0[k] = sc.sim.t0
+        sizes = np.array([_log_rows(sc) for sc in scenarios], dtype=np.int64)
+        self.offsets = np.zeros(n + 1, dtype=np.int64)
+        self.offsets[1:] = np.cumsum(sizes)
+        self.rows = np.zeros((int(self.offsets[-1]), L.NL))
+        self.stats = _padded_zeros((n, L.NS))
+        self.cost = self.I[:, L.I_NSTEPS].astype(np.float64)
+
+    def run(self) -> None:
+        workers = numba.get_num_threads()
+        order, starts = _schedule(self.cost, workers)
+        W = _padded_zeros((starts.size - 1, NW, WCOLS))
+        _run_chunk(self.t0, self.X, self.S, self.P, self.I, self.rows, self.offsets, self.stats,
+                   W, order, starts)
+
+    def log(self, k: int, window=None) -> np.ndarray:
+        """Rows logged by scenario k (a view into the chunk buffer), those with t in
+        ``window`` if one is given (a copy)."""
+        a = self.offsets[k]
+        log = self.rows[a : a + int(self.stats[k, L.S_NLOG])]
+        if window is None:
+            return log
+        t = log[:, L.L_T]
+        return log[(t >= window[0]) & (t <= window[1])]
+
+    def result(self, k: int) -> Result:
+        sc = self.scenarios[k]
+        stats = self.stats[k]
+        res = build_result(sc, self.rows[self.offsets[k] : self.offsets[k + 1]], stats)
+        status = int(stats[L.S_STATUS])
+        if status != L.ST_OK:
+            res.message = _failure_message(sc, self.X[k], stats)
+        return res
+
+    def metrics_row(self, k: int, window) -> dict[str, Any]:
+        sc = self.scenarios[k]
+        stats = self.stats[k]
+        status = int(stats[L.S_STATUS])
+        row: dict[str, Any] = {
+            "index": self.first + k,
+            "name": sc.name,
+            "seed": sc.seed,
+            "status": _STATUS_NAMES[status],
+            "steps": int(stats[L.S_STEP]),
+            "max_abs_z1": float(stats[L.S_MAXZ1]),
+            "kb_violation_steps": int(stats[L.S_NVIOL]),
+            "kb_first_violation_step_time": (
+                math.nan if stats[L.S_FIRSTVIOL] < 0 else float(stats[L.S_FIRSTVIOL])
+            ),
+        }
+        sig = log_to_signals(self.log(k))  # the signals a Result would hold ('y' included)
+        try:
+            m = compute_metrics(sig["t"], sig["y"], sig["y_d"], kb=sc.controller.kb,
+                                window=window)
+        except ValueError:  # fewer than 3 samples to score (a run that stopped early, a short
+            m = {}  # run or a narrow window): NaN rather than stopping the whole batch
+        for key in _METRIC_KEYS:
+            v = m.get(key)
+            row[key] = (-1 if key in _INT_COLUMNS else math.nan) if v is None else v
+        return row
+
+
+def _failure_message(sc: Scenario, X: np.ndarray, stats: np.ndarray) -> str:
+    t_fail = sc.sim.t0 + stats[L.S_STEP] * sc.sim.dt
+    return (
+        f"run stopped at t = {t_fail:.9g} s: {_WHY[int(stats[L.S_STATUS])]}; state x1 = "
+        f"{X[L.X_X1]:.6g} m, x2 = {X[L.X_X2]:.6g} m/s, x3 = {X[L.X_X3]:.6g} Pa"
+    )
+
+
+def _chunks(n_rows: list[int], chunk_size: int | None, workers: int) -> list[tuple[int, int]]:
+    """Split scenarios into consecutive chunks of at most ``chunk_size`` scenarios (default:
+    as many as fit in CHUNK_BYTES of log rows, at least ``workers``)."""
+    bounds = []
+    a = 0
+    n = len(n_rows)
+    budget = CHUNK_BYTES // _ROW_BYTES
+    while a < n:
+        if chunk_size is not None:
+            b = min(n, a + chunk_size)
+        else:
+            b = a
+            rows = 0
+            while b < n and (b - a < workers or rows + n_rows[b] <= budget):
+                rows += n_rows[b]
+                b += 1
+        bounds.append((a, b))
+        a = b
+    return bounds
+
+
+# ----------------------------------------------------------------------------- tables
+def _table(rows: list[dict]) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    for col in METRIC_COLUMNS:
+        vals = [r[col] for r in rows]
+        if col in _STR_COLUMNS:
+            out[col] = np.array(vals, dtype=str) if vals else np.zeros(0, dtype=str)
+        elif col in _INT_COLUMNS:
+            out[col] = np.array(vals, dtype=np.int64)
+        else:
+            out[col] = np.array(vals, dtype=np.float64)
+    return out
+
+
+def _concat(tables: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    if not tables:
+        return _table([])
+    return {c: np.concatenate([t[c] for t in tables]) for c in METRIC_COLUMNS}
+
+
+def _write_metrics(path: Path, table: dict[str, np.ndarray]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pq.write_table(pa.table({c: table[c] for c in METRIC_COLUMNS}), str(tmp))
+    os.replace(tmp, path)
+
+
+def _read_metrics(path: Path) -> dict[str, np.ndarray]:
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(str(path))
+    out = {}
+    for c in METRIC_COLUMNS:
+        a = t.column(c).to_numpy(zero_copy_only=False)
+        out[c] = a.astype(str) if c in _STR_COLUMNS else np.asarray(a)
+    return out
+
+
+def _write_results(path: Path, first: int, logs: list[np.ndarray], results: list[Result]) -> None:
+    """One chunk file: the kernel log rows of each result, their offsets and the metadata."""
+    offsets = np.zeros(len(logs) + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum([lg.shape[0] for lg in logs])
+    meta = [
+        {"config": r.config, "seed": r.seed, "version": r.version, "status": r.status,
+         "message": r.message, "stats": r.stats}
+        for r in results
+    ]
+    rows = np.concatenate(logs) if logs else np.zeros((0, L.NL))
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:  # a file object: numpy must not append '.npz'
+            np.savez(
+                fh, rows=rows, offsets=offsets,
+                index=np.arange(first, first + len(results), dtype=np.int64),
+                meta=np.array(json.dumps(meta, allow_nan=True)),
+            )
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+# ----------------------------------------------------------------------------- public API
+def simulate_batch(
+    scenarios: Iterable[Scenario],
+    *,
+    metrics_only: bool = False,
+    window: tuple[float, float] | None = None,
+    out: str | os.PathLike | None = None,
+    chunk_size: int | None = None,
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+):
+    """Simulate many scenarios, in parallel over scenarios, through the single-run kernel.
+
+    Parameters
+    ----------
+    scenarios : iterable of Scenario
+        The runs; they may differ in anything (plant, uncertainties, gains, controller,
+        observer, reference, seed, duration, dt, log rate).
+    metrics_only : bool
+        False: one :class:`Result` per scenario. True: only a metrics table (see Returns);
+        the logs are dropped chunk by chunk, so memory does not grow with the number of
+        scenarios.
+    window : (t0, t1) or None
+        Time window [s]. With ``metrics_only`` the metrics are computed on the samples with
+        ``t0 <= t <= t1`` (as ``result.metrics(window=...)``); otherwise each Result is cut to
+        it (as ``result.window(t0, t1)``). It must overlap every scenario's run.
+    out : path or None
+        Directory to stream the output to, one file per chunk (layout in the module
+        docstring). With results, the return value then loads them lazily from disk, so memory
+        stays bounded by one chunk.
+    chunk_size : int or None
+        Scenarios per chunk; default: as many as fit in :data:`CHUNK_BYTES` of log (at least
+        one per thread). Results do not depend on it.
+    threads : int or None
+        Threads for the run (numba's ``set_num_threads`` for the duration of the call);
+        default: numba's current setting. Results do not depend on it.
+    progress : callable or None
+        Called as ``progress(done, total)`` after every chunk.
+
+    Returns
+    -------
+    list of Result
+        ``metrics_only=False`` and ``out=None``: ``results[k]`` is the run of
+        ``scenarios[k]``; its signals equal those of ``ehss.simulate(scenarios[k],
+        raise_on_failure=False)`` exactly (the stats lack only the wall time).
+    BatchResults
+        ``metrics_only=False`` with ``out``: a read-only sequence of the same Results, each
+        loaded from its chunk file on access (:func:`load_batch` reopens it later).
+    dict of str to numpy.ndarray
+        ``metrics_only=True``: the metrics table, one entry per column of
+        :data:`METRIC_COLUMNS`, row k for ``scenarios[k]`` (``pandas.DataFrame(table)`` turns
+        it into a data frame). With ``out`` it is also written as parquet per chunk
+        (:func:`load_metrics` reads it back).
+
+    Runs that stop early (divergence, or |z_1| >= k_b for a barrier law in 'raise' mode) do not
+    raise: their Result (or metrics row) has ``status`` 'diverged' or 'constraint_violated'.
+
+    Raises
+    ------
+    ParameterError
+        Before anything runs: an item is not a Scenario, a barrier law would start at
+        |z_1(0)| >= k_b, or ``window``, ``chunk_size``, ``threads`` are invalid.
+    """
+    win = _check_window(window)
+    items = _check_scenarios(scenarios, win)
+    nthreads = _check_threads(threads)
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer)
+        or chunk_size < 1
+    ):
+        raise ParameterError(f"chunk_size must be a positive integer, got {chunk_size!r}",
+                             field="chunk_size", value=chunk_size)
+    outdir = None
+    if out is not None:
+        outdir = Path(out)
+        outdir.mkdir(parents=True, exist_ok=True)
+        if (outdir / "manifest.json").exists() or any(outdir.glob("*-[0-9][0-9][0-9][0-9][0-9].*")):
+            raise ParameterError(
+                f"{str(outdir)!r} already holds a batch; choose an empty directory",
+                field="out", value=str(outdir),
+            )
+
+    previous = numba.get_num_threads()
+    if nthreads is not None:
+        numba.set_num_threads(nthreads)
+    try:
+        workers = numba.get_num_threads()
+        bounds = _chunks([_log_rows(sc) for sc in items], chunk_size, workers)
+        results: list[Result] = []
+        tables: list[dict[str, np.ndarray]] = []
+        files: list[str] = []
+        for c, (a, b) in enumerate(bounds):
+            chunk = _Chunk(items[a:b], a)
+            chunk.run()
+            if metrics_only:
+                table = _table([chunk.metrics_row(k, win) for k in range(b - a)])
+                tables.append(table)
+                if outdir is not None:
+                    name = f"metrics-{c:05d}.parquet"
+                    _write_metrics(outdir / name, table)
+                    files.append(name)
+            else:
+                res = [chunk.result(k) for k in range(b - a)]
+                if win is not None:
+                    res = [r.window(*win) for r in res]
+                if outdir is not None:
+                    name = f"results-{c:05d}.npz"
+                    _write_results(outdir / name, a, [chunk.log(k, win) for k in range(b - a)],
+                                   res)
+                    files.append(name)
+                else:
+                    results.extend(res)
+            del chunk
+            if progress is not None:
+                progress(b, len(items))
+    finally:
+        if nthreads is not None:
+            numba.set_num_threads(previous)
+
+    if outdir is not None:
+        manifest = {
+            "format": "ehss-batch", "format_version": 1, "version": __version__,
+            "kind": "metrics" if metrics_only else "results", "n": len(items),
+            "chunks": [[a, b] for a, b in bounds], "files": files,
+            "window": list(win) if win is not None else None,
+        }
+        (outdir / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    if metrics_only:
+        return _concat(tables)
+    if outdir is not None:
+        return BatchResults(outdir)
+    return results
+
+
+# ----------------------------------------------------------------------------- reading back
+def _manifest(path: Path) -> dict:
+    f = path / "manifest.json"
+    if not f.is_file():
+        raise EhssError(f"{str(path)!r} is not an ehss batch directory (no manifest.json)")
+    try:
+        m = json.loads(f.read_text())
+    except ValueError as exc:
+        raise EhssError(f"{str(f)!r} is not valid JSON: {exc}") from exc
+    if m.get("format") != "ehss-batch":
+        raise EhssError(f"{str(f)!r} is not an ehss batch manifest")
+    return m
+
+
+class BatchResults(Sequence):
+    """The Results of a batch streamed to ``path``, loaded from their chunk file on access.
+
+    ``len(b)``, ``b[k]`` (a :class:`Result`), iteration and slicing work like a list; the
+    chunk last read stays cached, so iterating reads every file once.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        m = _manifest(self.path)
+        if m["kind"] != "results":
+            raise EhssError(
+                f"{str(self.path)!r} holds a metrics table, not results; use load_metrics()"
+            )
+        self._n = int(m["n"])
+        self._bounds = [tuple(x) for x in m["chunks"]]
+        self._files = list(m["files"])
+        self._cached: tuple[int, Any] | None = None
+
+    def __len__(self) -> int:
+        return self._n
+
+    def _chunk(self, c: int):
+        if self._cached is None or self._cached[0] != c:
+            with np.load(self.path / self._files[c], allow_pickle=False) as z:
+                data = (z["rows"], z["offsets"], json.loads(str(z["meta"][()])))
+            self._cached = (c, data)
+        return self._cached[1]
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(self._n))]
+        if isinstance(k, bool) or not isinstance(k, int | np.integer):
+            raise TypeError(f"batch indices must be integers or slices, not {type(k).__name__}")
+        if k < 0:
+            k += self._n
+        if not 0 <= k < self._n:
+            raise IndexError(f"batch index {k} out of range (the batch holds {self._n} results)")
+        c = next(i for i, (a, b) in enumerate(self._bounds) if a <= k < b)
+        rows, offsets, meta = self._chunk(c)
+        j = k - self._bounds[c][0]
+        log = rows[offsets[j] : offsets[j + 1]]
+        m = meta[j]
+        return Result.from_signals(
+            log_to_signals(log), config=m["config"], seed=m["seed"], version=m["version"],
+            status=m["status"], message=m["message"], stats=m["stats"],
+        )
+
+    def __repr__(self) -> str:
+        return f"BatchResults({str(self.path)!r}, {self._n} results)"
+
+
+def load_batch(path: str | os.PathLike) -> BatchResults:
+    """Reopen the Results a batch streamed to ``path`` (``simulate_batch(..., out=path)``)."""
+    return BatchResults(path)
+
+
+def load_metrics(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read the metrics table a batch streamed to ``path``
+    (``simulate_batch(..., metrics_only=True, out=path)``)."""
+    path = Path(path)
+    m = _manifest(path)
+    if m["kind"] != "metrics":
+        raise ConfigError(
+            f"{str(path)!r} holds results, not a metrics table; use load_batch()", path="out"
+        )
+    return _concat([_read_metrics(path / f) for f in m["files"]])

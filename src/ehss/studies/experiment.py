@@ -296,12 +296,14 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
             figs.append("fig13_esmo")
 
     unc = "\n".join(f"- {s}" for s in _uncertainty_lines())
+    findings = _findings(rows)
     md = (f"# Experimental study (Tables 4-5 analogue) on a SIMULATED bench\n\n{DISCLAIMER}\n\n"
           f"Two-chamber plant through the valve, T_s = {TS} s, dt = {DT} s, feed = measured, "
           f"duration {duration} s, window {window}, seed {seed}, ehss {__version__}.\n\n"
           f"## Uncertainties included\n\n{unc}\n\n"
           f"## Table 4 (ours / paper, ratio ours/paper)\n\n{_md_table(rows, TABLE4_KEYS)}\n\n"
           f"## Table 5 (ours / paper, ratio ours/paper)\n\n{_md_table(rows, TABLE5_KEYS)}\n\n"
+          f"## Findings\n\n{findings}\n\n"
           "## Status\n\n" + "\n".join(
               f"- {n}: {r['metrics']['status']}, k_b violations (samples in window): "
               f"{r['metrics'].get('kb_violations')}" for n, r in rows.items()) + "\n\n"
@@ -320,9 +322,33 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
            f"</head><body><h1>Experimental study on a SIMULATED bench</h1>"
            f"<p><strong>{html.escape(DISCLAIMER)}</strong></p><h2>Uncertainties included</h2>"
            f"<ul>{lis}</ul><h2>Table 4</h2>{_html_table(rows, TABLE4_KEYS)}<h2>Table 5</h2>"
-           f"{_html_table(rows, TABLE5_KEYS)}<h2>Figures</h2>{imgs}</body></html>")
+           f"{_html_table(rows, TABLE5_KEYS)}<h2>Findings</h2><p>{html.escape(findings)}</p>"
+           f"<h2>Figures</h2>{imgs}</body></html>")
     (out / "report.html").write_text(doc)
     return data
+
+
+def _findings(rows: dict) -> str:
+    """What the numbers say, generated from them: the PE ranking ours against the paper's."""
+    ours = {n: r["metrics"].get("pe") for n, r in rows.items()}
+    paper = {n: r["paper"].get("pe") for n, r in rows.items()}
+    if any(v is None for v in ours.values()):
+        return "Some runs did not finish; see the status list."
+    rank_o = sorted(ours, key=ours.get)
+    rank_p = sorted((n for n in paper if paper[n] is not None), key=paper.get)
+    text = (f"Peak error ranking, best first: ours {', '.join(rank_o)}; the paper's "
+            f"{', '.join(rank_p)}. ")
+    if rank_o == rank_p:
+        text += "The simulated bench reproduces the paper's ordering. "
+    else:
+        text += ("The simulated bench does not reproduce the paper's ordering: on this model the "
+                 "best controller is " + rank_o[0] + ", the paper's is " + rank_p[0] + ". ")
+    ratios = ", ".join(f"{n} {ours[n] / paper[n]:.3g}" for n in rows if paper.get(n))
+    text += (f"PE ours/paper: {ratios}. Every number here depends on the bench model's "
+             "assumptions listed above (the paper does not give its rig's friction, load, noise, "
+             "valve bandwidth or parameter errors), so these rows are an analogue of Tables 4-5, "
+             "not a reproduction of them.")
+    return text
 
 
 def table_text(data: dict) -> str:

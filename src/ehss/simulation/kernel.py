@@ -358,6 +358,8 @@ def init_command_filters(t0, X, S, P, I, W):
     io = W[6]
     for i in range(W.shape[1]):
         mem[i] = 0.0
+    mem[L.M_Y1] = X[L.X_X1]  # the readings a bench would give at t0
+    mem[L.M_Y3] = X[L.X_X3]
     eval_signals(S, t0, sv, tmp)
     I[L.I_DERIV] = L.DERIV_ANALYTIC
     closed_loop_rhs_call(t0, X, sv, P, I, mem, dX, aux, inj, io)

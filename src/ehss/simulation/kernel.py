@@ -3,8 +3,9 @@
 One fixed-step loop composes the compiled laws (plant (5), observer (8)/(29)/ESO, controller
 BC/(31)/(58)/PID) over the joint state X = [plant | observer | controller] (layout in
 :mod:`ehss._layout`). The same :func:`simulate_into` is called by the single-run API, by the
-batch runner (in a ``prange`` over scenarios) and can be stepped by a real-time loop through
-:func:`closed_loop_rhs`; there is no other copy of the maths.
+batch runner (in a ``prange`` over scenarios), and its sample-instant step
+:func:`control_sample` is what the real-time loop (:mod:`ehss.realtime`) runs on a bench;
+there is no other copy of the maths.
 
 Two modes
 ---------
@@ -15,10 +16,12 @@ continuous (``I_SAMPLED = 0``)
     derivatives and measured velocity is updated after the first stage of each step, as a
     Simulink Derivative block updates at major time steps.
 sampled (``I_SAMPLED = 1``)
-    Sampled-data control: every m = T_s/dt steps the measurements are sampled, the law is
-    evaluated, the observer and controller states take one forward-Euler step of length T_s
-    (what a discrete-time integrator on a target computer does) and the control is held (ZOH)
-    while the plant is integrated by RK4 at dt.
+    Sampled-data control (:func:`control_sample`): every m = T_s/dt steps the measurements
+    are sampled (through the bench's sensor chain when configured), the law is evaluated, the
+    observer steps once (the semi-implicit ESMO step by default, else forward Euler, what a
+    discrete-time integrator on a target computer does), the controller states take a
+    forward-Euler step (command filters backward Euler), and the command, after the D/A and
+    the computation delay, is held (ZOH) while the plant is integrated by RK4 at dt.
 
 Signals depend only on time, so each step evaluates them at t + dt/2 and t + dt only and carries
 the latter over to the next step.

@@ -55,7 +55,7 @@ def _type_ok(value, hint) -> bool:
 def from_dict(cls, data, path: str):
     """Build dataclass ``cls`` from mapping ``data``; unknown or mistyped fields raise
     :class:`ConfigError` naming ``path.field``."""
-    from ehss.signals import Signal, as_signal
+    from ehss.signals import as_signal
 
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a table/mapping, got {data!r}", path=path)
@@ -95,7 +95,6 @@ def from_dict(cls, data, path: str):
         raise ConfigError(f"{field}: {exc}", path=field) from None
     except TypeError as exc:  # pragma: no cover - missing required fields
         raise ConfigError(f"{path}: {exc}", path=path) from None
-    _ = Signal
 
 
 def _is_signal(hint) -> bool:

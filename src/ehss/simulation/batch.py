@@ -53,7 +53,13 @@ from ehss.metrics import compute_metrics
 from ehss.simulation.kernel import NW, WCOLS, simulate_into
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
-from ehss.simulation.simulator import build_result, check_initial_constraint, log_to_signals
+from ehss.simulation.simulator import (
+    STATUS_NAMES,
+    build_result,
+    check_initial_constraint,
+    failure_message,
+    log_to_signals,
+)
 
 __all__ = [
     "CHUNK_BYTES",
@@ -68,17 +74,6 @@ __all__ = [
 CHUNK_BYTES = 64 * 2**20
 
 _ROW_BYTES = L.NL * 8
-_STATUS_NAMES = {
-    L.ST_OK: "ok",
-    L.ST_NONFINITE: "diverged",
-    L.ST_LIMIT: "diverged",
-    L.ST_BARRIER: "constraint_violated",
-}
-_WHY = {
-    L.ST_NONFINITE: "the state became NaN/Inf",
-    L.ST_LIMIT: "a state left its physical limits (plant.limits)",
-    L.ST_BARRIER: "|z1| reached k_b (use controller.on_violation='record' to continue)",
-}
 _METRIC_KEYS = (
     "pe", "rmse", "r2", "nse", "rsr", "rsr_hydrology", "mean", "median", "skewness",
     "kurtosis", "cv", "ci_low", "ci_high", "kb_violations", "kb_violation_episodes",
@@ -274,7 +269,7 @@ class _Chunk:
         res = build_result(sc, self.rows[self.offsets[k] : self.offsets[k + 1]], stats)
         status = int(stats[L.S_STATUS])
         if status != L.ST_OK:
-            res.message = _failure_message(sc, self.X[k], stats)
+            res.message = failure_message(sc, self.X[k], stats)
         return res
 
     def metrics_row(self, k: int, window) -> dict[str, Any]:
@@ -285,7 +280,7 @@ class _Chunk:
             "index": self.first + k,
             "name": sc.name,
             "seed": sc.seed,
-            "status": _STATUS_NAMES[status],
+            "status": STATUS_NAMES[status],
             "steps": int(stats[L.S_STEP]),
             "max_abs_z1": float(stats[L.S_MAXZ1]),
             "kb_violation_steps": int(stats[L.S_NVIOL]),
@@ -303,14 +298,6 @@ class _Chunk:
             v = m.get(key)
             row[key] = (-1 if key in _INT_COLUMNS else math.nan) if v is None else v
         return row
-
-
-def _failure_message(sc: Scenario, X: np.ndarray, stats: np.ndarray) -> str:
-    t_fail = sc.sim.t0 + stats[L.S_STEP] * sc.sim.dt
-    return (
-        f"run stopped at t = {t_fail:.9g} s: {_WHY[int(stats[L.S_STATUS])]}; state x1 = "
-        f"{X[L.X_X1]:.6g} m, x2 = {X[L.X_X2]:.6g} m/s, x3 = {X[L.X_X3]:.6g} Pa"
-    )
 
 
 def _chunks(n_rows: list[int], chunk_size: int | None, workers: int) -> list[tuple[int, int]]:

@@ -41,15 +41,35 @@ def log_to_signals(log: np.ndarray) -> dict[str, np.ndarray]:
     return sig
 
 
+#: Result.status of each kernel status code.
+STATUS_NAMES = {
+    L.ST_OK: "ok",
+    L.ST_NONFINITE: "diverged",
+    L.ST_LIMIT: "diverged",
+    L.ST_BARRIER: "constraint_violated",
+}
+
+
+def failure_message(scenario: Scenario, X: np.ndarray, stats: np.ndarray) -> str:
+    """When and why a run stopped, with the state then (simulate() and the batch runner)."""
+    t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
+    why = {
+        L.ST_NONFINITE: "the state became NaN/Inf",
+        L.ST_LIMIT: "a state left its physical limits (plant.limits)",
+        L.ST_BARRIER: (
+            f"|z1| reached k_b = {scenario.controller.kb!r} m (use "
+            "controller.on_violation='record' to continue and record violations)"
+        ),
+    }[int(stats[L.S_STATUS])]
+    return (
+        f"run stopped at t = {t_fail:.9g} s: {why}; state x1 = {X[L.X_X1]:.6g} m, "
+        f"x2 = {X[L.X_X2]:.6g} m/s, x3 = {X[L.X_X3]:.6g} Pa"
+    )
+
+
 def build_result(scenario, log, stats, wall=None) -> Result:
     nlog = int(stats[L.S_NLOG])
-    status = int(stats[L.S_STATUS])
-    st = {
-        L.ST_OK: "ok",
-        L.ST_NONFINITE: "diverged",
-        L.ST_LIMIT: "diverged",
-        L.ST_BARRIER: "constraint_violated",
-    }[status]
+    st = STATUS_NAMES[int(stats[L.S_STATUS])]
     dt = scenario.sim.dt
     s = {
         "steps": int(stats[L.S_STEP]),
@@ -98,19 +118,9 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True) -> Result:
     if status != L.ST_OK:
         t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
         state = {n: float(X[i]) for i, n in enumerate(_STATE_NAMES)}
-        why = {
-            L.ST_NONFINITE: "the state became NaN/Inf",
-            L.ST_LIMIT: "a state left its physical limits (plant.limits)",
-            L.ST_BARRIER: (
-                f"|z1| reached k_b = {scenario.controller.kb!r} m (use "
-                "controller.on_violation='record' to continue and record violations)"
-            ),
-        }[status]
         msg = (
-            f"run stopped at t = {t_fail:.9g} s: {why}; state x1 = {state['x1']:.6g} m, "
-            f"x2 = {state['x2']:.6g} m/s, x3 = {state['x3']:.6g} Pa. "
-            f"{len(result)} logged samples up to t = {result.t[-1] if len(result) else 0:.6g} s "
-            "are kept in the error's .result"
+            f"{failure_message(scenario, X, stats)}. {len(result)} logged samples up to "
+            f"t = {result.t[-1] if len(result) else 0:.6g} s are kept in the error's .result"
         )
         result = Result(
             signals=result.signals, units=result.units, config=result.config,

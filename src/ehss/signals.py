@@ -23,60 +23,109 @@ from ehss.errors import ParameterError
 TWO_PI = 2.0 * math.pi
 
 
+# fdlibm/musl kernel coefficients of sin and cos on [-pi/4, pi/4] (errors below 1 ulp there)
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+_TWO_PI_HI = 2.0 * math.pi
+_TWO_PI_LO = 2.4492935982947064e-16  # 2 pi - _TWO_PI_HI
+_INV_TWO_PI = 1.0 / (2.0 * math.pi)
+_ROUND = 6755399441055744.0  # 1.5 * 2**52: (x + _ROUND) - _ROUND is x rounded to an integer
+
+
 @inline_law
-def _term(row, t, out4):
-    """Value and first three time derivatives of one term at time t."""
-    kind = int(row[1])
-    a = row[2]
-    out4[0] = 0.0
-    out4[1] = 0.0
-    out4[2] = 0.0
-    out4[3] = 0.0
+def sincos_cycles(u):
+    """(sin(2 pi u), cos(2 pi u)) in straight-line arithmetic, for |u| < 2**51.
+
+    The phase is reduced in cycles, exactly: r = u - round(u) in [-1/2, 1/2], then the nearest
+    quarter turn q = round(4 r) and d = r - q/4 in [-1/8, 1/8] (Sterbenz: no rounding), so the
+    only rounding before the fdlibm kernels is y = 2 pi d on [-pi/4, pi/4]; the quadrant only
+    swaps and negates sin and cos. No branch and no library call, so a loop of it over many
+    scenarios vectorises (numba's libm ``sin`` does not, and the SVML vector library is not in
+    llvmlite's wheels); every kernel evaluates its signals with this one function, so a scenario
+    gives the same bits alone and in a batch. Error: about 1 ulp of the exact sin(2 pi u), cos(2
+    pi u) of the double u (tested against a 120-bit reference), including near the zeros, and
+    reducing in cycles keeps long runs as accurate as t = 0.
+    """
+    r = u - ((u + _ROUND) - _ROUND)  # in [-1/2, 1/2], exact
+    q = (4.0 * r + _ROUND) - _ROUND  # nearest quarter turn, in {-2, ..., 2}
+    d = r - 0.25 * q  # in [-1/8, 1/8], exact
+    y = d * _TWO_PI_HI + d * _TWO_PI_LO
+    z = y * y
+    w = z * z
+    rs = _S2 + z * (_S3 + z * _S4) + z * w * (_S5 + z * _S6)
+    s = y + z * y * (_S1 + z * rs)
+    rc = z * (_C1 + z * (_C2 + z * _C3)) + w * w * (_C4 + z * (_C5 + z * _C6))
+    hz = 0.5 * z
+    w1 = 1.0 - hz
+    c = w1 + (((1.0 - w1) - hz) + z * rc)
+    n = int(q) & 3
+    odd = (n & 1) == 1
+    sgn = 1.0 - float(n & 2)  # +1 in quadrants 0, 1; -1 in 2, 3
+    sn = c if odd else s
+    cn = -s if odd else c
+    return sgn * sn, sgn * cn
+
+
+@inline_law
+def sine_cycles(f, phase, t):
+    """The phase of a sine row, in cycles: f t + phase / (2 pi)."""
+    return f * t + phase * _INV_TWO_PI
+
+
+@inline_law
+def sine_values(a, f, s, c):
+    """Value and first three time derivatives of a sin(2 pi f t + phase), given its sin s and
+    cos c."""
+    w = 2.0 * math.pi * f
+    return a * s, a * w * c, -a * w * w * s, -a * w * w * w * c
+
+
+@inline_law
+def term_values(kind, a, c3, c4, c5, c6, t):
+    """Value and first three time derivatives of one signal term (one row of the table: kind,
+    amplitude ``a`` and the kind's columns c3..c6) at time t."""
+    if kind == L.SK_SINE:  # a sin(2 pi f t + phase), f = c3, phase = c4
+        s, c = sincos_cycles(sine_cycles(c3, c4, t))
+        return sine_values(a, c3, s, c)
     if kind == L.SK_CONST:
-        out4[0] = a
-    elif kind == L.SK_SINE:
-        w = 2.0 * math.pi * row[3]
-        ph = w * t + row[4]
-        s = math.sin(ph)
-        c = math.cos(ph)
-        out4[0] = a * s
-        out4[1] = a * w * c
-        out4[2] = -a * w * w * s
-        out4[3] = -a * w * w * w * c
-    elif kind == L.SK_STEP:
-        if t >= row[3]:
-            out4[0] = a
-    elif kind == L.SK_RAMP:
-        if t >= row[3]:
-            out4[0] = a * (t - row[3])
-            out4[1] = a
-    elif kind == L.SK_CHIRP:
-        f0 = row[3]
-        f1 = row[4]
-        t0 = row[5]
-        T = row[6]
-        tau = t - t0
-        if tau >= 0.0 and tau <= T:
-            k = (f1 - f0) / T
-            psi = 2.0 * math.pi * (f0 * tau + 0.5 * k * tau * tau)
-            d1 = 2.0 * math.pi * (f0 + k * tau)
+        return a, 0.0, 0.0, 0.0
+    if kind == L.SK_STEP:  # a for t >= c3
+        return (a if t >= c3 else 0.0), 0.0, 0.0, 0.0
+    if kind == L.SK_RAMP:  # a (t - c3) for t >= c3
+        on = t >= c3
+        return (a * (t - c3) if on else 0.0), (a if on else 0.0), 0.0, 0.0
+    if kind == L.SK_CHIRP:  # f0 = c3, f1 = c4, start = c5, duration = c6
+        tau = t - c5
+        if tau >= 0.0 and tau <= c6:
+            k = (c4 - c3) / c6
+            s, c = sincos_cycles(c3 * tau + 0.5 * k * tau * tau)
+            d1 = 2.0 * math.pi * (c3 + k * tau)
             d2 = 2.0 * math.pi * k
-            s = math.sin(psi)
-            c = math.cos(psi)
-            out4[0] = a * s
-            out4[1] = a * c * d1
-            out4[2] = a * (-s * d1 * d1 + c * d2)
-            out4[3] = a * (-c * d1 * d1 * d1 - 3.0 * s * d1 * d2)
+            return (a * s, a * c * d1, a * (-s * d1 * d1 + c * d2),
+                    a * (-c * d1 * d1 * d1 - 3.0 * s * d1 * d2))
+    return 0.0, 0.0, 0.0, 0.0
 
 
 @law
 def eval_signals(S, t, sv, tmp):
-    """Evaluate the signal table ``S`` at time ``t`` into the signal vector ``sv`` (layout SV_*);
-    ``tmp`` is a scratch array of length 4 (no allocation in the hot loop).
+    """Evaluate the signal table ``S`` at time ``t`` into the signal vector ``sv`` (layout SV_*).
 
-    Sine rows that share frequency and phase with the previous sine row reuse its sin/cos (the
-    paper's y_d, Delta_1 and Delta_2 are all 1 Hz sines), and only the reference needs the
-    derivatives; both only skip repeated work, the values are identical.
+    Row by row, in order, each term adds its value to its channel (and, for the reference, its
+    derivatives to SV_DYD..SV_DDDYD). A sine row with the frequency and phase of the sine row
+    before it reuses that row's sin and cos (the paper's y_d, Delta_1 and Delta_2 are all 1 Hz
+    sines): the same values, computed once. ``tmp`` is unused (kept for the callers'
+    signature). The batch kernel of :mod:`ehss.simulation.lanes` evaluates the same functions
+    in the same order, across scenarios.
     """
     for i in range(L.NSV):
         sv[i] = 0.0
@@ -88,33 +137,23 @@ def eval_signals(S, t, sv, tmp):
         kind = int(S[r, 1])
         if kind == L.SK_NONE:
             continue
-        ch = int(S[r, 0])
         if kind == L.SK_SINE:
-            a = S[r, 2]
             f = S[r, 3]
             if f != last_f or S[r, 4] != last_p:
-                ph = 2.0 * math.pi * f * t + S[r, 4]
-                s = math.sin(ph)
-                c = math.cos(ph)
+                s, c = sincos_cycles(sine_cycles(f, S[r, 4], t))
                 last_f = f
                 last_p = S[r, 4]
-            if ch == L.SIG_REF:
-                w = 2.0 * math.pi * f
-                sv[L.SV_YD] += a * s
-                sv[L.SV_DYD] += a * w * c
-                sv[L.SV_DDYD] -= a * w * w * s
-                sv[L.SV_DDDYD] -= a * w * w * w * c
-            else:
-                sv[ch] += a * s
-            continue
-        _term(S[r], t, tmp)
-        if ch == L.SIG_REF:
-            sv[L.SV_YD] += tmp[0]
-            sv[L.SV_DYD] += tmp[1]
-            sv[L.SV_DDYD] += tmp[2]
-            sv[L.SV_DDDYD] += tmp[3]
+            v, d1, d2, d3 = sine_values(S[r, 2], f, s, c)
         else:
-            sv[ch] += tmp[0]
+            v, d1, d2, d3 = term_values(kind, S[r, 2], S[r, 3], S[r, 4], S[r, 5], S[r, 6], t)
+        ch = int(S[r, 0])
+        if ch == L.SIG_REF:
+            sv[L.SV_YD] += v
+            sv[L.SV_DYD] += d1
+            sv[L.SV_DDYD] += d2
+            sv[L.SV_DDDYD] += d3
+        else:
+            sv[ch] += v
 
 
 # ----------------------------------------------------------------------------- Python terms

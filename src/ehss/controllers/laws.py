@@ -77,14 +77,14 @@ from ehss._jit import inline_law
 
 
 @inline_law
-def virtual_derivative(mode, alpha, analytic, xf, X, prev, h, valid, P, dX):
-    """alpha-dot by the selected mode; in mode 'filter' also writes the filter state derivative
-    into dX[xf], dX[xf + 1]."""
+def virtual_derivative(mode, alpha, analytic, xf, X, prev, inv_h, valid, P, dX):
+    """alpha-dot by the selected mode (``inv_h`` = 1/h, h the time since the last control
+    instant); in mode 'filter' also writes the filter state derivative into dX[xf], dX[xf + 1]."""
     if mode == L.DERIV_ANALYTIC:
         return analytic
     if mode == L.DERIV_NUMERIC:
         if valid:
-            return (alpha - prev) / h
+            return (alpha - prev) * inv_h
         return 0.0
     wf = P[L.P_WF]
     zf = P[L.P_ZF]
@@ -163,6 +163,12 @@ def backstepping_law(kind, x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, 
         th3 = P[L.P_M_TH3]
         th4 = P[L.P_M_TH4]
 
+    # Divisions are the slowest arithmetic of the loop (a batch of scenarios is bound by their
+    # throughput), so each divisor is inverted once and multiplied: 1/h for both numeric
+    # derivatives, 1/(k_b^2 - z1^2) for the barrier term and its rate, 1/theta_1 for alpha_2
+    # and its rate.
+    inv_h = 1.0 / h if (valid and mode == L.DERIV_NUMERIC) else 0.0
+    inv1 = 1.0 / th1
     z1 = x1 - yd
     z1d = x2 - dyd
     x2d = th1 * x3 - th2 * x2 + d1h  # design model with the available estimates
@@ -182,8 +188,9 @@ def backstepping_law(kind, x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, 
         g = kb2 - 3.0 * zc * zc
         da1_an = -k1 * z1d * g + ddyd
         dda1_an = -k1 * (z1dd * g - 6.0 * zc * z1d * z1d) + dddyd
-        bar = zc / den  # z1 / (k_b^2 - z1^2)
-        dbar = z1d * (kb2 + zc * zc) / (den * den)
+        inv_den = 1.0 / den
+        bar = zc * inv_den  # z1 / (k_b^2 - z1^2)
+        dbar = z1d * (kb2 + zc * zc) * (inv_den * inv_den)
     else:  # quadratic Lyapunov function
         alpha1 = -k1 * z1 + dyd
         da1_an = -k1 * z1d + ddyd
@@ -191,7 +198,8 @@ def backstepping_law(kind, x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, 
         bar = z1
         dbar = z1d
 
-    da1 = virtual_derivative(mode, alpha1, da1_an, L.X_A1C, X, mem[L.M_A1], h, valid, P, dX)
+    da1 = virtual_derivative(mode, alpha1, da1_an, L.X_A1C, X, mem[L.M_A1], inv_h, valid, P,
+                             dX)
     z2 = x2 - alpha1
 
     # RABC adaptation (58): theta_hat_2-dot = tau_2 phi_2, phi_2 = -x2 z2
@@ -202,13 +210,14 @@ def backstepping_law(kind, x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, 
         dX[L.X_TH2] = dth2
 
     if paper and kind == L.CTRL_BC:  # Sect. 4 i as printed
-        alpha2 = (k2 * z2 + bar + th2 * x2 + da1) / th1
-        da2_an = (th2 * x2d + k2 * (x2d - da1_an) + dda1_an + dbar) / th1
+        alpha2 = (k2 * z2 + bar + th2 * x2 + da1) * inv1
+        da2_an = (th2 * x2d + k2 * (x2d - da1_an) + dda1_an + dbar) * inv1
     else:
-        alpha2 = (th2 * x2 - k2 * z2 + da1 - bar - d1h) / th1  # (31)
-        da2_an = (th2 * x2d + dth2 * x2 - k2 * (x2d - da1_an) + dda1_an - dbar - dd1h) / th1
+        alpha2 = (th2 * x2 - k2 * z2 + da1 - bar - d1h) * inv1  # (31)
+        da2_an = (th2 * x2d + dth2 * x2 - k2 * (x2d - da1_an) + dda1_an - dbar - dd1h) * inv1
 
-    da2 = virtual_derivative(mode, alpha2, da2_an, L.X_A2C, X, mem[L.M_A2], h, valid, P, dX)
+    da2 = virtual_derivative(mode, alpha2, da2_an, L.X_A2C, X, mem[L.M_A2], inv_h, valid, P,
+                             dX)
     z3 = x3 - alpha2
 
     if paper and kind == L.CTRL_BC:

@@ -56,11 +56,13 @@ def _rhs_lanes(x1, x2, x3, yd, dyd, ddyd, dddyd, D1, D2, C, o1, o2, o3):
         g = kb2 - 3.0 * zc * zc
         da1 = -k1 * z1d * g + ddyd
         dda1 = -k1 * (z1dd * g - 6.0 * zc * z1d * z1d) + dddyd
-        bar = zc / den
-        dbar = z1d * (kb2 + zc * zc) / (den * den)
+        inv_den = 1.0 / den
+        bar = zc * inv_den
+        dbar = z1d * (kb2 + zc * zc) * (inv_den * inv_den)
         z2 = X2 - alpha1
-        alpha2 = (n2 * X2 - k2 * z2 + da1 - bar - 0.0) / n1
-        da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - dbar - 0.0) / n1
+        inv1 = 1.0 / n1
+        alpha2 = (n2 * X2 - k2 * z2 + da1 - bar - 0.0) * inv1
+        da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - dbar - 0.0) * inv1
         z3 = X3 - alpha2
         Q = (n3 * X2 + n4 * X3 - 0.0 + da2 - k3 * z3 - n1 * z2) / n5
         o1[j] = X2

@@ -2,7 +2,7 @@
 benchmarks, never used by the product.
 
 They are what a researcher would write for one fixed configuration: every state, gain and signal
-a local scalar, one ``sin``/``cos`` pair per distinct stage time shared by the three sine sources
+a local scalar, one sin/cos pair per distinct stage time shared by the three sine sources
 (y_d, Delta_1, Delta_2 all have 1 Hz and phase 0), no workspace arrays, no dispatch on switches,
 no run-time checks, the valve voltage computed only on logged rows. They perform the library's
 floating-point operations in the library's order, so their trajectories agree with
@@ -28,6 +28,7 @@ from numba import njit, prange
 
 import ehss
 from ehss import _layout as L
+from ehss.signals import _INV_TWO_PI, sincos_cycles
 
 HAND_LOG = ("t", "y_d", "x1", "x2", "x3", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1",
             "Delta_hat2", "Q_L", "u")
@@ -43,11 +44,10 @@ def paper_constants(name: str = "ESMO-OCNCS") -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=True, inline="always")
 def _sources(t):
-    """y_d, its three derivatives, Delta_1, Delta_2 at t: one sin/cos pair for all three sines."""
-    w = 2.0 * math.pi
-    ph = w * t + 0.0
-    s = math.sin(ph)
-    c = math.cos(ph)
+    """y_d, its three derivatives, Delta_1, Delta_2 at t: one sin/cos pair for all three sines
+    (the library's straight-line sincos, so that both sides compute the same bits)."""
+    w = 2.0 * math.pi * 1.0
+    s, c = sincos_cycles(1.0 * t + 0.0 * _INV_TWO_PI)
     yd = 0.01 * s
     dyd = 0.01 * w * c
     ddyd = -0.01 * w * w * s
@@ -84,11 +84,13 @@ def _esmo_ocncs_rhs(x1, x2, x3, xh1, xh2, xh3, dh1, dh2, yd, dyd, ddyd, dddyd, D
     g = kb2 - 3.0 * zc * zc
     da1 = -k1 * z1d * g + ddyd
     dda1 = -k1 * (z1dd * g - 6.0 * zc * z1d * z1d) + dddyd
-    bar = zc / den
-    dbar = z1d * (kb2 + zc * zc) / (den * den)
+    inv_den = 1.0 / den
+    bar = zc * inv_den
+    dbar = z1d * (kb2 + zc * zc) * (inv_den * inv_den)
     z2 = x2 - alpha1
-    alpha2 = (n2 * x2 - k2 * z2 + da1 - bar - dh1) / n1
-    da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - dbar - r1) / n1
+    inv1 = 1.0 / n1
+    alpha2 = (n2 * x2 - k2 * z2 + da1 - bar - dh1) * inv1
+    da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - dbar - r1) * inv1
     z3 = x3 - alpha2
     Q = (n3 * x2 + n4 * x3 - dh2 + da2 - k3 * z3 - n1 * z2) / n5
     # plant (5) with Q_L as input, true thetas
@@ -244,11 +246,13 @@ def _ocncs_rhs(x1, x2, x3, yd, dyd, ddyd, dddyd, D1, D2, th1, th2, th3, th4, th5
     g = kb2 - 3.0 * zc * zc
     da1 = -k1 * z1d * g + ddyd
     dda1 = -k1 * (z1dd * g - 6.0 * zc * z1d * z1d) + dddyd
-    bar = zc / den
-    dbar = z1d * (kb2 + zc * zc) / (den * den)
+    inv_den = 1.0 / den
+    bar = zc * inv_den
+    dbar = z1d * (kb2 + zc * zc) * (inv_den * inv_den)
     z2 = x2 - alpha1
-    alpha2 = (n2 * x2 - k2 * z2 + da1 - bar - 0.0) / n1
-    da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - dbar - 0.0) / n1
+    inv1 = 1.0 / n1
+    alpha2 = (n2 * x2 - k2 * z2 + da1 - bar - 0.0) * inv1
+    da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - dbar - 0.0) * inv1
     z3 = x3 - alpha2
     Q = (n3 * x2 + n4 * x3 - 0.0 + da2 - k3 * z3 - n1 * z2) / n5
     return x2, th1 * x3 - th2 * x2 + D1, -th3 * x2 - th4 * x3 + th5 * Q + D2, Q
@@ -357,7 +361,8 @@ def make_bc_rhs():
     n1, n2, n3, n4, n5 = (float(P[i]) for i in range(L.P_M_TH1, L.P_M_TH5 + 1))
     k1, k2, k3 = float(P[L.P_K1]), float(P[L.P_K2]), float(P[L.P_K3])
     w = 2.0 * math.pi
-    sin, cos = math.sin, math.cos
+    sin, cos = math.sin, math.cos  # libm here (the library's sincos agrees to ~1 ulp)
+    inv1 = 1.0 / n1
 
     def rhs(t, x):
         x1, x2, x3 = x[0], x[1], x[2]
@@ -376,8 +381,8 @@ def make_bc_rhs():
         da1 = -k1 * z1d + ddyd
         dda1 = -k1 * z1dd + dddyd
         z2 = x2 - alpha1
-        alpha2 = (n2 * x2 - k2 * z2 + da1 - z1) / n1
-        da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - z1d) / n1
+        alpha2 = (n2 * x2 - k2 * z2 + da1 - z1) * inv1
+        da2 = (n2 * x2d - k2 * (x2d - da1) + dda1 - z1d) * inv1
         z3 = x3 - alpha2
         Q = (n3 * x2 + n4 * x3 + da2 - k3 * z3 - n1 * z2) / n5
         return [x2, th1 * x3 - th2 * x2 + 2.0 * s, -th3 * x2 - th4 * x3 + th5 * Q + 2.0e9 * s]

@@ -39,6 +39,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +51,8 @@ from ehss import _layout as L
 from ehss._version import __version__
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.metrics import compute_metrics
-from ehss.simulation.kernel import NW, WCOLS, simulate_into
+from ehss.simulation import lanes as _lanes
+from ehss.simulation.kernel import NW, WCOLS, simulate_into, workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import (
@@ -72,6 +74,12 @@ __all__ = [
 
 #: Default memory budget of one chunk's log buffer [bytes] (sets the default ``chunk_size``).
 CHUNK_BYTES = 64 * 2**20
+
+#: With ``lanes=None`` (auto), a structure runs in lane groups when the chunk holds at least
+#: ``lanes.LANES`` of its scenarios with this many integration steps in all: about a second of
+#: single-run kernel time on two cores, which pays for compiling its group kernel (some ten
+#: seconds, once per machine: it is cached on disk).
+LANES_MIN_STEPS = 20_000_000
 
 _ROW_BYTES = L.NL * 8
 _METRIC_KEYS = (
@@ -246,12 +254,65 @@ class _Chunk:
         self.stats = _padded_zeros((n, L.NS))
         self.cost = self.I[:, L.I_NSTEPS].astype(np.float64)
 
-    def run(self) -> None:
+    def lane_groups(self, mode: bool | None) -> tuple[list[tuple[tuple, np.ndarray]], np.ndarray]:
+        """Split the chunk into groups of :data:`~ehss.simulation.lanes.LANES` scenarios of one
+        structure, start time, dt, step count and log interval (the last group of a structure
+        filled up by repeating its last scenario) and the scenarios left to the single-run
+        kernel. ``mode``: False, no groups; True, every eligible scenario; None (auto), the
+        structures with at least LANES scenarios and LANES_MIN_STEPS steps in the chunk."""
+        n = len(self.scenarios)
+        if mode is False:
+            return [], np.arange(n, dtype=np.int64)
+        buckets: dict[tuple, list[int]] = {}
+        for k in range(n):
+            if not _lanes.eligible(self.I[k]):
+                continue
+            key = (_lanes.structure_key(self.I[k], self.S[k]), float(self.t0[k]),
+                   float(self.P[k, L.P_DT]), int(self.I[k, L.I_NSTEPS]),
+                   int(self.I[k, L.I_LOG_EVERY]))
+            buckets.setdefault(key, []).append(k)
+        groups = []
+        grouped = np.zeros(n, dtype=bool)
+        for key, ks in buckets.items():
+            if mode is None and (len(ks) < _lanes.LANES
+                                 or len(ks) * key[3] < LANES_MIN_STEPS):
+                continue
+            for a in range(0, len(ks), _lanes.LANES):
+                part = ks[a : a + _lanes.LANES]
+                part = part + [part[-1]] * (_lanes.LANES - len(part))
+                groups.append((key[0], np.array(part, dtype=np.int64)))
+            grouped[ks] = True
+        return groups, np.flatnonzero(~grouped).astype(np.int64)
+
+    def run(self, mode: bool | None = None) -> None:
+        """Run every scenario: the lane groups (:mod:`ehss.simulation.lanes`) on a pool of
+        ``numba.get_num_threads()`` threads, then the rest through :func:`simulate_into` in a
+        ``prange``. Either way each scenario's outputs are the single-run kernel's."""
         workers = numba.get_num_threads()
-        order, starts = _schedule(self.cost, workers)
-        W = _padded_zeros((starts.size - 1, NW, WCOLS))
-        _run_chunk(self.t0, self.X, self.S, self.P, self.I, self.rows, self.offsets, self.stats,
-                   W, order, starts)
+        groups, rest = self.lane_groups(mode)
+        if groups:
+            kernels = {key: _lanes.lane_kernel(key) for key, _ in groups}
+
+            def args(key, idx):
+                return (self.t0[idx[0]], self.X, self.S, self.P, self.I, self.rows,
+                        self.offsets, self.stats, idx, _lanes.buffer(len(key[1])), workspace())
+
+            for key, idx in groups:  # compile (or load from the cache) before the threads start
+                kernels[key].compile(tuple(numba.typeof(a) for a in args(key, idx)))
+
+            def work(g: int) -> None:
+                key, idx = groups[g]
+                kernels[key](*args(key, idx))
+
+            order = sorted(range(len(groups)), key=lambda g: -self.cost[groups[g][1][0]])
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                list(pool.map(work, order))
+        if rest.size:
+            cost = self.cost[rest]
+            order, starts = _schedule(cost, workers)
+            W = _padded_zeros((starts.size - 1, NW, WCOLS))
+            _run_chunk(self.t0, self.X, self.S, self.P, self.I, self.rows, self.offsets,
+                       self.stats, W, rest[order], starts)
 
     def log(self, k: int, window=None) -> np.ndarray:
         """Rows logged by scenario k (a view into the chunk buffer), those with t in
@@ -395,8 +456,10 @@ def simulate_batch(
     chunk_size: int | None = None,
     threads: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    lanes: bool | None = None,
 ):
-    """Simulate many scenarios, in parallel over scenarios, through the single-run kernel.
+    """Simulate many scenarios: vectorised across scenarios of one structure and in parallel
+    over threads, with the single-run kernel's laws and results.
 
     Parameters
     ----------
@@ -423,6 +486,15 @@ def simulate_batch(
         default: numba's current setting. Results do not depend on it.
     progress : callable or None
         Called as ``progress(done, total)`` after every chunk.
+    lanes : bool or None
+        Whether continuous-study scenarios of one structure (controller, observer, modes,
+        plant model, signal terms, dt, duration and log rate; any parameter values) run
+        :data:`~ehss.simulation.lanes.LANES` at a time in SIMD registers
+        (:mod:`ehss.simulation.lanes`, about 3x the throughput). None (default): when a
+        structure has at least LANES scenarios and :data:`LANES_MIN_STEPS` steps in a chunk
+        (its group kernel compiles once per machine, some ten seconds). True: always. False:
+        never (every scenario through the single-run kernel in a ``prange``). Sampled-data
+        scenarios always take the single-run kernel. Results do not depend on it.
 
     Returns
     -------
@@ -446,8 +518,11 @@ def simulate_batch(
     ------
     ParameterError
         Before anything runs: an item is not a Scenario, a barrier law would start at
-        |z_1(0)| >= k_b, or ``window``, ``chunk_size``, ``threads`` are invalid.
+        |z_1(0)| >= k_b, or ``window``, ``chunk_size``, ``threads``, ``lanes`` are invalid.
     """
+    if lanes is not None and not isinstance(lanes, bool):
+        raise ParameterError(f"lanes must be True, False or None (auto), got {lanes!r}",
+                             field="lanes", value=lanes)
     win = _check_window(window)
     items = _check_scenarios(scenarios, win)
     nthreads = _check_threads(threads)
@@ -478,7 +553,7 @@ def simulate_batch(
         files: list[str] = []
         for c, (a, b) in enumerate(bounds):
             chunk = _Chunk(items[a:b], a)
-            chunk.run()
+            chunk.run(lanes)
             if metrics_only:
                 table = _table([chunk.metrics_row(k, win) for k in range(b - a)])
                 tables.append(table)

@@ -1,0 +1,494 @@
+"""The batch kernel: the continuous RK4 loop of :func:`~ehss.simulation.kernel.simulate_into`
+advancing ``LANES`` scenarios at once, in SIMD registers.
+
+Why
+---
+One scenario's RK4 step is a chain of dependent divisions and multiplications that keeps a core
+waiting on latencies (``benchmarks/bench_lanes.py``). Scenarios of one structure (same
+controller, observer, modes, step count and signal terms; any parameters, gains, amplitudes,
+frequencies) run the same instructions on different numbers, so the batch runner packs them
+``LANES`` to a group and this kernel evaluates each law once per group with every value a vector
+of ``LANES`` scenarios: AVX/AVX-512 units do four or eight scenarios' arithmetic per
+instruction.
+
+How, without a second copy of any law
+-------------------------------------
+The state of a group lives in one flat buffer ``B``: entry ``(row, lane)`` at ``row * LANES +
+lane``, with every row offset a compile-time constant. :func:`lane_view` gives lane ``j`` of a
+block of rows as an ordinary 1-D array (stride ``LANES``), and the stage loop calls the very
+:func:`~ehss.simulation.kernel.closed_loop_rhs` of the single-run kernel on those views,
+``for j in range(LANES)``. After numba inlines the laws, LLVM sees one loop over lanes whose
+loads and stores are at constant distances, proves they do not overlap and vectorises it. Two
+things make that possible and are why this kernel is generated per structure
+(:func:`lane_kernel`):
+
+* the switch vector I is a compile-time constant of the generated kernel, so every mode dispatch
+  of the laws (controller kind, observer, derivative mode, feed, plant) folds away and the lane
+  loop has no branch the vectorizer cannot turn into a select;
+* the signals are evaluated by :func:`ehss.signals.term_values`, whose sine is straight-line
+  arithmetic (:func:`ehss.signals.sincos_cycles`), not a libm call.
+
+It is compiled with ``error_model="numpy"`` (a division by zero gives inf/NaN, which the
+post-step check reports as a non-finite state, instead of raising). Each generated kernel is
+cached on disk like every other (numba keys closures by their constants), so a structure
+compiles once per machine.
+
+The results are the single-run kernel's bit for bit: the same laws, the same operations in the
+same order (IEEE vector arithmetic rounds as scalar arithmetic does; no fast-math, no
+contraction), the same signal values. ``tests/test_lanes.py`` checks it per structure.
+
+Scope: the continuous study (``I_SAMPLED = 0``) without sensor sampling; sampled-data
+scenarios, whose control instants and sensor chain are per-scenario work, run through the
+single-run kernel in the batch runner's ``prange``.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
+
+from ehss import _layout as L
+from ehss._jit import inline_law
+from ehss.controllers.laws import clamp_adaptive
+from ehss.plant.dynamics import lumped_uncertainty
+from ehss.signals import sincos_cycles, sine_cycles, sine_values, term_values
+from ehss.simulation.kernel import (
+    _check,
+    _write_log,
+    active_states,
+    closed_loop_rhs,
+    init_command_filters,
+)
+
+LANES = 8
+"""Scenarios per group: one AVX-512 register of float64 (two AVX2 registers)."""
+
+# ----------------------------------------------------------------------------- buffer layout
+# rows of the group buffer B (each row holds LANES values, one per scenario)
+R_X = 0  # state X
+R_XS = R_X + L.NX  # stage input state (X at stage 0, X + h k afterwards)
+R_K = R_XS + L.NX  # stage output dX (never cleared: absent blocks stay zero, as in the kernel)
+R_K1 = R_K + L.NX  # the four stage derivatives
+R_K2 = R_K1 + L.NX
+R_K3 = R_K2 + L.NX
+R_K4 = R_K3 + L.NX
+R_SV = R_K4 + L.NX  # signals at the stage time
+R_MEM = R_SV + L.NSV
+R_AUX = R_MEM + L.NM
+R_INJ = R_AUX + L.NA
+R_IO = R_INJ + L.NO
+R_MAXZ1 = R_IO + L.NO  # running max |z1| (the kernel's stats[S_MAXZ1])
+R_FLAG = R_MAXZ1 + 1  # 1.0: the post-step check needs a closer look at this lane
+R_SC = R_FLAG + 1  # sin and cos of the last sine row evaluated
+R_P = R_SC + 2  # parameters
+R_S = R_P + L.NP  # signal table: row r, column c at R_S + r * SIG_COLS + c; then, at
+# R_S + NROW * SIG_COLS + r, 1.0 when sine row r has the frequency and phase of the sine row
+# before it in every lane (it reuses R_SC, as eval_signals does)
+
+
+def buffer_rows(n_signal_rows: int) -> int:
+    """Rows of the group buffer for a signal table of ``n_signal_rows`` rows (the table, then
+    one sharing flag per row)."""
+    return R_S + n_signal_rows * (L.SIG_COLS + 1)
+
+
+def buffer(n_signal_rows: int) -> np.ndarray:
+    """A zeroed group buffer (flat, 64-byte aligned so lane rows are whole vectors)."""
+    n = buffer_rows(n_signal_rows) * LANES
+    raw = np.zeros(n + 8)
+    off = (-raw.ctypes.data % 64) // 8
+    return raw[off : off + n]
+
+
+@intrinsic
+def lane_view(typingctx, base, start, n):
+    """``base[start : start + n * LANES : LANES]`` as a 1-D array view, built without the
+    bounds clamping of a slice (which would hide from LLVM that consecutive lanes are
+    consecutive addresses). The caller guarantees the range lies inside ``base``."""
+    rettype = types.Array(types.float64, 1, "A")
+    sig = rettype(base, start, n)
+
+    def codegen(context, builder, sig, args):
+        ary = make_array(sig.args[0])(context, builder, args[0])
+        out = make_array(sig.return_type)(context, builder)
+        populate_array(
+            out,
+            data=builder.gep(ary.data, [args[1]]),
+            shape=cgutils.pack_array(builder, [args[2]]),
+            strides=cgutils.pack_array(builder, [context.get_constant(types.intp, 8 * LANES)]),
+            itemsize=context.get_constant(types.intp, 8),
+            meminfo=None,
+        )
+        return out._getvalue()
+
+    return sig, codegen
+
+
+@intrinsic
+def stack_buffer(typingctx, n):
+    """A float64 array of ``n`` (a compile-time constant) entries on the stack of the calling
+    compiled function, uninitialised. LLVM knows it aliases nothing else, so a loop that stores
+    into it and loads from the group buffer vectorises, and it keeps values that are not needed
+    after the loop in registers instead of memory."""
+    if not isinstance(n, types.IntegerLiteral):
+        return None
+    size = n.literal_value
+    sig = types.Array(types.float64, 1, "C")(n)
+
+    def codegen(context, builder, sig, args):
+        ptr = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=size)
+        out = make_array(sig.return_type)(context, builder)
+        populate_array(
+            out,
+            data=ptr,
+            shape=cgutils.pack_array(builder, [context.get_constant(types.intp, size)]),
+            strides=cgutils.pack_array(builder, [context.get_constant(types.intp, 8)]),
+            itemsize=context.get_constant(types.intp, 8),
+            meminfo=None,
+        )
+        return out._getvalue()
+
+    return sig, codegen
+
+
+_JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
+
+
+def structure_key(I: np.ndarray, S: np.ndarray) -> tuple:
+    """What a generated kernel is specialised on: the switches the laws read (not the step
+    count, log interval, control period, delay or sensor noise keys, which the kernel reads at
+    run time or the continuous loop does not use) and the kind and channel of every signal
+    row."""
+    sw = [int(v) for v in I]
+    for i in (L.I_NSTEPS, L.I_LOG_EVERY, L.I_M, L.I_DELAY, L.I_KEY_X, L.I_KEY_P1, L.I_KEY_P2):
+        sw[i] = 0
+    kinds = [int(v) for v in S[:, 1]]
+    while kinds and kinds[-1] == L.SK_NONE:  # padding rows of a stacked table
+        kinds.pop()
+    chans = tuple(int(S[r, 0]) if kinds[r] != L.SK_NONE else 0 for r in range(len(kinds)))
+    return tuple(sw), tuple(kinds), chans
+
+
+def eligible(I: np.ndarray) -> bool:
+    """Whether a scenario with switches I can run in a lane group."""
+    return int(I[L.I_SAMPLED]) == 0 and int(I[L.I_SENSORS]) == 0
+
+
+@cache
+def lane_kernel(key: tuple):
+    """The group kernel for one structure (a :func:`structure_key`)."""
+    SW, KINDS, CHANS = key
+    NROW = len(KINDS)
+    NXA = int(active_states(np.asarray(SW, dtype=np.int64)))
+    FULL = NXA > L.X_CTRL
+    NAX = L.NX if FULL else L.X_CTRL  # rows the RK4 stage and update loops cover
+    NTERMS = L.NA + L.NO + L.NO  # AUX, INJ, IO rows (consecutive in B)
+
+    @njit(**_JIT)
+    def stage(t, B, persist):
+        """The closed loop of every lane at (t, XS, SV) into K; with ``persist`` also its terms
+        (AUX, INJ, IO: the log and the numeric derivatives need them at the major step). The
+        other stages keep those terms on the stack, where they cost no memory traffic."""
+        aux = stack_buffer(NTERMS)
+        inj = aux[L.NA : L.NA + L.NO]
+        io = aux[L.NA + L.NO :]
+        aux2 = stack_buffer(NTERMS)
+        inj2 = aux2[L.NA : L.NA + L.NO]
+        io2 = aux2[L.NA + L.NO :]
+        H = LANES // 2
+        # lanes j and j + LANES/2 in one iteration: two independent dependency chains
+        # interleaved in the instruction stream (one is latency-bound: divisions)
+        for j in range(H):
+            for i in range(NTERMS):
+                aux[i] = 0.0
+                aux2[i] = 0.0
+            closed_loop_rhs(
+                t,
+                lane_view(B, R_XS * LANES + j, L.NX),
+                lane_view(B, R_SV * LANES + j, L.NSV),
+                lane_view(B, R_P * LANES + j, L.NP),
+                SW,
+                lane_view(B, R_MEM * LANES + j, L.NM),
+                lane_view(B, R_K * LANES + j, L.NX),
+                aux,
+                inj,
+                io,
+            )
+            closed_loop_rhs(
+                t,
+                lane_view(B, R_XS * LANES + j + H, L.NX),
+                lane_view(B, R_SV * LANES + j + H, L.NSV),
+                lane_view(B, R_P * LANES + j + H, L.NP),
+                SW,
+                lane_view(B, R_MEM * LANES + j + H, L.NM),
+                lane_view(B, R_K * LANES + j + H, L.NX),
+                aux2,
+                inj2,
+                io2,
+            )
+            if persist:
+                for i in range(NTERMS):
+                    B[(R_AUX + i) * LANES + j] = aux[i]
+                    B[(R_AUX + i) * LANES + j + H] = aux2[i]
+
+    @njit(**_JIT)
+    def signals(t, B):
+        """:func:`ehss.signals.eval_signals` of every lane at t into SV: row by row, in order,
+        with the same functions (and the same reuse of a sine's sin and cos)."""
+        for i in range(L.NSV):
+            for j in range(LANES):
+                B[(R_SV + i) * LANES + j] = 0.0
+        for r in range(NROW):
+            kind = KINDS[r]
+            if kind == L.SK_NONE:
+                continue
+            ch = CHANS[r]
+            o = (R_S + r * L.SIG_COLS) * LANES
+            if kind == L.SK_SINE:
+                if B[(R_S + NROW * L.SIG_COLS + r) * LANES] == 0.0:  # not shared
+                    for j in range(LANES):
+                        sn, cs = sincos_cycles(
+                            sine_cycles(B[o + 3 * LANES + j], B[o + 4 * LANES + j], t)
+                        )
+                        B[R_SC * LANES + j] = sn
+                        B[(R_SC + 1) * LANES + j] = cs
+                if ch == L.SIG_REF:
+                    for j in range(LANES):
+                        v, d1, d2, d3 = sine_values(B[o + 2 * LANES + j], B[o + 3 * LANES + j],
+                                                    B[R_SC * LANES + j],
+                                                    B[(R_SC + 1) * LANES + j])
+                        B[(R_SV + L.SV_YD) * LANES + j] += v
+                        B[(R_SV + L.SV_DYD) * LANES + j] += d1
+                        B[(R_SV + L.SV_DDYD) * LANES + j] += d2
+                        B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
+                else:
+                    for j in range(LANES):
+                        B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * B[R_SC * LANES + j]
+            elif ch == L.SIG_REF:
+                for j in range(LANES):
+                    v, d1, d2, d3 = term_values(
+                        kind, B[o + 2 * LANES + j], B[o + 3 * LANES + j], B[o + 4 * LANES + j],
+                        B[o + 5 * LANES + j], B[o + 6 * LANES + j], t,
+                    )
+                    B[(R_SV + L.SV_YD) * LANES + j] += v
+                    B[(R_SV + L.SV_DYD) * LANES + j] += d1
+                    B[(R_SV + L.SV_DDYD) * LANES + j] += d2
+                    B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
+            else:
+                for j in range(LANES):
+                    v, _d1, _d2, _d3 = term_values(
+                        kind, B[o + 2 * LANES + j], B[o + 3 * LANES + j], B[o + 4 * LANES + j],
+                        B[o + 5 * LANES + j], B[o + 6 * LANES + j], t,
+                    )
+                    B[(R_SV + ch) * LANES + j] += v
+
+    @inline_law
+    def keep(B, rk):
+        """Copy the stage output K to the stage derivative rows rk (after the last stage)."""
+        for i in range(NAX):
+            for j in range(LANES):
+                B[(rk + i) * LANES + j] = B[(R_K + i) * LANES + j]
+
+    @inline_law
+    def keep_advance(B, rk, h):
+        """Copy the stage output K to the stage derivative rows rk and set the next stage's
+        input XS = X + h K over the integrated rows."""
+        for i in range(NAX):
+            for j in range(LANES):
+                kv = B[(R_K + i) * LANES + j]
+                B[(rk + i) * LANES + j] = kv
+                B[(R_XS + i) * LANES + j] = B[(R_X + i) * LANES + j] + h * kv
+
+    @inline_law
+    def update(B, dt):
+        """The RK4 update of X, in the kernel's order of operations."""
+        c = dt / 6.0
+        for i in range(NAX):
+            for j in range(LANES):
+                B[(R_X + i) * LANES + j] += c * (
+                    B[(R_K1 + i) * LANES + j]
+                    + 2.0 * B[(R_K2 + i) * LANES + j]
+                    + 2.0 * B[(R_K3 + i) * LANES + j]
+                    + B[(R_K4 + i) * LANES + j]
+                )
+
+    @inline_law
+    def remember(t, B):
+        """What numeric derivatives and the velocity difference need, at the major step."""
+        for j in range(LANES):
+            B[(R_MEM + L.M_T) * LANES + j] = t
+            B[(R_MEM + L.M_A1) * LANES + j] = B[(R_AUX + L.A_ALPHA1) * LANES + j]
+            B[(R_MEM + L.M_A2) * LANES + j] = B[(R_AUX + L.A_ALPHA2) * LANES + j]
+            B[(R_MEM + L.M_X1) * LANES + j] = B[(R_X + L.X_X1) * LANES + j]
+            B[(R_MEM + L.M_V) * LANES + j] = B[(R_IO + 3) * LANES + j]
+            B[(R_MEM + L.M_N) * LANES + j] += 1.0
+
+    @njit(**_JIT)
+    def screen(B):
+        """Vectorised part of the post-step check: running max |z1| and whether a lane may
+        have failed (non-finite state, a state past its limit, |z1| >= k_b); returns the
+        number of flagged lanes, which :func:`ehss.simulation.kernel._check` then examines."""
+        count = 0  # an integer sum: LLVM vectorises it (a float sum it may not reorder)
+        for j in range(LANES):
+            nan = 0.0
+            for i in range(NXA):
+                nan += B[(R_X + i) * LANES + j] * 0.0  # NaN if any state is inf or NaN
+            x1 = B[(R_X + L.X_X1) * LANES + j]
+            z1 = abs(x1 - B[(R_SV + L.SV_YD) * LANES + j])
+            kb = B[(R_P + L.P_KB) * LANES + j]
+            # | not 'or': no short-circuit branches, so the loop vectorises
+            broken = (
+                (nan != 0.0)
+                | (abs(x1) > B[(R_P + L.P_X1LIM) * LANES + j])
+                | (abs(B[(R_X + L.X_X2) * LANES + j]) > B[(R_P + L.P_X2LIM) * LANES + j])
+                | (abs(B[(R_X + L.X_X3) * LANES + j]) > B[(R_P + L.P_X3LIM) * LANES + j])
+            )
+            m = B[R_MAXZ1 * LANES + j]
+            # as _check: the max is not updated by a step that ends the run as broken
+            whole = not broken
+            B[R_MAXZ1 * LANES + j] = z1 if (z1 > m) & whole else m
+            bad = broken | ((kb > 0.0) & (z1 >= kb))
+            B[R_FLAG * LANES + j] = 1.0 if bad else 0.0
+            count += 1 if bad else 0
+        return count
+
+    @njit(**_JIT)
+    def clamp(B):
+        for j in range(LANES):
+            clamp_adaptive(lane_view(B, R_X * LANES + j, L.NX),
+                           lane_view(B, R_P * LANES + j, L.NP), SW)
+
+    @njit(**_JIT)
+    def finish(i, j, B, X, stats, status, k, nlog):
+        """Hand lane j's outcome back to scenario i (as :func:`simulate_into` leaves it)."""
+        for r in range(L.NX):
+            X[i, r] = B[(R_X + r) * LANES + j]
+        m = B[R_MAXZ1 * LANES + j]
+        if m > stats[i, L.S_MAXZ1]:
+            stats[i, L.S_MAXZ1] = m
+        stats[i, L.S_STATUS] = status
+        stats[i, L.S_STEP] = k
+        stats[i, L.S_NLOG] = nlog
+
+    @njit(**_JIT)
+    def run(t0, X, S, P, I, rows, offsets, stats, idx, B, Wk):
+        """Run scenarios ``idx`` (LANES indices into the stacked chunk arrays; an index may
+        repeat to fill the group, only its first lane reports) from t0 for I[i, I_NSTEPS]
+        steps, writing logs, stats and the final state as :func:`simulate_into` does."""
+        dt = P[idx[0], L.P_DT]
+        n = I[idx[0], L.I_NSTEPS]
+        every = I[idx[0], L.I_LOG_EVERY]
+        nlog_max = offsets[idx[0] + 1] - offsets[idx[0]]
+        for v in range(B.shape[0]):
+            B[v] = 0.0
+        # lane state in Wk[F]: 1 running, 0 stopped (reported), -1 a repeated index (filler)
+        F = Wk.shape[0] - 1
+        alive = 0
+        for j in range(LANES):
+            first = j == 0 or idx[j] != idx[j - 1]
+            Wk[F, j] = 1.0 if first else -1.0
+            if first:
+                alive += 1
+        for j in range(LANES):
+            i = idx[j]
+            if Wk[F, j] != 1.0:
+                continue
+            for c in range(L.NS):
+                stats[i, c] = 0.0
+            stats[i, L.S_FIRSTVIOL] = -1.0
+            init_command_filters(t0, X[i], S[i], P[i], I[i], Wk)
+        for j in range(LANES):
+            i = idx[j]
+            for r in range(L.NX):
+                B[(R_X + r) * LANES + j] = X[i, r]
+            for r in range(L.NP):
+                B[(R_P + r) * LANES + j] = P[i, r]
+            for r in range(NROW):
+                for c in range(L.SIG_COLS):
+                    B[(R_S + r * L.SIG_COLS + c) * LANES + j] = S[i, r, c]
+            B[R_FLAG * LANES + j] = 0.0
+        # sine rows that reuse the previous sine row's sin and cos in every lane
+        last = -1
+        for r in range(NROW):
+            if KINDS[r] != L.SK_SINE:
+                continue
+            same = last >= 0
+            for j in range(LANES):
+                i = idx[j]
+                if S[i, r, 3] != S[i, last, 3] or S[i, r, 4] != S[i, last, 4]:
+                    same = False
+            B[(R_S + NROW * L.SIG_COLS + r) * LANES] = 1.0 if same else 0.0
+            last = r
+        signals(t0, B)
+        nlog = 0
+        next_log = 0
+        k = 0
+        while True:
+            t = t0 + k * dt
+            for r in range(L.NX):
+                for j in range(LANES):
+                    B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
+            stage(t, B, True)
+            if k == next_log or k == n:
+                next_log += every
+                for j in range(LANES):
+                    if Wk[F, j] != 1.0:
+                        continue
+                    i = idx[j]
+                    if nlog < nlog_max:
+                        Xj = lane_view(B, R_X * LANES + j, L.NX)
+                        Pj = lane_view(B, R_P * LANES + j, L.NP)
+                        io = lane_view(B, R_IO * LANES + j, L.NO)
+                        d1, d2 = lumped_uncertainty(Xj, lane_view(B, R_K * LANES + j, L.NX),
+                                                    io[1], Pj)
+                        _write_log(rows[offsets[i] + nlog], t, Xj,
+                                   lane_view(B, R_SV * LANES + j, L.NSV),
+                                   lane_view(B, R_AUX * LANES + j, L.NA),
+                                   lane_view(B, R_INJ * LANES + j, L.NO), io, d1, d2,
+                                   lane_view(B, R_MEM * LANES + j, L.NM), Pj, SW)
+                if nlog < nlog_max:
+                    nlog += 1
+            if k == n:
+                break
+            remember(t, B)
+            signals(t + 0.5 * dt, B)
+            for r in range(NAX, L.NX):  # rows the stages do not integrate read as zero
+                for j in range(LANES):
+                    B[(R_XS + r) * LANES + j] = 0.0
+            keep_advance(B, R_K1, 0.5 * dt)
+            stage(t + 0.5 * dt, B, False)
+            keep_advance(B, R_K2, 0.5 * dt)
+            stage(t + 0.5 * dt, B, False)
+            keep_advance(B, R_K3, dt)
+            signals(t + dt, B)
+            stage(t + dt, B, False)
+            keep(B, R_K4)
+            update(B, dt)
+            clamp(B)
+            k += 1
+            if screen(B) > 0:
+                for j in range(LANES):
+                    if Wk[F, j] != 1.0 or B[R_FLAG * LANES + j] == 0.0:
+                        continue
+                    i = idx[j]
+                    status = _check(lane_view(B, R_X * LANES + j, L.NX), t0 + k * dt,
+                                    lane_view(B, R_SV * LANES + j, L.NSV),
+                                    lane_view(B, R_P * LANES + j, L.NP), SW, stats[i], NXA)
+                    if status != L.ST_OK:
+                        finish(i, j, B, X, stats, status, k, nlog)
+                        Wk[F, j] = 0.0
+                        alive -= 1
+                if alive == 0:
+                    return
+        for j in range(LANES):
+            if Wk[F, j] == 1.0:
+                finish(idx[j], j, B, X, stats, L.ST_OK, k, nlog)
+
+    run.parts = {"stage": stage, "signals": signals, "screen": screen}
+    return run
+

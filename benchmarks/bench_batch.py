@@ -1,16 +1,21 @@
 """Batch throughput and memory: many OCNCS scenarios (different gains, references,
 uncertainties, parameter mismatch, seeds) through ``ehss.simulation.batch.simulate_batch``.
 
-    python benchmarks/bench_batch.py [--n 64] [--duration 1] [--dt 1e-5] [--repeat 3]
+    python benchmarks/bench_batch.py [--n 256] [--duration 1] [--dt 1e-5] [--repeat 3]
                                      [--rss-n 10000] [--skip-rss]
 
 Throughput, in scenario-steps per second (integration steps summed over scenarios, divided by
 wall time), best of ``--repeat`` interleaved runs:
 
-* ``simulate_batch(metrics_only=True)`` end to end (packing, kernel, metrics) on 1 and 2 threads;
-* the kernel part alone (the same stacked arrays, the parallel driver only);
+* ``simulate_batch(metrics_only=True)`` end to end (packing, kernel, metrics) with its default
+  (``lanes=None``: these scenarios share one structure, so they run in SIMD lane groups), on all
+  threads and on 1 thread, and with ``lanes=False`` (each scenario through the single-run
+  kernel in a ``prange``);
+* the kernel part alone (the same stacked arrays, the parallel driver only), both ways;
 * a loop of ``ehss.simulate`` calls (what one would do without the batch runner);
 * the hand-written scalar OCNCS kernel of ``handloop.py`` in a ``prange`` (the scalar floor).
+
+The lane and single-run paths are checked to give the same metrics table, bit for bit.
 
 Memory: ``--rss-n`` scenarios of ``--duration`` s run in a child process, once streaming full
 results to disk (``out=``), once as metrics only; the child's peak RSS is printed (the target is
@@ -38,6 +43,7 @@ import numpy as np
 import ehss
 from _common import RSS_SNIPPET, interleaved, machine, parse_tag, run_child
 from ehss.simulation.batch import _Chunk, simulate_batch
+from ehss.simulation.lanes import LANES
 from handloop import run_hand_ocncs_many
 
 
@@ -76,7 +82,7 @@ print('STEPS', steps)
 
 def main(argv=None) -> float:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=64)
+    ap.add_argument("--n", type=int, default=256)
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--dt", type=float, default=1e-5)
     ap.add_argument("--repeat", type=int, default=3)
@@ -88,7 +94,8 @@ def main(argv=None) -> float:
     scs = scenarios(args.n, args.duration, args.dt)
     # compile / load from cache
     warm = scenarios(2, 1e-2, args.dt)
-    simulate_batch(warm, metrics_only=True)
+    simulate_batch(warm, metrics_only=True, lanes=True)
+    simulate_batch(warm, metrics_only=True, lanes=False)
     ehss.simulate(warm[0])
     P, _I, _S, X0 = ehss.paper_setup("OCNCS").pack()
     PP = np.tile(P, (args.n, 1))
@@ -96,26 +103,32 @@ def main(argv=None) -> float:
     run_hand_ocncs_many(PP[:2], XX[:2], 1e-2, args.dt, 1e3)
 
     table = simulate_batch(scs, metrics_only=True)
+    scalar = simulate_batch(scs, metrics_only=True, lanes=False)
+    same = all(np.array_equal(table[k], scalar[k], equal_nan=table[k].dtype.kind == "f")
+               for k in table)
     steps = int(table["steps"].sum())
     ok = int(np.sum(table["status"] == "ok"))
+    groups, rest = _Chunk(scs, 0).lane_groups(None)
     print(f"{args.n} OCNCS scenarios of {args.duration} s at dt = {args.dt} s, log 1 kHz: "
-          f"{ok} ran to the end, {steps} scenario-steps in all; best of {args.repeat}")
+          f"{ok} ran to the end, {steps} scenario-steps in all; default path: {len(groups)} "
+          f"lane groups of {LANES}, {rest.size} single runs; metrics of lane groups and single "
+          f"runs bit-identical: {same}; best of {args.repeat}")
 
-    def batch(threads):
+    def batch(threads, lanes=None):
         def run():
             t0 = time.perf_counter()
-            simulate_batch(scs, metrics_only=True, threads=threads)
+            simulate_batch(scs, metrics_only=True, threads=threads, lanes=lanes)
             return time.perf_counter() - t0
         return run
 
-    def kernel_only(threads):
+    def kernel_only(threads, lanes=None):
         def run():
             prev = numba.get_num_threads()
             numba.set_num_threads(threads)
             try:
                 chunk = _Chunk(scs, 0)
                 t0 = time.perf_counter()
-                chunk.run()
+                chunk.run(lanes)
                 return time.perf_counter() - t0
             finally:
                 numba.set_num_threads(prev)
@@ -139,8 +152,10 @@ def main(argv=None) -> float:
         return run
 
     cases = {f"simulate_batch, {top} threads": batch(top), "simulate_batch, 1 thread": batch(1),
+             f"simulate_batch lanes=False, {top} thr": batch(top, False),
+             "simulate_batch lanes=False, 1 thread": batch(1, False),
              f"kernel part only, {top} threads": kernel_only(top),
-             "kernel part only, 1 thread": kernel_only(1),
+             f"kernel part only lanes=False, {top} thr": kernel_only(top, False),
              "loop of ehss.simulate (1 thread)": loop,
              f"hand scalar kernel, prange, {top} threads": hand(top),
              "hand scalar kernel, 1 thread": hand(1)}
@@ -166,9 +181,10 @@ def main(argv=None) -> float:
               f" {cores[k]:.2f} cores busy)")
     b2, b1 = rate[f"simulate_batch, {top} threads"], rate["simulate_batch, 1 thread"]
     share = 1 - best[f"kernel part only, {top} threads"] / best[f"simulate_batch, {top} threads"]
+    s2 = rate[f"simulate_batch lanes=False, {top} thr"]
     print(f"thread scaling {b2 / b1:.2f}x; Python share (packing + metrics) of the batch call: "
-          f"{share:.0%}; batch vs loop of simulate: "
-          f"{b2 / rate['loop of ehss.simulate (1 thread)']:.2f}x")
+          f"{share:.0%}; lane groups vs single-run kernel: {b2 / s2:.2f}x; batch vs loop of "
+          f"simulate: {b2 / rate['loop of ehss.simulate (1 thread)']:.2f}x")
 
     if not args.skip_rss:
         bench = str(Path(__file__).resolve().parent)

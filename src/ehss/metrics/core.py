@@ -28,6 +28,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -239,12 +240,19 @@ def _cv(e: np.ndarray) -> float:
     return s / m
 
 
+@functools.lru_cache(maxsize=256)
+def _t_quantile(p: float, dof: int) -> float:
+    """Student-t quantile (cached: a batch scores many runs of the same length, and one
+    scipy ppf call costs more than the rest of the metrics of a 1000-sample run)."""
+    return float(stats.t.ppf(p, dof))
+
+
 def _ci(e: np.ndarray, level: float) -> tuple[float, float]:
     n = e.size
     m = float(e.mean())
     if n < 2:
         return float("nan"), float("nan")
-    q = float(stats.t.ppf(0.5 * (1.0 + level), n - 1))
+    q = _t_quantile(0.5 * (1.0 + level), n - 1)
     half = q * float(np.std(e, ddof=1)) / math.sqrt(n)
     return m - half, m + half
 

@@ -69,11 +69,19 @@ def run_child(code: str, env: dict | None = None, timeout: float | None = None):
 
 
 RSS_SNIPPET = (
-    "import resource, sys; "
-    "print('PEAK_RSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024); "
-    "sys.stdout.flush()"
+    "import resource, sys\n"
+    "try:\n"
+    "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')]\n"
+    "    peak = int(hwm[0].split()[1]) * 1024\n"
+    "except (OSError, IndexError):\n"
+    "    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024\n"
+    "print('PEAK_RSS', peak)\n"
+    "sys.stdout.flush()\n"
 )
-"""Code a child appends to report its own peak resident set size (Linux: ru_maxrss in KiB)."""
+"""Code a child appends to report its own peak resident set size: VmHWM of /proc/self/status,
+the high-water mark of the child's own memory (``ru_maxrss`` would do on Linux only for a
+child of a small parent: it keeps the maximum across ``execve``, so a child started by a big
+parent reports at least the parent's size)."""
 
 
 def parse_tag(out: str, tag: str) -> float:

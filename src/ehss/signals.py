@@ -91,12 +91,10 @@ def sine_values(a, f, s, c):
 
 
 @inline_law
-def term_values(kind, a, c3, c4, c5, c6, t):
-    """Value and first three time derivatives of one signal term (one row of the table: kind,
-    amplitude ``a`` and the kind's columns c3..c6) at time t."""
-    if kind == L.SK_SINE:  # a sin(2 pi f t + phase), f = c3, phase = c4
-        s, c = sincos_cycles(sine_cycles(c3, c4, t))
-        return sine_values(a, c3, s, c)
+def other_term_values(kind, a, c3, c4, c5, c6, t):
+    """Value and first three time derivatives of a signal term that is not a sine (kind,
+    amplitude ``a`` and the kind's columns c3..c6 of its table row) at time t. Kept apart from
+    the sine so that each compiled signal evaluation holds one sincos per kind, not two."""
     if kind == L.SK_CONST:
         return a, 0.0, 0.0, 0.0
     if kind == L.SK_STEP:  # a for t >= c3
@@ -114,6 +112,16 @@ def term_values(kind, a, c3, c4, c5, c6, t):
             return (a * s, a * c * d1, a * (-s * d1 * d1 + c * d2),
                     a * (-c * d1 * d1 * d1 - 3.0 * s * d1 * d2))
     return 0.0, 0.0, 0.0, 0.0
+
+
+@inline_law
+def term_values(kind, a, c3, c4, c5, c6, t):
+    """Value and first three time derivatives of one signal term (one row of the table: kind,
+    amplitude ``a`` and the kind's columns c3..c6) at time t."""
+    if kind == L.SK_SINE:  # a sin(2 pi f t + phase), f = c3, phase = c4
+        s, c = sincos_cycles(sine_cycles(c3, c4, t))
+        return sine_values(a, c3, s, c)
+    return other_term_values(kind, a, c3, c4, c5, c6, t)
 
 
 @law
@@ -145,7 +153,8 @@ def eval_signals(S, t, sv, tmp):
                 last_p = S[r, 4]
             v, d1, d2, d3 = sine_values(S[r, 2], f, s, c)
         else:
-            v, d1, d2, d3 = term_values(kind, S[r, 2], S[r, 3], S[r, 4], S[r, 5], S[r, 6], t)
+            v, d1, d2, d3 = other_term_values(kind, S[r, 2], S[r, 3], S[r, 4], S[r, 5],
+                                              S[r, 6], t)
         ch = int(S[r, 0])
         if ch == L.SIG_REF:
             sv[L.SV_YD] += v

@@ -1,12 +1,21 @@
-"""Many scenarios at once: the compiled kernel in parallel over scenarios, results or metrics
-streamed chunk by chunk.
+"""Many scenarios at once: vectorised across scenarios, in parallel over threads, results or
+metrics streamed chunk by chunk.
 
-:func:`simulate_batch` packs a chunk of scenarios into stacked arrays, runs the very same
-:func:`~ehss.simulation.kernel.simulate_into` that :func:`~ehss.simulation.simulate` runs, once
-per scenario, in a numba ``prange`` over worker threads, and turns each scenario's log into a
-:class:`~ehss.simulation.result.Result` (or only into its metrics, :func:`ehss.compute_metrics`).
-There is no second copy of any law: a batch result equals the single-run result of the same
-scenario bit for bit, whatever the number of threads or the chunking.
+:func:`simulate_batch` packs a chunk of scenarios into stacked arrays and runs them two ways,
+both made of the very laws :func:`~ehss.simulation.simulate` runs:
+
+* scenarios of one structure (the same controller, observer, modes, plant model, signal terms,
+  dt, duration and log rate; any parameter values) go :data:`~ehss.simulation.lanes.LANES` at
+  a time through the lane kernel of :mod:`ehss.simulation.lanes`, which evaluates the single-run
+  kernel's ``closed_loop_rhs`` on all of them in SIMD registers, the groups on a pool of
+  threads;
+* the rest (sampled-data runs, structures with few scenarios) run once per scenario through
+  :func:`~ehss.simulation.kernel.simulate_into` in a numba ``prange`` over worker threads.
+
+Each scenario's log becomes a :class:`~ehss.simulation.result.Result` (or only its metrics,
+:func:`ehss.compute_metrics`). There is no second copy of any law: a batch result equals the
+single-run result of the same scenario bit for bit, whatever the path, the group it shares,
+the number of threads or the chunking (``tests/test_batch.py``, ``tests/test_lanes.py``).
 
 Scenarios may differ in anything: parameters, uncertainties, gains, controllers, observers,
 references (signal tables of different lengths are padded with ``SK_NONE`` rows, which the kernel
@@ -29,8 +38,9 @@ On-disk layout under ``out``
     result's config, seed, version, status, message and stats). Read back with
     :func:`load_batch` (a lazy sequence of Results); every round trip is exact.
 
-Load balancing: each chunk's scenarios are dealt to the threads longest-first by their step
-count (an LPT schedule), so scenarios of different lengths keep both cores busy.
+Load balancing: lane groups go to the thread pool longest first; the single-run scenarios of a
+chunk are dealt to the threads longest-first by their step count (an LPT schedule), so
+scenarios of different lengths keep both cores busy.
 """
 
 from __future__ import annotations
@@ -490,7 +500,7 @@ def simulate_batch(
         Whether continuous-study scenarios of one structure (controller, observer, modes,
         plant model, signal terms, dt, duration and log rate; any parameter values) run
         :data:`~ehss.simulation.lanes.LANES` at a time in SIMD registers
-        (:mod:`ehss.simulation.lanes`, about 3x the throughput). None (default): when a
+        (:mod:`ehss.simulation.lanes`, about 2.5x the throughput). None (default): when a
         structure has at least LANES scenarios and :data:`LANES_MIN_STEPS` steps in a chunk
         (its group kernel compiles once per machine, some ten seconds). True: always. False:
         never (every scenario through the single-run kernel in a ``prange``). Sampled-data

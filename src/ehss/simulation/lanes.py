@@ -25,7 +25,7 @@ things make that possible and are why this kernel is generated per structure
 * the switch vector I is a compile-time constant of the generated kernel, so every mode dispatch
   of the laws (controller kind, observer, derivative mode, feed, plant) folds away and the lane
   loop has no branch the vectorizer cannot turn into a select;
-* the signals are evaluated by :func:`ehss.signals.term_values`, whose sine is straight-line
+* the signals are evaluated by :mod:`ehss.signals`' term functions, whose sine is straight-line
   arithmetic (:func:`ehss.signals.sincos_cycles`), not a libm call.
 
 It is compiled with ``error_model="numpy"`` (a division by zero gives inf/NaN, which the
@@ -40,6 +40,23 @@ contraction), the same signal values. ``tests/test_lanes.py`` checks it per stru
 Scope: the continuous study (``I_SAMPLED = 0``) without sensor sampling; sampled-data
 scenarios, whose control instants and sensor chain are per-scenario work, run through the
 single-run kernel in the batch runner's ``prange``.
+
+Speed (``benchmarks/bench_batch.py``, OCNCS at dt = 10 us on the 2-core AVX-512 VM the
+project is measured on): about 52 ns per scenario-step on one thread against 141 for the
+single-run kernel. What bounds it, and what was tried:
+
+* LLVM vectorises with 4-wide AVX2 registers; the stage loop then runs at the throughput of
+  the two floating-point ports (about 35 operations per scenario and stage for the OCNCS loop
+  with its plant), so fewer operations is the only lever left. Each divisor of the laws is
+  inverted once for that reason (:mod:`ehss.controllers.laws`).
+* 512-bit registers (numba's CPU features with ``-prefer-256-bit``) measured slower on that
+  VM (77 against 52 ns).
+* Contracting multiply-adds into FMA instructions (fast-math ``contract``) gave 42 ns, but
+  LLVM contracts the vector and the scalar code differently, so a batch result would no longer
+  equal its single run bit for bit; not taken.
+* Two scenarios' chains interleaved per loop iteration, 16 lanes, both times of a step's
+  signals in one loop, the stage's terms on the stack instead of the buffer: within 3 %, so
+  the plain form stays.
 """
 
 from __future__ import annotations
@@ -56,7 +73,7 @@ from ehss import _layout as L
 from ehss._jit import inline_law
 from ehss.controllers.laws import clamp_adaptive
 from ehss.plant.dynamics import lumped_uncertainty
-from ehss.signals import sincos_cycles, sine_cycles, sine_values, term_values
+from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
 from ehss.simulation.kernel import (
     _check,
     _write_log,
@@ -129,33 +146,6 @@ def lane_view(typingctx, base, start, n):
     return sig, codegen
 
 
-@intrinsic
-def stack_buffer(typingctx, n):
-    """A float64 array of ``n`` (a compile-time constant) entries on the stack of the calling
-    compiled function, uninitialised. LLVM knows it aliases nothing else, so a loop that stores
-    into it and loads from the group buffer vectorises, and it keeps values that are not needed
-    after the loop in registers instead of memory."""
-    if not isinstance(n, types.IntegerLiteral):
-        return None
-    size = n.literal_value
-    sig = types.Array(types.float64, 1, "C")(n)
-
-    def codegen(context, builder, sig, args):
-        ptr = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=size)
-        out = make_array(sig.return_type)(context, builder)
-        populate_array(
-            out,
-            data=ptr,
-            shape=cgutils.pack_array(builder, [context.get_constant(types.intp, size)]),
-            strides=cgutils.pack_array(builder, [context.get_constant(types.intp, 8)]),
-            itemsize=context.get_constant(types.intp, 8),
-            meminfo=None,
-        )
-        return out._getvalue()
-
-    return sig, codegen
-
-
 _JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
 
 
@@ -187,26 +177,11 @@ def lane_kernel(key: tuple):
     NXA = int(active_states(np.asarray(SW, dtype=np.int64)))
     FULL = NXA > L.X_CTRL
     NAX = L.NX if FULL else L.X_CTRL  # rows the RK4 stage and update loops cover
-    NTERMS = L.NA + L.NO + L.NO  # AUX, INJ, IO rows (consecutive in B)
 
     @njit(**_JIT)
-    def stage(t, B, persist):
-        """The closed loop of every lane at (t, XS, SV) into K; with ``persist`` also its terms
-        (AUX, INJ, IO: the log and the numeric derivatives need them at the major step). The
-        other stages keep those terms on the stack, where they cost no memory traffic."""
-        aux = stack_buffer(NTERMS)
-        inj = aux[L.NA : L.NA + L.NO]
-        io = aux[L.NA + L.NO :]
-        aux2 = stack_buffer(NTERMS)
-        inj2 = aux2[L.NA : L.NA + L.NO]
-        io2 = aux2[L.NA + L.NO :]
-        H = LANES // 2
-        # lanes j and j + LANES/2 in one iteration: two independent dependency chains
-        # interleaved in the instruction stream (one is latency-bound: divisions)
-        for j in range(H):
-            for i in range(NTERMS):
-                aux[i] = 0.0
-                aux2[i] = 0.0
+    def stage(t, B):
+        """The closed loop of every lane at (t, XS, SV) into K, AUX, INJ, IO."""
+        for j in range(LANES):
             closed_loop_rhs(
                 t,
                 lane_view(B, R_XS * LANES + j, L.NX),
@@ -215,26 +190,10 @@ def lane_kernel(key: tuple):
                 SW,
                 lane_view(B, R_MEM * LANES + j, L.NM),
                 lane_view(B, R_K * LANES + j, L.NX),
-                aux,
-                inj,
-                io,
+                lane_view(B, R_AUX * LANES + j, L.NA),
+                lane_view(B, R_INJ * LANES + j, L.NO),
+                lane_view(B, R_IO * LANES + j, L.NO),
             )
-            closed_loop_rhs(
-                t,
-                lane_view(B, R_XS * LANES + j + H, L.NX),
-                lane_view(B, R_SV * LANES + j + H, L.NSV),
-                lane_view(B, R_P * LANES + j + H, L.NP),
-                SW,
-                lane_view(B, R_MEM * LANES + j + H, L.NM),
-                lane_view(B, R_K * LANES + j + H, L.NX),
-                aux2,
-                inj2,
-                io2,
-            )
-            if persist:
-                for i in range(NTERMS):
-                    B[(R_AUX + i) * LANES + j] = aux[i]
-                    B[(R_AUX + i) * LANES + j + H] = aux2[i]
 
     @njit(**_JIT)
     def signals(t, B):
@@ -271,7 +230,7 @@ def lane_kernel(key: tuple):
                         B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * B[R_SC * LANES + j]
             elif ch == L.SIG_REF:
                 for j in range(LANES):
-                    v, d1, d2, d3 = term_values(
+                    v, d1, d2, d3 = other_term_values(
                         kind, B[o + 2 * LANES + j], B[o + 3 * LANES + j], B[o + 4 * LANES + j],
                         B[o + 5 * LANES + j], B[o + 6 * LANES + j], t,
                     )
@@ -281,7 +240,7 @@ def lane_kernel(key: tuple):
                     B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
             else:
                 for j in range(LANES):
-                    v, _d1, _d2, _d3 = term_values(
+                    v, _d1, _d2, _d3 = other_term_values(
                         kind, B[o + 2 * LANES + j], B[o + 3 * LANES + j], B[o + 4 * LANES + j],
                         B[o + 5 * LANES + j], B[o + 6 * LANES + j], t,
                     )
@@ -433,7 +392,7 @@ def lane_kernel(key: tuple):
             for r in range(L.NX):
                 for j in range(LANES):
                     B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
-            stage(t, B, True)
+            stage(t, B)
             if k == next_log or k == n:
                 next_log += every
                 for j in range(LANES):
@@ -461,12 +420,12 @@ def lane_kernel(key: tuple):
                 for j in range(LANES):
                     B[(R_XS + r) * LANES + j] = 0.0
             keep_advance(B, R_K1, 0.5 * dt)
-            stage(t + 0.5 * dt, B, False)
+            stage(t + 0.5 * dt, B)
             keep_advance(B, R_K2, 0.5 * dt)
-            stage(t + 0.5 * dt, B, False)
+            stage(t + 0.5 * dt, B)
             keep_advance(B, R_K3, dt)
             signals(t + dt, B)
-            stage(t + dt, B, False)
+            stage(t + dt, B)
             keep(B, R_K4)
             update(B, dt)
             clamp(B)

@@ -49,7 +49,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -294,10 +294,15 @@ class _Chunk:
             grouped[ks] = True
         return groups, np.flatnonzero(~grouped).astype(np.int64)
 
-    def run(self, mode: bool | None = None) -> None:
+    def run(self, mode: bool | None = None,
+            finished: Callable[[list[int]], None] | None = None) -> None:
         """Run every scenario: the lane groups (:mod:`ehss.simulation.lanes`) on a pool of
         ``numba.get_num_threads()`` threads, then the rest through :func:`simulate_into` in a
-        ``prange``. Either way each scenario's outputs are the single-run kernel's."""
+        ``prange``. Either way each scenario's outputs are the single-run kernel's.
+
+        ``finished(ks)`` is called in this thread with the scenarios of each group as it
+        completes (and with the rest at the end), so their Python post-processing (metrics,
+        Results) overlaps the groups still running instead of leaving a core idle after."""
         workers = numba.get_num_threads()
         groups, rest = self.lane_groups(mode)
         if groups:
@@ -316,13 +321,19 @@ class _Chunk:
 
             order = sorted(range(len(groups)), key=lambda g: -self.cost[groups[g][1][0]])
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                list(pool.map(work, order))
+                futures = {pool.submit(work, g): g for g in order}
+                for fut in as_completed(futures):
+                    fut.result()
+                    if finished is not None:
+                        finished(sorted(set(groups[futures[fut]][1].tolist())))
         if rest.size:
             cost = self.cost[rest]
             order, starts = _schedule(cost, workers)
             W = _padded_zeros((starts.size - 1, NW, WCOLS))
             _run_chunk(self.t0, self.X, self.S, self.P, self.I, self.rows, self.offsets,
                        self.stats, W, rest[order], starts)
+            if finished is not None:
+                finished(rest.tolist())
 
     def log(self, k: int, window=None) -> np.ndarray:
         """Rows logged by scenario k (a view into the chunk buffer), those with t in
@@ -563,16 +574,22 @@ def simulate_batch(
         files: list[str] = []
         for c, (a, b) in enumerate(bounds):
             chunk = _Chunk(items[a:b], a)
-            chunk.run(lanes)
+            done: list[Any] = [None] * (b - a)
+
+            def finished(ks, chunk=chunk, done=done):
+                for k in ks:
+                    done[k] = chunk.metrics_row(k, win) if metrics_only else chunk.result(k)
+
+            chunk.run(lanes, finished)
             if metrics_only:
-                table = _table([chunk.metrics_row(k, win) for k in range(b - a)])
+                table = _table(done)
                 tables.append(table)
                 if outdir is not None:
                     name = f"metrics-{c:05d}.parquet"
                     _write_metrics(outdir / name, table)
                     files.append(name)
             else:
-                res = [chunk.result(k) for k in range(b - a)]
+                res = done
                 if win is not None:
                     res = [r.window(*win) for r in res]
                 if outdir is not None:

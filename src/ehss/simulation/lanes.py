@@ -448,6 +448,5 @@ def lane_kernel(key: tuple):
             if Wk[F, j] == 1.0:
                 finish(idx[j], j, B, X, stats, L.ST_OK, k, nlog)
 
-    run.parts = {"stage": stage, "signals": signals, "screen": screen}
     return run
 

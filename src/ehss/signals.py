@@ -52,9 +52,9 @@ def sincos_cycles(u):
     swaps and negates sin and cos. No branch and no library call, so a loop of it over many
     scenarios vectorises (numba's libm ``sin`` does not, and the SVML vector library is not in
     llvmlite's wheels); every kernel evaluates its signals with this one function, so a scenario
-    gives the same bits alone and in a batch. Error: about 1 ulp of the exact sin(2 pi u), cos(2
-    pi u) of the double u (tested against a 120-bit reference), including near the zeros, and
-    reducing in cycles keeps long runs as accurate as t = 0.
+    gives the same bits alone and in a batch. Error: within 2 ulp of the exact sin(2 pi u),
+    cos(2 pi u) of the double u, including near the zeros (``tests/test_sincos.py``, against an
+    80-bit long-double reference), and reducing in cycles keeps long runs as accurate as t = 0.
     """
     r = u - ((u + _ROUND) - _ROUND)  # in [-1/2, 1/2], exact
     q = (4.0 * r + _ROUND) - _ROUND  # nearest quarter turn, in {-2, ..., 2}

@@ -165,6 +165,52 @@ def eval_signals(S, t, sv, tmp):
             sv[ch] += v
 
 
+@law
+def eval_signals_pair(S, ta, tb, sva, svb):
+    """:func:`eval_signals` at two times in one pass over the table (``sva`` at ta, ``svb`` at
+    tb): the same values, in the same order of accumulation, for half the table walking (the
+    RK4 step needs t + dt/2 and t + dt)."""
+    for i in range(L.NSV):
+        sva[i] = 0.0
+        svb[i] = 0.0
+    last_f = -1.0
+    last_p = 0.0
+    sa = 0.0
+    ca = 0.0
+    sb = 0.0
+    cb = 0.0
+    for r in range(S.shape[0]):
+        kind = int(S[r, 1])
+        if kind == L.SK_NONE:
+            continue
+        a = S[r, 2]
+        if kind == L.SK_SINE:
+            f = S[r, 3]
+            if f != last_f or S[r, 4] != last_p:
+                sa, ca = sincos_cycles(sine_cycles(f, S[r, 4], ta))
+                sb, cb = sincos_cycles(sine_cycles(f, S[r, 4], tb))
+                last_f = f
+                last_p = S[r, 4]
+            va, da1, da2, da3 = sine_values(a, f, sa, ca)
+            vb, db1, db2, db3 = sine_values(a, f, sb, cb)
+        else:
+            va, da1, da2, da3 = other_term_values(kind, a, S[r, 3], S[r, 4], S[r, 5], S[r, 6], ta)
+            vb, db1, db2, db3 = other_term_values(kind, a, S[r, 3], S[r, 4], S[r, 5], S[r, 6], tb)
+        ch = int(S[r, 0])
+        if ch == L.SIG_REF:
+            sva[L.SV_YD] += va
+            sva[L.SV_DYD] += da1
+            sva[L.SV_DDYD] += da2
+            sva[L.SV_DDDYD] += da3
+            svb[L.SV_YD] += vb
+            svb[L.SV_DYD] += db1
+            svb[L.SV_DDYD] += db2
+            svb[L.SV_DDDYD] += db3
+        else:
+            sva[ch] += va
+            svb[ch] += vb
+
+
 # ----------------------------------------------------------------------------- Python terms
 class _Term:
     smooth = True  # has bounded derivatives up to third order everywhere

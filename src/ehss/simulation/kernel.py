@@ -23,8 +23,9 @@ sampled (``I_SAMPLED = 1``)
     forward-Euler step (command filters backward Euler), and the command, after the D/A and
     the computation delay, is held (ZOH) while the plant is integrated by RK4 at dt.
 
-Signals depend only on time, so each step evaluates them at t + dt/2 and t + dt only and carries
-the latter over to the next step.
+Signals depend only on time, so each step evaluates them at t + dt/2 and t + dt only (in one
+pass over the signal table, :func:`ehss.signals.eval_signals_pair`) and carries the latter over
+to the next step.
 
 Status codes (stats[S_STATUS]): ST_OK, ST_NONFINITE (NaN/Inf), ST_LIMIT (a state beyond its
 physical limit), ST_BARRIER (|z_1| >= k_b for a barrier law in 'raise' mode).
@@ -45,6 +46,7 @@ from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, sense
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
+from ehss.signals import eval_signals_pair as _eval_signals_pair_call
 from ehss.simulation._tuples import params_tuple, switches_tuple
 
 
@@ -190,8 +192,9 @@ def apply_actuator(u, P, I):
     return u
 
 
-# The kernel inlines the signal evaluation too (same function, compiled in place).
+# The kernel inlines the signal evaluation too (same functions, compiled in place).
 eval_signals = inline_law(_eval_signals_call.py_func)
+eval_signals_pair = inline_law(_eval_signals_pair_call.py_func)
 
 closed_loop_rhs = inline_law(_closed_loop_rhs)
 """The closed loop, inlined (numba IR) into the kernel's single RK4 stage site."""
@@ -487,8 +490,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     nlog += 1
             if k == n:
                 break
-            eval_signals(S, t + 0.5 * dt, svh, tmp)
-            eval_signals(S, t + dt, sv1, tmp)
+            eval_signals_pair(S, t + 0.5 * dt, t + dt, svh, sv1)
             plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
         else:
             # classical RK4; one call site for the four stages keeps the inlined kernel small
@@ -500,8 +502,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     svs = sv0
                     ks = k1
                 elif s == 1:
-                    eval_signals(S, t + 0.5 * dt, svh, tmp)
-                    eval_signals(S, t + dt, sv1, tmp)
+                    eval_signals_pair(S, t + 0.5 * dt, t + dt, svh, sv1)
                     _axpy(Xt, X, 0.5 * dt, k1, full)
                     ti = t + 0.5 * dt
                     svs = svh

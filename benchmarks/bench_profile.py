@@ -29,7 +29,7 @@ from ehss._jit import law
 from ehss.controllers.laws import control_law
 from ehss.observers.laws import observer_deriv, observer_injections
 from ehss.plant.dynamics import plant_deriv
-from ehss.signals import eval_signals
+from ehss.signals import eval_signals, eval_signals_pair
 from ehss.simulation import kernel as K
 from handloop import _esmo_ocncs_rhs, _sources, paper_constants, run_hand
 
@@ -38,13 +38,12 @@ from handloop import _esmo_ocncs_rhs, _sources, paper_constants, run_hand
 @law
 def _loop_signals(S, n, dt, W):
     sv = W[0]
-    tmp = W[1]
+    sv1 = W[1]
     acc = 0.0
     for k in range(n):
         t = k * dt + acc * 1e-300
-        eval_signals(S, t + 0.5 * dt, sv, tmp)
-        eval_signals(S, t + dt, sv, tmp)
-        acc += sv[L.SV_YD]
+        eval_signals_pair(S, t + 0.5 * dt, t + dt, sv, sv1)  # as the kernel does
+        acc += sv[L.SV_YD] + sv1[L.SV_YD]
     return acc
 
 
@@ -191,7 +190,7 @@ def main(argv=None):
         "kernel": per_step(lambda: _kernel_run(P, I, S, X0)),
         "kernel, no logging": per_step(lambda: _kernel_run(P, I, S, X0, log_every=10**12)),
         "kernel, no signal rows": per_step(lambda: _kernel_run(P, I, S0, X0)),
-        "signals (2 eval_signals)": per_step(lambda: _loop_signals(S, n, dt, W)),
+        "signals (eval_signals_pair)": per_step(lambda: _loop_signals(S, n, dt, W)),
         "closed loop (4 closed_loop_rhs)": per_step(lambda: _loop_rhs(Xm, S, P, I, n, W)),
         "  observer (4 injections + deriv)": per_step(lambda: _loop_observer(Xm, S, P, I, n, W)),
         "  controller (4 control_law)": per_step(lambda: _loop_control(Xm, S, P, I, n, W)),
@@ -205,7 +204,7 @@ def main(argv=None):
     print(machine())
     print(f"ESMO-OCNCS, dt = {dt} s, {n} steps per figure, best of {args.repeat} interleaved")
     best = interleaved(cases, args.repeat)
-    lib_rest = (best["kernel, no logging"] - best["signals (2 eval_signals)"]
+    lib_rest = (best["kernel, no logging"] - best["signals (eval_signals_pair)"]
                 - best["closed loop (4 closed_loop_rhs)"])
     hand_rest = (best["hand: whole step"] - best["hand: signals (2 _sources)"]
                  - best["hand: closed loop (4 rhs)"])

@@ -42,7 +42,7 @@ scenarios, whose control instants and sensor chain are per-scenario work, run th
 single-run kernel in the batch runner's ``prange``.
 
 Speed (``benchmarks/bench_batch.py``, OCNCS at dt = 10 us on the 2-core AVX-512 VM the
-project is measured on): about 52 ns per scenario-step on one thread against 141 for the
+project is measured on): about 52 ns per scenario-step on one thread against 137 for the
 single-run kernel. What bounds it, and what was tried:
 
 * LLVM vectorises with 4-wide AVX2 registers; the stage loop then runs at the throughput of

@@ -83,3 +83,27 @@ def test_sine_and_chirp_terms_match_their_closed_forms():
     on = (tau >= 0) & (tau <= 2.0)
     psi = 2 * np.pi * (1.0 * tau + 0.5 * (19.0 / 2.0) * tau**2)
     assert np.allclose(ch(t), np.where(on, 2.0 * np.sin(psi), 0.0), rtol=0, atol=2.0 * 1e-13)
+
+
+def test_one_pass_for_two_times_equals_two_evaluations():
+    """The kernel's eval_signals_pair gives eval_signals' bits at both times, for every kind
+    (shared and unshared sines included) on every channel."""
+    from ehss import BandLimitedNoise, Constant, Ramp, Step, Uncertainty
+    from ehss import _layout as L
+    from ehss.signals import eval_signals, eval_signals_pair
+
+    unc = Uncertainty(delta1=Sine(2.0, 1.0) + Step(0.5, 0.3),
+                      delta2=Sine(2e9, 1.0) + BandLimitedNoise(1e8, 50.0, seed=2, components=5),
+                      load_force=Ramp(10.0, 0.2) + Constant(3.0), mu=Chirp(1e-3, 1.0, 9.0, 1.0))
+    tables = [unc.delta1.table(L.SIG_DELTA1), unc.delta2.table(L.SIG_DELTA2),
+              unc.load_force.table(L.SIG_FL), unc.mu.table(L.SIG_MU),
+              (Sine(0.01, 1.0) + Sine(1e-4, 3.0, 0.2)).table(L.SIG_REF)]
+    S = np.vstack(tables)
+    tmp = np.zeros(4)
+    for ta in np.linspace(0.0, 2.0, 97):
+        tb = ta + 1.3e-3
+        a, b, ra, rb = (np.zeros(L.NSV) for _ in range(4))
+        eval_signals_pair(S, ta, tb, a, b)
+        eval_signals(S, ta, ra, tmp)
+        eval_signals(S, tb, rb, tmp)
+        assert np.array_equal(a, ra) and np.array_equal(b, rb)

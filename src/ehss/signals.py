@@ -124,6 +124,19 @@ def term_values(kind, a, c3, c4, c5, c6, t):
     return other_term_values(kind, a, c3, c4, c5, c6, t)
 
 
+@inline_law
+def add_term(sv, ch, v, d1, d2, d3):
+    """Add one term's value to its channel of the signal vector, and for the reference its
+    derivatives too."""
+    if ch == L.SIG_REF:
+        sv[L.SV_YD] += v
+        sv[L.SV_DYD] += d1
+        sv[L.SV_DDYD] += d2
+        sv[L.SV_DDDYD] += d3
+    else:
+        sv[ch] += v
+
+
 @law
 def eval_signals(S, t, sv, tmp):
     """Evaluate the signal table ``S`` at time ``t`` into the signal vector ``sv`` (layout SV_*).
@@ -155,14 +168,7 @@ def eval_signals(S, t, sv, tmp):
         else:
             v, d1, d2, d3 = other_term_values(kind, S[r, 2], S[r, 3], S[r, 4], S[r, 5],
                                               S[r, 6], t)
-        ch = int(S[r, 0])
-        if ch == L.SIG_REF:
-            sv[L.SV_YD] += v
-            sv[L.SV_DYD] += d1
-            sv[L.SV_DDYD] += d2
-            sv[L.SV_DDDYD] += d3
-        else:
-            sv[ch] += v
+        add_term(sv, int(S[r, 0]), v, d1, d2, d3)
 
 
 @law
@@ -197,18 +203,8 @@ def eval_signals_pair(S, ta, tb, sva, svb):
             va, da1, da2, da3 = other_term_values(kind, a, S[r, 3], S[r, 4], S[r, 5], S[r, 6], ta)
             vb, db1, db2, db3 = other_term_values(kind, a, S[r, 3], S[r, 4], S[r, 5], S[r, 6], tb)
         ch = int(S[r, 0])
-        if ch == L.SIG_REF:
-            sva[L.SV_YD] += va
-            sva[L.SV_DYD] += da1
-            sva[L.SV_DDYD] += da2
-            sva[L.SV_DDDYD] += da3
-            svb[L.SV_YD] += vb
-            svb[L.SV_DYD] += db1
-            svb[L.SV_DDYD] += db2
-            svb[L.SV_DDDYD] += db3
-        else:
-            sva[ch] += va
-            svb[ch] += vb
+        add_term(sva, ch, va, da1, da2, da3)
+        add_term(svb, ch, vb, db1, db2, db3)
 
 
 # ----------------------------------------------------------------------------- Python terms

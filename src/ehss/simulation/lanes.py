@@ -146,6 +146,16 @@ def lane_view(typingctx, base, start, n):
     return sig, codegen
 
 
+@inline_law
+def _add_reference(B, j, v, d1, d2, d3):
+    """Lane j's reference term into SV (as :func:`ehss.signals.add_term` does for SIG_REF, at
+    offsets the vectoriser can see are constant)."""
+    B[(R_SV + L.SV_YD) * LANES + j] += v
+    B[(R_SV + L.SV_DYD) * LANES + j] += d1
+    B[(R_SV + L.SV_DDYD) * LANES + j] += d2
+    B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
+
+
 _JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
 
 
@@ -221,10 +231,7 @@ def lane_kernel(key: tuple):
                         v, d1, d2, d3 = sine_values(B[o + 2 * LANES + j], B[o + 3 * LANES + j],
                                                     B[R_SC * LANES + j],
                                                     B[(R_SC + 1) * LANES + j])
-                        B[(R_SV + L.SV_YD) * LANES + j] += v
-                        B[(R_SV + L.SV_DYD) * LANES + j] += d1
-                        B[(R_SV + L.SV_DDYD) * LANES + j] += d2
-                        B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
+                        _add_reference(B, j, v, d1, d2, d3)
                 else:
                     for j in range(LANES):
                         B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * B[R_SC * LANES + j]
@@ -234,10 +241,7 @@ def lane_kernel(key: tuple):
                         kind, B[o + 2 * LANES + j], B[o + 3 * LANES + j], B[o + 4 * LANES + j],
                         B[o + 5 * LANES + j], B[o + 6 * LANES + j], t,
                     )
-                    B[(R_SV + L.SV_YD) * LANES + j] += v
-                    B[(R_SV + L.SV_DYD) * LANES + j] += d1
-                    B[(R_SV + L.SV_DDYD) * LANES + j] += d2
-                    B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
+                    _add_reference(B, j, v, d1, d2, d3)
             else:
                 for j in range(LANES):
                     v, _d1, _d2, _d3 = other_term_values(

@@ -8,8 +8,8 @@ waiting on latencies (``benchmarks/bench_lanes.py``). Scenarios of one structure
 controller, observer, modes, step count and signal terms; any parameters, gains, amplitudes,
 frequencies) run the same instructions on different numbers, so the batch runner packs them
 ``LANES`` to a group and this kernel evaluates each law once per group with every value a vector
-of ``LANES`` scenarios: AVX/AVX-512 units do four or eight scenarios' arithmetic per
-instruction.
+of scenarios: each AVX instruction does four scenarios' arithmetic, and the four registers of a
+group give the core independent chains to overlap.
 
 How, without a second copy of any law
 -------------------------------------
@@ -18,20 +18,26 @@ lane``, with every row offset a compile-time constant. :func:`lane_view` gives l
 block of rows as an ordinary 1-D array (stride ``LANES``), and the stage loop calls the very
 :func:`~ehss.simulation.kernel.closed_loop_rhs` of the single-run kernel on those views,
 ``for j in range(LANES)``. After numba inlines the laws, LLVM sees one loop over lanes whose
-loads and stores are at constant distances, proves they do not overlap and vectorises it. Two
-things make that possible and are why this kernel is generated per structure
-(:func:`lane_kernel`):
+loads and stores are at constant distances, proves they do not overlap and vectorises it. What
+makes that possible, and is why this kernel is generated per structure (:func:`lane_kernel`):
 
 * the switch vector I is a compile-time constant of the generated kernel, so every mode dispatch
   of the laws (controller kind, observer, derivative mode, feed, plant) folds away and the lane
   loop has no branch the vectorizer cannot turn into a select;
-* the signals are evaluated by :mod:`ehss.signals`' term functions, whose sine is straight-line
-  arithmetic (:func:`ehss.signals.sincos_cycles`), not a libm call.
+* each signal row gets its own small compiled function, with the row's offset a constant (with a
+  run-time offset LLVM cannot prove the loops free of overlap and they ran 1.6x slower); its
+  sine is straight-line arithmetic (:func:`ehss.signals.sincos_cycles`), not a libm call, in
+  one shared function (:func:`_sine_row`);
+* the short loops (copies, the RK4 update, a shared sine's term) run over
+  :func:`nlanes` lanes, a count LLVM cannot see: numba leaves LLVM's SLP vectoriser off (it
+  has miscompiled before), and a short loop of known length is unrolled before the loop
+  vectoriser sees it, so it would stay scalar;
+* only the rows of X whose derivative can be non-zero are integrated (:func:`live_rows`).
 
 It is compiled with ``error_model="numpy"`` (a division by zero gives inf/NaN, which the
 post-step check reports as a non-finite state, instead of raising). Each generated kernel is
 cached on disk like every other (numba keys closures by their constants), so a structure
-compiles once per machine.
+compiles once per machine (about 20 s, plus about 1 s per signal row beyond three).
 
 The results are the single-run kernel's bit for bit: the same laws, the same operations in the
 same order (IEEE vector arithmetic rounds as scalar arithmetic does; no fast-math, no
@@ -42,21 +48,19 @@ scenarios, whose control instants and sensor chain are per-scenario work, run th
 single-run kernel in the batch runner's ``prange``.
 
 Speed (``benchmarks/bench_batch.py``, OCNCS at dt = 10 us on the 2-core AVX-512 VM the
-project is measured on): about 52 ns per scenario-step on one thread against 137 for the
-single-run kernel. What bounds it, and what was tried:
+project is measured on): about 28 ns per scenario-step on one thread against 137 for the
+single-run kernel (52 with the 8-lane kernel of before). What was measured on the way:
 
-* LLVM vectorises with 4-wide AVX2 registers; the stage loop then runs at the throughput of
-  the two floating-point ports (about 35 operations per scenario and stage for the OCNCS loop
-  with its plant), so fewer operations is the only lever left. Each divisor of the laws is
-  inverted once for that reason (:mod:`ehss.controllers.laws`).
+* 8 lanes (two AVX2 registers) left the stage latency-bound (each RK4 stage waits on the one
+  before through two divisions); 16 hide it.
+* The signal rows were half of the step: with run-time row offsets, and with the short loops
+  scalar (see above), until each row got its constants.
 * 512-bit registers (numba's CPU features with ``-prefer-256-bit``) measured slower on that
-  VM (77 against 52 ns).
-* Contracting multiply-adds into FMA instructions (fast-math ``contract``) gave 42 ns, but
-  LLVM contracts the vector and the scalar code differently, so a batch result would no longer
-  equal its single run bit for bit; not taken.
-* Two scenarios' chains interleaved per loop iteration, 16 lanes, both times of a step's
-  signals in one loop, the stage's terms on the stack instead of the buffer: within 3 %, so
-  the plain form stays.
+  VM (77 against 52 ns at 8 lanes).
+* Contracting multiply-adds into FMA instructions (fast-math ``contract``) gave 42 ns at 8
+  lanes, but LLVM contracts the vector and the scalar code differently, so a batch result
+  would no longer equal its single run bit for bit; not taken. LLVM's SLP vectoriser (numba's
+  ``NUMBA_SLP_VECTORIZE``) gave 3 % over :func:`nlanes`; not taken, for the reason above.
 """
 
 from __future__ import annotations
@@ -82,8 +86,9 @@ from ehss.simulation.kernel import (
     init_command_filters,
 )
 
-LANES = 8
-"""Scenarios per group: one AVX-512 register of float64 (two AVX2 registers)."""
+LANES = 16
+"""Scenarios per group: four AVX2 registers of float64 (enough independent work to hide the
+latency of one RK4 stage's chain of divisions and multiplications)."""
 
 # ----------------------------------------------------------------------------- buffer layout
 # rows of the group buffer B (each row holds LANES values, one per scenario)
@@ -147,6 +152,80 @@ def lane_view(typingctx, base, start, n):
 
 
 @inline_law
+def nlanes(B, brows):
+    """LANES, as the length of a group buffer of ``brows`` rows over its row count: a number
+    LLVM cannot see. A loop over lanes with a known, small trip count and a small body is fully
+    unrolled before the loop vectoriser runs, and numba keeps LLVM's SLP vectoriser (which
+    would vectorise the unrolled code) off, so such loops would stay scalar; over
+    ``range(nlanes(B, brows))`` they are vectorised, behind a runtime overlap check. (Loops with
+    large bodies, the stage and the sine rows, keep ``range(LANES)``: LLVM proves them free of
+    overlap at compile time.)"""
+    return B.shape[0] // brows
+
+
+def live_rows(SW) -> tuple:
+    """The rows of X a structure with switches SW integrates: those whose derivative can be
+    non-zero (the plant, and the observer, command-filter, adaptive, PID, chamber and spool
+    blocks it has). The single-run kernel integrates its :func:`active_states` rows; the other
+    rows among them have a derivative of exactly zero, so X + h * 0 = X there and skipping them
+    changes no bit."""
+    live = [L.X_X1, L.X_X2, L.X_X3]
+    if SW[L.I_OBS] != L.OBS_NONE:
+        live += [L.X_XH1, L.X_XH2, L.X_XH3, L.X_DH1, L.X_DH2]
+    if SW[L.I_DERIV] == L.DERIV_FILTER:
+        live += [L.X_A1C, L.X_DA1C, L.X_A2C, L.X_DA2C]
+    if SW[L.I_CTRL] == L.CTRL_RABC:
+        live += [L.X_TH2, L.X_TH3, L.X_TH4]
+    if SW[L.I_CTRL] == L.CTRL_PID:
+        live += [L.X_PID]
+    if SW[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
+        live += [L.X_P1, L.X_P2]
+    if SW[L.I_SPOOL] != 0:
+        live += [L.X_SP, L.X_DSP]
+    return tuple(live)
+
+
+_JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
+
+
+@njit(**_JIT)
+def _sine_row(B, o, t):
+    """sin and cos of the sine row at offset o of a group buffer, for every lane, into R_SC
+    (what :func:`ehss.signals.eval_signals` computes for a sine row)."""
+    for j in range(LANES):
+        sn, cs = sincos_cycles(sine_cycles(B[o + 3 * LANES + j], B[o + 4 * LANES + j], t))
+        B[R_SC * LANES + j] = sn
+        B[(R_SC + 1) * LANES + j] = cs
+
+
+@njit(**_JIT)
+def _nothing(t, B):
+    return
+
+
+def _in_turn(fns: list):
+    """One compiled function calling ``fns(t, B)`` in order: a call of up to eight per level,
+    so that n functions compile with O(n) work (numba links a callee's code into its caller,
+    and a chain of n calls would hold n (n + 1) / 2 of them)."""
+    while len(fns) > 8:
+        fns = [_in_turn(fns[i : i + 8]) for i in range(0, len(fns), 8)]
+    f0, f1, f2, f3, f4, f5, f6, f7 = list(fns) + [_nothing] * (8 - len(fns))
+
+    @njit(**_JIT)
+    def calls(t, B):
+        f0(t, B)
+        f1(t, B)
+        f2(t, B)
+        f3(t, B)
+        f4(t, B)
+        f5(t, B)
+        f6(t, B)
+        f7(t, B)
+
+    return calls
+
+
+@inline_law
 def _add_reference(B, j, v, d1, d2, d3):
     """Lane j's reference term into SV (as :func:`ehss.signals.add_term` does for SIG_REF, at
     offsets the vectoriser can see are constant)."""
@@ -154,9 +233,6 @@ def _add_reference(B, j, v, d1, d2, d3):
     B[(R_SV + L.SV_DYD) * LANES + j] += d1
     B[(R_SV + L.SV_DDYD) * LANES + j] += d2
     B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
-
-
-_JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
 
 
 def structure_key(I: np.ndarray, S: np.ndarray) -> tuple:
@@ -185,8 +261,8 @@ def lane_kernel(key: tuple):
     SW, KINDS, CHANS = key
     NROW = len(KINDS)
     NXA = int(active_states(np.asarray(SW, dtype=np.int64)))
-    FULL = NXA > L.X_CTRL
-    NAX = L.NX if FULL else L.X_CTRL  # rows the RK4 stage and update loops cover
+    LIVE = live_rows(SW)
+    BROWS = buffer_rows(NROW)
 
     @njit(**_JIT)
     def stage(t, B):
@@ -205,36 +281,40 @@ def lane_kernel(key: tuple):
                 lane_view(B, R_IO * LANES + j, L.NO),
             )
 
+    @inline_law
+    def sine_term(B, j, ch, o, sn, cs):
+        """Lane j's sine term (the row at offset o, with its sin sn and cos cs) into SV."""
+        if ch == L.SIG_REF:
+            v, d1, d2, d3 = sine_values(B[o + 2 * LANES + j], B[o + 3 * LANES + j], sn, cs)
+            _add_reference(B, j, v, d1, d2, d3)
+        else:
+            B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * sn
+
     @njit(**_JIT)
-    def signals(t, B):
-        """:func:`ehss.signals.eval_signals` of every lane at t into SV: row by row, in order,
-        with the same functions (and the same reuse of a sine's sin and cos)."""
+    def clear_signals(t, B):
         for i in range(L.NSV):
-            for j in range(LANES):
+            for j in range(nlanes(B, BROWS)):
                 B[(R_SV + i) * LANES + j] = 0.0
-        for r in range(NROW):
-            kind = KINDS[r]
+
+    def signal_row(r):
+        """Signal row r's term into SV, its kind, channel and offsets constants of the
+        generated code (so that its loops over lanes vectorise; with the row's offset a run-time
+        value they do not). The sin and cos of a sine row come from the one compiled
+        :func:`_sine_row`."""
+        kind = KINDS[r]
+        ch = CHANS[r]
+        o = (R_S + r * L.SIG_COLS) * LANES
+        shared = (R_S + NROW * L.SIG_COLS + r) * LANES
+
+        @njit(**_JIT)
+        def row(t, B):
             if kind == L.SK_NONE:
-                continue
-            ch = CHANS[r]
-            o = (R_S + r * L.SIG_COLS) * LANES
+                return
             if kind == L.SK_SINE:
-                if B[(R_S + NROW * L.SIG_COLS + r) * LANES] == 0.0:  # not shared
-                    for j in range(LANES):
-                        sn, cs = sincos_cycles(
-                            sine_cycles(B[o + 3 * LANES + j], B[o + 4 * LANES + j], t)
-                        )
-                        B[R_SC * LANES + j] = sn
-                        B[(R_SC + 1) * LANES + j] = cs
-                if ch == L.SIG_REF:
-                    for j in range(LANES):
-                        v, d1, d2, d3 = sine_values(B[o + 2 * LANES + j], B[o + 3 * LANES + j],
-                                                    B[R_SC * LANES + j],
-                                                    B[(R_SC + 1) * LANES + j])
-                        _add_reference(B, j, v, d1, d2, d3)
-                else:
-                    for j in range(LANES):
-                        B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * B[R_SC * LANES + j]
+                if B[shared] == 0.0:  # not the sin and cos of the sine row before
+                    _sine_row(B, o, t)
+                for j in range(nlanes(B, BROWS)):
+                    sine_term(B, j, ch, o, B[R_SC * LANES + j], B[(R_SC + 1) * LANES + j])
             elif ch == L.SIG_REF:
                 for j in range(LANES):
                     v, d1, d2, d3 = other_term_values(
@@ -250,19 +330,29 @@ def lane_kernel(key: tuple):
                     )
                     B[(R_SV + ch) * LANES + j] += v
 
+        return row
+
+    table = _in_turn([clear_signals] + [signal_row(r) for r in range(NROW)])
+
+    @njit(**_JIT)
+    def signals(t, B):
+        """:func:`ehss.signals.eval_signals` of every lane at t into SV: row by row, in order,
+        with the same functions (and the same reuse of a sine's sin and cos)."""
+        table(t, B)
+
     @inline_law
     def keep(B, rk):
         """Copy the stage output K to the stage derivative rows rk (after the last stage)."""
-        for i in range(NAX):
-            for j in range(LANES):
+        for i in LIVE:
+            for j in range(nlanes(B, BROWS)):
                 B[(rk + i) * LANES + j] = B[(R_K + i) * LANES + j]
 
     @inline_law
     def keep_advance(B, rk, h):
         """Copy the stage output K to the stage derivative rows rk and set the next stage's
-        input XS = X + h K over the integrated rows."""
-        for i in range(NAX):
-            for j in range(LANES):
+        input XS = X + h K over the live rows."""
+        for i in LIVE:
+            for j in range(nlanes(B, BROWS)):
                 kv = B[(R_K + i) * LANES + j]
                 B[(rk + i) * LANES + j] = kv
                 B[(R_XS + i) * LANES + j] = B[(R_X + i) * LANES + j] + h * kv
@@ -271,8 +361,8 @@ def lane_kernel(key: tuple):
     def update(B, dt):
         """The RK4 update of X, in the kernel's order of operations."""
         c = dt / 6.0
-        for i in range(NAX):
-            for j in range(LANES):
+        for i in LIVE:
+            for j in range(nlanes(B, BROWS)):
                 B[(R_X + i) * LANES + j] += c * (
                     B[(R_K1 + i) * LANES + j]
                     + 2.0 * B[(R_K2 + i) * LANES + j]
@@ -283,7 +373,7 @@ def lane_kernel(key: tuple):
     @inline_law
     def remember(t, B):
         """What numeric derivatives and the velocity difference need, at the major step."""
-        for j in range(LANES):
+        for j in range(nlanes(B, BROWS)):
             B[(R_MEM + L.M_T) * LANES + j] = t
             B[(R_MEM + L.M_A1) * LANES + j] = B[(R_AUX + L.A_ALPHA1) * LANES + j]
             B[(R_MEM + L.M_A2) * LANES + j] = B[(R_AUX + L.A_ALPHA2) * LANES + j]
@@ -299,7 +389,7 @@ def lane_kernel(key: tuple):
         count = 0  # an integer sum: LLVM vectorises it (a float sum it may not reorder)
         for j in range(LANES):
             nan = 0.0
-            for i in range(NXA):
+            for i in LIVE:  # (the other rows are the finite constants of X0)
                 nan += B[(R_X + i) * LANES + j] * 0.0  # NaN if any state is inf or NaN
             x1 = B[(R_X + L.X_X1) * LANES + j]
             z1 = abs(x1 - B[(R_SV + L.SV_YD) * LANES + j])
@@ -391,10 +481,14 @@ def lane_kernel(key: tuple):
         nlog = 0
         next_log = 0
         k = 0
+        # XS = X once: the rows outside LIVE never change, so only LIVE is copied per step
+        for r in range(L.NX):
+            for j in range(LANES):
+                B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
         while True:
             t = t0 + k * dt
-            for r in range(L.NX):
-                for j in range(LANES):
+            for r in LIVE:
+                for j in range(nlanes(B, BROWS)):
                     B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
             stage(t, B)
             if k == next_log or k == n:
@@ -420,9 +514,6 @@ def lane_kernel(key: tuple):
                 break
             remember(t, B)
             signals(t + 0.5 * dt, B)
-            for r in range(NAX, L.NX):  # rows the stages do not integrate read as zero
-                for j in range(LANES):
-                    B[(R_XS + r) * LANES + j] = 0.0
             keep_advance(B, R_K1, 0.5 * dt)
             stage(t + 0.5 * dt, B)
             keep_advance(B, R_K2, 0.5 * dt)

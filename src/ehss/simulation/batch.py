@@ -88,8 +88,8 @@ CHUNK_BYTES = 64 * 2**20
 #: With ``lanes=None`` (auto), a structure runs in lane groups when the chunk holds at least
 #: ``lanes.LANES`` of its scenarios with this many integration steps in all (about 1.5 s of
 #: single-run kernel time on two cores). Smaller batches are not worth the first compilation
-#: of a group kernel (10-15 s per structure; cached on disk, so once per machine); larger ones
-#: save more than half of every run.
+#: of a group kernel (about 20 s per structure; cached on disk, so once per machine); larger
+#: ones save three quarters of every run.
 LANES_MIN_STEPS = 20_000_000
 
 _ROW_BYTES = L.NL * 8
@@ -512,9 +512,9 @@ def simulate_batch(
         Whether continuous-study scenarios of one structure (controller, observer, modes,
         plant model, signal terms, dt, duration and log rate; any parameter values) run
         :data:`~ehss.simulation.lanes.LANES` at a time in SIMD registers
-        (:mod:`ehss.simulation.lanes`, about 2.5x the throughput). None (default): when a
+        (:mod:`ehss.simulation.lanes`, about 4x the throughput). None (default): when a
         structure has at least LANES scenarios and :data:`LANES_MIN_STEPS` steps in a chunk
-        (its group kernel compiles once per structure and machine, 10-15 s). True: always. False:
+        (its group kernel compiles once per structure and machine, about 20 s). True: always. False:
         never (every scenario through the single-run kernel in a ``prange``). Sampled-data
         scenarios always take the single-run kernel. Results do not depend on it.
 

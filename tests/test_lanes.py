@@ -222,3 +222,38 @@ def test_structure_key_ignores_values_and_table_padding():
 def test_lanes_option_is_checked():
     with pytest.raises(ParameterError, match="lanes must be True, False or None"):
         simulate_batch(_ocncs(1), lanes="yes")
+
+
+@pytest.mark.parametrize("name", sorted(STRUCTURES))
+def test_rows_outside_live_rows_have_zero_derivative(name):
+    """The lane kernel integrates only ``live_rows``; that is exact only if every other row's
+    derivative is exactly zero (X + h * 0 = X), which this checks on the closed loop of each
+    structure at a perturbed state (where every live derivative moves)."""
+    from ehss.signals import eval_signals
+    from ehss.simulation.kernel import WCOLS, closed_loop_rhs_call, init_command_filters, workspace
+
+    sc = STRUCTURES[name](1)[0]
+    P, I, S, X0 = sc.pack()
+    X = X0.copy()
+    init_command_filters(sc.sim.t0, X, S, P, I, workspace())
+    X[L.X_X1] += 1e-5
+    X[L.X_X2] += 1e-3
+    sv = np.zeros(WCOLS)
+    eval_signals(S, sc.sim.t0 + 1e-3, sv, np.zeros(WCOLS))
+    mem, dX, aux, inj, io = (np.zeros(WCOLS) for _ in range(5))
+    closed_loop_rhs_call(sc.sim.t0 + 1e-3, X, sv, P, I, mem, dX, aux, inj, io)
+    live = lanes.live_rows(lanes.structure_key(I, S)[0])
+    dead = [r for r in range(L.NX) if r not in live]
+    assert np.all(dX[dead] == 0.0), [r for r in dead if dX[r] != 0.0]
+    assert np.all(dX[[L.X_X1, L.X_X2, L.X_X3]] != 0.0)
+
+
+def test_nlanes_is_lanes():
+    from numba import njit
+
+    @njit
+    def count(B, brows):
+        return lanes.nlanes(B, brows)
+
+    for rows in (1, 7):
+        assert count(lanes.buffer(rows), lanes.buffer_rows(rows)) == lanes.LANES

@@ -37,7 +37,9 @@ makes that possible, and is why this kernel is generated per structure (:func:`l
 It is compiled with ``error_model="numpy"`` (a division by zero gives inf/NaN, which the
 post-step check reports as a non-finite state, instead of raising). Each generated kernel is
 cached on disk like every other (numba keys closures by their constants), so a structure
-compiles once per machine (about 20 s, plus about 1 s per signal row beyond three).
+compiles once per machine (about 20 s, plus about 1 s per signal row beyond three); only the
+step loop and the small functions that call the row functions compile again in each process
+(about 2.5 s in all; see ``_JIT_CALLER``).
 
 The results are the single-run kernel's bit for bit: the same laws, the same operations in the
 same order (IEEE vector arithmetic rounds as scalar arithmetic does; no fast-math, no
@@ -186,6 +188,11 @@ def live_rows(SW) -> tuple:
 
 
 _JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
+# For the functions that call other generated functions: numba keys a closure's cache entry on
+# its captured values, and a captured dispatcher pickles differently in every process, so such
+# an entry would never be found again and each process would add one more to the disk. These are
+# small (calls and the step loop; the laws they call come from the cache) and compile each time.
+_JIT_CALLER = {**_JIT, "cache": False}
 
 
 @njit(**_JIT)
@@ -196,6 +203,16 @@ def _sine_row(B, o, t):
         sn, cs = sincos_cycles(sine_cycles(B[o + 3 * LANES + j], B[o + 4 * LANES + j], t))
         B[R_SC * LANES + j] = sn
         B[(R_SC + 1) * LANES + j] = cs
+
+
+@inline_law
+def _sine_term(B, j, ch, o, sn, cs):
+    """Lane j's sine term (the row at offset o, with its sin sn and cos cs) into SV."""
+    if ch == L.SIG_REF:
+        v, d1, d2, d3 = sine_values(B[o + 2 * LANES + j], B[o + 3 * LANES + j], sn, cs)
+        _add_reference(B, j, v, d1, d2, d3)
+    else:
+        B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * sn
 
 
 @njit(**_JIT)
@@ -211,7 +228,7 @@ def _in_turn(fns: list):
         fns = [_in_turn(fns[i : i + 8]) for i in range(0, len(fns), 8)]
     f0, f1, f2, f3, f4, f5, f6, f7 = list(fns) + [_nothing] * (8 - len(fns))
 
-    @njit(**_JIT)
+    @njit(**_JIT_CALLER)
     def calls(t, B):
         f0(t, B)
         f1(t, B)
@@ -281,15 +298,6 @@ def lane_kernel(key: tuple):
                 lane_view(B, R_IO * LANES + j, L.NO),
             )
 
-    @inline_law
-    def sine_term(B, j, ch, o, sn, cs):
-        """Lane j's sine term (the row at offset o, with its sin sn and cos cs) into SV."""
-        if ch == L.SIG_REF:
-            v, d1, d2, d3 = sine_values(B[o + 2 * LANES + j], B[o + 3 * LANES + j], sn, cs)
-            _add_reference(B, j, v, d1, d2, d3)
-        else:
-            B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * sn
-
     @njit(**_JIT)
     def clear_signals(t, B):
         for i in range(L.NSV):
@@ -314,7 +322,7 @@ def lane_kernel(key: tuple):
                 if B[shared] == 0.0:  # not the sin and cos of the sine row before
                     _sine_row(B, o, t)
                 for j in range(nlanes(B, BROWS)):
-                    sine_term(B, j, ch, o, B[R_SC * LANES + j], B[(R_SC + 1) * LANES + j])
+                    _sine_term(B, j, ch, o, B[R_SC * LANES + j], B[(R_SC + 1) * LANES + j])
             elif ch == L.SIG_REF:
                 for j in range(LANES):
                     v, d1, d2, d3 = other_term_values(
@@ -334,7 +342,7 @@ def lane_kernel(key: tuple):
 
     table = _in_turn([clear_signals] + [signal_row(r) for r in range(NROW)])
 
-    @njit(**_JIT)
+    @njit(**_JIT_CALLER)
     def signals(t, B):
         """:func:`ehss.signals.eval_signals` of every lane at t into SV: row by row, in order,
         with the same functions (and the same reuse of a sine's sin and cos)."""
@@ -428,7 +436,7 @@ def lane_kernel(key: tuple):
         stats[i, L.S_STEP] = k
         stats[i, L.S_NLOG] = nlog
 
-    @njit(**_JIT)
+    @njit(**_JIT_CALLER)
     def run(t0, X, S, P, I, rows, offsets, stats, idx, B, Wk):
         """Run scenarios ``idx`` (LANES indices into the stacked chunk arrays; an index may
         repeat to fill the group, only its first lane reports) from t0 for I[i, I_NSTEPS]

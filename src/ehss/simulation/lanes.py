@@ -28,7 +28,7 @@ makes that possible, and is why this kernel is generated per structure (:func:`l
   run-time offset LLVM cannot prove the loops free of overlap and they ran 1.6x slower); its
   sine is straight-line arithmetic (:func:`ehss.signals.sincos_cycles`), not a libm call, in
   one shared function (:func:`_sine_row`);
-* the short loops (copies, the RK4 update, a shared sine's term) run over
+* the short loops (copies, the RK4 update, a sine row's term) run over
   :func:`nlanes` lanes, a count LLVM cannot see: numba leaves LLVM's SLP vectoriser off (it
   has miscompiled before), and a short loop of known length is unrolled before the loop
   vectoriser sees it, so it would stay scalar;

@@ -313,7 +313,8 @@ class _Chunk:
                 return (self.t0[idx[0]], self.X, self.S, self.P, self.I, self.rows,
                         self.offsets, self.stats, idx, _lanes.buffer(len(key[1])), workspace())
 
-            for key, idx in groups:  # compile (or load from the cache) before the threads start
+            one = dict(groups)  # a group of each structure: its arguments type the kernel
+            for key, idx in one.items():  # compile (or load) before the threads start
                 kernels[key].compile(tuple(numba.typeof(a) for a in args(key, idx)))
 
             def work(g: int) -> None:

@@ -1,0 +1,32 @@
+"""Refactors change no bit: every case of tests/golden/cases.py reproduces the sha256 of each
+logged signal recorded in tests/golden/golden.json (recorded at the commit named there, the
+last one before the open-core redesign of issue 9)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "golden"))
+from cases import cases, fingerprint, run  # noqa: E402
+
+GOLDEN = json.loads((Path(__file__).parent / "golden" / "golden.json").read_text())["cases"]
+CASES = cases()
+
+
+def test_the_golden_cases_are_the_recorded_ones():
+    assert sorted(CASES) == sorted(GOLDEN)
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN))
+def test_bit_identical_to_the_recorded_run(name):
+    got = fingerprint(run(CASES[name]))
+    want = GOLDEN[name]
+    assert got["status"] == want["status"] and got["n"] == want["n"]
+    assert got["stats"] == want["stats"]
+    changed = [k for k in want["signals"] if got["signals"].get(k) != want["signals"][k]]
+    assert not changed, f"signals that changed: {changed}"
+    assert set(got["signals"]) == set(want["signals"])

@@ -1,0 +1,175 @@
+"""Running and scoring the studies' controllers: one run (:func:`run_controller`), many in
+parallel (:func:`run_many`), the metrics on a window (:func:`score`) and ours / paper
+(:func:`ratio`).
+
+Shared by :mod:`ehss.studies.reproduce` and :mod:`ehss.studies.sensitivity`; it imports
+neither. A "settings" object here is anything with a ``scenario(name)`` method returning the
+:class:`~ehss.simulation.scenario.Scenario` of controller ``name`` (e.g.
+:class:`~ehss.studies.reproduce.ReproduceSettings`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from ehss.errors import (
+    ConstraintViolationError,
+    DivergenceError,
+    ParameterError,
+    SimulationError,
+)
+from ehss.simulation import Result, Scenario, simulate
+
+__all__ = [
+    "Run",
+    "ScenarioSource",
+    "ratio",
+    "run_controller",
+    "run_many",
+    "score",
+    "stop_time_text",
+]
+
+
+class ScenarioSource(Protocol):
+    """What :func:`run_controller` and :func:`run_many` need of a settings object."""
+
+    def scenario(self, name: str) -> Scenario: ...
+
+
+@dataclass
+class Run:
+    """One controller's run: its scenario, the (possibly partial) result and why it stopped.
+
+    ``failure`` is the error the run stopped with: the :class:`~ehss.errors.SimulationError`
+    of a run that stopped early (its ``time`` is when), or the
+    :class:`~ehss.errors.ParameterError` of one refused before it started; ``error`` is its
+    message.
+    """
+
+    name: str
+    scenario: Scenario
+    result: Result | None
+    error: str | None = None
+    wall_s: float = 0.0
+    failure: SimulationError | ParameterError | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None and self.result is not None and self.result.status == "ok"
+
+    @property
+    def stop_time(self) -> float | None:
+        """Simulated time [s] at which the run stopped early (None if it did not)."""
+        return self.failure.time if isinstance(self.failure, SimulationError) else None
+
+    @property
+    def kb_held(self) -> bool | None:
+        """|z_1| < k_b at every integration step of the whole run (None if it did not run)."""
+        if self.result is None:
+            return None
+        steps = self.result.stats.get("kb_violation_steps")
+        if steps is None:  # fall back on the logged samples
+            kb = self.scenario.controller.kb
+            return bool(np.all(np.abs(self.result["z1"]) < kb))
+        return self.ok and steps == 0
+
+    @property
+    def max_abs_z1(self) -> float | None:
+        if self.result is None:
+            return None
+        v = self.result.stats.get("max_abs_z1")
+        return float(v) if v is not None else float(np.max(np.abs(self.result["z1"])))
+
+
+def stop_time_text(t: float | None) -> str:
+    """' at t = 1.23 s' for a run that stopped at ``t``, '' when it did not stop early."""
+    return "" if t is None else f" at t = {t:.3g} s"
+
+
+def run_controller(settings: ScenarioSource, name: str) -> Run:
+    """Simulate controller ``name``; a run that stops early is returned with its partial result
+    and the error instead of raising."""
+    sc = settings.scenario(name)
+    t0 = time.perf_counter()
+    failure: SimulationError | ParameterError | None = None
+    try:
+        res = simulate(sc)
+    except SimulationError as exc:
+        res, failure = exc.result, exc
+    except ParameterError as exc:  # refused to start
+        res, failure = None, exc
+    err = None if failure is None else str(failure)
+    return Run(name, sc, res, err, time.perf_counter() - t0, failure)
+
+
+def _batch_failure(sc: Scenario, res: Result) -> SimulationError:
+    """The error :func:`~ehss.simulation.simulate` would have raised for this stopped run (the
+    batch runner returns the partial result instead)."""
+    t_stop = sc.sim.t0 + res.stats["steps"] * sc.sim.dt
+    cls = ConstraintViolationError if res.status == "constraint_violated" else DivergenceError
+    return cls(res.message or res.status, time=t_stop, result=res)
+
+
+def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
+             progress: Callable[[int, int], None] | None = None) -> list[Run]:
+    """Run several (settings, controller) pairs in parallel over scenarios
+    (:func:`ehss.simulation.batch.simulate_batch`: the same kernel, the same results as
+    :func:`run_controller`), a few at a time so that ``progress(done, total)`` keeps coming."""
+    from ehss.simulation import batch
+    from ehss.simulation.simulator import check_initial_constraint
+
+    scenarios = [s.scenario(name) for s, name in jobs]
+    runs: list[Run | None] = [None] * len(jobs)
+    todo = []
+    for k, sc in enumerate(scenarios):
+        try:
+            check_initial_constraint(sc, sc.initial_state())
+            todo.append(k)
+        except ParameterError as exc:  # refused to start: no result
+            runs[k] = Run(jobs[k][1], sc, None, str(exc), failure=exc)
+    step = 2 * max(1, batch.numba.get_num_threads())
+    done = len(jobs) - len(todo)
+    for a in range(0, len(todo), step):
+        idx = todo[a:a + step]
+        t0 = time.perf_counter()
+        results = batch.simulate_batch([scenarios[k] for k in idx])
+        wall = (time.perf_counter() - t0) / max(1, len(idx))
+        for k, res in zip(idx, results, strict=True):
+            failure = None if res.status == "ok" else _batch_failure(scenarios[k], res)
+            runs[k] = Run(jobs[k][1], scenarios[k], res, None if failure is None else
+                          str(failure), wall, failure)
+        done += len(idx)
+        if progress is not None:
+            progress(done, len(jobs))
+    return [r for r in runs if r is not None]
+
+
+def score(result: Result | None, window: tuple[float, float], kb: float) -> dict | None:
+    """Tables 2-3 metrics of ``result`` on ``window`` (None when fewer than 3 samples lie in
+    the window, e.g. a run that stopped before it)."""
+    if result is None:
+        return None
+    t = result.t
+    if np.count_nonzero((t >= window[0]) & (t <= window[1])) < 3:
+        return None
+    return result.metrics(window=window, kb=kb)
+
+
+def ratio(ours: Any, paper: Any) -> float | None:
+    """ours / paper, or None where either is missing, non-finite or the paper's value is 0."""
+    if ours is None or paper is None:
+        return None
+    try:
+        o, p = float(ours), float(paper)
+    except (TypeError, ValueError):
+        return None
+    if not (math.isfinite(o) and math.isfinite(p)) or p == 0.0:
+        return None
+    return o / p

@@ -4,10 +4,12 @@ last one before the open-core redesign of issue 9)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
@@ -27,6 +29,15 @@ def test_bit_identical_to_the_recorded_run(name):
     want = GOLDEN[name]
     assert got["status"] == want["status"] and got["n"] == want["n"]
     assert got["stats"] == want["stats"]
-    changed = [k for k in want["signals"] if got["signals"].get(k) != want["signals"][k]]
+    # the one change the redesign made on purpose: a block's logged states are signals only of
+    # the runs that have that block (theta_hat2..4 were logged, constant at their nominal
+    # initial values, for every controller); a dropped column must have been that constant
+    nom = CASES[name].plant.params
+    const = {f"theta_hat{i}": hashlib.sha256(np.full(want["n"], getattr(nom, f"theta{i}"))
+                                             .tobytes()).hexdigest()[:24] for i in (2, 3, 4)}
+    dropped = {k for k in set(want["signals"]) - set(got["signals"])
+               if k in const and want["signals"][k] == const[k]}
+    changed = [k for k in want["signals"]
+               if k not in dropped and got["signals"].get(k) != want["signals"][k]]
     assert not changed, f"signals that changed: {changed}"
-    assert set(got["signals"]) == set(want["signals"])
+    assert set(got["signals"]) == set(want["signals"]) - dropped

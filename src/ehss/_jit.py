@@ -16,10 +16,14 @@ from __future__ import annotations
 
 import hashlib
 import os
+import types
 from pathlib import Path
 
 import numba
 from numba import njit
+from numba import types as types_nb
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array
 
 
 def _source_hash() -> str:
@@ -28,7 +32,8 @@ def _source_hash() -> str:
     for p in sorted(root.rglob("*.py")):
         text = p.read_bytes()
         # only the files that hold compiled code (or the layout it is compiled against)
-        if b"@law" in text or b"@inline_law" in text or b"@njit" in text or p.name == "_layout.py":
+        compiled = b"@law" in text or b"@inline_law" in text or b"@njit" in text
+        if compiled or p.name in ("_layout.py", "_slots.py"):
             h.update(str(p.relative_to(root)).encode())
             h.update(text)
     return h.hexdigest()[:16]
@@ -53,3 +58,70 @@ law = njit(cache=True, _nrt=False)
 
 inline_law = njit(cache=True, _nrt=False, inline="always")
 """Decorator for a tiny helper that is inlined into its callers at numba IR level."""
+
+
+def rebind(dispatcher, overrides: dict, tag: str):
+    """A compiled copy of ``dispatcher`` whose global names in ``overrides`` mean something
+    else (another law, another compiled copy): how one definition of the loop runs a law that
+    is not known when the loop is written (the registries' dispatch, a user's plug-in).
+
+    The copy has the same code and options, globals ``overrides`` on top of the original's,
+    and the qualified name ``<name>__<tag>``, which keys numba's disk cache (that key holds
+    the file, the name and the argument types, not the globals), so ``tag`` must change
+    whenever the overrides do (:func:`ehss.simulation.dispatch.source_tag`).
+    """
+    py = dispatcher.py_func
+    g = dict(py.__globals__)
+    g.update(overrides)
+    fn = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
+    fn.__qualname__ = f"{py.__qualname__}__{tag}"
+    fn.__module__ = py.__module__
+    fn.__doc__ = py.__doc__
+    opts = {k: v for k, v in dispatcher.targetoptions.items() if k != "nopython"}
+    return njit(cache=True, **opts)(fn)
+
+
+def rebind_all(namespace: dict, names, overrides: dict, tag: str) -> dict:
+    """Rebind every compiled function of ``names`` (in ``namespace``) that refers, directly or
+    through another one of them, to a name in ``overrides``; returns name -> copy (the
+    overrides included). Each copy is made after the copies of the functions it calls."""
+    refs = {n: set(namespace[n].py_func.__code__.co_names) for n in names}
+    need = set(overrides)
+    grow = True
+    while grow:
+        grow = False
+        for n in names:
+            if n not in need and refs[n] & need:
+                need.add(n)
+                grow = True
+    out = dict(overrides)
+    todo = [n for n in names if n in need and n not in overrides]
+    while todo:
+        ready = [n for n in todo if not (refs[n] & (set(todo) - {n}))]
+        if not ready:  # pragma: no cover - compiled code cannot recurse this way
+            raise RuntimeError(f"circular references among {todo}")
+        for n in ready:
+            out[n] = rebind(namespace[n], {k: v for k, v in out.items() if k in refs[n]}, tag)
+            todo.remove(n)
+    return out
+
+
+@intrinsic(prefer_literal=True)
+def as_tuple(typingctx, arr, n):
+    """``(arr[0], ..., arr[n - 1])`` for a literal ``n``: the kernel hands P and I to the laws
+    as tuples, values that the stores into the workspace cannot alias, so LLVM keeps them in
+    registers and hoists every parameter read out of the time loop (with arrays each read is
+    repeated after every store). The caller guarantees ``n <= len(arr)`` (the vectors' sizes
+    are :data:`ehss._slots.SIZE`)."""
+    if not isinstance(n, types_nb.IntegerLiteral) or getattr(arr, "layout", "") != "C":
+        return None
+    N = n.literal_value
+    ret = types_nb.UniTuple(arr.dtype, N)
+
+    def codegen(context, builder, sig, args):
+        ary = make_array(sig.args[0])(context, builder, args[0])
+        vals = [builder.load(builder.gep(ary.data, [context.get_constant(types_nb.intp, i)]))
+                for i in range(N)]
+        return context.make_tuple(builder, ret, vals)
+
+    return ret(arr, n), codegen

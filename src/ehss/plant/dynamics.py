@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from ehss import _layout as L
 from ehss._jit import inline_law, law
+from ehss.plant.model import accel, pressure_rate
 from ehss.plant.realistic import (
     end_stop_force,
     friction_force,
@@ -67,7 +68,7 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     if I[L.I_ENDSTOP] == 1:
         F += end_stop_force(x1, x2, P[L.P_XMIN], P[L.P_XMAX], P[L.P_KSTOP], P[L.P_CSTOP])
     dX[L.X_X1] = x2
-    a = P[L.P_TH1] * x3 - P[L.P_TH2] * x2 + sv[L.SV_DELTA1] + sv[L.SV_MU]
+    a = accel(P[L.P_TH1], P[L.P_TH2], x2, x3) + sv[L.SV_DELTA1] + sv[L.SV_MU]  # (5)
     if F != 0.0:  # skips a division per stage in the paper's study (no force terms)
         a -= F / P[L.P_MASS]
     dX[L.X_X2] = a
@@ -87,7 +88,7 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
         Qa = flow_from_voltage(u_eff, x3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
     else:
         Qa = Q_cmd
-    dX[L.X_X3] = -P[L.P_TH3] * x2 - P[L.P_TH4] * x3 + P[L.P_TH5] * Qa + sv[L.SV_DELTA2]
+    dX[L.X_X3] = pressure_rate(P[L.P_TH3], P[L.P_TH4], x2, x3) + P[L.P_TH5] * Qa + sv[L.SV_DELTA2]
     return Qa
 
 
@@ -96,6 +97,6 @@ def lumped_uncertainty(X, dX, Q_L, P):
     """(Delta_1, Delta_2) relative to the nominal design model, from the true derivative dX."""
     x2 = X[L.X_X2]
     x3 = X[L.X_X3]
-    d1 = dX[L.X_X2] - (P[L.P_M_TH1] * x3 - P[L.P_M_TH2] * x2)
-    d2 = dX[L.X_X3] - (-P[L.P_M_TH3] * x2 - P[L.P_M_TH4] * x3 + P[L.P_M_TH5] * Q_L)
+    d1 = dX[L.X_X2] - accel(P[L.P_M_TH1], P[L.P_M_TH2], x2, x3)
+    d2 = dX[L.X_X3] - (pressure_rate(P[L.P_M_TH3], P[L.P_M_TH4], x2, x3) + P[L.P_M_TH5] * Q_L)
     return d1, d2

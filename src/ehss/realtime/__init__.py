@@ -25,16 +25,13 @@ import numpy as np
 
 from ehss import _layout as L
 from ehss._version import __version__
+from ehss.controllers.base import TERMS
 from ehss.errors import ParameterError
+from ehss.observers.base import EST
 from ehss.plant.dynamics import plant_deriv
 from ehss.signals import eval_signals
-from ehss.simulation.kernel import (
-    control_sample,
-    init_command_filters,
-    plant_step,
-    sample_sensors,
-    workspace,
-)
+from ehss.simulation.family import kernels_for
+from ehss.simulation.kernel import WS, plant_step, sample_sensors, workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 
@@ -77,15 +74,17 @@ class SampledController:
         I[L.I_SENSORS] = 1  # readings arrive through mem[M_Y1], mem[M_Y3]
         self.P, self.I, self.S, self.X = P, I, S, X
         self._W = workspace()
-        init_command_filters(self.scenario.sim.t0, X, S, P, I, self._W)
+        fam = kernels_for(self.scenario)
+        self._control_sample = fam.control_sample
+        fam.init_command_filters(self.scenario.sim.t0, X, S, P, I, self._W)
         self._W[:] = 0.0
-        self._mem = self._W[4]
-        self._sv = self._W[0]
-        self._tmp = self._W[3]
-        self._aux = self._W[10]
-        self._inj = self._W[12]
-        self._io = self._W[14]
-        self._dX = self._W[16]
+        self._mem = self._W[WS.mem]
+        self._sv = self._W[WS.sv0]
+        self._tmp = self._W[WS.tmp]
+        self._aux = self._W[WS.aux]
+        self._inj = self._W[WS.inj]
+        self._io = self._W[WS.io]
+        self._dX = self._W[WS.dxs]
 
     def step(self, t: float, x1: float, p_L: float) -> tuple[float, float]:
         """One control instant at time t [s] with readings x1 [m], p_L [Pa]; returns the
@@ -93,7 +92,7 @@ class SampledController:
         self._mem[L.M_Y1] = x1
         self._mem[L.M_Y3] = p_L
         eval_signals(self.S, t, self._sv, self._tmp)
-        control_sample(t, self.X, self._sv, self.P, self.I, self._mem, self._dX, self._aux,
+        self._control_sample(t, self.X, self._sv, self.P, self.I, self._mem, self._dX, self._aux,
                        self._inj, self._io)
         return float(self._mem[L.M_UP]), float(self._mem[L.M_QP])
 
@@ -101,14 +100,12 @@ class SampledController:
     def terms(self) -> dict[str, float]:
         """The law's internal terms and the observer estimates after the last step."""
         a, X = self._aux, self.X
-        return {
-            "y_d": float(self._sv[L.SV_YD]), "z1": float(a[L.A_Z1]), "z2": float(a[L.A_Z2]),
-            "z3": float(a[L.A_Z3]), "alpha1": float(a[L.A_ALPHA1]),
-            "alpha2": float(a[L.A_ALPHA2]), "barrier": float(a[L.A_BARRIER]),
-            "x_hat1": float(X[L.X_XH1]), "x_hat2": float(X[L.X_XH2]),
-            "x_hat3": float(X[L.X_XH3]), "Delta_hat1": float(X[L.X_DH1]),
-            "Delta_hat2": float(X[L.X_DH2]),
-        }
+        out = {"y_d": float(self._sv[L.SV_YD])}
+        for name, o in zip(TERMS.names, TERMS.offsets, strict=True):
+            out[name] = float(a[o])
+        for name, o in zip(EST.names, EST.offsets, strict=True):
+            out[name] = float(X[o])
+        return out
 
 
 class SimulatedBench:
@@ -123,7 +120,7 @@ class SimulatedBench:
         self.t0 = scenario.sim.t0
         self._k = 0  # integration steps taken
         self._W = workspace()
-        self._mem = self._W[4]
+        self._mem = self._W[WS.mem]
         self._stats = np.zeros(L.NS)
         self._n = 0
         self._Q = 0.0
@@ -146,8 +143,8 @@ class SimulatedBench:
     def advance(self, duration: float) -> None:
         """Integrate the plant for ``duration`` [s] under the held command."""
         W = self._W
-        sv0, svh, sv1, tmp = W[0], W[1], W[2], W[3]
-        k1, k2, k3, k4, Xt = W[5], W[6], W[7], W[8], W[9]
+        sv0, svh, sv1, tmp = W[WS.sv0], W[WS.svh], W[WS.sv1], W[WS.tmp]
+        k1, k2, k3, k4, Xt = W[WS.k1], W[WS.k2], W[WS.k3], W[WS.k4], W[WS.xt]
         n = int(round(duration / self.dt))
         dt = self.dt
         for _ in range(n):

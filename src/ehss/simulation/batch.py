@@ -45,6 +45,7 @@ scenarios of different lengths keep both cores busy.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -62,6 +63,7 @@ from ehss._version import __version__
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.metrics import compute_metrics
 from ehss.simulation import lanes as _lanes
+from ehss.simulation.family import kernels_for
 from ehss.simulation.kernel import NW, WCOLS, simulate_into, workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
@@ -124,6 +126,17 @@ def _run_chunk(t0, X, S, P, I, rows, offsets, stats, W, order, starts):  # pragm
             i = order[j]
             simulate_into(t0[i], X[i], S[i], P[i], I[i], rows[offsets[i]:offsets[i + 1]],
                           stats[i], W[w])
+
+
+@functools.cache
+def _run_chunk_of(tag: str):
+    """:func:`_run_chunk` over the compiled family ``tag`` (:mod:`ehss.simulation.family`)."""
+    if tag == "builtin":
+        return _run_chunk
+    from ehss._jit import rebind
+    from ehss.simulation.family import by_tag
+
+    return rebind(_run_chunk, {"simulate_into": by_tag(tag).simulate_into}, tag)
 
 
 def _padded_zeros(shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
@@ -278,7 +291,10 @@ class _Chunk:
         for k in range(n):
             if not _lanes.eligible(self.I[k]):
                 continue
-            key = (_lanes.structure_key(self.I[k], self.S[k]), float(self.t0[k]),
+            sc = self.scenarios[k]
+            sk = _lanes.structure_key(self.I[k], self.S[k], _lanes.live_rows(sc),
+                                      kernels_for(sc).tag)
+            key = (sk, float(self.t0[k]),
                    float(self.P[k, L.P_DT]), int(self.I[k, L.I_NSTEPS]),
                    int(self.I[k, L.I_LOG_EVERY]))
             buckets.setdefault(key, []).append(k)
@@ -328,14 +344,18 @@ class _Chunk:
                     fut.result()
                     if finished is not None:
                         finished(sorted(set(groups[futures[fut]][1].tolist())))
-        if rest.size:
-            cost = self.cost[rest]
+        by_family: dict[str, list[int]] = {}
+        for k in rest.tolist():
+            by_family.setdefault(kernels_for(self.scenarios[k]).tag, []).append(k)
+        for tag, ks in by_family.items():
+            part = np.array(ks, dtype=np.int64)
+            cost = self.cost[part]
             order, starts = _schedule(cost, workers)
             W = _padded_zeros((starts.size - 1, NW, WCOLS))
-            _run_chunk(self.t0, self.X, self.S, self.P, self.I, self.rows, self.offsets,
-                       self.stats, W, rest[order], starts)
+            _run_chunk_of(tag)(self.t0, self.X, self.S, self.P, self.I, self.rows, self.offsets,
+                               self.stats, W, part[order], starts)
             if finished is not None:
-                finished(rest.tolist())
+                finished(ks)
 
     def log(self, k: int, window=None) -> np.ndarray:
         """Rows logged by scenario k (a view into the chunk buffer), those with t in
@@ -372,7 +392,7 @@ class _Chunk:
                 math.nan if stats[L.S_FIRSTVIOL] < 0 else float(stats[L.S_FIRSTVIOL])
             ),
         }
-        sig = log_to_signals(self.log(k))  # the signals a Result would hold ('y' included)
+        sig, _units = log_to_signals(self.log(k), sc)  # a Result's signals ('y' included)
         try:
             m = compute_metrics(sig["t"], sig["y"], sig["y_d"], kb=sc.controller.kb,
                                 window=window)
@@ -680,8 +700,9 @@ class BatchResults(Sequence):
         j = k - self._bounds[c][0]
         log = rows[offsets[j] : offsets[j + 1]]
         m = meta[j]
+        signals, units = log_to_signals(log, Scenario.from_dict(m["config"]))
         return Result.from_signals(
-            log_to_signals(log), config=m["config"], seed=m["seed"], version=m["version"],
+            signals, config=m["config"], seed=m["seed"], version=m["version"], units=units,
             status=m["status"], message=m["message"], stats=m["stats"],
         )
 

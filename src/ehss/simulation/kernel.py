@@ -38,16 +38,37 @@ import math
 import numpy as np
 
 from ehss import _layout as L
-from ehss._jit import inline_law, law
-from ehss.controllers.laws import clamp_adaptive, control_law
-from ehss.observers.laws import esmo_sat_discrete_step, observer_deriv, observer_injections
+from ehss._jit import as_tuple, inline_law, law
+from ehss._slots import codes, region
+from ehss.controllers import BUILTIN as _CONTROLLERS
+from ehss.controllers.backstepping import FILTER_X
+from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS
+from ehss.observers import BUILTIN as _OBSERVERS
+from ehss.observers.base import COMMON_I as OBS_I
+from ehss.observers.base import EST, INJ
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
 from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, sense
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
-from ehss.simulation._tuples import params_tuple, switches_tuple
+from ehss.simulation.dispatch import controller_dispatch, observer_dispatch
+
+CI = COMMON_I.at
+CP = COMMON_P.at
+T = TERMS.at
+OI = OBS_I.at
+
+E = EST.at
+FX = FILTER_X.at
+INJR1 = INJ.at.inj_rate1
+NP, NI = L.NP, L.NI  # (module globals: numba passes them to as_tuple as literals)
+X_OBS = E.x_hat1  # first row of the observer's estimates
+X_CTRL = region("X", "controller")[0]  # the plain RK4 loop integrates the rows before this
+
+# the registered laws, dispatched by code (the same functions a plug-in family rebinds)
+control_law, controller_project = controller_dispatch(_CONTROLLERS)
+observer_injections, observer_derivative, observer_discrete_step = observer_dispatch(_OBSERVERS)
 
 
 def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
@@ -73,25 +94,25 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     h = t - mem[L.M_T]
     valid = mem[L.M_N] > 0.5 and h > 0.0
     vm = 0.0
-    feed = I[L.I_FEED]
-    if valid and feed != L.FEED_TRUE:  # velocity by differentiating x1
+    feed = I[CI.feed]
+    if valid and feed != FEED.true:  # velocity by differentiating x1
         vraw = (y1 - mem[L.M_X1]) / h
-        tau = P[L.P_VTAU]
+        tau = P[CP.velocity_tau]
         if tau > 0.0:
             vm = mem[L.M_V] + (h / (tau + h)) * (vraw - mem[L.M_V])
         else:
             vm = vraw
-    y2 = x2 if feed == L.FEED_TRUE else vm
-    obs = I[L.I_OBS]
-    observer_injections(obs, X, y1, y2, y3, P, I[L.I_OBS_SIGNS] == 1, inj)
-    if feed == L.FEED_TRUE:
+    y2 = x2 if feed == FEED.true else vm
+    obs = I[OI.kind]
+    observer_injections(obs, X, y1, y2, y3, P, I, inj)
+    if feed == FEED.true:
         c1 = x1
         c2 = x2
         c3 = x3
-    elif feed == L.FEED_OBSERVER:
-        c1 = X[L.X_XH1]
-        c2 = X[L.X_XH2]
-        c3 = X[L.X_XH3]
+    elif feed == FEED.observer:
+        c1 = X[E.x_hat1]
+        c2 = X[E.x_hat2]
+        c3 = X[E.x_hat3]
     else:
         c1 = y1
         c2 = vm
@@ -99,12 +120,13 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     d1h = 0.0
     d2h = 0.0
     dd1h = 0.0
-    if I[L.I_USE_EST] == 1:
-        d1h = X[L.X_DH1]
-        d2h = X[L.X_DH2]
-        if I[L.I_EST_RATE] == 1:
-            dd1h = inj[L.O_R1]
-    Q = control_law(I[L.I_CTRL], c1, c2, c3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+    if I[CI.use_estimates] == 1:
+        d1h = X[E.Delta_hat1]
+        d2h = X[E.Delta_hat2]
+        if I[CI.estimate_rate] == 1:
+            dd1h = inj[INJR1]
+    Q = control_law(I[CI.kind], c1, c2, c3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux,
+                    dX)
     ps = P[L.P_PS]
     qr = P[L.P_QR]
     umax = P[L.P_UMAX]
@@ -116,28 +138,13 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
         Qo = Q
         u = 0.0  # not used by a 'flow' plant; _write_log computes (4) for the record
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
-    if obs != L.OBS_NONE:
-        observer_deriv(X, Qo, P, inj, dX)
+    if obs != 0:
+        observer_derivative(obs, X, Qo, P, I, inj, dX)
     io[0] = Q
     io[1] = Qa
     io[2] = u
     io[3] = vm
     io[4] = Qo
-
-
-@law
-def active_states(I):
-    """Number of leading entries of X that the configured loop actually integrates (the rest
-    keep derivative zero); the RK4 loops stop there."""
-    if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER or I[L.I_SPOOL] != 0:
-        return L.NX
-    if I[L.I_CTRL] == L.CTRL_PID:
-        return L.X_PID + 1
-    if I[L.I_CTRL] == L.CTRL_RABC:
-        return L.X_TH4 + 1
-    if I[L.I_DERIV] == L.DERIV_FILTER:
-        return L.X_DA2C + 1
-    return L.X_CTRL
 
 
 @law
@@ -205,12 +212,24 @@ closed_loop_rhs_call = law(_closed_loop_rhs)
 @inline_law
 def command_filter_backward_euler(X, xf, alpha, T, P):
     """One backward-Euler step of alpha_c'' = w^2 (alpha - alpha_c) - 2 zeta w alpha_c'."""
-    w = P[L.P_WF]
-    z = P[L.P_ZF]
+    w = P[CP.filter_omega]
+    z = P[CP.filter_zeta]
     a = X[xf]
     d = (X[xf + 1] + T * w * w * (alpha - a)) / (1.0 + 2.0 * z * w * T + w * w * T * T)
     X[xf] = a + T * d
     X[xf + 1] = d
+
+
+@inline_law
+def remember(mem, t, aux, x1, io):
+    """What the numeric derivatives and the velocity difference need from a control instant
+    (continuous mode: each major step; sampled mode: each sample), in one place."""
+    mem[L.M_T] = t
+    mem[L.M_A1] = aux[T.alpha1]
+    mem[L.M_A2] = aux[T.alpha2]
+    mem[L.M_X1] = x1
+    mem[L.M_V] = io[3]
+    mem[L.M_N] += 1.0
 
 
 @law
@@ -229,32 +248,28 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     if I[L.I_VALVE] == 0:  # 'flow' input: record the voltage (4) of the held command
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         io[2] = voltage_from_flow(io[0], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
-    mem[L.M_T] = t
-    mem[L.M_A1] = aux[L.A_ALPHA1]
-    mem[L.M_A2] = aux[L.A_ALPHA2]
-    mem[L.M_X1] = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
-    mem[L.M_V] = io[3]
-    mem[L.M_N] += 1.0
+    remember(mem, t, aux, mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1], io)
     mem[L.M_QP] = io[0]
     mem[L.M_UP] = apply_actuator(io[2], P, I)
     ts = P[L.P_TS]
-    if I[L.I_OBS] == L.OBS_ESMO_SAT and I[L.I_OBS_DISC] == 1:
-        # semi-implicit ESMO step on the same readings; the controller states by forward Euler
+    first = X_OBS
+    if I[L.I_OBS_DISC] == 1:
+        # the observer's own discrete step on the same readings (the semi-implicit ESMO (29));
+        # the controller states by forward Euler
         y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
-        esmo_sat_discrete_step(X, y1, y3, io[4], ts, P, inj)
-        first = L.X_CTRL
-    else:
-        first = L.X_OBS
+        if observer_discrete_step(I[OI.kind], X, y1, y3, io[4], ts, P, inj):
+            first = X_CTRL
+    filt = I[CI.derivative] == DERIV.filter
     for i in range(first, L.X_PLANT_EXTRA):  # forward Euler of observer + controller states
-        if i < L.X_A1C or i > L.X_DA2C or I[L.I_DERIV] != L.DERIV_FILTER:
+        if i < FX.alpha1_c or i > FX.dalpha2_c or not filt:
             X[i] += ts * dXs[i]
-    clamp_adaptive(X, P, I)
-    if I[L.I_DERIV] == L.DERIV_FILTER:
+    controller_project(I[CI.kind], X, P, I)
+    if filt:
         # the command filters by backward Euler: stable for any omega_f T_s (forward Euler is
         # unstable once omega_f T_s > 2 zeta_f, e.g. the default 1e4 rad/s at 1 ms)
-        command_filter_backward_euler(X, L.X_A1C, aux[L.A_ALPHA1], ts, P)
-        command_filter_backward_euler(X, L.X_A2C, aux[L.A_ALPHA2], ts, P)
+        command_filter_backward_euler(X, FX.alpha1_c, aux[T.alpha1], ts, P)
+        command_filter_backward_euler(X, FX.alpha2_c, aux[T.alpha2], ts, P)
 
 
 @law
@@ -268,30 +283,33 @@ def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
         kp = k1 if s == 1 else (k2 if s == 2 else k3)
         ks = k2 if s == 1 else (k3 if s == 2 else k4)
         h = 0.5 * dt if s < 3 else dt
-        for i in range(L.X_OBS):
+        for i in range(X_OBS):
             Xt[i] = X[i] + h * kp[i]
         for i in range(L.X_PLANT_EXTRA, L.NX):
             Xt[i] = X[i] + h * kp[i]
         plant_deriv(Xt, Qh, uh, svh if s < 3 else sv1, P, I, ks)
-    for i in range(L.X_OBS):
+    for i in range(X_OBS):
         X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     for i in range(L.X_PLANT_EXTRA, L.NX):
         X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @inline_law
-def _write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
+def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
+    """One log row: the simulator's columns (:data:`ehss._layout.LOG_CORE`), every controller
+    term, every observer injection, and the logged states the scenario's blocks declared
+    (``I[I_LOGX + i]``: the row of X for column ``L_STATES + i``, -1 for none)."""
     row[L.L_T] = t
     row[L.L_YD] = sv[L.SV_YD]
     row[L.L_DYD] = sv[L.SV_DYD]
     row[L.L_X1] = X[L.X_X1]
     row[L.L_X2] = X[L.X_X2]
     row[L.L_X3] = X[L.X_X3]
-    row[L.L_XH1] = X[L.X_XH1]
-    row[L.L_XH2] = X[L.X_XH2]
-    row[L.L_XH3] = X[L.X_XH3]
-    row[L.L_DH1] = X[L.X_DH1]
-    row[L.L_DH2] = X[L.X_DH2]
+    row[L.L_XH1] = X[E.x_hat1]
+    row[L.L_XH2] = X[E.x_hat2]
+    row[L.L_XH3] = X[E.x_hat3]
+    row[L.L_DH1] = X[E.Delta_hat1]
+    row[L.L_DH2] = X[E.Delta_hat2]
     row[L.L_D1] = d1
     row[L.L_D2] = d2
     row[L.L_QL] = io[1]
@@ -301,31 +319,23 @@ def _write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
         row[L.L_U] = voltage_from_flow(
             io[1], X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
         )
-    row[L.L_ALPHA1] = aux[L.A_ALPHA1]
-    row[L.L_ALPHA2] = aux[L.A_ALPHA2]
-    row[L.L_DALPHA1] = aux[L.A_DALPHA1]
-    row[L.L_DALPHA2] = aux[L.A_DALPHA2]
-    row[L.L_BARRIER] = aux[L.A_BARRIER]
-    row[L.L_Z2] = aux[L.A_Z2]
-    row[L.L_Z3] = aux[L.A_Z3]
-    row[L.L_INJ1] = inj[L.O_V1]
-    row[L.L_INJ2] = inj[L.O_V2]
-    row[L.L_INJ3] = inj[L.O_V3]
-    row[L.L_INJR1] = inj[L.O_R1]
-    row[L.L_INJR2] = inj[L.O_R2]
-    row[L.L_TH2] = X[L.X_TH2]
-    row[L.L_TH3] = X[L.X_TH3]
-    row[L.L_TH4] = X[L.X_TH4]
     if I[L.I_SENSORS] == 1:  # the last sampled readings (what the paper's metrics use)
         row[L.L_Y1M] = mem[L.M_Y1]
         row[L.L_Y3M] = mem[L.M_Y3]
     else:
         row[L.L_Y1M] = X[L.X_X1]
         row[L.L_Y3M] = X[L.X_X3]
+    for i in range(L.NA):
+        row[L.L_AUX + i] = aux[i]
+    for i in range(L.NO):
+        row[L.L_INJ + i] = inj[i]
+    for i in range(L.NLX):
+        r = I[L.I_LOGX + i]
+        row[L.L_STATES + i] = X[r] if r >= 0 else 0.0
 
 
 @inline_law
-def _check(X, t, sv, P, I, stats, nxa):
+def check(X, t, sv, P, I, stats, nxa):
     """Post-step checks on the first ``nxa`` (active) states; returns a status code and updates
     the violation counters."""
     for i in range(nxa):
@@ -340,12 +350,12 @@ def _check(X, t, sv, P, I, stats, nxa):
     z1 = abs(X[L.X_X1] - sv[L.SV_YD])
     if z1 > stats[L.S_MAXZ1]:
         stats[L.S_MAXZ1] = z1
-    kb = P[L.P_KB]
+    kb = P[CP.kb]
     if kb > 0.0 and z1 >= kb:
         if stats[L.S_NVIOL] == 0.0:
             stats[L.S_FIRSTVIOL] = t
         stats[L.S_NVIOL] += 1.0
-        if I[L.I_BARRIER] == 1 and I[L.I_ONVIOL] == 0:
+        if I[CI.barrier] == 1 and I[CI.on_violation] == 0:
             return L.ST_BARRIER
     return L.ST_OK
 
@@ -353,31 +363,35 @@ def _check(X, t, sv, P, I, stats, nxa):
 @law
 def init_command_filters(t0, X, S, P, I, W):
     """Start the command filters (mode 'filter') at the analytic alpha, alpha-dot of t0."""
-    if I[L.I_DERIV] != L.DERIV_FILTER:
+    if I[CI.derivative] != DERIV.filter:
         return
-    sv = W[0]
-    tmp = W[1]
-    mem = W[2]
-    dX = W[3]
-    aux = W[4]
-    inj = W[5]
-    io = W[6]
+    sv = W[WS.sv0]
+    tmp = W[WS.tmp]
+    mem = W[WS.mem]
+    dX = W[WS.dxs]
+    aux = W[WS.aux]
+    inj = W[WS.inj]
+    io = W[WS.io]
     for i in range(W.shape[1]):
         mem[i] = 0.0
     mem[L.M_Y1] = X[L.X_X1]  # the readings a bench would give at t0
     mem[L.M_Y3] = X[L.X_X3]
     eval_signals(S, t0, sv, tmp)
-    I[L.I_DERIV] = L.DERIV_ANALYTIC
+    I[CI.derivative] = DERIV.analytic
     closed_loop_rhs_call(t0, X, sv, P, I, mem, dX, aux, inj, io)
-    I[L.I_DERIV] = L.DERIV_FILTER
-    X[L.X_A1C] = aux[L.A_ALPHA1]
-    X[L.X_DA1C] = aux[L.A_DALPHA1]
-    X[L.X_A2C] = aux[L.A_ALPHA2]
-    X[L.X_DA2C] = aux[L.A_DALPHA2]
+    I[CI.derivative] = DERIV.filter
+    X[FX.alpha1_c] = aux[T.alpha1]
+    X[FX.dalpha1_c] = aux[T.dalpha1]
+    X[FX.alpha2_c] = aux[T.alpha2]
+    X[FX.dalpha2_c] = aux[T.dalpha2]
 
 
-NW = 20  # rows of the kernel workspace
-WCOLS = 24  # its width (>= NX, NSV, NM, NA)
+#: Rows of the kernel workspace, by name: one assignment for the kernel, the lane kernel's
+#: start-up (:func:`init_command_filters`) and the real-time loop.
+WS = codes("workspace", ("sv0", "svh", "sv1", "tmp", "mem", "k1", "k2", "k3", "k4", "xt", "aux",
+                         "svc", "inj", "io", "dxs"))
+NW = len(WS)
+WCOLS = max(L.NX, L.NSV, L.NM, L.NA, L.NO, L.NIO)  # the workspace's width
 
 
 def workspace() -> np.ndarray:
@@ -393,7 +407,7 @@ def _axpy(Xt, X, h, k, full):
         for i in range(L.NX):
             Xt[i] = X[i] + h * k[i]
     else:
-        for i in range(L.X_CTRL):
+        for i in range(X_CTRL):
             Xt[i] = X[i] + h * k[i]
 
 
@@ -403,7 +417,7 @@ def _rk4_update(X, dt, k1, k2, k3, k4, full):
         for i in range(L.NX):
             X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     else:
-        for i in range(L.X_CTRL):
+        for i in range(X_CTRL):
             X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
@@ -430,30 +444,30 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
         stats[i] = 0.0
     stats[L.S_FIRSTVIOL] = -1.0
 
-    nxa = active_states(I)
-    full = nxa > L.X_CTRL
+    nxa = I[L.I_NXA]
+    full = nxa > X_CTRL
     init_command_filters(t0, X, S, P, I, W)
     for r in range(W.shape[0]):
         for c in range(W.shape[1]):
             W[r, c] = 0.0
-    sv0 = W[0]
-    svh = W[1]
-    sv1 = W[2]
-    tmp = W[3]
-    mem = W[4]
-    k1 = W[5]
-    k2 = W[6]
-    k3 = W[7]
-    k4 = W[8]
-    Xt = W[9]
-    aux = W[10]
-    svc = W[11]
-    inj = W[12]
-    io = W[14]
-    dXs = W[16]
+    sv0 = W[WS.sv0]
+    svh = W[WS.svh]
+    sv1 = W[WS.sv1]
+    tmp = W[WS.tmp]
+    mem = W[WS.mem]
+    k1 = W[WS.k1]
+    k2 = W[WS.k2]
+    k3 = W[WS.k3]
+    k4 = W[WS.k4]
+    Xt = W[WS.xt]
+    aux = W[WS.aux]
+    svc = W[WS.svc]
+    inj = W[WS.inj]
+    io = W[WS.io]
+    dXs = W[WS.dxs]
     eval_signals(S, t0, sv0, tmp)
-    Pt = params_tuple(P)  # see ehss.simulation._tuples: parameter reads hoisted out of the loop
-    It = switches_tuple(I)
+    Pt = as_tuple(P, NP)  # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
+    It = as_tuple(I, NI)
     nlog = 0
     Qh = 0.0
     uh = 0.0
@@ -486,7 +500,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     io[1] = Qa
                     io[2] = uh
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
-                    _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
+                    write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                     nlog += 1
             if k == n:
                 break
@@ -521,25 +535,20 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                         next_log += every
                         if nlog < nlog_max:
                             d1, d2 = lumped_uncertainty(X, k1, io[1], P)
-                            _write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
+                            write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                             nlog += 1
                     if k == n:
                         break
                     # memory of numeric derivatives / measured velocity: updated at major steps
-                    mem[L.M_T] = t
-                    mem[L.M_A1] = aux[L.A_ALPHA1]
-                    mem[L.M_A2] = aux[L.A_ALPHA2]
-                    mem[L.M_X1] = X[L.X_X1]
-                    mem[L.M_V] = io[3]
-                    mem[L.M_N] += 1.0
+                    remember(mem, t, aux, X[L.X_X1], io)
             if k == n:
                 break
             _rk4_update(X, dt, k1, k2, k3, k4, full)
-            clamp_adaptive(X, P, I)
+            controller_project(I[CI.kind], X, P, I)
         for i in range(L.NSV):
             sv0[i] = sv1[i]
         k += 1
-        status = _check(X, t0 + k * dt, sv0, P, I, stats, nxa)
+        status = check(X, t0 + k * dt, sv0, P, I, stats, nxa)
         if status != L.ST_OK:
             break
     stats[L.S_STATUS] = status

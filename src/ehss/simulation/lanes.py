@@ -67,6 +67,7 @@ single-run kernel (52 with the 8-lane kernel of before). What was measured on th
 
 from __future__ import annotations
 
+import types as _pytypes
 from functools import cache
 
 import numpy as np
@@ -77,16 +78,20 @@ from numba.np.arrayobj import make_array, populate_array
 
 from ehss import _layout as L
 from ehss._jit import inline_law
-from ehss.controllers.laws import clamp_adaptive
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
 from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
 from ehss.simulation.kernel import (
-    _check,
-    _write_log,
-    active_states,
+    check,
     closed_loop_rhs,
+    controller_project,
     init_command_filters,
+    write_log,
 )
+
+CI = COMMON_I.at
+CP = COMMON_P.at
+T = TERMS.at
 
 LANES = 16
 """Scenarios per group: four AVX2 registers of float64 (enough independent work to hide the
@@ -106,7 +111,7 @@ R_MEM = R_SV + L.NSV
 R_AUX = R_MEM + L.NM
 R_INJ = R_AUX + L.NA
 R_IO = R_INJ + L.NO
-R_MAXZ1 = R_IO + L.NO  # running max |z1| (the kernel's stats[S_MAXZ1])
+R_MAXZ1 = R_IO + L.NIO  # running max |z1| (the kernel's stats[S_MAXZ1])
 R_FLAG = R_MAXZ1 + 1  # 1.0: the post-step check needs a closer look at this lane
 R_SC = R_FLAG + 1  # sin and cos of the last sine row evaluated
 R_P = R_SC + 2  # parameters
@@ -165,26 +170,20 @@ def nlanes(B, brows):
     return B.shape[0] // brows
 
 
-def live_rows(SW) -> tuple:
-    """The rows of X a structure with switches SW integrates: those whose derivative can be
-    non-zero (the plant, and the observer, command-filter, adaptive, PID, chamber and spool
-    blocks it has). The single-run kernel integrates its :func:`active_states` rows; the other
-    rows among them have a derivative of exactly zero, so X + h * 0 = X there and skipping them
-    changes no bit."""
-    live = [L.X_X1, L.X_X2, L.X_X3]
-    if SW[L.I_OBS] != L.OBS_NONE:
-        live += [L.X_XH1, L.X_XH2, L.X_XH3, L.X_DH1, L.X_DH2]
-    if SW[L.I_DERIV] == L.DERIV_FILTER:
-        live += [L.X_A1C, L.X_DA1C, L.X_A2C, L.X_DA2C]
-    if SW[L.I_CTRL] == L.CTRL_RABC:
-        live += [L.X_TH2, L.X_TH3, L.X_TH4]
-    if SW[L.I_CTRL] == L.CTRL_PID:
-        live += [L.X_PID]
-    if SW[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
-        live += [L.X_P1, L.X_P2]
-    if SW[L.I_SPOOL] != 0:
-        live += [L.X_SP, L.X_DSP]
-    return tuple(live)
+def live_rows(scenario) -> tuple:
+    """The rows of X a scenario integrates: those whose derivative can be non-zero (the plant,
+    and the rows its observer, controller, chamber and spool blocks declare). The single-run
+    kernel integrates its first ``I[I_NXA]`` rows; the other rows among them have a derivative
+    of exactly zero, so X + h * 0 = X there and skipping them changes no bit."""
+    live = {L.X_X1, L.X_X2, L.X_X3}
+    if scenario.observer is not None:
+        live |= set(scenario.observer.state_rows())
+    live |= set(scenario.controller.state_rows())
+    if scenario.plant.model == "two_chamber":
+        live |= {L.X_P1, L.X_P2}
+    if scenario.plant.spool is not None:
+        live |= {L.X_SP, L.X_DSP}
+    return tuple(sorted(live))
 
 
 _JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
@@ -252,11 +251,13 @@ def _add_reference(B, j, v, d1, d2, d3):
     B[(R_SV + L.SV_DDDYD) * LANES + j] += d3
 
 
-def structure_key(I: np.ndarray, S: np.ndarray) -> tuple:
+def structure_key(I: np.ndarray, S: np.ndarray, live: tuple = (), family: str = "builtin"
+                  ) -> tuple:
     """What a generated kernel is specialised on: the switches the laws read (not the step
     count, log interval, control period, delay or sensor noise keys, which the kernel reads at
-    run time or the continuous loop does not use) and the kind and channel of every signal
-    row."""
+    run time or the continuous loop does not use), the kind and channel of every signal row,
+    the live rows of X (:func:`live_rows`) and the compiled family of the laws
+    (:mod:`ehss.simulation.family`)."""
     sw = [int(v) for v in I]
     for i in (L.I_NSTEPS, L.I_LOG_EVERY, L.I_M, L.I_DELAY, L.I_KEY_X, L.I_KEY_P1, L.I_KEY_P2):
         sw[i] = 0
@@ -264,7 +265,7 @@ def structure_key(I: np.ndarray, S: np.ndarray) -> tuple:
     while kinds and kinds[-1] == L.SK_NONE:  # padding rows of a stacked table
         kinds.pop()
     chans = tuple(int(S[r, 0]) if kinds[r] != L.SK_NONE else 0 for r in range(len(kinds)))
-    return tuple(sw), tuple(kinds), chans
+    return tuple(sw), tuple(kinds), chans, tuple(live), family
 
 
 def eligible(I: np.ndarray) -> bool:
@@ -274,16 +275,37 @@ def eligible(I: np.ndarray) -> bool:
 
 @cache
 def lane_kernel(key: tuple):
-    """The group kernel for one structure (a :func:`structure_key`)."""
-    SW, KINDS, CHANS = key
+    """The group kernel for one structure (a :func:`structure_key`): built by
+    :func:`_build` with this module's laws, or, for a plug-in family, by a copy of
+    :func:`_build` whose globals name the family's compiled loop functions."""
+    tag = key[4]
+    if tag == "builtin":
+        return _build(key)
+    from ehss.simulation.family import by_tag
+
+    fns = by_tag(tag).overrides
+    g = dict(globals())
+    for name in ("closed_loop_rhs", "init_command_filters", "controller_project"):
+        if name in fns:
+            g[name] = fns[name]
+    build = _pytypes.FunctionType(_build.__code__, g, "_build")
+    return build(key)
+
+
+def _build(key: tuple):
+    SW, KINDS, CHANS, LIVE, TAG = key
     NROW = len(KINDS)
-    NXA = int(active_states(np.asarray(SW, dtype=np.int64)))
-    LIVE = live_rows(SW)
+    NXA = SW[L.I_NXA]
     BROWS = buffer_rows(NROW)
+    # numba keys a closure's disk-cache entry on its code and captured values, not its
+    # globals: the functions that reach a law capture FAMILY, so two families never share one
+    FAMILY = int(TAG, 16) if TAG != "builtin" else 0
 
     @njit(**_JIT)
     def stage(t, B):
         """The closed loop of every lane at (t, XS, SV) into K, AUX, INJ, IO."""
+        if FAMILY < 0:
+            return
         for j in range(LANES):
             closed_loop_rhs(
                 t,
@@ -295,7 +317,7 @@ def lane_kernel(key: tuple):
                 lane_view(B, R_K * LANES + j, L.NX),
                 lane_view(B, R_AUX * LANES + j, L.NA),
                 lane_view(B, R_INJ * LANES + j, L.NO),
-                lane_view(B, R_IO * LANES + j, L.NO),
+                lane_view(B, R_IO * LANES + j, L.NIO),
             )
 
     @njit(**_JIT)
@@ -383,8 +405,8 @@ def lane_kernel(key: tuple):
         """What numeric derivatives and the velocity difference need, at the major step."""
         for j in range(nlanes(B, BROWS)):
             B[(R_MEM + L.M_T) * LANES + j] = t
-            B[(R_MEM + L.M_A1) * LANES + j] = B[(R_AUX + L.A_ALPHA1) * LANES + j]
-            B[(R_MEM + L.M_A2) * LANES + j] = B[(R_AUX + L.A_ALPHA2) * LANES + j]
+            B[(R_MEM + L.M_A1) * LANES + j] = B[(R_AUX + T.alpha1) * LANES + j]
+            B[(R_MEM + L.M_A2) * LANES + j] = B[(R_AUX + T.alpha2) * LANES + j]
             B[(R_MEM + L.M_X1) * LANES + j] = B[(R_X + L.X_X1) * LANES + j]
             B[(R_MEM + L.M_V) * LANES + j] = B[(R_IO + 3) * LANES + j]
             B[(R_MEM + L.M_N) * LANES + j] += 1.0
@@ -401,7 +423,7 @@ def lane_kernel(key: tuple):
                 nan += B[(R_X + i) * LANES + j] * 0.0  # NaN if any state is inf or NaN
             x1 = B[(R_X + L.X_X1) * LANES + j]
             z1 = abs(x1 - B[(R_SV + L.SV_YD) * LANES + j])
-            kb = B[(R_P + L.P_KB) * LANES + j]
+            kb = B[(R_P + CP.kb) * LANES + j]
             # | not 'or': no short-circuit branches, so the loop vectorises
             broken = (
                 (nan != 0.0)
@@ -420,9 +442,11 @@ def lane_kernel(key: tuple):
 
     @njit(**_JIT)
     def clamp(B):
+        if FAMILY < 0:
+            return
         for j in range(LANES):
-            clamp_adaptive(lane_view(B, R_X * LANES + j, L.NX),
-                           lane_view(B, R_P * LANES + j, L.NP), SW)
+            controller_project(SW[CI.kind], lane_view(B, R_X * LANES + j, L.NX),
+                               lane_view(B, R_P * LANES + j, L.NP), SW)
 
     @njit(**_JIT)
     def finish(i, j, B, X, stats, status, k, nlog):
@@ -508,10 +532,10 @@ def lane_kernel(key: tuple):
                     if nlog < nlog_max:
                         Xj = lane_view(B, R_X * LANES + j, L.NX)
                         Pj = lane_view(B, R_P * LANES + j, L.NP)
-                        io = lane_view(B, R_IO * LANES + j, L.NO)
+                        io = lane_view(B, R_IO * LANES + j, L.NIO)
                         d1, d2 = lumped_uncertainty(Xj, lane_view(B, R_K * LANES + j, L.NX),
                                                     io[1], Pj)
-                        _write_log(rows[offsets[i] + nlog], t, Xj,
+                        write_log(rows[offsets[i] + nlog], t, Xj,
                                    lane_view(B, R_SV * LANES + j, L.NSV),
                                    lane_view(B, R_AUX * LANES + j, L.NA),
                                    lane_view(B, R_INJ * LANES + j, L.NO), io, d1, d2,
@@ -538,7 +562,7 @@ def lane_kernel(key: tuple):
                     if Wk[F, j] != 1.0 or B[R_FLAG * LANES + j] == 0.0:
                         continue
                     i = idx[j]
-                    status = _check(lane_view(B, R_X * LANES + j, L.NX), t0 + k * dt,
+                    status = check(lane_view(B, R_X * LANES + j, L.NX), t0 + k * dt,
                                     lane_view(B, R_SV * LANES + j, L.NSV),
                                     lane_view(B, R_P * LANES + j, L.NP), SW, stats[i], NXA)
                     if status != L.ST_OK:

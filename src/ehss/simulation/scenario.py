@@ -14,8 +14,10 @@ from ehss._validate import choice, finite, positive
 from ehss.controllers import OCNCS, Controller
 from ehss.errors import ParameterError
 from ehss.observers import Observer
+from ehss.observers.base import EST
 from ehss.plant import Bench, Plant, Uncertainty
 from ehss.signals import Signal, Sine, as_signal
+from ehss.simulation.logtable import columns, logged_states
 
 
 @dataclass(frozen=True)
@@ -187,17 +189,33 @@ class Scenario:
         X[L.X_X1] = yd0 if ini.x1 is None else ini.x1
         X[L.X_X2] = ini.x2
         X[L.X_X3] = ini.x3
-        X[L.X_XH1] = X[L.X_X1] if ini.x_hat1 is None else ini.x_hat1
-        X[L.X_XH2] = ini.x_hat2
-        X[L.X_XH3] = ini.x_hat3
-        X[L.X_DH1] = ini.Delta_hat1
-        X[L.X_DH2] = ini.Delta_hat2
+        est = EST.at
+        X[est.x_hat1] = X[L.X_X1] if ini.x_hat1 is None else ini.x_hat1
+        X[est.x_hat2] = ini.x_hat2
+        X[est.x_hat3] = ini.x_hat3
+        X[est.Delta_hat1] = ini.Delta_hat1
+        X[est.Delta_hat2] = ini.Delta_hat2
         X[L.X_P1], X[L.X_P2] = self.plant.initial_pressures(X[L.X_X3])
-        nom = self.plant.params
-        X[L.X_TH2] = nom.theta2
-        X[L.X_TH3] = nom.theta3
-        X[L.X_TH4] = nom.theta4
+        for comp in (self.controller, self.observer):
+            if comp is None:
+                continue
+            values = comp.initial_states(self.plant)
+            if values:
+                for name, v in values.items():
+                    X[comp.states[name]] = v
         return X
+
+    def active_rows(self) -> int:
+        """How many leading rows of X the loop integrates: the plant and observer rows, and
+        every row a block of this scenario declares (the rest keep derivative zero)."""
+        from ehss.simulation.kernel import X_CTRL
+
+        if self.plant.model == "two_chamber" or self.plant.spool is not None:
+            return L.NX
+        rows = list(self.controller.state_rows())
+        if self.observer is not None:
+            rows += list(self.observer.state_rows())
+        return max([X_CTRL] + [r + 1 for r in rows])
 
     def pack(self):
         """(P, I, S, X0): the parameter vector, switches, signal table and initial state."""
@@ -217,9 +235,17 @@ class Scenario:
         I[L.I_M] = sim.steps_per_sample
         I[L.I_NSTEPS] = sim.steps
         I[L.I_LOG_EVERY] = sim.log_every
+        I[L.I_NXA] = self.active_rows()
+        I[L.I_LOGX : L.I_LOGX + L.NLX] = -1
+        for k, (_name, _unit, row) in enumerate(logged_states(self.controller, self.observer)):
+            I[L.I_LOGX + k] = row
         rows = self.reference.rows(L.SIG_REF) + self.uncertainty.rows()
         S = np.asarray(rows, dtype=np.float64) if rows else np.zeros((0, L.SIG_COLS))
         return P, I, S, self.initial_state()
+
+    def log_columns(self) -> list:
+        """(name, unit, column) of the signals a run of this scenario logs."""
+        return columns(self.controller, self.observer)
 
     def replace(self, **changes) -> Scenario:
         import dataclasses

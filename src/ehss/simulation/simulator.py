@@ -10,11 +10,13 @@ import numpy as np
 from ehss import _layout as L
 from ehss._version import __version__
 from ehss.errors import ConstraintViolationError, DivergenceError, ParameterError
-from ehss.simulation.kernel import simulate_into, workspace
+from ehss.observers.base import EST
+from ehss.simulation.family import kernels_for
+from ehss.simulation.kernel import workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 
-_STATE_NAMES = ("x1", "x2", "x3", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1", "Delta_hat2")
+_STATE_NAMES = ("x1", "x2", "x3") + EST.names
 
 
 def check_initial_constraint(scenario: Scenario, X0: np.ndarray) -> None:
@@ -34,11 +36,17 @@ def check_initial_constraint(scenario: Scenario, X0: np.ndarray) -> None:
         )
 
 
-def log_to_signals(log: np.ndarray) -> dict[str, np.ndarray]:
-    sig = {name: np.ascontiguousarray(log[:, i]) for i, name in enumerate(L.LOG_NAMES)}
+def log_to_signals(log: np.ndarray, scenario: Scenario) -> tuple[dict, dict]:
+    """(signals, units) of a kernel log of ``scenario`` (:meth:`Scenario.log_columns`)."""
+    sig = {}
+    units = {}
+    for name, unit, col in scenario.log_columns():
+        sig[name] = np.ascontiguousarray(log[:, col])
+        units[name] = unit
     sig["y"] = sig["x1"].copy()
     sig["z1"] = sig["x1"] - sig["y_d"]
-    return sig
+    units["y"] = units["z1"] = "m"
+    return sig, units
 
 
 #: Result.status of each kernel status code.
@@ -84,8 +92,9 @@ def build_result(scenario, log, stats, wall=None) -> Result:
         s["wall_time_s"] = wall
         s["ns_per_step"] = wall / max(1, s["steps"]) * 1e9
     cfg = scenario.to_dict()
+    signals, units = log_to_signals(log[:nlog], scenario)
     return Result.from_signals(
-        log_to_signals(log[:nlog]), config=cfg, seed=scenario.seed, version=__version__,
+        signals, config=cfg, seed=scenario.seed, version=__version__, units=units,
         status=st, stats=s,
     )
 
@@ -111,13 +120,15 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True) -> Result:
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     t_start = time.perf_counter()
-    simulate_into(scenario.sim.t0, X, S, P, I, log, stats, workspace())
+    run = kernels_for(scenario).simulate_into
+    run(scenario.sim.t0, X, S, P, I, log, stats, workspace())
     wall = time.perf_counter() - t_start
     result = build_result(scenario, log, stats, wall)
     status = int(stats[L.S_STATUS])
     if status != L.ST_OK:
         t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
-        state = {n: float(X[i]) for i, n in enumerate(_STATE_NAMES)}
+        rows = (L.X_X1, L.X_X2, L.X_X3) + EST.offsets
+        state = {n: float(X[i]) for n, i in zip(_STATE_NAMES, rows, strict=True)}
         msg = (
             f"{failure_message(scenario, X, stats)}. {len(result)} logged samples up to "
             f"t = {result.t[-1] if len(result) else 0:.6g} s are kept in the error's .result"

@@ -1,0 +1,247 @@
+"""Named slots: how a component declares its parameters, states and signals once, and how the
+flat vectors the compiled code works on are derived from those declarations.
+
+The compiled laws work on a few flat float64 vectors (as an FMU works on value references and a
+Simulink S-function on its work vectors):
+
+========  ======================================================================================
+``P``     parameters: simulator settings, the true plant, the design model, the bench, the
+          controller's and the observer's gains
+``I``     integer switches (modes, dispatch codes, step counts)
+``X``     the joint state: plant, observer, controller (and the plant's own extra states)
+``A``     the controller's internal terms (z_i, alpha_i, ...), written by the law, logged
+``O``     the observer's injections, written by the law, logged
+========  ======================================================================================
+
+Each vector is cut into *regions* in a fixed order with a fixed capacity (:data:`REGIONS`). A
+component declares its slots by name (with unit and meaning) in the file that defines it,
+through :func:`declare`; the declaration returns a :class:`Block` whose ``.at`` is a namedtuple
+of **absolute** offsets, computed from the region's base and the order of the names. The laws
+read ``P[GAINS.k1]``: numba compiles a global namedtuple of integers as constants, so a named
+read costs what ``P[22]`` did. No offset is written by hand anywhere.
+
+Two kinds of region:
+
+* *shared* regions (the simulator, the plant, the bench, the design model, the interface every
+  observer and controller fills) are filled by consecutive declarations;
+* *component* regions (``controller``, ``observer``, ...) hold one component at a time: every
+  controller's own slots start at the region's base, since a scenario has one controller.
+  Components of one role therefore overlap, and a user's plug-in gets the same offsets in every
+  process, whatever else was imported (what makes its compiled code cacheable).
+
+Capacities are the only sizes written here; a declaration that does not fit raises at import,
+naming the region and its capacity.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from dataclasses import dataclass, field
+
+from ehss.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One named entry: ``name``, ``unit`` (SI, '-' for dimensionless, '' for codes) and
+    ``doc`` (what it means, with the paper's equation where there is one). For parameters,
+    ``default`` is the value a plug-in's dataclass field takes and ``check`` one of
+    'finite', 'positive', 'nonnegative' (validated when the component is built)."""
+
+    name: str
+    unit: str = "-"
+    doc: str = ""
+    default: float | None = None
+    check: str = "finite"
+    logged: bool = False  # states: also logged as a result signal
+
+
+def slot(name: str, unit: str = "-", doc: str = "", default: float | None = None,
+         check: str = "finite", logged: bool = False) -> Slot:
+    return Slot(name, unit, doc, default, check, logged)
+
+
+#: vector -> ((region, capacity, kind), ...) in offset order; kind 'shared' or 'component'.
+REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
+    "P": (
+        ("sim", 4, "shared"),
+        ("plant", 40, "shared"),
+        ("design", 5, "shared"),
+        ("controller.common", 8, "shared"),
+        ("controller", 16, "component"),
+        ("observer", 16, "component"),
+        ("bench", 32, "shared"),
+    ),
+    "I": (
+        ("sim", 16, "shared"),
+        ("plant", 8, "shared"),
+        ("controller.common", 10, "shared"),
+        ("observer.common", 2, "shared"),
+        ("observer", 2, "component"),
+        ("controller", 2, "component"),
+        ("log", 8, "shared"),
+    ),
+    # plant and observer first: the plain RK4 loop of the kernel integrates only these
+    "X": (
+        ("plant", 3, "shared"),
+        ("observer.common", 5, "shared"),
+        ("controller", 8, "component"),
+        ("observer", 4, "component"),
+        ("plant.extra", 4, "shared"),
+    ),
+    "A": (
+        ("controller.common", 9, "shared"),
+        ("controller", 7, "component"),
+    ),
+    "O": (
+        ("observer.common", 5, "shared"),
+        ("observer", 3, "component"),
+    ),
+}
+
+
+class _Region:
+    def __init__(self, vector: str, name: str, base: int, capacity: int, kind: str):
+        self.vector, self.name, self.base, self.capacity, self.kind = (
+            vector, name, base, capacity, kind)
+        self.used = 0  # shared regions: slots handed out so far
+        self.entries: list[tuple[int, Slot, str]] = []  # (offset, slot, owner)
+
+
+def _build_regions() -> dict[str, dict[str, _Region]]:
+    out: dict[str, dict[str, _Region]] = {}
+    for vec, regions in REGIONS.items():
+        base = 0
+        out[vec] = {}
+        for name, cap, kind in regions:
+            out[vec][name] = _Region(vec, name, base, cap, kind)
+            base += cap
+    return out
+
+
+_REGIONS = _build_regions()
+
+#: Length of each vector (the sum of its regions' capacities).
+SIZE: dict[str, int] = {v: sum(c for _, c, _ in r) for v, r in REGIONS.items()}
+
+
+def region(vector: str, name: str) -> tuple[int, int]:
+    """(base, capacity) of a region."""
+    r = _REGIONS[vector][name]
+    return r.base, r.capacity
+
+
+@dataclass(frozen=True)
+class Block:
+    """The slots one component declared in one region of one vector.
+
+    ``at`` is a namedtuple of absolute offsets (field names are the slot names); ``slots`` the
+    declarations in order; ``owner`` who declared them.
+    """
+
+    vector: str
+    region: str
+    owner: str
+    slots: tuple[Slot, ...]
+    at: tuple = field(repr=False)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.slots)
+
+    @property
+    def offsets(self) -> tuple[int, ...]:
+        return tuple(self.at)
+
+    def __len__(self) -> int:
+        return len(self.slots)
+
+    def __getitem__(self, name: str) -> int:
+        return getattr(self.at, name)
+
+    def unit(self, name: str) -> str:
+        return self.slots[self.names.index(name)].unit
+
+    def pack(self, vec, values) -> None:
+        """Write ``values`` (a mapping name -> value, every slot named) into ``vec``."""
+        missing = [n for n in self.names if n not in values]
+        if missing:
+            raise ParameterError(f"{self.owner}: no value for {', '.join(missing)}",
+                                 field=missing[0])
+        for s, o in zip(self.slots, self.at, strict=True):
+            vec[o] = values[s.name]
+
+    def unpack(self, vec) -> dict:
+        return {s.name: vec[o] for s, o in zip(self.slots, self.at, strict=True)}
+
+
+def declare(vector: str, region_name: str, owner: str, slots) -> Block:
+    """Declare ``slots`` (Slot objects, or (name, unit, doc) tuples) of component ``owner`` in
+    a region of ``vector``; returns the :class:`Block` with their absolute offsets."""
+    if vector not in _REGIONS or region_name not in _REGIONS[vector]:
+        valid = ", ".join(f"{v}:{r}" for v in _REGIONS for r in _REGIONS[v])
+        raise ParameterError(f"no region {vector}:{region_name}; valid: {valid}")
+    reg = _REGIONS[vector][region_name]
+    items = tuple(s if isinstance(s, Slot) else Slot(*s) for s in slots)
+    names = [s.name for s in items]
+    for n in names:
+        if not n.isidentifier() or n.startswith("_"):
+            raise ParameterError(f"{owner}: slot name {n!r} must be an identifier without a "
+                                 "leading underscore", field=n)
+    if len(set(names)) != len(names):
+        raise ParameterError(f"{owner}: a slot name is declared twice in {vector}:{region_name}")
+    start = reg.base + (reg.used if reg.kind == "shared" else 0)
+    end = start + len(items)
+    if end > reg.base + reg.capacity:
+        raise ParameterError(
+            f"{owner}: {len(items)} slots do not fit region {vector}:{region_name} "
+            f"(capacity {reg.capacity}, {start - reg.base} already used)")
+    if reg.kind == "shared":
+        taken = {s.name for _, s, _ in reg.entries}
+        clash = sorted(taken & set(names))
+        if clash:
+            raise ParameterError(f"{owner}: {vector}:{region_name} already has {clash[0]}")
+        reg.used += len(items)
+    offsets = tuple(range(start, end))
+    for o, s in zip(offsets, items, strict=True):
+        reg.entries.append((o, s, owner))
+    tname = "".join(ch if ch.isalnum() else "_" for ch in f"{owner}_{vector}")
+    at = namedtuple(tname, names)(*offsets) if names else ()
+    return Block(vector, region_name, owner, items, at)
+
+
+def codes(owner: str, names) -> tuple:
+    """Integer codes 0, 1, ... for a closed set of choices (signal kinds, modes), as a
+    namedtuple (numba compiles it as constants)."""
+    names = tuple(names)
+    return namedtuple("".join(ch if ch.isalnum() else "_" for ch in owner), names)(
+        *range(len(names)))
+
+
+def table(vector: str) -> list[tuple[int, str, str, Slot]]:
+    """Every declared slot of ``vector``: (offset, region, owner, slot), by offset (components
+    of one region share offsets)."""
+    out = []
+    for reg in _REGIONS[vector].values():
+        for o, s, owner in reg.entries:
+            out.append((o, reg.name, owner, s))
+    return sorted(out, key=lambda e: (e[0], e[2]))
+
+
+def validate(owner: str, block: Block, values) -> None:
+    """Check a component's parameter values against their declarations (ParameterError)."""
+    from ehss._validate import finite, nonnegative, positive
+
+    checks = {"finite": finite, "positive": positive, "nonnegative": nonnegative}
+    for s in block.slots:
+        v = values[s.name]
+        fn = checks.get(s.check)
+        if fn is None:
+            raise ParameterError(f"{owner}.{s.name}: unknown check {s.check!r}")
+        if s.check == "finite":
+            fn(s.name, v)
+        else:
+            fn(s.name, v, s.unit if s.unit not in ("-", "") else "")
+        if not math.isfinite(float(v)):  # pragma: no cover - finite() raises first
+            raise ParameterError(f"{s.name} must be finite", field=s.name)

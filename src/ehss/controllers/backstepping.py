@@ -1,0 +1,149 @@
+"""The three-step backstepping design shared by the BC (Sect. 4 i), the OCNCS (31) and the
+ESMO-based RABC (57)-(58), and the virtual-control derivative modes.
+
+Each law (:mod:`~ehss.controllers.bc`, :mod:`~ehss.controllers.ocncs`,
+:mod:`~ehss.controllers.rabc`) computes its first step (its Lyapunov function: quadratic or the
+barrier (33)) and hands alpha_1 and its derivatives to :func:`backstep`, which forms alpha_2
+and Q_L the same way for all three.
+
+Virtual-control derivatives (``I[COMMON_I.derivative]``)
+---------------------------------------------------------
+``analytic``
+    Chain rule on the design model (5) with the available estimates: x1-dot = x2,
+    x2-dot = theta_1 x3 - theta_2 x2 + Delta_hat_1 (and, when ``estimate_rate`` is set,
+    Delta_hat_1-dot from the observer's own injection (29)). Implementable on a bench because
+    everything it uses is measured or estimated.
+``numeric``
+    Backward difference of the virtual control against its value at the last control instant
+    (what a Simulink Derivative block computes); zero at the first instant.
+``filter``
+    A second-order command filter alpha_c'' = w_f^2 (alpha - alpha_c) - 2 zeta_f w_f alpha_c'
+    whose output rate alpha_c' replaces alpha-dot (command-filtered backstepping). The tracking
+    errors z_2, z_3 still use the unfiltered alpha_1, alpha_2. Its four states
+    (:data:`FILTER_X`) come first in the state block of every backstepping law.
+
+Sign corrections (``signs='corrected'``, the default)
+----------------------------------------------------
+The BC of Sect. 4 i is printed as alpha_2 = (k2 z2 + z1 + theta_2 x2 + alpha_1-dot)/theta_1 and
+Q_L = (theta_1 z2 + k3 z3 + alpha_2-dot + theta_3 x2 + theta_4 x3)/theta_5. With V = (z1^2 + z2^2 +
+z3^2)/2 these signs give z2-dot = +k2 z2 + ... and z3-dot = +k3 z3 + 2 theta_1 z2 + ..., an
+unstable loop. The standard backstepping law that makes V-dot = -k1 z1^2 - k2 z2^2 - k3 z3^2 is
+
+    alpha_1 = -k1 z1 + y_d-dot
+    alpha_2 = (theta_2 x2 - k2 z2 - z1 + alpha_1-dot) / theta_1
+    Q_L     = (theta_3 x2 + theta_4 x3 + alpha_2-dot - k3 z3 - theta_1 z2) / theta_5
+
+i.e. (31) with the barrier replaced by the quadratic function. (58) prints +theta_1 z2 in Q_L; the
+cross term theta_1 z2 z3 left by step 2 is cancelled only by -theta_1 z2, so that sign is corrected
+too. ``signs='paper'`` reproduces the printed formulas.
+"""
+
+from __future__ import annotations
+
+from ehss import _layout as L
+from ehss._jit import inline_law
+from ehss._slots import Slot, declare
+from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, TERMS
+from ehss.plant.model import accel
+
+TA = TERMS.at
+CPA = COMMON_P.at
+CIA = COMMON_I.at
+
+#: The command filter's states (mode 'filter'); each backstepping law declares them first.
+FILTER_SLOTS = (
+    Slot("alpha1_c", "m/s", "command-filtered alpha_1"),
+    Slot("dalpha1_c", "m/s^2", "its rate, used as alpha_1-dot"),
+    Slot("alpha2_c", "Pa", "command-filtered alpha_2"),
+    Slot("dalpha2_c", "Pa/s", "its rate, used as alpha_2-dot"),
+)
+FILTER_X = declare("X", "controller", "backstepping", FILTER_SLOTS)
+F = FILTER_X.at
+D = L.DESIGN_P.at
+
+#: Forms of Q_L in :func:`backstep`.
+Q_STANDARD, Q_PAPER_BC, Q_PAPER_RABC = 0, 1, 2
+
+
+@inline_law
+def virtual_derivative(mode, alpha, analytic, xf, X, prev, inv_h, valid, P, dX):
+    """alpha-dot by the selected mode (``inv_h`` = 1/h, h the time since the last control
+    instant); in mode 'filter' also writes the filter state derivative into dX[xf], dX[xf + 1]."""
+    if mode == DERIV.analytic:
+        return analytic
+    if mode == DERIV.numeric:
+        if valid:
+            return (alpha - prev) * inv_h
+        return 0.0
+    wf = P[CPA.filter_omega]
+    zf = P[CPA.filter_zeta]
+    ac = X[xf]
+    dac = X[xf + 1]
+    dX[xf] = dac
+    dX[xf + 1] = wf * wf * (alpha - ac) - 2.0 * zf * wf * dac
+    return dac
+
+
+@inline_law
+def inverse_step(h, valid, I):
+    """1/h for the numeric derivatives (0 when they are not used). Divisions are the slowest
+    arithmetic of the loop, so each divisor is inverted once and multiplied."""
+    return 1.0 / h if (valid and I[CIA.derivative] == DERIV.numeric) else 0.0
+
+
+@inline_law
+def first_error(x1, x2, x3, d1h, sv, th1, th2):
+    """z_1, its rate and second derivative on the design model (5) with the estimates:
+    (z1, z1-dot, x2-dot, z1-ddot)."""
+    z1 = x1 - sv[L.SV_YD]
+    z1d = x2 - sv[L.SV_DYD]
+    x2d = accel(th1, th2, x2, x3) + d1h  # design model with the available estimates
+    z1dd = x2d - sv[L.SV_DDYD]
+    return z1, z1d, x2d, z1dd
+
+
+@inline_law
+def quadratic_first_step(k1, z1, z1d, z1dd, sv):
+    """Step 1 on V_1 = z_1^2/2: alpha_1 = -k_1 z_1 + y_d-dot and its analytic derivatives;
+    returns (alpha1, alpha1-dot, alpha1-ddot, the z_1 term of step 2, its rate)."""
+    alpha1 = -k1 * z1 + sv[L.SV_DYD]
+    da1_an = -k1 * z1d + sv[L.SV_DDYD]
+    dda1_an = -k1 * z1dd + sv[L.SV_DDDYD]
+    return alpha1, da1_an, dda1_an, z1, z1d
+
+
+@inline_law
+def backstep(x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
+             th1, th2, th3, th4, th5, inv1, k2, k3, d1h, d2h, dd1h, dth2, paper_bc, q_form,
+             X, mem, P, I, aux, dX):
+    """Steps 2 and 3 of (31) given step 1 (alpha_1, its analytic rates, the z_1 term ``bar`` of
+    the Lyapunov function's gradient and its rate): alpha_2 = (theta_2 x2 - k2 z2 + alpha_1-dot
+    - bar - Delta_hat_1)/theta_1 and Q_L (form ``q_form``). Writes the common terms to ``aux``
+    (the barrier term is the law's) and returns (Q_L, z2, z3)."""
+    mode = I[CIA.derivative]
+    da1 = virtual_derivative(mode, alpha1, da1_an, F.alpha1_c, X, mem[L.M_A1], inv_h, valid, P,
+                             dX)
+    z2 = x2 - alpha1
+    if paper_bc:  # Sect. 4 i as printed
+        alpha2 = (k2 * z2 + bar + th2 * x2 + da1) * inv1
+        da2_an = (th2 * x2d + k2 * (x2d - da1_an) + dda1_an + dbar) * inv1
+    else:
+        alpha2 = (th2 * x2 - k2 * z2 + da1 - bar - d1h) * inv1  # (31)
+        da2_an = (th2 * x2d + dth2 * x2 - k2 * (x2d - da1_an) + dda1_an - dbar - dd1h) * inv1
+    da2 = virtual_derivative(mode, alpha2, da2_an, F.alpha2_c, X, mem[L.M_A2], inv_h, valid, P,
+                             dX)
+    z3 = x3 - alpha2
+    if q_form == Q_PAPER_BC:
+        Q = (th1 * z2 + k3 * z3 + da2 + th3 * x2 + th4 * x3) / th5
+    elif q_form == Q_PAPER_RABC:
+        Q = (-k3 * z3 + th1 * z2 + th3 * x2 + th4 * x3 - d2h + da2) / th5
+    else:
+        Q = (th3 * x2 + th4 * x3 - d2h + da2 - k3 * z3 - th1 * z2) / th5  # (31)
+    aux[TA.z2] = z2
+    aux[TA.z3] = z3
+    aux[TA.alpha1] = alpha1
+    aux[TA.alpha2] = alpha2
+    aux[TA.dalpha1] = da1
+    aux[TA.dalpha2] = da2
+    aux[TA.Q_cmd] = Q
+    return Q, z2, z3

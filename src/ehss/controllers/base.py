@@ -1,0 +1,225 @@
+"""What every controller shares: the options of the base class, the slots of the controller
+interface, and the registry that gives each law its dispatch code.
+
+A controller is a frozen dataclass (its gains and options, validated) plus a compiled law with
+one signature (see :func:`ehss.plugins.controller` for writing one)::
+
+    law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX) -> Q_L [m^3/s]
+
+fed the signals (x1, x2, x3) its ``feed`` option selects, the observer's estimates Delta_hat_1,
+Delta_hat_2 and the rate of Delta_hat_1 (zero unless ``use_estimates``), the signal vector ``sv``
+(reference y_d and its derivatives at ``ehss._layout.SV_*``), the joint state ``X`` and its
+derivative ``dX`` (the law writes the derivatives of its own states), the memory of the last
+control instant ``mem`` with the time ``h`` since then and whether it is ``valid``, the
+parameters ``P`` and switches ``I``, and writes its terms into ``aux``. Each reads its slots by
+name: ``P[GAINS.k1]``, ``X[STATES.theta_hat2]``, ``aux[TERMS.z2]``.
+
+Common options
+--------------
+derivative : {'analytic', 'numeric', 'filter'}
+    How alpha_1-dot and alpha_2-dot are obtained (see :mod:`ehss.controllers.backstepping`).
+feed : {'true', 'observer', 'measured'}
+    The signals the law is given: the true states (the paper's simulation), the observer
+    estimates x_hat_1..3, or measurements (x_1 and p_L measured, velocity by differentiating x_1,
+    optionally low-pass filtered with time constant ``velocity_tau``).
+signs : {'corrected', 'paper'}
+    'paper' uses the printed signs of the BC (Sect. 4 i), which are unstable, and of Q_L in (58),
+    whose +theta_1 z2 leaves an uncancelled 2 theta_1 z2 z3 in V-dot (harmless in practice since
+    theta_1^2 << k2 k3, but not what the Lyapunov argument needs).
+kb : float
+    Output-constraint bound k_b [m]. For the OCNCS it is the barrier of (33); for the others it
+    is only the bound against which violations are counted.
+use_estimates : bool
+    Compensate with Delta_hat_1, Delta_hat_2 from the observer.
+estimate_rate : bool
+    In mode 'analytic', include d(Delta_hat_1)/dt (the observer's own injection L_4 v_2) in
+    alpha_2-dot; without it the chain rule treats Delta_hat_1 as piecewise constant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import ClassVar
+
+from ehss._slots import Block, Slot, codes, declare
+from ehss._validate import choice, positive
+from ehss.errors import ParameterError
+
+DERIV = codes("derivative", ("analytic", "numeric", "filter"))
+FEED = codes("feed", ("true", "observer", "measured"))
+DERIVATIVES = DERIV._asdict()
+FEEDS = FEED._asdict()
+SIGNS = {"corrected": 0, "paper": 1}
+
+#: Parameters every controller has.
+COMMON_P = declare("P", "controller.common", "controller", (
+    Slot("kb", "m", "output-constraint bound k_b: the barrier of (33), or the bound violations "
+         "are counted against"),
+    Slot("filter_omega", "rad/s", "command-filter natural frequency omega_f (mode 'filter')"),
+    Slot("filter_zeta", "-", "command-filter damping zeta_f (mode 'filter')"),
+    Slot("velocity_tau", "s", "time constant of the measured-velocity low-pass (0: raw "
+         "difference)"),
+))
+#: Switches every controller has.
+COMMON_I = declare("I", "controller.common", "controller", (
+    Slot("kind", "", "dispatch code of the controller (its registration order)"),
+    Slot("derivative", "", "virtual-control derivative mode (DERIV)"),
+    Slot("feed", "", "which signals the controller is fed (FEED)"),
+    Slot("use_estimates", "", "1: the law compensates with Delta_hat from the observer"),
+    Slot("signs", "", "0: corrected signs; 1: the paper's printed signs"),
+    Slot("barrier", "", "1: a barrier (BLF) law: |z1| < k_b is enforced"),
+    Slot("estimate_rate", "", "1: analytic alpha_2-dot includes d(Delta_hat_1)/dt"),
+    Slot("on_violation", "", "0: stop at |z1| >= k_b (barrier laws); 1: record and continue"),
+))
+#: Terms every controller writes (zero where a law has no such term); logged unless marked.
+TERMS = declare("A", "controller.common", "controller", (
+    Slot("z1", "m", "z_1 = x_1 - y_d of the fed position (the logged z1 uses the true x_1)"),
+    Slot("z2", "m/s", "z_2 = x_2 - alpha_1", logged=True),
+    Slot("z3", "Pa", "z_3 = x_3 - alpha_2", logged=True),
+    Slot("alpha1", "m/s", "virtual control alpha_1", logged=True),
+    Slot("alpha2", "Pa", "virtual control alpha_2", logged=True),
+    Slot("dalpha1", "m/s^2", "alpha_1-dot as the law used it", logged=True),
+    Slot("dalpha2", "Pa/s", "alpha_2-dot as the law used it", logged=True),
+    Slot("barrier", "1/m", "barrier term z_1/(k_b^2 - z_1^2) of (31) (0 for other laws)",
+         logged=True),
+    Slot("Q_cmd", "m^3/s", "commanded load flow"),
+))
+CPA = COMMON_P.at
+CIA = COMMON_I.at
+P_KB = CPA.kb
+
+_REGISTRY: dict[str, type] = {}
+_BY_KIND: list = [None]  # kind 0: no controller
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Options shared by every controller (see the module docstring).
+
+    A subclass declares, as class attributes, ``type_name``, ``params`` (a Block of its own
+    gains in the controller region of P; its dataclass fields of the same names fill them),
+    optionally ``states`` (its states in X, with their initial values from
+    :meth:`initial_states`) and ``terms`` (extra logged terms in A), ``law`` (compiled, the
+    signature in the module docstring) and optionally ``project`` (compiled
+    ``project(X, P, I)``, run after every integration step). :func:`register` gives it its
+    dispatch code.
+    """
+
+    derivative: str = "analytic"
+    feed: str = "true"
+    signs: str = "corrected"
+    kb: float = 0.001
+    use_estimates: bool = False
+    estimate_rate: bool = True
+    filter_omega: float = 1.0e4
+    filter_zeta: float = 0.9
+    velocity_tau: float = 0.0
+
+    type_name: ClassVar[str] = "none"
+    barrier: ClassVar[bool] = False
+    kind: ClassVar[int] = 0
+    params: ClassVar[Block | None] = None
+    states: ClassVar[Block | None] = None
+    terms: ClassVar[Block | None] = None
+    law: ClassVar = None
+    project: ClassVar = None
+    uses_command_filter: ClassVar[bool] = False
+
+    def __post_init__(self):
+        choice("derivative", self.derivative, tuple(DERIVATIVES))
+        choice("feed", self.feed, tuple(FEEDS))
+        choice("signs", self.signs, tuple(SIGNS))
+        positive("kb", self.kb, "m")
+        positive("filter_omega", self.filter_omega, "rad/s")
+        positive("filter_zeta", self.filter_zeta)
+        from ehss._validate import nonnegative
+
+        nonnegative("velocity_tau", self.velocity_tau, "s")
+        for name in ("use_estimates", "estimate_rate"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(
+                    f"{name} must be true or false, got {getattr(self, name)!r}",
+                    field=name, value=getattr(self, name),
+                )
+        if self.params is not None:
+            from ehss._slots import validate
+
+            validate(self.type_name, self.params,
+                     {n: getattr(self, n) for n in self.params.names})
+        self._validate()
+
+    def _validate(self):
+        pass
+
+    @staticmethod
+    def registry() -> dict[str, type]:
+        return dict(_REGISTRY)
+
+    def gains(self) -> dict:
+        """The values of the law's own parameter slots (name -> value)."""
+        if self.params is None:
+            return {}
+        return {n: float(getattr(self, n)) for n in self.params.names}
+
+    def initial_states(self, plant) -> dict:
+        """Initial values of the law's own states (name -> value); zero unless overridden."""
+        return {}
+
+    def pack(self, P, I):
+        """Write the options and gains into the parameter vector P and switches into I."""
+        I[CIA.kind] = self.kind
+        I[CIA.derivative] = DERIVATIVES[self.derivative]
+        I[CIA.feed] = FEEDS[self.feed]
+        I[CIA.signs] = SIGNS[self.signs]
+        I[CIA.use_estimates] = int(self.use_estimates)
+        I[CIA.estimate_rate] = int(self.estimate_rate)
+        I[CIA.barrier] = int(self.barrier)
+        I[CIA.on_violation] = 0 if getattr(self, "on_violation", "raise") == "raise" else 1
+        COMMON_P.pack(P, {"kb": self.kb, "filter_omega": self.filter_omega,
+                          "filter_zeta": self.filter_zeta, "velocity_tau": self.velocity_tau})
+        if self.params is not None:
+            self.params.pack(P, self.gains())
+
+    def state_rows(self) -> tuple[int, ...]:
+        """Rows of X this controller integrates (its own states)."""
+        rows = tuple(self.states.offsets) if self.states is not None else ()
+        if self.derivative == "filter" and self.uses_command_filter:
+            from ehss.controllers.backstepping import FILTER_X
+
+            rows = tuple(sorted(set(rows) | set(FILTER_X.offsets)))
+        return rows
+
+
+def register(cls):
+    """Give controller class ``cls`` its dispatch code and make it known by ``type_name``
+    (TOML ``type = "..."``). Returns ``cls``, so it works as a class decorator."""
+    name = cls.type_name
+    if not isinstance(name, str) or not name or name == "none":
+        raise ParameterError(f"{cls.__name__}: set type_name to a unique name")
+    old = _REGISTRY.get(name)
+    if old is not None and old is not cls:
+        if getattr(old, "import_path", None) is None or old.import_path != getattr(
+                cls, "import_path", None):
+            raise ParameterError(f"a controller named {name!r} is already registered "
+                                 f"({old.__module__}.{old.__qualname__})", field="type")
+    if cls.law is None:
+        raise ParameterError(f"{cls.__name__}: no compiled law (class attribute 'law')")
+    if old is not None:
+        cls.kind = old.kind
+        _BY_KIND[old.kind] = cls
+    else:
+        cls.kind = len(_BY_KIND)
+        _BY_KIND.append(cls)
+    _REGISTRY[name] = cls
+    dataclass_fields = {f.name for f in fields(cls)}
+    if cls.params is not None:
+        missing = [n for n in cls.params.names if n not in dataclass_fields]
+        if missing:
+            raise ParameterError(f"{cls.__name__}: parameter slot {missing[0]!r} has no "
+                                 "dataclass field of that name")
+    return cls
+
+
+def registered() -> list:
+    """The registered controller classes by dispatch code (index 0: none)."""
+    return list(_BY_KIND)

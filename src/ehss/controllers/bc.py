@@ -1,0 +1,77 @@
+"""Backstepping controller (Sect. 4 i), with the signs corrected (see
+:mod:`ehss.controllers.backstepping`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from ehss import _layout as L
+from ehss._jit import inline_law
+from ehss._slots import Slot, declare
+from ehss.controllers.backstepping import (
+    FILTER_SLOTS,
+    Q_PAPER_BC,
+    Q_STANDARD,
+    backstep,
+    first_error,
+    inverse_step,
+    quadratic_first_step,
+)
+from ehss.controllers.base import COMMON_I, TERMS, Controller, register
+
+TA = TERMS.at
+CIA = COMMON_I.at
+
+GAINS = declare("P", "controller", "BC", (
+    Slot("k1", "1/s", "step-1 gain", check="positive"),
+    Slot("k2", "1/s", "step-2 gain", check="positive"),
+    Slot("k3", "1/s", "step-3 gain", check="positive"),
+))
+STATES = declare("X", "controller", "BC", FILTER_SLOTS)
+G = GAINS.at
+D = L.DESIGN_P.at
+
+
+@inline_law
+def bc_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+    """BC: alpha_1 = -k1 z1 + y_d-dot, alpha_2 and Q_L of (31) with the quadratic Lyapunov
+    function (corrected signs), or Sect. 4 i as printed with ``signs='paper'``."""
+    th1 = P[D.m_th1]
+    th2 = P[D.m_th2]
+    inv_h = inverse_step(h, valid, I)
+    inv1 = 1.0 / th1
+    z1, z1d, x2d, z1dd = first_error(x1, x2, x3, d1h, sv, th1, th2)
+    alpha1, da1_an, dda1_an, bar, dbar = quadratic_first_step(P[G.k1], z1, z1d, z1dd, sv)
+    paper = I[CIA.signs] == 1
+    Q, _z2, _z3 = backstep(
+        x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
+        th1, th2, P[D.m_th3], P[D.m_th4], P[D.m_th5], inv1, P[G.k2], P[G.k3], d1h, d2h, dd1h,
+        0.0, paper, Q_PAPER_BC if paper else Q_STANDARD, X, mem, P, I, aux, dX)
+    aux[TA.z1] = z1
+    aux[TA.barrier] = 0.0
+    return Q
+
+
+@register
+@dataclass(frozen=True)
+class BC(Controller):
+    """Backstepping controller (Sect. 4 i), with the signs corrected (see
+    :mod:`ehss.controllers.backstepping`). Simulation gains k1 = 319, k2 = 300, k3 = 300."""
+
+    k1: float = 319.0
+    k2: float = 300.0
+    k3: float = 300.0
+
+    type_name: ClassVar[str] = "BC"
+    params: ClassVar = GAINS
+    law: ClassVar = bc_law
+    uses_command_filter: ClassVar[bool] = True
+
+    @classmethod
+    def paper_simulation(cls, **kw) -> BC:
+        return cls(k1=319.0, k2=300.0, k3=300.0, **kw)
+
+    @classmethod
+    def paper_experiment(cls, **kw) -> BC:
+        return cls(k1=130.0, k2=125.0, k3=110.0, **kw)

@@ -1,0 +1,118 @@
+"""Output-constraint nonlinear control scheme (31) on the barrier Lyapunov function (33).
+
+z1 = x1 - y_d, alpha_1 = -k1 z1 (k_b^2 - z1^2) + y_d-dot,
+alpha_2 = (theta_2 x2 - k2 z2 + alpha_1-dot - z1/(k_b^2 - z1^2) - Delta_hat_1)/theta_1,
+Q_L = (theta_3 x2 + theta_4 x3 - Delta_hat_2 + alpha_2-dot - k3 z3 - theta_1 z2)/theta_5;
+with the BLF (33) the closed loop satisfies (49).
+The law is undefined for |z1| >= k_b. The simulator refuses to start there and, by default, stops
+when the bound is reached; in ``record`` mode it continues with z1 clipped to +-(1 - eps) k_b
+inside the law (a saturated barrier that keeps the restoring sign) and records the violation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from ehss import _layout as L
+from ehss._jit import inline_law
+from ehss._slots import Slot, declare
+from ehss._validate import choice
+from ehss.controllers.backstepping import (
+    FILTER_SLOTS,
+    Q_STANDARD,
+    backstep,
+    first_error,
+    inverse_step,
+)
+from ehss.controllers.base import COMMON_P, TERMS, Controller, register
+
+TA = TERMS.at
+CPA = COMMON_P.at
+
+GAINS = declare("P", "controller", "OCNCS", (
+    Slot("k1", "1/(m^2 s)", "step-1 gain of (31)", check="positive"),
+    Slot("k2", "1/s", "step-2 gain", check="positive"),
+    Slot("k3", "1/s", "step-3 gain", check="positive"),
+    Slot("barrier_eps", "-", "record mode: |z1| is clipped to (1 - eps) k_b inside the law",
+         check="positive"),
+))
+STATES = declare("X", "controller", "OCNCS", FILTER_SLOTS)
+G = GAINS.at
+D = L.DESIGN_P.at
+
+
+@inline_law
+def barrier_first_step(k1, kb, eps, z1, z1d, z1dd, sv):
+    """Step 1 on the BLF (33): alpha_1 = -k1 z1 (k_b^2 - z1^2) + y_d-dot (31) with z1 clipped to
+    +-(1 - eps) k_b; returns (alpha1, its rates, the barrier z1/(k_b^2 - z1^2) and its rate)."""
+    kb2 = kb * kb
+    lim = kb * (1.0 - eps)
+    zc = z1
+    if zc > lim:
+        zc = lim
+    elif zc < -lim:
+        zc = -lim
+    den = kb2 - zc * zc
+    alpha1 = -k1 * zc * den + sv[L.SV_DYD]  # (31)
+    g = kb2 - 3.0 * zc * zc
+    da1_an = -k1 * z1d * g + sv[L.SV_DDYD]
+    dda1_an = -k1 * (z1dd * g - 6.0 * zc * z1d * z1d) + sv[L.SV_DDDYD]
+    inv_den = 1.0 / den
+    bar = zc * inv_den  # z1 / (k_b^2 - z1^2)
+    dbar = z1d * (kb2 + zc * zc) * (inv_den * inv_den)
+    return alpha1, da1_an, dda1_an, bar, dbar
+
+
+@inline_law
+def ocncs_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+    """The OCNCS (31)."""
+    th1 = P[D.m_th1]
+    th2 = P[D.m_th2]
+    inv_h = inverse_step(h, valid, I)
+    inv1 = 1.0 / th1
+    z1, z1d, x2d, z1dd = first_error(x1, x2, x3, d1h, sv, th1, th2)
+    alpha1, da1_an, dda1_an, bar, dbar = barrier_first_step(
+        P[G.k1], P[CPA.kb], P[G.barrier_eps], z1, z1d, z1dd, sv)
+    Q, _z2, _z3 = backstep(
+        x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
+        th1, th2, P[D.m_th3], P[D.m_th4], P[D.m_th5], inv1, P[G.k2], P[G.k3], d1h, d2h, dd1h,
+        0.0, False, Q_STANDARD, X, mem, P, I, aux, dX)
+    aux[TA.z1] = z1
+    aux[TA.barrier] = bar
+    return Q
+
+
+@register
+@dataclass(frozen=True)
+class OCNCS(Controller):
+    """Output-constraint nonlinear control scheme (31) on the barrier Lyapunov function (33).
+
+    ``use_estimates=False`` is the OCNCS of Sect. 4 ii (Delta_hat = 0); with ``True`` and an
+    ESMO it is the proposed ESMO-based OCNCS of Sect. 4 iv. ``on_violation`` says what happens
+    when |z_1| reaches k_b during a run: 'raise' (stop with an error naming time and state) or
+    'record' (continue with the barrier saturated and count the violation).
+    """
+
+    k1: float = 200.0
+    k2: float = 2000.0
+    k3: float = 200.0
+    on_violation: str = "raise"
+    barrier_eps: float = 1e-6
+
+    type_name: ClassVar[str] = "OCNCS"
+    barrier: ClassVar[bool] = True
+    params: ClassVar = GAINS
+    law: ClassVar = ocncs_law
+    uses_command_filter: ClassVar[bool] = True
+
+    def _validate(self):
+        choice("on_violation", self.on_violation, ("raise", "record"))
+
+    @classmethod
+    def paper_simulation(cls, **kw) -> OCNCS:
+        return cls(k1=200.0, k2=2000.0, k3=200.0, **kw)
+
+    @classmethod
+    def paper_experiment(cls, **kw) -> OCNCS:
+        return cls(k1=130.0, k2=400.0, k3=130.0, **kw)

@@ -1,0 +1,157 @@
+"""The extended sliding mode observer with saturation functions (29), also (57) (which equals
+(29) with p_L measured as x_3, so it is the same law), and its discrete-time step for a sampled
+target.
+
+Injections (29): :math:`v_{2eq} = L_1 \\tilde y_1/(|\\tilde y_1| + \\delta_1)`,
+:math:`v_1 = v_{2eq}`, :math:`v_2 = L_2 v_{2eq}/(|v_{2eq}| + \\delta_2)`,
+:math:`v_3 = L_3 \\tilde y_3/(|\\tilde y_3| + \\delta_3)`, :math:`r_1 = L_4 v_2`,
+:math:`r_2 = L_5 v_3`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from ehss import _layout as L
+from ehss._jit import inline_law, law
+from ehss._slots import Slot, declare
+from ehss.observers.base import EST, INJ, Observer, register
+from ehss.plant.model import accel, pressure_rate
+
+GAINS = declare("P", "observer", "ESMO", tuple(
+    Slot(f"L{i}", u, f"gain L_{i} of (29)", check="positive")
+    for i, u in enumerate(("m/s", "m/s^2", "Pa/s", "1/s", "1/s"), start=1)
+) + tuple(
+    Slot(f"delta{i}", u, f"saturation width delta_{i} of (29)", check="positive")
+    for i, u in enumerate(("m", "m/s", "Pa"), start=1)
+))
+G = GAINS.at
+E = EST.at
+J = INJ.at
+D = L.DESIGN_P.at
+
+
+@inline_law
+def sat_injections(e1, e3, P, inj):
+    """The injections (29) of the output errors e1 = y1 - x_hat1 [m], e3 = y3 - x_hat3 [Pa]."""
+    v2eq = P[G.L1] * e1 / (abs(e1) + P[G.delta1])
+    v2 = P[G.L2] * v2eq / (abs(v2eq) + P[G.delta2])
+    v3 = P[G.L3] * e3 / (abs(e3) + P[G.delta3])
+    inj[J.inj1] = v2eq
+    inj[J.inj2] = v2
+    inj[J.inj3] = v3
+    inj[J.inj_rate1] = P[G.L4] * v2
+    inj[J.inj_rate2] = P[G.L5] * v3
+
+
+@inline_law
+def esmo_injections(X, y1, y2, y3, P, I, inj):
+    """(29) on the measured position y1 and load pressure y3."""
+    sat_injections(y1 - X[E.x_hat1], y3 - X[E.x_hat3], P, inj)
+
+
+@inline_law
+def implicit_sat(r, c, d):
+    """The e that solves e + c e/(|e| + d) = r (c >= 0, d > 0): the backward-Euler step of a
+    saturation injection, unique because the left side is strictly increasing and odd."""
+    a = abs(r)
+    b = d + c - a
+    q = math.sqrt(b * b + 4.0 * a * d)
+    e = 2.0 * a * d / (b + q) if b >= 0.0 else 0.5 * (q - b)
+    return e if r >= 0.0 else -e
+
+
+@law
+def esmo_discrete_step(X, y1, y3, Q_L, T, P, inj):
+    """One sample of the ESMO (29) at period T, semi-implicit: the design model by one RK4 step
+    with the inputs held, the saturation injections by backward (implicit) Euler.
+
+    Why. On a 1 ms target the experimental gains make the injections stiff far beyond T:
+    the pressure chain linearises to s^2 + (L_3/delta_3) s + L_5 L_3/delta_3 (about 1.6e7 rad/s
+    for L_3 = 30, L_5 = 4e9, delta_3 = 5e-4), so forward Euler turns the injection into a relay
+    that pumps energy into x_hat_3, Delta_hat_2 and diverges. Evaluating the injections at the
+    end of the step (Acary & Brogliato's implicit discretisation of sliding modes) makes each
+    correction a monotone projection of the prediction onto the measurement, stable for any
+    gain, and leaves the continuous-time law (29) unchanged as T -> 0. The model part is not
+    stepped by forward Euler either: the design model's hydraulic resonance (sqrt(theta_1
+    theta_3) ~ 227 rad/s, damping (theta_2 + theta_4)/2 ~ 10 1/s) grows by |1 + j w T| per
+    step under forward Euler (about e^25 per second at 1 ms), faster than the weak velocity
+    injection (L_2 = 0.8) can correct; RK4 is accurate there (w T ~ 0.23).
+
+    Steps: prediction x_hat^- = RK4 step of f(x_hat, Q_L) + Delta_hat; position chain
+    e_1 + T L_1 s_1(e_1) = y_1 - x_hat_1^- gives e_1^+; pressure chain
+    e_3 + T L_3 (1 + T L_5) s_3(e_3) = y_3 - x_hat_3^- gives e_3^+; the injections (29) of
+    (e_1^+, e_3^+) (:func:`sat_injections`); then x_hat_1 = y_1 - e_1^+,
+    x_hat_2 = x_hat_2^- + T v_2, Delta_hat_1 += T L_4 v_2, Delta_hat_2 += T L_5 v_3,
+    x_hat_3 = y_3 - e_3^+ (= x_hat_3^- + T v_3 + T (Delta_hat_2^+ - Delta_hat_2)).
+    """
+    th1 = P[D.m_th1]
+    th2 = P[D.m_th2]
+    th3 = P[D.m_th3]
+    th4 = P[D.m_th4]
+    xh1 = X[E.x_hat1]
+    xh2 = X[E.x_hat2]
+    xh3 = X[E.x_hat3]
+    dh1 = X[E.Delta_hat1]
+    dh2 = X[E.Delta_hat2]
+    # prediction: one RK4 step of the design model (5) with Delta_hat and Q_L held
+    u3 = P[D.m_th5] * Q_L + dh2
+    a1 = xh2
+    a2 = accel(th1, th2, xh2, xh3) + dh1
+    a3 = pressure_rate(th3, th4, xh2, xh3) + u3
+    h = 0.5 * T
+    b2 = accel(th1, th2, xh2 + h * a2, xh3 + h * a3) + dh1
+    b3 = pressure_rate(th3, th4, xh2 + h * a2, xh3 + h * a3) + u3
+    b1 = xh2 + h * a2
+    c2 = accel(th1, th2, xh2 + h * b2, xh3 + h * b3) + dh1
+    c3 = pressure_rate(th3, th4, xh2 + h * b2, xh3 + h * b3) + u3
+    c1 = xh2 + h * b2
+    q2 = accel(th1, th2, xh2 + T * c2, xh3 + T * c3) + dh1
+    q3 = pressure_rate(th3, th4, xh2 + T * c2, xh3 + T * c3) + u3
+    q1 = xh2 + T * c2
+    p1 = xh1 + T / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + q1)
+    p2 = xh2 + T / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + q2)
+    p3 = xh3 + T / 6.0 * (a3 + 2.0 * b3 + 2.0 * c3 + q3)
+    e1 = implicit_sat(y1 - p1, T * P[G.L1], P[G.delta1])
+    e3 = implicit_sat(y3 - p3, T * P[G.L3] * (1.0 + T * P[G.L5]), P[G.delta3])
+    sat_injections(e1, e3, P, inj)
+    X[E.x_hat1] = y1 - e1
+    X[E.x_hat2] = p2 + T * inj[J.inj2]
+    X[E.x_hat3] = y3 - e3
+    X[E.Delta_hat1] = dh1 + T * P[G.L4] * inj[J.inj2]
+    X[E.Delta_hat2] = dh2 + T * P[G.L5] * inj[J.inj3]
+
+
+@register
+@dataclass(frozen=True)
+class ESMO(Observer):
+    """Extended sliding mode observer with saturation functions, (29); also (57)."""
+
+    L1: float = 70.0
+    L2: float = 5.0e3
+    L3: float = 9.0e9
+    L4: float = 400.0
+    L5: float = 200.0
+    delta1: float = 0.01
+    delta2: float = 0.01
+    delta3: float = 0.05
+
+    type_name: ClassVar[str] = "ESMO"
+    params: ClassVar = GAINS
+    injections: ClassVar = esmo_injections
+    discrete_step: ClassVar = esmo_discrete_step
+
+    @classmethod
+    def paper_simulation(cls) -> ESMO:
+        """Gains of the ESMO-based OCNCS in the simulation study (Sect. 4 iv)."""
+        return cls()
+
+    @classmethod
+    def paper_rabc(cls) -> ESMO:
+        """Gains of (57) for the ESMO-based RABC (Sect. 4 iii)."""
+        return cls(L1=5.0, L2=0.8, L3=30.0, L4=45.0, L5=4e9, delta1=0.001, delta2=0.003,
+                   delta3=0.0005)
+
+    paper_experiment = paper_rabc

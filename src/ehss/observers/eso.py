@@ -1,0 +1,52 @@
+"""A linear extended state observer (bandwidth parameterisation).
+
+The position chain has the characteristic polynomial :math:`(s+\\omega_o)^3`,
+:math:`v_1 = 3\\omega_o\\tilde y_1`, :math:`v_2 = 3\\omega_o^2 \\tilde y_1`,
+:math:`r_1 = \\omega_o^3 \\tilde y_1`; the pressure chain :math:`(s+\\omega_p)^2`,
+:math:`v_3 = 2\\omega_p \\tilde y_3`, :math:`r_2 = \\omega_p^2 \\tilde y_3`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from ehss._jit import inline_law
+from ehss._slots import Slot, declare
+from ehss.observers.base import EST, INJ, Observer, register
+
+GAINS = declare("P", "observer", "ESO", (
+    Slot("omega", "rad/s", "bandwidth of the position chain", check="positive"),
+    Slot("omega_p", "rad/s", "bandwidth of the pressure chain", check="positive"),
+))
+G = GAINS.at
+E = EST.at
+J = INJ.at
+
+
+@inline_law
+def eso_injections(X, y1, y2, y3, P, I, inj):
+    """Injections of the linear ESO with bandwidths omega (position) and omega_p (pressure)."""
+    e1 = y1 - X[E.x_hat1]
+    e3 = y3 - X[E.x_hat3]
+    w = P[G.omega]
+    wp = P[G.omega_p]
+    inj[J.inj1] = 3.0 * w * e1
+    inj[J.inj2] = 3.0 * w * w * e1
+    inj[J.inj_rate1] = w * w * w * e1
+    inj[J.inj3] = 2.0 * wp * e3
+    inj[J.inj_rate2] = wp * wp * e3
+
+
+@register
+@dataclass(frozen=True)
+class ESO(Observer):
+    """Linear extended state observer (bandwidth parameterisation): position chain
+    (s + omega)^3, pressure chain (s + omega_p)^2."""
+
+    omega: float = 1000.0
+    omega_p: float = 2000.0
+
+    type_name: ClassVar[str] = "ESO"
+    params: ClassVar = GAINS
+    injections: ClassVar = eso_injections

@@ -1,0 +1,71 @@
+"""The logged signals of a scenario, derived from what its blocks declare: the simulator's own
+columns (:data:`ehss._layout.LOG_CORE`), the controller's logged terms, the observer's logged
+injections and the logged states of both (the kernel writes every candidate column; this says
+which are signals, with their names and units)."""
+
+from __future__ import annotations
+
+from ehss import _layout as L
+from ehss._slots import region
+from ehss.controllers.base import TERMS
+from ehss.observers.base import INJ
+
+_A0 = region("A", "controller.common")[0]
+_O0 = region("O", "observer.common")[0]
+
+
+def _blocks(controller, observer):
+    out = [("A", TERMS)]
+    if controller is not None and controller.terms is not None:
+        out.append(("A", controller.terms))
+    out.append(("O", INJ))
+    if observer is not None and getattr(observer, "terms", None) is not None:
+        out.append(("O", observer.terms))
+    return out
+
+
+def logged_states(controller, observer) -> list:
+    """(name, unit, X row) of every logged state of the two blocks, in log order."""
+    out = []
+    for comp in (controller, observer):
+        st = getattr(comp, "states", None) if comp is not None else None
+        if st is None:
+            continue
+        for s, o in zip(st.slots, st.at, strict=True):
+            if s.logged:
+                out.append((s.name, s.unit, o))
+    if len(out) > L.NLX:
+        raise ValueError(f"at most {L.NLX} logged states per scenario, got {len(out)}")
+    return out
+
+
+def columns(controller, observer) -> list[tuple[str, str, int]]:
+    """(name, unit, log column) of every signal of a run with these blocks."""
+    cols = [(n, u, i) for i, (n, u) in enumerate(L.LOG_CORE)]
+    for vec, block in _blocks(controller, observer):
+        base = L.L_AUX - _A0 if vec == "A" else L.L_INJ - _O0
+        for s, o in zip(block.slots, block.at, strict=True):
+            if s.logged or block is not TERMS and block is not INJ:
+                cols.append((s.name, s.unit, base + o))
+    for k, (name, unit, _row) in enumerate(logged_states(controller, observer)):
+        cols.append((name, unit, L.L_STATES + k))
+    names = [c[0] for c in cols]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"signal {dup[0]!r} is declared twice (rename one slot)")
+    return cols
+
+
+def builtin_units() -> dict[str, str]:
+    """Units of every signal a built-in block can log, plus the derived y and z1."""
+    from ehss.controllers import BUILTIN as C
+    from ehss.observers import BUILTIN as O
+
+    units: dict[str, str] = {}
+    for c in C:
+        for o in O:
+            for name, unit, _ in columns(c, o):
+                units.setdefault(name, unit)
+    units["y"] = "m"
+    units["z1"] = "m"  # y - y_d
+    return units

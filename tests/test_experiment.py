@@ -29,6 +29,9 @@ def test_paper_tables_keys():
 def test_setup_unknown_name():
     with pytest.raises(ehss.ParameterError):
         experiment_setup("PID")
+    with pytest.raises(ehss.ParameterError, match=r"scenario\.plnt: unknown field; valid "
+                                                  r"fields: .*\bplant\b"):
+        experiment_setup("BC", plnt=None)
 
 
 def test_study_writes_everything(tmp_path):

@@ -1,6 +1,6 @@
-"""The reproduction of Sect. 4 (ehss.studies.reproduce, ehss.studies.sensitivity,
-ehss.reports.report): analytic checks first, then a complete coarse run that must write every
-file, then the golden Table 2 at the default settings.
+"""The reproduction of Sect. 4 (ehss.studies.reproduce, ehss.studies.runs,
+ehss.studies.sensitivity, ehss.studies.report): analytic checks first, then a complete coarse
+run that must write every file, then the golden Table 2 at the default settings.
 
 Budget: the coarse run (dt = 1e-5 s, 2 s, quick sensitivity, figures) and the default-settings
 golden run (dt = 1e-6 s, 5 s, four runs) keep this file well under 90 s once numba has cached
@@ -27,11 +27,9 @@ from ehss.studies.reproduce import (
     format_tables,
     parse_derivative,
     reproduce,
-    run_controller,
-    run_many,
-    score,
     trajectory_initial_state,
 )
+from ehss.studies.runs import run_controller, run_many, score
 from ehss.studies.sensitivity import (
     VARIANTS,
     conclusions,
@@ -40,6 +38,7 @@ from ehss.studies.sensitivity import (
     linear_prediction,
     paper_consistency,
 )
+from ehss.studies.sensitivity.variants import apply_changes
 
 # ---------------------------------------------------------------------------- analytic checks
 
@@ -128,14 +127,42 @@ def test_settings_validation_and_derivative_parsing():
             ReproduceSettings(**bad)
 
 
+def test_unknown_override_keys_name_the_key_and_the_valid_ones():
+    for overrides, key, valid in (({"BC": {"k9": 1.0}}, "overrides.BC.k9", "k1"),
+                                  ({"*": {"gain": 1.0}}, "overrides.*.gain", "feed"),
+                                  ({"bc": {"k1": 1.0}}, "overrides.bc", "ESMO-OCNCS")):
+        with pytest.raises(ConfigError, match=re.escape(key)) as info:
+            ReproduceSettings(overrides=overrides)
+        assert valid in str(info.value) and info.value.path == key
+    # a known field is applied
+    s = ReproduceSettings(overrides={"BC": {"k1": 130.0}})
+    assert s.scenario("BC").controller.k1 == 130.0
+    # the variants' changes: a field of the settings, or an error naming the valid ones
+    with pytest.raises(ConfigError, match=r"changes\.dtt: unknown field; valid fields: .*\bdt\b"):
+        apply_changes(ReproduceSettings(), {"dtt": 1e-5})
+    merged = apply_changes(s, {"dt": 1e-5, "overrides": {"BC": {"k2": 125.0}}})
+    assert merged.dt == 1e-5 and merged.overrides == {"BC": {"k1": 130.0, "k2": 125.0}}
+    # the controller options of paper_setup
+    with pytest.raises(ehss.ParameterError, match=r"controller\.feeed: unknown field"):
+        ehss.paper_setup("BC", feeed="true")
+
+
 def test_run_many_equals_run_controller():
-    """The batch path of the sensitivity study gives the single-run result bit for bit."""
+    """The batch path of the sensitivity study gives the single-run result bit for bit, and
+    a stopped run the same error and stop time."""
     s = ReproduceSettings(duration=0.2, dt=1e-5)
-    jobs = [(s, "BC"), (s.replace(derivative="analytic"), "ESMO-OCNCS")]
+    stops = ReproduceSettings(controllers=("ESMO-OCNCS",), duration=1.0, dt=1e-3)
+    jobs = [(s, "BC"), (s.replace(derivative="analytic"), "ESMO-OCNCS"), (stops, "ESMO-OCNCS")]
     batch = run_many(jobs)
     for (settings, name), run in zip(jobs, batch, strict=True):
-        single = run_controller(settings, name).result
-        assert np.array_equal(single["z1"], run.result["z1"])
+        single = run_controller(settings, name)
+        assert np.array_equal(single.result["z1"], run.result["z1"])
+        assert single.ok == run.ok and single.stop_time == run.stop_time
+        assert type(single.failure) is type(run.failure)
+    assert batch[0].stop_time is None and batch[0].failure is None
+    assert isinstance(batch[2].failure, ehss.ConstraintViolationError)
+    assert 0 < batch[2].stop_time < 1.0
+    assert f"stopped at t = {batch[2].stop_time:.9g} s" in batch[2].error
 
 
 # ---------------------------------------------------------------------- a complete coarse run
@@ -254,9 +281,12 @@ def test_sensitivity_rows_cover_the_variants(coarse):
     # a row that only rescores the default run reuses it: same PE on the same window
     assert (st.get("log_500hz", "BC").metrics["n"] - 1) * 2 == st.get(
         "default", "BC").metrics["n"] - 1
-    # the printed BC diverges, the sampled OCNCS reaches k_b
-    assert st.get("signs_paper", "BC").status == "diverged"
-    assert st.get("sampled_1ms", "OCNCS").status != "ok"
+    # the printed BC diverges, the sampled OCNCS reaches k_b; both say when they stopped
+    diverged = st.get("signs_paper", "BC")
+    assert diverged.status == "diverged" and 0 < diverged.stop_time < st.base.duration
+    sampled = st.get("sampled_1ms", "OCNCS")
+    assert sampled.status != "ok" and sampled.stop_time is not None
+    assert st.get("default", "BC").stop_time is None
 
 
 # --------------------------------------------------------------------- failure handling

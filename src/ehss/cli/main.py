@@ -15,7 +15,6 @@ traceback); 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shlex
 import sys
@@ -266,14 +265,15 @@ def _fit_window(window, sc, say=None):
 
 def _metrics_entry(sc, res, err, wall, window) -> dict:
     from ehss.metrics import METRIC_KEYS
-    from ehss.studies.reproduce import _json_num, score
+    from ehss.reports.tables import json_num
+    from ehss.studies.runs import score
 
     w = _fit_window(window, sc)
     m = score(res, w, sc.controller.kb)
     steps = res.stats.get("kb_violation_steps") if res is not None else None
     return {
-        "metrics": {k: (_json_num(m[k]) if m else None) for k in METRIC_KEYS},
-        "extra_metrics": ({k: _json_num(v) for k, v in m.items() if k not in METRIC_KEYS}
+        "metrics": {k: (json_num(m[k]) if m else None) for k in METRIC_KEYS},
+        "extra_metrics": ({k: json_num(v) for k, v in m.items() if k not in METRIC_KEYS}
                           if m else {}),
         "window_s": list(w),
         "kb_held_whole_run": (None if res is None else
@@ -285,24 +285,23 @@ def _metrics_entry(sc, res, err, wall, window) -> dict:
 
 
 def _print_metrics(entries: dict) -> None:
-    from ehss.studies.reproduce import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS, _fmt
+    from ehss.reports.tables import fmt, text_table
+    from ehss.studies.paper import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS
 
     keys = TABLE2_KEYS + TABLE3_KEYS + ("kb_violations",)
     rows = [["metric"] + list(entries)]
     for k in keys:
-        rows.append([KEY_LABELS[k]] + [_fmt(e["metrics"][k], k) for e in entries.values()])
-    rows.append(["|z1| < k_b whole run"] + [_fmt(e["kb_held_whole_run"])
+        rows.append([KEY_LABELS[k]] + [fmt(e["metrics"][k], k) for e in entries.values()])
+    rows.append(["|z1| < k_b whole run"] + [fmt(e["kb_held_whole_run"])
                                             for e in entries.values()])
     rows.append(["status"] + [e["status"] for e in entries.values()])
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    for j, r in enumerate(rows):
-        print("  ".join(c.ljust(widths[i]) for i, c in enumerate(r)).rstrip())
-        if j == 0:
-            print("  ".join("-" * w for w in widths))
+    for line in text_table(rows):
+        print(line)
 
 
 def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) -> list[Path]:
     from ehss._version import __version__ as version
+    from ehss.reports.tables import write_json
 
     out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
@@ -318,9 +317,7 @@ def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) 
             entries[label]["result_file"] = files[-1].name
     doc = ({"version": version, **next(iter(entries.values()))} if single
            else {"version": version, "runs": entries})
-    (out / "metrics.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n",
-                                      encoding="utf-8")
-    files.append(out / "metrics.json")
+    files.append(write_json(out / "metrics.json", doc))
     if not single:
         files += _write_compare_tables(entries, out)
     if figures:
@@ -331,30 +328,24 @@ def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) 
 
 
 def _write_compare_tables(entries: dict, out: Path) -> list[Path]:
-    import csv
-
-    from ehss.studies.reproduce import TABLE2_KEYS, TABLE3_KEYS, _csv
+    from ehss.reports.tables import write_csv
+    from ehss.studies.paper import TABLE2_KEYS, TABLE3_KEYS
 
     paths = []
     for fname, keys in (("table2.csv", TABLE2_KEYS + ("kb_violations",)),
                         ("table3.csv", TABLE3_KEYS)):
-        path = out / fname
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["label", *keys, "n", "window_start_s", "window_end_s",
-                        "kb_held_whole_run", "status"])
-            for label, e in entries.items():
-                x = e["extra_metrics"]
-                w.writerow([label, *(_csv(e["metrics"][k]) for k in keys), _csv(x.get("n")),
-                            _csv(e["window_s"][0]), _csv(e["window_s"][1]),
-                            _csv(e["kb_held_whole_run"]), e["status"]])
-        paths.append(path)
+        header = ["label", *keys, "n", "window_start_s", "window_end_s", "kb_held_whole_run",
+                  "status"]
+        rows = [[label, *(e["metrics"][k] for k in keys), e["extra_metrics"].get("n"),
+                 e["window_s"][0], e["window_s"][1], e["kb_held_whole_run"], e["status"]]
+                for label, e in entries.items()]
+        paths.append(write_csv(out / fname, header, rows))
     return paths
 
 
 def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
+    from ehss.reports.figures import figure_comparison, figure_estimates, figure_tracking
     from ehss.reports.plots import save_figure
-    from ehss.reports.report import figure_comparison, figure_estimates, figure_tracking
 
     files: list[Path] = []
     ok = {label: res for label, (sc, res, err, wall) in runs.items()

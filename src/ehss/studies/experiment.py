@@ -35,10 +35,8 @@ over the window t >= 0.5 s; the peak and RMS error of the true x_1 are reported 
 
 from __future__ import annotations
 
-import csv
 import html
 import json
-import math
 from pathlib import Path
 
 from ehss._version import __version__
@@ -47,9 +45,11 @@ from ehss.errors import ParameterError
 from ehss.observers import ESMO
 from ehss.plant import Bench, Friction, Mismatch, Plant, SpoolDynamics, Uncertainty
 from ehss.plant.signal_chain import Sensor
+from ehss.reports.tables import fmt, html_table, markdown_table, write_csv, write_json
 from ehss.signals import Constant, Sine
 from ehss.simulation.scenario import Scenario, SimSettings
-from ehss.studies.paper import CONTROLLERS
+from ehss.studies.paper import CONTROLLERS, check_fields
+from ehss.studies.runs import ratio
 
 __all__ = [
     "BENCH_UNCERTAINTIES", "CONTROLLERS", "PAPER_TABLES_EXPERIMENT", "bench_plant",
@@ -147,8 +147,10 @@ def experiment_setup(name: str, *, duration: float = 5.0, seed: int = 0,
     """The simulated-bench scenario of controller ``name`` (one of :data:`CONTROLLERS`).
 
     ``overrides`` replace Scenario fields (``plant``, ``bench``, ``uncertainty``, ``sim``,
-    ``controller``, ``observer``, ``reference``, ``initial``).
+    ``controller``, ``observer``, ``reference``, ``initial``); any other key raises
+    :class:`~ehss.errors.ParameterError` naming the valid ones.
     """
+    check_fields(Scenario, overrides, "scenario", settings=False)
     ctrl, obs = _controller(name, derivative, velocity_tau)
     kw = dict(
         controller=ctrl, observer=obs, plant=bench_plant(),
@@ -162,57 +164,29 @@ def experiment_setup(name: str, *, duration: float = 5.0, seed: int = 0,
 
 
 # ----------------------------------------------------------------------------- study
-def _fmt(v) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    return f"{v:.4g}"
-
-
-def _ratio(ours, paper):
-    if ours is None or paper in (None, 0) or not math.isfinite(ours):
-        return None
-    return ours / paper
-
-
-def _write_csv(path: Path, rows: dict, keys) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["controller"] + [c for k in keys for c in (k, f"{k}_paper", f"{k}_ratio")])
-        for name, r in rows.items():
-            line = [name]
-            for k in keys:
-                o, p = r["metrics"].get(k), r["paper"].get(k)
-                line += [o, p, _ratio(o, p)]
-            w.writerow(line)
-
-
-def _md_table(rows: dict, keys) -> str:
-    head = "| controller | " + " | ".join(f"{k} ours / paper (ratio)" for k in keys) + " |"
-    sep = "|" + "---|" * (len(keys) + 1)
-    lines = [head, sep]
+def _table(rows: dict, keys) -> tuple[list[str], list[list[str]]]:
+    """Header and cells 'ours / paper (ratio)' of Table 4 or 5 (``keys``)."""
+    header = ["controller"] + [f"{k} ours / paper (ratio)" for k in keys]
+    cells = []
     for name, r in rows.items():
-        cells = []
+        line = [name]
         for k in keys:
             o, p = r["metrics"].get(k), r["paper"].get(k)
-            q = _ratio(o, p)
-            cells.append(f"{_fmt(o)} / {_fmt(p)} ({_fmt(q)})")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+            line.append(f"{fmt(o)} / {fmt(p)} ({fmt(ratio(o, p))})")
+        cells.append(line)
+    return header, cells
 
 
-def _html_table(rows: dict, keys) -> str:
-    th = "".join(f"<th>{k}<br>ours / paper (ratio)</th>" for k in keys)
-    out = [f"<table><tr><th>controller</th>{th}</tr>"]
+def _write_table(path: Path, rows: dict, keys) -> Path:
+    header = ["controller"] + [c for k in keys for c in (k, f"{k}_paper", f"{k}_ratio")]
+    lines = []
     for name, r in rows.items():
-        tds = ""
+        line = [name]
         for k in keys:
             o, p = r["metrics"].get(k), r["paper"].get(k)
-            tds += f"<td>{_fmt(o)} / {_fmt(p)} ({_fmt(_ratio(o, p))})</td>"
-        out.append(f"<tr><td>{html.escape(name)}</td>{tds}</tr>")
-    out.append("</table>")
-    return "\n".join(out)
+            line += [o, p, ratio(o, p)]
+        lines.append(line)
+    return write_csv(path, header, lines)
 
 
 def _uncertainty_lines() -> list[str]:
@@ -271,9 +245,9 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
         "uncertainties": BENCH_UNCERTAINTIES,
     }
     data["version"] = __version__
-    (out / "results.json").write_text(json.dumps(data, indent=2, default=str))
-    _write_csv(out / "table4.csv", rows, TABLE4_KEYS)
-    _write_csv(out / "table5.csv", rows, TABLE5_KEYS)
+    write_json(out / "results.json", data)
+    _write_table(out / "table4.csv", rows, TABLE4_KEYS)
+    _write_table(out / "table5.csv", rows, TABLE5_KEYS)
 
     figs = []
     if figures:
@@ -301,8 +275,10 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
           f"Two-chamber plant through the valve, T_s = {TS} s, dt = {DT} s, feed = measured, "
           f"duration {duration} s, window {window}, seed {seed}, ehss {__version__}.\n\n"
           f"## Uncertainties included\n\n{unc}\n\n"
-          f"## Table 4 (ours / paper, ratio ours/paper)\n\n{_md_table(rows, TABLE4_KEYS)}\n\n"
-          f"## Table 5 (ours / paper, ratio ours/paper)\n\n{_md_table(rows, TABLE5_KEYS)}\n\n"
+          "## Table 4 (ours / paper, ratio ours/paper)\n\n"
+          f"{markdown_table(*_table(rows, TABLE4_KEYS))}\n\n"
+          "## Table 5 (ours / paper, ratio ours/paper)\n\n"
+          f"{markdown_table(*_table(rows, TABLE5_KEYS))}\n\n"
           f"## Findings\n\n{findings}\n\n"
           "## Status\n\n" + "\n".join(
               f"- {n}: {r['metrics']['status']}, k_b violations (samples in window): "
@@ -321,8 +297,9 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
            "padding:3px 6px;font-size:13px}figure svg{max-width:100%;height:auto}</style>"
            f"</head><body><h1>Experimental study on a SIMULATED bench</h1>"
            f"<p><strong>{html.escape(DISCLAIMER)}</strong></p><h2>Uncertainties included</h2>"
-           f"<ul>{lis}</ul><h2>Table 4</h2>{_html_table(rows, TABLE4_KEYS)}<h2>Table 5</h2>"
-           f"{_html_table(rows, TABLE5_KEYS)}<h2>Findings</h2><p>{html.escape(findings)}</p>"
+           f"<ul>{lis}</ul><h2>Table 4</h2>{html_table(*_table(rows, TABLE4_KEYS))}"
+           f"<h2>Table 5</h2>{html_table(*_table(rows, TABLE5_KEYS))}"
+           f"<h2>Findings</h2><p>{html.escape(findings)}</p>"
            f"<h2>Figures</h2>{imgs}</body></html>")
     (out / "report.html").write_text(doc)
     return data
@@ -364,9 +341,9 @@ def table_text(data: dict) -> str:
             m, p = data[name]["metrics"], data[name]["paper"]
             cells = []
             for k in keys:
-                r = _ratio(m.get(k), p.get(k))
+                r = ratio(m.get(k), p.get(k))
                 rtxt = "-" if r is None else f"{r:.3g}"
-                cells.append(f"{k}={_fmt(m.get(k))} / {_fmt(p.get(k))} ({rtxt})")
+                cells.append(f"{k}={fmt(m.get(k))} / {fmt(p.get(k))} ({rtxt})")
             held = m.get("kb_violations") == 0
             lines.append(f"  {name:11s} " + "  ".join(cells) + f"  |z1|<kb held: {held}")
         lines.append("")

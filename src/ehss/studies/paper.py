@@ -13,14 +13,33 @@ derivatives.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterable
+
 from ehss.controllers import BC, OCNCS, RABC
-from ehss.errors import ParameterError
+from ehss.errors import ConfigError, ParameterError
 from ehss.observers import ESMO
 from ehss.plant import Plant, Uncertainty
 from ehss.signals import Sine
 from ehss.simulation.scenario import Scenario, SimSettings
 
 CONTROLLERS = ("BC", "OCNCS", "ESMO-RABC", "ESMO-OCNCS")
+#: The controller class of each of :data:`CONTROLLERS` (the ESMO-based OCNCS is an OCNCS fed
+#: the ESMO's estimates).
+CONTROLLER_TYPES = {"BC": BC, "OCNCS": OCNCS, "ESMO-RABC": RABC, "ESMO-OCNCS": OCNCS}
+
+#: Table 2 columns (fit indicators) and Table 3 columns (error statistics), in the paper's order.
+TABLE2_KEYS: tuple[str, ...] = ("pe", "rmse", "r2", "nse", "rsr")
+TABLE3_KEYS: tuple[str, ...] = (
+    "mean", "median", "skewness", "kurtosis", "cv", "ci_low", "ci_high",
+)
+#: Column headers with units, as printed in the paper.
+KEY_LABELS: dict[str, str] = {
+    "pe": "PE of |z1| [m]", "rmse": "RMSE [m]", "r2": "R-squared", "nse": "NSE", "rsr": "RSR",
+    "mean": "mean [m]", "median": "median [m]", "skewness": "skewness", "kurtosis": "kurtosis",
+    "cv": "CV", "ci_low": "CI low [m]", "ci_high": "CI high [m]",
+    "kb_violations": "samples with |z1| >= k_b",
+}
 
 #: Table 2 and Table 3 as published (simulation study); CI as (low, high).
 PAPER_TABLES = {
@@ -54,12 +73,28 @@ def paper_uncertainty() -> Uncertainty:
     return Uncertainty(delta1=Sine(2.0, 1.0), delta2=Sine(2.0e9, 1.0))
 
 
+def check_fields(cls, keys: Iterable[str], path: str, *, settings: bool = True) -> None:
+    """Refuse a key of ``keys`` that is not a field of dataclass ``cls``: a
+    :class:`~ehss.errors.ConfigError` (``settings``) or :class:`~ehss.errors.ParameterError`
+    (a function's options) naming ``path.key`` and the valid fields."""
+    valid = {f.name for f in dataclasses.fields(cls) if f.init}
+    for key in keys:
+        if key not in valid:
+            msg = f"{path}.{key}: unknown field; valid fields: {', '.join(sorted(valid))}"
+            if settings:
+                raise ConfigError(msg, path=f"{path}.{key}")
+            raise ParameterError(msg, field=key)
+
+
 def paper_setup(name: str, *, sim: SimSettings | None = None, derivative: str = "analytic",
                 **controller_options) -> Scenario:
     """The scenario of controller ``name`` (one of :data:`CONTROLLERS`) in the simulation
     study; ``sim`` overrides the settings, ``derivative`` and ``controller_options`` the
-    controller's options (e.g. ``feed``)."""
+    controller's options (e.g. ``feed``; an unknown one raises
+    :class:`~ehss.errors.ParameterError`)."""
     opts = {"derivative": derivative, "kb": 0.001, **controller_options}
+    if name in CONTROLLER_TYPES:
+        check_fields(CONTROLLER_TYPES[name], controller_options, "controller", settings=False)
     if name == "BC":
         ctrl, obs = BC.paper_simulation(**opts), None
     elif name == "OCNCS":

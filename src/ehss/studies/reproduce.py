@@ -35,9 +35,7 @@ published sample standard deviations (see :func:`ehss.studies.sensitivity.paper_
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -45,15 +43,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ehss._version import __version__
-from ehss.errors import ConfigError, EhssError, ParameterError, SimulationError
+from ehss.errors import ConfigError, ParameterError
 from ehss.metrics import METRIC_KEYS
+from ehss.reports.figures import figure_comparison, figure_estimates, figure_tracking
+from ehss.reports.plots import save_figure
+from ehss.reports.tables import fmt, json_num, text_table, write_csv, write_json
 from ehss.signals import Signal, Sine
-from ehss.simulation import InitialState, Result, Scenario, SimSettings, simulate
+from ehss.simulation import InitialState, Scenario, SimSettings
 from ehss.simulation.result import FORMATS
-from ehss.studies.paper import CONTROLLERS, PAPER_KB_HELD, PAPER_TABLES, paper_setup
+from ehss.studies import sensitivity as sens
+from ehss.studies.paper import (
+    CONTROLLER_TYPES,
+    CONTROLLERS,
+    KEY_LABELS,
+    PAPER_KB_HELD,
+    PAPER_TABLES,
+    TABLE2_KEYS,
+    TABLE3_KEYS,
+    check_fields,
+    paper_setup,
+)
+from ehss.studies.report import write_report
+from ehss.studies.runs import Run, ratio, run_controller, score
 
 __all__ = [
     "DERIVATIVE_MODES",
@@ -63,28 +75,12 @@ __all__ = [
     "TABLE3_KEYS",
     "Reproduction",
     "ReproduceSettings",
-    "Run",
     "format_tables",
     "parse_derivative",
     "reproduce",
-    "run_controller",
-    "run_many",
-    "score",
     "trajectory_initial_state",
 ]
 
-#: Table 2 columns (fit indicators) and Table 3 columns (error statistics), in the paper's order.
-TABLE2_KEYS: tuple[str, ...] = ("pe", "rmse", "r2", "nse", "rsr")
-TABLE3_KEYS: tuple[str, ...] = (
-    "mean", "median", "skewness", "kurtosis", "cv", "ci_low", "ci_high",
-)
-#: Column headers with units, as printed in the paper.
-KEY_LABELS: dict[str, str] = {
-    "pe": "PE of |z1| [m]", "rmse": "RMSE [m]", "r2": "R-squared", "nse": "NSE", "rsr": "RSR",
-    "mean": "mean [m]", "median": "median [m]", "skewness": "skewness", "kurtosis": "kurtosis",
-    "cv": "CV", "ci_low": "CI low [m]", "ci_high": "CI high [m]",
-    "kb_violations": "samples with |z1| >= k_b",
-}
 #: The paper's figure of each controller's tracking performance (simulation study).
 FIGURE_NUMBERS: dict[str, int] = {"BC": 3, "OCNCS": 4, "ESMO-RABC": 5, "ESMO-OCNCS": 6}
 DERIVATIVE_MODES: tuple[str, ...] = ("analytic", "numeric", "filter")
@@ -165,9 +161,9 @@ class ReproduceSettings:
         Put the servo valve (3)-(4) between the law's Q_L and the plant.
     overrides : mapping of str to mapping
         Controller fields replaced per controller name (``{'BC': {'k1': 130.0}}``) or for all
-        (key ``'*'``); e.g. ``feed``, ``signs``, ``estimate_rate``, gains.
-    label : str
-        Free text naming this set of conditions (the sensitivity study sets it).
+        (key ``'*'``); e.g. ``feed``, ``signs``, ``estimate_rate``, gains. A name that is not a
+        controller, or a field the controller does not have, raises
+        :class:`~ehss.errors.ConfigError` naming the valid ones.
     """
 
     controllers: tuple[str, ...] = CONTROLLERS
@@ -183,7 +179,6 @@ class ReproduceSettings:
     delta2_sign: int = 1
     valve: bool = False
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    label: str = "default"
 
     def __post_init__(self):
         ctrls = tuple(self.controllers)
@@ -228,10 +223,18 @@ class ReproduceSettings:
                     path="window",
                 )
             object.__setattr__(self, "window", w)
-        # a frozen copy of the override tables
-        object.__setattr__(
-            self, "overrides", {k: dict(v) for k, v in dict(self.overrides).items()}
-        )
+        # a copy of the override tables, so that the caller's dicts can change afterwards
+        overrides = {k: dict(v) for k, v in dict(self.overrides).items()}
+        for key in overrides:
+            if key != "*" and key not in CONTROLLERS:
+                raise ConfigError(
+                    f"overrides.{key}: unknown controller; choose '*' (all) or one of "
+                    f"{', '.join(CONTROLLERS)}",
+                    path=f"overrides.{key}",
+                )
+            for name in ctrls if key == "*" else (key,):
+                check_fields(CONTROLLER_TYPES[name], overrides[key], f"overrides.{key}")
+        object.__setattr__(self, "overrides", overrides)
         self.sim()  # validates dt/duration/mode/Ts together
 
     # ------------------------------------------------------------------ derived
@@ -260,11 +263,9 @@ class ReproduceSettings:
         """The scenario of controller ``name`` under these conditions."""
         sc = paper_setup(name, sim=self.sim(), derivative=self.derivative_for(name))
         changes = {**self.overrides.get("*", {}), **self.overrides.get(name, {})}
-        if changes:
-            fields = {f.name for f in dataclasses.fields(sc.controller)}
-            known = {k: v for k, v in changes.items() if k in fields}
+        if changes:  # field names checked in __post_init__, values here
             try:
-                sc = sc.replace(controller=dataclasses.replace(sc.controller, **known))
+                sc = sc.replace(controller=dataclasses.replace(sc.controller, **changes))
             except ParameterError as exc:
                 raise ConfigError(f"overrides.{name}: {exc}", path=f"overrides.{name}") from None
         if self.delta2_sign < 0:
@@ -345,112 +346,6 @@ def trajectory_initial_state(sc: Scenario) -> InitialState:
                         Delta_hat1=d1, Delta_hat2=d2)
 
 
-# ---------------------------------------------------------------------------------- runs
-@dataclass
-class Run:
-    """One controller's run: its scenario, the (possibly partial) result and why it stopped."""
-
-    name: str
-    scenario: Scenario
-    result: Result | None
-    error: str | None = None
-    wall_s: float = 0.0
-
-    @property
-    def ok(self) -> bool:
-        return self.error is None and self.result is not None and self.result.status == "ok"
-
-    @property
-    def kb_held(self) -> bool | None:
-        """|z_1| < k_b at every integration step of the whole run (None if it did not run)."""
-        if self.result is None:
-            return None
-        steps = self.result.stats.get("kb_violation_steps")
-        if steps is None:  # fall back on the logged samples
-            kb = self.scenario.controller.kb
-            return bool(np.all(np.abs(self.result["z1"]) < kb))
-        return self.ok and steps == 0
-
-    @property
-    def max_abs_z1(self) -> float | None:
-        if self.result is None:
-            return None
-        v = self.result.stats.get("max_abs_z1")
-        return float(v) if v is not None else float(np.max(np.abs(self.result["z1"])))
-
-
-def run_controller(settings: ReproduceSettings, name: str) -> Run:
-    """Simulate controller ``name``; a run that stops early is returned with its partial result
-    and the error message instead of raising."""
-    sc = settings.scenario(name)
-    t0 = time.perf_counter()
-    try:
-        res = simulate(sc)
-        err = None
-    except SimulationError as exc:
-        res, err = exc.result, str(exc)
-    except ParameterError as exc:  # refused to start
-        res, err = None, str(exc)
-    return Run(name, sc, res, err, time.perf_counter() - t0)
-
-
-def run_many(jobs: Sequence[tuple[ReproduceSettings, str]],
-             progress: Callable[[int, int], None] | None = None) -> list[Run]:
-    """Run several (settings, controller) pairs in parallel over scenarios
-    (:func:`ehss.simulation.batch.simulate_batch`: the same kernel, the same results as
-    :func:`run_controller`), a few at a time so that ``progress(done, total)`` keeps coming."""
-    from ehss.simulation import batch
-    from ehss.simulation.simulator import check_initial_constraint
-
-    scenarios = [s.scenario(name) for s, name in jobs]
-    runs: list[Run | None] = [None] * len(jobs)
-    todo = []
-    for k, sc in enumerate(scenarios):
-        try:
-            check_initial_constraint(sc, sc.initial_state())
-            todo.append(k)
-        except ParameterError as exc:  # refused to start: no result
-            runs[k] = Run(jobs[k][1], sc, None, str(exc))
-    step = 2 * max(1, batch.numba.get_num_threads())
-    done = len(jobs) - len(todo)
-    for a in range(0, len(todo), step):
-        idx = todo[a:a + step]
-        t0 = time.perf_counter()
-        results = batch.simulate_batch([scenarios[k] for k in idx])
-        wall = (time.perf_counter() - t0) / max(1, len(idx))
-        for k, res in zip(idx, results, strict=True):
-            err = None if res.status == "ok" else (res.message or res.status)
-            runs[k] = Run(jobs[k][1], scenarios[k], res, err, wall)
-        done += len(idx)
-        if progress is not None:
-            progress(done, len(jobs))
-    return [r for r in runs if r is not None]
-
-
-def score(result: Result | None, window: tuple[float, float], kb: float) -> dict | None:
-    """Tables 2-3 metrics of ``result`` on ``window`` (None when fewer than 3 samples lie in
-    the window, e.g. a run that stopped before it)."""
-    if result is None:
-        return None
-    t = result.t
-    if np.count_nonzero((t >= window[0]) & (t <= window[1])) < 3:
-        return None
-    return result.metrics(window=window, kb=kb)
-
-
-def ratio(ours: Any, paper: Any) -> float | None:
-    """ours / paper, or None where either is missing, non-finite or the paper's value is 0."""
-    if ours is None or paper is None:
-        return None
-    try:
-        o, p = float(ours), float(paper)
-    except (TypeError, ValueError):
-        return None
-    if not (math.isfinite(o) and math.isfinite(p)) or p == 0.0:
-        return None
-    return o / p
-
-
 # ------------------------------------------------------------------------- reproduction
 @dataclass
 class Reproduction:
@@ -461,7 +356,7 @@ class Reproduction:
     metrics: dict[str, dict | None]
     window: tuple[float, float]
     wall_s: float = 0.0
-    sensitivity: Any = None  # ehss.studies.sensitivity.SensitivityStudy
+    sensitivity: sens.SensitivityStudy | None = None
     files: list[Path] = field(default_factory=list)
     figures: dict[str, list[Path]] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
@@ -476,18 +371,18 @@ class Reproduction:
         run = self.runs[name]
         m = self.metrics.get(name)
         paper = PAPER_TABLES[name]
-        metrics = {k: (_json_num(m[k]) if m is not None else None) for k in METRIC_KEYS}
+        metrics = {k: (json_num(m[k]) if m is not None else None) for k in METRIC_KEYS}
         extra = {}
         if m is not None:
-            extra = {k: _json_num(v) for k, v in m.items() if k not in METRIC_KEYS}
+            extra = {k: json_num(v) for k, v in m.items() if k not in METRIC_KEYS}
         return {
             "metrics": metrics,
-            "paper": {k: _json_num(paper.get(k)) for k in METRIC_KEYS},
-            "ratio": {k: _json_num(ratio(metrics[k], paper.get(k))) for k in METRIC_KEYS},
+            "paper": {k: json_num(paper.get(k)) for k in METRIC_KEYS},
+            "ratio": {k: json_num(ratio(metrics[k], paper.get(k))) for k in METRIC_KEYS},
             "extra_metrics": extra,
             "kb_held_whole_run": run.kb_held,
             "kb_held_paper": PAPER_KB_HELD.get(name),
-            "max_abs_z1_whole_run": _json_num(run.max_abs_z1),
+            "max_abs_z1_whole_run": json_num(run.max_abs_z1),
             "status": run.result.status if run.result is not None else "not_started",
             "message": run.error or "",
             "wall_time_s": round(run.wall_s, 4),
@@ -507,18 +402,6 @@ class Reproduction:
         if self.sensitivity is not None:
             out["sensitivity"] = self.sensitivity.to_json()
         return out
-
-
-def _json_num(v: Any) -> Any:
-    """JSON-safe number: NaN/inf become None (strict JSON has neither)."""
-    if isinstance(v, bool) or v is None:
-        return v
-    if isinstance(v, int | np.integer):
-        return int(v)
-    if isinstance(v, float | np.floating):
-        f = float(v)
-        return f if math.isfinite(f) else None
-    return v
 
 
 def _slug(name: str) -> str:
@@ -549,8 +432,6 @@ def reproduce(
     progress : callable, optional
         Called with one line of text per step (the CLI prints it to stderr).
     """
-    from ehss.studies import sensitivity as sens
-
     settings = settings or ReproduceSettings()
     if sensitivity not in sens.LEVELS:
         raise ConfigError(
@@ -596,24 +477,20 @@ def reproduce(
         rep.files += [p for paths in rep.figures.values() for p in paths]
         rep.timings["figures"] = time.perf_counter() - t0
     rep.wall_s = time.perf_counter() - t_start
-    rep.files.append(write_json(rep, out))
+    rep.files.append(write_results_json(rep, out))
     if report:
-        from ehss.reports.report import write_report
-
         t0 = time.perf_counter()
         rep.files += write_report(rep, out)
         rep.timings["report"] = time.perf_counter() - t0
         rep.wall_s = time.perf_counter() - t_start
-        write_json(rep, out)  # again, with the final timings
+        write_results_json(rep, out)  # again, with the final timings
     return rep
 
 
 # ------------------------------------------------------------------------------ outputs
-def write_json(rep: Reproduction, out: Path) -> Path:
-    path = out / "results.json"
-    path.write_text(json.dumps(rep.to_json(), indent=2, allow_nan=False) + "\n",
-                    encoding="utf-8")
-    return path
+def write_results_json(rep: Reproduction, out: Path) -> Path:
+    """``results.json``: :meth:`Reproduction.to_json`."""
+    return write_json(out / "results.json", rep.to_json())
 
 
 def write_tables(rep: Reproduction, out: Path) -> list[Path]:
@@ -621,43 +498,27 @@ def write_tables(rep: Reproduction, out: Path) -> list[Path]:
     paths = []
     for fname, keys in (("table2.csv", TABLE2_KEYS + ("kb_violations",)),
                         ("table3.csv", TABLE3_KEYS)):
-        path = out / fname
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            header = ["controller"]
+        header = ["controller"]
+        for k in keys:
+            header += [k, f"{k}_paper", f"{k}_ratio"]
+        header += ["n", "window_start_s", "window_end_s", "kb_held_whole_run", "status"]
+        lines = []
+        for name in rep.settings.controllers:
+            row = rep.row(name)
+            line: list[Any] = [name]
             for k in keys:
-                header += [k, f"{k}_paper", f"{k}_ratio"]
-            header += ["n", "window_start_s", "window_end_s", "kb_held_whole_run", "status"]
-            w.writerow(header)
-            for name in rep.settings.controllers:
-                row = rep.row(name)
-                line: list[Any] = [name]
-                for k in keys:
-                    line += [_csv(row["metrics"][k]), _csv(row["paper"][k]),
-                             _csv(row["ratio"][k])]
-                extra = row["extra_metrics"]
-                line += [_csv(extra.get("n")), _csv(extra.get("t_start")),
-                         _csv(extra.get("t_end")), _csv(row["kb_held_whole_run"]), row["status"]]
-                w.writerow(line)
-        paths.append(path)
+                line += [row["metrics"][k], row["paper"][k], row["ratio"][k]]
+            extra = row["extra_metrics"]
+            line += [extra.get("n"), extra.get("t_start"), extra.get("t_end"),
+                     row["kb_held_whole_run"], row["status"]]
+            lines.append(line)
+        paths.append(write_csv(out / fname, header, lines))
     return paths
-
-
-def _csv(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
 
 
 def make_figures(rep: Reproduction, out: Path) -> dict[str, list[Path]]:
     """Figs 3-6 (tracking and error with +-k_b, plus a zoom of the error), Fig 7 (ESMO
     estimates of the ESMO-based OCNCS) and an overlay of the four tracking errors."""
-    from ehss.reports.report import figure_tracking
-
     figs: dict[str, list[Path]] = {}
     results = {}
     for name, run in rep.runs.items():
@@ -670,48 +531,29 @@ def make_figures(rep: Reproduction, out: Path) -> dict[str, list[Path]]:
         figs[f"fig{num}"] = _save(fig, out / f"fig{num}_{_slug(name)}")
     est = rep.runs.get("ESMO-OCNCS")
     if est is not None and est.result is not None and len(est.result) >= 2:
-        from ehss.reports.report import figure_estimates
-
-        fig = figure_estimates(est.result, "ESMO-OCNCS")
+        fig = figure_estimates(est.result, "ESMO-OCNCS", figure_number=7)
         figs["fig7"] = _save(fig, out / "fig7_esmo_estimates")
     if len(results) > 1:
-        from ehss.reports.report import figure_comparison
-
+        count = "four" if len(results) == 4 else str(len(results))
         fig = figure_comparison(results, rep.window,
-                                {n: PAPER_TABLES[n]["pe"] for n in results})
+                                {n: PAPER_TABLES[n]["pe"] for n in results},
+                                title=f"Tracking error magnitude of the {count} controllers")
         figs["comparison"] = _save(fig, out / "tracking_errors")
     return figs
 
 
 def _save(fig, stem: Path) -> list[Path]:
-    from ehss.reports.plots import save_figure
-
     return save_figure(fig, stem, ("png", "svg"))
 
 
 # ------------------------------------------------------------------------ console tables
-def _fmt(v: Any, key: str = "") -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return str(v)
-    f = float(v)
-    if not math.isfinite(f):
-        return str(f)
-    if key in ("r2", "nse", "rsr", "kurtosis") and 0.5 < abs(f) < 2:
-        return f"{f:.6f}"
-    return f"{f:.4g}"
-
-
 def table_cells(rep: Reproduction, keys: Sequence[str]) -> list[tuple[str, list[list[str]]]]:
     """Per controller, three rows (ours, paper, ratio) of formatted cells for ``keys``."""
     out = []
     for name in rep.settings.controllers:
         row = rep.row(name)
-        ours = [_fmt(row["metrics"][k], k) for k in keys]
-        paper = [_fmt(row["paper"][k], k) for k in keys]
+        ours = [fmt(row["metrics"][k], k) for k in keys]
+        paper = [fmt(row["paper"][k], k) for k in keys]
         rat = [f"{row['ratio'][k]:.4g}" if row["ratio"][k] is not None else "-"
                for k in keys]
         out.append((name, [ours, paper, rat]))
@@ -738,24 +580,13 @@ def format_tables(rep: Reproduction) -> str:
             if keys is TABLE2_KEYS:
                 held = rep.runs[name].kb_held
                 pk = PAPER_KB_HELD.get(name)
-                extra = [[_fmt(held)], [_fmt(pk)], [""]]
+                extra = [[fmt(held)], [fmt(pk)], [""]]
             rows.append([name, "ours"] + ours + (extra[0] if extra else []))
             rows.append(["", "paper"] + paper + (extra[1] if extra else []))
             rows.append(["", "ratio"] + rat + (extra[2] if extra else []))
-        widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-        for j, r in enumerate(rows):
-            lines.append("  ".join(c.ljust(widths[i]) for i, c in enumerate(r)).rstrip())
-            if j == 0 or (j % 3 == 0):
-                lines.append("  ".join("-" * widths[i] for i in range(len(head))))
+        # a rule under the header and under each controller's three rows
+        lines += text_table(rows, rule_after=lambda j: j % 3 == 0)
         lines.append("")
     for name in rep.failed:
         lines.append(f"{name} did not finish: {rep.runs[name].error}")
     return "\n".join(lines).rstrip() + "\n"
-
-
-def load_results_json(path: str | Path) -> dict:
-    """Read a results.json written by :func:`reproduce`."""
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise EhssError(f"cannot read {str(path)!r}: {exc}") from exc

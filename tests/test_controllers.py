@@ -25,12 +25,23 @@ import numpy as np
 import pytest
 
 from ehss import _layout as L
+from ehss.controllers.backstepping import FILTER_X
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.pid import STATES as PID_STATES
+from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers.base import COMMON_I as OBS_I
+from ehss.observers.base import EST as EST_BLOCK
+from ehss.observers.base import INJ as INJ_BLOCK
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
 from ehss.controllers import BC, OCNCS, PID, RABC
-from ehss.controllers.laws import control_law
 from ehss.observers import ESMO
 from ehss.plant import HydraulicParameters, Uncertainty
 from ehss.signals import Constant, Sine, eval_signals
 from ehss.simulation import Scenario, SimSettings, simulate
+from ehss.simulation.kernel import control_law
 from ehss.studies.paper import CONTROLLERS, paper_setup, paper_uncertainty
 
 HP = HydraulicParameters()
@@ -44,7 +55,7 @@ class _Law:
     def __init__(self, controller, d1h=D1, d2h=D2):
         sc = Scenario(controller=controller, observer=ESMO() if controller.use_estimates else None)
         self.P, self.I, self.S, X0 = sc.pack()
-        self.kind = int(self.I[L.I_CTRL])
+        self.kind = int(self.I[CI.kind])
         self.X = X0.copy()  # holds theta_hat = nominal for the RABC
         self.d1h, self.d2h = d1h, d2h
 
@@ -57,7 +68,7 @@ class _Law:
             self.kind, x[0], x[1], x[2], self.d1h, self.d2h, 0.0, sv, self.X, np.zeros(L.NM),
             0.0, False, self.P, self.I, aux, dX,
         )
-        z = np.array([aux[L.A_Z1], aux[L.A_Z2], aux[L.A_Z3]])
+        z = np.array([aux[TA.z1], aux[TA.z2], aux[TA.z3]])
         return Q, z, aux
 
     def flow(self, x, t, d1=D1, d2=D2):
@@ -117,8 +128,8 @@ def test_ocncs_error_dynamics_of_31():
     for x, t in _states(spread=0.9e-3):
         _, z, aux = law(x, t)
         den = kb**2 - z[0] ** 2
-        assert aux[L.A_BARRIER] == pytest.approx(z[0] / den, rel=1e-12)
-        assert aux[L.A_ALPHA1] == pytest.approx(
+        assert aux[TA.barrier] == pytest.approx(z[0] / den, rel=1e-12)
+        assert aux[TA.alpha1] == pytest.approx(
             -k1 * z[0] * den + 0.01 * 2 * math.pi * math.cos(2 * math.pi * t), rel=1e-12
         )
         zd = law.zdot(x, t)
@@ -170,7 +181,7 @@ def test_analytic_virtual_control_derivatives_are_the_time_derivatives():
             h = 1e-7
             ap = law(x + h * f, t + h)[2]
             am = law(x - h * f, t - h)[2]
-            for a, da in ((L.A_ALPHA1, L.A_DALPHA1), (L.A_ALPHA2, L.A_DALPHA2)):
+            for a, da in ((TA.alpha1, TA.dalpha1), (TA.alpha2, TA.dalpha2)):
                 fd = (ap[a] - am[a]) / (2 * h)
                 assert fd == pytest.approx(aux[da], rel=1e-5, abs=1e-9)
 
@@ -178,13 +189,13 @@ def test_analytic_virtual_control_derivatives_are_the_time_derivatives():
 def test_pid_law_terms():
     ctrl = PID(kp=0.02, ki=0.5, kd=1e-4, kff=1.0)
     law = _Law(ctrl, d1h=0.0, d2h=0.0)
-    law.X[L.X_PID] = 3e-5  # integral of the error [m s]
+    law.X[PID_S.integral] = 3e-5  # integral of the error [m s]
     x, t = np.array([0.001, 0.05, 1e6]), 0.1
     Q, _, aux = law(x, t)
     yd, dyd = 0.01 * math.sin(0.2 * math.pi), 0.02 * math.pi * math.cos(0.2 * math.pi)
     e, de = yd - x[0], dyd - x[1]
     assert Q == pytest.approx(0.02 * e + 0.5 * 3e-5 + 1e-4 * de + HP.A_p * dyd, rel=1e-12)
-    assert aux[L.A_Z1] == pytest.approx(-e, rel=1e-12)
+    assert aux[TA.z1] == pytest.approx(-e, rel=1e-12)
 
 
 # ----------------------------------------------------------------------------- PID defaults

@@ -15,6 +15,17 @@ import pytest
 import scipy.linalg
 
 from ehss import _layout as L
+from ehss.controllers.backstepping import FILTER_X
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.pid import STATES as PID_STATES
+from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers.base import COMMON_I as OBS_I
+from ehss.observers.base import EST as EST_BLOCK
+from ehss.observers.base import INJ as INJ_BLOCK
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
 from ehss.controllers import OCNCS, PID
 from ehss.plant import HydraulicParameters, Uncertainty
 from ehss.signals import (
@@ -60,7 +71,7 @@ def _open_loop(dt, mode="continuous", Ts=None):
         sim=sim,
     )
     P, I, S, X = sc.pack()
-    I[L.I_CTRL] = L.CTRL_NONE  # no control law at all: Q_L = 0
+    I[CI.kind] = 0  # no control law at all: Q_L = 0
     n = int(I[L.I_NSTEPS])
     I[L.I_LOG_EVERY] = n  # rows at t = 0 and at t = T_END only
     log = np.zeros((4, L.NL))
@@ -124,7 +135,7 @@ def test_log_rows_and_stats_layout():
 def test_nonfinite_state_stops_at_the_first_step():
     sc = Scenario(sim=SimSettings(duration=0.01, dt=1e-5))
     P, I, S, X = sc.pack()
-    X[L.X_XH2] = np.nan
+    X[EST.x_hat2] = np.nan
     log = np.zeros((20, L.NL))
     stats = np.zeros(L.NS)
     simulate_into(0.0, X, S, P, I, log, stats, workspace())
@@ -148,9 +159,10 @@ def test_command_filter_starts_on_the_analytic_derivatives():
         stats = np.zeros(L.NS)
         simulate_into(0.0, X, S, P, I, log, stats, workspace())
         rows[mode] = log[0]
-    for col in (L.L_ALPHA1, L.L_ALPHA2, L.L_DALPHA1, L.L_DALPHA2):
+    for col in (TA.alpha1, TA.alpha2, TA.dalpha1, TA.dalpha2):
+        col += L.L_AUX
         assert rows["filter"][col] == pytest.approx(rows["analytic"][col], rel=1e-12)
-    assert rows["analytic"][L.L_DALPHA2] != 0.0
+    assert rows["analytic"][L.L_AUX + TA.dalpha2] != 0.0
 
 
 # ----------------------------------------------------------------------------- time signals
@@ -258,14 +270,20 @@ def test_chirp_derivatives_are_consistent():
     assert c.derivatives(np.array([0.1, 1.25])) == pytest.approx(np.zeros((4, 2)))
 
 
-def test_tuple_conversions_match_the_layout():
-    # ehss/simulation/_tuples.py is written out (numba cannot cache generated code)
-    import numpy as np
+def test_as_tuple_gives_every_entry_in_order():
+    """ehss._jit.as_tuple (how the kernel hoists P and I) returns exactly the vector."""
+    from numba import njit
 
     from ehss import _layout as Lay
-    from ehss.simulation._tuples import params_tuple, switches_tuple
+    from ehss._jit import as_tuple
 
-    P = np.arange(Lay.NP, dtype=np.float64)
-    I_ = np.arange(Lay.NI, dtype=np.int64)
-    assert params_tuple(P) == tuple(P)
-    assert switches_tuple(I_) == tuple(I_)
+    NP, NI = Lay.NP, Lay.NI
+
+    @njit
+    def both(P, I_):
+        return as_tuple(P, NP), as_tuple(I_, NI)
+
+    P = np.arange(Lay.NP, dtype=np.float64) * 1.5
+    I_ = np.arange(Lay.NI, dtype=np.int64) - 3
+    tp, ti = both(P, I_)
+    assert tp == tuple(P) and ti == tuple(I_)

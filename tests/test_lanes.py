@@ -240,9 +240,9 @@ def test_rows_outside_live_rows_have_zero_derivative(name):
     X[L.X_X2] += 1e-3
     sv = np.zeros(WCOLS)
     eval_signals(S, sc.sim.t0 + 1e-3, sv, np.zeros(WCOLS))
-    mem, dX, aux, inj, io = (np.zeros(WCOLS) for _ in range(5))
+    mem, dX, aux, inj, io = (np.zeros(WCOLS) for _ in range(5))  # noqa: F841 (views)
     closed_loop_rhs_call(sc.sim.t0 + 1e-3, X, sv, P, I, mem, dX, aux, inj, io)
-    live = lanes.live_rows(lanes.structure_key(I, S)[0])
+    live = lanes.live_rows(sc)
     dead = [r for r in range(L.NX) if r not in live]
     assert np.all(dX[dead] == 0.0), [r for r in dead if dX[r] != 0.0]
     assert np.all(dX[[L.X_X1, L.X_X2, L.X_X3]] != 0.0)

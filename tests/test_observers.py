@@ -14,12 +14,24 @@ import numpy as np
 import pytest
 
 from ehss import _layout as L
+from ehss.controllers.backstepping import FILTER_X
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.pid import STATES as PID_STATES
+from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers.base import COMMON_I as OBS_I
+from ehss.observers.base import EST as EST_BLOCK
+from ehss.observers.base import INJ as INJ_BLOCK
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
 from ehss.controllers import BC
 from ehss.observers import ESMO, ESO, ESMOSign
-from ehss.observers.laws import observer_deriv, observer_injections
+from ehss.observers.base import observer_deriv
 from ehss.plant import Uncertainty
 from ehss.signals import Constant
 from ehss.simulation import Scenario, SimSettings, simulate
+from ehss.simulation.kernel import observer_injections
 
 DELTA1, DELTA2 = 1.0, 1e8  # constant lumped uncertainties [m/s^2], [Pa/s]
 
@@ -28,10 +40,10 @@ DELTA1, DELTA2 = 1.0, 1e8  # constant lumped uncertainties [m/s^2], [Pa/s]
 def _inj(observer, e1, e2, e3, xhat=(0.0, 0.0, 0.0)):
     P, I, _, _ = Scenario(controller=BC(), observer=observer).pack()
     X = np.zeros(L.NX)
-    X[L.X_XH1 : L.X_XH3 + 1] = xhat
+    X[EST.x_hat1 : EST.x_hat3 + 1] = xhat
     inj = np.zeros(L.NO)
     y1, y2, y3 = xhat[0] + e1, xhat[1] + e2, xhat[2] + e3
-    observer_injections(int(I[L.I_OBS]), X, y1, y2, y3, P, bool(I[L.I_OBS_SIGNS]), inj)
+    observer_injections(int(I[OI.kind]), X, y1, y2, y3, P, I, inj)
     return inj, (y1 - xhat[0], y2 - xhat[1], y3 - xhat[2])  # the errors as the law sees them
 
 
@@ -42,14 +54,14 @@ def test_esmo_injections_are_29():
         v2eq = o.L1 * e1 / (abs(e1) + o.delta1)
         v2 = o.L2 * v2eq / (abs(v2eq) + o.delta2)
         v3 = o.L3 * e3 / (abs(e3) + o.delta3)
-        assert inj[L.O_V1] == pytest.approx(v2eq, rel=1e-12, abs=0)
-        assert inj[L.O_V2] == pytest.approx(v2, rel=1e-12, abs=0)
-        assert inj[L.O_V3] == pytest.approx(v3, rel=1e-12, abs=0)
-        assert inj[L.O_R1] == pytest.approx(o.L4 * v2, rel=1e-12, abs=0)  # L4 L2 sat(v2eq)
-        assert inj[L.O_R2] == pytest.approx(o.L5 * v3, rel=1e-12, abs=0)  # L5 L3 sat(e3)
+        assert inj[INJ.inj1] == pytest.approx(v2eq, rel=1e-12, abs=0)
+        assert inj[INJ.inj2] == pytest.approx(v2, rel=1e-12, abs=0)
+        assert inj[INJ.inj3] == pytest.approx(v3, rel=1e-12, abs=0)
+        assert inj[INJ.inj_rate1] == pytest.approx(o.L4 * v2, rel=1e-12, abs=0)  # L4 L2 sat(v2eq)
+        assert inj[INJ.inj_rate2] == pytest.approx(o.L5 * v3, rel=1e-12, abs=0)  # L5 L3 sat(e3)
     # the injections saturate at the gains: |v2| < L2, |v3| < L3
     big, _ = _inj(o, 1.0, 0.0, 1e12)
-    assert abs(big[L.O_V2]) < o.L2 and abs(big[L.O_V3]) < o.L3
+    assert abs(big[INJ.inj2]) < o.L2 and abs(big[INJ.inj3]) < o.L3
 
 
 def test_sign_esmo_injections_and_the_printed_signs():
@@ -57,18 +69,18 @@ def test_sign_esmo_injections_and_the_printed_signs():
     ic, _ = _inj(c, 1e-5, -2e-4, 3.0)
     ip, _ = _inj(p, 1e-5, -2e-4, 3.0)
     # corrected: + L_i sign(e_i), as the error dynamics (9) require
-    assert ic[L.O_V1] == c.L1 and ic[L.O_V2] == -c.L2 and ic[L.O_V3] == c.L3
+    assert ic[INJ.inj1] == c.L1 and ic[INJ.inj2] == -c.L2 and ic[INJ.inj3] == c.L3
     # printed (8): - L_i sign(e_i) in the state equations ...
-    assert np.array_equal(ip[: L.O_V3 + 1], -ic[: L.O_V3 + 1])
+    assert np.array_equal(ip[: INJ.inj3 + 1], -ic[: INJ.inj3 + 1])
     # ... but the estimate rates L4 L2 sign(e2), L5 L3 sign(e3) as printed in both
-    assert ic[L.O_R1] == ip[L.O_R1] == -c.L4 * c.L2
-    assert ic[L.O_R2] == ip[L.O_R2] == c.L5 * c.L3
+    assert ic[INJ.inj_rate1] == ip[INJ.inj_rate1] == -c.L4 * c.L2
+    assert ic[INJ.inj_rate2] == ip[INJ.inj_rate2] == c.L5 * c.L3
     assert np.array_equal(_inj(c, 0.0, 0.0, 0.0)[0], np.zeros(L.NO))
 
 
 def _observer_jacobian(P, I):
     """d(observer block)/d(observer block) at x = 0, Q_L = 0 (the error dynamics matrix)."""
-    n0, n = L.X_OBS, 5
+    n0, n = EST.x_hat1, 5
     J = np.zeros((n, n))
     h = np.array([1e-6, 1e-4, 1.0, 1e-2, 1e2])
     for j in range(n):
@@ -78,8 +90,8 @@ def _observer_jacobian(P, I):
             X[n0 + j] = s * h[j]
             inj = np.zeros(L.NO)
             dX = np.zeros(L.NX)
-            observer_injections(int(I[L.I_OBS]), X, 0.0, 0.0, 0.0, P, False, inj)
-            observer_deriv(X, 0.0, P, inj, dX)
+            observer_injections(int(I[OI.kind]), X, 0.0, 0.0, 0.0, P, I, inj)
+            observer_deriv(X, 0.0, P, I, inj, dX)
             cols.append(dX[n0 : n0 + n].copy())
         J[:, j] = (cols[0] - cols[1]) / (2 * h[j])
     return J

@@ -23,6 +23,8 @@ def to_dict(obj) -> Any:
         out = {}
         if hasattr(obj, "type_name"):
             out["type"] = obj.type_name
+            if getattr(obj, "import_path", None):  # a plug-in: where its class lives
+                out["law"] = obj.import_path
         for f in dataclasses.fields(obj):
             out[f.name] = to_dict(getattr(obj, f.name))
         return out
@@ -63,7 +65,7 @@ def from_dict(cls, data, path: str):
     names = {f.name for f in dataclasses.fields(cls) if f.init}
     kwargs = {}
     for key, value in data.items():
-        if key == "type":
+        if key in ("type", "law") and getattr(cls, "registry", None) is not None:
             continue
         if key not in names:
             raise ConfigError(
@@ -122,6 +124,24 @@ def _resolve(base, value, path):
     registry = getattr(base, "registry", None)
     if registry is None:
         return base
+    if "law" in value:  # a plug-in named by its import path ("module:Class")
+        from ehss.plugins import load
+
+        path_ = value["law"]
+        if not isinstance(path_, str):
+            raise ConfigError(f"{path}.law: expected 'module:Class', got {path_!r}",
+                              path=f"{path}.law")
+        try:
+            cls = load(path_)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}.{exc}", path=f"{path}.law") from None
+        if not issubclass(cls, base):
+            raise ConfigError(f"{path}.law: {path_} is not a {base.__name__}",
+                              path=f"{path}.law")
+        if "type" in value and value["type"] != cls.type_name:
+            raise ConfigError(f"{path}.type: {value['type']!r} is not the type of {path_} "
+                              f"({cls.type_name!r})", path=f"{path}.type")
+        return cls
     name = value.get("type")
     reg = registry()
     if name is None:

@@ -35,7 +35,6 @@ naming the region and its capacity.
 
 from __future__ import annotations
 
-import math
 from collections import namedtuple
 from dataclasses import dataclass, field
 
@@ -239,9 +238,4 @@ def validate(owner: str, block: Block, values) -> None:
         fn = checks.get(s.check)
         if fn is None:
             raise ParameterError(f"{owner}.{s.name}: unknown check {s.check!r}")
-        if s.check == "finite":
-            fn(s.name, v)
-        else:
-            fn(s.name, v, s.unit if s.unit not in ("-", "") else "")
-        if not math.isfinite(float(v)):  # pragma: no cover - finite() raises first
-            raise ParameterError(f"{s.name} must be finite", field=s.name)
+        fn(s.name, v)

@@ -269,6 +269,16 @@ def _as_term_list(data: dict) -> dict:
     return data
 
 
+def _plugin_path(path: str | Path) -> None:
+    """A plug-in named in a config (``law = "module:Class"``) is looked up beside the config
+    file first (then on the usual import path)."""
+    import sys
+
+    folder = str(Path(path).resolve().parent)
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
+
+
 def load_toml(path: str | Path) -> dict:
     """Read a TOML file; errors (missing file, bad syntax) as one-line ConfigErrors."""
     p = Path(path)
@@ -339,6 +349,7 @@ def _apply_overrides(data: dict, overrides: dict | None) -> dict:
 def load_scenario(path: str | Path, overrides: dict | None = None) -> RunConfig:
     """Read one scenario file (``ehss simulate``); ``overrides`` replaces ``[sim]`` fields."""
     raw = load_toml(path)
+    _plugin_path(path)
     if "controllers" in raw:
         raise ConfigError("scenario.controllers: a [[controllers]] array is for 'ehss compare';"
                           " 'ehss simulate' takes one [controller] table", path="controllers")
@@ -352,6 +363,7 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> RunConfig:
 def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConfig:
     """Read a comparison file (``ehss compare``): shared scenario + ``[[controllers]]``."""
     raw = load_toml(path)
+    _plugin_path(path)
     entries = raw.get("controllers")
     if not isinstance(entries, list) or not entries:
         raise ConfigError(

@@ -13,11 +13,12 @@ from typing import ClassVar
 
 from ehss._jit import inline_law
 from ehss._slots import Slot, declare
+from ehss._validate import positive
 from ehss.observers.base import EST, INJ, Observer, register
 
 GAINS = declare("P", "observer", "ESO", (
-    Slot("omega", "rad/s", "bandwidth of the position chain", check="positive"),
-    Slot("omega_p", "rad/s", "bandwidth of the pressure chain", check="positive"),
+    Slot("omega", "rad/s", "bandwidth of the position chain"),
+    Slot("omega_p", "rad/s", "bandwidth of the pressure chain"),
 ))
 G = GAINS.at
 E = EST.at
@@ -50,3 +51,7 @@ class ESO(Observer):
     type_name: ClassVar[str] = "ESO"
     params: ClassVar = GAINS
     injections: ClassVar = eso_injections
+
+    def _validate(self):
+        positive("omega", self.omega, "rad/s")
+        positive("omega_p", self.omega_p, "rad/s")

@@ -327,7 +327,7 @@ class _Chunk:
 
             def args(key, idx):
                 return (self.t0[idx[0]], self.X, self.S, self.P, self.I, self.rows,
-                        self.offsets, self.stats, idx, _lanes.buffer(len(key[1])), workspace())
+                        self.offsets, self.stats, idx, _lanes.buffer(len(key[1])), _lanes.workspace())
 
             one = dict(groups)  # a group of each structure: its arguments type the kernel
             for key, idx in one.items():  # compile (or load) before the threads start

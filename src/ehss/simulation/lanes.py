@@ -120,6 +120,14 @@ R_S = R_P + L.NP  # signal table: row r, column c at R_S + r * SIG_COLS + c; the
 # before it in every lane (it reuses R_SC, as eval_signals does)
 
 
+def workspace() -> np.ndarray:
+    """The kernel workspace (:data:`ehss.simulation.kernel.WS`, for the command filters'
+    start) plus one row for the lanes' running flags."""
+    from ehss.simulation.kernel import NW, WCOLS
+
+    return np.zeros((NW + 1, max(WCOLS, LANES)))
+
+
 def buffer_rows(n_signal_rows: int) -> int:
     """Rows of the group buffer for a signal table of ``n_signal_rows`` rows (the table, then
     one sharing flag per row)."""

@@ -1,0 +1,151 @@
+"""Your own controller or observer, compiled into the same loop as the built-in laws.
+
+A plug-in is one file of your code, no edit to ehss. It declares its slots by name, writes its
+law as a compiled function with the documented signature, and registers a frozen dataclass
+that carries its parameters::
+
+    from dataclasses import dataclass
+    from typing import ClassVar
+
+    import ehss.plugins as pl
+
+    GAINS = pl.controller_params("MyLaw", [pl.Slot("k", "m^2/s", "gain", check="positive")])
+    G = GAINS.at
+
+    @pl.law
+    def my_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+        return P[G.k] * (sv[pl.REF.yd] - x1)
+
+    @pl.register_controller
+    @dataclass(frozen=True)
+    class MyLaw(pl.Controller):
+        k: float = 0.02
+        type_name: ClassVar[str] = "MyLaw"
+        params: ClassVar = GAINS
+        law: ClassVar = my_law
+
+Then ``simulate(Scenario(controller=MyLaw()))``, ``simulate_batch`` (lane groups and
+one per thread), :class:`ehss.realtime.SampledController` and a TOML file
+(``[controller] law = "my_module:MyLaw"``) run it through a copy of the kernel's loop compiled
+with your law inlined (:mod:`ehss.simulation.family`), cached on disk like the built-ins.
+
+The signatures (the arguments are those the built-in laws get):
+
+controller ``law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX) -> Q_L``
+    x1 [m], x2 [m/s], x3 [Pa]: the signals the ``feed`` option selects; d1h, d2h, dd1h: the
+    observer's Delta_hat_1 [m/s^2], Delta_hat_2 [Pa/s] and Delta_hat_1-dot (zero unless
+    ``use_estimates``); ``sv[REF.yd]`` ... ``sv[REF.dddyd]``: the reference and its
+    derivatives; ``X``/``dX``: the joint state and its derivative (write the derivative of
+    each of your states, ``dX[S.name]``); ``mem``, ``h``, ``valid``: the last control instant
+    (for numeric derivatives); ``P``/``I``: parameters and switches (``P[G.name]``,
+    ``P[DESIGN.m_th1]`` ... the nominal theta of (5)); ``aux``: terms (write ``aux[TERMS.z1]``
+    ... where they mean something, and your own ``aux[T.name]``). Returns Q_L [m^3/s].
+optional ``project(X, P, I)``
+    run after every integration step (e.g. to clamp adaptive estimates).
+observer ``injections(X, y1, y2, y3, P, I, inj)``
+    writes v1, v2, v3, r1, r2 (``inj[INJ.inj1]`` ...) from the measured y1 [m], y2 [m/s], y3
+    [Pa]; the estimates ``X[EST.x_hat1]`` ... integrate the design model plus these unless the
+    observer brings ``deriv(X, Q_L, P, I, inj, dX)``; a sampled-mode ``discrete_step(X, y1, y3,
+    Q_L, T, P, inj)`` is optional (forward Euler otherwise).
+
+Limits: a controller has at most 16 parameters, 8 states and 7 terms of its own, an observer 16
+parameters and 4 extra states (:data:`ehss._slots.REGIONS`); a declaration past them raises.
+The compiled copy is keyed on the file that defines the law: a helper it calls from another
+file of yours is not tracked (edit the law's file, or clear the cache, when you change it).
+"""
+
+from __future__ import annotations
+
+from ehss import _layout as L
+from ehss._jit import inline_law
+from ehss._slots import Slot, codes, declare
+from ehss.controllers.base import TERMS as _TERMS
+from ehss.controllers.base import Controller
+from ehss.controllers.base import register as _register_controller
+from ehss.observers.base import EST as _EST
+from ehss.observers.base import INJ as _INJ
+from ehss.observers.base import Observer
+from ehss.observers.base import register as _register_observer
+
+#: Offsets in the signal vector ``sv``: the reference y_d [m] and its first three derivatives.
+REF = codes("reference", ("delta1", "delta2", "load_force", "mu", "yd", "dyd", "ddyd",
+                          "dddyd"))
+assert tuple(REF) == (L.SV_DELTA1, L.SV_DELTA2, L.SV_FL, L.SV_MU, L.SV_YD, L.SV_DYD,
+                      L.SV_DDYD, L.SV_DDDYD)
+#: Offsets of the nominal design model's theta_1..theta_5 of (5) in P (``m_th1`` ...).
+DESIGN = L.DESIGN_P.at
+#: Offsets of the terms every controller may write (``z1``, ``z2``, ..., ``Q_cmd``).
+TERMS = _TERMS.at
+#: Offsets of the observer estimates in X (``x_hat1`` ... ``Delta_hat2``).
+EST = _EST.at
+#: Offsets of the observer injections (``inj1``, ``inj2``, ``inj3``, ``inj_rate1``,
+#: ``inj_rate2``).
+INJ = _INJ.at
+#: Offsets of the plant states in X (``x1``, ``x2``, ``x3``).
+PLANT = L.PLANT_X.at
+
+law = inline_law
+"""Decorator for a plug-in's compiled function (inlined into the loop, like the built-ins)."""
+
+
+def controller_params(owner: str, slots):
+    """Declare a controller's own parameters (a Block; ``.at`` has their offsets in P)."""
+    return declare("P", "controller", owner, slots)
+
+
+def controller_states(owner: str, slots):
+    """Declare a controller's own states (offsets in X; ``logged=True`` makes a signal)."""
+    return declare("X", "controller", owner, slots)
+
+
+def controller_terms(owner: str, slots):
+    """Declare a controller's own terms (offsets in ``aux``; each is logged as a signal)."""
+    return declare("A", "controller", owner, slots)
+
+
+def observer_params(owner: str, slots):
+    return declare("P", "observer", owner, slots)
+
+
+def observer_states(owner: str, slots):
+    """Declare an observer's states beyond the five estimates."""
+    return declare("X", "observer", owner, slots)
+
+
+def register_controller(cls):
+    """Register a plug-in controller class (a class decorator; see the module docstring)."""
+    cls.import_path = f"{cls.__module__}:{cls.__qualname__}"
+    return _register_controller(cls)
+
+
+def register_observer(cls):
+    """Register a plug-in observer class."""
+    cls.import_path = f"{cls.__module__}:{cls.__qualname__}"
+    return _register_observer(cls)
+
+
+def load(path: str):
+    """The class a ``"module:Class"`` import path names (imported, hence registered)."""
+    import importlib
+
+    from ehss.errors import ConfigError
+
+    mod, sep, name = path.partition(":")
+    if not sep or not mod or not name:
+        raise ConfigError(f"law = {path!r}: expected 'module:Class'", path="law")
+    try:
+        obj = importlib.import_module(mod)
+    except ImportError as exc:
+        raise ConfigError(f"law = {path!r}: cannot import {mod!r}: {exc}", path="law") from None
+    for part in name.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise ConfigError(f"law = {path!r}: {mod} has no {name}", path="law")
+    if not (isinstance(obj, type) and issubclass(obj, Controller | Observer)):
+        raise ConfigError(f"law = {path!r} is not a Controller or Observer class", path="law")
+    return obj
+
+
+__all__ = ["DESIGN", "EST", "INJ", "PLANT", "REF", "TERMS", "Controller", "Observer", "Slot",
+           "controller_params", "controller_states", "controller_terms", "law", "load",
+           "observer_params", "observer_states", "register_controller", "register_observer"]

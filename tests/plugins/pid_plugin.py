@@ -1,0 +1,45 @@
+"""The built-in PID written again as a plug-in, against the public API only: it must give the
+built-in's bits (tests/test_plugins.py) and its speed (benchmarks/bench_plugin.py)."""
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import ehss.plugins as pl
+
+GAINS = pl.controller_params("PIDPlugin", [
+    pl.Slot("kp", "m^2/s", "proportional gain", check="nonnegative"),
+    pl.Slot("ki", "m^2/s^2", "integral gain", check="nonnegative"),
+    pl.Slot("kd", "m^2", "derivative gain", check="nonnegative"),
+    pl.Slot("kff", "-", "velocity feed-forward", check="nonnegative"),
+])
+STATES = pl.controller_states("PIDPlugin", [pl.Slot("integral", "m s", "integral of e")])
+G, S, D, R, T = GAINS.at, STATES.at, pl.DESIGN, pl.REF, pl.TERMS
+
+
+@pl.law
+def pid_plugin(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+    e = sv[R.yd] - x1
+    de = sv[R.dyd] - x2
+    Ap = P[D.m_th3] / P[D.m_th5]
+    Q = P[G.kp] * e + P[G.ki] * X[S.integral] + P[G.kd] * de + P[G.kff] * Ap * sv[R.dyd]
+    dX[S.integral] = e
+    aux[T.z1] = -e
+    aux[T.z2] = -de
+    for name_offset in (T.z3, T.alpha1, T.alpha2, T.dalpha1, T.dalpha2, T.barrier):
+        aux[name_offset] = 0.0
+    aux[T.Q_cmd] = Q
+    return Q
+
+
+@pl.register_controller
+@dataclass(frozen=True)
+class PIDPlugin(pl.Controller):
+    kp: float = 0.0188
+    ki: float = 1.0
+    kd: float = 0.0
+    kff: float = 1.0
+
+    type_name: ClassVar[str] = "PIDPlugin"
+    params: ClassVar = GAINS
+    states: ClassVar = STATES
+    law: ClassVar = pid_plugin

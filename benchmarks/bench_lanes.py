@@ -24,11 +24,25 @@ from numba import njit, prange
 import ehss
 from _common import interleaved, machine
 from ehss import _layout as L
+from ehss.controllers.backstepping import FILTER_X
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
+from ehss.controllers.pid import STATES as PID_STATES
+from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers.base import COMMON_I as OBS_I
+from ehss.observers.base import EST as EST_BLOCK
+from ehss.observers.base import INJ as INJ_BLOCK
+from ehss.observers.esmo import GAINS as ESMO_GAINS
 from handloop import _sources, run_hand_ocncs
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
+OG, EG = OCNCS_GAINS.at, ESMO_GAINS.at
 
 W = 8  # scenarios per loop iteration
 _ROWS = (L.P_TH1, L.P_TH2, L.P_TH3, L.P_TH4, L.P_TH5, L.P_M_TH1, L.P_M_TH2, L.P_M_TH3,
-         L.P_M_TH4, L.P_M_TH5, L.P_K1, L.P_K2, L.P_K3, L.P_KB, L.P_BARRIER_EPS)
+         L.P_M_TH4, L.P_M_TH5, OG.k1, OG.k2, OG.k3, CPA.kb, OG.barrier_eps)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

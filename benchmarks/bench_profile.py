@@ -26,12 +26,26 @@ import ehss
 from _common import interleaved, machine
 from ehss import _layout as L
 from ehss._jit import law
-from ehss.controllers.laws import control_law
-from ehss.observers.laws import observer_deriv, observer_injections
+from ehss.controllers.backstepping import FILTER_X
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
+from ehss.controllers.pid import STATES as PID_STATES
+from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers.base import COMMON_I as OBS_I
+from ehss.observers.base import EST as EST_BLOCK
+from ehss.observers.base import INJ as INJ_BLOCK
+from ehss.observers.base import observer_deriv
+from ehss.observers.esmo import GAINS as ESMO_GAINS
 from ehss.plant.dynamics import plant_deriv
 from ehss.signals import eval_signals, eval_signals_pair
 from ehss.simulation import kernel as K
+from ehss.simulation.kernel import control_law, observer_injections
 from handloop import _esmo_ocncs_rhs, _sources, paper_constants, run_hand
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
+OG, EG = OCNCS_GAINS.at, ESMO_GAINS.at
 
 
 # ----------------------------------------------------------------------------- library parts
@@ -79,10 +93,10 @@ def _loop_observer(X, S, P, I, n, W):
         Xt[i] = X[i]
     x0 = X[L.X_X1]
     for _k in range(4 * n):
-        y1 = x0 + 1e-30 * dX[L.X_XH3]
-        observer_injections(I[L.I_OBS], Xt, y1, Xt[L.X_X2], Xt[L.X_X3], P, False, inj)
-        observer_deriv(Xt, 1e-5, P, inj, dX)
-    return dX[L.X_XH3]
+        y1 = x0 + 1e-30 * dX[EST.x_hat3]
+        observer_injections(I[OI.kind], Xt, y1, Xt[L.X_X2], Xt[L.X_X3], P, I, inj)
+        observer_deriv(Xt, 1e-5, P, I, inj, dX)
+    return dX[EST.x_hat3]
 
 
 @law
@@ -96,8 +110,8 @@ def _loop_control(X, S, P, I, n, W):
     q = 0.0
     for _k in range(4 * n):
         x1 = X[L.X_X1] + 1e-30 * q
-        q = control_law(I[L.I_CTRL], x1, X[L.X_X2], X[L.X_X3], X[L.X_DH1], X[L.X_DH2], 0.0,
-                        sv, X, mem, 0.0, False, P, I, aux, dX)
+        q = control_law(I[CI.kind], x1, X[L.X_X2], X[L.X_X3], X[EST.Delta_hat1],
+                        X[EST.Delta_hat2], 0.0, sv, X, mem, 0.0, False, P, I, aux, dX)
     return q
 
 
@@ -135,13 +149,13 @@ def _hand_rhs(P, X0, n):
     q = 0.0
     for _k in range(4 * n):
         r = _esmo_ocncs_rhs(
-            x1 + 1e-30 * q, X0[L.X_X2], X0[L.X_X3], X0[L.X_XH1], X0[L.X_XH2], X0[L.X_XH3],
-            X0[L.X_DH1], X0[L.X_DH2], 1e-3, 1e-2, 0.1, 1.0, 1.0, 1e9,
+            x1 + 1e-30 * q, X0[L.X_X2], X0[L.X_X3], X0[EST.x_hat1], X0[EST.x_hat2], X0[EST.x_hat3],
+            X0[EST.Delta_hat1], X0[EST.Delta_hat2], 1e-3, 1e-2, 0.1, 1.0, 1.0, 1e9,
             P[L.P_TH1], P[L.P_TH2], P[L.P_TH3], P[L.P_TH4], P[L.P_TH5],
             P[L.P_M_TH1], P[L.P_M_TH2], P[L.P_M_TH3], P[L.P_M_TH4], P[L.P_M_TH5],
-            P[L.P_K1], P[L.P_K2], P[L.P_K3], P[L.P_KB], P[L.P_BARRIER_EPS],
-            P[L.P_L1], P[L.P_L2], P[L.P_L3], P[L.P_L4], P[L.P_L5], P[L.P_D1], P[L.P_D2],
-            P[L.P_D3])
+            P[OG.k1], P[OG.k2], P[OG.k3], P[CPA.kb], P[OG.barrier_eps],
+            P[EG.L1], P[EG.L2], P[EG.L3], P[EG.L4], P[EG.L5], P[EG.delta1], P[EG.delta2],
+            P[EG.delta3])
         q = r[8]
     return q
 
@@ -174,7 +188,7 @@ def main(argv=None):
     W = K.workspace()
     Xm = X0.copy()
     Xm[L.X_X3] = 2e5  # a representative mid-run state
-    Xm[L.X_XH3] = 2e5 + 10.0
+    Xm[EST.x_hat3] = 2e5 + 10.0
     Hp, HX = paper_constants("ESMO-OCNCS")
     S0 = np.zeros((0, L.SIG_COLS))
 

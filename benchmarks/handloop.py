@@ -28,7 +28,21 @@ from numba import njit, prange
 
 import ehss
 from ehss import _layout as L
+from ehss.controllers.backstepping import FILTER_X
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
+from ehss.controllers.pid import STATES as PID_STATES
+from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers.base import COMMON_I as OBS_I
+from ehss.observers.base import EST as EST_BLOCK
+from ehss.observers.base import INJ as INJ_BLOCK
+from ehss.observers.esmo import GAINS as ESMO_GAINS
 from ehss.signals import _INV_TWO_PI, sincos_cycles
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
+OG, EG = OCNCS_GAINS.at, ESMO_GAINS.at
 
 HAND_LOG = ("t", "y_d", "x1", "x2", "x3", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1",
             "Delta_hat2", "Q_L", "u")
@@ -122,14 +136,14 @@ def _loop(P, X0, n, dt, every, log, out, checked):
     th1, th2, th3, th4, th5 = P[L.P_TH1], P[L.P_TH2], P[L.P_TH3], P[L.P_TH4], P[L.P_TH5]
     n1, n2, n3 = P[L.P_M_TH1], P[L.P_M_TH2], P[L.P_M_TH3]
     n4, n5 = P[L.P_M_TH4], P[L.P_M_TH5]
-    k1, k2, k3, kb, eps = P[L.P_K1], P[L.P_K2], P[L.P_K3], P[L.P_KB], P[L.P_BARRIER_EPS]
-    L1, L2, L3, L4, L5 = P[L.P_L1], P[L.P_L2], P[L.P_L3], P[L.P_L4], P[L.P_L5]
-    de1, de2, de3 = P[L.P_D1], P[L.P_D2], P[L.P_D3]
+    k1, k2, k3, kb, eps = P[OG.k1], P[OG.k2], P[OG.k3], P[CPA.kb], P[OG.barrier_eps]
+    L1, L2, L3, L4, L5 = P[EG.L1], P[EG.L2], P[EG.L3], P[EG.L4], P[EG.L5]
+    de1, de2, de3 = P[EG.delta1], P[EG.delta2], P[EG.delta3]
     ps, qr, umax, dpr = P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
     x1lim, x2lim, x3lim = P[L.P_X1LIM], P[L.P_X2LIM], P[L.P_X3LIM]
     x1, x2, x3 = X0[L.X_X1], X0[L.X_X2], X0[L.X_X3]
-    xh1, xh2, xh3 = X0[L.X_XH1], X0[L.X_XH2], X0[L.X_XH3]
-    dh1, dh2 = X0[L.X_DH1], X0[L.X_DH2]
+    xh1, xh2, xh3 = X0[EST.x_hat1], X0[EST.x_hat2], X0[EST.x_hat3]
+    dh1, dh2 = X0[EST.Delta_hat1], X0[EST.Delta_hat2]
     yd0, dyd0, ddyd0, dddyd0, D10, D20 = _sources(0.0)
     nlog = 0
     maxz1 = 0.0
@@ -263,7 +277,7 @@ def _ocncs_loop(P, X0, n, dt, every, log, out):
     th1, th2, th3, th4, th5 = P[L.P_TH1], P[L.P_TH2], P[L.P_TH3], P[L.P_TH4], P[L.P_TH5]
     n1, n2, n3 = P[L.P_M_TH1], P[L.P_M_TH2], P[L.P_M_TH3]
     n4, n5 = P[L.P_M_TH4], P[L.P_M_TH5]
-    k1, k2, k3, kb, eps = P[L.P_K1], P[L.P_K2], P[L.P_K3], P[L.P_KB], P[L.P_BARRIER_EPS]
+    k1, k2, k3, kb, eps = P[OG.k1], P[OG.k2], P[OG.k3], P[CPA.kb], P[OG.barrier_eps]
     ps, qr, umax, dpr = P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
     x1, x2, x3 = X0[L.X_X1], X0[L.X_X2], X0[L.X_X3]
     yd0, dyd0, ddyd0, dddyd0, D10, D20 = _sources(0.0)
@@ -359,7 +373,7 @@ def make_bc_rhs():
     P, _X0 = bc_constants()
     th1, th2, th3, th4, th5 = (float(P[i]) for i in range(L.P_TH1, L.P_TH5 + 1))
     n1, n2, n3, n4, n5 = (float(P[i]) for i in range(L.P_M_TH1, L.P_M_TH5 + 1))
-    k1, k2, k3 = float(P[L.P_K1]), float(P[L.P_K2]), float(P[L.P_K3])
+    k1, k2, k3 = float(P[OG.k1]), float(P[OG.k2]), float(P[OG.k3])
     w = 2.0 * math.pi
     sin, cos = math.sin, math.cos  # libm here (the library's sincos agrees to ~1 ulp)
     inv1 = 1.0 / n1

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,9 +27,25 @@ from ehss.simulation import (
 )
 from ehss.studies.paper import paper_uncertainty
 
-# PID with a gain inside the hydraulic loop-gain limit (the defaults are not: test_controllers)
-CONTROLLERS = {"BC": BC(), "OCNCS": OCNCS(), "RABC": RABC(), "PID": PID(kp=0.01)}
-OBSERVERS = {"none": None, "ESMO": ESMO(), "ESMOSign": ESMOSign(), "ESO": ESO()}
+# the plug-ins of the examples and the tests register on import, so they are checked too
+sys.path[:0] = [str(Path(__file__).parents[1] / "examples"), str(Path(__file__).parent / "plugins")]
+import custom_controller  # noqa: E402, F401
+import pid_plugin  # noqa: E402, F401
+
+# every registered law; PIDs with a gain inside the hydraulic loop-gain limit (the defaults
+# are not: test_controllers)
+_OPTIONS = {"PID": {"kp": 0.01}, "PIDPlugin": {"kp": 0.01}}
+CONTROLLERS = {n: c(**_OPTIONS.get(n, {})) for n, c in sorted(Controller.registry().items())}
+OBSERVERS = {"none": None} | {n: c() for n, c in sorted(Observer.registry().items())}
+
+
+def test_the_contract_covers_every_registered_law_and_the_plugins():
+    assert {"BC", "OCNCS", "RABC", "PID", "SlidingMode", "PIDPlugin"} <= set(CONTROLLERS)
+    assert {"ESMO", "ESMOSign", "ESO"} <= set(OBSERVERS)
+    assert all(type(CONTROLLERS[n]) is c for n, c in
+               {"BC": BC, "OCNCS": OCNCS, "RABC": RABC, "PID": PID}.items())
+    assert all(type(OBSERVERS[n]) is c for n, c in
+               {"ESMO": ESMO, "ESMOSign": ESMOSign, "ESO": ESO}.items())
 SIM = SimSettings(duration=0.05, dt=1e-6, log_rate=1000.0)
 
 REQUIRED = (

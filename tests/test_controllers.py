@@ -25,24 +25,24 @@ import numpy as np
 import pytest
 
 from ehss import _layout as L
+from ehss.controllers import BC, OCNCS, PID, RABC
 from ehss.controllers.backstepping import FILTER_X
 from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers import ESMO
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
-
-CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
-EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
-PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
-from ehss.controllers import BC, OCNCS, PID, RABC
-from ehss.observers import ESMO
 from ehss.plant import HydraulicParameters, Uncertainty
 from ehss.signals import Constant, Sine, eval_signals
 from ehss.simulation import Scenario, SimSettings, simulate
 from ehss.simulation.kernel import control_law
 from ehss.studies.paper import CONTROLLERS, paper_setup, paper_uncertainty
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
 
 HP = HydraulicParameters()
 TH1, TH2, TH3, TH4, TH5 = HP.thetas

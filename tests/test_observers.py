@@ -14,24 +14,24 @@ import numpy as np
 import pytest
 
 from ehss import _layout as L
+from ehss.controllers import BC
 from ehss.controllers.backstepping import FILTER_X
 from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.observers import ESMO, ESO, ESMOSign
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
-
-CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
-EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
-PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
-from ehss.controllers import BC
-from ehss.observers import ESMO, ESO, ESMOSign
 from ehss.observers.base import observer_deriv
 from ehss.plant import Uncertainty
 from ehss.signals import Constant
 from ehss.simulation import Scenario, SimSettings, simulate
 from ehss.simulation.kernel import observer_injections
+
+CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
+EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at
+PID_S, RABC_S = PID_STATES.at, RABC_STATES.at
 
 DELTA1, DELTA2 = 1.0, 1e8  # constant lumped uncertainties [m/s^2], [Pa/s]
 

@@ -125,17 +125,15 @@ def _resolve(base, value, path):
     if registry is None:
         return base
     if "law" in value:  # a plug-in named by its import path ("module:Class")
-        from ehss.plugins import load
-
         path_ = value["law"]
         if not isinstance(path_, str):
             raise ConfigError(f"{path}.law: expected 'module:Class', got {path_!r}",
                               path=f"{path}.law")
         try:
-            cls = load(path_)
+            cls = load_class(path_)
         except ConfigError as exc:
             raise ConfigError(f"{path}.{exc}", path=f"{path}.law") from None
-        if not issubclass(cls, base):
+        if not (isinstance(cls, type) and issubclass(cls, base)):
             raise ConfigError(f"{path}.law: {path_} is not a {base.__name__}",
                               path=f"{path}.law")
         if "type" in value and value["type"] != cls.type_name:
@@ -154,6 +152,25 @@ def _resolve(base, value, path):
             path=f"{path}.type",
         )
     return reg[name]
+
+
+def load_class(path: str):
+    """The object a ``"module:Class"`` import path names (a plug-in's class: importing it
+    registers it)."""
+    import importlib
+
+    mod, sep, name = path.partition(":") if isinstance(path, str) else ("", "", "")
+    if not sep or not mod or not name:
+        raise ConfigError(f"law = {path!r}: expected 'module:Class'", path="law")
+    try:
+        obj = importlib.import_module(mod)
+    except ImportError as exc:
+        raise ConfigError(f"law = {path!r}: cannot import {mod!r}: {exc}", path="law") from None
+    for part in name.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise ConfigError(f"law = {path!r}: {mod} has no {name}", path="law")
+    return obj
 
 
 def _hint_name(hint) -> str:

@@ -57,6 +57,7 @@ file of yours is not tracked (edit the law's file, or clear the cache, when you 
 from __future__ import annotations
 
 from ehss import _layout as L
+from ehss._config import load_class
 from ehss._jit import inline_law
 from ehss._slots import Slot, codes, declare
 from ehss.controllers.base import TERMS as _TERMS
@@ -126,24 +127,12 @@ def register_observer(cls):
 
 def load(path: str):
     """The class a ``"module:Class"`` import path names (imported, hence registered)."""
-    import importlib
+    cls = load_class(path)
+    if not (isinstance(cls, type) and issubclass(cls, Controller | Observer)):
+        from ehss.errors import ConfigError
 
-    from ehss.errors import ConfigError
-
-    mod, sep, name = path.partition(":")
-    if not sep or not mod or not name:
-        raise ConfigError(f"law = {path!r}: expected 'module:Class'", path="law")
-    try:
-        obj = importlib.import_module(mod)
-    except ImportError as exc:
-        raise ConfigError(f"law = {path!r}: cannot import {mod!r}: {exc}", path="law") from None
-    for part in name.split("."):
-        obj = getattr(obj, part, None)
-        if obj is None:
-            raise ConfigError(f"law = {path!r}: {mod} has no {name}", path="law")
-    if not (isinstance(obj, type) and issubclass(obj, Controller | Observer)):
         raise ConfigError(f"law = {path!r} is not a Controller or Observer class", path="law")
-    return obj
+    return cls
 
 
 __all__ = ["DESIGN", "EST", "INJ", "PLANT", "REF", "TERMS", "Controller", "Observer", "Slot",

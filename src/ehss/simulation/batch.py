@@ -64,7 +64,7 @@ from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.metrics import compute_metrics
 from ehss.simulation import lanes as _lanes
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import NW, WCOLS, simulate_into, workspace
+from ehss.simulation.kernel import NW, WCOLS, simulate_into
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import (
@@ -327,7 +327,8 @@ class _Chunk:
 
             def args(key, idx):
                 return (self.t0[idx[0]], self.X, self.S, self.P, self.I, self.rows,
-                        self.offsets, self.stats, idx, _lanes.buffer(len(key[1])), _lanes.workspace())
+                        self.offsets, self.stats, idx, _lanes.buffer(len(key[1])),
+                        _lanes.workspace())
 
             one = dict(groups)  # a group of each structure: its arguments type the kernel
             for key, idx in one.items():  # compile (or load) before the threads start

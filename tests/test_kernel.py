@@ -159,10 +159,11 @@ def test_command_filter_starts_on_the_analytic_derivatives():
         stats = np.zeros(L.NS)
         simulate_into(0.0, X, S, P, I, log, stats, workspace())
         rows[mode] = log[0]
-    for col in (TA.alpha1, TA.alpha2, TA.dalpha1, TA.dalpha2):
-        col += L.L_AUX
+    cols = {name: c for name, _u, c in sc.log_columns()}
+    for name in ("alpha1", "alpha2", "dalpha1", "dalpha2"):
+        col = cols[name]
         assert rows["filter"][col] == pytest.approx(rows["analytic"][col], rel=1e-12)
-    assert rows["analytic"][L.L_AUX + TA.dalpha2] != 0.0
+    assert rows["analytic"][cols["dalpha2"]] != 0.0
 
 
 # ----------------------------------------------------------------------------- time signals

@@ -16,7 +16,7 @@ _G = globals()
 
 
 def _export(prefix: str, block) -> None:
-    for s, o in zip(block.slots, block.at, strict=True):
+    for s, o in zip(block.slots, block.offsets, strict=True):
         _G[prefix + s.name.upper()] = o
 
 
@@ -169,9 +169,9 @@ IO = codes("io", ("q_cmd", "q_applied", "u", "v_measured", "q_observer"))
 NIO = len(IO)
 
 # ----------------------------------------------------------------------------- log columns
-#: (name, unit) of every logged column, in order; the first NL_CORE are the simulator's own,
-#: the rest the controller's and observer's declared terms and logged states
-#: (:func:`ehss.simulation.logtable.log_names`).
+#: (name, unit) of the simulator's own logged columns, in order; then NLC columns whose source
+#: each scenario chooses (``I[I_LOGMAP + i]``, :func:`ehss.simulation.logtable.columns`): the
+#: controller's and observer's logged terms and states.
 LOG_CORE = (
     ("t", "s"), ("y_d", "m"), ("dy_d", "m/s"), ("x1", "m"), ("x2", "m/s"), ("x3", "Pa"),
     ("x_hat1", "m"), ("x_hat2", "m/s"), ("x_hat3", "Pa"), ("Delta_hat1", "m/s^2"),
@@ -181,14 +181,15 @@ LOG_CORE = (
 (L_T, L_YD, L_DYD, L_X1, L_X2, L_X3, L_XH1, L_XH2, L_XH3, L_DH1, L_DH2, L_D1, L_D2, L_QL, L_U,
  L_Y1M, L_Y3M) = range(len(LOG_CORE))
 NL_CORE = len(LOG_CORE)
-L_AUX = NL_CORE  # then the NA controller terms, the NO observer injections
-L_INJ = L_AUX + NA
-L_STATES = L_INJ + NO  # then up to NLX logged states (columns per scenario, see I_LOGX)
 LOG_I = declare("I", "log", "log", tuple(
-    Slot(f"logx{i}", "", f"row of X logged in column L_STATES + {i} (-1: none)") for i in range(8)))
-I_LOGX = LOG_I["logx0"]
-NLX = len(LOG_I)
-NL = L_STATES + NLX
+    Slot(f"logmap{i}", "", f"source of log column NL_CORE + {i}: LOG_SRC * vector + offset, "
+         "vector 1 = A (terms), 2 = O (injections), 3 = X (states); -1: none")
+    for i in range(15)))
+I_LOGMAP = LOG_I["logmap0"]
+NLC = len(LOG_I)
+LOG_SRC = 64  # > NA, NO, NX
+LOG_A, LOG_O, LOG_X = 1, 2, 3
+NL = NL_CORE + NLC
 
 # ----------------------------------------------------------------------------- kernel status
 ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER = codes(

@@ -15,10 +15,11 @@ Simulink S-function on its work vectors):
 
 Each vector is cut into *regions* in a fixed order with a fixed capacity (:data:`REGIONS`). A
 component declares its slots by name (with unit and meaning) in the file that defines it,
-through :func:`declare`; the declaration returns a :class:`Block` whose ``.at`` is a namedtuple
-of **absolute** offsets, computed from the region's base and the order of the names. The laws
-read ``P[GAINS.k1]``: numba compiles a global namedtuple of integers as constants, so a named
-read costs what ``P[22]`` did. No offset is written by hand anywhere.
+through :func:`declare`; the declaration returns a :class:`Block` whose ``.at`` holds the
+**absolute** offsets as attributes, computed from the region's base and the order of the names.
+The laws read ``P[G.k1]`` with ``G = GAINS.at`` a module global: numba resolves the attribute to
+a constant at compile time, so a named read costs what ``P[22]`` did. No offset is written by
+hand anywhere.
 
 Two kinds of region:
 
@@ -35,6 +36,7 @@ naming the region and its capacity.
 
 from __future__ import annotations
 
+import types
 from collections import namedtuple
 from dataclasses import dataclass, field
 
@@ -64,22 +66,22 @@ def slot(name: str, unit: str = "-", doc: str = "", default: float | None = None
 #: vector -> ((region, capacity, kind), ...) in offset order; kind 'shared' or 'component'.
 REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
     "P": (
-        ("sim", 4, "shared"),
-        ("plant", 40, "shared"),
+        ("sim", 3, "shared"),
+        ("plant", 32, "shared"),
         ("design", 5, "shared"),
-        ("controller.common", 8, "shared"),
-        ("controller", 16, "component"),
-        ("observer", 16, "component"),
-        ("bench", 32, "shared"),
+        ("controller.common", 4, "shared"),
+        ("controller", 12, "component"),
+        ("observer", 10, "component"),
+        ("bench", 28, "shared"),
     ),
     "I": (
-        ("sim", 16, "shared"),
-        ("plant", 8, "shared"),
-        ("controller.common", 10, "shared"),
-        ("observer.common", 2, "shared"),
+        ("sim", 12, "shared"),
+        ("plant", 5, "shared"),
+        ("controller.common", 8, "shared"),
+        ("observer.common", 1, "shared"),
         ("observer", 2, "component"),
         ("controller", 2, "component"),
-        ("log", 8, "shared"),
+        ("log", 15, "shared"),
     ),
     # plant and observer first: the plain RK4 loop of the kernel integrates only these
     "X": (
@@ -98,6 +100,9 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("observer", 3, "component"),
     ),
 }
+"""Shared regions are exactly as large as the core's declarations; component regions hold the
+largest built-in block plus room for a plug-in's (controllers: 12 parameters, 8 states, 7
+terms; observers: 10 parameters, 4 extra states, 3 extra terms)."""
 
 
 class _Region:
@@ -151,7 +156,7 @@ class Block:
 
     @property
     def offsets(self) -> tuple[int, ...]:
-        return tuple(self.at)
+        return tuple(getattr(self.at, n) for n in self.names)
 
     def __len__(self) -> int:
         return len(self.slots)
@@ -168,11 +173,11 @@ class Block:
         if missing:
             raise ParameterError(f"{self.owner}: no value for {', '.join(missing)}",
                                  field=missing[0])
-        for s, o in zip(self.slots, self.at, strict=True):
+        for s, o in zip(self.slots, self.offsets, strict=True):
             vec[o] = values[s.name]
 
     def unpack(self, vec) -> dict:
-        return {s.name: vec[o] for s, o in zip(self.slots, self.at, strict=True)}
+        return {s.name: vec[o] for s, o in zip(self.slots, self.offsets, strict=True)}
 
 
 def declare(vector: str, region_name: str, owner: str, slots) -> Block:
@@ -205,9 +210,19 @@ def declare(vector: str, region_name: str, owner: str, slots) -> Block:
     offsets = tuple(range(start, end))
     for o, s in zip(offsets, items, strict=True):
         reg.entries.append((o, s, owner))
-    tname = "".join(ch if ch.isalnum() else "_" for ch in f"{owner}_{vector}")
-    at = namedtuple(tname, names)(*offsets) if names else ()
-    return Block(vector, region_name, owner, items, at)
+    return Block(vector, region_name, owner, items, _offsets(owner, vector, names, offsets))
+
+
+def _offsets(owner: str, vector: str, names, offsets):
+    """The offsets as attributes of a module object: numba resolves ``m.name`` of a global
+    module to its integer at compile time (as for ``ehss._layout.P_TH1``), so ``P[G.k1]``
+    becomes a constant index, which it does not prove for a namedtuple's field (a tuple read
+    at a run-time index, which costs compile time on the kernel's parameter tuple)."""
+    at = types.ModuleType(f"ehss.slots.{owner}.{vector}")
+    for n, o in zip(names, offsets, strict=True):
+        setattr(at, n, o)
+    at.__all__ = tuple(names)
+    return at
 
 
 def codes(owner: str, names) -> tuple:

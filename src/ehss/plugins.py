@@ -48,7 +48,7 @@ observer ``injections(X, y1, y2, y3, P, I, inj)``
     observer brings ``deriv(X, Q_L, P, I, inj, dX)``; a sampled-mode ``discrete_step(X, y1, y3,
     Q_L, T, P, inj)`` is optional (forward Euler otherwise).
 
-Limits: a controller has at most 16 parameters, 8 states and 7 terms of its own, an observer 16
+Limits: a controller has at most 12 parameters, 8 states and 7 terms of its own, an observer 10
 parameters and 4 extra states (:data:`ehss._slots.REGIONS`); a declaration past them raises.
 The compiled copy is keyed on the file that defines the law: a helper it calls from another
 file of yours is not tracked (edit the law's file, or clear the cache, when you change it).

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from ehss import _layout as L
-from ehss._jit import inline_law
+from ehss._jit import inline_law, law
 from ehss._slots import Slot, declare
 from ehss.controllers.backstepping import (
     FILTER_SLOTS,
@@ -64,7 +64,7 @@ S = STATES.at
 D = L.DESIGN_P.at
 
 
-@inline_law
+@law
 def _project(rate, value, nominal, rel):
     """Projection of an adaptation rate onto [nominal (1 - rel), nominal (1 + rel)]."""
     lo = nominal * (1.0 - rel)
@@ -78,7 +78,7 @@ def _project(rate, value, nominal, rel):
     return rate
 
 
-@inline_law
+@law
 def _clamp(value, nominal, rel):
     lo = nominal * (1.0 - rel)
     hi = nominal * (1.0 + rel)

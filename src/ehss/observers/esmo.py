@@ -52,7 +52,7 @@ def esmo_injections(X, y1, y2, y3, P, I, inj):
     sat_injections(y1 - X[E.x_hat1], y3 - X[E.x_hat3], P, inj)
 
 
-@inline_law
+@law
 def implicit_sat(r, c, d):
     """The e that solves e + c e/(|e| + d) = r (c >= 0, d > 0): the backward-Euler step of a
     saturation injection, unique because the left side is strictly increasing and odd."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss._jit import inline_law
+from ehss._jit import inline_law, law
 from ehss._slots import Slot, declare
 from ehss._validate import choice
 from ehss.observers.base import EST, INJ, Observer, register
@@ -35,7 +35,7 @@ E = EST.at
 J = INJ.at
 
 
-@inline_law
+@law
 def _sign(v):
     if v > 0.0:
         return 1.0

@@ -16,16 +16,16 @@ its own terms after them, in its own order.
 
 from __future__ import annotations
 
-from ehss._jit import inline_law
+from ehss._jit import law
 
 
-@inline_law
+@law
 def accel(th1, th2, x2, x3):
     """The model part of x_2-dot in (5): theta_1 x_3 - theta_2 x_2 [m/s^2]."""
     return th1 * x3 - th2 * x2
 
 
-@inline_law
+@law
 def pressure_rate(th3, th4, x2, x3):
     """The state part of x_3-dot in (5): -theta_3 x_2 - theta_4 x_3 [Pa/s] (theta_5 Q_L and
     the disturbance are the caller's)."""

@@ -54,12 +54,24 @@ def no_discrete_step(X, y1, y3, Q_L, T, P, inj):
     return
 
 
-c1 = c2 = c3 = c4 = c5 = c6 = no_controller
+@inline_law
+def unused_controller(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+    """A slot no registered controller fills (never reached: no scenario has its code)."""
+    return 0.0
+
+
+@inline_law
+def unused_injections(X, y1, y2, y3, P, I, inj):
+    return
+
+
+c1 = c2 = c3 = c4 = c5 = c6 = unused_controller
 p1 = p2 = p3 = p4 = p5 = p6 = no_project
-o1 = o2 = o3 = o4 = o5 = o6 = no_injections
+o1 = o2 = o3 = o4 = o5 = o6 = unused_injections
 d1 = d2 = d3 = d4 = d5 = d6 = no_deriv
 s1 = s2 = s3 = s4 = s5 = s6 = no_discrete_step
 HAS_STEP = (0, 0, 0, 0, 0, 0, 0)
+OWN_DERIV = (0, 0, 0, 0, 0, 0, 0)
 
 
 @inline_law
@@ -119,8 +131,11 @@ def observer_injections(kind, X, y1, y2, y3, P, I, inj):
 @inline_law
 def observer_derivative(kind, X, Q_L, P, I, inj, dX):
     """Derivative of the observer's states (an observer without a ``deriv`` of its own
-    integrates the design model of :func:`ehss.observers.base.observer_deriv`)."""
-    if kind == 1:
+    integrates the design model of :func:`ehss.observers.base.observer_deriv`, inlined once
+    for all of them)."""
+    if OWN_DERIV[kind] == 0:
+        observer_deriv(X, Q_L, P, I, inj, dX)
+    elif kind == 1:
         d1(X, Q_L, P, I, inj, dX)
     elif kind == 2:
         d2(X, Q_L, P, I, inj, dX)
@@ -172,12 +187,15 @@ def source_tag(*objs) -> str:
     return h.hexdigest()[:12]
 
 
-def _slots_of(classes, attr, default):
+def _slots_of(classes, attr, default, unused=None):
+    """Slot k -> the function of class k (``default`` where the class has none, ``unused``
+    where no class has code k)."""
     out = {}
     for k in range(1, MAX_SLOTS + 1):
         cls = classes[k] if k < len(classes) else None
         fn = getattr(cls, attr, None) if cls is not None else None
-        out[k] = fn if fn is not None else default
+        out[k] = fn if fn is not None else (default if cls is not None or unused is None
+                                            else unused)
     return out
 
 
@@ -185,7 +203,7 @@ def controller_dispatch(classes):
     """(control_law, controller_project) over controller classes by code (index 0 unused)."""
     if len(classes) > MAX_SLOTS + 1:
         raise ValueError(f"at most {MAX_SLOTS} controllers per compiled family")
-    laws = _slots_of(classes, "law", no_controller)
+    laws = _slots_of(classes, "law", no_controller, unused_controller)
     projs = _slots_of(classes, "project", no_project)
     tag = source_tag(*laws.values(), *projs.values())
     g = {f"c{k}": v for k, v in laws.items()} | {f"p{k}": v for k, v in projs.items()}
@@ -196,13 +214,14 @@ def observer_dispatch(classes):
     """(injections, derivative, discrete step) over observer classes by code."""
     if len(classes) > MAX_SLOTS + 1:
         raise ValueError(f"at most {MAX_SLOTS} observers per compiled family")
-    inj = _slots_of(classes, "injections", no_injections)
-    der = _slots_of(classes, "deriv", observer_deriv)
+    inj = _slots_of(classes, "injections", no_injections, unused_injections)
+    der = _slots_of(classes, "deriv", no_deriv)
     steps = _slots_of(classes, "discrete_step", no_discrete_step)
     has = tuple([0] + [int(steps[k] is not no_discrete_step) for k in range(1, MAX_SLOTS + 1)])
+    own = tuple([0] + [int(der[k] is not no_deriv) for k in range(1, MAX_SLOTS + 1)])
     tag = source_tag(*inj.values(), *der.values(), *steps.values())
     g = ({f"o{k}": v for k, v in inj.items()} | {f"d{k}": v for k, v in der.items()}
-         | {f"s{k}": v for k, v in steps.items()} | {"HAS_STEP": has})
+         | {f"s{k}": v for k, v in steps.items()} | {"HAS_STEP": has, "OWN_DERIV": own})
     return (rebind(observer_injections, g, tag), rebind(observer_derivative, g, tag),
             rebind(observer_discrete_step, g, tag))
 
@@ -226,7 +245,10 @@ def observer_injections_of_one(kind, X, y1, y2, y3, P, I, inj):
 
 @inline_law
 def observer_derivative_of_one(kind, X, Q_L, P, I, inj, dX):
-    d1(X, Q_L, P, I, inj, dX)
+    if OWN_DERIV[1] == 0:
+        observer_deriv(X, Q_L, P, I, inj, dX)
+    else:
+        d1(X, Q_L, P, I, inj, dX)
 
 
 @inline_law
@@ -249,10 +271,11 @@ def single_controller(cls):
 def single_observer(cls):
     """(injections, derivative, discrete step) of a family whose only observer is ``cls``."""
     inj = cls.injections
-    der = cls.deriv if cls.deriv is not None else observer_deriv
+    der = cls.deriv if cls.deriv is not None else no_deriv
     step = cls.discrete_step if cls.discrete_step is not None else no_discrete_step
     tag = source_tag(inj, der, step)
     g = {"o1": inj, "d1": der, "s1": step,
-         "HAS_STEP": (0, int(cls.discrete_step is not None))}
+         "HAS_STEP": (0, int(cls.discrete_step is not None)),
+         "OWN_DERIV": (0, int(cls.deriv is not None))}
     return (rebind(observer_injections_of_one, g, tag), rebind(observer_derivative_of_one, g, tag),
             rebind(observer_discrete_step_of_one, g, tag))

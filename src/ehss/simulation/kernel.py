@@ -296,9 +296,9 @@ def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
 
 @inline_law
 def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
-    """One log row: the simulator's columns (:data:`ehss._layout.LOG_CORE`), every controller
-    term, every observer injection, and the logged states the scenario's blocks declared
-    (``I[I_LOGX + i]``: the row of X for column ``L_STATES + i``, -1 for none)."""
+    """One log row: the simulator's columns (:data:`ehss._layout.LOG_CORE`), then the
+    controller's and observer's logged terms and states from the sources the scenario chose
+    (``I[I_LOGMAP + i]``, see :func:`ehss.simulation.logtable.sources`)."""
     row[L.L_T] = t
     row[L.L_YD] = sv[L.SV_YD]
     row[L.L_DYD] = sv[L.SV_DYD]
@@ -325,13 +325,19 @@ def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
     else:
         row[L.L_Y1M] = X[L.X_X1]
         row[L.L_Y3M] = X[L.X_X3]
-    for i in range(L.NA):
-        row[L.L_AUX + i] = aux[i]
-    for i in range(L.NO):
-        row[L.L_INJ + i] = inj[i]
-    for i in range(L.NLX):
-        r = I[L.I_LOGX + i]
-        row[L.L_STATES + i] = X[r] if r >= 0 else 0.0
+    for i in range(L.NLC):
+        code = I[L.I_LOGMAP + i]
+        if code < 0:
+            row[L.NL_CORE + i] = 0.0
+            continue
+        o = code % L.LOG_SRC
+        vec = code // L.LOG_SRC
+        if vec == L.LOG_A:
+            row[L.NL_CORE + i] = aux[o]
+        elif vec == L.LOG_O:
+            row[L.NL_CORE + i] = inj[o]
+        else:
+            row[L.NL_CORE + i] = X[o]
 
 
 @inline_law

@@ -6,12 +6,8 @@ which are signals, with their names and units)."""
 from __future__ import annotations
 
 from ehss import _layout as L
-from ehss._slots import region
 from ehss.controllers.base import TERMS
 from ehss.observers.base import INJ
-
-_A0 = region("A", "controller.common")[0]
-_O0 = region("O", "observer.common")[0]
 
 
 def _blocks(controller, observer):
@@ -24,31 +20,33 @@ def _blocks(controller, observer):
     return out
 
 
-def logged_states(controller, observer) -> list:
-    """(name, unit, X row) of every logged state of the two blocks, in log order."""
+def sources(controller, observer) -> list[tuple[str, str, int]]:
+    """(name, unit, source code) of every logged term, injection and state of the two blocks,
+    in log order; the code is ``LOG_SRC * vector + offset`` (:data:`ehss._layout.LOG_A` ...)."""
     out = []
+    for vec, block in _blocks(controller, observer):
+        code = L.LOG_A if vec == "A" else L.LOG_O
+        for s, o in zip(block.slots, block.offsets, strict=True):
+            if s.logged or (block is not TERMS and block is not INJ):
+                out.append((s.name, s.unit, L.LOG_SRC * code + o))
     for comp in (controller, observer):
         st = getattr(comp, "states", None) if comp is not None else None
         if st is None:
             continue
-        for s, o in zip(st.slots, st.at, strict=True):
+        for s, o in zip(st.slots, st.offsets, strict=True):
             if s.logged:
-                out.append((s.name, s.unit, o))
-    if len(out) > L.NLX:
-        raise ValueError(f"at most {L.NLX} logged states per scenario, got {len(out)}")
+                out.append((s.name, s.unit, L.LOG_SRC * L.LOG_X + o))
+    if len(out) > L.NLC:
+        raise ValueError(f"at most {L.NLC} logged terms and states per scenario, got "
+                         f"{len(out)}")
     return out
 
 
 def columns(controller, observer) -> list[tuple[str, str, int]]:
     """(name, unit, log column) of every signal of a run with these blocks."""
     cols = [(n, u, i) for i, (n, u) in enumerate(L.LOG_CORE)]
-    for vec, block in _blocks(controller, observer):
-        base = L.L_AUX - _A0 if vec == "A" else L.L_INJ - _O0
-        for s, o in zip(block.slots, block.at, strict=True):
-            if s.logged or block is not TERMS and block is not INJ:
-                cols.append((s.name, s.unit, base + o))
-    for k, (name, unit, _row) in enumerate(logged_states(controller, observer)):
-        cols.append((name, unit, L.L_STATES + k))
+    for k, (name, unit, _code) in enumerate(sources(controller, observer)):
+        cols.append((name, unit, L.NL_CORE + k))
     names = [c[0] for c in cols]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:

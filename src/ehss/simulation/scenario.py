@@ -17,7 +17,7 @@ from ehss.observers import Observer
 from ehss.observers.base import EST
 from ehss.plant import Bench, Plant, Uncertainty
 from ehss.signals import Signal, Sine, as_signal
-from ehss.simulation.logtable import columns, logged_states
+from ehss.simulation.logtable import columns, sources
 
 
 @dataclass(frozen=True)
@@ -236,9 +236,9 @@ class Scenario:
         I[L.I_NSTEPS] = sim.steps
         I[L.I_LOG_EVERY] = sim.log_every
         I[L.I_NXA] = self.active_rows()
-        I[L.I_LOGX : L.I_LOGX + L.NLX] = -1
-        for k, (_name, _unit, row) in enumerate(logged_states(self.controller, self.observer)):
-            I[L.I_LOGX + k] = row
+        I[L.I_LOGMAP : L.I_LOGMAP + L.NLC] = -1
+        for k, (_name, _unit, code) in enumerate(sources(self.controller, self.observer)):
+            I[L.I_LOGMAP + k] = code
         rows = self.reference.rows(L.SIG_REF) + self.uncertainty.rows()
         S = np.asarray(rows, dtype=np.float64) if rows else np.zeros((0, L.SIG_COLS))
         return P, I, S, self.initial_state()

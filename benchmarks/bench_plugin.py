@@ -39,7 +39,7 @@ def main(argv=None) -> tuple[float, float]:
     args = ap.parse_args(argv)
     print(machine())
     sim = ehss.SimSettings(duration=args.duration, dt=args.dt, log_rate=1e3)
-    bsim = ehss.SimSettings(duration=args.duration / 10, dt=args.dt * 10, log_rate=1e3)
+    bsim = ehss.SimSettings(duration=args.duration, dt=args.dt * 10, log_rate=1e3)
     short = ehss.SimSettings(duration=1e-3, dt=args.dt, log_rate=1e3)
     gains = np.linspace(0.9, 1.1, args.n)
     batch = {

@@ -156,7 +156,7 @@ class Block:
 
     @property
     def offsets(self) -> tuple[int, ...]:
-        return tuple(getattr(self.at, n) for n in self.names)
+        return self.at.__offsets__
 
     def __len__(self) -> int:
         return len(self.slots)
@@ -222,6 +222,7 @@ def _offsets(owner: str, vector: str, names, offsets):
     for n, o in zip(names, offsets, strict=True):
         setattr(at, n, o)
     at.__all__ = tuple(names)
+    at.__offsets__ = tuple(offsets)
     return at
 
 

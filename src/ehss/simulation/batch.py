@@ -393,10 +393,10 @@ class _Chunk:
                 math.nan if stats[L.S_FIRSTVIOL] < 0 else float(stats[L.S_FIRSTVIOL])
             ),
         }
-        sig, _units = log_to_signals(self.log(k), sc)  # a Result's signals ('y' included)
+        log = self.log(k)  # the three signals the metrics need, as a Result holds them
+        t, y, yd = (np.ascontiguousarray(log[:, c]) for c in (L.L_T, L.L_X1, L.L_YD))
         try:
-            m = compute_metrics(sig["t"], sig["y"], sig["y_d"], kb=sc.controller.kb,
-                                window=window)
+            m = compute_metrics(t, y, yd, kb=sc.controller.kb, window=window)
         except ValueError:  # fewer than 3 samples to score (a run that stopped early, a short
             m = {}  # run or a narrow window): NaN rather than stopping the whole batch
         for key in _METRIC_KEYS:

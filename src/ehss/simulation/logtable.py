@@ -5,6 +5,8 @@ which are signals, with their names and units)."""
 
 from __future__ import annotations
 
+import functools
+
 from ehss import _layout as L
 from ehss.controllers.base import TERMS
 from ehss.observers.base import INJ
@@ -21,6 +23,19 @@ def _blocks(controller, observer):
 
 
 def sources(controller, observer) -> list[tuple[str, str, int]]:
+    """:func:`sources_of` the two blocks' classes."""
+    return _sources(type(controller) if controller is not None else None,
+                    type(observer) if observer is not None else None)
+
+
+def columns(controller, observer) -> list[tuple[str, str, int]]:
+    """(name, unit, log column) of every signal of a run with these blocks."""
+    return _columns(type(controller) if controller is not None else None,
+                    type(observer) if observer is not None else None)
+
+
+@functools.cache
+def _sources(controller, observer) -> list[tuple[str, str, int]]:
     """(name, unit, source code) of every logged term, injection and state of the two blocks,
     in log order; the code is ``LOG_SRC * vector + offset`` (:data:`ehss._layout.LOG_A` ...)."""
     out = []
@@ -42,10 +57,10 @@ def sources(controller, observer) -> list[tuple[str, str, int]]:
     return out
 
 
-def columns(controller, observer) -> list[tuple[str, str, int]]:
-    """(name, unit, log column) of every signal of a run with these blocks."""
+@functools.cache
+def _columns(controller, observer) -> list[tuple[str, str, int]]:
     cols = [(n, u, i) for i, (n, u) in enumerate(L.LOG_CORE)]
-    for k, (name, unit, _code) in enumerate(sources(controller, observer)):
+    for k, (name, unit, _code) in enumerate(_sources(controller, observer)):
         cols.append((name, unit, L.NL_CORE + k))
     names = [c[0] for c in cols]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -62,7 +77,7 @@ def builtin_units() -> dict[str, str]:
     units: dict[str, str] = {}
     for c in C:
         for o in O:
-            for name, unit, _ in columns(c, o):
+            for name, unit, _ in _columns(c, o):
                 units.setdefault(name, unit)
     units["y"] = "m"
     units["z1"] = "m"  # y - y_d

@@ -3,7 +3,7 @@
 Laws are compiled with numba's ``njit(cache=True)`` and without its reference-counting runtime
 (``_nrt=False``): they never allocate, and the closed-loop kernel calls them at every RK4 stage
 with a dozen array arguments, where the atomic reference counts numba would otherwise emit cost
-about ten times the arithmetic (measured: 334 ns against 16 ns per closed-loop evaluation).
+many times the arithmetic (``benchmarks/README.md``).
 
 Compiled code is cached on disk, so a second process does not compile again. Numba keys its cache
 on the defining file only, so a kernel that inlines a law from another file would keep a stale

@@ -115,16 +115,6 @@ def other_term_values(kind, a, c3, c4, c5, c6, t):
 
 
 @inline_law
-def term_values(kind, a, c3, c4, c5, c6, t):
-    """Value and first three time derivatives of one signal term (one row of the table: kind,
-    amplitude ``a`` and the kind's columns c3..c6) at time t."""
-    if kind == L.SK_SINE:  # a sin(2 pi f t + phase), f = c3, phase = c4
-        s, c = sincos_cycles(sine_cycles(c3, c4, t))
-        return sine_values(a, c3, s, c)
-    return other_term_values(kind, a, c3, c4, c5, c6, t)
-
-
-@inline_law
 def add_term(sv, ch, v, d1, d2, d3):
     """Add one term's value to its channel of the signal vector, and for the reference its
     derivatives too."""

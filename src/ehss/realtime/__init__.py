@@ -31,7 +31,7 @@ from ehss.observers.base import EST
 from ehss.plant.dynamics import plant_deriv
 from ehss.signals import eval_signals
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import WS, plant_step, sample_sensors, workspace
+from ehss.simulation.kernel import WS, advance_plant_call, sample_sensors, workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 
@@ -154,9 +154,8 @@ class SimulatedBench:
             else:  # carried over from the previous step, as the simulator does
                 sv0[:] = sv1
             plant_deriv(self.X, self._Q, self._u, sv0, self.P, self.I, k1)
-            eval_signals(self.S, t + 0.5 * dt, svh, tmp)
-            eval_signals(self.S, t + dt, sv1, tmp)
-            plant_step(dt, self.X, self._Q, self._u, svh, sv1, self.P, self.I, k1, k2, k3, k4, Xt)
+            advance_plant_call(self.S, t, dt, self.X, self._Q, self._u, svh, sv1, self.P, self.I,
+                               k1, k2, k3, k4, Xt)
             self._k += 1
 
     @property

@@ -536,7 +536,7 @@ def simulate_batch(
         :data:`~ehss.simulation.lanes.LANES` at a time in SIMD registers
         (:mod:`ehss.simulation.lanes`, about 4x the throughput). None (default): when a
         structure has at least LANES scenarios and :data:`LANES_MIN_STEPS` steps in a chunk
-        (its group kernel compiles once per structure and machine, about 20 s). True: always. False:
+        (its group kernel compiles once per structure and machine). True: always. False:
         never (every scenario through the single-run kernel in a ``prange``). Sampled-data
         scenarios always take the single-run kernel. Results do not depend on it.
 

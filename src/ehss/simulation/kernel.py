@@ -295,6 +295,19 @@ def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
 
 
 @inline_law
+def advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
+    """The plant-only step of sampled mode (and of :class:`ehss.realtime.SimulatedBench`): the
+    signals at t + dt/2 and t + dt, then :func:`plant_step` under the held command; ``k1`` holds
+    the plant derivative at t."""
+    eval_signals_pair(S, t + 0.5 * dt, t + dt, svh, sv1)
+    plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
+
+
+advance_plant_call = law(advance_plant.py_func)
+"""The same step as a callable (the simulated bench steps the plant from Python)."""
+
+
+@inline_law
 def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
     """One log row: the simulator's columns (:data:`ehss._layout.LOG_CORE`), then the
     controller's and observer's logged terms and states from the sources the scenario chose
@@ -510,8 +523,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
                     nlog += 1
             if k == n:
                 break
-            eval_signals_pair(S, t + 0.5 * dt, t + dt, svh, sv1)
-            plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
+            advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
         else:
             # classical RK4; one call site for the four stages keeps the inlined kernel small
             for s in range(4):

@@ -49,20 +49,8 @@ Scope: the continuous study (``I_SAMPLED = 0``) without sensor sampling; sampled
 scenarios, whose control instants and sensor chain are per-scenario work, run through the
 single-run kernel in the batch runner's ``prange``.
 
-Speed (``benchmarks/bench_batch.py``, OCNCS at dt = 10 us on the 2-core AVX-512 VM the
-project is measured on): about 28 ns per scenario-step on one thread against 137 for the
-single-run kernel (52 with the 8-lane kernel of before). What was measured on the way:
-
-* 8 lanes (two AVX2 registers) left the stage latency-bound (each RK4 stage waits on the one
-  before through two divisions); 16 hide it.
-* The signal rows were half of the step: with run-time row offsets, and with the short loops
-  scalar (see above), until each row got its constants.
-* 512-bit registers (numba's CPU features with ``-prefer-256-bit``) measured slower on that
-  VM (77 against 52 ns at 8 lanes).
-* Contracting multiply-adds into FMA instructions (fast-math ``contract``) gave 42 ns at 8
-  lanes, but LLVM contracts the vector and the scalar code differently, so a batch result
-  would no longer equal its single run bit for bit; not taken. LLVM's SLP vectoriser (numba's
-  ``NUMBA_SLP_VECTORIZE``) gave 3 % over :func:`nlanes`; not taken, for the reason above.
+What the lane count, the per-row signal functions and the rejected alternatives (512-bit
+registers, FMA contraction, LLVM's SLP vectoriser) measured is in ``benchmarks/README.md``.
 """
 
 from __future__ import annotations
@@ -86,6 +74,7 @@ from ehss.simulation.kernel import (
     closed_loop_rhs,
     controller_project,
     init_command_filters,
+    remember,
     write_log,
 )
 
@@ -409,15 +398,13 @@ def _build(key: tuple):
                 )
 
     @inline_law
-    def remember(t, B):
-        """What numeric derivatives and the velocity difference need, at the major step."""
+    def remember_lanes(t, B):
+        """What numeric derivatives and the velocity difference need, at the major step: the
+        kernel's :func:`~ehss.simulation.kernel.remember` for every lane."""
         for j in range(nlanes(B, BROWS)):
-            B[(R_MEM + L.M_T) * LANES + j] = t
-            B[(R_MEM + L.M_A1) * LANES + j] = B[(R_AUX + T.alpha1) * LANES + j]
-            B[(R_MEM + L.M_A2) * LANES + j] = B[(R_AUX + T.alpha2) * LANES + j]
-            B[(R_MEM + L.M_X1) * LANES + j] = B[(R_X + L.X_X1) * LANES + j]
-            B[(R_MEM + L.M_V) * LANES + j] = B[(R_IO + 3) * LANES + j]
-            B[(R_MEM + L.M_N) * LANES + j] += 1.0
+            remember(lane_view(B, R_MEM * LANES + j, L.NM), t,
+                     lane_view(B, R_AUX * LANES + j, L.NA), B[(R_X + L.X_X1) * LANES + j],
+                     lane_view(B, R_IO * LANES + j, L.NIO))
 
     @njit(**_JIT)
     def screen(B):
@@ -552,7 +539,7 @@ def _build(key: tuple):
                     nlog += 1
             if k == n:
                 break
-            remember(t, B)
+            remember_lanes(t, B)
             signals(t + 0.5 * dt, B)
             keep_advance(B, R_K1, 0.5 * dt)
             stage(t + 0.5 * dt, B)

@@ -67,18 +67,3 @@ def _columns(controller, observer) -> list[tuple[str, str, int]]:
     if dup:
         raise ValueError(f"signal {dup[0]!r} is declared twice (rename one slot)")
     return cols
-
-
-def builtin_units() -> dict[str, str]:
-    """Units of every signal a built-in block can log, plus the derived y and z1."""
-    from ehss.controllers import BUILTIN as C
-    from ehss.observers import BUILTIN as O
-
-    units: dict[str, str] = {}
-    for c in C:
-        for o in O:
-            for name, unit, _ in _columns(c, o):
-                units.setdefault(name, unit)
-    units["y"] = "m"
-    units["z1"] = "m"  # y - y_d
-    return units

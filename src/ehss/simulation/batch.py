@@ -60,11 +60,13 @@ from numba import njit, prange
 
 from ehss import _layout as L
 from ehss._version import __version__
+from ehss.controllers.base import COMMON_I, DERIV
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.metrics import compute_metrics
 from ehss.simulation import lanes as _lanes
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import NW, WCOLS, simulate_into
+from ehss.simulation.kernel import NW, WCOLS, workspace
+from ehss.simulation.kernel import simulate_continuous as run_one  # bound per family and mode
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import (
@@ -119,24 +121,26 @@ _STR_COLUMNS = frozenset({"name", "status"})
 @njit(parallel=True, cache=True, nogil=True)
 def _run_chunk(t0, X, S, P, I, rows, offsets, stats, W, order, starts):  # pragma: no cover
     """Run scenario ``order[starts[w]:starts[w + 1]]`` on worker ``w`` (one ``prange``
-    iteration per worker), each through :func:`simulate_into` with its own log slice; ``W``
+    iteration per worker), each through ``run_one`` (the loop of one mode of one family, bound
+    by :func:`_run_chunk_of`) with its own log slice; ``W``
     holds one kernel workspace per worker (the kernel clears it at the start of a run)."""
     for w in prange(starts.shape[0] - 1):
         for j in range(starts[w], starts[w + 1]):
             i = order[j]
-            simulate_into(t0[i], X[i], S[i], P[i], I[i], rows[offsets[i]:offsets[i + 1]],
+            run_one(t0[i], X[i], S[i], P[i], I[i], rows[offsets[i]:offsets[i + 1]],
                           stats[i], W[w])
 
 
 @functools.cache
-def _run_chunk_of(tag: str):
-    """:func:`_run_chunk` over the compiled family ``tag`` (:mod:`ehss.simulation.family`)."""
-    if tag == "builtin":
-        return _run_chunk
+def _run_chunk_of(tag: str, sampled: bool):
+    """:func:`_run_chunk` over the loop of one mode of the compiled family ``tag``
+    (:mod:`ehss.simulation.family`)."""
     from ehss._jit import rebind
     from ehss.simulation.family import by_tag
 
-    return rebind(_run_chunk, {"simulate_into": by_tag(tag).simulate_into}, tag)
+    fn = by_tag(tag).fns["simulate_sampled" if sampled else "simulate_continuous"]
+    return rebind(_run_chunk, {"run_one": fn},
+                  f"{tag}_{'sampled' if sampled else 'continuous'}")
 
 
 def _padded_zeros(shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
@@ -277,6 +281,11 @@ class _Chunk:
         self.rows = np.zeros((int(self.offsets[-1]), L.NL))
         self.stats = _padded_zeros((n, L.NS))
         self.cost = self.I[:, L.I_NSTEPS].astype(np.float64)
+        W = workspace()
+        for k, sc in enumerate(scenarios):  # the command filters' start, as simulate() does
+            if self.I[k, COMMON_I.at.derivative] == DERIV.filter:
+                kernels_for(sc).init_command_filters(float(self.t0[k]), self.X[k], self.S[k],
+                                                     self.P[k], self.I[k], W)
 
     def lane_groups(self, mode: bool | None) -> tuple[list[tuple[tuple, np.ndarray]], np.ndarray]:
         """Split the chunk into groups of :data:`~ehss.simulation.lanes.LANES` scenarios of one
@@ -345,16 +354,17 @@ class _Chunk:
                     fut.result()
                     if finished is not None:
                         finished(sorted(set(groups[futures[fut]][1].tolist())))
-        by_family: dict[str, list[int]] = {}
+        by_loop: dict[tuple[str, bool], list[int]] = {}
         for k in rest.tolist():
-            by_family.setdefault(kernels_for(self.scenarios[k]).tag, []).append(k)
-        for tag, ks in by_family.items():
+            key = (kernels_for(self.scenarios[k]).tag, bool(self.I[k, L.I_SAMPLED] == 1))
+            by_loop.setdefault(key, []).append(k)
+        for (tag, sampled), ks in by_loop.items():
             part = np.array(ks, dtype=np.int64)
             cost = self.cost[part]
             order, starts = _schedule(cost, workers)
             W = _padded_zeros((starts.size - 1, NW, WCOLS))
-            _run_chunk_of(tag)(self.t0, self.X, self.S, self.P, self.I, self.rows, self.offsets,
-                               self.stats, W, part[order], starts)
+            _run_chunk_of(tag, sampled)(self.t0, self.X, self.S, self.P, self.I, self.rows,
+                                        self.offsets, self.stats, W, part[order], starts)
             if finished is not None:
                 finished(ks)
 

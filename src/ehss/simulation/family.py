@@ -22,7 +22,7 @@ from ehss.simulation.dispatch import single_controller, single_observer, source_
 #: The kernel functions a family provides (those that reach a law).
 KERNEL_FUNCTIONS = (
     "closed_loop_rhs", "closed_loop_rhs_call", "control_sample", "init_command_filters",
-    "simulate_into",
+    "simulate_continuous", "simulate_sampled",
 )
 
 
@@ -41,6 +41,10 @@ class Family:
             return self.fns[name]
         except KeyError:
             raise AttributeError(name) from None
+
+    def simulate_into(self, t0, X, S, P, I, log, stats, W):
+        """:func:`ehss.simulation.kernel.simulate_into` with this family's laws."""
+        _k.simulate_into(t0, X, S, P, I, log, stats, W, self)
 
 
 BUILTIN = Family("builtin", {n: getattr(_k, n) for n in KERNEL_FUNCTIONS}, {})

@@ -38,7 +38,7 @@ import math
 import numpy as np
 
 from ehss import _layout as L
-from ehss._jit import as_tuple, inline_law, law
+from ehss._jit import as_tuple, inline_law, law, rebind
 from ehss._slots import codes, region
 from ehss.controllers import BUILTIN as _CONTROLLERS
 from ehss.controllers.backstepping import FILTER_X
@@ -440,9 +440,17 @@ def _rk4_update(X, dt, k1, k2, k3, k4, full):
             X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+#: What a compiled copy of :func:`run_template` runs: SAMPLED_MODE = 0 the continuous loop,
+#: 1 the sampled-data loop (a constant of each copy, so numba prunes the other branch and a
+#: continuous run does not compile the sample-instant machinery, nor a sampled one the inlined
+#: closed loop).
+SAMPLED_MODE = 0
+
+
 @law
-def simulate_into(t0, X, S, P, I, log, stats, W):
-    """Run one scenario from state X at t0 for I[I_NSTEPS] steps of P[P_DT].
+def run_template(t0, X, S, P, I, log, stats, W):
+    """Run one scenario from state X at t0 for I[I_NSTEPS] steps of P[P_DT] (the template of
+    :data:`simulate_continuous` and :data:`simulate_sampled`; :func:`simulate_into` picks one).
 
     X is advanced in place (on a failure it holds the offending state); ``log`` (n_log x NL)
     receives one row every I[I_LOG_EVERY] steps, the last at the final time; ``stats`` (NS)
@@ -456,7 +464,6 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     dt = P[L.P_DT]
     n = I[L.I_NSTEPS]
     every = I[L.I_LOG_EVERY]
-    sampled = I[L.I_SAMPLED] == 1
     m = I[L.I_M]
     nlog_max = log.shape[0]
     for i in range(L.NS):
@@ -465,7 +472,6 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
 
     nxa = I[L.I_NXA]
     full = nxa > X_CTRL
-    init_command_filters(t0, X, S, P, I, W)
     for r in range(W.shape[0]):
         for c in range(W.shape[1]):
             W[r, c] = 0.0
@@ -497,7 +503,7 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     next_log = 0  # step of the next log row (no integer division in the loop)
     while True:
         t = t0 + k * dt
-        if sampled:
+        if SAMPLED_MODE == 1:
             if j == m:
                 j = 0
             if j == 0:
@@ -572,3 +578,21 @@ def simulate_into(t0, X, S, P, I, log, stats, W):
     stats[L.S_STATUS] = status
     stats[L.S_STEP] = k
     stats[L.S_NLOG] = nlog
+
+
+simulate_continuous = rebind(run_template, {"SAMPLED_MODE": 0}, "continuous")
+"""The continuous loop (``I_SAMPLED = 0``), compiled from :func:`run_template`."""
+simulate_sampled = rebind(run_template, {"SAMPLED_MODE": 1}, "sampled")
+"""The sampled-data loop (``I_SAMPLED = 1``), compiled from :func:`run_template`."""
+
+
+def simulate_into(t0, X, S, P, I, log, stats, W, family=None):
+    """Run one scenario (see :func:`run_template`): the command filters' start when the
+    scenario uses them (:func:`init_command_filters`), then the loop of its mode, of the
+    compiled ``family`` of its laws (:mod:`ehss.simulation.family`; default: the built-in
+    laws)."""
+    fns = family.fns if family is not None else globals()
+    if I[CI.derivative] == DERIV.filter:
+        fns["init_command_filters"](t0, X, S, P, I, W)
+    run = fns["simulate_sampled"] if I[L.I_SAMPLED] == 1 else fns["simulate_continuous"]
+    run(t0, X, S, P, I, log, stats, W)

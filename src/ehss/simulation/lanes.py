@@ -73,7 +73,6 @@ from ehss.simulation.kernel import (
     check,
     closed_loop_rhs,
     controller_project,
-    init_command_filters,
     remember,
     write_log,
 )
@@ -282,7 +281,7 @@ def lane_kernel(key: tuple):
 
     fns = by_tag(tag).overrides
     g = dict(globals())
-    for name in ("closed_loop_rhs", "init_command_filters", "controller_project"):
+    for name in ("closed_loop_rhs", "controller_project"):
         if name in fns:
             g[name] = fns[name]
     build = _pytypes.FunctionType(_build.__code__, g, "_build")
@@ -480,8 +479,7 @@ def _build(key: tuple):
                 continue
             for c in range(L.NS):
                 stats[i, c] = 0.0
-            stats[i, L.S_FIRSTVIOL] = -1.0
-            init_command_filters(t0, X[i], S[i], P[i], I[i], Wk)
+            stats[i, L.S_FIRSTVIOL] = -1.0  # (the command filters were started by the chunk)
         for j in range(LANES):
             i = idx[j]
             for r in range(L.NX):

@@ -120,8 +120,7 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True) -> Result:
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     t_start = time.perf_counter()
-    run = kernels_for(scenario).simulate_into
-    run(scenario.sim.t0, X, S, P, I, log, stats, workspace())
+    kernels_for(scenario).simulate_into(scenario.sim.t0, X, S, P, I, log, stats, workspace())
     wall = time.perf_counter() - t_start
     result = build_result(scenario, log, stats, wall)
     status = int(stats[L.S_STATUS])

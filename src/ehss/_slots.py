@@ -255,3 +255,59 @@ def validate(owner: str, block: Block, values) -> None:
         if fn is None:
             raise ParameterError(f"{owner}.{s.name}: unknown check {s.check!r}")
         fn(s.name, v)
+
+
+def gains_of(obj, block: Block | None) -> dict:
+    """The values of a component's parameter slots, from its dataclass fields of the same
+    names (name -> float); empty without a block."""
+    if block is None:
+        return {}
+    return {n: float(getattr(obj, n)) for n in block.names}
+
+
+def check_gains(obj, block: Block | None) -> None:
+    """Validate a component's parameter fields against their slots (:func:`validate`)."""
+    if block is not None:
+        validate(obj.type_name, block, {n: getattr(obj, n) for n in block.names})
+
+
+class Registry:
+    """The components of one role (controllers, observers) by name and by dispatch code: a
+    class's code is its registration order (0: none), which is what the kernel dispatches on.
+    ``law_attr`` names the compiled function every registered class must carry."""
+
+    def __init__(self, role: str, law_attr: str):
+        self.role = role
+        self.law_attr = law_attr
+        self.by_name: dict[str, type] = {}
+        self.by_code: list = [None]
+
+    def register(self, cls):
+        from dataclasses import fields
+
+        name = cls.type_name
+        if not isinstance(name, str) or not name or name == "none":
+            raise ParameterError(f"{cls.__name__}: set type_name to a unique name")
+        old = self.by_name.get(name)
+        if old is not None and old is not cls and (
+                getattr(old, "import_path", None) is None
+                or old.import_path != getattr(cls, "import_path", None)):
+            raise ParameterError(f"a {self.role} named {name!r} is already registered "
+                                 f"({old.__module__}.{old.__qualname__})", field="type")
+        if getattr(cls, self.law_attr, None) is None:
+            raise ParameterError(f"{cls.__name__}: no compiled {self.law_attr} "
+                                 "(class attribute)")
+        if cls.params is not None:
+            have = {f.name for f in fields(cls)}
+            missing = [n for n in cls.params.names if n not in have]
+            if missing:
+                raise ParameterError(f"{cls.__name__}: parameter slot {missing[0]!r} has no "
+                                     "dataclass field of that name")
+        if old is not None:  # the same plug-in imported again (a reloaded module)
+            cls.kind = old.kind
+            self.by_code[old.kind] = cls
+        else:
+            cls.kind = len(self.by_code)
+            self.by_code.append(cls)
+        self.by_name[name] = cls
+        return cls

@@ -38,10 +38,10 @@ estimate_rate : bool
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss._slots import Block, Slot, codes, declare
+from ehss._slots import Block, Registry, Slot, check_gains, codes, declare, gains_of
 from ehss._validate import choice, positive
 from ehss.errors import ParameterError
 
@@ -88,8 +88,7 @@ CPA = COMMON_P.at
 CIA = COMMON_I.at
 P_KB = CPA.kb
 
-_REGISTRY: dict[str, type] = {}
-_BY_KIND: list = [None]  # kind 0: no controller
+REGISTRY = Registry("controller", "law")
 
 
 @dataclass(frozen=True)
@@ -141,11 +140,7 @@ class Controller:
                     f"{name} must be true or false, got {getattr(self, name)!r}",
                     field=name, value=getattr(self, name),
                 )
-        if self.params is not None:
-            from ehss._slots import validate
-
-            validate(self.type_name, self.params,
-                     {n: getattr(self, n) for n in self.params.names})
+        check_gains(self, self.params)
         self._validate()
 
     def _validate(self):
@@ -153,13 +148,11 @@ class Controller:
 
     @staticmethod
     def registry() -> dict[str, type]:
-        return dict(_REGISTRY)
+        return dict(REGISTRY.by_name)
 
     def gains(self) -> dict:
         """The values of the law's own parameter slots (name -> value)."""
-        if self.params is None:
-            return {}
-        return {n: float(getattr(self, n)) for n in self.params.names}
+        return gains_of(self, self.params)
 
     def initial_states(self, plant) -> dict:
         """Initial values of the law's own states (name -> value); zero unless overridden."""
@@ -193,33 +186,9 @@ class Controller:
 def register(cls):
     """Give controller class ``cls`` its dispatch code and make it known by ``type_name``
     (TOML ``type = "..."``). Returns ``cls``, so it works as a class decorator."""
-    name = cls.type_name
-    if not isinstance(name, str) or not name or name == "none":
-        raise ParameterError(f"{cls.__name__}: set type_name to a unique name")
-    old = _REGISTRY.get(name)
-    if old is not None and old is not cls:
-        if getattr(old, "import_path", None) is None or old.import_path != getattr(
-                cls, "import_path", None):
-            raise ParameterError(f"a controller named {name!r} is already registered "
-                                 f"({old.__module__}.{old.__qualname__})", field="type")
-    if cls.law is None:
-        raise ParameterError(f"{cls.__name__}: no compiled law (class attribute 'law')")
-    if old is not None:
-        cls.kind = old.kind
-        _BY_KIND[old.kind] = cls
-    else:
-        cls.kind = len(_BY_KIND)
-        _BY_KIND.append(cls)
-    _REGISTRY[name] = cls
-    dataclass_fields = {f.name for f in fields(cls)}
-    if cls.params is not None:
-        missing = [n for n in cls.params.names if n not in dataclass_fields]
-        if missing:
-            raise ParameterError(f"{cls.__name__}: parameter slot {missing[0]!r} has no "
-                                 "dataclass field of that name")
-    return cls
+    return REGISTRY.register(cls)
 
 
 def registered() -> list:
     """The registered controller classes by dispatch code (index 0: none)."""
-    return list(_BY_KIND)
+    return list(REGISTRY.by_code)

@@ -22,13 +22,12 @@ velocity signal the loop has) and y3 = p_L [Pa] and writes v1, v2, v3, r1, r2 in
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import ClassVar
 
 from ehss import _layout as L
 from ehss._jit import inline_law
-from ehss._slots import Block, Slot, declare
-from ehss.errors import ParameterError
+from ehss._slots import Block, Registry, Slot, check_gains, declare, gains_of
 from ehss.plant.model import accel, pressure_rate
 
 #: The estimates every observer provides (what feed='observer' and use_estimates read).
@@ -55,8 +54,7 @@ J = INJ.at
 D = L.DESIGN_P.at
 CIA = COMMON_I.at
 
-_REGISTRY: dict[str, type] = {}
-_BY_KIND: list = [None]
+REGISTRY = Registry("observer", "injections")
 
 
 @inline_law
@@ -91,11 +89,7 @@ class Observer:
     discrete_step: ClassVar = None
 
     def __post_init__(self):
-        if self.params is not None:
-            from ehss._slots import validate
-
-            validate(self.type_name, self.params,
-                     {n: getattr(self, n) for n in self.params.names})
+        check_gains(self, self.params)
         self._validate()
 
     def _validate(self):
@@ -103,12 +97,10 @@ class Observer:
 
     @staticmethod
     def registry() -> dict[str, type]:
-        return dict(_REGISTRY)
+        return dict(REGISTRY.by_name)
 
     def gains(self) -> dict:
-        if self.params is None:
-            return {}
-        return {n: float(getattr(self, n)) for n in self.params.names}
+        return gains_of(self, self.params)
 
     def switch_values(self) -> dict:
         return {}
@@ -132,32 +124,9 @@ class Observer:
 
 def register(cls):
     """Give observer class ``cls`` its dispatch code and make it known by ``type_name``."""
-    name = cls.type_name
-    if not isinstance(name, str) or not name or name == "none":
-        raise ParameterError(f"{cls.__name__}: set type_name to a unique name")
-    old = _REGISTRY.get(name)
-    if old is not None and old is not cls and (
-            getattr(old, "import_path", None) is None
-            or old.import_path != getattr(cls, "import_path", None)):
-        raise ParameterError(f"an observer named {name!r} is already registered "
-                             f"({old.__module__}.{old.__qualname__})", field="type")
-    if cls.injections is None:
-        raise ParameterError(f"{cls.__name__}: no compiled injections (class attribute)")
-    if old is not None:
-        cls.kind = old.kind
-        _BY_KIND[old.kind] = cls
-    else:
-        cls.kind = len(_BY_KIND)
-        _BY_KIND.append(cls)
-    _REGISTRY[name] = cls
-    if cls.params is not None:
-        have = {f.name for f in fields(cls)}
-        missing = [n for n in cls.params.names if n not in have]
-        if missing:
-            raise ParameterError(f"{cls.__name__}: parameter slot {missing[0]!r} has no "
-                                 "dataclass field of that name")
-    return cls
+    return REGISTRY.register(cls)
 
 
 def registered() -> list:
-    return list(_BY_KIND)
+    """The registered observer classes by dispatch code (index 0: none)."""
+    return list(REGISTRY.by_code)

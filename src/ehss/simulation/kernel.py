@@ -1,11 +1,13 @@
 """The compiled closed-loop simulation kernel.
 
-One fixed-step loop composes the compiled laws (plant (5), observer (8)/(29)/ESO, controller
-BC/(31)/(58)/PID) over the joint state X = [plant | observer | controller] (layout in
-:mod:`ehss._layout`). The same :func:`simulate_into` is called by the single-run API, by the
-batch runner (in a ``prange`` over scenarios), and its sample-instant step
-:func:`control_sample` is what the real-time loop (:mod:`ehss.realtime`) runs on a bench;
-there is no other copy of the maths.
+One fixed-step loop (:func:`run_template`, compiled once per mode) composes the compiled laws
+(plant (5), the observer and the controller of the scenario, reached through the registries'
+dispatch of :mod:`ehss.simulation.dispatch`) over the joint state X = [plant | observer |
+controller | plant extras], whose layout the blocks declare (:mod:`ehss._slots`). The same
+:func:`simulate_into` is called by the single-run API and by the batch runner (in a ``prange``
+over scenarios); its sample-instant step :func:`control_sample` is what the real-time loop
+(:mod:`ehss.realtime`) runs on a bench; a plug-in law runs through a copy of these very functions
+(:mod:`ehss.simulation.family`). There is no other copy of the maths.
 
 Two modes
 ---------

@@ -140,8 +140,8 @@ def region(vector: str, name: str) -> tuple[int, int]:
 class Block:
     """The slots one component declared in one region of one vector.
 
-    ``at`` is a namedtuple of absolute offsets (field names are the slot names); ``slots`` the
-    declarations in order; ``owner`` who declared them.
+    ``at`` holds the absolute offsets as attributes named by the slots (a module object, see
+    :func:`_offsets`); ``slots`` the declarations in order; ``owner`` who declared them.
     """
 
     vector: str

@@ -311,3 +311,35 @@ class Registry:
             self.by_code.append(cls)
         self.by_name[name] = cls
         return cls
+
+
+class Component:
+    """What every controller and observer class shares (a mixin of their frozen dataclasses):
+    validation of its parameter fields against its slots, their values, the registry of its
+    role (the class attribute ``_registry``), and empty defaults for its own checks, initial
+    states and switches."""
+
+    params = None
+    _registry: Registry | None = None
+
+    def _check_component(self) -> None:
+        check_gains(self, self.params)
+        self._validate()
+
+    def _validate(self):
+        pass
+
+    @classmethod
+    def registry(cls) -> dict[str, type]:
+        return dict(cls._registry.by_name)
+
+    def gains(self) -> dict:
+        """The values of the block's own parameter slots (name -> value)."""
+        return gains_of(self, self.params)
+
+    def initial_states(self, plant) -> dict:
+        """Initial values of the block's own states (name -> value); zero unless overridden."""
+        return {}
+
+    def switch_values(self) -> dict:
+        return {}

@@ -41,7 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss._slots import Block, Registry, Slot, check_gains, codes, declare, gains_of
+from ehss._slots import Block, Component, Registry, Slot, codes, declare
 from ehss._validate import choice, positive
 from ehss.errors import ParameterError
 
@@ -92,7 +92,7 @@ REGISTRY = Registry("controller", "law")
 
 
 @dataclass(frozen=True)
-class Controller:
+class Controller(Component):
     """Options shared by every controller (see the module docstring).
 
     A subclass declares, as class attributes, ``type_name``, ``params`` (a Block of its own
@@ -123,6 +123,7 @@ class Controller:
     law: ClassVar = None
     project: ClassVar = None
     uses_command_filter: ClassVar[bool] = False
+    _registry: ClassVar = REGISTRY
 
     def __post_init__(self):
         choice("derivative", self.derivative, tuple(DERIVATIVES))
@@ -140,23 +141,7 @@ class Controller:
                     f"{name} must be true or false, got {getattr(self, name)!r}",
                     field=name, value=getattr(self, name),
                 )
-        check_gains(self, self.params)
-        self._validate()
-
-    def _validate(self):
-        pass
-
-    @staticmethod
-    def registry() -> dict[str, type]:
-        return dict(REGISTRY.by_name)
-
-    def gains(self) -> dict:
-        """The values of the law's own parameter slots (name -> value)."""
-        return gains_of(self, self.params)
-
-    def initial_states(self, plant) -> dict:
-        """Initial values of the law's own states (name -> value); zero unless overridden."""
-        return {}
+        self._check_component()
 
     def pack(self, P, I):
         """Write the options and gains into the parameter vector P and switches into I."""

@@ -27,7 +27,7 @@ from typing import ClassVar
 
 from ehss import _layout as L
 from ehss._jit import inline_law
-from ehss._slots import Block, Registry, Slot, check_gains, declare, gains_of
+from ehss._slots import Block, Component, Registry, Slot, declare
 from ehss.plant.model import accel, pressure_rate
 
 #: The estimates every observer provides (what feed='observer' and use_estimates read).
@@ -72,7 +72,7 @@ def observer_deriv(X, Q_L, P, I, inj, dX):
 
 
 @dataclass(frozen=True)
-class Observer:
+class Observer(Component):
     """Base of every observer. A subclass declares, as class attributes, ``type_name``,
     ``params`` (its gains in the observer region of P, filled from its dataclass fields of the
     same names), optionally ``switches`` (a Block in I with values from :meth:`switch_values`)
@@ -87,26 +87,10 @@ class Observer:
     injections: ClassVar = None
     deriv: ClassVar = None
     discrete_step: ClassVar = None
+    _registry: ClassVar = REGISTRY
 
     def __post_init__(self):
-        check_gains(self, self.params)
-        self._validate()
-
-    def _validate(self):
-        pass
-
-    @staticmethod
-    def registry() -> dict[str, type]:
-        return dict(REGISTRY.by_name)
-
-    def gains(self) -> dict:
-        return gains_of(self, self.params)
-
-    def switch_values(self) -> dict:
-        return {}
-
-    def initial_states(self, plant) -> dict:
-        return {}
+        self._check_component()
 
     def state_rows(self) -> tuple[int, ...]:
         rows = tuple(EST.offsets)

@@ -17,13 +17,16 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
 
 #: The layers, lowest first. A unit may import the units of its own layer and of the layers
 #: below it, never one above (and the cycle check forbids two units importing each other).
-#: This is issue 9's order with two additions the code needs: ``metrics`` sits below
+#: This is issue 9's order with three additions the code needs: ``_layout`` (the constants the
+#: laws read every block at) sits right above ``plant``, whose files declare the plant's and the
+#: bench's blocks; ``metrics`` sits below
 #: ``simulation``, because the simulation computes the metrics (simulation/batch.py streams
 #: them, Result.metrics() delegates to them) while the metrics import nothing of ehss; and the
 #: plug-in API ``plugins`` (built on the controller and observer bases) sits right above them.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_jit", "_layout", "_validate", "_version", "errors", "signals", "_slots", "_config"),
+    ("_jit", "_validate", "_version", "errors", "signals", "_slots", "_config"),
     ("plant",),
+    ("_layout",),
     ("observers", "controllers"),
     ("plugins",),
     ("metrics",),

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from ehss.errors import ParameterError
+from ehss.plant import Plant
 from ehss.plant import realistic as rp
 from ehss.plant.parameters import HydraulicParameters
 from ehss.plant.valve import flow_from_voltage
@@ -271,24 +272,26 @@ def test_end_stop_force():
     # a stop pushes but never pulls: moving away fast, the damper term is clipped
     assert es.force(0.0501, -10.0) == 0.0
     assert es.force(-0.0501, 10.0) == 0.0
-    a = es.to_array()
-    assert rp.end_stop_force(0.06, 0.0, *a) == es.force(0.06, 0.0)
+    assert rp.end_stop_force(0.06, 0.0, -0.05, 0.05, 1e8, 1e4) == es.force(0.06, 0.0)
 
 
 # ----------------------------------------------------------------------------- parameters
 def test_parameter_packing():
-    tc = rp.TwoChamberParameters()
-    a = tc.to_array(V_t=HP.V_t)
-    assert a.shape == (rp.TWO_CHAMBER_SIZE,)
-    assert a[rp.TWO_CHAMBER_V0] == V0 and a[rp.TWO_CHAMBER_P_R] == 0.0
-    assert rp.TwoChamberParameters(V0=2e-4, C_el=1e-13).to_array()[rp.TWO_CHAMBER_C_EL] == 1e-13
-    s = rp.SpoolDynamics(order=2, bandwidth_hz=100.0, zeta=0.5).to_array()
-    assert s[rp.SPOOL_ORDER] == 2.0 and s[rp.SPOOL_OMEGA] == pytest.approx(2 * math.pi * 100)
-    assert s[rp.SPOOL_TAU] == pytest.approx(1.0 / (2 * math.pi * 100))
-    f = FR.to_array()
-    assert f.shape == (rp.FRICTION_SIZE,)
-    assert f[rp.FRICTION_STATIC] == 300.0 and f[rp.FRICTION_SMOOTHING_VELOCITY] == 1e-6
-    assert rp.friction_force(0.1, *f) == FR.force(0.1)
+    """Plant.pack writes the two-chamber, spool and friction parameters at their slots."""
+    from ehss import _layout as L
+
+    plant = Plant(input="valve", model="two_chamber", friction=FR,
+                  spool=rp.SpoolDynamics(order=2, bandwidth_hz=100.0, zeta=0.5))
+    P = np.zeros(L.NP)
+    I = np.zeros(L.NI, dtype=np.int64)
+    plant.pack(P, I)
+    assert P[L.P_V0] == V0 and P[L.P_PR] == 0.0
+    assert P[L.P_SP_W] == pytest.approx(2 * math.pi * 100) and P[L.P_SP_Z] == 0.5
+    assert P[L.P_SP_TAU] == pytest.approx(1.0 / (2 * math.pi * 100)) and I[L.I_SPOOL] == 2
+    assert P[L.P_FS] == 300.0 and P[L.P_FVS] == 1e-6 and I[L.I_FRICTION] == 1
+    assert rp.friction_force(0.1, P[L.P_FC], P[L.P_FS], P[L.P_FSV], P[L.P_FV],
+                             P[L.P_FVS]) == FR.force(0.1)
+    assert I[L.I_PLANT] == L.PLANT_TWO_CHAMBER
 
 
 @pytest.mark.parametrize(
@@ -297,7 +300,7 @@ def test_parameter_packing():
         (lambda: rp.TwoChamberParameters(V0=0.0), "V0"),
         (lambda: rp.TwoChamberParameters(p_r=-1.0), "p_r"),
         (lambda: rp.TwoChamberParameters(C_el=math.nan), "C_el"),
-        (lambda: rp.TwoChamberParameters().to_array(), "V0"),
+        (lambda: rp.TwoChamberParameters().resolved_V0(None), "V0"),
         (lambda: rp.SpoolDynamics(order=3), "order"),
         (lambda: rp.SpoolDynamics(bandwidth_hz=0.0), "bandwidth_hz"),
         (lambda: rp.SpoolDynamics(zeta=-0.1), "zeta"),

@@ -31,9 +31,10 @@ def _source_hash() -> str:
     h = hashlib.sha256(numba.__version__.encode())
     for p in sorted(root.rglob("*.py")):
         text = p.read_bytes()
-        # only the files that hold compiled code (or the layout it is compiled against)
-        compiled = b"@law" in text or b"@inline_law" in text or b"@njit" in text
-        if compiled or p.name in ("_layout.py", "_slots.py"):
+        # only the files that hold compiled code or declare the slots and codes it is
+        # compiled against (their offsets are constants of the compiled code)
+        marks = (b"@law", b"@inline_law", b"@njit", b"declare(", b"codes(")
+        if any(m in text for m in marks) or p.name in ("_layout.py", "_slots.py"):
             h.update(str(p.relative_to(root)).encode())
             h.update(text)
     return h.hexdigest()[:16]

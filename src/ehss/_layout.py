@@ -1,16 +1,61 @@
-"""The simulator's own slots (simulation settings, the true plant, the bench) and the kernel's
-private vectors, declared by name; every offset is derived (:mod:`ehss._slots`).
+"""The simulator's own slots (the simulation settings) and the kernel's private vectors,
+declared by name, and the constants the laws read every block at; every offset is derived
+(:mod:`ehss._slots`).
+
+Each block is declared in the file that defines what it holds: the true plant's parameters and
+switches and the bench's signal chain in :mod:`ehss.plant` (next to :class:`~ehss.plant.Plant`
+and :class:`~ehss.plant.Bench`, which pack them), the states of (5) and the design model's theta
+in :mod:`ehss.plant.model`, the chamber and spool states in :mod:`ehss.plant.realistic`, one
+sensor's slots in :mod:`ehss.plant.signal_chain`, the signal table's codes in
+:mod:`ehss.signals`, the controllers' and observers' in their own files
+(:mod:`ehss.controllers.base`, :mod:`ehss.observers.base` and one file per law).
 
 The laws read the vectors at the module-level constants defined here (``P_TH1``, ``X_X1``,
 ``SV_YD``, ...), which numba compiles as literals. Each constant is generated from the slot of
 the same name (upper-cased, with the block's prefix); nothing here is an offset written by hand.
-Controllers and observers declare their own slots in their own files
-(:mod:`ehss.controllers.base`, :mod:`ehss.observers.base` and one file per law).
 """
 
 from __future__ import annotations
 
 from ehss._slots import SIZE, Slot, codes, declare
+
+# the blocks declared where they are defined, and their codes, re-exported for the laws
+from ehss.plant import (  # noqa: F401
+    BENCH_I,
+    BENCH_P,
+    PLANT_I,
+    PLANT_LOAD_PRESSURE,
+    PLANT_P,
+    PLANT_TWO_CHAMBER,
+)
+from ehss.plant.model import DESIGN_P, PLANT_X
+from ehss.plant.realistic import PLANT_EXTRA_X
+from ehss.plant.signal_chain import SENSOR_SLOTS
+from ehss.signals import (  # noqa: F401
+    N_CHANNELS,
+    NSV,
+    SIG_COLS,
+    SIG_DELTA1,
+    SIG_DELTA2,
+    SIG_FL,
+    SIG_MU,
+    SIG_REF,
+    SK_CHIRP,
+    SK_CONST,
+    SK_NONE,
+    SK_RAMP,
+    SK_SINE,
+    SK_STEP,
+    SV,
+    SV_DDDYD,
+    SV_DDYD,
+    SV_DELTA1,
+    SV_DELTA2,
+    SV_DYD,
+    SV_FL,
+    SV_MU,
+    SV_YD,
+)
 
 _G = globals()
 
@@ -24,72 +69,17 @@ def _export(prefix: str, block) -> None:
 SIM_P = declare("P", "sim", "sim", (
     Slot("dt", "s", "integration step"),
     Slot("ts", "s", "control period (sampled-data mode; dt in continuous mode)"),
-    Slot("delay", "s", "computation delay of the sampled controller"),
 ))
 _export("P_", SIM_P)
 
-PLANT_P = declare("P", "plant", "plant", (
-    Slot("th1", "m/(s^2 Pa)", "theta_1 = A_p/m of (5), true plant"),
-    Slot("th2", "1/s", "theta_2 = B_p/m of (5), true plant"),
-    Slot("th3", "Pa/m", "theta_3 = 4 beta_e A_p/V_t of (5), true plant"),
-    Slot("th4", "1/s", "theta_4 = 4 beta_e C_tl/V_t of (5), true plant"),
-    Slot("th5", "Pa s/m^3", "theta_5 = 4 beta_e/V_t of (5), true plant"),
-    Slot("mass", "kg", "true load mass m"),
-    Slot("ap", "m^2", "true effective area A_p"),
-    Slot("ps", "Pa", "supply pressure p_s"),
-    Slot("qr", "m^3/s", "rated flow Q_r"),
-    Slot("umax", "V", "maximum control voltage u_max"),
-    Slot("dpr", "Pa", "rated valve pressure drop Delta p_r"),
-    Slot("fc", "N", "Coulomb friction force F_c"),
-    Slot("fv", "N s/m", "viscous friction coefficient (beyond B_p)"),
-    Slot("fvs", "m/s", "velocity scale of the smoothed Coulomb sign tanh(v/v_s)"),
-    Slot("x1lim", "m", "|x1| limit (stroke)"),
-    Slot("x2lim", "m/s", "|x2| limit"),
-    Slot("x3lim", "Pa", "|x3| limit"),
-    Slot("beta", "Pa", "true effective bulk modulus beta_e (two-chamber model)"),
-    Slot("cil", "m^3/(s Pa)", "true internal leakage C_il (two-chamber model)"),
-    Slot("v0", "m^3", "chamber volume at the centred rod V_0"),
-    Slot("pr", "Pa", "return pressure p_r"),
-    Slot("cel", "m^3/(s Pa)", "external leakage C_el"),
-    Slot("kq", "m^3/(s V Pa^0.5)", "valve gain K_q = Q_r/(u_max sqrt(dp_r)) of the true valve"),
-    Slot("sp_tau", "s", "spool: first-order time constant"),
-    Slot("sp_w", "rad/s", "spool: second-order natural frequency"),
-    Slot("sp_z", "-", "spool: second-order damping"),
-    Slot("fs", "N", "static (breakaway) friction force F_s"),
-    Slot("fsv", "m/s", "Stribeck velocity v_s"),
-    Slot("xmin", "m", "end stop at the retracted end"),
-    Slot("xmax", "m", "end stop at the extended end"),
-    Slot("kstop", "N/m", "end-stop stiffness"),
-    Slot("cstop", "N s/m", "end-stop damping"),
-))
 _export("P_", PLANT_P)
-
-DESIGN_P = declare("P", "design", "design model", tuple(
-    Slot(f"m_th{i}", u, f"theta_{i} of the nominal design model (5) (controllers, observers)")
-    for i, u in enumerate(("m/(s^2 Pa)", "1/s", "Pa/m", "1/s", "Pa s/m^3"), start=1)
-))
 _export("P_", DESIGN_P)
-
-#: one sensor's parameters (:meth:`ehss.plant.signal_chain.Sensor.to_array`)
-SENSOR_SLOTS = tuple(Slot(n, u, d) for n, u, d in (
-    ("lo", "SI", "measured value at 4 mA"), ("hi", "SI", "measured value at 20 mA"),
-    ("gain_error", "-", "relative gain error"), ("offset_error", "SI", "offset error"),
-    ("noise_std", "SI", "noise standard deviation"), ("adc_vmin", "V", "A/D range low"),
-    ("adc_vmax", "V", "A/D range high"), ("adc_bits", "-", "A/D resolution"),
-))
-SENSOR_LEN = len(SENSOR_SLOTS)
-BENCH_P = declare("P", "bench", "bench", tuple(
-    Slot(f"sens_{which}_{s.name}", s.unit, f"{which} sensor: {s.doc}")
-    for which in ("x", "p1", "p2") for s in SENSOR_SLOTS
-) + (
-    Slot("act_dac_vmin", "V", "D/A range low"), Slot("act_dac_vmax", "V", "D/A range high"),
-    Slot("act_dac_bits", "-", "D/A resolution"),
-    Slot("act_ma_per_v", "mA/V", "valve amplifier gain"),
-))
+_export("P_", BENCH_P)
 P_SENS_X = BENCH_P["sens_x_lo"]  # first entry of each sensor's SENSOR_LEN slots
 P_SENS_P1 = BENCH_P["sens_p1_lo"]
 P_SENS_P2 = BENCH_P["sens_p2_lo"]
-P_ACT = BENCH_P["act_dac_vmin"]  # first of the four actuator slots
+P_ACT = BENCH_P["act_dac_vmin"]  # first of the actuator's slots
+SENSOR_LEN = len(SENSOR_SLOTS)
 
 # ----------------------------------------------------------------------------- I (int64)
 SIM_I = declare("I", "sim", "sim", (
@@ -97,58 +87,21 @@ SIM_I = declare("I", "sim", "sim", (
     Slot("m", "", "integration steps per control period (sampled mode)"),
     Slot("log_every", "", "log every n-th step"),
     Slot("nsteps", "", "number of integration steps"),
-    Slot("sensors", "", "1: sampled measurements go through the sensor chain"),
-    Slot("actuator", "", "1: the command goes through the D/A (sampled mode)"),
-    Slot("delay", "", "computation delay in integration steps (sampled mode, 0..m)"),
-    Slot("key_x", "", "noise key of the displacement sensor (counter-based RNG)"),
-    Slot("key_p1", "", "noise key of the chamber-1 pressure sensor"),
-    Slot("key_p2", "", "noise key of the chamber-2 pressure sensor"),
     Slot("obs_disc", "", "sampled mode: 0 forward Euler; 1 the observer's own discrete step"),
     Slot("active", "", "rows of X the configured loop integrates (derived from the blocks)"),
 ))
 _export("I_", SIM_I)
 I_NXA = I_ACTIVE  # noqa: F821 (generated above)
 
-PLANT_I = declare("I", "plant", "plant", (
-    Slot("valve", "", "0: the plant input is Q_L; 1: the valve voltage through (3)-(4)"),
-    Slot("friction", "", "1: friction F_F enters the true plant"),
-    Slot("plant", "", "PLANT_LOAD_PRESSURE (5) or PLANT_TWO_CHAMBER"),
-    Slot("spool", "", "0: no spool dynamics; 1 or 2: first/second-order spool"),
-    Slot("endstop", "", "1: end stops at the stroke limits"),
-))
 _export("I_", PLANT_I)
-PLANT_LOAD_PRESSURE, PLANT_TWO_CHAMBER = codes("plant_model", ("load_pressure", "two_chamber"))
+_export("I_", BENCH_I)
 
 # ----------------------------------------------------------------------------- X (joint state)
-PLANT_X = declare("X", "plant", "plant", (
-    Slot("x1", "m", "position"), Slot("x2", "m/s", "velocity"),
-    Slot("x3", "Pa", "load pressure p_L"),
-))
 _export("X_", PLANT_X)
-PLANT_EXTRA_X = declare("X", "plant.extra", "plant", (
-    Slot("p1", "Pa", "chamber 1 pressure (two-chamber model; then x3 = p1 - p2)"),
-    Slot("p2", "Pa", "chamber 2 pressure (two-chamber model)"),
-    Slot("sp", "V", "spool: effective opening u_eff"),
-    Slot("dsp", "V/s", "spool: rate of the effective opening"),
-))
 _export("X_", PLANT_EXTRA_X)
 X_PLANT_EXTRA = X_P1  # noqa: F821 (generated above)
 
 NP, NI, NX, NA, NO = SIZE["P"], SIZE["I"], SIZE["X"], SIZE["A"], SIZE["O"]
-
-# ----------------------------------------------------------------------------- time signals
-# Each row of the signal table S is one term added to a channel:
-#   [channel, kind, a, b, c, d, e, f]
-SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, SIG_REF = codes(
-    "channel", ("delta1", "delta2", "load_force", "mu", "reference"))
-N_CHANNELS = 5
-SK_NONE, SK_CONST, SK_SINE, SK_STEP, SK_CHIRP, SK_RAMP = codes(
-    "signal_kind", ("none", "const", "sine", "step", "chirp", "ramp"))
-SIG_COLS = 8
-# evaluated signal vector (value of each channel, plus reference derivatives)
-SV = codes("sv", ("delta1", "delta2", "load_force", "mu", "yd", "dyd", "ddyd", "dddyd"))
-SV_DELTA1, SV_DELTA2, SV_FL, SV_MU, SV_YD, SV_DYD, SV_DDYD, SV_DDDYD = SV
-NSV = len(SV)
 
 # ----------------------------------------------------------------------------- memory (discrete)
 MEM = codes("mem", (

@@ -66,16 +66,17 @@ def slot(name: str, unit: str = "-", doc: str = "", default: float | None = None
 #: vector -> ((region, capacity, kind), ...) in offset order; kind 'shared' or 'component'.
 REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
     "P": (
-        ("sim", 3, "shared"),
+        ("sim", 2, "shared"),
         ("plant", 32, "shared"),
         ("design", 5, "shared"),
         ("controller.common", 4, "shared"),
         ("controller", 12, "component"),
         ("observer", 10, "component"),
-        ("bench", 28, "shared"),
+        ("bench", 29, "shared"),
     ),
     "I": (
-        ("sim", 12, "shared"),
+        ("sim", 6, "shared"),
+        ("bench", 6, "shared"),
         ("plant", 5, "shared"),
         ("controller.common", 8, "shared"),
         ("observer.common", 1, "shared"),

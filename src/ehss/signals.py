@@ -15,12 +15,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehss import _layout as L
 from ehss._jit import inline_law, law
+from ehss._slots import codes
 from ehss._validate import finite, nonnegative, positive
 from ehss.errors import ParameterError
 
 TWO_PI = 2.0 * math.pi
+
+# ----------------------------------------------------------------------------- the signal table
+# Each row of the signal table S is one term added to a channel:
+#   [channel, kind, a, b, c, d, e, f]   (what a, ..., f mean depends on the kind)
+SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, SIG_REF = codes(
+    "channel", ("delta1", "delta2", "load_force", "mu", "reference"))
+N_CHANNELS = 5
+SK_NONE, SK_CONST, SK_SINE, SK_STEP, SK_CHIRP, SK_RAMP = codes(
+    "signal_kind", ("none", "const", "sine", "step", "chirp", "ramp"))
+SIG_COLS = 8
+#: the evaluated signal vector: the value of each channel, then the reference's derivatives
+SV = codes("sv", ("delta1", "delta2", "load_force", "mu", "yd", "dyd", "ddyd", "dddyd"))
+SV_DELTA1, SV_DELTA2, SV_FL, SV_MU, SV_YD, SV_DYD, SV_DDYD, SV_DDDYD = SV
+NSV = len(SV)
 
 
 # fdlibm/musl kernel coefficients of sin and cos on [-pi/4, pi/4] (errors below 1 ulp there)
@@ -95,14 +109,14 @@ def other_term_values(kind, a, c3, c4, c5, c6, t):
     """Value and first three time derivatives of a signal term that is not a sine (kind,
     amplitude ``a`` and the kind's columns c3..c6 of its table row) at time t. Kept apart from
     the sine so that each compiled signal evaluation holds one sincos per kind, not two."""
-    if kind == L.SK_CONST:
+    if kind == SK_CONST:
         return a, 0.0, 0.0, 0.0
-    if kind == L.SK_STEP:  # a for t >= c3
+    if kind == SK_STEP:  # a for t >= c3
         return (a if t >= c3 else 0.0), 0.0, 0.0, 0.0
-    if kind == L.SK_RAMP:  # a (t - c3) for t >= c3
+    if kind == SK_RAMP:  # a (t - c3) for t >= c3
         on = t >= c3
         return (a * (t - c3) if on else 0.0), (a if on else 0.0), 0.0, 0.0
-    if kind == L.SK_CHIRP:  # f0 = c3, f1 = c4, start = c5, duration = c6
+    if kind == SK_CHIRP:  # f0 = c3, f1 = c4, start = c5, duration = c6
         tau = t - c5
         if tau >= 0.0 and tau <= c6:
             k = (c4 - c3) / c6
@@ -118,11 +132,11 @@ def other_term_values(kind, a, c3, c4, c5, c6, t):
 def add_term(sv, ch, v, d1, d2, d3):
     """Add one term's value to its channel of the signal vector, and for the reference its
     derivatives too."""
-    if ch == L.SIG_REF:
-        sv[L.SV_YD] += v
-        sv[L.SV_DYD] += d1
-        sv[L.SV_DDYD] += d2
-        sv[L.SV_DDDYD] += d3
+    if ch == SIG_REF:
+        sv[SV_YD] += v
+        sv[SV_DYD] += d1
+        sv[SV_DDYD] += d2
+        sv[SV_DDDYD] += d3
     else:
         sv[ch] += v
 
@@ -138,7 +152,7 @@ def eval_signals(S, t, sv, tmp):
     signature). The batch kernel of :mod:`ehss.simulation.lanes` evaluates the same functions
     in the same order, across scenarios.
     """
-    for i in range(L.NSV):
+    for i in range(NSV):
         sv[i] = 0.0
     last_f = -1.0
     last_p = 0.0
@@ -146,9 +160,9 @@ def eval_signals(S, t, sv, tmp):
     c = 0.0
     for r in range(S.shape[0]):
         kind = int(S[r, 1])
-        if kind == L.SK_NONE:
+        if kind == SK_NONE:
             continue
-        if kind == L.SK_SINE:
+        if kind == SK_SINE:
             f = S[r, 3]
             if f != last_f or S[r, 4] != last_p:
                 s, c = sincos_cycles(sine_cycles(f, S[r, 4], t))
@@ -166,7 +180,7 @@ def eval_signals_pair(S, ta, tb, sva, svb):
     """:func:`eval_signals` at two times in one pass over the table (``sva`` at ta, ``svb`` at
     tb): the same values, in the same order of accumulation, for half the table walking (the
     RK4 step needs t + dt/2 and t + dt)."""
-    for i in range(L.NSV):
+    for i in range(NSV):
         sva[i] = 0.0
         svb[i] = 0.0
     last_f = -1.0
@@ -177,10 +191,10 @@ def eval_signals_pair(S, ta, tb, sva, svb):
     cb = 0.0
     for r in range(S.shape[0]):
         kind = int(S[r, 1])
-        if kind == L.SK_NONE:
+        if kind == SK_NONE:
             continue
         a = S[r, 2]
-        if kind == L.SK_SINE:
+        if kind == SK_SINE:
             f = S[r, 3]
             if f != last_f or S[r, 4] != last_p:
                 sa, ca = sincos_cycles(sine_cycles(f, S[r, 4], ta))
@@ -215,7 +229,7 @@ class _Term:
     def __call__(self, t):
         return Signal((self,))(t)
 
-    def table(self, channel: int = L.SIG_REF) -> np.ndarray:
+    def table(self, channel: int = SIG_REF) -> np.ndarray:
         return Signal((self,)).table(channel)
 
     def derivatives(self, t) -> np.ndarray:
@@ -237,7 +251,7 @@ class Constant(_Term):
         object.__setattr__(self, "value", finite("Constant.value", self.value))
 
     def rows(self):
-        return [[L.SK_CONST, self.value, 0, 0, 0, 0, 0]]
+        return [[SK_CONST, self.value, 0, 0, 0, 0, 0]]
 
 
 @dataclass(frozen=True)
@@ -258,7 +272,7 @@ class Sine(_Term):
         object.__setattr__(self, "phase", finite("Sine.phase", self.phase))
 
     def rows(self):
-        return [[L.SK_SINE, self.amplitude, self.frequency, self.phase, 0, 0, 0]]
+        return [[SK_SINE, self.amplitude, self.frequency, self.phase, 0, 0, 0]]
 
 
 @dataclass(frozen=True)
@@ -274,7 +288,7 @@ class Step(_Term):
         object.__setattr__(self, "time", finite("Step.time", self.time))
 
     def rows(self):
-        return [[L.SK_STEP, self.amplitude, self.time, 0, 0, 0, 0]]
+        return [[SK_STEP, self.amplitude, self.time, 0, 0, 0, 0]]
 
 
 @dataclass(frozen=True)
@@ -290,7 +304,7 @@ class Ramp(_Term):
         object.__setattr__(self, "start", finite("Ramp.start", self.start))
 
     def rows(self):
-        return [[L.SK_RAMP, self.slope, self.start, 0, 0, 0, 0]]
+        return [[SK_RAMP, self.slope, self.start, 0, 0, 0, 0]]
 
 
 @dataclass(frozen=True)
@@ -313,7 +327,7 @@ class Chirp(_Term):
         object.__setattr__(self, "start", finite("Chirp.start", self.start))
 
     def rows(self):
-        return [[L.SK_CHIRP, self.amplitude, self.f0, self.f1, self.start, self.duration, 0]]
+        return [[SK_CHIRP, self.amplitude, self.f0, self.f1, self.start, self.duration, 0]]
 
 
 @dataclass(frozen=True)
@@ -349,7 +363,7 @@ class BandLimitedNoise(_Term):
         freqs = self.bandwidth * np.arange(1, n + 1) / n
         phases = rng.uniform(0.0, TWO_PI, n)
         amp = self.rms * math.sqrt(2.0 / n)  # each sine has RMS amp/sqrt(2)
-        return [[L.SK_SINE, amp, f, p, 0, 0, 0] for f, p in zip(freqs, phases, strict=True)]
+        return [[SK_SINE, amp, f, p, 0, 0, 0] for f, p in zip(freqs, phases, strict=True)]
 
 
 _TERM_TYPES = {c.__name__: c for c in (Constant, Sine, Step, Ramp, Chirp, BandLimitedNoise)}
@@ -379,10 +393,10 @@ class Signal:
     def rows(self, channel: int) -> list[list[float]]:
         return [[channel, *r] for term in self.terms for r in term.rows()]
 
-    def table(self, channel: int = L.SIG_REF) -> np.ndarray:
+    def table(self, channel: int = SIG_REF) -> np.ndarray:
         rows = self.rows(channel)
         if not rows:
-            return np.zeros((0, L.SIG_COLS))
+            return np.zeros((0, SIG_COLS))
         return np.asarray(rows, dtype=np.float64)
 
     def __call__(self, t):
@@ -391,14 +405,14 @@ class Signal:
 
     def derivatives(self, t) -> np.ndarray:
         """Array (4, len(t)) of the value and its first three derivatives."""
-        tab = self.table(L.SIG_REF)
+        tab = self.table(SIG_REF)
         ts = np.atleast_1d(np.asarray(t, dtype=float))
         out = np.zeros((4, ts.size))
-        sv = np.zeros(L.NSV)
+        sv = np.zeros(NSV)
         tmp = np.zeros(4)
         for i, ti in enumerate(ts):
             eval_signals(tab, ti, sv, tmp)
-            out[:, i] = sv[L.SV_YD : L.SV_DDDYD + 1]
+            out[:, i] = sv[SV_YD : SV_DDDYD + 1]
         if np.ndim(t) == 0:
             return out[:, 0]
         return out

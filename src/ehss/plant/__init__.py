@@ -7,21 +7,90 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ehss import _layout as L
+from ehss._slots import Slot, codes, declare
 from ehss._validate import choice, nonnegative, positive
 from ehss.errors import ParameterError
+from ehss.plant.model import DESIGN_P
 from ehss.plant.parameters import HydraulicParameters
 from ehss.plant.realistic import EndStops, Friction, SpoolDynamics, TwoChamberParameters
 from ehss.plant.signal_chain import (
+    ACTUATOR_SLOTS,
     BENCH_DISPLACEMENT_SENSOR,
     BENCH_PRESSURE_SENSOR_P1,
     BENCH_PRESSURE_SENSOR_P2,
     BENCH_VALVE_ACTUATOR,
+    SENSOR_SLOTS,
     Actuator,
     Sensor,
 )
 from ehss.plant.valve import valve_flow, valve_voltage
-from ehss.signals import Signal, as_signal
+from ehss.signals import SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, Signal, as_signal
+
+# ----------------------------------------------------------------------------- slots
+#: The true plant's parameters, as :meth:`Plant.pack` writes them (the laws read them at the
+#: ``ehss._layout.P_*`` constants generated from these names).
+PLANT_P = declare("P", "plant", "plant", (
+    Slot("th1", "m/(s^2 Pa)", "theta_1 = A_p/m of (5), true plant"),
+    Slot("th2", "1/s", "theta_2 = B_p/m of (5), true plant"),
+    Slot("th3", "Pa/m", "theta_3 = 4 beta_e A_p/V_t of (5), true plant"),
+    Slot("th4", "1/s", "theta_4 = 4 beta_e C_tl/V_t of (5), true plant"),
+    Slot("th5", "Pa s/m^3", "theta_5 = 4 beta_e/V_t of (5), true plant"),
+    Slot("mass", "kg", "true load mass m"),
+    Slot("ap", "m^2", "true effective area A_p"),
+    Slot("ps", "Pa", "supply pressure p_s"),
+    Slot("qr", "m^3/s", "rated flow Q_r"),
+    Slot("umax", "V", "maximum control voltage u_max"),
+    Slot("dpr", "Pa", "rated valve pressure drop Delta p_r"),
+    Slot("fc", "N", "Coulomb friction force F_c"),
+    Slot("fv", "N s/m", "viscous friction coefficient (beyond B_p)"),
+    Slot("fvs", "m/s", "velocity scale of the smoothed Coulomb sign tanh(v/v_s)"),
+    Slot("x1lim", "m", "|x1| limit (stroke)"),
+    Slot("x2lim", "m/s", "|x2| limit"),
+    Slot("x3lim", "Pa", "|x3| limit"),
+    Slot("beta", "Pa", "true effective bulk modulus beta_e (two-chamber model)"),
+    Slot("cil", "m^3/(s Pa)", "true internal leakage C_il (two-chamber model)"),
+    Slot("v0", "m^3", "chamber volume at the centred rod V_0"),
+    Slot("pr", "Pa", "return pressure p_r"),
+    Slot("cel", "m^3/(s Pa)", "external leakage C_el"),
+    Slot("kq", "m^3/(s V Pa^0.5)", "valve gain K_q = Q_r/(u_max sqrt(dp_r)) of the true valve"),
+    Slot("sp_tau", "s", "spool: first-order time constant"),
+    Slot("sp_w", "rad/s", "spool: second-order natural frequency"),
+    Slot("sp_z", "-", "spool: second-order damping"),
+    Slot("fs", "N", "static (breakaway) friction force F_s"),
+    Slot("fsv", "m/s", "Stribeck velocity v_s"),
+    Slot("xmin", "m", "end stop at the retracted end"),
+    Slot("xmax", "m", "end stop at the extended end"),
+    Slot("kstop", "N/m", "end-stop stiffness"),
+    Slot("cstop", "N s/m", "end-stop damping"),
+))
+
+#: The true plant's switches.
+PLANT_I = declare("I", "plant", "plant", (
+    Slot("valve", "", "0: the plant input is Q_L; 1: the valve voltage through (3)-(4)"),
+    Slot("friction", "", "1: friction F_F enters the true plant"),
+    Slot("plant", "", "PLANT_LOAD_PRESSURE (5) or PLANT_TWO_CHAMBER"),
+    Slot("spool", "", "0: no spool dynamics; 1 or 2: first/second-order spool"),
+    Slot("endstop", "", "1: end stops at the stroke limits"),
+))
+PLANT_LOAD_PRESSURE, PLANT_TWO_CHAMBER = codes("plant_model", ("load_pressure", "two_chamber"))
+
+#: The bench's signal chain (:class:`Bench`): three sensors (:data:`SENSOR_SLOTS` each), the
+#: valve command's D/A and amplifier, the computation delay.
+BENCH_P = declare("P", "bench", "bench", tuple(
+    Slot(f"sens_{which}_{s.name}", s.unit, f"{which} sensor: {s.doc}")
+    for which in ("x", "p1", "p2") for s in SENSOR_SLOTS
+) + tuple(Slot(f"act_{s.name}", s.unit, s.doc) for s in ACTUATOR_SLOTS) + (
+    Slot("delay", "s", "computation delay of the sampled controller"),
+))
+BENCH_I = declare("I", "bench", "bench", (
+    Slot("sensors", "", "1: sampled measurements go through the sensor chain"),
+    Slot("actuator", "", "1: the command goes through the D/A (sampled mode)"),
+    Slot("delay", "", "computation delay in integration steps (sampled mode, 0..m)"),
+    Slot("key_x", "", "noise key of the displacement sensor (counter-based RNG)"),
+    Slot("key_p1", "", "noise key of the chamber-1 pressure sensor"),
+    Slot("key_p2", "", "noise key of the chamber-2 pressure sensor"),
+))
+_PA, _IA, _DA, _BP, _BI = PLANT_P.at, PLANT_I.at, DESIGN_P.at, BENCH_P.at, BENCH_I.at
 
 MISMATCH_FIELDS = ("B_p", "beta_e", "C_il", "m", "A_p", "V_t")
 
@@ -80,10 +149,10 @@ class Uncertainty:
 
     def rows(self):
         return (
-            self.delta1.rows(L.SIG_DELTA1)
-            + self.delta2.rows(L.SIG_DELTA2)
-            + self.load_force.rows(L.SIG_FL)
-            + self.mu.rows(L.SIG_MU)
+            self.delta1.rows(SIG_DELTA1)
+            + self.delta2.rows(SIG_DELTA2)
+            + self.load_force.rows(SIG_FL)
+            + self.mu.rows(SIG_MU)
         )
 
 
@@ -154,43 +223,43 @@ class Plant:
     def pack(self, P, I):
         true = self.true_params
         nom = self.params
-        P[L.P_TH1 : L.P_TH5 + 1] = true.thetas
-        P[L.P_M_TH1 : L.P_M_TH5 + 1] = nom.thetas
-        P[L.P_MASS] = true.m
-        P[L.P_AP] = true.A_p
-        P[L.P_PS] = true.p_s
-        P[L.P_QR] = true.Q_r
-        P[L.P_UMAX] = true.u_max
-        P[L.P_DPR] = true.dp_r
-        P[L.P_BETA] = true.beta_e
-        P[L.P_CIL] = true.C_il
-        P[L.P_KQ] = true.valve_gain
-        P[L.P_V0] = self.chambers.resolved_V0(true.V_t)
-        P[L.P_PR] = self.chambers.p_r
-        P[L.P_CEL] = self.chambers.C_el
+        P[_PA.th1 : _PA.th5 + 1] = true.thetas
+        P[_DA.m_th1 : _DA.m_th5 + 1] = nom.thetas
+        P[_PA.mass] = true.m
+        P[_PA.ap] = true.A_p
+        P[_PA.ps] = true.p_s
+        P[_PA.qr] = true.Q_r
+        P[_PA.umax] = true.u_max
+        P[_PA.dpr] = true.dp_r
+        P[_PA.beta] = true.beta_e
+        P[_PA.cil] = true.C_il
+        P[_PA.kq] = true.valve_gain
+        P[_PA.v0] = self.chambers.resolved_V0(true.V_t)
+        P[_PA.pr] = self.chambers.p_r
+        P[_PA.cel] = self.chambers.C_el
         fr = self.friction
         if fr is not None:
-            P[L.P_FC] = fr.coulomb
-            P[L.P_FS] = fr.static
-            P[L.P_FSV] = fr.stribeck_velocity
-            P[L.P_FV] = fr.viscous
-            P[L.P_FVS] = fr.smoothing_velocity
-        I[L.I_FRICTION] = int(fr is not None)
+            P[_PA.fc] = fr.coulomb
+            P[_PA.fs] = fr.static
+            P[_PA.fsv] = fr.stribeck_velocity
+            P[_PA.fv] = fr.viscous
+            P[_PA.fvs] = fr.smoothing_velocity
+        I[_IA.friction] = int(fr is not None)
         if self.spool is not None:
-            P[L.P_SP_TAU] = self.spool.tau
-            P[L.P_SP_W] = self.spool.omega
-            P[L.P_SP_Z] = self.spool.zeta
-            I[L.I_SPOOL] = int(self.spool.order)
+            P[_PA.sp_tau] = self.spool.tau
+            P[_PA.sp_w] = self.spool.omega
+            P[_PA.sp_z] = self.spool.zeta
+            I[_IA.spool] = int(self.spool.order)
         if self.end_stops is not None:
             e = self.end_stops
-            P[L.P_XMIN], P[L.P_XMAX] = e.x_min, e.x_max
-            P[L.P_KSTOP], P[L.P_CSTOP] = e.stiffness, e.damping
-            I[L.I_ENDSTOP] = 1
-        P[L.P_X1LIM] = self.limits.stroke
-        P[L.P_X2LIM] = self.limits.velocity
-        P[L.P_X3LIM] = self.limits.pressure
-        I[L.I_VALVE] = 1 if self.input == "valve" else 0
-        I[L.I_PLANT] = L.PLANT_TWO_CHAMBER if self.model == "two_chamber" else 0
+            P[_PA.xmin], P[_PA.xmax] = e.x_min, e.x_max
+            P[_PA.kstop], P[_PA.cstop] = e.stiffness, e.damping
+            I[_IA.endstop] = 1
+        P[_PA.x1lim] = self.limits.stroke
+        P[_PA.x2lim] = self.limits.velocity
+        P[_PA.x3lim] = self.limits.pressure
+        I[_IA.valve] = 1 if self.input == "valve" else 0
+        I[_IA.plant] = PLANT_TWO_CHAMBER if self.model == "two_chamber" else 0
 
 
 @dataclass(frozen=True)
@@ -217,16 +286,16 @@ class Bench:
                 f"bench.delay = {self.delay!r} s exceeds the control period T_s = {Ts!r} s; "
                 "use a delay of at most one sample", field="bench.delay", value=self.delay,
             )
-        P[L.P_SENS_X : L.P_SENS_X + L.SENSOR_LEN] = self.displacement.to_array()
-        P[L.P_SENS_P1 : L.P_SENS_P1 + L.SENSOR_LEN] = self.pressure_1.to_array()
-        P[L.P_SENS_P2 : L.P_SENS_P2 + L.SENSOR_LEN] = self.pressure_2.to_array()
-        I[L.I_SENSORS] = 1
+        P[_BP.sens_x_lo : _BP.sens_x_lo + len(SENSOR_SLOTS)] = self.displacement.to_array()
+        P[_BP.sens_p1_lo : _BP.sens_p1_lo + len(SENSOR_SLOTS)] = self.pressure_1.to_array()
+        P[_BP.sens_p2_lo : _BP.sens_p2_lo + len(SENSOR_SLOTS)] = self.pressure_2.to_array()
+        I[_BI.sensors] = 1
         if self.actuator is not None:
-            P[L.P_ACT : L.P_ACT + 4] = self.actuator.to_array()
-            I[L.I_ACTUATOR] = 1
-        P[L.P_DELAY] = self.delay
-        I[L.I_DELAY] = int(round(self.delay / dt))
-        for idx, stream in ((L.I_KEY_X, 1), (L.I_KEY_P1, 2), (L.I_KEY_P2, 3)):
+            P[_BP.act_dac_vmin : _BP.act_dac_vmin + len(ACTUATOR_SLOTS)] = self.actuator.to_array()
+            I[_BI.actuator] = 1
+        P[_BP.delay] = self.delay
+        I[_BI.delay] = int(round(self.delay / dt))
+        for idx, stream in ((_BI.key_x, 1), (_BI.key_p1, 2), (_BI.key_p2, 3)):
             I[idx] = int(seed_state(seed, stream)[0].astype(np.int64))
 
 

@@ -21,10 +21,11 @@ they are what the simulator logs as the truth ``Delta1``, ``Delta2``.
 
 from __future__ import annotations
 
-from ehss import _layout as L
 from ehss._jit import inline_law, law
-from ehss.plant.model import accel, pressure_rate
+from ehss.plant import PLANT_I, PLANT_P, PLANT_TWO_CHAMBER
+from ehss.plant.model import DESIGN_P, PLANT_X, accel, pressure_rate
 from ehss.plant.realistic import (
+    PLANT_EXTRA_X,
     end_stop_force,
     friction_force,
     spool_first_order_deriv,
@@ -33,6 +34,10 @@ from ehss.plant.realistic import (
     valve_flows,
 )
 from ehss.plant.valve import flow_from_voltage
+from ehss.signals import SV_DELTA1, SV_DELTA2, SV_FL, SV_MU
+
+PA, IA, DA = PLANT_P.at, PLANT_I.at, DESIGN_P.at  # offsets (numba folds them to constants)
+XA, XE = PLANT_X.at, PLANT_EXTRA_X.at
 
 
 @inline_law
@@ -47,56 +52,56 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     (its derivative is dp1 - dp2, so it stays equal to p1 - p2). Optional spool dynamics between
     the command and the effective opening, Coulomb + Stribeck + viscous friction and end stops.
     """
-    x1 = X[L.X_X1]
-    x2 = X[L.X_X2]
-    x3 = X[L.X_X3]
+    x1 = X[XA.x1]
+    x2 = X[XA.x2]
+    x3 = X[XA.x3]
     # valve opening
     u_eff = u_cmd
-    spool = I[L.I_SPOOL]
+    spool = I[IA.spool]
     if spool == 1:
-        u_eff = X[L.X_SP]
-        dX[L.X_SP] = spool_first_order_deriv(u_eff, u_cmd, P[L.P_SP_TAU], P[L.P_UMAX])
+        u_eff = X[XE.sp]
+        dX[XE.sp] = spool_first_order_deriv(u_eff, u_cmd, P[PA.sp_tau], P[PA.umax])
     elif spool == 2:
-        u_eff = X[L.X_SP]
-        dX[L.X_SP], dX[L.X_DSP] = spool_second_order_deriv(
-            u_eff, X[L.X_DSP], u_cmd, P[L.P_SP_W], P[L.P_SP_Z], P[L.P_UMAX]
+        u_eff = X[XE.sp]
+        dX[XE.sp], dX[XE.dsp] = spool_second_order_deriv(
+            u_eff, X[XE.dsp], u_cmd, P[PA.sp_w], P[PA.sp_z], P[PA.umax]
         )
     # forces beyond (5): load, friction, end stops
-    F = sv[L.SV_FL]
-    if I[L.I_FRICTION] == 1:
-        F += friction_force(x2, P[L.P_FC], P[L.P_FS], P[L.P_FSV], P[L.P_FV], P[L.P_FVS])
-    if I[L.I_ENDSTOP] == 1:
-        F += end_stop_force(x1, x2, P[L.P_XMIN], P[L.P_XMAX], P[L.P_KSTOP], P[L.P_CSTOP])
-    dX[L.X_X1] = x2
-    a = accel(P[L.P_TH1], P[L.P_TH2], x2, x3) + sv[L.SV_DELTA1] + sv[L.SV_MU]  # (5)
+    F = sv[SV_FL]
+    if I[IA.friction] == 1:
+        F += friction_force(x2, P[PA.fc], P[PA.fs], P[PA.fsv], P[PA.fv], P[PA.fvs])
+    if I[IA.endstop] == 1:
+        F += end_stop_force(x1, x2, P[PA.xmin], P[PA.xmax], P[PA.kstop], P[PA.cstop])
+    dX[XA.x1] = x2
+    a = accel(P[PA.th1], P[PA.th2], x2, x3) + sv[SV_DELTA1] + sv[SV_MU]  # (5)
     if F != 0.0:  # skips a division per stage in the paper's study (no force terms)
-        a -= F / P[L.P_MASS]
-    dX[L.X_X2] = a
-    if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
-        p1 = X[L.X_P1]
-        p2 = X[L.X_P2]
-        Q1, Q2 = valve_flows(u_eff, p1, p2, P[L.P_PS], P[L.P_PR], P[L.P_KQ])
+        a -= F / P[PA.mass]
+    dX[XA.x2] = a
+    if I[IA.plant] == PLANT_TWO_CHAMBER:
+        p1 = X[XE.p1]
+        p2 = X[XE.p2]
+        Q1, Q2 = valve_flows(u_eff, p1, p2, P[PA.ps], P[PA.pr], P[PA.kq])
         dp1, dp2 = two_chamber_deriv(
-            x1, x2, p1, p2, Q1, Q2, P[L.P_AP], P[L.P_BETA], P[L.P_V0], P[L.P_CIL], P[L.P_CEL]
+            x1, x2, p1, p2, Q1, Q2, P[PA.ap], P[PA.beta], P[PA.v0], P[PA.cil], P[PA.cel]
         )
-        d2 = sv[L.SV_DELTA2]  # a lumped pressure-rate disturbance, split over the chambers
-        dX[L.X_P1] = dp1 + 0.5 * d2
-        dX[L.X_P2] = dp2 - 0.5 * d2
-        dX[L.X_X3] = dX[L.X_P1] - dX[L.X_P2]
+        d2 = sv[SV_DELTA2]  # a lumped pressure-rate disturbance, split over the chambers
+        dX[XE.p1] = dp1 + 0.5 * d2
+        dX[XE.p2] = dp2 - 0.5 * d2
+        dX[XA.x3] = dX[XE.p1] - dX[XE.p2]
         return 0.5 * (Q1 + Q2)
-    if I[L.I_VALVE] == 1:
-        Qa = flow_from_voltage(u_eff, x3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
+    if I[IA.valve] == 1:
+        Qa = flow_from_voltage(u_eff, x3, P[PA.ps], P[PA.qr], P[PA.umax], P[PA.dpr])
     else:
         Qa = Q_cmd
-    dX[L.X_X3] = pressure_rate(P[L.P_TH3], P[L.P_TH4], x2, x3) + P[L.P_TH5] * Qa + sv[L.SV_DELTA2]
+    dX[XA.x3] = pressure_rate(P[PA.th3], P[PA.th4], x2, x3) + P[PA.th5] * Qa + sv[SV_DELTA2]
     return Qa
 
 
 @law
 def lumped_uncertainty(X, dX, Q_L, P):
     """(Delta_1, Delta_2) relative to the nominal design model, from the true derivative dX."""
-    x2 = X[L.X_X2]
-    x3 = X[L.X_X3]
-    d1 = dX[L.X_X2] - accel(P[L.P_M_TH1], P[L.P_M_TH2], x2, x3)
-    d2 = dX[L.X_X3] - (pressure_rate(P[L.P_M_TH3], P[L.P_M_TH4], x2, x3) + P[L.P_M_TH5] * Q_L)
+    x2 = X[XA.x2]
+    x3 = X[XA.x3]
+    d1 = dX[XA.x2] - accel(P[DA.m_th1], P[DA.m_th2], x2, x3)
+    d2 = dX[XA.x3] - (pressure_rate(P[DA.m_th3], P[DA.m_th4], x2, x3) + P[DA.m_th5] * Q_L)
     return d1, d2

@@ -17,6 +17,19 @@ its own terms after them, in its own order.
 from __future__ import annotations
 
 from ehss._jit import law
+from ehss._slots import Slot, declare
+
+#: The states of (5), the first rows of the joint state X.
+PLANT_X = declare("X", "plant", "plant", (
+    Slot("x1", "m", "position"), Slot("x2", "m/s", "velocity"),
+    Slot("x3", "Pa", "load pressure p_L"),
+))
+
+#: theta of the nominal design model (5), which the controllers and observers use.
+DESIGN_P = declare("P", "design", "design model", tuple(
+    Slot(f"m_th{i}", u, f"theta_{i} of the nominal design model (5) (controllers, observers)")
+    for i, u in enumerate(("m/(s^2 Pa)", "1/s", "Pa/m", "1/s", "Pa s/m^3"), start=1)
+))
 
 
 @law

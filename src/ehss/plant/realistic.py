@@ -38,34 +38,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 from numba import njit
 
+from ehss._slots import Slot, declare
 from ehss._validate import finite, nonnegative, positive
 from ehss.errors import ParameterError
 
 __all__ = [
-    "END_STOP_DAMPING",
-    "END_STOP_SIZE",
-    "END_STOP_STIFFNESS",
-    "END_STOP_X_MAX",
-    "END_STOP_X_MIN",
-    "FRICTION_COULOMB",
-    "FRICTION_SIZE",
-    "FRICTION_SMOOTHING_VELOCITY",
-    "FRICTION_STATIC",
-    "FRICTION_STRIBECK_VELOCITY",
-    "FRICTION_VISCOUS",
-    "SPOOL_OMEGA",
-    "SPOOL_ORDER",
-    "SPOOL_SIZE",
-    "SPOOL_TAU",
-    "SPOOL_U_MAX",
-    "SPOOL_ZETA",
-    "TWO_CHAMBER_C_EL",
-    "TWO_CHAMBER_P_R",
-    "TWO_CHAMBER_SIZE",
-    "TWO_CHAMBER_V0",
+    "PLANT_EXTRA_X",
     "V_MIN_FRACTION",
     "EndStops",
     "Friction",
@@ -74,7 +54,6 @@ __all__ = [
     "chamber_volumes",
     "end_stop_force",
     "friction_force",
-    "spool_deriv_packed",
     "spool_first_order_deriv",
     "spool_opening",
     "spool_second_order_deriv",
@@ -88,34 +67,13 @@ _SQRT2 = math.sqrt(2.0)
 #: (the rod would have to pass the cylinder head; end stops keep it away).
 V_MIN_FRACTION = 1e-3
 
-# TwoChamberParameters.to_array() layout
-TWO_CHAMBER_V0 = 0  # chamber volume at the centred rod V0 [m^3]
-TWO_CHAMBER_P_R = 1  # return (tank) pressure p_r [Pa]
-TWO_CHAMBER_C_EL = 2  # external leakage coefficient C_el [m^3/(s Pa)]
-TWO_CHAMBER_SIZE = 3
-
-# SpoolDynamics.to_array() layout
-SPOOL_ORDER = 0  # 1 or 2, stored as a float
-SPOOL_TAU = 1  # first-order time constant tau = 1/(2 pi f_bw) [s]
-SPOOL_OMEGA = 2  # second-order natural frequency omega = 2 pi f_bw [rad/s]
-SPOOL_ZETA = 3  # second-order damping ratio [-]
-SPOOL_U_MAX = 4  # saturation of the effective opening [V]
-SPOOL_SIZE = 5
-
-# Friction.to_array() layout
-FRICTION_COULOMB = 0  # F_c [N]
-FRICTION_STATIC = 1  # F_s [N]
-FRICTION_STRIBECK_VELOCITY = 2  # v_s [m/s]
-FRICTION_VISCOUS = 3  # B_v [N s/m], in addition to B_p of (1)
-FRICTION_SMOOTHING_VELOCITY = 4  # v_eps [m/s]
-FRICTION_SIZE = 5
-
-# EndStops.to_array() layout
-END_STOP_X_MIN = 0  # lower stroke limit [m]
-END_STOP_X_MAX = 1  # upper stroke limit [m]
-END_STOP_STIFFNESS = 2  # k_stop [N/m]
-END_STOP_DAMPING = 3  # c_stop [N s/m]
-END_STOP_SIZE = 4
+#: The states this module's models add to the joint state X (after the plant's x1, x2, x3).
+PLANT_EXTRA_X = declare("X", "plant.extra", "plant", (
+    Slot("p1", "Pa", "chamber 1 pressure (two-chamber model; then x3 = p1 - p2)"),
+    Slot("p2", "Pa", "chamber 2 pressure (two-chamber model)"),
+    Slot("sp", "V", "spool: effective opening u_eff"),
+    Slot("dsp", "V/s", "spool: rate of the effective opening"),
+))
 
 
 # ----------------------------------------------------------------------------- valve
@@ -249,18 +207,6 @@ def spool_second_order_deriv(u_eff, du_eff, u_cmd, omega, zeta, u_max):
     return _stop_rate(u_eff, du_eff, u_max), acc
 
 
-@njit(cache=True)
-def spool_deriv_packed(u_eff, du_eff, u_cmd, spool):
-    """Spool rates ``(d u_eff, d du_eff)`` for a ``SpoolDynamics.to_array()`` vector; for the
-    first-order spool the second rate is 0 (``du_eff`` unused)."""
-    u_max = spool[SPOOL_U_MAX]
-    if spool[SPOOL_ORDER] == 1.0:
-        return spool_first_order_deriv(u_eff, u_cmd, spool[SPOOL_TAU], u_max), 0.0
-    return spool_second_order_deriv(
-        u_eff, du_eff, u_cmd, spool[SPOOL_OMEGA], spool[SPOOL_ZETA], u_max
-    )
-
-
 # ----------------------------------------------------------------------------- friction
 @njit(cache=True)
 def friction_force(v, Fc, Fs, vs, Bv, v_eps):
@@ -337,13 +283,6 @@ class TwoChamberParameters:
             )
         return positive("V_t", V_t, "m^3") / 2.0
 
-    def to_array(self, V_t: float | None = None) -> np.ndarray:
-        """Pack into a float64 vector (layout: ``TWO_CHAMBER_*``); ``V_t`` resolves ``V0=None``."""
-        a = np.empty(TWO_CHAMBER_SIZE)
-        a[TWO_CHAMBER_V0] = self.resolved_V0(V_t)
-        a[TWO_CHAMBER_P_R] = self.p_r
-        a[TWO_CHAMBER_C_EL] = self.C_el
-        return a
 
 
 @dataclass(frozen=True)
@@ -389,19 +328,15 @@ class SpoolDynamics:
         """Second-order natural frequency 2 pi f_bw [rad/s]."""
         return 2.0 * math.pi * self.bandwidth_hz
 
-    def to_array(self) -> np.ndarray:
-        """Pack into a float64 vector (layout: ``SPOOL_*``)."""
-        a = np.empty(SPOOL_SIZE)
-        a[SPOOL_ORDER] = self.order
-        a[SPOOL_TAU] = self.tau
-        a[SPOOL_OMEGA] = self.omega
-        a[SPOOL_ZETA] = self.zeta
-        a[SPOOL_U_MAX] = self.u_max
-        return a
 
     def deriv(self, u_eff: float, du_eff: float, u_cmd: float) -> tuple[float, float]:
-        """Spool rates; see :func:`spool_deriv_packed`."""
-        a, b = spool_deriv_packed(float(u_eff), float(du_eff), float(u_cmd), self.to_array())
+        """Spool rates ``(d u_eff, d du_eff)`` (:func:`spool_first_order_deriv`,
+        :func:`spool_second_order_deriv`); for the first-order spool the second is 0."""
+        if self.order == 1:
+            return float(spool_first_order_deriv(float(u_eff), float(u_cmd), self.tau,
+                                                 self.u_max)), 0.0
+        a, b = spool_second_order_deriv(float(u_eff), float(du_eff), float(u_cmd), self.omega,
+                                        self.zeta, self.u_max)
         return float(a), float(b)
 
 
@@ -452,15 +387,6 @@ class Friction:
             positive("smoothing_velocity", self.smoothing_velocity, "m/s"),
         )
 
-    def to_array(self) -> np.ndarray:
-        """Pack into a float64 vector (layout: ``FRICTION_*``)."""
-        a = np.empty(FRICTION_SIZE)
-        a[FRICTION_COULOMB] = self.coulomb
-        a[FRICTION_STATIC] = self.static
-        a[FRICTION_STRIBECK_VELOCITY] = self.stribeck_velocity
-        a[FRICTION_VISCOUS] = self.viscous
-        a[FRICTION_SMOOTHING_VELOCITY] = self.smoothing_velocity
-        return a
 
     def force(self, v: float) -> float:
         """Friction force at velocity v [m/s] [N]; see :func:`friction_force`."""
@@ -510,14 +436,6 @@ class EndStops:
         object.__setattr__(self, "stiffness", positive("stiffness", self.stiffness, "N/m"))
         object.__setattr__(self, "damping", nonnegative("damping", self.damping, "N s/m"))
 
-    def to_array(self) -> np.ndarray:
-        """Pack into a float64 vector (layout: ``END_STOP_*``)."""
-        a = np.empty(END_STOP_SIZE)
-        a[END_STOP_X_MIN] = self.x_min
-        a[END_STOP_X_MAX] = self.x_max
-        a[END_STOP_STIFFNESS] = self.stiffness
-        a[END_STOP_DAMPING] = self.damping
-        return a
 
     def force(self, x1: float, x2: float) -> float:
         """End-stop force [N] at position x1 [m], velocity x2 [m/s]."""

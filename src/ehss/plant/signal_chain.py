@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ehss._slots import Slot
 from ehss._validate import finite, nonnegative
 from ehss.errors import ParameterError
 
@@ -131,23 +132,28 @@ STATUS_WIRE_BREAK = 1
 STATUS_OVER_RANGE = 2
 STATUS_INVALID = 3  # non-finite value, noise or current
 
-# Sensor.to_array() layout (float64)
-SENSOR_LO = 0  # lower range value [SI], 4 mA
-SENSOR_HI = 1  # upper range value [SI], 20 mA
-SENSOR_GAIN_ERROR = 2  # relative gain error [-]
-SENSOR_OFFSET_ERROR = 3  # offset error [SI]
-SENSOR_NOISE_STD = 4  # noise standard deviation referred to the input [SI]
-SENSOR_ADC_VMIN = 5  # A/D input range [V]
-SENSOR_ADC_VMAX = 6
-SENSOR_ADC_BITS = 7  # A/D resolution [bits], stored as a float
-SENSOR_SIZE = 8
+#: one sensor's parameters, in the order of :meth:`Sensor.to_array` (the bench declares three)
+SENSOR_SLOTS = tuple(Slot(n, u, d) for n, u, d in (
+    ("lo", "SI", "measured value at 4 mA (lower range value)"),
+    ("hi", "SI", "measured value at 20 mA (upper range value)"),
+    ("gain_error", "-", "relative gain error"), ("offset_error", "SI", "offset error"),
+    ("noise_std", "SI", "noise standard deviation referred to the input"),
+    ("adc_vmin", "V", "A/D input range, low"), ("adc_vmax", "V", "A/D input range, high"),
+    ("adc_bits", "-", "A/D resolution [bits], stored as a float"),
+))
+(SENSOR_LO, SENSOR_HI, SENSOR_GAIN_ERROR, SENSOR_OFFSET_ERROR, SENSOR_NOISE_STD,
+ SENSOR_ADC_VMIN, SENSOR_ADC_VMAX, SENSOR_ADC_BITS) = range(len(SENSOR_SLOTS))
+SENSOR_SIZE = len(SENSOR_SLOTS)
 
-# Actuator.to_array() layout (float64)
-ACTUATOR_DAC_VMIN = 0  # D/A output range [V]
-ACTUATOR_DAC_VMAX = 1
-ACTUATOR_DAC_BITS = 2  # D/A resolution [bits], stored as a float
-ACTUATOR_MA_PER_V = 3  # valve conditioning gain [mA/V]
-ACTUATOR_SIZE = 4
+#: the valve command's D/A and amplifier, in the order of :meth:`Actuator.to_array`
+ACTUATOR_SLOTS = tuple(Slot(n, u, d) for n, u, d in (
+    ("dac_vmin", "V", "D/A output range, low"), ("dac_vmax", "V", "D/A output range, high"),
+    ("dac_bits", "-", "D/A resolution [bits], stored as a float"),
+    ("ma_per_v", "mA/V", "valve amplifier (conditioning) gain"),
+))
+ACTUATOR_DAC_VMIN, ACTUATOR_DAC_VMAX, ACTUATOR_DAC_BITS, ACTUATOR_MA_PER_V = range(
+    len(ACTUATOR_SLOTS))
+ACTUATOR_SIZE = len(ACTUATOR_SLOTS)
 
 
 # ----------------------------------------------------------------------------- transmitter

@@ -54,6 +54,7 @@ from ehss.plant.signal_chain import actuate, sense
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
+from ehss.simulation import rk4
 from ehss.simulation.dispatch import controller_dispatch, observer_dispatch
 
 CI = COMMON_I.at
@@ -276,24 +277,25 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
 
 @law
 def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
-    """One RK4 step of the plant states alone under the held command (Qh [m^3/s], uh [V]);
-    ``k1`` must hold the plant derivative at the start of the step, svh/sv1 the signals at
-    t + dt/2 and t + dt. Observer and controller states are left as they are."""
+    """One RK4 step (:mod:`ehss.simulation.rk4`) of the plant states alone under the held
+    command (Qh [m^3/s], uh [V]); ``k1`` must hold the plant derivative at the start of the
+    step, svh/sv1 the signals at t + dt/2 and t + dt. Observer and controller states are left
+    as they are."""
     for i in range(L.NX):
         Xt[i] = X[i]
-    for s in range(1, 4):
+    for s in range(1, rk4.STAGES):
         kp = k1 if s == 1 else (k2 if s == 2 else k3)
         ks = k2 if s == 1 else (k3 if s == 2 else k4)
-        h = 0.5 * dt if s < 3 else dt
+        h = rk4.stage_offset(s, dt)
         for i in range(X_OBS):
-            Xt[i] = X[i] + h * kp[i]
+            Xt[i] = rk4.stage_input(X[i], h, kp[i])
         for i in range(L.X_PLANT_EXTRA, L.NX):
-            Xt[i] = X[i] + h * kp[i]
+            Xt[i] = rk4.stage_input(X[i], h, kp[i])
         plant_deriv(Xt, Qh, uh, svh if s < 3 else sv1, P, I, ks)
     for i in range(X_OBS):
-        X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
     for i in range(L.X_PLANT_EXTRA, L.NX):
-        X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
 
 
 @inline_law
@@ -301,7 +303,7 @@ def advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
     """The plant-only step of sampled mode (and of :class:`ehss.realtime.SimulatedBench`): the
     signals at t + dt/2 and t + dt, then :func:`plant_step` under the held command; ``k1`` holds
     the plant derivative at t."""
-    eval_signals_pair(S, t + 0.5 * dt, t + dt, svh, sv1)
+    eval_signals_pair(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh, sv1)
     plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
 
 
@@ -356,23 +358,32 @@ def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
 
 
 @inline_law
+def beyond_limits(x1, x2, x3, x1lim, x2lim, x3lim):
+    """Whether a plant state is past its physical limit (the post-step check's ST_LIMIT).
+    ``|`` rather than ``or``: no branches, so the lane kernel's screen vectorises it."""
+    return (abs(x1) > x1lim) | (abs(x2) > x2lim) | (abs(x3) > x3lim)
+
+
+@inline_law
+def at_barrier(z1, kb):
+    """Whether |z_1| has reached the barrier k_b (k_b > 0: a barrier is configured)."""
+    return (kb > 0.0) & (z1 >= kb)
+
+
+@inline_law
 def check(X, t, sv, P, I, stats, nxa):
     """Post-step checks on the first ``nxa`` (active) states; returns a status code and updates
     the violation counters."""
     for i in range(nxa):
         if not math.isfinite(X[i]):
             return L.ST_NONFINITE
-    if (
-        abs(X[L.X_X1]) > P[L.P_X1LIM]
-        or abs(X[L.X_X2]) > P[L.P_X2LIM]
-        or abs(X[L.X_X3]) > P[L.P_X3LIM]
-    ):
+    if beyond_limits(X[L.X_X1], X[L.X_X2], X[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
+                     P[L.P_X3LIM]):
         return L.ST_LIMIT
     z1 = abs(X[L.X_X1] - sv[L.SV_YD])
     if z1 > stats[L.S_MAXZ1]:
         stats[L.S_MAXZ1] = z1
-    kb = P[CP.kb]
-    if kb > 0.0 and z1 >= kb:
+    if at_barrier(z1, P[CP.kb]):
         if stats[L.S_NVIOL] == 0.0:
             stats[L.S_FIRSTVIOL] = t
         stats[L.S_NVIOL] += 1.0
@@ -421,25 +432,26 @@ def workspace() -> np.ndarray:
 
 
 @inline_law
-def _axpy(Xt, X, h, k, full):
-    """Xt = X + h k over the plant and observer blocks, or all of X when ``full``. Fixed loop
-    bounds let LLVM unroll and vectorise; entries of absent blocks have k = 0."""
+def _stage_input(Xt, X, h, k, full):
+    """Xt = X + h k (:func:`ehss.simulation.rk4.stage_input`) over the plant and observer
+    blocks, or all of X when ``full``. Fixed loop bounds let LLVM unroll and vectorise; entries
+    of absent blocks have k = 0."""
     if full:
         for i in range(L.NX):
-            Xt[i] = X[i] + h * k[i]
+            Xt[i] = rk4.stage_input(X[i], h, k[i])
     else:
         for i in range(X_CTRL):
-            Xt[i] = X[i] + h * k[i]
+            Xt[i] = rk4.stage_input(X[i], h, k[i])
 
 
 @inline_law
 def _rk4_update(X, dt, k1, k2, k3, k4, full):
     if full:
         for i in range(L.NX):
-            X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
     else:
         for i in range(X_CTRL):
-            X[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
 
 
 #: What a compiled copy of :func:`run_template` runs: SAMPLED_MODE = 0 the continuous loop,
@@ -533,8 +545,9 @@ def run_template(t0, X, S, P, I, log, stats, W):
                 break
             advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
         else:
-            # classical RK4; one call site for the four stages keeps the inlined kernel small
-            for s in range(4):
+            # classical RK4 (ehss.simulation.rk4); one call site for the four stages keeps the
+            # inlined kernel small
+            for s in range(rk4.STAGES):
                 Xs = Xt
                 if s == 0:
                     Xs = X
@@ -542,17 +555,18 @@ def run_template(t0, X, S, P, I, log, stats, W):
                     svs = sv0
                     ks = k1
                 elif s == 1:
-                    eval_signals_pair(S, t + 0.5 * dt, t + dt, svh, sv1)
-                    _axpy(Xt, X, 0.5 * dt, k1, full)
-                    ti = t + 0.5 * dt
+                    eval_signals_pair(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt),
+                                      svh, sv1)
+                    _stage_input(Xt, X, rk4.stage_offset(1, dt), k1, full)
+                    ti = t + rk4.stage_offset(1, dt)
                     svs = svh
                     ks = k2
                 elif s == 2:
-                    _axpy(Xt, X, 0.5 * dt, k2, full)
+                    _stage_input(Xt, X, rk4.stage_offset(2, dt), k2, full)
                     ks = k3
                 else:
-                    _axpy(Xt, X, dt, k3, full)
-                    ti = t + dt
+                    _stage_input(Xt, X, rk4.stage_offset(3, dt), k3, full)
+                    ti = t + rk4.stage_offset(3, dt)
                     svs = sv1
                     ks = k4
                 closed_loop_rhs(ti, Xs, svs, Pt, It, mem, ks, aux, inj, io)

@@ -69,7 +69,10 @@ from ehss._jit import inline_law
 from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
 from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
+from ehss.simulation import rk4
 from ehss.simulation.kernel import (
+    at_barrier,
+    beyond_limits,
     check,
     closed_loop_rhs,
     controller_project,
@@ -381,20 +384,16 @@ def _build(key: tuple):
             for j in range(nlanes(B, BROWS)):
                 kv = B[(R_K + i) * LANES + j]
                 B[(rk + i) * LANES + j] = kv
-                B[(R_XS + i) * LANES + j] = B[(R_X + i) * LANES + j] + h * kv
+                B[(R_XS + i) * LANES + j] = rk4.stage_input(B[(R_X + i) * LANES + j], h, kv)
 
     @inline_law
     def update(B, dt):
-        """The RK4 update of X, in the kernel's order of operations."""
-        c = dt / 6.0
+        """The RK4 update of X (:func:`ehss.simulation.rk4.increment`)."""
         for i in LIVE:
             for j in range(nlanes(B, BROWS)):
-                B[(R_X + i) * LANES + j] += c * (
-                    B[(R_K1 + i) * LANES + j]
-                    + 2.0 * B[(R_K2 + i) * LANES + j]
-                    + 2.0 * B[(R_K3 + i) * LANES + j]
-                    + B[(R_K4 + i) * LANES + j]
-                )
+                B[(R_X + i) * LANES + j] += rk4.increment(
+                    dt, B[(R_K1 + i) * LANES + j], B[(R_K2 + i) * LANES + j],
+                    B[(R_K3 + i) * LANES + j], B[(R_K4 + i) * LANES + j])
 
     @inline_law
     def remember_lanes(t, B):
@@ -408,8 +407,9 @@ def _build(key: tuple):
     @njit(**_JIT)
     def screen(B):
         """Vectorised part of the post-step check: running max |z1| and whether a lane may
-        have failed (non-finite state, a state past its limit, |z1| >= k_b); returns the
-        number of flagged lanes, which :func:`ehss.simulation.kernel._check` then examines."""
+        have failed (non-finite state, a state past its limit, |z1| >= k_b: the kernel's own
+        predicates); returns the number of flagged lanes, which
+        :func:`ehss.simulation.kernel.check` then examines."""
         count = 0  # an integer sum: LLVM vectorises it (a float sum it may not reorder)
         for j in range(LANES):
             nan = 0.0
@@ -419,17 +419,15 @@ def _build(key: tuple):
             z1 = abs(x1 - B[(R_SV + L.SV_YD) * LANES + j])
             kb = B[(R_P + CP.kb) * LANES + j]
             # | not 'or': no short-circuit branches, so the loop vectorises
-            broken = (
-                (nan != 0.0)
-                | (abs(x1) > B[(R_P + L.P_X1LIM) * LANES + j])
-                | (abs(B[(R_X + L.X_X2) * LANES + j]) > B[(R_P + L.P_X2LIM) * LANES + j])
-                | (abs(B[(R_X + L.X_X3) * LANES + j]) > B[(R_P + L.P_X3LIM) * LANES + j])
-            )
+            broken = (nan != 0.0) | beyond_limits(
+                x1, B[(R_X + L.X_X2) * LANES + j], B[(R_X + L.X_X3) * LANES + j],
+                B[(R_P + L.P_X1LIM) * LANES + j], B[(R_P + L.P_X2LIM) * LANES + j],
+                B[(R_P + L.P_X3LIM) * LANES + j])
             m = B[R_MAXZ1 * LANES + j]
             # as _check: the max is not updated by a step that ends the run as broken
             whole = not broken
             B[R_MAXZ1 * LANES + j] = z1 if (z1 > m) & whole else m
-            bad = broken | ((kb > 0.0) & (z1 >= kb))
+            bad = broken | at_barrier(z1, kb)
             B[R_FLAG * LANES + j] = 1.0 if bad else 0.0
             count += 1 if bad else 0
         return count
@@ -538,14 +536,15 @@ def _build(key: tuple):
             if k == n:
                 break
             remember_lanes(t, B)
-            signals(t + 0.5 * dt, B)
-            keep_advance(B, R_K1, 0.5 * dt)
-            stage(t + 0.5 * dt, B)
-            keep_advance(B, R_K2, 0.5 * dt)
-            stage(t + 0.5 * dt, B)
-            keep_advance(B, R_K3, dt)
-            signals(t + dt, B)
-            stage(t + dt, B)
+            # the stages of ehss.simulation.rk4, as the kernel's continuous loop takes them
+            signals(t + rk4.stage_offset(1, dt), B)
+            keep_advance(B, R_K1, rk4.stage_offset(1, dt))
+            stage(t + rk4.stage_offset(1, dt), B)
+            keep_advance(B, R_K2, rk4.stage_offset(2, dt))
+            stage(t + rk4.stage_offset(2, dt), B)
+            keep_advance(B, R_K3, rk4.stage_offset(3, dt))
+            signals(t + rk4.stage_offset(3, dt), B)
+            stage(t + rk4.stage_offset(3, dt), B)
             keep(B, R_K4)
             update(B, dt)
             clamp(B)

@@ -97,6 +97,12 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     return Qa
 
 
+plant_deriv_call = law(plant_deriv.py_func)
+""":func:`plant_deriv` compiled as a function of its own, not inlined: what the sampled-data loop
+calls once a step (so that loop does not compile a second inlined copy of the plant) and what
+:class:`ehss.realtime.SimulatedBench` calls from Python."""
+
+
 @law
 def lumped_uncertainty(X, dX, Q_L, P):
     """(Delta_1, Delta_2) relative to the nominal design model, from the true derivative dX."""

@@ -28,10 +28,10 @@ from ehss._version import __version__
 from ehss.controllers.base import TERMS
 from ehss.errors import ParameterError
 from ehss.observers.base import EST
-from ehss.plant.dynamics import plant_deriv
+from ehss.plant.dynamics import plant_deriv_call
 from ehss.signals import eval_signals
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import WS, advance_plant_call, sample_sensors, workspace
+from ehss.simulation.kernel import WS, advance_plant, sample_sensors, workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 
@@ -153,8 +153,8 @@ class SimulatedBench:
                 eval_signals(self.S, t, sv0, tmp)
             else:  # carried over from the previous step, as the simulator does
                 sv0[:] = sv1
-            plant_deriv(self.X, self._Q, self._u, sv0, self.P, self.I, k1)
-            advance_plant_call(self.S, t, dt, self.X, self._Q, self._u, svh, sv1, self.P, self.I,
+            plant_deriv_call(self.X, self._Q, self._u, sv0, self.P, self.I, k1)
+            advance_plant(self.S, t, dt, self.X, self._Q, self._u, svh, sv1, self.P, self.I,
                                k1, k2, k3, k4, Xt)
             self._k += 1
 

@@ -48,7 +48,7 @@ from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS
 from ehss.observers import BUILTIN as _OBSERVERS
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST, INJ
-from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
+from ehss.plant.dynamics import lumped_uncertainty, plant_deriv, plant_deriv_call
 from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, sense
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
@@ -80,7 +80,7 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
 
     Writes dX (all blocks), aux (controller terms), inj (observer injections) and
     io = [Q_cmd, Q_applied, u, v_measured, Q_observer] and returns nothing. For 'flow' input the
-    valve voltage u is not needed by the loop and is left to :func:`_write_log`.
+    valve voltage u is not needed by the loop and is left to :func:`write_log`.
 
     dX is not cleared: each configured block writes every entry it owns on every call, and the
     entries of absent blocks must be zero on entry (the kernel zeroes its workspace once).
@@ -139,7 +139,7 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
         Qo = flow_from_voltage(u, y3, ps, qr, umax, dpr)  # what the observer believes
     else:
         Qo = Q
-        u = 0.0  # not used by a 'flow' plant; _write_log computes (4) for the record
+        u = 0.0  # not used by a 'flow' plant; write_log computes (4) for the record
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != 0:
         observer_derivative(obs, X, Qo, P, I, inj, dX)
@@ -202,8 +202,9 @@ def apply_actuator(u, P, I):
     return u
 
 
-# The kernel inlines the signal evaluation too (same functions, compiled in place).
-eval_signals = inline_law(_eval_signals_call.py_func)
+# The continuous loop inlines the signal evaluation of its RK4 stages (the same function,
+# compiled in place); everything else (the start, the sample instants, the plant-only step)
+# calls the one compiled copy of ehss.signals, so no other loop compiles its own.
 eval_signals_pair = inline_law(_eval_signals_pair_call.py_func)
 
 closed_loop_rhs = inline_law(_closed_loop_rhs)
@@ -298,24 +299,24 @@ def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
         X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
 
 
-@inline_law
+@law
 def advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
-    """The plant-only step of sampled mode (and of :class:`ehss.realtime.SimulatedBench`): the
-    signals at t + dt/2 and t + dt, then :func:`plant_step` under the held command; ``k1`` holds
-    the plant derivative at t."""
-    eval_signals_pair(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh, sv1)
+    """The plant-only step of sampled mode and of :class:`ehss.realtime.SimulatedBench` (one
+    compiled function both call): the signals at t + dt/2 and t + dt, then :func:`plant_step`
+    under the held command; ``k1`` holds the plant derivative at t."""
+    _eval_signals_pair_call(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh,
+                            sv1)
     plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
 
 
-advance_plant_call = law(advance_plant.py_func)
-"""The same step as a callable (the simulated bench steps the plant from Python)."""
-
-
-@inline_law
+@law
 def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
     """One log row: the simulator's columns (:data:`ehss._layout.LOG_CORE`), then the
     controller's and observer's logged terms and states from the sources the scenario chose
-    (``I[I_LOGMAP + i]``, see :func:`ehss.simulation.logtable.sources`)."""
+    (``I[I_LOGMAP + i]``, see :func:`ehss.simulation.logtable.sources`).
+
+    A function of its own (not inlined): it runs at the log rate only, and every loop (the two
+    modes, the lane kernel) calls this one compiled copy instead of compiling its own."""
     row[L.L_T] = t
     row[L.L_YD] = sv[L.SV_YD]
     row[L.L_DYD] = sv[L.SV_DYD]
@@ -408,7 +409,7 @@ def init_command_filters(t0, X, S, P, I, W):
         mem[i] = 0.0
     mem[L.M_Y1] = X[L.X_X1]  # the readings a bench would give at t0
     mem[L.M_Y3] = X[L.X_X3]
-    eval_signals(S, t0, sv, tmp)
+    _eval_signals_call(S, t0, sv, tmp)
     I[CI.derivative] = DERIV.analytic
     closed_loop_rhs_call(t0, X, sv, P, I, mem, dX, aux, inj, io)
     I[CI.derivative] = DERIV.filter
@@ -504,9 +505,10 @@ def run_template(t0, X, S, P, I, log, stats, W):
     inj = W[WS.inj]
     io = W[WS.io]
     dXs = W[WS.dxs]
-    eval_signals(S, t0, sv0, tmp)
-    Pt = as_tuple(P, NP)  # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
-    It = as_tuple(I, NI)
+    _eval_signals_call(S, t0, sv0, tmp)
+    if SAMPLED_MODE == 0:  # (the sampled loop passes the arrays to functions it calls)
+        Pt = as_tuple(P, NP)  # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
+        It = as_tuple(I, NI)
     nlog = 0
     Qh = 0.0
     uh = 0.0
@@ -526,12 +528,12 @@ def run_template(t0, X, S, P, I, log, stats, W):
                 # the sample instant as a real-time loop counts it: t0 + n T_s
                 tc = t0 + n_sample * P[L.P_TS]
                 n_sample += 1
-                eval_signals(S, tc, svc, tmp)
+                _eval_signals_call(S, tc, svc, tmp)
                 control_sample(tc, X, svc, P, I, mem, dXs, aux, inj, io)
             if j == I[L.I_DELAY]:  # the new command reaches the valve after the computation delay
                 Qh = mem[L.M_QP]
                 uh = mem[L.M_UP]
-            Qa = plant_deriv(X, Qh, uh, sv0, P, I, k1)
+            Qa = plant_deriv_call(X, Qh, uh, sv0, P, I, k1)
             j += 1
             if k == next_log or k == n:
                 next_log += every

@@ -41,9 +41,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 #: of both checks.
 ALLOWED: dict[tuple[str, str], str] = {
     ("ehss.simulation.result", "reports"):
-        "Result.plot() is a convenience that imports ehss.reports.plots inside the method "
-        "(the simulation core, being rewritten under issue 9, owns it); reports -> simulation "
-        "is the real direction",
+        "Result.plot() is a convenience method that imports ehss.reports.plots when it is "
+        "called, as pandas' DataFrame.plot reaches pandas.plotting: the method lives with the "
+        "result users hold, the plotting code lives in reports (which imports simulation at "
+        "module level, the real direction), and importing ehss.simulation never imports "
+        "matplotlib. Checked below: it stays a call-time import.",
 }
 
 
@@ -212,3 +214,16 @@ def test_checker_catches_an_upward_import(tmp_path):
     assert bad[1] == (f"studies (layer {studies}) imports <top> (layer {len(LAYERS)}) at "
                       "ehss.studies.paper:2")
     assert "errors" not in "".join(bad)  # a lower layer is fine
+
+
+def test_allowed_upward_imports_are_call_time_only():
+    """Each tolerated upward import sits inside a function, never at module level, so importing
+    the lower unit does not import the upper one."""
+    for (module, unit), _why in ALLOWED.items():
+        path = SRC.joinpath(*module.split(".")[1:]).with_suffix(".py")
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in tree.body:  # module level only
+            if isinstance(node, ast.ImportFrom) and node.module:
+                assert not node.module.startswith(f"ehss.{unit}"), (module, node.lineno)
+            if isinstance(node, ast.Import):
+                assert not any(a.name.startswith(f"ehss.{unit}") for a in node.names)

@@ -90,10 +90,10 @@ __all__ = [
 CHUNK_BYTES = 64 * 2**20
 
 #: With ``lanes=None`` (auto), a structure runs in lane groups when the chunk holds at least
-#: ``lanes.LANES`` of its scenarios with this many integration steps in all (about 1.5 s of
-#: single-run kernel time on two cores). Smaller batches are not worth the first compilation
-#: of a group kernel (about 20 s per structure; cached on disk, so once per machine); larger
-#: ones save three quarters of every run.
+#: ``lanes.LANES`` of its scenarios with this many integration steps in all. Smaller batches
+#: are not worth the first compilation of a group kernel (once per structure and machine: it
+#: is cached on disk); larger ones save three quarters of every run (``benchmarks/README.md``
+#: has both figures).
 LANES_MIN_STEPS = 20_000_000
 
 _ROW_BYTES = L.NL * 8

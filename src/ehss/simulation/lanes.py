@@ -37,9 +37,9 @@ makes that possible, and is why this kernel is generated per structure (:func:`l
 It is compiled with ``error_model="numpy"`` (a division by zero gives inf/NaN, which the
 post-step check reports as a non-finite state, instead of raising). Each generated kernel is
 cached on disk like every other (numba keys closures by their constants), so a structure
-compiles once per machine (about 20 s, plus about 1 s per signal row beyond three); only the
-step loop and the small functions that call the row functions compile again in each process
-(about 2.5 s in all; see ``_JIT_CALLER``).
+compiles once per machine; only the step loop and the small functions that call the row
+functions compile again in each process (see ``_JIT_CALLER``; what both cost is in
+``benchmarks/README.md``).
 
 The results are the single-run kernel's bit for bit: the same laws, the same operations in the
 same order (IEEE vector arithmetic rounds as scalar arithmetic does; no fast-math, no

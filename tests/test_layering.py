@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("plugins",),
     ("metrics",),
     ("simulation",),
+    ("interop",),
     ("reports",),
     ("realtime",),
     ("studies",),

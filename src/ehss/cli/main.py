@@ -50,6 +50,10 @@ def _error(message: str) -> None:
     print(f"ehss: error: {_one_line(message)}", file=sys.stderr)
 
 
+def _warn(message: str) -> None:
+    print(f"ehss: warning: {_one_line(message)}", file=sys.stderr)
+
+
 def _positive_float(name: str):
     def parse(text: str) -> float:
         try:
@@ -269,14 +273,20 @@ def _metrics_entry(sc, res, err, wall, window) -> dict:
     from ehss.studies.runs import score
 
     w = _fit_window(window, sc)
-    m = score(res, w, sc.controller.kb)
+    try:
+        m = score(res, w, sc.controller.kb)
+    except (ArithmeticError, ValueError) as exc:  # a metric that cannot be computed: null
+        _warn(f"metrics of this run could not be computed ({type(exc).__name__}: {exc}); "
+              "they are null, the result is saved")
+        m = None
     steps = res.stats.get("kb_violation_steps") if res is not None else None
     return {
         "metrics": {k: (json_num(m[k]) if m else None) for k in METRIC_KEYS},
         "extra_metrics": ({k: json_num(v) for k, v in m.items() if k not in METRIC_KEYS}
                           if m else {}),
         "window_s": list(w),
-        "kb_held_whole_run": (None if res is None else
+        # unknown (not "yes") for a run too short to score
+        "kb_held_whole_run": (None if res is None or m is None else
                               bool(res.status == "ok" and err is None and steps == 0)),
         "status": "not_started" if res is None else res.status,
         "message": err or "",
@@ -308,13 +318,16 @@ def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) 
     entries = {}
     single = len(runs) == 1
     for label, (sc, res, err, wall) in runs.items():
+        saved = None
+        if res is not None:  # the result first: nothing that scores or plots it can lose it
+            name = "result" if single else f"runs/{label}"
+            saved = res.save(out / f"{name}.{fmt}")
+            files.append(saved)
         _fit_window(window, sc, say)
         entries[label] = _metrics_entry(sc, res, err, wall, window)
         entries[label]["scenario"] = sc.to_dict()
-        if res is not None:
-            name = "result" if single else f"runs/{label}"
-            files.append(res.save(out / f"{name}.{fmt}"))
-            entries[label]["result_file"] = files[-1].name
+        if saved is not None:
+            entries[label]["result_file"] = saved.name
     doc = ({"version": version, **next(iter(entries.values()))} if single
            else {"version": version, "runs": entries})
     files.append(write_json(out / "metrics.json", doc))

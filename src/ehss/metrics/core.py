@@ -215,7 +215,15 @@ def _rsr_hyd(y: np.ndarray, y_d: np.ndarray) -> float:
 
 
 def _central_moments(e: np.ndarray) -> tuple[float, float, float]:
+    """The 2nd, 3rd and 4th central moments of e scaled by a power of two 2^-k near max |e - mean|
+    (exact, so skewness and kurtosis, which do not depend on the scale, are unchanged): the
+    4th power of an error of 1e80 m no longer overflows. NaN when e is not finite."""
     d = e - e.mean()
+    big = float(np.max(np.abs(d))) if d.size else 0.0
+    if not math.isfinite(big):
+        return math.nan, math.nan, math.nan
+    if big > 0.0:
+        d = d * 2.0 ** -math.frexp(big)[1]
     d2 = d * d
     return float(d2.mean()), float((d2 * d).mean()), float((d2 * d2).mean())
 

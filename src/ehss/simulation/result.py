@@ -19,6 +19,13 @@ suffix     layout
            a ``units`` struct, for MATLAB users (``S = load('run.mat'); plot(S.t, S.y)``)
 ========== ===================================================================================
 
+Integrity: the metadata of every file (format 2) holds the number of samples and a SHA-256
+over the metadata and every signal's float64 bytes (``samples``, ``sha256``);
+:meth:`Result.load` recomputes both and refuses a file whose data or metadata changed (an
+edited value, a flipped status, a truncated table), whatever the format. Parquet files also
+carry page checksums, npz its zip CRCs, the ``.mat`` file zlib's. Files of format 1 (no digest)
+still load.
+
 Signal names must be identifiers (a letter, then letters, digits or ``_``; at most 63
 characters) so that every format, MATLAB included, can hold them without renaming; ``units``
 and ``ehss_meta`` are reserved by the ``.mat`` layout.
@@ -27,6 +34,7 @@ and ``ehss_meta`` are reserved by the ``.mat`` layout.
 from __future__ import annotations
 
 import copy
+import hashlib
 import io
 import json
 import math
@@ -94,7 +102,7 @@ STATUSES: tuple[str, ...] = ("ok", "diverged", "constraint_violated")
 FORMATS: tuple[str, ...] = ("npz", "csv", "parquet", "mat")
 
 _FORMAT_TAG = "ehss-result"
-_FORMAT_VERSION = 1
+_FORMAT_VERSION = 2  # 2: the file metadata holds 'samples' and 'sha256'
 _META_KEY = "ehss_meta"  # npz entry and .mat variable holding the JSON metadata
 _PARQUET_META_KEY = b"ehss"
 _CSV_PREFIX = "# ehss-result "
@@ -145,6 +153,36 @@ def _check_format(fmt: str | None, path: Path) -> str:
             path="format",
         )
     return key
+
+
+def _digest(meta: Mapping[str, Any], signals: Mapping[str, np.ndarray]) -> str:
+    """SHA-256 over the metadata (canonical JSON, without the digest itself) and each signal's
+    name and little-endian float64 bytes, in the order of ``meta['names']``."""
+    h = hashlib.sha256()
+    body = {k: v for k, v in meta.items() if k != "sha256"}
+    h.update(json.dumps(body, sort_keys=True, allow_nan=True, ensure_ascii=True).encode())
+    for k in meta.get("names", []):
+        h.update(k.encode() + b"\0")
+        h.update(np.ascontiguousarray(signals[k], dtype="<f8").tobytes())
+    return h.hexdigest()
+
+
+def _verify(meta: Mapping[str, Any], signals: Mapping[str, np.ndarray], names, src: str) -> None:
+    """Refuse a file whose sample count or digest does not match what it holds."""
+    n = meta.get("samples")
+    if not isinstance(n, int) or isinstance(n, bool):
+        raise EhssError(f"corrupt ehss result {src}: its metadata has no sample count")
+    for k in names:
+        if np.asarray(signals[k]).shape != (n,):
+            raise EhssError(
+                f"corrupt ehss result {src}: signal {k!r} holds {np.asarray(signals[k]).size} "
+                f"samples, the metadata says {n} (a truncated or edited file)"
+            )
+    if meta.get("sha256") != _digest(meta, signals):
+        raise EhssError(
+            f"corrupt ehss result {src}: its data or metadata do not match the SHA-256 it was "
+            "saved with (the file was edited or damaged)"
+        )
 
 
 @dataclass(eq=False)
@@ -440,8 +478,13 @@ class Result:
         }
 
     def _meta_json(self) -> str:
+        """The metadata a file holds: :meth:`_meta`, the sample count and the digest."""
+        # the JSON form (tuples become lists...), exactly as a reader will see it
+        meta = json.loads(json.dumps(self._meta(), allow_nan=True))
+        meta["samples"] = len(self)
+        meta["sha256"] = _digest(meta, self.signals)
         # ensure_ascii keeps the text 7-bit, which every container (MATLAB char included) holds.
-        return json.dumps(self._meta(), allow_nan=True, ensure_ascii=True)
+        return json.dumps(meta, allow_nan=True, ensure_ascii=True)
 
     def to_dict(self, *, arrays: bool = True) -> dict:
         """Plain-dict form; ``arrays=False`` gives lists (JSON-serialisable, exact via repr)."""
@@ -490,7 +533,11 @@ class Result:
         missing = [k for k in names if k not in signals]
         if missing:
             raise EhssError(f"corrupt ehss result {src}: signal(s) {', '.join(missing)} missing")
+        if meta.get("format_version", 0) >= 2:
+            _verify(meta, signals, names, src)
         d = dict(meta)
+        d.pop("samples", None)
+        d.pop("sha256", None)
         d["signals"] = {k: signals[k] for k in names}
         try:
             return cls.from_dict(d)
@@ -587,10 +634,18 @@ class Result:
                     f"{_CSV_PREFIX.strip()!r}"
                 )
             meta_text = first[len(_CSV_PREFIX):]
-            fh.readline()  # header row, for people; the metadata is authoritative
+            header = fh.readline()  # the header row, for people and pandas
             meta = json.loads(meta_text)
             names = meta.get("names", []) if isinstance(meta, dict) else []
+            units = meta.get("units", {}) if isinstance(meta, dict) else {}
             body = fh.read()
+        expected = ",".join(f"{k} [{units.get(k, '')}]" for k in names) + "\n"
+        if header != expected:
+            raise EhssError(
+                f"corrupt ehss result {str(path)!r}: its header row does not match its metadata"
+            )
+        if body and not body.endswith("\n"):  # every row Result.save writes ends a line
+            raise EhssError(f"corrupt ehss result {str(path)!r}: its last row is cut short")
         if body.strip():
             rows = np.loadtxt(io.StringIO(body), delimiter=",", dtype=np.float64, ndmin=2)
         else:  # a run with no samples
@@ -610,13 +665,13 @@ class Result:
 
         table = pa.table({k: pa.array(v, type=pa.float64()) for k, v in self.signals.items()})
         table = table.replace_schema_metadata({_PARQUET_META_KEY: self._meta_json().encode()})
-        pq.write_table(table, str(path))
+        pq.write_table(table, str(path), write_page_checksum=True)
 
     @classmethod
     def _load_parquet(cls, path: Path) -> Result:
         import pyarrow.parquet as pq
 
-        table = pq.read_table(str(path))
+        table = pq.read_table(str(path), page_checksum_verification=True)
         meta = (table.schema.metadata or {}).get(_PARQUET_META_KEY)
         if meta is None:
             raise EhssError(

@@ -148,7 +148,8 @@ def test_load_scenario_window_and_overrides(tmp_path):
     assert cfg.window == (1.0, 2.0)
     assert cfg.scenario.sim.duration == 0.5 and cfg.scenario.sim.dt == pytest.approx(1e-5)
     # one term may be written as a table
-    path = _write(tmp_path, 'reference = { type = "Sine", amplitude = 0.02, frequency = 0.5 }\n')
+    path = _write(tmp_path, 'reference = { type = "Sine", amplitude = 0.02, frequency = 0.5 }\n'
+                            '[sim]\n[controller]\ntype = "BC"\n')
     assert load_scenario(path).scenario.reference(0.5) == pytest.approx(0.02)
 
 

@@ -99,6 +99,17 @@ def from_dict(cls, data, path: str):
         raise ConfigError(f"{path}: {exc}", path=path) from None
 
 
+def table_fields(cls) -> tuple[str, ...]:
+    """The fields of dataclass ``cls`` that a config gives as a table (a nested dataclass, not
+    a signal)."""
+    hints = typing.get_type_hints(cls)
+    return tuple(
+        f.name for f in dataclasses.fields(cls)
+        if f.init and not _is_signal(hints.get(f.name)) and _dataclass_in(hints.get(f.name))
+        is not None
+    )
+
+
 def _is_signal(hint) -> bool:
     from ehss.signals import Signal
 

@@ -279,20 +279,64 @@ def _plugin_path(path: str | Path) -> None:
         sys.path.insert(0, folder)
 
 
+#: Largest configuration file read (a scenario is a few kB; this refuses a wrong file early).
+MAX_CONFIG_BYTES = 4 * 2**20
+
+
 def load_toml(path: str | Path) -> dict:
-    """Read a TOML file; errors (missing file, bad syntax) as one-line ConfigErrors."""
+    """Read a TOML file; errors (missing, not a regular file, not UTF-8, bad syntax, empty) as
+    one-line ConfigErrors."""
     p = Path(path)
     try:
+        if p.exists() and not p.is_dir() and not p.is_file():
+            raise ConfigError(f"{p}: not a regular file (a device, FIFO or socket); give a "
+                              "TOML file", path=str(p))
         with open(p, "rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
     except FileNotFoundError:
         raise ConfigError(f"{p}: no such file", path=str(p)) from None
     except IsADirectoryError:
         raise ConfigError(f"{p}: is a directory, not a TOML file", path=str(p)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}", path=str(p)) from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {exc.strerror}", path=str(p)) from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{p}: larger than {MAX_CONFIG_BYTES // 2**20} MiB; not a scenario "
+                          "file", path=str(p))
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start}); a TOML file is UTF-8",
+                          path=str(p)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}", path=str(p)) from None
+    if not data:
+        raise ConfigError(f"{p}: the file is empty; a scenario needs at least a [sim] table "
+                          "(duration, dt) and a [controller] table (type)", path=str(p))
+    return data
+
+
+def _check_tables(raw: dict) -> None:
+    """Every table-valued field given as a table (``sim = 5`` is refused here, naming the
+    field, not deep inside the loader)."""
+    from ehss._config import table_fields
+
+    tables = set(table_fields(Scenario)) | set(_CLI_SECTIONS)
+    for key, value in raw.items():
+        if key in tables and value is not None and not isinstance(value, dict):
+            raise ConfigError(f"scenario.{key}: expected a table [{key}], got {value!r} "
+                              f"({type(value).__name__})", path=f"scenario.{key}")
+
+
+def _require(raw: dict, required: tuple[str, ...]) -> None:
+    """The tables a scenario file must state (checked after the fields are validated, so a
+    wrong field is reported as such first)."""
+    for key in required:
+        if key not in raw:
+            raise ConfigError(
+                f"scenario.{key}: missing; a scenario file states its [{key}] table (the "
+                "defaults are not silently assumed)", path=f"scenario.{key}")
 
 
 @dataclass(frozen=True)
@@ -353,17 +397,21 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> RunConfig:
     if "controllers" in raw:
         raise ConfigError("scenario.controllers: a [[controllers]] array is for 'ehss compare';"
                           " 'ehss simulate' takes one [controller] table", path="controllers")
+    _check_tables(raw)
     data = convert_units(_as_term_list(raw))
     window = _window(data)
     data = {k: v for k, v in data.items() if k not in _CLI_SECTIONS}
     data = _apply_overrides(data, overrides)
-    return RunConfig(Scenario.from_dict(data, path="scenario"), window)
+    scenario = Scenario.from_dict(data, path="scenario")
+    _require(raw, ("sim", "controller"))
+    return RunConfig(scenario, window)
 
 
 def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConfig:
     """Read a comparison file (``ehss compare``): shared scenario + ``[[controllers]]``."""
     raw = load_toml(path)
     _plugin_path(path)
+    _check_tables({k: v for k, v in raw.items() if k != "controllers"})
     entries = raw.get("controllers")
     if not isinstance(entries, list) or not entries:
         raise ConfigError(
@@ -392,9 +440,11 @@ def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConf
             raise ConfigError(f"{where}.controller: missing", path=f"{where}.controller")
         label = entry.get("label", entry["controller"].get("type", f"run{i}")
                           if isinstance(entry["controller"], dict) else f"run{i}")
-        if not isinstance(label, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", label):
-            raise ConfigError(f"{where}.label: use letters, digits and _ . + - only, got "
-                              f"{label!r}", path=f"{where}.label")
+        if (not isinstance(label, str) or not re.fullmatch(r"[A-Za-z0-9_+-][A-Za-z0-9_.+-]*",
+                                                            label) or len(label) > 64):
+            raise ConfigError(f"{where}.label: 1 to 64 letters, digits and _ . + -, not "
+                              f"starting with '.' (it names files), got {label!r}",
+                              path=f"{where}.label")
         if label in scenarios:
             raise ConfigError(f"{where}.label: {label!r} is used twice", path=f"{where}.label")
         part = convert_units({k: entry[k] for k in ("controller", "observer") if k in entry},
@@ -408,4 +458,5 @@ def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConf
                 msg = str(exc).replace("scenario.", f"{where}.", 1)
                 raise ConfigError(msg, path=p.replace("scenario", where, 1)) from None
             raise
+    _require(raw, ("sim",))
     return CompareConfig(scenarios, window)

@@ -8,8 +8,10 @@
     ehss --version
 
 Exit codes: 0 success; 1 a simulation stopped early (everything else is still written); 2 a
-bad command line or configuration (one line on stderr naming the offending field, no
-traceback); 130 interrupted.
+bad command line, configuration or scenario, refused before anything runs or is written (one
+line on stderr naming the offending field, no traceback: an empty, binary or non-regular config
+file, a missing [sim] or [controller], a barrier law starting at |z1(0)| >= k_b, a log over the
+memory limit, an --out that is not a writable folder); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -232,6 +234,37 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _precheck(scenarios: dict, out: Path) -> None:
+    """What can be refused before anything runs (exit 2, nothing written): a barrier law
+    starting at |z1(0)| >= k_b, a log larger than the limit, an output folder that cannot be
+    written."""
+    from ehss.simulation.simulator import check_initial_constraint, check_log_size
+
+    for label, sc in scenarios.items():
+        try:
+            check_initial_constraint(sc, sc.initial_state())
+            check_log_size(sc)
+        except ParameterError as exc:
+            raise ParameterError(f"{label}: {exc}", field=exc.field, value=exc.value) from None
+    _check_writable(out)
+
+
+def _check_writable(out: Path) -> None:
+    import os
+    import tempfile
+
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder", path="out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".ehss-write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror})",
+                          path="out") from None
+
+
 def _run_all(scenarios: dict, say) -> dict:
     from ehss.errors import SimulationError
     from ehss.simulation import simulate
@@ -390,8 +423,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     say = _Progress(args.quiet)
     sc = cfg.scenario
     label = sc.name or args.config.stem
-    runs = _run_all({label: sc}, say)
     out = args.out or Path("out") / args.config.stem
+    _precheck({label: sc}, out)
+    runs = _run_all({label: sc}, say)
     files = _write_outputs(runs, args.window or cfg.window, out, args.format,
                            not args.no_figures, say)
     print(f"wrote {len(files)} files into {out}")
@@ -407,8 +441,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     cfg = load_compare(args.config, _overrides(args))
     say = _Progress(args.quiet)
-    runs = _run_all(cfg.scenarios, say)
     out = args.out or Path("out") / args.config.stem
+    _precheck(cfg.scenarios, out)
+    runs = _run_all(cfg.scenarios, say)
     files = _write_outputs(runs, args.window or cfg.window, out, args.format,
                            not args.no_figures, say)
     print(f"wrote {len(files)} files into {out}")

@@ -80,6 +80,15 @@ class SimSettings:
             positive("Ts", self.Ts, "s")
         if self.steps > 2**62:
             raise ParameterError("duration/dt is too large", field="dt", value=self.dt)
+        end = abs(self.t0) + self.duration
+        if math.ulp(end) > 1e-3 * self.dt:  # float64 time stamps could not resolve the step
+            which = "duration" if self.duration >= abs(self.t0) else "t0"
+            raise ParameterError(
+                f"the run reaches t = {end:.6g} s (t0 = {self.t0!r} s, duration = "
+                f"{self.duration!r} s), where float64 times are {math.ulp(end):.3g} s apart: "
+                f"too coarse for dt = {self.dt!r} s; "
+                + ("shorten the run" if which == "duration" else "start nearer t = 0"),
+                field=which, value=getattr(self, which))
 
     @property
     def steps(self) -> int:

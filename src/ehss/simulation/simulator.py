@@ -99,13 +99,40 @@ def build_result(scenario, log, stats, wall=None) -> Result:
     )
 
 
-def simulate(scenario: Scenario, *, raise_on_failure: bool = True) -> Result:
+#: Default limit on the memory of one run's log [bytes]; ``simulate(max_log_bytes=...)`` or the
+#: environment variable ``EHSS_MAX_LOG_BYTES`` raise it.
+MAX_LOG_BYTES = 4 * 2**30
+
+
+def check_log_size(scenario: Scenario, max_log_bytes: int | None = None) -> int:
+    """Rows of the run's log; refuses, with the numbers, a log larger than the limit before
+    anything is allocated (``--duration 1e12`` asked for 227 PiB)."""
+    import os
+
+    limit = max_log_bytes
+    if limit is None:
+        env = os.environ.get("EHSS_MAX_LOG_BYTES")
+        limit = int(float(env)) if env else MAX_LOG_BYTES
+    n_log = scenario.sim.steps // scenario.sim.log_every + 2
+    need = n_log * L.NL * 8
+    if need > limit:
+        raise ParameterError(
+            f"the run's log would take {need / 2**30:.3g} GiB ({n_log} samples of {L.NL} "
+            f"signals) against a limit of {limit / 2**30:.3g} GiB: lower sim.log_rate or "
+            "sim.duration, or raise the limit (simulate(..., max_log_bytes=N) or "
+            "EHSS_MAX_LOG_BYTES)", field="sim.log_rate", value=scenario.sim.log_rate)
+    return n_log
+
+
+def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
+             max_log_bytes: int | None = None) -> Result:
     """Simulate one scenario.
 
     Raises
     ------
     ParameterError
-        Before starting, when a barrier law would start at |z_1(0)| >= k_b.
+        Before starting, when a barrier law would start at |z_1(0)| >= k_b, or when the log
+        would be larger than ``max_log_bytes`` (default :data:`MAX_LOG_BYTES`).
     DivergenceError, ConstraintViolationError
         When the run stops early (NaN/Inf, a state beyond its limit, or |z_1| >= k_b for a
         barrier law with ``on_violation='raise'``). The exception carries ``time``, ``state`` and
@@ -116,7 +143,7 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True) -> Result:
         raise ParameterError("simulate() expects a Scenario", value=scenario)
     P, I, S, X = scenario.pack()
     check_initial_constraint(scenario, X)
-    n_log = scenario.sim.steps // scenario.sim.log_every + 2
+    n_log = check_log_size(scenario, max_log_bytes)
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     t_start = time.perf_counter()

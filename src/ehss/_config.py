@@ -157,7 +157,7 @@ def _resolve(base, value, path):
         raise ConfigError(
             f"{path}.type: missing; choose one of {', '.join(sorted(reg))}", path=f"{path}.type"
         )
-    if name not in reg:
+    if not isinstance(name, str) or name not in reg:
         raise ConfigError(
             f"{path}.type: unknown {name!r}; choose one of {', '.join(sorted(reg))}",
             path=f"{path}.type",

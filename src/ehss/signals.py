@@ -424,9 +424,16 @@ class Signal:
     def from_list(cls, items) -> Signal:
         terms = []
         for i, d in enumerate(items):
+            if isinstance(d, _Term):
+                terms.append(d)
+                continue
+            if not isinstance(d, dict):
+                raise ParameterError(
+                    f"signal term {i}: expected a table such as {{type = \"Sine\", ...}}, got "
+                    f"{d!r}", field="type", value=d)
             d = dict(d)
             typ = d.pop("type", None)
-            if typ not in _TERM_TYPES:
+            if not isinstance(typ, str) or typ not in _TERM_TYPES:
                 raise ParameterError(
                     f"signal term {i}: unknown type {typ!r}; use one of {sorted(_TERM_TYPES)}",
                     field="type", value=typ,

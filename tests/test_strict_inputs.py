@@ -78,3 +78,23 @@ def test_compare_labels_that_would_make_odd_files(tmp_path, capsys, label):
 def test_a_good_config_still_runs(tmp_path, capsys):
     rc, _, out = _run(tmp_path, capsys, GOOD)
     assert rc == 0 and (out / "result.npz").exists()
+
+
+def test_zero_steps_refused(tmp_path, capsys):
+    rc, err, out = _run(tmp_path, capsys, GOOD, "--duration", "1e-7")
+    assert rc == 2 and "no step" in err and not out.exists()
+
+
+def test_rounded_duration_and_log_interval_are_stated_and_stored(tmp_path, capsys):
+    """duration/dt and 1/(log_rate dt) round to whole steps: said on stderr, kept in the
+    result (issue 13: no silent rounding)."""
+    from ehss.simulation.result import load_result
+
+    text = '[sim]\nduration = 0.0010004\ndt = 1e-6\nlog_rate = 3000\n[controller]\ntype = "OCNCS"\n'
+    rc, err, out = _run(tmp_path, capsys, text)
+    assert rc == 0
+    assert "duration 0.0010004 s" in err and "simulating 0.001 s" in err
+    assert "log interval" in err
+    st = load_result(out / "result.npz").stats
+    assert st["simulated_duration_s"] == pytest.approx(1e-3)
+    assert st["log_interval_s"] == pytest.approx(333e-6)

@@ -272,6 +272,9 @@ def _run_all(scenarios: dict, say) -> dict:
     out = {}
     n = len(scenarios)
     for i, (label, sc) in enumerate(scenarios.items(), 1):
+        for what, (want, got) in sc.sim.adjustments().items():
+            _warn(f"{label}: {what.replace('_', ' ')} {want:.9g} s is not a whole number of "
+                  f"steps dt = {sc.sim.dt:g} s; simulating {got:.9g} s (stored in the result)")
         say(f"[{i}/{n}] {label}: simulating {sc.sim.duration:g} s at dt = {sc.sim.dt:g} s ...")
         t0 = time.perf_counter()
         try:

@@ -80,6 +80,10 @@ class SimSettings:
             positive("Ts", self.Ts, "s")
         if self.steps > 2**62:
             raise ParameterError("duration/dt is too large", field="dt", value=self.dt)
+        if self.steps < 1:
+            raise ParameterError(
+                f"duration = {self.duration!r} s is shorter than half a step dt = {self.dt!r} s: "
+                "the run would take no step", field="duration", value=self.duration)
         end = abs(self.t0) + self.duration
         if math.ulp(end) > 1e-3 * self.dt:  # float64 time stamps could not resolve the step
             which = "duration" if self.duration >= abs(self.t0) else "t0"
@@ -97,6 +101,21 @@ class SimSettings:
     @property
     def steps_per_sample(self) -> int:
         return int(round(self.Ts / self.dt)) if self.mode == "sampled" else 1
+
+    def adjustments(self) -> dict[str, tuple[float, float]]:
+        """What the fixed step makes of the requested duration and log interval, where it
+        differs: ``{name: (requested, simulated)}`` [s] (the run takes round(duration/dt)
+        steps and logs every round(1/(log_rate dt)) steps). Stored in every result's stats."""
+        out = {}
+        d = self.steps * self.dt
+        if abs(d - self.duration) > 1e-9 * self.duration:
+            out["duration"] = (self.duration, d)
+        if self.log_rate is not None:
+            want = 1.0 / self.log_rate
+            got = self.log_every * self.dt
+            if abs(got - want) > 1e-9 * want:
+                out["log_interval"] = (want, got)
+        return out
 
     @property
     def log_every(self) -> int:

@@ -87,6 +87,9 @@ def build_result(scenario, log, stats, wall=None) -> Result:
         ),
         "kb_violation_time": float(stats[L.S_NVIOL]) * dt,
         "max_abs_z1": float(stats[L.S_MAXZ1]),
+        # what the fixed step made of the request (duration/dt and the log interval round)
+        "simulated_duration_s": scenario.sim.steps * dt,
+        "log_interval_s": scenario.sim.log_every * dt,
     }
     if wall is not None:
         s["wall_time_s"] = wall

@@ -11,7 +11,7 @@ import pytest
 
 from ehss.errors import EhssError
 from ehss.metrics import kurtosis, skewness
-from ehss.simulation.result import FORMATS, Result, load_result
+from ehss.simulation.result import FORMATS, Result, csv_sidecar, load_result
 
 
 def _result() -> Result:
@@ -22,6 +22,26 @@ def _result() -> Result:
         config={"controller": {"name": "OCNCS"}, "sim": {"dt": 1e-6}}, seed=7,
         status="diverged", message="stopped", stats={"steps": 50, "max_abs_z1": 1e-6},
     )
+
+
+def _files(path):
+    """The files a saved result is: for CSV the table and its metadata sidecar."""
+    return [path, csv_sidecar(path)] if path.suffix == ".csv" else [path]
+
+
+def _copy_as(path, bad, damaged: int, data: bytes) -> None:
+    """Write the result ``path`` as ``bad`` with file number ``damaged`` holding ``data``
+    and its other files (a CSV's sidecar or table) intact."""
+    for i, (src, dst) in enumerate(zip(_files(path), _files(bad), strict=True)):
+        dst.write_bytes(data if i == damaged else src.read_bytes())
+
+
+def _one_file_csv(r: Result, meta: dict) -> str:
+    """A CSV in the layout before the sidecar: ``# ehss-result {json}``, ``name [unit]``."""
+    head = ",".join(f"{k} [{r.units[k]}]" for k in r.names)
+    rows = [",".join(f"{v:.17g}" for v in row)
+            for row in zip(*(r[k] for k in r.names), strict=True)]
+    return "".join(f"{x}\n" for x in ["# ehss-result " + json.dumps(meta), head, *rows])
 
 
 def _same(a: Result, b: Result) -> bool:
@@ -42,76 +62,106 @@ def test_single_bit_flips_never_load_changed_values(tmp_path, fmt):
     reader uses, e.g. a .mat file's text header or Parquet column statistics)."""
     r = _result()
     path = r.save(tmp_path / f"r.{fmt}")
-    raw = path.read_bytes()
-    rng = np.random.default_rng(13)
-    positions = rng.choice(len(raw) * 8, size=min(400, len(raw) * 8), replace=False)
-    refused = 0
-    for bit in positions:
-        data = bytearray(raw)
-        data[bit // 8] ^= 1 << (bit % 8)
-        bad = tmp_path / f"bad.{fmt}"
-        bad.write_bytes(bytes(data))
-        try:
-            back = load_result(bad)
-        except EhssError:
-            refused += 1
-            continue
-        assert _same(back, r), f"bit {bit} of {len(raw) * 8} changed what loads"
-    assert refused > 0.5 * len(positions)
+    for damaged, part in enumerate(_files(path)):  # a CSV's table, then its sidecar
+        raw = part.read_bytes()
+        rng = np.random.default_rng(13)
+        positions = rng.choice(len(raw) * 8, size=min(400, len(raw) * 8), replace=False)
+        refused = 0
+        for bit in positions:
+            data = bytearray(raw)
+            data[bit // 8] ^= 1 << (bit % 8)
+            bad = tmp_path / f"bad.{fmt}"
+            _copy_as(path, bad, damaged, bytes(data))
+            try:
+                back = load_result(bad)
+            except EhssError:
+                refused += 1
+                continue
+            assert _same(back, r), f"bit {bit} of {len(raw) * 8} of {part.name} changed it"
+        assert refused > 0.5 * len(positions), part.name
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_truncations_are_refused(tmp_path, fmt):
     r = _result()
-    raw = r.save(tmp_path / f"r.{fmt}").read_bytes()
-    cuts = sorted({0, 1, len(raw) // 3, len(raw) // 2, len(raw) - 40, len(raw) - 2,
-                   len(raw) - 1})
-    for n in cuts:
-        bad = tmp_path / f"cut.{fmt}"
-        bad.write_bytes(raw[:n])
-        with pytest.raises(EhssError):
-            load_result(bad)
+    path = r.save(tmp_path / f"r.{fmt}")
+    for damaged, part in enumerate(_files(path)):  # a CSV's table, then its sidecar
+        raw = part.read_bytes()
+        cuts = sorted({0, 1, len(raw) // 3, len(raw) // 2, len(raw) - 40, len(raw) - 2,
+                       len(raw) - 1})
+        for n in cuts:
+            bad = tmp_path / f"cut.{fmt}"
+            _copy_as(path, bad, damaged, raw[:n])
+            with pytest.raises(EhssError):
+                load_result(bad)
 
 
 def test_csv_edits_are_refused(tmp_path):
     r = _result()
     path = r.save(tmp_path / "r.csv")
-    text = path.read_text()
+    side = csv_sidecar(path)
+    text, meta = path.read_text(), side.read_text()
     lines = text.splitlines(keepends=True)
-    cases = {
-        "status flipped": text.replace('"status": "diverged"', '"status": "ok"'),
-        "one value edited": "".join(lines[:5] + [lines[5].replace("0", "1", 1)] + lines[6:]),
-        "last row dropped": "".join(lines[:-1]),
-        "a row duplicated": "".join(lines + [lines[-1]]),
-        "header renamed": "".join(lines[:1] + [lines[1].replace("x1 [m]", "x2 [m]")]
-                                  + lines[2:]),
+    other = r.window(0.0, 0.04).save(tmp_path / "other.csv")
+    cases = {  # (table, sidecar) as edited
+        "status flipped": (text, meta.replace('"status": "diverged"', '"status": "ok"')),
+        "a unit changed": (text, meta.replace('"x1": "m"', '"x1": "mm"')),
+        "one value edited": ("".join(lines[:5] + [lines[5].replace("0", "1", 1)] + lines[6:]),
+                             meta),
+        "last row dropped": ("".join(lines[:-1]), meta),
+        "a row duplicated": ("".join(lines + [lines[-1]]), meta),
+        "header renamed": ("".join([lines[0].replace("x1", "x2")] + lines[1:]), meta),
+        "the sidecar of another run": (text, csv_sidecar(other).read_text()),
+        "the table of another run": (other.read_text(), meta),
     }
-    for what, edited in cases.items():
-        assert edited != text, what
-        path.write_text(edited)
+    for what, (table, sidecar) in cases.items():
+        assert (table, sidecar) != (text, meta), what
+        path.write_text(table)
+        side.write_text(sidecar)
         with pytest.raises(EhssError, match="corrupt"):
             load_result(path)
+    path.write_text(text)
+    side.unlink()
+    with pytest.raises(EhssError, match="no metadata file 'r.csv.json'"):
+        load_result(path)
 
 
 def test_sample_count_and_digest_in_the_metadata(tmp_path):
     r = _result()
-    line = r.save(tmp_path / "r.csv").read_text().splitlines()[0]
-    meta = json.loads(line.split(" ", 2)[2])
+    meta = json.loads(csv_sidecar(r.save(tmp_path / "r.csv")).read_text())
     assert meta["samples"] == len(r) == 51
     assert len(meta["sha256"]) == 64 and meta["format_version"] == 2
 
 
 def test_format_1_files_still_load(tmp_path):
-    """A file written before the digest existed (format 1) loads as before."""
+    """A file written before the digest existed (format 1, one-file CSV layout) loads as
+    before."""
     r = _result()
-    path = r.save(tmp_path / "r.csv")
-    lines = path.read_text().splitlines(keepends=True)
-    meta = json.loads(lines[0].split(" ", 2)[2])
+    meta = json.loads(csv_sidecar(r.save(tmp_path / "r.csv")).read_text())
     meta["format_version"] = 1
     del meta["samples"], meta["sha256"]
-    lines[0] = "# ehss-result " + json.dumps(meta) + "\n"
-    path.write_text("".join(lines))
+    path = tmp_path / "old.csv"
+    path.write_text(_one_file_csv(r, meta))
     assert _same(load_result(path), r)
+
+
+def test_one_file_csv_layout_still_loads_and_is_checked(tmp_path):
+    """CSV files of the layout before the sidecar (metadata in a first comment line, format 2
+    with the digest) load exactly, and an edit is still refused."""
+    r = _result()
+    meta = json.loads(csv_sidecar(r.save(tmp_path / "r.csv")).read_text())
+    path = tmp_path / "old.csv"
+    text = _one_file_csv(r, meta)
+    path.write_text(text)
+    assert _same(load_result(path), r)
+    lines = text.splitlines(keepends=True)
+    for edited in (text.replace('"status": "diverged"', '"status": "ok"'),
+                   "".join(lines[:5] + [lines[5].replace("0", "1", 1)] + lines[6:]),
+                   "".join(lines[:1] + [lines[1].replace("x1 [m]", "x2 [m]")] + lines[2:])):
+        assert edited != text
+        path.write_text(edited)
+        with pytest.raises(EhssError, match="corrupt"):
+            load_result(path)
 
 
 def test_moments_of_huge_errors_do_not_overflow():

@@ -168,7 +168,9 @@ def assert_same(a: Result, b: Result) -> None:
 def test_round_trip_exact(result, tmp_path, fmt):
     path = result.save(tmp_path / "new" / "dir" / f"run.{fmt}")  # parent created
     assert path == tmp_path / "new" / "dir" / f"run.{fmt}" and path.stat().st_size > 0
-    assert [p.name for p in path.parent.iterdir()] == [f"run.{fmt}"]  # no temp file left
+    # no temp file left; a CSV result is the table and its metadata sidecar
+    expected = [f"run.{fmt}", "run.csv.json"] if fmt == "csv" else [f"run.{fmt}"]
+    assert sorted(p.name for p in path.parent.iterdir()) == expected
     back = load_result(path)
     assert_same(result, back)
     assert Result.load(path).equals(result)
@@ -214,9 +216,10 @@ def test_file_layouts_for_other_tools(result, tmp_path):
     from scipy.io import loadmat
 
     lines = result.save(tmp_path / "r.csv").read_text(encoding="utf-8").splitlines()
-    assert lines[0].startswith("# ehss-result {")
-    assert lines[1].split(",")[:4] == ["t [s]", "y_d [m]", "dy_d [m/s]", "y [m]"]
-    assert len(lines) == 2 + len(result)
+    assert lines[0].split(",") == list(result.names)  # one header row of plain names
+    assert len(lines) == 1 + len(result)
+    side = json.loads((tmp_path / "r.csv.json").read_text(encoding="utf-8"))
+    assert side["units"] == result.units and side["names"] == list(result.names)
 
     table = pq.read_table(result.save(tmp_path / "r.parquet"))
     assert table.column_names == list(result.names)

@@ -38,6 +38,16 @@ On-disk layout under ``out``
     result's config, seed, version, status, message and stats). Read back with
     :func:`load_batch` (a lazy sequence of Results); every round trip is exact.
 
+Tables as pandas DataFrames (``pip install ehss[frames]``; pandas is imported only by these):
+``simulate_batch(..., metrics_only=True, as_frame=True)`` and ``load_metrics(path,
+as_frame=True)`` give the metrics table as a frame (:func:`metrics_frame`), one row per
+scenario; :func:`results_frame` (``BatchResults.to_pandas()`` for a streamed batch) gives one
+row per Result: name, seed, version, status, message, samples, first and last time, stats.
+Each frame is indexed by the scenario number (``index``) and carries its columns' units in
+``df.attrs['units']``. The signals of a run are ``results[k].to_pandas()``; all of them in one
+long frame: ``pandas.concat({k: r.to_pandas() for k, r in enumerate(results)},
+names=['index'])``. The default return types stay plain dicts and lists.
+
 Load balancing: lane groups go to the thread pool longest first; the single-run scenarios of a
 chunk are dealt to the threads longest-first by their step count (an LPT schedule), so
 scenarios of different lengths keep both cores busy.
@@ -62,7 +72,7 @@ from ehss import _layout as L
 from ehss._version import __version__
 from ehss.controllers.base import COMMON_I, DERIV
 from ehss.errors import ConfigError, EhssError, ParameterError
-from ehss.metrics import compute_metrics
+from ehss.metrics import METRIC_UNITS, compute_metrics
 from ehss.simulation import lanes as _lanes
 from ehss.simulation.family import kernels_for
 from ehss.simulation.kernel import NW, WCOLS, workspace
@@ -83,6 +93,8 @@ __all__ = [
     "BatchResults",
     "load_batch",
     "load_metrics",
+    "metrics_frame",
+    "results_frame",
     "simulate_batch",
 ]
 
@@ -115,6 +127,11 @@ METRIC_COLUMNS: tuple[str, ...] = (
 _INT_COLUMNS = frozenset({"index", "seed", "steps", "kb_violation_steps", "kb_violations",
                           "kb_violation_episodes", "n"})
 _STR_COLUMNS = frozenset({"name", "status"})
+#: Units of the metrics table's columns ('-' for counts and ratios, '' for labels).
+_METRIC_COLUMN_UNITS: dict[str, str] = {
+    "index": "", "name": "", "seed": "", "status": "", "steps": "-", "max_abs_z1": "m",
+    "kb_violation_steps": "-", "kb_first_violation_step_time": "s", **METRIC_UNITS,
+}
 
 
 # ----------------------------------------------------------------------------- compiled driver
@@ -511,6 +528,7 @@ def simulate_batch(
     threads: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     lanes: bool | None = None,
+    as_frame: bool = False,
 ):
     """Simulate many scenarios: vectorised across scenarios of one structure and in parallel
     over threads, with the single-run kernel's laws and results.
@@ -549,6 +567,10 @@ def simulate_batch(
         (its group kernel compiles once per structure and machine). True: always. False:
         never (every scenario through the single-run kernel in a ``prange``). Sampled-data
         scenarios always take the single-run kernel. Results do not depend on it.
+    as_frame : bool
+        With ``metrics_only``: return the metrics table as a pandas DataFrame
+        (:func:`metrics_frame`) instead of a dict of arrays. Needs pandas; without
+        ``metrics_only`` it is an error (:func:`results_frame` tabulates Results).
 
     Returns
     -------
@@ -577,6 +599,12 @@ def simulate_batch(
     if lanes is not None and not isinstance(lanes, bool):
         raise ParameterError(f"lanes must be True, False or None (auto), got {lanes!r}",
                              field="lanes", value=lanes)
+    if as_frame and not metrics_only:
+        raise ParameterError(
+            "as_frame=True applies to metrics_only=True; a table of Results is "
+            "results_frame(results) (BatchResults.to_pandas() for a streamed batch)",
+            field="as_frame", value=as_frame,
+        )
     win = _check_window(window)
     items = _check_scenarios(scenarios, win)
     nthreads = _check_threads(threads)
@@ -648,7 +676,7 @@ def simulate_batch(
         }
         (outdir / "manifest.json").write_text(json.dumps(manifest, indent=1))
     if metrics_only:
-        return _concat(tables)
+        return metrics_frame(_concat(tables)) if as_frame else _concat(tables)
     if outdir is not None:
         return BatchResults(outdir)
     return results
@@ -720,19 +748,95 @@ class BatchResults(Sequence):
     def __repr__(self) -> str:
         return f"BatchResults({str(self.path)!r}, {self._n} results)"
 
+    def to_pandas(self):
+        """One row per Result, as :func:`results_frame` gives it, read from the chunk files'
+        metadata and time column (the signals are not rebuilt). Needs pandas."""
+        rows = []
+        for c, (a, _b) in enumerate(self._bounds):
+            log, offsets, meta = self._chunk(c)
+            for j, m in enumerate(meta):
+                t = log[offsets[j] : offsets[j + 1], L.L_T]
+                rows.append(_summary_row(a + j, m["config"], m["seed"], m["version"],
+                                         m["status"], m["message"], m["stats"], t))
+        return _summary_frame(rows)
+
 
 def load_batch(path: str | os.PathLike) -> BatchResults:
     """Reopen the Results a batch streamed to ``path`` (``simulate_batch(..., out=path)``)."""
     return BatchResults(path)
 
 
-def load_metrics(path: str | os.PathLike) -> dict[str, np.ndarray]:
+def load_metrics(path: str | os.PathLike, *, as_frame: bool = False):
     """Read the metrics table a batch streamed to ``path``
-    (``simulate_batch(..., metrics_only=True, out=path)``)."""
+    (``simulate_batch(..., metrics_only=True, out=path)``): a dict of arrays, one per column
+    of :data:`METRIC_COLUMNS`, or with ``as_frame=True`` a pandas DataFrame
+    (:func:`metrics_frame`)."""
     path = Path(path)
     m = _manifest(path)
     if m["kind"] != "metrics":
         raise ConfigError(
             f"{str(path)!r} holds results, not a metrics table; use load_batch()", path="out"
         )
-    return _concat([_read_metrics(path / f) for f in m["files"]])
+    table = _concat([_read_metrics(path / f) for f in m["files"]])
+    return metrics_frame(table) if as_frame else table
+
+
+def metrics_frame(table: dict[str, np.ndarray]):
+    """The metrics table of a batch (``simulate_batch(..., metrics_only=True)``, or
+    :func:`load_metrics`) as a pandas DataFrame: one row per scenario, indexed by the
+    scenario number ``index``, the other columns of :data:`METRIC_COLUMNS` in order with the
+    table's dtypes (int64, float64, str), their units in ``df.attrs['units']``
+    (:data:`ehss.metrics.METRIC_UNITS` and the kernel counters'). ``df.reset_index()`` has
+    exactly the table's columns and values."""
+    import pandas as pd
+
+    missing = [c for c in METRIC_COLUMNS if c not in table]
+    if missing:
+        raise ConfigError(
+            f"not a batch metrics table: it lacks column(s) {', '.join(missing)}", path="table"
+        )
+    df = pd.DataFrame({c: table[c] for c in METRIC_COLUMNS if c != "index"},
+                      index=pd.Index(np.asarray(table["index"], dtype=np.int64), name="index"))
+    df.attrs = {"units": dict(_METRIC_COLUMN_UNITS)}
+    return df
+
+
+def _summary_row(k, config, seed, version, status, message, stats, t) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "index": int(k), "name": config.get("name"), "seed": seed, "version": version,
+        "status": status, "message": message, "samples": int(t.shape[0]),
+        "t_start": float(t[0]) if t.size else math.nan,
+        "t_end": float(t[-1]) if t.size else math.nan,
+    }
+    for key, v in stats.items():  # the run's counters, one column each
+        row[f"stats_{key}" if key in row else key] = v
+    return row
+
+
+def _summary_frame(rows: list[dict[str, Any]]):
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    if "index" in df.columns:
+        df = df.set_index("index")
+    else:  # no rows
+        df.index.name = "index"
+    units = {"samples": "-", "t_start": "s", "t_end": "s", "steps": "-",
+             "kb_violation_steps": "-", "kb_first_violation": "s", "kb_violation_time": "s",
+             "max_abs_z1": "m", "wall_time_s": "s", "ns_per_step": "ns"}
+    df.attrs = {"units": {c: units[c] for c in df.columns if c in units}}
+    return df
+
+
+def results_frame(results: Iterable[Result]):
+    """A pandas DataFrame of Results (a batch's, or any), one row per Result: its ``name``
+    (``config['name']``), ``seed``, ``version``, ``status``, ``message``, ``samples``, first
+    and last time ``t_start``/``t_end`` [s], and one column per ``stats`` counter (``steps``,
+    ``max_abs_z1`` [m], ...; a counter named like another column gets a ``stats_`` prefix),
+    indexed by position ``index``; units in ``df.attrs['units']``. The signals stay in the
+    Results (``results[k].to_pandas()``)."""
+    rows = [
+        _summary_row(k, r.config, r.seed, r.version, r.status, r.message, r.stats, r.t)
+        for k, r in enumerate(results)
+    ]
+    return _summary_frame(rows)

@@ -7,24 +7,67 @@ ehss version, why the run stopped (``status``/``message``) and a few counters (`
 It saves to and loads from four formats, chosen by suffix or by ``format=``; every round-trip is
 exact (bit for bit for the signals):
 
-========== ===================================================================================
-suffix     layout
-========== ===================================================================================
-``.npz``   ``numpy.savez_compressed``: one array per signal, metadata as one JSON string
-           under the key ``ehss_meta``
-``.csv``   line 1 ``# ehss-result <json metadata>``, line 2 header ``name [unit],...``, then
-           one row per sample written with ``%.17g`` (enough digits to round-trip float64)
-``.parquet`` one float64 column per signal, the JSON metadata in the schema metadata ``ehss``
-``.mat``   ``scipy.io.savemat``: one column vector per signal, ``ehss_meta`` (JSON string) and
-           a ``units`` struct, for MATLAB users (``S = load('run.mat'); plot(S.t, S.y)``)
-========== ===================================================================================
+============ =================================================================================
+suffix       layout
+============ =================================================================================
+``.npz``     ``numpy.savez_compressed``: one array per signal, metadata as one JSON string
+             under the key ``ehss_meta``
+``.csv``     two files. ``run.csv`` is a plain table: one header row of the signal names
+             (``t,y_d,dy_d,...``, ``t`` where the Result has it, first for every simulator
+             run), then one row per sample, each value the shortest decimal that reads back
+             to the same float64 (Python's ``repr``: ``0.001``, ``-0.0``, ``nan``, ``inf``).
+             ``run.csv.json`` (the *sidecar*, the data file's name plus ``.json``) holds the
+             metadata: units, config, seed, version, status, message, stats, sample count and
+             digest. A plain ``pandas.read_csv('run.csv')`` gives the right columns and, with
+             pandas >= 3, the exact values (pandas 2's default parser can be 1 ulp off: pass
+             ``float_precision='round_trip'``); ``json.load`` of the sidecar gives the units
+``.parquet`` one float64 column per signal, each column's unit in its field metadata
+             (``{b'unit': b'm'}``), the JSON metadata in the schema metadata ``ehss``, page
+             checksums on
+``.mat``     ``scipy.io.savemat`` (MAT v5, compressed): one column vector per signal,
+             ``ehss_meta`` (JSON string) and a ``units`` struct (see *MATLAB and Octave*)
+============ =================================================================================
+
+Why a sidecar for CSV: any line in the data file that is not the header or a row (a leading
+``# ehss-result {json}`` line, as before, or a trailing one) turns a plain ``read_csv`` into a
+wrong table or an error, and units in the column names (``t [s]``) make ``df['t']`` fail. So
+the data file is what every CSV reader expects, and the metadata lives beside it. The pair is
+written atomically file by file: both under temporary names, then the data file renamed into
+place first and the sidecar last. The sidecar carries the digest over both, so it is the
+record that completes the pair: whoever finds ``run.csv.json`` finds the data it describes in
+place; a crash between the two renames leaves a new data file beside the old sidecar (or none),
+which :meth:`Result.load` refuses (digest mismatch, or "no sidecar"), never a pair that loads
+changed values. Copy or move both files together. CSV files of the former one-file layout
+(first line ``# ehss-result {json}``, header ``name [unit],...``) still load.
 
 Integrity: the metadata of every file (format 2) holds the number of samples and a SHA-256
 over the metadata and every signal's float64 bytes (``samples``, ``sha256``);
 :meth:`Result.load` recomputes both and refuses a file whose data or metadata changed (an
-edited value, a flipped status, a truncated table), whatever the format. Parquet files also
-carry page checksums, npz its zip CRCs, the ``.mat`` file zlib's. Files of format 1 (no digest)
-still load.
+edited value, a flipped status, a truncated table, a CSV whose sidecar is missing or belongs to
+another run, a Parquet column unit that disagrees with the metadata), whatever the format.
+Parquet files also carry page checksums, npz its zip CRCs, the ``.mat`` file zlib's. Files of
+format 1 (no digest) still load.
+
+pandas and xarray (``pip install ehss[frames]``; imported only inside the methods, so
+``import ehss`` never imports them): :meth:`Result.to_pandas` gives a DataFrame indexed by
+``t`` with one float64 column per other signal and the metadata in ``df.attrs`` (``units``, one
+per column and ``t``; ``config``, ``seed``, ``version``, ``status``, ``message``, ``stats``);
+:meth:`Result.from_pandas` is its exact inverse, and ``Result.from_pandas(df).save(...)``
+writes any of the formats. :meth:`Result.to_xarray` gives a Dataset with coordinate ``t``,
+each signal a data variable with ``attrs['units']`` and the run metadata in ``ds.attrs``
+(``config`` and ``stats`` as JSON strings, since netCDF attributes cannot be nested);
+:meth:`Result.from_xarray` is its inverse.
+
+MATLAB and Octave: ``S = load('run.mat')`` gives a struct with one double column vector per
+signal, so ``plot(S.t, S.y)`` works as it is; ``S.units.y`` is the unit of ``y`` (``'m'``) and
+``jsondecode(S.ehss_meta)`` (MATLAB R2016b+, Octave 7+) the whole metadata: config, seed,
+status, stats. The signals are plain vectors rather than a struct of ``timeseries``-style
+fields (``S.y.Time``, ``S.y.Data``, ``S.y.Units``): that is what ``load`` users index and plot
+directly, it is the layout scipy, Octave and MATLAB all read the same way, and a second copy
+would double the file with two truths to keep in step. MATLAB ``timeseries`` objects
+themselves cannot be written outside MATLAB; one line makes one from the vectors:
+``ts = timeseries(S.y, S.t, 'Name', 'y'); ts.DataInfo.Units = S.units.y;``.
+``tests/test_octave.py`` loads a saved file in GNU Octave and checks names, values and units.
 
 Signal names must be identifiers (a letter, then letters, digits or ``_``; at most 63
 characters) so that every format, MATLAB included, can hold them without renaming; ``units``
@@ -36,6 +79,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
@@ -54,6 +98,7 @@ __all__ = [
     "SIGNAL_UNITS",
     "STATUSES",
     "Result",
+    "csv_sidecar",
     "load_result",
 ]
 
@@ -105,7 +150,9 @@ _FORMAT_TAG = "ehss-result"
 _FORMAT_VERSION = 2  # 2: the file metadata holds 'samples' and 'sha256'
 _META_KEY = "ehss_meta"  # npz entry and .mat variable holding the JSON metadata
 _PARQUET_META_KEY = b"ehss"
-_CSV_PREFIX = "# ehss-result "
+_CSV_PREFIX = "# ehss-result "  # first line of the former one-file CSV layout (still read)
+_SIDECAR_SUFFIX = ".json"  # run.csv -> run.csv.json
+_UNIT_KEY = b"unit"  # Parquet field metadata key of a column's unit
 _RESERVED_NAMES = frozenset({_META_KEY, "units"})
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,62}")
 
@@ -153,6 +200,56 @@ def _check_format(fmt: str | None, path: Path) -> str:
             path="format",
         )
     return key
+
+
+def csv_sidecar(path: str | os.PathLike) -> Path:
+    """The metadata file that goes with the CSV result ``path``: ``run.csv`` -> ``run.csv.json``
+    (see the module docstring)."""
+    path = Path(path)
+    return path.with_name(path.name + _SIDECAR_SUFFIX)
+
+
+def _frame_units(units: Any, names, attrs_units: Any, where: str) -> dict[str, str]:
+    """Units for the signals ``names`` of a frame: ``units`` (an argument) over the frame's own
+    (``attrs_units``) over :data:`SIGNAL_UNITS`; names that have none are left out, so that the
+    Result's validation names them."""
+    table = dict(SIGNAL_UNITS)
+    for given in (attrs_units, units):
+        if given is None:
+            continue
+        if not isinstance(given, Mapping):
+            raise ConfigError(
+                f"{where} units must be a dict of name -> unit string, got "
+                f"{type(given).__name__}",
+                path="units",
+            )
+        table.update(given)
+    return {k: table[k] for k in names if k in table}
+
+
+def _json_attr(value: Any, what: str) -> Any:
+    """A dataset attribute that holds JSON text (or, if someone set one, the object itself)."""
+    if isinstance(value, bytes):
+        value = value.decode()
+    if isinstance(value, str):
+        try:
+            return json.loads(value)
+        except ValueError as exc:
+            raise ConfigError(f"ds.attrs[{what!r}] is not valid JSON: {exc}", path=what) from exc
+    return value
+
+
+def _float64_column(col, name: str, path: Path) -> np.ndarray:
+    """A Parquet column of float64 without nulls (as Result.save writes it), as a new array."""
+    import pyarrow as pa
+
+    if col.type != pa.float64() or col.null_count:
+        raise EhssError(
+            f"corrupt ehss result {str(path)!r}: column {name!r} is not float64 without nulls"
+        )
+    parts = [np.frombuffer(ch.buffers()[1], dtype="<f8", count=len(ch), offset=ch.offset * 8)
+             for ch in col.chunks if len(ch)]
+    return np.concatenate(parts).astype(np.float64, copy=False) if parts else np.empty(0)
 
 
 def _digest(meta: Mapping[str, Any], signals: Mapping[str, np.ndarray]) -> str:
@@ -516,6 +613,203 @@ class Result:
             stats=d.get("stats", {}),
         )
 
+    # ------------------------------------------------------------------ data frames
+    def _run_attrs(self) -> dict:
+        """The run metadata a frame carries (copies: editing them leaves the Result alone)."""
+        return {
+            "format": _FORMAT_TAG,
+            "units": dict(self.units),
+            "config": copy.deepcopy(self.config),
+            "seed": self.seed,
+            "version": self.version,
+            "status": self.status,
+            "message": self.message,
+            "stats": copy.deepcopy(self.stats),
+        }
+
+    def to_pandas(self):
+        """The signals as a :class:`pandas.DataFrame` indexed by time.
+
+        The index is ``t`` (float64, named ``'t'``, unit s); every other signal is a float64
+        column, in the Result's order, its values the Result's exactly (a copy). ``df.attrs``
+        holds the metadata: ``units`` (one unit per column and for ``t``, in signal order),
+        ``config``, ``seed``, ``version``, ``status``, ``message``, ``stats`` and
+        ``format`` (``'ehss-result'``). pandas keeps ``attrs`` through most operations, so a
+        derived frame may carry units of columns it no longer has; :meth:`from_pandas` uses
+        those of the columns present. Needs pandas (``pip install ehss[frames]``).
+        """
+        import pandas as pd
+
+        index = pd.Index(self.t.copy(), name="t")
+        # a dict of arrays: pandas copies them (its default for dict input)
+        df = pd.DataFrame({k: v for k, v in self.signals.items() if k != "t"}, index=index,
+                          copy=True)
+        df.attrs = self._run_attrs()
+        return df
+
+    @classmethod
+    def from_pandas(
+        cls,
+        df,
+        *,
+        units: Mapping[str, str] | None = None,
+        config: dict | None = None,
+        seed: int | None = None,
+        version: str | None = None,
+        status: str | None = None,
+        message: str | None = None,
+        stats: dict | None = None,
+    ) -> Result:
+        """A Result from a DataFrame: the exact inverse of :meth:`to_pandas`.
+
+        Time comes from the index if it is named ``'t'``, else from a column ``'t'``; every
+        other column is a signal (converted to float64; nullable NA becomes NaN). The
+        metadata comes from the keyword arguments, else from ``df.attrs`` (as
+        :meth:`to_pandas` writes it), else from the defaults of :meth:`from_signals`: units
+        from :data:`SIGNAL_UNITS` (a signal without a unit is an error), the installed
+        version, status ``'ok'``. Signals keep the order of ``df.attrs['units']`` when it
+        names exactly the frame's signals, else ``t`` comes first, then the columns.
+
+        So ``Result.from_pandas(pd.read_csv('run.csv'))`` reads a plain table, and
+        ``Result.from_pandas(df).save('run.parquet')`` saves a frame in any format.
+
+        Raises
+        ------
+        ConfigError
+            No time index or column, a column that is not numeric, a name that is not an
+            identifier, a missing unit, or metadata that does not validate.
+        """
+        attrs = dict(getattr(df, "attrs", None) or {})
+        columns = list(df.columns)
+        if df.index.name == "t":
+            if "t" in columns:
+                raise ConfigError(
+                    "the frame has both an index and a column named 't'; keep one",
+                    path="signals.t",
+                )
+            signals: dict[str, Any] = {"t": df.index.to_numpy(dtype=np.float64)}
+        elif "t" in columns:
+            signals = {}
+        else:
+            raise ConfigError(
+                f"the frame needs time [s] as its index named 't' or as a column 't'; it has "
+                f"index {df.index.name!r} and columns {', '.join(map(str, columns)) or 'none'}",
+                path="signals.t",
+            )
+        for k in columns:
+            col = df[k]
+            if getattr(col, "ndim", 1) != 1:
+                raise ConfigError(f"column {k!r} appears more than once", path="signals")
+            try:
+                signals[k] = col.to_numpy(dtype=np.float64, na_value=np.nan)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(
+                    f"column {k!r} ({col.dtype}) cannot be converted to float: {exc}",
+                    path=f"signals.{k}",
+                ) from exc
+        if "t" in columns:  # time first, as the simulator's results have it
+            signals = {"t": signals["t"], **signals}
+        attr_units = attrs.get("units")
+        order = list(attr_units) if isinstance(attr_units, Mapping) else []
+        if sorted(order) == sorted(signals):
+            signals = {k: signals[k] for k in order}
+        if version is None:
+            version = attrs.get("version")
+            if version is None:
+                from ehss._version import __version__ as version
+
+        def pick(value, key, default):
+            if value is not None:
+                return value
+            got = attrs.get(key, default)
+            return default if got is None else got
+
+        return cls(
+            signals=signals,
+            units=_frame_units(units, signals, attrs.get("units"), "from_pandas"),
+            config=pick(config, "config", {}),
+            seed=seed if seed is not None else attrs.get("seed"),
+            version=version,
+            status=pick(status, "status", "ok"),
+            message=pick(message, "message", ""),
+            stats=pick(stats, "stats", {}),
+        )
+
+    def to_xarray(self):
+        """The signals as an :class:`xarray.Dataset` over the coordinate ``t``.
+
+        ``ds['t']`` is the time coordinate, every other signal a float64 data variable along
+        ``t``; each has ``attrs['units']``. ``ds.attrs`` holds the run metadata as netCDF
+        can store it: ``format`` (``'ehss-result'``), ``version``, ``status``, ``message``,
+        ``seed`` (left out when None), and ``config`` and ``stats`` as JSON strings
+        (``json.loads(ds.attrs['config'])``). :meth:`from_xarray` is the inverse (``t``
+        first, then the data variables). Needs xarray (``pip install ehss[frames]``).
+        """
+        import xarray as xr
+
+        data_vars = {
+            k: ("t", v.copy(), {"units": self.units[k]})
+            for k, v in self.signals.items()
+            if k != "t"
+        }
+        attrs: dict[str, Any] = {
+            "format": _FORMAT_TAG,
+            "version": self.version,
+            "status": self.status,
+            "message": self.message,
+            "config": json.dumps(self.config, allow_nan=True, ensure_ascii=True),
+            "stats": json.dumps(self.stats, allow_nan=True, ensure_ascii=True),
+        }
+        if self.seed is not None:
+            attrs["seed"] = self.seed
+        return xr.Dataset(
+            data_vars,
+            coords={"t": ("t", self.t.copy(), {"units": self.units["t"]})},
+            attrs=attrs,
+        )
+
+    @classmethod
+    def from_xarray(cls, ds) -> Result:
+        """A Result from a Dataset written by :meth:`to_xarray` (or like it: a coordinate
+        ``t`` and 1-D data variables along it, units in each one's ``attrs['units']``, else
+        from :data:`SIGNAL_UNITS`).
+
+        Raises
+        ------
+        ConfigError
+            No coordinate ``t``, a data variable not 1-D along ``t``, a missing unit, or
+            metadata that does not validate.
+        """
+        if "t" not in ds.coords and "t" not in ds.data_vars:
+            raise ConfigError("the dataset has no time coordinate 't' [s]", path="signals.t")
+        signals: dict[str, np.ndarray] = {}
+        units: dict[str, str] = {}
+        for k in ("t", *(str(v) for v in ds.data_vars if v != "t")):
+            var = ds[k]
+            if var.dims != ("t",):
+                raise ConfigError(
+                    f"data variable {k!r} has dimensions {var.dims}, a signal needs ('t',)",
+                    path=f"signals.{k}",
+                )
+            signals[k] = np.asarray(var.values, dtype=np.float64)
+            if "units" in var.attrs:
+                units[k] = str(var.attrs["units"])
+        attrs = dict(ds.attrs)
+        seed = attrs.get("seed")
+        version = attrs.get("version")
+        if version is None:
+            from ehss._version import __version__ as version
+        return cls(
+            signals=signals,
+            units=_frame_units(None, signals, units, "from_xarray"),
+            config=_json_attr(attrs.get("config", "{}"), "config"),
+            seed=None if seed is None else int(seed),
+            version=str(version),
+            status=str(attrs.get("status", "ok")),
+            message=str(attrs.get("message", "")),
+            stats=_json_attr(attrs.get("stats", "{}"), "stats"),
+        )
+
     @classmethod
     def _from_meta(cls, meta_text: str | bytes, signals: Mapping[str, np.ndarray], src: str):
         try:
@@ -551,7 +845,10 @@ class Result:
         The format comes from ``format`` (``'npz'``, ``'csv'``, ``'parquet'``, ``'mat'``) or
         else from the suffix. Missing parent directories are created. The file is written
         under a temporary name and moved into place, so a failed save never leaves a
-        truncated file (nor destroys an existing one).
+        truncated file (nor destroys an existing one). A CSV result is two files, ``path``
+        and its sidecar :func:`csv_sidecar` (``path`` + ``.json``): both are written under
+        temporary names, then the data file is moved into place first and the sidecar last
+        (the module docstring says why); the returned path is the data file's.
 
         Raises
         ------
@@ -562,6 +859,18 @@ class Result:
         fmt = _check_format(format, path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        if fmt == "csv":
+            side = csv_sidecar(path)
+            side_tmp = side.with_name(f".{side.name}.{os.getpid()}.tmp")
+            try:
+                self._save_csv(tmp, side_tmp)
+                os.replace(tmp, path)  # data first ...
+                os.replace(side_tmp, side)  # ... the sidecar, which completes the pair, last
+            finally:
+                for f in (tmp, side_tmp):
+                    if f.exists():
+                        f.unlink()
+            return path
         try:
             getattr(self, f"_save_{fmt}")(tmp)
             os.replace(tmp, path)
@@ -615,35 +924,62 @@ class Result:
         return cls._from_meta(meta, signals, repr(str(path)))
 
     # csv ------------------------------------------------------------------
-    def _save_csv(self, path: Path) -> None:
+    def _save_csv(self, path: Path, sidecar: Path) -> None:
+        """The data table to ``path``, the metadata (indented JSON) to ``sidecar``."""
         names = list(self.signals)
-        header = ",".join(f"{k} [{self.units[k]}]" for k in names)
-        data = np.column_stack([self.signals[k] for k in names])
+        columns = [self.signals[k].tolist() for k in names]  # Python floats: repr is shortest
+        fmt = float.__repr__
         with open(path, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(_CSV_PREFIX + self._meta_json() + "\n")
-            fh.write(header + "\n")
-            np.savetxt(fh, data, fmt="%.17g", delimiter=",")
+            fh.write(",".join(names) + "\n")
+            rows = zip(*columns, strict=True)
+            while block := [",".join(map(fmt, row)) for row in itertools.islice(rows, 4096)]:
+                fh.write("\n".join(block) + "\n")
+        meta = json.loads(self._meta_json())
+        with open(sidecar, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(json.dumps(meta, indent=1, allow_nan=True, ensure_ascii=True) + "\n")
 
     @classmethod
     def _load_csv(cls, path: Path) -> Result:
         with open(path, encoding="utf-8") as fh:
-            first = fh.readline()
-            if not first.startswith(_CSV_PREFIX):
-                raise EhssError(
-                    f"{str(path)!r} is not an ehss result: its first line does not start with "
-                    f"{_CSV_PREFIX.strip()!r}"
-                )
-            meta_text = first[len(_CSV_PREFIX):]
-            header = fh.readline()  # the header row, for people and pandas
-            meta = json.loads(meta_text)
-            names = meta.get("names", []) if isinstance(meta, dict) else []
-            units = meta.get("units", {}) if isinstance(meta, dict) else {}
+            header = fh.readline()
             body = fh.read()
-        expected = ",".join(f"{k} [{units.get(k, '')}]" for k in names) + "\n"
+        if header.startswith(_CSV_PREFIX):  # the former one-file layout
+            return cls._load_csv_one_file(path, header, body)
+        side = csv_sidecar(path)
+        if not side.is_file():
+            raise EhssError(
+                f"{str(path)!r} is not an ehss result: it has no metadata file "
+                f"{side.name!r} beside it (Result.save writes both; copy them together)"
+            )
+        meta_text = side.read_text(encoding="utf-8")
+        if not meta_text.endswith("}\n"):  # as Result.save ends it: anything else is cut short
+            raise EhssError(f"corrupt ehss result {str(path)!r}: {side.name!r} is cut short")
+        meta = json.loads(meta_text)
+        names = meta.get("names", []) if isinstance(meta, dict) else []
+        if header != ",".join(names) + "\n":
+            raise EhssError(
+                f"corrupt ehss result {str(path)!r}: its header row does not match the signal "
+                f"names in {side.name!r}"
+            )
+        return cls._csv_rows(path, body, names, meta_text)
+
+    @classmethod
+    def _load_csv_one_file(cls, path: Path, first: str, body: str) -> Result:
+        """The layout before the sidecar: ``# ehss-result {json}``, ``name [unit],...``."""
+        meta_text = first[len(_CSV_PREFIX):]
+        header, _, body = body.partition("\n")
+        meta = json.loads(meta_text)
+        names = meta.get("names", []) if isinstance(meta, dict) else []
+        units = meta.get("units", {}) if isinstance(meta, dict) else {}
+        expected = ",".join(f"{k} [{units.get(k, '')}]" for k in names)
         if header != expected:
             raise EhssError(
                 f"corrupt ehss result {str(path)!r}: its header row does not match its metadata"
             )
+        return cls._csv_rows(path, body, names, meta_text)
+
+    @classmethod
+    def _csv_rows(cls, path: Path, body: str, names: list, meta_text: str) -> Result:
         if body and not body.endswith("\n"):  # every row Result.save writes ends a line
             raise EhssError(f"corrupt ehss result {str(path)!r}: its last row is cut short")
         if body.strip():
@@ -663,25 +999,43 @@ class Result:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        table = pa.table({k: pa.array(v, type=pa.float64()) for k, v in self.signals.items()})
-        table = table.replace_schema_metadata({_PARQUET_META_KEY: self._meta_json().encode()})
+        schema = pa.schema(
+            [pa.field(k, pa.float64(), metadata={_UNIT_KEY: self.units[k].encode()})
+             for k in self.signals],
+            metadata={_PARQUET_META_KEY: self._meta_json().encode()},
+        )
+        # from the float64 buffers: pa.array() on an ndarray would import pandas, if installed
+        arrays = [
+            pa.Array.from_buffers(pa.float64(), v.size,
+                                  [None, pa.py_buffer(np.ascontiguousarray(v, dtype="<f8"))])
+            for v in self.signals.values()
+        ]
+        table = pa.Table.from_arrays(arrays, schema=schema)
         pq.write_table(table, str(path), write_page_checksum=True)
 
     @classmethod
     def _load_parquet(cls, path: Path) -> Result:
         import pyarrow.parquet as pq
 
-        table = pq.read_table(str(path), page_checksum_verification=True)
+        # ParquetFile and the column buffers, not read_table/to_numpy, which import pandas
+        with pq.ParquetFile(str(path), page_checksum_verification=True) as fh:
+            table = fh.read()
         meta = (table.schema.metadata or {}).get(_PARQUET_META_KEY)
         if meta is None:
             raise EhssError(
                 f"{str(path)!r} is not an ehss result: its schema metadata has no 'ehss' key "
                 "(it was not written by Result.save)"
             )
-        signals = {
-            k: np.array(table.column(k).to_numpy(), dtype=np.float64) for k in table.column_names
-        }
-        return cls._from_meta(meta.decode(), signals, repr(str(path)))
+        signals = {k: _float64_column(table.column(k), k, path) for k in table.column_names}
+        result = cls._from_meta(meta.decode(), signals, repr(str(path)))
+        for fld in table.schema:  # the columns' own units (files since they exist) must agree
+            unit = (fld.metadata or {}).get(_UNIT_KEY)
+            if unit is not None and result.units.get(fld.name) != unit.decode():
+                raise EhssError(
+                    f"corrupt ehss result {str(path)!r}: column {fld.name!r} says unit "
+                    f"{unit.decode()!r}, its metadata {result.units.get(fld.name)!r}"
+                )
+        return result
 
     # mat ------------------------------------------------------------------
     def _save_mat(self, path: Path) -> None:

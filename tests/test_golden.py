@@ -29,7 +29,11 @@ def test_bit_identical_to_the_recorded_run(name):
     got = fingerprint(run(CASES[name]))
     want = GOLDEN[name]
     assert got["status"] == want["status"] and got["n"] == want["n"]
-    assert got["stats"] == want["stats"]
+    # stats: every recorded counter unchanged; the two added later (issue 13: what the fixed
+    # step made of the requested duration and log interval) are the only new keys
+    added = {"simulated_duration_s", "log_interval_s"}
+    assert set(got["stats"]) - set(want["stats"]) <= added
+    assert {k: got["stats"][k] for k in want["stats"]} == want["stats"]
     # the one change the redesign made on purpose: a block's logged states are signals only of
     # the runs that have that block (theta_hat2..4 were logged, constant at their nominal
     # initial values, for every controller); a dropped column must have been that constant

@@ -54,8 +54,9 @@ def _configure_cache() -> None:
 
 _configure_cache()
 
-law = njit(cache=True, _nrt=False)
-"""Decorator for a compiled, non-allocating law."""
+law = njit(cache=True, _nrt=False, nogil=True)
+"""Decorator for a compiled, non-allocating law (it releases the GIL: the simulator runs the
+loop in a worker thread so that the main thread can take Ctrl-C and ask it to stop)."""
 
 inline_law = njit(cache=True, _nrt=False, inline="always")
 """Decorator for a tiny helper that is inlined into its callers at numba IR level."""

@@ -145,8 +145,8 @@ LOG_A, LOG_O, LOG_X = 1, 2, 3
 NL = NL_CORE + NLC
 
 # ----------------------------------------------------------------------------- kernel status
-ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER = codes(
-    "status", ("ok", "nonfinite", "limit", "barrier"))
+ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER, ST_INTERRUPTED = codes(
+    "status", ("ok", "nonfinite", "limit", "barrier", "interrupted"))
 # stats vector returned by the kernel
 STATS = codes("stats", ("status", "step", "nviol", "firstviol", "maxz1", "nlog", "nfault"))
 S_STATUS, S_STEP, S_NVIOL, S_FIRSTVIOL, S_MAXZ1, S_NLOG, S_NFAULT = STATS

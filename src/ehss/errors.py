@@ -60,3 +60,17 @@ class DivergenceError(SimulationError):
 
 class ConstraintViolationError(SimulationError):
     """The output constraint |z_1| < k_b of a barrier (BLF) controller was reached."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C (or, in the CLI, SIGTERM) while it was simulating.
+
+    A :class:`KeyboardInterrupt` (code that catches that keeps working) carrying what was
+    simulated up to the stop: ``result`` (status ``'interrupted'``) and ``time`` [s].
+    ``signal_number`` is the signal that stopped it (2 SIGINT, 15 SIGTERM)."""
+
+    def __init__(self, message: str, *, time: float, result=None, signal_number: int = 2):
+        super().__init__(message)
+        self.time = time
+        self.result = result
+        self.signal_number = signal_number

@@ -11,7 +11,9 @@ Exit codes: 0 success; 1 a simulation stopped early (everything else is still wr
 bad command line, configuration or scenario, refused before anything runs or is written (one
 line on stderr naming the offending field, no traceback: an empty, binary or non-regular config
 file, a missing [sim] or [controller], a barrier law starting at |z1(0)| >= k_b, a log over the
-memory limit, an --out that is not a writable folder); 130 interrupted.
+memory limit, an --out that is not a writable folder); 130 interrupted by Ctrl-C, 143 by
+SIGTERM (the run in progress stops within a logged sample, its partial result is written with
+status 'interrupted', the remaining runs are skipped).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from pathlib import Path
 from ehss._version import __version__
 from ehss.errors import ConfigError, EhssError, ParameterError
 
-EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -265,13 +267,29 @@ def _check_writable(out: Path) -> None:
                           path="out") from None
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that a run stops the same way (exit 143)."""
+
+    signal_number = 15
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def _run_all(scenarios: dict, say) -> dict:
-    from ehss.errors import SimulationError
+    """Run each scenario: label -> (scenario, result or None, error text or None, wall [s]).
+    An interrupt stops the run in progress (its partial result is kept, status
+    'interrupted') and skips the rest; ``_run_all.interrupted`` holds the signal number."""
+    from ehss.errors import RunInterrupted, SimulationError
     from ehss.simulation import simulate
 
     out = {}
+    _run_all.interrupted = 0
     n = len(scenarios)
     for i, (label, sc) in enumerate(scenarios.items(), 1):
+        if _run_all.interrupted:
+            break
         for what, (want, got) in sc.sim.adjustments().items():
             _warn(f"{label}: {what.replace('_', ' ')} {want:.9g} s is not a whole number of "
                   f"steps dt = {sc.sim.dt:g} s; simulating {got:.9g} s (stored in the result)")
@@ -281,6 +299,9 @@ def _run_all(scenarios: dict, say) -> dict:
             res, err = simulate(sc), None
         except SimulationError as exc:
             res, err = exc.result, str(exc)
+        except RunInterrupted as exc:
+            res, err = exc.result, str(exc)
+            _run_all.interrupted = exc.signal_number
         except ParameterError as exc:
             res, err = None, str(exc)
         out[label] = (sc, res, err, time.perf_counter() - t0)
@@ -435,8 +456,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     err = runs[label][2]
     if err is not None:
         _error(f"{label} did not finish: {err}")
-        return EXIT_RUN_FAILED
+        return _interrupted_code() or EXIT_RUN_FAILED
     return EXIT_OK
+
+
+def _interrupted_code() -> int:
+    """130 (SIGINT) or 143 (SIGTERM) when the last _run_all was interrupted, else 0."""
+    sig = getattr(_run_all, "interrupted", 0)
+    return 0 if not sig else (EXIT_TERMINATED if sig == 15 else EXIT_INTERRUPTED)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -453,7 +480,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     failed = [label for label, (_, _, err, _) in runs.items() if err is not None]
     for label in failed:
         _error(f"{label} did not finish: {runs[label][2]}")
-    return EXIT_RUN_FAILED if failed else EXIT_OK
+    return _interrupted_code() or (EXIT_RUN_FAILED if failed else EXIT_OK)
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -469,6 +496,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     args.argv = argv
+    import signal
+    import threading
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
     except (ConfigError, ParameterError) as exc:
@@ -486,9 +519,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         _error(f"{exc.filename or ''}: {exc.strerror or exc}")
         return EXIT_RUN_FAILED
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         _error("interrupted")
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if getattr(exc, "signal_number", 2) == 15 else EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -30,7 +30,8 @@ pass over the signal table, :func:`ehss.signals.eval_signals_pair`) and carries 
 to the next step.
 
 Status codes (stats[S_STATUS]): ST_OK, ST_NONFINITE (NaN/Inf), ST_LIMIT (a state beyond its
-physical limit), ST_BARRIER (|z_1| >= k_b for a barrier law in 'raise' mode).
+physical limit), ST_BARRIER (|z_1| >= k_b for a barrier law in 'raise' mode), ST_INTERRUPTED
+(a stop request in the workspace's control row, honoured at the next logged sample).
 """
 
 from __future__ import annotations
@@ -422,7 +423,9 @@ def init_command_filters(t0, X, S, P, I, W):
 #: Rows of the kernel workspace, by name: one assignment for the kernel, the lane kernel's
 #: start-up (:func:`init_command_filters`) and the real-time loop.
 WS = codes("workspace", ("sv0", "svh", "sv1", "tmp", "mem", "k1", "k2", "k3", "k4", "xt", "aux",
-                         "svc", "inj", "io", "dxs"))
+                         "svc", "inj", "io", "dxs", "ctl"))
+# ctl: W[WS.ctl, 0] != 0 asks a running loop to stop at its next logged sample (an interrupt:
+# ehss.simulation.simulator sets it from the main thread); the loop never clears this row.
 NW = len(WS)
 WCOLS = max(L.NX, L.NSV, L.NM, L.NA, L.NO, L.NIO)  # the workspace's width
 
@@ -487,7 +490,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
 
     nxa = I[L.I_NXA]
     full = nxa > X_CTRL
-    for r in range(W.shape[0]):
+    for r in range(WS.ctl):  # (not the control row: a stop request may already be there)
         for c in range(W.shape[1]):
             W[r, c] = 0.0
     sv0 = W[WS.sv0]
@@ -517,6 +520,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
     j = 0  # steps since the last control instant (sampled mode)
     n_sample = 0  # control instants taken
     next_log = 0  # step of the next log row (no integer division in the loop)
+    stop = False  # a stop request seen (checked at each logged sample)
     while True:
         t = t0 + k * dt
         if SAMPLED_MODE == 1:
@@ -543,7 +547,8 @@ def run_template(t0, X, S, P, I, log, stats, W):
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
                     write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                     nlog += 1
-            if k == n:
+                stop = W[WS.ctl, 0] != 0.0
+            if k == n or stop:
                 break
             advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
         else:
@@ -579,11 +584,12 @@ def run_template(t0, X, S, P, I, log, stats, W):
                             d1, d2 = lumped_uncertainty(X, k1, io[1], P)
                             write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                             nlog += 1
-                    if k == n:
+                        stop = W[WS.ctl, 0] != 0.0
+                    if k == n or stop:
                         break
                     # memory of numeric derivatives / measured velocity: updated at major steps
                     remember(mem, t, aux, X[L.X_X1], io)
-            if k == n:
+            if k == n or stop:
                 break
             _rk4_update(X, dt, k1, k2, k3, k4, full)
             controller_project(I[CI.kind], X, P, I)
@@ -593,6 +599,8 @@ def run_template(t0, X, S, P, I, log, stats, W):
         status = check(X, t0 + k * dt, sv0, P, I, stats, nxa)
         if status != L.ST_OK:
             break
+    if stop and k < n:
+        status = L.ST_INTERRUPTED
     stats[L.S_STATUS] = status
     stats[L.S_STEP] = k
     stats[L.S_NLOG] = nlog

@@ -141,7 +141,7 @@ SIGNAL_UNITS: dict[str, str] = {
 }
 
 #: Allowed values of :attr:`Result.status`.
-STATUSES: tuple[str, ...] = ("ok", "diverged", "constraint_violated")
+STATUSES: tuple[str, ...] = ("ok", "diverged", "constraint_violated", "interrupted")
 
 #: Supported file formats (suffix without the dot).
 FORMATS: tuple[str, ...] = ("npz", "csv", "parquet", "mat")

@@ -9,7 +9,12 @@ import numpy as np
 
 from ehss import _layout as L
 from ehss._version import __version__
-from ehss.errors import ConstraintViolationError, DivergenceError, ParameterError
+from ehss.errors import (
+    ConstraintViolationError,
+    DivergenceError,
+    ParameterError,
+    RunInterrupted,
+)
 from ehss.observers.base import EST
 from ehss.simulation.family import kernels_for
 from ehss.simulation.kernel import workspace
@@ -55,6 +60,7 @@ STATUS_NAMES = {
     L.ST_NONFINITE: "diverged",
     L.ST_LIMIT: "diverged",
     L.ST_BARRIER: "constraint_violated",
+    L.ST_INTERRUPTED: "interrupted",
 }
 
 
@@ -127,6 +133,47 @@ def check_log_size(scenario: Scenario, max_log_bytes: int | None = None) -> int:
     return n_log
 
 
+def _run_interruptible(kernels, t0, X, S, P, I, log, stats) -> int:
+    """Run the compiled loop in a worker thread (it releases the GIL) while this thread waits,
+    so that Ctrl-C reaches Python: the first KeyboardInterrupt sets the workspace's stop
+    request, which the loop honours at its next logged sample, and the partial run comes back
+    with status ST_INTERRUPTED. Returns the signal number of the interrupt (0: none)."""
+    import threading
+
+    from ehss.simulation.kernel import WS
+
+    W = workspace()
+    failure: list[BaseException] = []
+    done = threading.Event()
+
+    def work():
+        try:
+            kernels.simulate_into(t0, X, S, P, I, log, stats, W)
+        except BaseException as exc:  # handed to the caller's thread
+            failure.append(exc)
+        finally:
+            done.set()
+
+    signum = 0
+    if threading.current_thread() is not threading.main_thread():
+        work()  # only the main thread receives signals: nothing to wait for
+    else:
+        worker = threading.Thread(target=work, name="ehss-kernel", daemon=True)
+        worker.start()
+        # wait on an Event, not Thread.join: a KeyboardInterrupt inside join() can leave
+        # is_alive() false while the thread still runs (CPython gh-90882)
+        while not done.is_set():
+            try:
+                done.wait(0.05)
+            except KeyboardInterrupt as exc:
+                W[WS.ctl, 0] = 1.0
+                signum = getattr(exc, "signal_number", 2)
+        worker.join()
+    if failure:
+        raise failure[0]
+    return signum
+
+
 def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
              max_log_bytes: int | None = None) -> Result:
     """Simulate one scenario.
@@ -136,6 +183,9 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     ParameterError
         Before starting, when a barrier law would start at |z_1(0)| >= k_b, or when the log
         would be larger than ``max_log_bytes`` (default :data:`MAX_LOG_BYTES`).
+    RunInterrupted
+        On Ctrl-C during the run (a KeyboardInterrupt carrying the partial ``result``, status
+        ``'interrupted'``); the loop stops at its next logged sample.
     DivergenceError, ConstraintViolationError
         When the run stops early (NaN/Inf, a state beyond its limit, or |z_1| >= k_b for a
         barrier law with ``on_violation='raise'``). The exception carries ``time``, ``state`` and
@@ -150,10 +200,20 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     t_start = time.perf_counter()
-    kernels_for(scenario).simulate_into(scenario.sim.t0, X, S, P, I, log, stats, workspace())
+    signum = _run_interruptible(kernels_for(scenario), scenario.sim.t0, X, S, P, I, log, stats)
     wall = time.perf_counter() - t_start
     result = build_result(scenario, log, stats, wall)
     status = int(stats[L.S_STATUS])
+    if status == L.ST_INTERRUPTED:
+        t_stop = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
+        msg = (f"interrupted at t = {t_stop:.9g} s; {len(result)} logged samples are kept in "
+               "the result")
+        result = Result(
+            signals=result.signals, units=result.units, config=result.config,
+            seed=result.seed, version=result.version, status=result.status, message=msg,
+            stats=result.stats,
+        )
+        raise RunInterrupted(msg, time=t_stop, result=result, signal_number=signum)
     if status != L.ST_OK:
         t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
         rows = (L.X_X1, L.X_X2, L.X_X3) + EST.offsets

@@ -1,0 +1,74 @@
+"""Interrupts (issue 13): Ctrl-C or SIGTERM during a long run stops it within a logged sample
+(the compiled loop runs in a worker thread and polls a stop request), the partial result is
+saved with status 'interrupted', and the CLI exits 130 (143 for SIGTERM)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import ehss
+from ehss.errors import RunInterrupted
+from ehss.simulation.result import load_result
+
+ROOT = Path(__file__).resolve().parents[1]
+# 300 s simulated: about 30 s of wall time, stopped after about 1 s
+LONG = ('[sim]\nduration = 300.0\ndt = 1e-6\nlog_rate = 1000\n'
+        '[controller]\ntype = "OCNCS"\n')
+CLI = [sys.executable, "-u", "-c", "import sys; from ehss.cli.main import main; sys.exit(main())"]
+
+
+def test_api_interrupt_keeps_the_partial_result():
+    """A KeyboardInterrupt raised in the main thread while the loop runs (what Ctrl-C does)."""
+    import threading
+
+    sc = ehss.paper_setup("OCNCS", sim=ehss.SimSettings(duration=30.0, dt=1e-6,
+                                                         log_rate=1000.0))
+    ehss.simulate(ehss.paper_setup("OCNCS", sim=ehss.SimSettings(duration=1e-3, dt=1e-6)))
+    timer = threading.Timer(0.5, lambda: signal.raise_signal(signal.SIGINT))
+    t0 = time.perf_counter()
+    timer.start()
+    with pytest.raises(RunInterrupted) as info:
+        ehss.simulate(sc)
+    elapsed = time.perf_counter() - t0
+    assert isinstance(info.value, KeyboardInterrupt)
+    r = info.value.result
+    assert r.status == "interrupted" and 0.0 < r.t[-1] < 30.0 and len(r) > 10
+    assert elapsed < 0.5 + 0.5  # the signal at 0.5 s, the stop within 0.5 s of it
+    assert r.stats["steps"] == round(r.t[-1] / 1e-6)
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_cli_stops_within_half_a_second_and_writes_the_partial_result(tmp_path, sig, code):
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(LONG)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    # warm the cache first, so the run is simulating (not compiling) when the signal comes
+    subprocess.run(CLI + ["simulate", str(cfg), "--out", str(tmp_path / "warm"), "--duration",
+                          "0.001", "-q", "--no-figures"], env=env, check=True, capture_output=True)
+    p = subprocess.Popen(CLI + ["simulate", str(cfg), "--out", str(out), "--no-figures"],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in p.stderr:  # the progress lines: wait until it is simulating
+        if "simulating" in line:
+            break
+    time.sleep(1.0)
+    t_sig = time.perf_counter()
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    stopped = time.perf_counter() - t_sig
+    assert p.returncode == code, err
+    r = load_result(out / "result.npz")
+    assert r.status == "interrupted" and 0.5 < r.t[-1] < 300.0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["status"] == "interrupted" and doc["kb_held_whole_run"] is False
+    # the loop stopped within 0.5 s; writing the outputs and exiting take the rest
+    assert r.stats["wall_time_s"] < 1.0 + 0.5 + 1.0, r.stats["wall_time_s"]
+    assert stopped < 10.0

@@ -380,6 +380,10 @@ def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) 
             name = "result" if single else f"runs/{label}"
             saved = res.save(out / f"{name}.{fmt}")
             files.append(saved)
+            if saved.suffix == ".csv":  # and its metadata sidecar
+                from ehss.simulation.result import csv_sidecar
+
+                files.append(csv_sidecar(saved))
         _fit_window(window, sc, say)
         entries[label] = _metrics_entry(sc, res, err, wall, window)
         entries[label]["scenario"] = sc.to_dict()

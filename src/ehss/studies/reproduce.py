@@ -51,7 +51,7 @@ from ehss.reports.plots import save_figure
 from ehss.reports.tables import fmt, json_num, text_table, write_csv, write_json
 from ehss.signals import Signal, Sine
 from ehss.simulation import InitialState, Scenario, SimSettings
-from ehss.simulation.result import FORMATS
+from ehss.simulation.result import FORMATS, csv_sidecar
 from ehss.studies import sensitivity as sens
 from ehss.studies.paper import (
     CONTROLLER_TYPES,
@@ -452,10 +452,12 @@ def reproduce(
             f"({settings.derivative_for(name)} derivatives) ...")
         run = run_controller(settings, name)
         runs[name] = run
-        metrics[name] = score(run.result, window, run.scenario.controller.kb)
-        if run.result is not None:
+        if run.result is not None:  # saved before anything scores it
             path = out / "runs" / f"{_slug(name)}.{settings.result_format}"
             rep.files.append(run.result.save(path))
+            if path.suffix == ".csv":  # its metadata sidecar
+                rep.files.append(csv_sidecar(path))
+        metrics[name] = score(run.result, window, run.scenario.controller.kb)
         m = metrics[name]
         pe = f"PE = {m['pe']:.4g} m" if m is not None else "no metrics"
         state = "ok" if run.ok else f"FAILED: {run.error}"

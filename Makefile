@@ -17,7 +17,7 @@ $(BIN)/ehss: pyproject.toml
 venv: $(BIN)/ehss
 
 reproduce: venv
-	$(BIN)/ehss reproduce --out $(OUT)
+	$(BIN)/ehss reproduce --out $(OUT) --overwrite
 
 test: venv
 	$(BIN)/python -m pytest -q

@@ -153,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the experimental study instead (Tables 4-5 analogue on a simulated "
                         "bench: two-chamber plant, sensors, 1 ms sampled control)")
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the previous ehss run in --out (only its files are removed)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     r.set_defaults(func=cmd_reproduce)
 
@@ -175,6 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--window", type=_window, default=None, metavar="T0,T1",
                        help="metric window [s] (default: [metrics] window, else the whole run)")
         s.add_argument("--no-figures", action="store_true", help="skip the figures")
+        s.add_argument("--overwrite", action="store_true",
+                       help="replace the previous ehss run in --out (only its files are removed)")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
         s.set_defaults(func=func)
     return p
@@ -189,10 +193,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     say = _Progress(args.quiet)
     out = args.out if args.out != Path("results/paper") else Path("results/experiment")
     window = args.window if args.window is not None else (0.5, None)
+    txn = _open(args, out)
     say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms")
     t0 = time.perf_counter()
     data = run_experiment_study(out, controllers=args.controllers, duration=args.duration,
                                 window=window, figures=not args.no_figures)
+    txn.commit()
     print(table_text(data), end="")
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s (report: {out / 'report.html'})")
     failed = [n for n in args.controllers if data[n]["metrics"]["status"] != "ok"]
@@ -214,8 +220,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
     say = _Progress(args.quiet)
     command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
+    txn = _open(args, args.out, vars(settings) if hasattr(settings, "__dict__") else None)
     rep = reproduce(settings, args.out, sensitivity=args.sensitivity,
                     figures=not args.no_figures, progress=say, command=command)
+    txn.commit()
     print(format_tables(rep), end="")
     st = rep.sensitivity
     if st is not None:
@@ -236,6 +244,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _open(args: argparse.Namespace, out: Path, config=None):
+    """Open ``out`` as one run's folder (:mod:`ehss.outputs`): refused when it holds another
+    run (unless --overwrite) or files ehss did not write; journal until the manifest."""
+    from ehss.outputs import open_output
+
+    command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
+    return open_output(out, command=command, config=config,
+                       overwrite=getattr(args, "overwrite", False))
+
+
 def _precheck(scenarios: dict, out: Path) -> None:
     """What can be refused before anything runs (exit 2, nothing written): a barrier law
     starting at |z1(0)| >= k_b, a log larger than the limit, an output folder that cannot be
@@ -248,23 +266,6 @@ def _precheck(scenarios: dict, out: Path) -> None:
             check_log_size(sc)
         except ParameterError as exc:
             raise ParameterError(f"{label}: {exc}", field=exc.field, value=exc.value) from None
-    _check_writable(out)
-
-
-def _check_writable(out: Path) -> None:
-    import os
-    import tempfile
-
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a folder", path="out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out, prefix=".ehss-write-test-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror})",
-                          path="out") from None
 
 
 class _Terminated(KeyboardInterrupt):
@@ -453,9 +454,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     label = sc.name or args.config.stem
     out = args.out or Path("out") / args.config.stem
     _precheck({label: sc}, out)
+    txn = _open(args, out, sc.to_dict())
     runs = _run_all({label: sc}, say)
     files = _write_outputs(runs, args.window or cfg.window, out, args.format,
                            not args.no_figures, say)
+    txn.commit()
     print(f"wrote {len(files)} files into {out}")
     err = runs[label][2]
     if err is not None:
@@ -477,9 +480,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     say = _Progress(args.quiet)
     out = args.out or Path("out") / args.config.stem
     _precheck(cfg.scenarios, out)
+    txn = _open(args, out, {k: v.to_dict() for k, v in cfg.scenarios.items()})
     runs = _run_all(cfg.scenarios, say)
     files = _write_outputs(runs, args.window or cfg.window, out, args.format,
                            not args.no_figures, say)
+    txn.commit()
     print(f"wrote {len(files)} files into {out}")
     failed = [label for label, (_, _, err, _) in runs.items() if err is not None]
     for label in failed:

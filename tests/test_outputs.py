@@ -1,0 +1,104 @@
+"""Output folders are transactions (issue 13, ehss.outputs): one whole run per folder with a
+manifest written last, visibly incomplete after a kill, never mixed with another run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ehss.cli.main import main
+from ehss.errors import EhssError
+from ehss.outputs import JOURNAL, MANIFEST, verify_output
+
+ROOT = Path(__file__).resolve().parents[1]
+GOOD = '[sim]\nduration = 0.002\n[controller]\ntype = "OCNCS"\n'
+CLI = [sys.executable, "-u", "-c", "import sys; from ehss.cli.main import main; sys.exit(main())"]
+
+
+def _simulate(tmp_path, out, *extra, text=GOOD):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    return main(["simulate", str(cfg), "--out", str(out), "-q", "--no-figures", *extra])
+
+
+def test_a_run_folder_has_a_manifest_of_every_file(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert _simulate(tmp_path, out) == 0
+    doc = verify_output(out)
+    on_disk = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert set(doc["files"]) == on_disk - {MANIFEST}
+    assert not (out / JOURNAL).exists() and doc["command"].startswith("ehss simulate")
+
+
+def test_a_second_run_is_refused_unless_overwrite(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert _simulate(tmp_path, out) == 0
+    before = (out / MANIFEST).read_text()
+    assert _simulate(tmp_path, out) == 2
+    assert "holds a previous run" in capsys.readouterr().err
+    assert (out / MANIFEST).read_text() == before  # untouched
+    assert _simulate(tmp_path, out, "--overwrite") == 0
+    assert json.loads((out / MANIFEST).read_text())["run_id"] != json.loads(before)["run_id"]
+    verify_output(out)
+
+
+def test_overwrite_never_removes_files_ehss_did_not_write(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert _simulate(tmp_path, out) == 2
+    assert "did not write" in capsys.readouterr().err
+    assert _simulate(tmp_path, out / "sub") == 0
+    (out / "sub" / "mine.txt").write_text("mine")
+    assert _simulate(tmp_path, out / "sub", "--overwrite") == 2
+    assert "mine.txt is not one" in capsys.readouterr().err
+    assert (out / "sub" / "mine.txt").read_text() == "mine"
+    verify_output(out / "sub")  # the previous run is still whole
+
+
+def test_verify_detects_changes_and_paths_outside(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert _simulate(tmp_path, out) == 0
+    (out / "metrics.json").write_text("{}")
+    with pytest.raises(EhssError, match="changed"):
+        verify_output(out)
+    out2 = tmp_path / "o2"
+    assert _simulate(tmp_path, out2) == 0
+    doc = json.loads((out2 / MANIFEST).read_text())
+    doc["files"] = {"../elsewhere": {"bytes": 0, "sha256": ""}, **doc["files"]}
+    (out2 / MANIFEST).write_text(json.dumps(doc))
+    with pytest.raises(EhssError, match="outside the folder"):
+        verify_output(out2)
+
+
+def test_kill_9_leaves_a_visibly_incomplete_folder(tmp_path):
+    cfg = tmp_path / "long.toml"
+    cfg.write_text('[sim]\nduration = 300.0\ndt = 1e-6\nlog_rate = 1000\n'
+                   '[controller]\ntype = "OCNCS"\n')
+    out = tmp_path / "o"
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    p = subprocess.Popen(CLI + ["simulate", str(cfg), "--out", str(out), "--no-figures"],
+                         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for line in p.stderr:
+        if "simulating" in line:
+            break
+    time.sleep(0.5)
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=30)
+    assert (out / JOURNAL).exists() and not (out / MANIFEST).exists()
+    with pytest.raises(EhssError, match="incomplete"):
+        verify_output(out)
+    short = [*CLI, "simulate", str(cfg), "--out", str(out), "--duration", "0.002", "-q",
+             "--no-figures"]
+    r = subprocess.run(short, env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and "unfinished run" in r.stderr
+    r = subprocess.run([*short, "--overwrite"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    verify_output(out)

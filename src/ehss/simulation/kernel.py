@@ -243,7 +243,7 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     the sampled measurements, remember what the numeric derivatives and the velocity difference
     need, queue the command (through the D/A when configured) in mem[M_QP], mem[M_UP], and take
     one step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
-    :func:`ehss.observers.laws.esmo_sat_discrete_step` when I[I_OBS_DISC] = 1) and of the
+    :func:`ehss.observers.esmo.esmo_discrete_step` when I[I_OBS_DISC] = 1) and of the
     controller states (forward Euler; the command filters of mode 'filter' by backward Euler).
 
     The kernel calls it every T_s in sampled mode and :mod:`ehss.realtime` calls it on a bench;

@@ -42,7 +42,7 @@ class SimSettings:
     observer_discretisation : {'implicit', 'euler'}
         Sampled mode only: how the observer steps at T_s. 'implicit' (default) takes the ESMO
         (29) injections by backward Euler (stable at 1 ms with the experimental gains; see
-        :func:`ehss.observers.laws.esmo_sat_discrete_step`); 'euler' is plain forward Euler,
+        :func:`ehss.observers.esmo.esmo_discrete_step`); 'euler' is plain forward Euler,
         what a discrete-time integrator block computes, which chatters and can diverge with
         those gains. Other observers always step by forward Euler.
     """

@@ -26,7 +26,7 @@ Bench uncertainties (defaults of :func:`bench_plant` / :func:`bench_signal_chain
   stable (no divergence, bounded error). The paper's valve is not named, so this is a modelling
   choice, not a fact;
 * the ESMO steps at T_s by the semi-implicit discretisation of
-  :func:`ehss.observers.laws.esmo_sat_discrete_step` (``sim.observer_discretisation``); with
+  :func:`ehss.observers.esmo.esmo_discrete_step` (``sim.observer_discretisation``); with
   plain forward Euler the experimental gains (L_5 = 4e9) make it chatter and drift.
 
 Metrics are computed, as (59) defines them, on the displacement sensor's reading against y_d

@@ -254,10 +254,10 @@ def _open(args: argparse.Namespace, out: Path, config=None):
                        overwrite=getattr(args, "overwrite", False))
 
 
-def _precheck(scenarios: dict, out: Path) -> None:
+def _precheck(scenarios: dict) -> None:
     """What can be refused before anything runs (exit 2, nothing written): a barrier law
-    starting at |z1(0)| >= k_b, a log larger than the limit, an output folder that cannot be
-    written."""
+    starting at |z1(0)| >= k_b, a log larger than the limit (the output folder is checked by
+    :func:`_open`)."""
     from ehss.simulation.simulator import check_initial_constraint, check_log_size
 
     for label, sc in scenarios.items():
@@ -453,7 +453,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sc = cfg.scenario
     label = sc.name or args.config.stem
     out = args.out or Path("out") / args.config.stem
-    _precheck({label: sc}, out)
+    _precheck({label: sc})
     txn = _open(args, out, sc.to_dict())
     runs = _run_all({label: sc}, say)
     files = _write_outputs(runs, args.window or cfg.window, out, args.format,
@@ -479,7 +479,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     cfg = load_compare(args.config, _overrides(args))
     say = _Progress(args.quiet)
     out = args.out or Path("out") / args.config.stem
-    _precheck(cfg.scenarios, out)
+    _precheck(cfg.scenarios)
     txn = _open(args, out, {k: v.to_dict() for k, v in cfg.scenarios.items()})
     runs = _run_all(cfg.scenarios, say)
     files = _write_outputs(runs, args.window or cfg.window, out, args.format,

@@ -30,7 +30,6 @@ from ehss.plant import (  # noqa: F401
 )
 from ehss.plant.model import DESIGN_P, PLANT_X
 from ehss.plant.realistic import PLANT_EXTRA_X
-from ehss.plant.signal_chain import SENSOR_SLOTS
 from ehss.signals import (  # noqa: F401
     N_CHANNELS,
     NSV,
@@ -75,11 +74,10 @@ _export("P_", SIM_P)
 _export("P_", PLANT_P)
 _export("P_", DESIGN_P)
 _export("P_", BENCH_P)
-P_SENS_X = BENCH_P["sens_x_lo"]  # first entry of each sensor's SENSOR_LEN slots
+P_SENS_X = BENCH_P["sens_x_lo"]  # first entry of each sensor's slots (SENSOR_SLOTS)
 P_SENS_P1 = BENCH_P["sens_p1_lo"]
 P_SENS_P2 = BENCH_P["sens_p2_lo"]
 P_ACT = BENCH_P["act_dac_vmin"]  # first of the actuator's slots
-SENSOR_LEN = len(SENSOR_SLOTS)
 
 # ----------------------------------------------------------------------------- I (int64)
 SIM_I = declare("I", "sim", "sim", (

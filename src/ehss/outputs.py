@@ -3,27 +3,45 @@
 A command that writes a folder (``ehss simulate``, ``compare``, ``reproduce``) opens it with
 :func:`open_output` and ends with :meth:`OutputRun.commit`:
 
-* opening refuses a folder that holds anything unless ``overwrite=True``; with it, the files a
-  previous ehss run listed (in its ``manifest.json``, or in the journal of a run that did not
-  finish) are removed, and only those; a folder with files ehss did not write is refused;
-* while the run writes, the journal ``.ehss-incomplete.json`` (run id, command, start time)
-  marks the folder as incomplete;
+* opening refuses a folder that holds anything unless ``overwrite=True`` or ``resume=True``;
+  with ``overwrite``, the files a previous ehss run listed (in its ``manifest.json``, or in the
+  journal of a run that did not finish) are removed, and only those; a folder with files ehss
+  did not write is refused;
+* while the run writes, the journal ``.ehss-incomplete.json`` (run id, command, configuration
+  hash, start time, files) marks the folder as incomplete. Every file goes through
+  :func:`atomic_file`: the journal names it before it is written (write-ahead), the data go to
+  a temporary name beside it, are flushed to disk and renamed into place, and then the journal
+  records the file's size and SHA-256. A kill at any instant leaves each file either whole and
+  recorded, or named in the journal as not finished (and removed by ``--overwrite`` or
+  ``--resume``); temporary files are removed on errors and signals;
 * :meth:`OutputRun.commit` writes ``manifest.json`` last, atomically (temporary name, fsync,
-  rename): the run id, the command, a hash of the configuration, the ehss version, and every
-  file with its size and SHA-256; then it removes the journal.
+  rename): the run id, the command, the configuration hash, the ehss version, and every file
+  with its size and SHA-256; then it removes the journal;
+* ``resume=True`` continues an unfinished run of the same configuration (same command
+  options, same ehss version and compiled sources): the files the journal records as whole and
+  that still verify are kept (:meth:`OutputRun.finished` tells a command what it need not do
+  again), the rest is removed. A folder that already holds the complete run of that
+  configuration is left as it is (:attr:`OutputRun.complete`).
 
 So a folder with a ``manifest.json`` and no journal holds exactly one whole run, which
 :func:`verify_output` checks; a folder with a journal was interrupted (a kill, a crash).
+Files of a run's scratch folder ``.ehss-resume/`` (checkpoints that only serve a resume) are
+removed by the commit and are not part of the run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import re
+import shutil
+import threading
 import time
 import uuid
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ehss._version import __version__
@@ -31,7 +49,13 @@ from ehss.errors import ConfigError, EhssError
 
 MANIFEST = "manifest.json"
 JOURNAL = ".ehss-incomplete.json"
+#: Scratch folder of a run: checkpoints for ``--resume``, removed by the commit.
+SCRATCH = ".ehss-resume"
 _FORMAT = "ehss-output"
+_TMP = re.compile(r"^\..+\.\d+(\.\d+)?\.tmp$")  # the temporary names ehss writes under
+
+_lock = threading.RLock()
+_active: list[OutputRun] = []  # the open runs; atomic_file records into the one it is under
 
 
 def _sha256(path: Path) -> str:
@@ -42,19 +66,71 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def write_json_atomic(path: Path, doc: dict) -> None:
-    """``doc`` as JSON at ``path``: a temporary file in the same folder, fsync, rename."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+def _fsync(path: Path) -> None:
+    with open(path, "rb+") as fh:
+        os.fsync(fh.fileno())
+
+
+def _temporary(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident() % 1000003}.tmp")
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike, *, durable: bool = True) -> Iterator[Path]:
+    """Write one file atomically: ``with atomic_file(p) as tmp: write(tmp)``.
+
+    The body writes the whole file to ``tmp`` (a temporary name in the same folder); on
+    success it is flushed to disk (``durable``) and renamed to ``path``, so readers see the
+    old file or the new one, never a part. On an exception (a signal included) the temporary
+    file is removed and ``path`` is left as it was. Missing parent folders are created. Under
+    an open :class:`OutputRun` whose folder holds ``path``, the journal names the file before
+    it is written and records its size and SHA-256 after.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run = _owner(path)
+    if run is not None:
+        run._note(path, None)
+    tmp = _temporary(path)
     try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=1, allow_nan=True)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
+        yield tmp
+        if durable:
+            _fsync(tmp)
         os.replace(tmp, path)
     finally:
-        if tmp.exists():
+        with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+    if run is not None:
+        run._note(path, {"bytes": path.stat().st_size, "sha256": _sha256(path)})
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
+    """``data`` at ``path`` through :func:`atomic_file`."""
+    path = Path(path)
+    with atomic_file(path) as tmp:
+        tmp.write_bytes(data)
+    return path
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """``text`` (UTF-8) at ``path`` through :func:`atomic_file`."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_json_atomic(path: Path, doc: dict) -> None:
+    """``doc`` as JSON at ``path``: a temporary file in the same folder, fsync, rename."""
+    write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=True) + "\n")
+
+
+def _owner(path: Path) -> OutputRun | None:
+    with _lock:
+        for run in reversed(_active):
+            try:
+                path.resolve().relative_to(run.root)
+            except ValueError:
+                continue
+            return run
+    return None
 
 
 def _listed(folder: Path, doc: dict) -> list[Path]:
@@ -77,6 +153,15 @@ def _read(path: Path) -> dict | None:
     return doc if isinstance(doc, dict) and doc.get("format") == _FORMAT else None
 
 
+def config_hash(config: object) -> str:
+    """What a resume must match: the configuration, the ehss version and the compiled
+    sources (a changed law gives a different run)."""
+    from ehss._jit import _source_hash
+
+    text = json.dumps(config, sort_keys=True, default=str)
+    return hashlib.sha256(f"{text}\n{__version__}\n{_source_hash()}".encode()).hexdigest()
+
+
 @dataclass
 class OutputRun:
     """An open output folder (see the module docstring)."""
@@ -86,77 +171,175 @@ class OutputRun:
     command: str
     config_hash: str
     started: float
+    #: files a resumed run found whole (relative paths -> size and SHA-256)
+    kept: dict = field(default_factory=dict)
+    #: True when ``resume`` found the complete run of this configuration: nothing to do
+    complete: bool = False
+    resumed: bool = False
+    _files: dict = field(default_factory=dict)
+
+    @property
+    def root(self) -> Path:
+        return self.folder.resolve()
+
+    @property
+    def scratch(self) -> Path:
+        """The run's scratch folder (checkpoints for a resume; removed by the commit)."""
+        return self.folder / SCRATCH
+
+    def finished(self, path: str | os.PathLike) -> bool:
+        """Whether ``path`` (inside the folder) was written whole by this run, before a
+        resume or since."""
+        try:
+            rel = Path(path).resolve().relative_to(self.root).as_posix()
+        except ValueError:
+            return False
+        with _lock:
+            return self._files.get(rel) is not None
+
+    def _note(self, path: Path, entry: dict | None) -> None:
+        rel = path.resolve().relative_to(self.root).as_posix()
+        with _lock:
+            self._files[rel] = entry
+            self._write_journal()
+
+    def _write_journal(self) -> None:
+        doc = {"format": _FORMAT, "run_id": self.run_id, "command": self.command,
+               "config_sha256": self.config_hash, "version": __version__,
+               "started": self.started, "files": dict(self._files)}
+        path = self.folder / JOURNAL
+        tmp = _temporary(path)
+        try:
+            tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+            _fsync(tmp)
+            os.replace(tmp, path)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
 
     def commit(self, files=None) -> Path:
-        """Write the manifest of ``files`` (paths inside the folder; default: every file in
-        it, which :func:`open_output` found empty of anything else) last, then drop the
-        journal; returns the manifest's path."""
+        """Remove the scratch folder, write the manifest of ``files`` (paths inside the folder;
+        default: every file in it, which :func:`open_output` found empty of anything else)
+        last, then drop the journal; returns the manifest's path."""
+        shutil.rmtree(self.scratch, ignore_errors=True)
         if files is None:
             files = sorted(p for p in self.folder.rglob("*") if p.is_file()
-                           and p.name not in (MANIFEST, JOURNAL) and not p.name.endswith(".tmp"))
+                           and p.name not in (MANIFEST, JOURNAL) and not _TMP.match(p.name))
         entries = {}
         for f in files:
             p = Path(f)
-            rel = p.resolve().relative_to(self.folder.resolve()).as_posix()
+            rel = p.resolve().relative_to(self.root).as_posix()
             entries[rel] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
         doc = {"format": _FORMAT, "run_id": self.run_id, "command": self.command,
                "config_sha256": self.config_hash, "version": __version__,
                "started": self.started, "finished": time.time(), "files": entries}
+        self.close()
         path = self.folder / MANIFEST
         write_json_atomic(path, doc)
         (self.folder / JOURNAL).unlink(missing_ok=True)
         return path
 
+    def close(self) -> None:
+        """Stop recording files into this run (the commit does it; so does a command that
+        gives up). The journal stays: the folder remains visibly incomplete."""
+        with _lock:
+            if self in _active:
+                _active.remove(self)
+
+    def __enter__(self) -> OutputRun:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _remove(folder: Path, paths) -> None:
+    """Remove the listed files and ehss's temporary files, then the folders left empty."""
+    for p in paths:
+        Path(p).unlink(missing_ok=True)
+    for p in folder.rglob("*"):
+        if p.is_file() and _TMP.match(p.name):
+            p.unlink(missing_ok=True)
+    for d in sorted((p for p in folder.rglob("*") if p.is_dir()), key=lambda d: -len(d.parts)):
+        with contextlib.suppress(OSError):
+            d.rmdir()  # only when empty
+
 
 def open_output(folder: str | os.PathLike, *, command: str, config: object = None,
-                overwrite: bool = False) -> OutputRun:
+                overwrite: bool = False, resume: bool = False) -> OutputRun:
     """Open ``folder`` for one run (see the module docstring). Raises ConfigError (exit 2)
-    for a folder that holds files and no ``overwrite``, for files ehss did not write, or for a
-    folder that cannot be written."""
+    for a folder that holds files and neither ``overwrite`` nor ``resume``, for files ehss did
+    not write, for a resume of another configuration, or for a folder that cannot be
+    written."""
+    if overwrite and resume:
+        raise ConfigError("--overwrite and --resume exclude each other", path="out")
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"--out {folder}: exists and is not a folder", path="out")
+    chash = config_hash(config)
     present = sorted(p for p in folder.iterdir()) if folder.is_dir() else []
+    kept: dict = {}
+    complete = False
+    run_id = uuid.uuid4().hex
+    started = time.time()
     if present:
-        previous = _read(folder / MANIFEST) or _read(folder / JOURNAL)
-        what = ("a previous run" if _read(folder / MANIFEST) and not (folder / JOURNAL).exists()
-                else "an unfinished run")
+        manifest, journal = _read(folder / MANIFEST), _read(folder / JOURNAL)
+        unfinished = (folder / JOURNAL).exists()
+        previous = journal if unfinished else manifest
+        what = "an unfinished run" if unfinished else "a previous run"
         if previous is None:
             raise ConfigError(f"--out {folder}: holds files that ehss did not write; choose an "
                               "empty or new folder", path="out")
-        if not overwrite:
+        if not (overwrite or resume):
             raise ConfigError(f"--out {folder}: holds {what} ({previous.get('command', '?')}); "
-                              "add --overwrite to replace it, or choose another folder",
-                              path="out")
-        listed = set(_listed(folder, previous))
-        for doc_name in (MANIFEST, JOURNAL):
-            doc = _read(folder / doc_name)
+                              "add --overwrite to replace it, --resume to continue it, or "
+                              "choose another folder", path="out")
+        listed = set()
+        for doc in (manifest, journal):
             if doc is not None:
                 listed |= set(_listed(folder, doc))
-        foreign = [p for p in present if p.resolve() not in listed and p.is_file()
-                   and p.name not in (MANIFEST, JOURNAL)]
-        subdirs = [p for p in present if p.is_dir()]
-        for d in subdirs:  # e.g. runs/: only files ehss listed may be in it
-            foreign += [p for p in d.rglob("*") if p.is_file() and p.resolve() not in listed]
+        foreign = [p for p in folder.rglob("*") if p.is_file() and p.resolve() not in listed
+                   and p.name not in (MANIFEST, JOURNAL) and not _TMP.match(p.name)]
         if foreign:
-            raise ConfigError(f"--out {folder}: --overwrite removes only a previous run's files, "
-                              f"and {foreign[0].relative_to(folder)} is not one; move it away",
+            act = "--overwrite removes" if overwrite else "--resume keeps"
+            raise ConfigError(f"--out {folder}: {act} only a previous run's files, and "
+                              f"{foreign[0].relative_to(folder)} is not one; move it away",
                               path="out")
-        for p in listed:
-            p.unlink(missing_ok=True)
-        for name in (MANIFEST, JOURNAL):
+        if resume and previous.get("config_sha256") != chash:
+            raise ConfigError(f"--out {folder}: holds {what} of another configuration, "
+                              f"ehss version or compiled code ({previous.get('command', '?')});"
+                              " --resume continues only the same run; use --overwrite to "
+                              "replace it", path="out")
+        if resume and not unfinished:
+            verify_output(folder)
+            run = OutputRun(folder, previous["run_id"], command, chash,
+                            previous.get("started", started), kept=dict(previous["files"]),
+                            complete=True, resumed=True)
+            return run
+        if resume:  # keep what the journal recorded whole and still verifies
+            run_id, started = previous["run_id"], previous.get("started", started)
+            for rel, entry in previous["files"].items():
+                p = folder / rel
+                if (entry is not None and p.is_file() and p.stat().st_size == entry["bytes"]
+                        and _sha256(p) == entry["sha256"]):
+                    kept[rel] = entry
+            _remove(folder, [p for p in listed if p.relative_to(folder.resolve()).as_posix()
+                             not in kept])
+        else:
+            _remove(folder, listed)
+        for name in (MANIFEST,):
             (folder / name).unlink(missing_ok=True)
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        run = OutputRun(folder, uuid.uuid4().hex, command,
-                        hashlib.sha256(json.dumps(config, sort_keys=True, default=str)
-                                       .encode()).hexdigest(), time.time())
-        write_json_atomic(folder / JOURNAL, {"format": _FORMAT, "run_id": run.run_id,
-                                             "command": command, "started": run.started,
-                                             "files": {}})
+        run = OutputRun(folder, run_id, command, chash, started, kept=kept, complete=complete,
+                        resumed=bool(resume and present))
+        run._files = dict(kept)
+        run._write_journal()
     except OSError as exc:
         raise ConfigError(f"--out {folder}: cannot write there ({exc.strerror})",
                           path="out") from None
+    with _lock:
+        _active.append(run)
     return run
 
 

@@ -155,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the previous ehss run in --out (only its files are removed)")
+    r.add_argument("--resume", action="store_true",
+                   help="continue an unfinished run of the same options in --out, keeping "
+                        "the controller runs and sensitivity rows it finished")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     r.set_defaults(func=cmd_reproduce)
 
@@ -179,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--no-figures", action="store_true", help="skip the figures")
         s.add_argument("--overwrite", action="store_true",
                        help="replace the previous ehss run in --out (only its files are removed)")
+        s.add_argument("--resume", action="store_true",
+                       help="continue an unfinished run of the same scenario in --out, "
+                            "keeping the runs it finished")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
         s.set_defaults(func=func)
     return p
@@ -220,9 +226,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
     say = _Progress(args.quiet)
     command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
-    txn = _open(args, args.out, vars(settings) if hasattr(settings, "__dict__") else None)
+    txn = _open(args, args.out, {"settings": repr(settings), "sensitivity": args.sensitivity})
+    if _already_complete(txn, args.out):
+        return EXIT_OK
     rep = reproduce(settings, args.out, sensitivity=args.sensitivity,
-                    figures=not args.no_figures, progress=say, command=command)
+                    figures=not args.no_figures, progress=say, command=command, txn=txn)
     txn.commit()
     print(format_tables(rep), end="")
     st = rep.sensitivity
@@ -250,8 +258,21 @@ def _open(args: argparse.Namespace, out: Path, config=None):
     from ehss.outputs import open_output
 
     command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
-    return open_output(out, command=command, config=config,
-                       overwrite=getattr(args, "overwrite", False))
+    txn = open_output(out, command=command, config=config,
+                      overwrite=getattr(args, "overwrite", False),
+                      resume=getattr(args, "resume", False))
+    if txn.resumed and not txn.complete:
+        _warn(f"resuming the unfinished run in {out}: keeping {len(txn.kept)} finished "
+              "file(s)")
+    return txn
+
+
+def _already_complete(txn, out: Path) -> bool:
+    """--resume of a folder that holds the complete run of these options: say so."""
+    if txn.complete:
+        print(f"nothing to resume: {out} holds the complete run of these options "
+              "(manifest verified)")
+    return txn.complete
 
 
 def _precheck(scenarios: dict) -> None:
@@ -278,14 +299,21 @@ def _on_sigterm(signum, frame):
     raise _Terminated()
 
 
-def _run_all(scenarios: dict, say) -> dict:
-    """Run each scenario: label -> (scenario, result or None, error text or None, wall [s]).
+def _result_path(out: Path, label: str, fmt: str, single: bool) -> Path:
+    return out / f"{'result' if single else 'runs/' + label}.{fmt}"
+
+
+def _run_all(scenarios: dict, say, txn=None, out: Path | None = None, fmt: str = "npz") -> dict:
+    """Run each scenario: label -> (scenario, result or None, error text or None, wall [s],
+    saved result file or None). Each result is saved into ``out`` as soon as it exists, before
+    anything scores it; a run whose file a resumed ``txn`` finished is loaded, not run again.
     An interrupt stops the run in progress (its partial result is kept, status
     'interrupted') and skips the rest; ``_run_all.interrupted`` holds the signal number."""
     from ehss.errors import RunInterrupted, SimulationError
     from ehss.simulation import simulate
+    from ehss.simulation.result import csv_sidecar, load_result
 
-    out = {}
+    runs = {}
     _run_all.interrupted = 0
     n = len(scenarios)
     for i, (label, sc) in enumerate(scenarios.items(), 1):
@@ -294,6 +322,15 @@ def _run_all(scenarios: dict, say) -> dict:
         for what, (want, got) in sc.sim.adjustments().items():
             _warn(f"{label}: {what.replace('_', ' ')} {want:.9g} s is not a whole number of "
                   f"steps dt = {sc.sim.dt:g} s; simulating {got:.9g} s (stored in the result)")
+        path = None if out is None else _result_path(out, label, fmt, n == 1)
+        if path is not None and txn is not None and txn.finished(path) and (
+                path.suffix != ".csv" or txn.finished(csv_sidecar(path))):
+            res = load_result(path)
+            if res.status != "interrupted":  # an interrupted run is run again
+                err = None if res.status == "ok" else (res.message or res.status)
+                runs[label] = (sc, res, err, float(res.stats.get("wall_time_s", 0.0)), path)
+                say(f"[{i}/{n}] {label}: kept from the unfinished run ({path.name})")
+                continue
         say(f"[{i}/{n}] {label}: simulating {sc.sim.duration:g} s at dt = {sc.sim.dt:g} s ...")
         t0 = time.perf_counter()
         try:
@@ -305,10 +342,13 @@ def _run_all(scenarios: dict, say) -> dict:
             _run_all.interrupted = exc.signal_number
         except ParameterError as exc:
             res, err = None, str(exc)
-        out[label] = (sc, res, err, time.perf_counter() - t0)
-        say(f"[{i}/{n}] {label}: {'ok' if err is None else 'FAILED'} in "
-            f"{out[label][3]:.2f} s")
-    return out
+        wall = time.perf_counter() - t0
+        saved = None
+        if res is not None and path is not None:
+            saved = res.save(path)  # before anything scores or plots it
+        runs[label] = (sc, res, err, wall, saved)
+        say(f"[{i}/{n}] {label}: {'ok' if err is None else 'FAILED'} in {wall:.2f} s")
+    return runs
 
 
 def _fit_window(window, sc, say=None):
@@ -367,7 +407,7 @@ def _print_metrics(entries: dict) -> None:
         print(line)
 
 
-def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) -> list[Path]:
+def _write_outputs(runs: dict, window, out: Path, figures: bool, say) -> list[Path]:
     from ehss._version import __version__ as version
     from ehss.reports.tables import write_json
 
@@ -375,11 +415,8 @@ def _write_outputs(runs: dict, window, out: Path, fmt: str, figures: bool, say) 
     files: list[Path] = []
     entries = {}
     single = len(runs) == 1
-    for label, (sc, res, err, wall) in runs.items():
-        saved = None
-        if res is not None:  # the result first: nothing that scores or plots it can lose it
-            name = "result" if single else f"runs/{label}"
-            saved = res.save(out / f"{name}.{fmt}")
+    for label, (sc, res, err, wall, saved) in runs.items():
+        if saved is not None:  # saved by _run_all, before anything scores or plots it
             files.append(saved)
             if saved.suffix == ".csv":  # and its metadata sidecar
                 from ehss.simulation.result import csv_sidecar
@@ -423,7 +460,7 @@ def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
     from ehss.reports.plots import save_figure
 
     files: list[Path] = []
-    ok = {label: res for label, (sc, res, err, wall) in runs.items()
+    ok = {label: res for label, (sc, res, err, wall, saved) in runs.items()
           if res is not None and len(res) >= 2}
     for label, res in ok.items():
         sc = runs[label][0]
@@ -454,10 +491,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     label = sc.name or args.config.stem
     out = args.out or Path("out") / args.config.stem
     _precheck({label: sc})
-    txn = _open(args, out, sc.to_dict())
-    runs = _run_all({label: sc}, say)
-    files = _write_outputs(runs, args.window or cfg.window, out, args.format,
-                           not args.no_figures, say)
+    txn = _open(args, out, {"scenario": sc.to_dict(), "format": args.format})
+    if _already_complete(txn, out):
+        return EXIT_OK
+    runs = _run_all({label: sc}, say, txn, out, args.format)
+    files = _write_outputs(runs, args.window or cfg.window, out, not args.no_figures, say)
     txn.commit()
     print(f"wrote {len(files)} files into {out}")
     err = runs[label][2]
@@ -480,13 +518,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     say = _Progress(args.quiet)
     out = args.out or Path("out") / args.config.stem
     _precheck(cfg.scenarios)
-    txn = _open(args, out, {k: v.to_dict() for k, v in cfg.scenarios.items()})
-    runs = _run_all(cfg.scenarios, say)
-    files = _write_outputs(runs, args.window or cfg.window, out, args.format,
-                           not args.no_figures, say)
+    txn = _open(args, out, {"scenarios": {k: v.to_dict() for k, v in cfg.scenarios.items()},
+                            "format": args.format})
+    if _already_complete(txn, out):
+        return EXIT_OK
+    runs = _run_all(cfg.scenarios, say, txn, out, args.format)
+    files = _write_outputs(runs, args.window or cfg.window, out, not args.no_figures, say)
     txn.commit()
     print(f"wrote {len(files)} files into {out}")
-    failed = [label for label, (_, _, err, _) in runs.items() if err is not None]
+    failed = [label for label, (_, _, err, _, _) in runs.items() if err is not None]
     for label in failed:
         _error(f"{label} did not finish: {runs[label][2]}")
     return _interrupted_code() or (EXIT_RUN_FAILED if failed else EXIT_OK)

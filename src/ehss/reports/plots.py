@@ -25,6 +25,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ehss.errors import ConfigError, EhssError
+from ehss.outputs import atomic_file
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -225,8 +226,8 @@ def save_figure(
                 path="formats",
             )
         target = stem.with_name(f"{stem.name}.{fmt}")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(target, format=fmt, dpi=dpi)
+        with atomic_file(target, durable=False) as tmp:
+            fig.savefig(tmp, format=fmt, dpi=dpi)
         written.append(target)
     return written
 

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from ehss.outputs import atomic_file, write_text_atomic
+
 __all__ = [
     "SIX_DECIMALS",
     "csv_cell",
@@ -129,7 +131,7 @@ def json_safe(data: Any) -> Any:
 def write_csv(path: str | Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:
     """Write a CSV file, every cell through :func:`csv_cell`; returns the path."""
     path = Path(path)
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with atomic_file(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for row in rows:
@@ -140,10 +142,7 @@ def write_csv(path: str | Path, header: Sequence[str], rows: Iterable[Sequence[A
 def write_json(path: str | Path, data: Any) -> Path:
     """Write ``data`` as strict JSON (through :func:`json_safe`, indented by 2, a newline at the
     end); returns the path."""
-    path = Path(path)
-    path.write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n",
-                    encoding="utf-8")
-    return path
+    return write_text_atomic(path, json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
 
 
 def _md_escape(text: str) -> str:

@@ -56,9 +56,12 @@ scenarios of different lengths keep both cores busy.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import math
 import os
+import re
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
@@ -73,6 +76,7 @@ from ehss._version import __version__
 from ehss.controllers.base import COMMON_I, DERIV
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.metrics import METRIC_UNITS, compute_metrics
+from ehss.outputs import _sha256, atomic_file, write_json_atomic
 from ehss.simulation import lanes as _lanes
 from ehss.simulation.family import kernels_for
 from ehss.simulation.kernel import NW, WCOLS, workspace
@@ -88,7 +92,9 @@ from ehss.simulation.simulator import (
 )
 
 __all__ = [
+    "BatchIncompleteWarning",
     "CHUNK_BYTES",
+    "CHUNK_STEPS",
     "METRIC_COLUMNS",
     "BatchResults",
     "load_batch",
@@ -100,6 +106,11 @@ __all__ = [
 
 #: Default memory budget of one chunk's log buffer [bytes] (sets the default ``chunk_size``).
 CHUNK_BYTES = 64 * 2**20
+
+#: Default work budget of one chunk [integration steps, all its scenarios together]: about
+#: 4-10 s on two cores (``benchmarks/README.md``), so that a kill of a streamed batch loses at
+#: most that much (``resume=True`` continues after the last whole chunk).
+CHUNK_STEPS = 200_000_000
 
 #: With ``lanes=None`` (auto), a structure runs in lane groups when the chunk holds at least
 #: ``lanes.LANES`` of its scenarios with this many integration steps in all. Smaller batches
@@ -432,21 +443,26 @@ class _Chunk:
         return row
 
 
-def _chunks(n_rows: list[int], chunk_size: int | None, workers: int) -> list[tuple[int, int]]:
+def _chunks(n_rows: list[int], chunk_size: int | None, workers: int,
+            n_steps: list[int] | None = None) -> list[tuple[int, int]]:
     """Split scenarios into consecutive chunks of at most ``chunk_size`` scenarios (default:
-    as many as fit in CHUNK_BYTES of log rows, at least ``workers``)."""
+    as many as fit in CHUNK_BYTES of log rows and CHUNK_STEPS of work, at least
+    ``workers``)."""
     bounds = []
     a = 0
     n = len(n_rows)
     budget = CHUNK_BYTES // _ROW_BYTES
+    n_steps = n_steps or [0] * n
     while a < n:
         if chunk_size is not None:
             b = min(n, a + chunk_size)
         else:
             b = a
-            rows = 0
-            while b < n and (b - a < workers or rows + n_rows[b] <= budget):
+            rows = steps = 0
+            while b < n and (b - a < workers or (rows + n_rows[b] <= budget
+                                                 and steps + n_steps[b] <= CHUNK_STEPS)):
                 rows += n_rows[b]
+                steps += n_steps[b]
                 b += 1
         bounds.append((a, b))
         a = b
@@ -477,9 +493,9 @@ def _write_metrics(path: Path, table: dict[str, np.ndarray]) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(pa.table({c: table[c] for c in METRIC_COLUMNS}), str(tmp))
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        pq.write_table(pa.table({c: table[c] for c in METRIC_COLUMNS}), str(tmp),
+                       write_page_checksum=True)
 
 
 def _read_metrics(path: Path) -> dict[str, np.ndarray]:
@@ -503,18 +519,56 @@ def _write_results(path: Path, first: int, logs: list[np.ndarray], results: list
         for r in results
     ]
     rows = np.concatenate(logs) if logs else np.zeros((0, L.NL))
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as fh:  # a file object: numpy must not append '.npz'
-            np.savez(
-                fh, rows=rows, offsets=offsets,
-                index=np.arange(first, first + len(results), dtype=np.int64),
-                meta=np.array(json.dumps(meta, allow_nan=True)),
+    with atomic_file(path) as tmp, open(tmp, "wb") as fh:  # numpy must not append '.npz'
+        np.savez(
+            fh, rows=rows, offsets=offsets,
+            index=np.arange(first, first + len(results), dtype=np.int64),
+            meta=np.array(json.dumps(meta, allow_nan=True)),
+        )
+
+
+def _file_entry(path: Path) -> dict:
+    return {"name": path.name, "bytes": path.stat().st_size, "sha256": _sha256(path)}
+
+
+def _scenarios_digest(items: list[Scenario]) -> str:
+    """What a resumed batch must match: every scenario's configuration, in order."""
+    h = hashlib.sha256()
+    for sc in items:
+        h.update(json.dumps(sc.to_dict(), sort_keys=True, default=str).encode())
+        h.update(b"\n")
+    return h.hexdigest()
+
+
+def _resumable(outdir: Path, kind: str, n: int, win, digest: str):
+    """The chunking and the whole chunk files of the batch in ``outdir`` that a resume keeps;
+    refuses a batch of other scenarios, kind or window. Chunk files after the first one that
+    is missing or changed, and temporary files, are removed."""
+    m = _manifest(outdir)
+    mine = {"kind": kind, "n": n, "scenarios_sha256": digest,
+            "window": list(win) if win is not None else None}
+    for key, want in mine.items():
+        if m.get(key) != want:
+            what = "scenarios" if key in ("n", "scenarios_sha256") else key
+            raise ParameterError(
+                f"{str(outdir)!r} holds a batch of other {what}; resume continues only the same "
+                "batch (same scenarios, metrics_only and window)", field="out",
+                value=str(outdir),
             )
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    kept = []
+    for entry in _entries(outdir, m):
+        p = outdir / entry["name"]
+        if not (p.is_file() and p.stat().st_size == entry["bytes"]
+                and _sha256(p) == entry["sha256"]):
+            break
+        kept.append(entry)
+    names = {e["name"] for e in kept}
+    for p in outdir.iterdir():
+        if p.is_file() and p.name not in names and (
+                re.fullmatch(r"(metrics|results)-\d{5}\.(parquet|npz)", p.name)
+                or re.fullmatch(r"\..+\.tmp", p.name)):
+            p.unlink()
+    return [tuple(x) for x in m["chunks"]], kept
 
 
 # ----------------------------------------------------------------------------- public API
@@ -529,6 +583,7 @@ def simulate_batch(
     progress: Callable[[int, int], None] | None = None,
     lanes: bool | None = None,
     as_frame: bool = False,
+    resume: bool = False,
 ):
     """Simulate many scenarios: vectorised across scenarios of one structure and in parallel
     over threads, with the single-run kernel's laws and results.
@@ -549,10 +604,12 @@ def simulate_batch(
     out : path or None
         Directory to stream the output to, one file per chunk (layout in the module
         docstring). With results, the return value then loads them lazily from disk, so memory
-        stays bounded by one chunk.
+        stays bounded by one chunk. The manifest is rewritten atomically after every chunk,
+        so a killed batch loses at most the chunk in flight; a folder that holds a batch is
+        refused unless ``resume``.
     chunk_size : int or None
-        Scenarios per chunk; default: as many as fit in :data:`CHUNK_BYTES` of log (at least
-        one per thread). Results do not depend on it.
+        Scenarios per chunk; default: as many as fit in :data:`CHUNK_BYTES` of log and
+        :data:`CHUNK_STEPS` of work (at least one per thread). Results do not depend on it.
     threads : int or None
         Threads for the run (numba's ``set_num_threads`` for the duration of the call);
         default: numba's current setting. Results do not depend on it.
@@ -586,6 +643,12 @@ def simulate_batch(
         :data:`METRIC_COLUMNS`, row k for ``scenarios[k]`` (``pandas.DataFrame(table)`` turns
         it into a data frame). With ``out`` it is also written as parquet per chunk
         (:func:`load_metrics` reads it back).
+    resume : bool
+        With ``out``: continue the batch an earlier call (killed, interrupted, or complete)
+        streamed there. The same scenarios, ``metrics_only`` and ``window`` are required
+        (checked against the manifest); the chunks it finished (each file checked against
+        its size and SHA-256) are kept and the rest run, with the chunking the manifest
+        records, so the outcome equals an uninterrupted run row for row.
 
     Runs that stop early (divergence, or |z_1| >= k_b for a barrier law in 'raise' mode) do not
     raise: their Result (or metrics row) has ``status`` 'diverged' or 'constraint_violated'.
@@ -614,26 +677,55 @@ def simulate_batch(
     ):
         raise ParameterError(f"chunk_size must be a positive integer, got {chunk_size!r}",
                              field="chunk_size", value=chunk_size)
+    if resume and out is None:
+        raise ParameterError("resume=True needs out (the folder of the batch to continue)",
+                             field="resume", value=resume)
     outdir = None
+    kind = "metrics" if metrics_only else "results"
+    digest = _scenarios_digest(items) if out is not None else ""
+    kept: list[dict] = []
+    planned = None
     if out is not None:
         outdir = Path(out)
         outdir.mkdir(parents=True, exist_ok=True)
-        if (outdir / "manifest.json").exists() or any(outdir.glob("*-[0-9][0-9][0-9][0-9][0-9].*")):
+        holds = (outdir / "manifest.json").exists() or any(
+            outdir.glob("*-[0-9][0-9][0-9][0-9][0-9].*"))
+        if holds and not resume:
             raise ParameterError(
-                f"{str(outdir)!r} already holds a batch; choose an empty directory",
-                field="out", value=str(outdir),
+                f"{str(outdir)!r} already holds a batch; choose an empty directory, or "
+                "resume=True to continue it", field="out", value=str(outdir),
             )
+        if holds:
+            planned, kept = _resumable(outdir, kind, len(items), win, digest)
 
     previous = numba.get_num_threads()
     if nthreads is not None:
         numba.set_num_threads(nthreads)
     try:
         workers = numba.get_num_threads()
-        bounds = _chunks([_log_rows(sc) for sc in items], chunk_size, workers)
+        bounds = planned or _chunks([_log_rows(sc) for sc in items], chunk_size, workers,
+                                    [sc.sim.steps for sc in items])
         results: list[Result] = []
         tables: list[dict[str, np.ndarray]] = []
-        files: list[str] = []
+        files: list[dict] = list(kept)
+
+        def write_manifest(complete: bool) -> None:
+            write_json_atomic(outdir / "manifest.json", {
+                "format": "ehss-batch", "format_version": 2, "version": __version__,
+                "kind": kind, "n": len(items), "complete": complete,
+                "scenarios_sha256": digest, "chunks": [[a, b] for a, b in bounds],
+                "files": files, "window": list(win) if win is not None else None,
+            })
+
+        if outdir is not None and not kept:
+            write_manifest(False)
         for c, (a, b) in enumerate(bounds):
+            if c < len(kept):  # finished before: read back what the return value needs
+                if metrics_only:
+                    tables.append(_read_metrics(outdir / kept[c]["name"]))
+                if progress is not None:
+                    progress(b, len(items))
+                continue
             chunk = _Chunk(items[a:b], a)
             done: list[Any] = [None] * (b - a)
 
@@ -648,7 +740,8 @@ def simulate_batch(
                 if outdir is not None:
                     name = f"metrics-{c:05d}.parquet"
                     _write_metrics(outdir / name, table)
-                    files.append(name)
+                    files.append(_file_entry(outdir / name))
+                    write_manifest(False)
             else:
                 res = done
                 if win is not None:
@@ -657,7 +750,8 @@ def simulate_batch(
                     name = f"results-{c:05d}.npz"
                     _write_results(outdir / name, a, [chunk.log(k, win) for k in range(b - a)],
                                    res)
-                    files.append(name)
+                    files.append(_file_entry(outdir / name))
+                    write_manifest(False)
                 else:
                     results.extend(res)
             del chunk
@@ -668,13 +762,7 @@ def simulate_batch(
             numba.set_num_threads(previous)
 
     if outdir is not None:
-        manifest = {
-            "format": "ehss-batch", "format_version": 1, "version": __version__,
-            "kind": "metrics" if metrics_only else "results", "n": len(items),
-            "chunks": [[a, b] for a, b in bounds], "files": files,
-            "window": list(win) if win is not None else None,
-        }
-        (outdir / "manifest.json").write_text(json.dumps(manifest, indent=1))
+        write_manifest(True)
     if metrics_only:
         return metrics_frame(_concat(tables)) if as_frame else _concat(tables)
     if outdir is not None:
@@ -691,16 +779,65 @@ def _manifest(path: Path) -> dict:
         m = json.loads(f.read_text())
     except ValueError as exc:
         raise EhssError(f"{str(f)!r} is not valid JSON: {exc}") from exc
-    if m.get("format") != "ehss-batch":
+    if not isinstance(m, dict) or m.get("format") != "ehss-batch":
         raise EhssError(f"{str(f)!r} is not an ehss batch manifest")
     return m
+
+
+def _entries(path: Path, m: dict) -> list[dict]:
+    """The manifest's chunk files, in order, each a plain file name inside ``path`` (format 1
+    listed bare names; format 2 adds each file's size and SHA-256)."""
+    out = []
+    for e in m.get("files", []):
+        entry = {"name": e} if isinstance(e, str) else dict(e)
+        name = entry.get("name")
+        if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
+            raise EhssError(f"{str(path)!r}: its manifest lists {name!r}, which is not a file "
+                            "in the batch folder")
+        out.append(entry)
+    return out
+
+
+def _check_entry(path: Path, entry: dict) -> Path:
+    """The chunk file of ``entry``, refused when missing or not what the manifest recorded."""
+    p = path / entry["name"]
+    if not p.is_file():
+        raise EhssError(f"{str(path)!r}: chunk file {entry['name']} is missing")
+    if "sha256" in entry and (p.stat().st_size != entry["bytes"]
+                              or _sha256(p) != entry["sha256"]):
+        raise EhssError(f"{str(path)!r}: chunk file {entry['name']} changed since the batch "
+                        "wrote it (size or SHA-256 differ from the manifest)")
+    return p
+
+
+def _complete(path: Path, m: dict, entries: list[dict]) -> tuple[bool, int]:
+    """Whether the batch finished, and how many scenarios its finished chunks hold (a warning
+    says so when it did not finish)."""
+    bounds = [tuple(x) for x in m["chunks"]]
+    done = bounds[len(entries) - 1][1] if entries else 0
+    complete = bool(m.get("complete", True)) and len(entries) == len(bounds)
+    if not complete:
+        warnings.warn(
+            f"{str(path)!r} holds an incomplete batch: {done} of {m['n']} scenarios "
+            f"({len(entries)} of {len(bounds)} chunks) finished; simulate_batch(..., "
+            "resume=True) continues it", BatchIncompleteWarning, stacklevel=3,
+        )
+    return complete, done
+
+
+class BatchIncompleteWarning(UserWarning):
+    """A batch folder was read that its run did not finish (killed or interrupted)."""
 
 
 class BatchResults(Sequence):
     """The Results of a batch streamed to ``path``, loaded from their chunk file on access.
 
     ``len(b)``, ``b[k]`` (a :class:`Result`), iteration and slicing work like a list; the
-    chunk last read stays cached, so iterating reads every file once.
+    chunk last read stays cached, so iterating reads every file once. Each chunk file is
+    checked against the size and SHA-256 the manifest records when it is read. A batch that
+    did not finish (a kill) holds the scenarios of its finished chunks, ``0 .. len(b) - 1``;
+    then ``b.complete`` is False, ``b.planned`` is the number of scenarios it was to run, and
+    opening it warns (:class:`BatchIncompleteWarning`).
     """
 
     def __init__(self, path: str | os.PathLike):
@@ -710,9 +847,10 @@ class BatchResults(Sequence):
             raise EhssError(
                 f"{str(self.path)!r} holds a metrics table, not results; use load_metrics()"
             )
-        self._n = int(m["n"])
-        self._bounds = [tuple(x) for x in m["chunks"]]
-        self._files = list(m["files"])
+        self._entries = _entries(self.path, m)
+        self.planned = int(m["n"])
+        self.complete, self._n = _complete(self.path, m, self._entries)
+        self._bounds = [tuple(x) for x in m["chunks"]][: len(self._entries)]
         self._cached: tuple[int, Any] | None = None
 
     def __len__(self) -> int:
@@ -720,7 +858,7 @@ class BatchResults(Sequence):
 
     def _chunk(self, c: int):
         if self._cached is None or self._cached[0] != c:
-            with np.load(self.path / self._files[c], allow_pickle=False) as z:
+            with np.load(_check_entry(self.path, self._entries[c]), allow_pickle=False) as z:
                 data = (z["rows"], z["offsets"], json.loads(str(z["meta"][()])))
             self._cached = (c, data)
         return self._cached[1]
@@ -746,7 +884,8 @@ class BatchResults(Sequence):
         )
 
     def __repr__(self) -> str:
-        return f"BatchResults({str(self.path)!r}, {self._n} results)"
+        more = "" if self.complete else f" of {self.planned}, incomplete"
+        return f"BatchResults({str(self.path)!r}, {self._n} results{more})"
 
     def to_pandas(self):
         """One row per Result, as :func:`results_frame` gives it, read from the chunk files'
@@ -770,14 +909,18 @@ def load_metrics(path: str | os.PathLike, *, as_frame: bool = False):
     """Read the metrics table a batch streamed to ``path``
     (``simulate_batch(..., metrics_only=True, out=path)``): a dict of arrays, one per column
     of :data:`METRIC_COLUMNS`, or with ``as_frame=True`` a pandas DataFrame
-    (:func:`metrics_frame`)."""
+    (:func:`metrics_frame`). Every chunk file is checked against its size and SHA-256; an
+    incomplete batch gives the rows of its finished chunks, with a
+    :class:`BatchIncompleteWarning`."""
     path = Path(path)
     m = _manifest(path)
     if m["kind"] != "metrics":
         raise ConfigError(
             f"{str(path)!r} holds results, not a metrics table; use load_batch()", path="out"
         )
-    table = _concat([_read_metrics(path / f) for f in m["files"]])
+    entries = _entries(path, m)
+    _complete(path, m, entries)
+    table = _concat([_read_metrics(_check_entry(path, e)) for e in entries])
     return metrics_frame(table) if as_frame else table
 
 

@@ -92,6 +92,7 @@ from typing import Any
 import numpy as np
 
 from ehss.errors import ConfigError, EhssError
+from ehss.outputs import atomic_file
 
 __all__ = [
     "FORMATS",
@@ -857,26 +858,14 @@ class Result:
         """
         path = Path(path)
         fmt = _check_format(format, path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         if fmt == "csv":
-            side = csv_sidecar(path)
-            side_tmp = side.with_name(f".{side.name}.{os.getpid()}.tmp")
-            try:
+            # data first, the sidecar (which completes the pair) last: the inner file is
+            # renamed into place first
+            with atomic_file(csv_sidecar(path)) as side_tmp, atomic_file(path) as tmp:
                 self._save_csv(tmp, side_tmp)
-                os.replace(tmp, path)  # data first ...
-                os.replace(side_tmp, side)  # ... the sidecar, which completes the pair, last
-            finally:
-                for f in (tmp, side_tmp):
-                    if f.exists():
-                        f.unlink()
             return path
-        try:
+        with atomic_file(path) as tmp:
             getattr(self, f"_save_{fmt}")(tmp)
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
         return path
 
     @classmethod

@@ -43,6 +43,7 @@ from ehss._version import __version__
 from ehss.controllers import BC, OCNCS, RABC
 from ehss.errors import ParameterError
 from ehss.observers import ESMO
+from ehss.outputs import write_text_atomic
 from ehss.plant import Bench, Friction, Mismatch, Plant, SpoolDynamics, Uncertainty
 from ehss.plant.signal_chain import Sensor
 from ehss.reports.tables import fmt, html_table, markdown_table, write_csv, write_json
@@ -284,7 +285,7 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
               f"- {n}: {r['metrics']['status']}, k_b violations (samples in window): "
               f"{r['metrics'].get('kb_violations')}" for n, r in rows.items()) + "\n\n"
           "## Figures\n\n" + "\n".join(f"![{s}]({s}.png)" for s in figs) + "\n")
-    (out / "report.md").write_text(md)
+    write_text_atomic(out / "report.md", md)
 
     imgs = ""
     for s in figs:
@@ -301,7 +302,7 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
            f"<h2>Table 5</h2>{html_table(*_table(rows, TABLE5_KEYS))}"
            f"<h2>Findings</h2><p>{html.escape(findings)}</p>"
            f"<h2>Figures</h2>{imgs}</body></html>")
-    (out / "report.html").write_text(doc)
+    write_text_atomic(out / "report.html", doc)
     return data
 
 

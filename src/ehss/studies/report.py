@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ehss._version import __version__
+from ehss.outputs import write_text_atomic
 from ehss.reports.document import Block, render_html, render_markdown
 from ehss.reports.tables import fmt, fmt_ratio
 from ehss.studies.paper import KEY_LABELS, PAPER_KB_HELD, TABLE2_KEYS, TABLE3_KEYS
@@ -251,7 +252,7 @@ def write_report(rep: Reproduction, out: str | Path) -> list[Path]:
     out = Path(out)
     doc = build_document(rep)
     md = out / "report.md"
-    md.write_text(render_markdown(doc, out), encoding="utf-8")
+    write_text_atomic(md, render_markdown(doc, out))
     ht = out / "report.html"
-    ht.write_text(render_html(doc, out, title="ehss reproduction report"), encoding="utf-8")
+    write_text_atomic(ht, render_html(doc, out, title="ehss reproduction report"))
     return [md, ht]

@@ -65,7 +65,7 @@ from ehss.studies.paper import (
     paper_setup,
 )
 from ehss.studies.report import write_report
-from ehss.studies.runs import Run, ratio, run_controller, score
+from ehss.studies.runs import Run, RunStore, ratio, run_controller, run_from_file, score
 
 __all__ = [
     "DERIVATIVE_MODES",
@@ -417,6 +417,7 @@ def reproduce(
     report: bool = True,
     progress: Callable[[str], None] | None = None,
     command: str = "",
+    txn=None,
 ) -> Reproduction:
     """Run the study, score it against Tables 2-3 and write every output file into ``out``.
 
@@ -431,6 +432,10 @@ def reproduce(
         How much of :mod:`ehss.studies.sensitivity` to run and report.
     progress : callable, optional
         Called with one line of text per step (the CLI prints it to stderr).
+    txn : ehss.outputs.OutputRun, optional
+        The open output folder. When it resumes an unfinished run, the controller runs and
+        sensitivity runs that run finished are loaded back instead of run again (the scratch
+        checkpoints of the sensitivity runs go away with the commit).
     """
     settings = settings or ReproduceSettings()
     if sensitivity not in sens.LEVELS:
@@ -448,13 +453,22 @@ def reproduce(
     rep = Reproduction(settings, runs, metrics, window, command=command)
     n = len(settings.controllers)
     for i, name in enumerate(settings.controllers, 1):
-        say(f"[{i}/{n}] {name}: simulating {settings.duration:g} s at dt = {settings.dt:g} s "
-            f"({settings.derivative_for(name)} derivatives) ...")
-        run = run_controller(settings, name)
+        path = out / "runs" / f"{_slug(name)}.{settings.result_format}"
+        run = None
+        if txn is not None and txn.finished(path) and (
+                path.suffix != ".csv" or txn.finished(csv_sidecar(path))):
+            run = run_from_file(settings, name, path)
+        if run is not None:
+            say(f"[{i}/{n}] {name}: kept from the unfinished run ({path.name})")
+        else:
+            say(f"[{i}/{n}] {name}: simulating {settings.duration:g} s at dt = "
+                f"{settings.dt:g} s ({settings.derivative_for(name)} derivatives) ...")
+            run = run_controller(settings, name)
+            if run.result is not None:  # saved before anything scores it
+                run.result.save(path)
         runs[name] = run
-        if run.result is not None:  # saved before anything scores it
-            path = out / "runs" / f"{_slug(name)}.{settings.result_format}"
-            rep.files.append(run.result.save(path))
+        if run.result is not None:
+            rep.files.append(path)
             if path.suffix == ".csv":  # its metadata sidecar
                 rep.files.append(csv_sidecar(path))
         metrics[name] = score(run.result, window, run.scenario.controller.kb)
@@ -466,8 +480,9 @@ def reproduce(
 
     if sensitivity != "none":
         t0 = time.perf_counter()
-        rep.sensitivity = sens.run_sensitivity(settings, level=sensitivity, main=rep,
-                                               progress=say)
+        rep.sensitivity = sens.run_sensitivity(
+            settings, level=sensitivity, main=rep, progress=say,
+            store=None if txn is None else RunStore(txn))
         rep.timings["sensitivity"] = time.perf_counter() - t0
         rep.files += rep.sensitivity.write(out)
 

@@ -10,10 +10,12 @@ neither. A "settings" object here is anything with a ``scenario(name)`` method r
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -28,9 +30,11 @@ from ehss.simulation import Result, Scenario, simulate
 
 __all__ = [
     "Run",
+    "RunStore",
     "ScenarioSource",
     "ratio",
     "run_controller",
+    "run_from_file",
     "run_many",
     "score",
     "stop_time_text",
@@ -117,11 +121,50 @@ def _batch_failure(sc: Scenario, res: Result) -> SimulationError:
     return cls(res.message or res.status, time=t_stop, result=res)
 
 
+def run_from_file(settings: ScenarioSource, name: str, path) -> Run | None:
+    """The Run of controller ``name`` that an earlier, unfinished study saved at ``path``
+    (what :func:`run_controller` returned then, but the wall time, which comes from the
+    result's stats); None for a run that was interrupted (it is to be run again)."""
+    from ehss.simulation.result import load_result
+
+    res = load_result(path)
+    if res.status == "interrupted":
+        return None
+    sc = settings.scenario(name)
+    failure = None if res.status == "ok" else _batch_failure(sc, res)
+    return Run(name, sc, res, None if failure is None else str(failure),
+               float(res.stats.get("wall_time_s", 0.0)), failure)
+
+
+class RunStore:
+    """Runs checkpointed in an open output folder's scratch area
+    (:attr:`ehss.outputs.OutputRun.scratch`), so that a resumed study does not run them
+    again. Each run is one result file, named by a hash of its key; the folder's journal
+    records it when whole (:meth:`ehss.outputs.OutputRun.finished`)."""
+
+    def __init__(self, txn):
+        self.txn = txn
+
+    def path(self, key) -> Path:
+        digest = hashlib.sha256(repr(key).encode()).hexdigest()[:32]
+        return self.txn.scratch / "runs" / f"{digest}.npz"
+
+    def get(self, key, settings: ScenarioSource, name: str) -> Run | None:
+        p = self.path(key)
+        return run_from_file(settings, name, p) if self.txn.finished(p) else None
+
+    def put(self, key, run: Run) -> None:
+        if run.result is not None and run.result.status != "interrupted":
+            run.result.save(self.path(key))
+
+
 def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
-             progress: Callable[[int, int], None] | None = None) -> list[Run]:
+             progress: Callable[[int, int], None] | None = None,
+             finished: Callable[[int, Run], None] | None = None) -> list[Run]:
     """Run several (settings, controller) pairs in parallel over scenarios
     (:func:`ehss.simulation.batch.simulate_batch`: the same kernel, the same results as
-    :func:`run_controller`), a few at a time so that ``progress(done, total)`` keeps coming."""
+    :func:`run_controller`), a few at a time so that ``progress(done, total)`` keeps coming;
+    ``finished(k, run)`` is called as job k's run completes."""
     from ehss.simulation import batch
     from ehss.simulation.simulator import check_initial_constraint
 
@@ -145,6 +188,8 @@ def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
             failure = None if res.status == "ok" else _batch_failure(scenarios[k], res)
             runs[k] = Run(jobs[k][1], scenarios[k], res, None if failure is None else
                           str(failure), wall, failure)
+            if finished is not None:
+                finished(k, runs[k])
         done += len(idx)
         if progress is not None:
             progress(done, len(jobs))

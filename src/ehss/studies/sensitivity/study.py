@@ -211,12 +211,16 @@ def _analyse(row: SensitivityRow, result, scenario) -> None:
 
 
 def run_sensitivity(settings, level: str = "quick", main=None,
-                    progress: Callable[[str], None] | None = None) -> SensitivityStudy:
+                    progress: Callable[[str], None] | None = None,
+                    store=None) -> SensitivityStudy:
     """Run every :data:`VARIANTS` entry of ``level`` ('quick' or 'full') for the controllers of
     ``settings`` (a :class:`~ehss.studies.reproduce.ReproduceSettings`).
 
     ``main`` is the :class:`~ehss.studies.reproduce.Reproduction` of the default runs: rows that
     only score differently reuse its runs (the first 3 s of a 5 s run are the 3 s run).
+    ``store`` (a :class:`~ehss.studies.runs.RunStore`) keeps each run as it finishes and
+    gives back the runs an interrupted study finished, so that a resumed study does not run
+    them again.
     """
     say = progress or (lambda _m: None)
     t_start = time.perf_counter()
@@ -248,11 +252,20 @@ def run_sensitivity(settings, level: str = "quick", main=None,
             need.setdefault(key_of(v, name), (settings_of(v), name))
         except ConfigError as exc:  # e.g. Ts not a multiple of a user-chosen dt
             invalid[v.key] = str(exc)
-    keys = list(need)
-    say(f"sensitivity: {len(keys)} runs of {duration:g} s for {n_jobs} rows ...")
+    cache = {}
+    if store is not None:
+        for k in need:
+            run = store.get(k, *need[k])
+            if run is not None:
+                cache[k] = run
+    keys = [k for k in need if k not in cache]
+    kept = f" ({len(cache)} kept from the unfinished run)" if cache else ""
+    say(f"sensitivity: {len(keys)} runs of {duration:g} s for {n_jobs} rows{kept} ...")
     done_runs = run_many([need[k] for k in keys],
-                         progress=lambda d, n: say(f"[sensitivity {d}/{n} runs]"))
-    cache = dict(zip(keys, done_runs, strict=True))
+                         progress=lambda d, n: say(f"[sensitivity {d}/{n} runs]"),
+                         finished=None if store is None else
+                         (lambda j, run: store.put(keys[j], run)))
+    cache.update(zip(keys, done_runs, strict=True))
     for v, name in jobs:
         if v.key in invalid:
             study.rows.append(SensitivityRow(v, name, None, "not_applicable", invalid[v.key]))

@@ -11,9 +11,12 @@ Exit codes: 0 success; 1 a simulation stopped early (everything else is still wr
 bad command line, configuration or scenario, refused before anything runs or is written (one
 line on stderr naming the offending field, no traceback: an empty, binary or non-regular config
 file, a missing [sim] or [controller], a barrier law starting at |z1(0)| >= k_b, a log over the
-memory limit, an --out that is not a writable folder); 130 interrupted by Ctrl-C, 143 by
+memory limit, a run estimated to take longer than the run-time limit, an --out that is not a
+writable folder or holds another run, an option that does not apply); 130 interrupted by
+Ctrl-C, 143 by
 SIGTERM (the run in progress stops within a logged sample, its partial result is written with
-status 'interrupted', the remaining runs are skipped).
+status 'interrupted', the remaining runs are skipped; ``--resume`` continues the run later).
+The table is tested for every command (``tests/test_exit_codes.py``).
 """
 
 from __future__ import annotations
@@ -191,15 +194,52 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # ----------------------------------------------------------------------------- commands
+#: Options of ``reproduce`` that the experimental study does not use: refused with
+#: ``--experiment`` rather than silently ignored (the bench runs at its own fixed step and
+#: T_s = 1 ms, logs every sample, and writes its own tables and figures).
+EXPERIMENT_REFUSES = {
+    "dt": "the bench plant integrates at its own step (dt = 1e-4 s, control at T_s = 1 ms); "
+          "change it from Python: experiment_setup(name, sim=SimSettings(...))",
+    "derivative": "the bench laws use analytic derivatives of the measured signals; change it "
+                  "from Python: experiment_setup(name, derivative=...)",
+    "initial": "the bench starts at rest on the reference",
+    "log_rate": "the bench logs every 1 ms control sample",
+    "format": "the experiment writes results.json and tables, not result files",
+    "sensitivity": "the sensitivity study belongs to the simulation study",
+}
+
+
+def _given(args: argparse.Namespace) -> set[str]:
+    """The options the command line gave explicitly (not defaults), by destination."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    cmd = sub.choices[args.command]
+    saved = [(a, a.default) for a in cmd._actions]
+    try:
+        for a, _ in saved:
+            a.default = argparse.SUPPRESS
+        ns = parser.parse_args(args.argv)
+    finally:
+        for a, d in saved:
+            a.default = d
+    return set(vars(ns)) - {"command", "func"}
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     import time
 
     from ehss.studies.experiment import run_experiment_study, table_text
 
+    for dest in sorted(_given(args) & set(EXPERIMENT_REFUSES)):
+        raise ConfigError(f"--{dest.replace('_', '-')} does not apply with --experiment: "
+                          f"{EXPERIMENT_REFUSES[dest]}", path=dest)
     say = _Progress(args.quiet)
     out = args.out if args.out != Path("results/paper") else Path("results/experiment")
     window = args.window if args.window is not None else (0.5, None)
-    txn = _open(args, out)
+    txn = _open(args, out, {"controllers": list(args.controllers), "duration": args.duration,
+                            "window": list(window)})
+    if _already_complete(txn, out):
+        return EXIT_OK
     say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms")
     t0 = time.perf_counter()
     data = run_experiment_study(out, controllers=args.controllers, duration=args.duration,
@@ -277,14 +317,19 @@ def _already_complete(txn, out: Path) -> bool:
 
 def _precheck(scenarios: dict) -> None:
     """What can be refused before anything runs (exit 2, nothing written): a barrier law
-    starting at |z1(0)| >= k_b, a log larger than the limit (the output folder is checked by
-    :func:`_open`)."""
-    from ehss.simulation.simulator import check_initial_constraint, check_log_size
+    starting at |z1(0)| >= k_b, a log larger than the limit, a run estimated to take longer
+    than the limit (the output folder is checked by :func:`_open`)."""
+    from ehss.simulation.simulator import (
+        check_initial_constraint,
+        check_log_size,
+        check_run_time,
+    )
 
     for label, sc in scenarios.items():
         try:
             check_initial_constraint(sc, sc.initial_state())
             check_log_size(sc)
+            check_run_time(sc)
         except ParameterError as exc:
             raise ParameterError(f"{label}: {exc}", field=exc.field, value=exc.value) from None
 

@@ -133,6 +133,36 @@ def check_log_size(scenario: Scenario, max_log_bytes: int | None = None) -> int:
     return n_log
 
 
+#: Default limit on one run's estimated wall time [s]; ``simulate(max_run_seconds=...)`` or
+#: the environment variable ``EHSS_MAX_RUN_SECONDS`` raise it.
+MAX_RUN_SECONDS = 24 * 3600.0
+#: The step time the estimate assumes [s]: about what one RK4 step of the paper's laws takes
+#: on one core of a small VM (``benchmarks/README.md`` has the measured figures); a real run
+#: may be faster or a few times slower, which is why only runs far beyond a day are refused.
+STEP_SECONDS_ESTIMATE = 150e-9
+
+
+def check_run_time(scenario: Scenario, max_run_seconds: float | None = None) -> float:
+    """The run's estimated wall time [s] (steps x :data:`STEP_SECONDS_ESTIMATE`); refuses,
+    with the numbers, a run estimated to take longer than the limit (default
+    :data:`MAX_RUN_SECONDS`), before anything runs."""
+    import os
+
+    limit = max_run_seconds
+    if limit is None:
+        env = os.environ.get("EHSS_MAX_RUN_SECONDS")
+        limit = float(env) if env else MAX_RUN_SECONDS
+    est = scenario.sim.steps * STEP_SECONDS_ESTIMATE
+    if est > limit:
+        raise ParameterError(
+            f"the run would take about {est / 3600:.3g} h ({scenario.sim.steps} steps of "
+            f"dt = {scenario.sim.dt:g} s at ~{STEP_SECONDS_ESTIMATE * 1e9:.0f} ns each) "
+            f"against a limit of {limit / 3600:.3g} h: shorten sim.duration or enlarge sim.dt, "
+            "or raise the limit (simulate(..., max_run_seconds=S) or EHSS_MAX_RUN_SECONDS)",
+            field="sim.duration", value=scenario.sim.duration)
+    return est
+
+
 def _run_interruptible(kernels, t0, X, S, P, I, log, stats) -> int:
     """Run the compiled loop in a worker thread (it releases the GIL) while this thread waits,
     so that Ctrl-C reaches Python: the first KeyboardInterrupt sets the workspace's stop
@@ -175,14 +205,16 @@ def _run_interruptible(kernels, t0, X, S, P, I, log, stats) -> int:
 
 
 def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
-             max_log_bytes: int | None = None) -> Result:
+             max_log_bytes: int | None = None, max_run_seconds: float | None = None) -> Result:
     """Simulate one scenario.
 
     Raises
     ------
     ParameterError
         Before starting, when a barrier law would start at |z_1(0)| >= k_b, or when the log
-        would be larger than ``max_log_bytes`` (default :data:`MAX_LOG_BYTES`).
+        would be larger than ``max_log_bytes`` (default :data:`MAX_LOG_BYTES`), or when the
+        run is estimated to take longer than ``max_run_seconds`` (default
+        :data:`MAX_RUN_SECONDS`; :func:`check_run_time`).
     RunInterrupted
         On Ctrl-C during the run (a KeyboardInterrupt carrying the partial ``result``, status
         ``'interrupted'``); the loop stops at its next logged sample.
@@ -197,6 +229,7 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     P, I, S, X = scenario.pack()
     check_initial_constraint(scenario, X)
     n_log = check_log_size(scenario, max_log_bytes)
+    check_run_time(scenario, max_run_seconds)
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     t_start = time.perf_counter()

@@ -606,7 +606,9 @@ def simulate_batch(
         docstring). With results, the return value then loads them lazily from disk, so memory
         stays bounded by one chunk. The manifest is rewritten atomically after every chunk,
         so a killed batch loses at most the chunk in flight; a folder that holds a batch is
-        refused unless ``resume``.
+        refused unless ``resume``. Ctrl-C takes effect when the chunk in flight returns (the
+        compiled kernels hold the main thread until then): the folder then holds the chunks
+        before it, and ``resume=True`` continues.
     chunk_size : int or None
         Scenarios per chunk; default: as many as fit in :data:`CHUNK_BYTES` of log and
         :data:`CHUNK_STEPS` of work (at least one per thread). Results do not depend on it.

@@ -19,6 +19,12 @@ from ehss.plant.valve import flow_from_voltage
 
 HP = HydraulicParameters.table1()
 V0 = HP.V_t / 2.0
+P_TR = rp.TwoChamberParameters().transition_pressure
+
+
+def _vf(u, p1, p2, ps, pr, u_lap=0.0):
+    """valve_flows of Table 1's valve (u_max 10 V, the default transition pressure)."""
+    return rp.valve_flows(u, p1, p2, ps, pr, HP.valve_gain, HP.u_max, P_TR, u_lap)
 
 
 def test_table1_numbers():
@@ -34,10 +40,12 @@ def _load_flow_34(u, p_L):
 
 
 def test_valve_flows_reproduce_load_flow_on_symmetric_split():
+    """Exactly (3)/(4) wherever each land's drop exceeds the transition pressure."""
+    lim = 1.0 - 2.0 * P_TR / HP.p_s
     for u in np.linspace(-10.0, 10.0, 41):
-        for p_L in np.linspace(-0.999 * HP.p_s, 0.999 * HP.p_s, 41):
+        for p_L in np.linspace(-lim * HP.p_s, lim * HP.p_s, 41):
             p1, p2 = (HP.p_s + p_L) / 2.0, (HP.p_s - p_L) / 2.0
-            Q1, Q2 = rp.valve_flows(u, p1, p2, HP.p_s, 0.0, HP.valve_gain)
+            Q1, Q2 = _vf(u, p1, p2, HP.p_s, 0.0)
             assert Q1 == pytest.approx(Q2, rel=1e-12, abs=1e-20)  # symmetric split
             QL = 0.5 * (Q1 + Q2)
             assert QL == pytest.approx(_load_flow_34(u, p_L), rel=1e-12, abs=1e-20)
@@ -48,11 +56,11 @@ def test_valve_flows_reproduce_load_flow_on_symmetric_split():
 
 def test_valve_flow_signs():
     p1 = p2 = HP.p_s / 2.0
-    Q1, Q2 = rp.valve_flows(5.0, p1, p2, HP.p_s, 0.0, HP.valve_gain)
+    Q1, Q2 = _vf(5.0, p1, p2, HP.p_s, 0.0)
     assert Q1 > 0.0 and Q2 > 0.0  # into chamber 1, out of chamber 2: the rod extends
-    Q1, Q2 = rp.valve_flows(-5.0, p1, p2, HP.p_s, 0.0, HP.valve_gain)
+    Q1, Q2 = _vf(-5.0, p1, p2, HP.p_s, 0.0)
     assert Q1 < 0.0 and Q2 < 0.0
-    assert rp.valve_flows(0.0, p1, p2, HP.p_s, 0.0, HP.valve_gain) == (0.0, 0.0)
+    assert _vf(0.0, p1, p2, HP.p_s, 0.0) == (0.0, 0.0)
 
 
 def test_valve_flows_never_nan_outside_supply_and_return():
@@ -61,12 +69,16 @@ def test_valve_flows_never_nan_outside_supply_and_return():
     for u in np.linspace(-12.0, 12.0, 25):
         for p1 in np.linspace(-2.0 * ps, 3.0 * ps, 31):
             for p2 in np.linspace(-2.0 * ps, 3.0 * ps, 31):
-                Q1, Q2 = rp.valve_flows(u, p1, p2, ps, pr, HP.valve_gain)
+                Q1, Q2 = _vf(u, p1, p2, ps, pr)
                 assert math.isfinite(Q1) and math.isfinite(Q2)
-    # a chamber above supply pressure takes no flow from the supply edge
-    assert rp.valve_flows(5.0, 1.2 * ps, 0.5 * ps, ps, pr, HP.valve_gain)[0] == 0.0
-    # a chamber below return pressure delivers nothing to the return edge
-    assert rp.valve_flows(5.0, 0.5 * ps, 0.5 * pr, ps, pr, HP.valve_gain)[1] == 0.0
+    # every land is a bidirectional orifice: a chamber above supply pressure pushes oil back
+    # into the supply line, Q1 = -K u sqrt(p1 - p_s)
+    K = math.sqrt(2.0) * HP.valve_gain
+    Q1 = _vf(5.0, 1.2 * ps, 0.5 * ps, ps, pr)[0]
+    assert Q1 == pytest.approx(-K * 5.0 * math.sqrt(0.2 * ps), rel=1e-12)
+    # a chamber below return pressure draws oil from the return line (Q2 out of it < 0)
+    Q2 = _vf(5.0, 0.5 * ps, pr - 1e6, ps, pr)[1]
+    assert Q2 == pytest.approx(-K * 5.0 * math.sqrt(1e6), rel=1e-12)
 
 
 # ----------------------------------------------------------------------------- chambers
@@ -77,7 +89,7 @@ def test_two_chamber_reduces_to_load_pressure_model_2():
         x2 = rng.uniform(-0.5, 0.5)
         p1, p2 = rng.uniform(0.0, HP.p_s, size=2)
         u = rng.uniform(-10.0, 10.0)
-        Q1, Q2 = rp.valve_flows(u, p1, p2, HP.p_s, 0.0, HP.valve_gain)
+        Q1, Q2 = _vf(u, p1, p2, HP.p_s, 0.0)
         dp1, dp2 = rp.two_chamber_deriv(
             0.0, x2, p1, p2, Q1, Q2, HP.A_p, HP.beta_e, V0, HP.C_il, 0.0
         )
@@ -111,7 +123,7 @@ def test_external_leakage_drains_both_chambers():
 def _two_chamber_rhs(x, u):
     """Mass + two chambers, x = [x1, x2, p1, p2], no friction, no load (test-only assembly)."""
     x1, x2, p1, p2 = x
-    Q1, Q2 = rp.valve_flows(u, p1, p2, HP.p_s, 0.0, HP.valve_gain)
+    Q1, Q2 = _vf(u, p1, p2, HP.p_s, 0.0)
     dp1, dp2 = rp.two_chamber_deriv(x1, x2, p1, p2, Q1, Q2, HP.A_p, HP.beta_e, V0, HP.C_il, 0.0)
     dx2 = (HP.A_p * (p1 - p2) - HP.B_p * x2) / HP.m  # (1) with F_L = F_F = 0
     return np.array([x2, dx2, dp1, dp2])

@@ -135,7 +135,7 @@ NL_CORE = len(LOG_CORE)
 LOG_I = declare("I", "log", "log", tuple(
     Slot(f"logmap{i}", "", f"source of log column NL_CORE + {i}: LOG_SRC * vector + offset, "
          "vector 1 = A (terms), 2 = O (injections), 3 = X (states); -1: none")
-    for i in range(15)))
+    for i in range(20)))
 I_LOGMAP = LOG_I["logmap0"]
 NLC = len(LOG_I)
 LOG_SRC = 64  # > NA, NO, NX

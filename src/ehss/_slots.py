@@ -67,7 +67,7 @@ def slot(name: str, unit: str = "-", doc: str = "", default: float | None = None
 REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
     "P": (
         ("sim", 2, "shared"),
-        ("plant", 32, "shared"),
+        ("plant", 38, "shared"),
         ("design", 5, "shared"),
         ("controller.common", 4, "shared"),
         ("controller", 12, "component"),
@@ -77,12 +77,12 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
     "I": (
         ("sim", 6, "shared"),
         ("bench", 6, "shared"),
-        ("plant", 5, "shared"),
+        ("plant", 7, "shared"),
         ("controller.common", 8, "shared"),
         ("observer.common", 1, "shared"),
         ("observer", 2, "component"),
         ("controller", 2, "component"),
-        ("log", 15, "shared"),
+        ("log", 20, "shared"),
     ),
     # plant and observer first: the plain RK4 loop of the kernel integrates only these
     "X": (
@@ -90,7 +90,7 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("observer.common", 5, "shared"),
         ("controller", 8, "component"),
         ("observer", 4, "component"),
-        ("plant.extra", 4, "shared"),
+        ("plant.extra", 6, "shared"),
     ),
     "A": (
         ("controller.common", 9, "shared"),

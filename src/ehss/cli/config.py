@@ -88,6 +88,8 @@ FIELD_UNITS: dict[str, str] = {
     "plant.friction.coulomb": "N", "plant.friction.viscous": "N s/m",
     "plant.friction.smoothing_velocity": "m/s",
     "plant.limits.stroke": "m", "plant.limits.velocity": "m/s", "plant.limits.pressure": "Pa",
+    "plant.chambers.stroke": "m", "plant.chambers.transition_pressure": "Pa",
+    "plant.chambers.underlap": "V", "plant.chambers.fluid.vapour_pressure": "Pa",
     "initial.x1": "m", "initial.x2": "m/s", "initial.x3": "Pa", "initial.x_hat1": "m",
     "initial.x_hat2": "m/s", "initial.x_hat3": "Pa", "initial.Delta_hat1": "m/s^2",
     "initial.Delta_hat2": "Pa/s",

@@ -12,7 +12,14 @@ from ehss._validate import choice, nonnegative, positive
 from ehss.errors import ParameterError
 from ehss.plant.model import DESIGN_P
 from ehss.plant.parameters import HydraulicParameters
-from ehss.plant.realistic import EndStops, Friction, SpoolDynamics, TwoChamberParameters
+from ehss.plant.realistic import (
+    P_ATM,
+    EndStops,
+    Fluid,
+    Friction,
+    SpoolDynamics,
+    TwoChamberParameters,
+)
 from ehss.plant.signal_chain import (
     ACTUATOR_SLOTS,
     BENCH_DISPLACEMENT_SENSOR,
@@ -62,6 +69,12 @@ PLANT_P = declare("P", "plant", "plant", (
     Slot("xmax", "m", "end stop at the extended end"),
     Slot("kstop", "N/m", "end-stop stiffness"),
     Slot("cstop", "N s/m", "end-stop damping"),
+    Slot("sp_umax", "V", "spool: saturation of the opening (SpoolDynamics.u_max)"),
+    Slot("ptr", "Pa", "valve lands: transition pressure of the regularised orifice root"),
+    Slot("ulap", "V", "valve lands: underlap (0: zero-lap)"),
+    Slot("air", "-", "entrained air volume fraction at atmospheric pressure"),
+    Slot("patm", "Pa", "atmospheric pressure (the plant's pressures are gauge)"),
+    Slot("pvap", "Pa", "cavitation floor: the vapour pressure, gauge"),
 ))
 
 #: The true plant's switches.
@@ -71,6 +84,8 @@ PLANT_I = declare("I", "plant", "plant", (
     Slot("plant", "", "PLANT_LOAD_PRESSURE (5) or PLANT_TWO_CHAMBER"),
     Slot("spool", "", "0: no spool dynamics; 1 or 2: first/second-order spool"),
     Slot("endstop", "", "1: end stops at the stroke limits"),
+    Slot("fluid", "", "two-chamber bulk modulus: 0 constant beta_e, 1 entrained air"),
+    Slot("cavitation", "", "1: chambers held at or above the vapour pressure"),
 ))
 PLANT_LOAD_PRESSURE, PLANT_TWO_CHAMBER = codes("plant_model", ("load_pressure", "two_chamber"))
 
@@ -117,14 +132,19 @@ class Mismatch:
 
 @dataclass(frozen=True)
 class Limits:
-    """Physical limits beyond which a run is stopped as diverged."""
+    """Physical limits beyond which a run is stopped as diverged.
 
-    stroke: float = 1.0  # |x1| [m]
+    ``stroke`` bounds |x1| [m]; ``None`` (the default) means the cylinder's stroke for the
+    two-chamber model (the rod half a stroke past its end stop has broken through it) and 1 m
+    for the load-pressure model (5), which has no geometry."""
+
+    stroke: float | None = None  # |x1| [m]
     velocity: float = 10.0  # |x2| [m/s]
     pressure: float = 1.0e9  # |x3| [Pa]
 
     def __post_init__(self):
-        positive("limits.stroke", self.stroke, "m")
+        if self.stroke is not None:
+            positive("limits.stroke", self.stroke, "m")
         positive("limits.velocity", self.velocity, "m/s")
         positive("limits.pressure", self.pressure, "Pa")
 
@@ -179,7 +199,10 @@ class Plant:
     spool : SpoolDynamics or None
         Servo-valve spool dynamics between the command and the opening (needs input='valve').
     end_stops : EndStops or None
-        Stiff spring-dampers at the stroke limits.
+        Stiff spring-dampers at the stroke limits. ``None``: for the two-chamber model, hard
+        stops at +-stroke/2 of the cylinder (:meth:`TwoChamberParameters.resolved_stroke`,
+        :meth:`EndStops.from_stroke`) unless ``chambers.end_stops`` is False; none for the
+        load-pressure model (5). See :attr:`resolved_end_stops`.
     limits : Limits
         Bounds beyond which a run stops as diverged.
     """
@@ -213,6 +236,30 @@ class Plant:
     @property
     def true_params(self) -> HydraulicParameters:
         return self.mismatch.apply(self.params)
+
+    @property
+    def stroke(self) -> float | None:
+        """The cylinder's stroke [m] (two-chamber model), None for the load-pressure model."""
+        if self.model != "two_chamber":
+            return None
+        t = self.true_params
+        return self.chambers.resolved_stroke(t.V_t, t.A_p)
+
+    @property
+    def resolved_end_stops(self) -> EndStops | None:
+        """The end stops the plant runs with (see ``end_stops``)."""
+        if self.end_stops is not None:
+            return self.end_stops
+        if self.model == "two_chamber" and self.chambers.end_stops:
+            return EndStops.from_stroke(self.stroke)
+        return None
+
+    @property
+    def resolved_stroke_limit(self) -> float:
+        """|x1| beyond which a run is stopped as diverged [m] (see :class:`Limits`)."""
+        if self.limits.stroke is not None:
+            return self.limits.stroke
+        return self.stroke if self.model == "two_chamber" else 1.0
 
     def initial_pressures(self, p_L: float) -> tuple[float, float]:
         """Chamber pressures that realise p_L around mid supply: p1,2 = (p_s + p_r +- p_L)/2."""
@@ -249,13 +296,22 @@ class Plant:
             P[_PA.sp_tau] = self.spool.tau
             P[_PA.sp_w] = self.spool.omega
             P[_PA.sp_z] = self.spool.zeta
+            P[_PA.sp_umax] = self.spool.u_max
             I[_IA.spool] = int(self.spool.order)
-        if self.end_stops is not None:
-            e = self.end_stops
+        ch = self.chambers
+        P[_PA.ptr] = ch.transition_pressure
+        P[_PA.ulap] = ch.underlap
+        P[_PA.air] = ch.fluid.air_fraction
+        P[_PA.patm] = P_ATM
+        P[_PA.pvap] = ch.fluid.floor_gauge
+        I[_IA.fluid] = int(ch.fluid.bulk_modulus == "entrained_air")
+        I[_IA.cavitation] = int(ch.fluid.cavitation)
+        e = self.resolved_end_stops
+        if e is not None:
             P[_PA.xmin], P[_PA.xmax] = e.x_min, e.x_max
             P[_PA.kstop], P[_PA.cstop] = e.stiffness, e.damping
             I[_IA.endstop] = 1
-        P[_PA.x1lim] = self.limits.stroke
+        P[_PA.x1lim] = self.resolved_stroke_limit
         P[_PA.x2lim] = self.limits.velocity
         P[_PA.x3lim] = self.limits.pressure
         I[_IA.valve] = 1 if self.input == "valve" else 0
@@ -300,7 +356,7 @@ class Bench:
 
 
 __all__ = [
-    "Actuator", "Bench", "EndStops", "Sensor", "SpoolDynamics", "TwoChamberParameters",
+    "Actuator", "Bench", "EndStops", "Fluid", "Sensor", "SpoolDynamics", "TwoChamberParameters",
     "Friction", "HydraulicParameters", "Limits", "Mismatch", "Plant", "Uncertainty",
     "valve_flow", "valve_voltage",
 ]

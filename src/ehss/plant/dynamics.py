@@ -26,11 +26,14 @@ from ehss.plant import PLANT_I, PLANT_P, PLANT_TWO_CHAMBER
 from ehss.plant.model import DESIGN_P, PLANT_X, accel, pressure_rate
 from ehss.plant.realistic import (
     PLANT_EXTRA_X,
+    bulk_modulus,
+    cavity_rates,
+    chamber_net_flows,
+    chamber_volumes,
     end_stop_force,
     friction_force,
     spool_first_order_deriv,
     spool_second_order_deriv,
-    two_chamber_deriv,
     valve_flows,
 )
 from ehss.plant.valve import flow_from_voltage
@@ -49,8 +52,13 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     valve delivers (3). Two-chamber model (``PLANT_TWO_CHAMBER``, see
     :mod:`ehss.plant.realistic`): p1, p2 are states with rod-dependent volumes, the valve
     delivers Q1, Q2 through its two metering edges, and x3 = p1 - p2 is integrated alongside
-    (its derivative is dp1 - dp2, so it stays equal to p1 - p2). Optional spool dynamics between
-    the command and the effective opening, Coulomb + Stribeck + viscous friction and end stops.
+    (its derivative is dp1 - dp2, so it stays equal to p1 - p2); the bulk modulus is constant or
+    falls with pressure (entrained air, :func:`~ehss.plant.realistic.bulk_modulus`) and a
+    cavitation floor holds each chamber at or above the vapour pressure
+    (:func:`~ehss.plant.realistic.cavity_rates`). Optional spool dynamics between the command
+    and the effective opening (saturating at the spool's own ``u_max``; the valve clamps the
+    opening to its range in :func:`~ehss.plant.realistic.valve_flows`), Coulomb + Stribeck +
+    viscous friction and end stops.
     """
     x1 = X[XA.x1]
     x2 = X[XA.x2]
@@ -60,11 +68,11 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     spool = I[IA.spool]
     if spool == 1:
         u_eff = X[XE.sp]
-        dX[XE.sp] = spool_first_order_deriv(u_eff, u_cmd, P[PA.sp_tau], P[PA.umax])
+        dX[XE.sp] = spool_first_order_deriv(u_eff, u_cmd, P[PA.sp_tau], P[PA.sp_umax])
     elif spool == 2:
         u_eff = X[XE.sp]
         dX[XE.sp], dX[XE.dsp] = spool_second_order_deriv(
-            u_eff, X[XE.dsp], u_cmd, P[PA.sp_w], P[PA.sp_z], P[PA.umax]
+            u_eff, X[XE.dsp], u_cmd, P[PA.sp_w], P[PA.sp_z], P[PA.sp_umax]
         )
     # forces beyond (5): load, friction, end stops
     F = sv[SV_FL]
@@ -80,13 +88,26 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     if I[IA.plant] == PLANT_TWO_CHAMBER:
         p1 = X[XE.p1]
         p2 = X[XE.p2]
-        Q1, Q2 = valve_flows(u_eff, p1, p2, P[PA.ps], P[PA.pr], P[PA.kq])
-        dp1, dp2 = two_chamber_deriv(
-            x1, x2, p1, p2, Q1, Q2, P[PA.ap], P[PA.beta], P[PA.v0], P[PA.cil], P[PA.cel]
-        )
+        Q1, Q2 = valve_flows(u_eff, p1, p2, P[PA.ps], P[PA.pr], P[PA.kq], P[PA.umax],
+                             P[PA.ptr], P[PA.ulap])
+        V1, V2 = chamber_volumes(x1, P[PA.ap], P[PA.v0])
+        n1, n2 = chamber_net_flows(x2, p1, p2, Q1, Q2, P[PA.ap], P[PA.cil], P[PA.cel])
+        b1 = P[PA.beta]
+        b2 = b1
+        if I[IA.fluid] == 1:  # entrained air: the modulus falls with pressure
+            b1 = bulk_modulus(p1, P[PA.beta], P[PA.air], P[PA.patm], P[PA.pvap])
+            b2 = bulk_modulus(p2, P[PA.beta], P[PA.air], P[PA.patm], P[PA.pvap])
         d2 = sv[SV_DELTA2]  # a lumped pressure-rate disturbance, split over the chambers
-        dX[XE.p1] = dp1 + 0.5 * d2
-        dX[XE.p2] = dp2 - 0.5 * d2
+        if I[IA.cavitation] == 1:
+            dp1, dX[XE.vc1] = cavity_rates(p1, X[XE.vc1], n1 + 0.5 * d2 * V1 / b1, b1 / V1,
+                                           P[PA.pvap])
+            dp2, dX[XE.vc2] = cavity_rates(p2, X[XE.vc2], n2 - 0.5 * d2 * V2 / b2, b2 / V2,
+                                           P[PA.pvap])
+            dX[XE.p1] = dp1
+            dX[XE.p2] = dp2
+        else:
+            dX[XE.p1] = b1 / V1 * n1 + 0.5 * d2
+            dX[XE.p2] = b2 / V2 * n2 - 0.5 * d2
         dX[XA.x3] = dX[XE.p1] - dX[XE.p2]
         return 0.5 * (Q1 + Q2)
     if I[IA.valve] == 1:

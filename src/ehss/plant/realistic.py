@@ -5,9 +5,12 @@ drives it with the load flow :math:`Q_L` of (3)/(4), ignores the spool dynamics 
 friction :math:`F_F` without a model. This module provides the pieces of a more realistic true
 plant, each as a compiled pure function of explicit scalars, plus validated parameter classes:
 
-* :func:`valve_flows`: the two metering-edge flows :math:`Q_1, Q_2` of a critically-centred
-  symmetric 4-way valve, consistent with (3)/(4);
+* :func:`valve_flows`: the two chamber flows :math:`Q_1, Q_2` of a symmetric 4-way valve, every
+  land a bidirectional orifice (:func:`orifice_root`), zero-lapped by default (optionally
+  underlapped), consistent with (3)/(4);
 * :func:`two_chamber_deriv`: the pressure build-up in each chamber (reduces to (2)/(5));
+* :func:`bulk_modulus`: the effective bulk modulus of oil with entrained air (falls with
+  pressure), and :func:`cavity_rates`: the cavitation floor at the vapour pressure;
 * :func:`spool_first_order_deriv`, :func:`spool_second_order_deriv`: the spool (valve) dynamics
   from the command voltage to the effective opening, with saturation at :math:`\\pm u_{max}`;
 * :func:`friction_force`: Coulomb + Stribeck + viscous friction, a model for :math:`F_F` of (1);
@@ -29,6 +32,12 @@ right-hand side like :math:`F_L` and :math:`F_F`:
 References
 ----------
 H. E. Merritt, *Hydraulic Control Systems*, Wiley, 1967 (valve and chamber equations).
+M. Jelali, A. Kroll, *Hydraulic Servo-systems: Modelling, Identification and Control*,
+Springer, 2003 (four-land valve with underlap, Sect. 3.3; effective bulk modulus, Sect. 3.1).
+H. Gholizadeh, R. Burton, G. Schoenau, "Fluid bulk modulus: a literature survey", Int. J.
+Fluid Power 12(3), 2011 (entrained-air models of the effective bulk modulus).
+MathWorks, Simscape Fluids, "Isothermal Liquid Properties (IL)" (entrained air, vapour
+pressure) and "Orifice (IL)" (laminar-turbulent transition of an orifice).
 B. Armstrong-Helouvry, P. Dupont, C. Canudas de Wit, "A survey of models, analysis tools and
 compensation methods for the control of machines with friction", Automatica 30(7), 1994.
 """
@@ -36,22 +45,28 @@ compensation methods for the control of machines with friction", Automatica 30(7
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from numba import njit
 
 from ehss._slots import Slot, declare
-from ehss._validate import finite, nonnegative, positive
+from ehss._validate import choice, finite, nonnegative, positive
 from ehss.errors import ParameterError
 
 __all__ = [
     "PLANT_EXTRA_X",
+    "P_ATM",
     "V_MIN_FRACTION",
     "EndStops",
+    "Fluid",
     "Friction",
     "SpoolDynamics",
     "TwoChamberParameters",
+    "bulk_modulus",
+    "cavity_rates",
+    "chamber_net_flows",
     "chamber_volumes",
+    "orifice_root",
     "end_stop_force",
     "friction_force",
     "spool_first_order_deriv",
@@ -73,49 +88,82 @@ PLANT_EXTRA_X = declare("X", "plant.extra", "plant", (
     Slot("p2", "Pa", "chamber 2 pressure (two-chamber model)"),
     Slot("sp", "V", "spool: effective opening u_eff"),
     Slot("dsp", "V/s", "spool: rate of the effective opening"),
+    Slot("vc1", "m^3", "cavity (vapour) volume in chamber 1 (cavitation floor)"),
+    Slot("vc2", "m^3", "cavity (vapour) volume in chamber 2 (cavitation floor)"),
 ))
+
+#: Atmospheric pressure [Pa]: the model's pressures are gauge (p_r = 0 is the tank).
+P_ATM = 101325.0
 
 
 # ----------------------------------------------------------------------------- valve
 @njit(cache=True, inline="always")
-def _pos(d):
-    """max(d, 0), and 0 for NaN, so that a square root of it is always defined."""
-    return d if d > 0.0 else 0.0
+def orifice_root(dp, p_tr):
+    """The pressure term of a bidirectional turbulent orifice, :math:`\\mathrm{sign}(\\Delta p)
+    \\sqrt{|\\Delta p|}` [Pa^0.5], regularised below the transition pressure ``p_tr`` [Pa].
+
+    For :math:`|\\Delta p| \\ge p_{tr}` it is exactly the textbook square root (Merritt, Sect.
+    5); inside, the odd cubic :math:`\\sqrt{p_{tr}}\\,(\\tfrac54 x - \\tfrac14 x^3)`,
+    :math:`x = \\Delta p/p_{tr}`, which matches value and slope at :math:`|x| = 1` (C1), is
+    monotone, and has the finite slope :math:`\\tfrac54/\\sqrt{p_{tr}}` at
+    :math:`\\Delta p = 0` (the square root's is infinite), so the Jacobian the stiff integrator
+    needs stays finite. Physically the cubic stands for the laminar flow of a nearly equalised
+    land (Simscape's "Orifice (IL)" uses the same idea with a critical Reynolds number); the
+    default ``p_tr`` (:class:`TwoChamberParameters`) is a numerical regularisation, far below
+    every operating pressure drop. A NaN ``dp`` gives NaN (the kernel's check reports it).
+    """
+    if dp >= p_tr:
+        return math.sqrt(dp)
+    if dp <= -p_tr:
+        return -math.sqrt(-dp)
+    x = dp / p_tr
+    return math.sqrt(p_tr) * x * (1.25 - 0.25 * x * x)
 
 
 @njit(cache=True)
-def valve_flows(u_eff, p1, p2, ps, pr, Kq):
-    """Metering-edge flows of a critically-centred symmetric 4-way valve, consistent with (3)/(4).
+def valve_flows(u_eff, p1, p2, ps, pr, Kq, u_max, p_tr, u_lap):
+    """Chamber flows of a symmetric 4-way valve, consistent with (3)/(4); every land is a
+    bidirectional orifice.
 
-    With :math:`K = \\sqrt{2} K_q` and the effective spool opening ``u_eff`` [V]:
+    The opening ``u_eff`` [V] is clamped to the valve's range ``[-u_max, u_max]`` here, the one
+    place the plant clamps it. With :math:`K = \\sqrt{2} K_q`, the land openings
+    :math:`a_+ = \\max(u + u_{lap}, 0)` (supply to chamber 1, chamber 2 to return) and
+    :math:`a_- = \\max(-u + u_{lap}, 0)` (chamber 1 to return, supply to chamber 2), and
+    :math:`r(\\Delta p)` = :func:`orifice_root`:
 
     .. math::
 
-        u \\ge 0:\\quad Q_1 = K u \\sqrt{\\max(p_s - p_1, 0)},\\quad
-                        Q_2 = K u \\sqrt{\\max(p_2 - p_r, 0)}
+        Q_1 = K\\,(a_+ r(p_s - p_1) - a_- r(p_1 - p_r)),\\qquad
+        Q_2 = K\\,(a_+ r(p_2 - p_r) - a_- r(p_s - p_2))
 
-        u < 0:\\quad Q_1 = K u \\sqrt{\\max(p_1 - p_r, 0)},\\quad
-                     Q_2 = K u \\sqrt{\\max(p_s - p_2, 0)}
-
-    ``Q1`` flows into chamber 1, ``Q2`` out of chamber 2 [m^3/s]. ``Kq`` is the load-flow gain
-    :math:`Q_r/(u_{max}\\sqrt{\\Delta p_r})` of
-    :attr:`~ehss.plant.parameters.HydraulicParameters.valve_gain`; the factor :math:`\\sqrt 2`
-    makes the load flow equal (3)/(4) on the symmetric pressure split
-    :math:`p_{1,2} = (p_s \\pm p_L)/2`, :math:`p_r = 0`: both edges then see
-    :math:`(p_s - \\mathrm{sign}(u) p_L)/2`, so
+    ``Q1`` flows into chamber 1, ``Q2`` out of chamber 2 [m^3/s]. ``u_lap`` [V] is the underlap
+    of each land in volts of opening (Jelali & Kroll, Sect. 3.3): 0 is the critically-centred
+    (zero-lap) valve of (3), the default; ``u_lap > 0`` opens all four lands by ``u_lap`` at
+    null, which gives the centre leakage flow and the doubled flow gain around null of an
+    underlapped valve. ``Kq`` is the load-flow gain :math:`Q_r/(u_{max}\\sqrt{\\Delta p_r})` of
+    :attr:`~ehss.plant.parameters.HydraulicParameters.valve_gain`. For a zero-lap valve with
+    :math:`u \\ge 0` this is :math:`Q_1 = K u\\, r(p_s - p_1)`, :math:`Q_2 = K u\\, r(p_2 - p_r)`;
+    on the symmetric split :math:`p_{1,2} = (p_s \\pm p_L)/2`, :math:`p_r = 0` both lands see
+    :math:`(p_s - \\mathrm{sign}(u) p_L)/2`, so (for drops above ``p_tr``)
 
     .. math::
 
         Q_L = \\frac{Q_1 + Q_2}{2} = \\sqrt 2 K_q u \\sqrt{\\frac{p_s - \\mathrm{sign}(u) p_L}{2}}
             = Q_r \\frac{u}{u_{max}} \\sqrt{\\frac{p_s - \\mathrm{sign}(u) p_L}{\\Delta p_r}}.
 
-    A negative pressure drop across an edge (cavitation, pressure above supply) gives zero flow
-    through it, never NaN; the opening is not clamped here (see :func:`spool_opening`).
+    A reversed drop reverses the flow through the land (a chamber above supply pressure
+    pushes oil back into the supply line; a chamber below tank pressure draws oil from the
+    return line), as in a real valve; it is never a check valve.
     """
-    k = _SQRT2 * Kq * u_eff
-    if u_eff >= 0.0:
-        return k * math.sqrt(_pos(ps - p1)), k * math.sqrt(_pos(p2 - pr))
-    return k * math.sqrt(_pos(p1 - pr)), k * math.sqrt(_pos(ps - p2))
+    u = min(max(u_eff, -u_max), u_max)
+    ap = u + u_lap
+    am = u_lap - u
+    ap = ap if ap > 0.0 else 0.0
+    am = am if am > 0.0 else 0.0
+    k = _SQRT2 * Kq
+    Q1 = k * (ap * orifice_root(ps - p1, p_tr) - am * orifice_root(p1 - pr, p_tr))
+    Q2 = k * (ap * orifice_root(p2 - pr, p_tr) - am * orifice_root(ps - p2, p_tr))
+    return Q1, Q2
 
 
 # ----------------------------------------------------------------------------- chambers
@@ -155,10 +203,64 @@ def two_chamber_deriv(x1, x2, p1, p2, Q1, Q2, Ap, beta_e, V0, Cil, Cel):
     which is (2) solved for :math:`\\dot p_L`, i.e. the :math:`x_3` row of (5).
     """
     V1, V2 = chamber_volumes(x1, Ap, V0)
+    n1, n2 = chamber_net_flows(x2, p1, p2, Q1, Q2, Ap, Cil, Cel)
+    return beta_e / V1 * n1, beta_e / V2 * n2
+
+
+@njit(cache=True)
+def chamber_net_flows(x2, p1, p2, Q1, Q2, Ap, Cil, Cel):
+    """Net oil flow into each chamber less its volume growth [m^3/s] (the brackets of
+    :func:`two_chamber_deriv`): ``n1 = Q1 - Ap x2 - Cil (p1 - p2) - Cel p1``,
+    ``n2 = -Q2 + Ap x2 + Cil (p1 - p2) - Cel p2``; each chamber's pressure rate is
+    ``beta(p)/V * n``."""
     q_leak = Cil * (p1 - p2)
-    dp1 = beta_e / V1 * (Q1 - Ap * x2 - q_leak - Cel * p1)
-    dp2 = beta_e / V2 * (-Q2 + Ap * x2 + q_leak - Cel * p2)
-    return dp1, dp2
+    return Q1 - Ap * x2 - q_leak - Cel * p1, -Q2 + Ap * x2 + q_leak - Cel * p2
+
+
+# ----------------------------------------------------------------------------- fluid
+@njit(cache=True)
+def bulk_modulus(p, beta_l, alpha, p_atm, p_floor):
+    """Effective bulk modulus [Pa] of oil carrying the volume fraction ``alpha`` of entrained
+    (undissolved) air at atmospheric pressure, at the gauge pressure ``p`` [Pa].
+
+    The isothermal entrained-air model (Gholizadeh, Burton & Schoenau 2011, Sect. 3; Simscape
+    Fluids' isothermal liquid with entrained air, polytropic index 1; Jelali & Kroll, Sect.
+    3.1): per unit volume of liquid the mixture holds the air volume
+    :math:`\\alpha\\, p_{atm}/p_a` at the absolute pressure :math:`p_a = p + p_{atm}`, so
+    :math:`-dV/dp = V_l/\\beta_l + \\alpha V_l p_{atm}/p_a^2` and
+
+    .. math::
+
+        \\beta(p) = \\beta_l \\frac{1 + \\alpha p_{atm}/p_a}
+                                {1 + \\alpha \\beta_l p_{atm}/p_a^2}.
+
+    It tends to the liquid's ``beta_l`` at high pressure and falls steeply towards vacuum
+    (about :math:`p_a` itself there: the air dominates). ``alpha = 0`` gives ``beta_l``
+    exactly. The pressure is taken at least ``p_floor`` (the vapour pressure, gauge; see
+    :func:`cavity_rates`), so the modulus stays positive and finite for any state.
+    """
+    pa = (p if p > p_floor else p_floor) + p_atm
+    r = alpha * p_atm / pa
+    return beta_l * (1.0 + r) / (1.0 + r * beta_l / pa)
+
+
+@njit(cache=True)
+def cavity_rates(p, vc, net, gain, p_floor):
+    """Pressure rate [Pa/s] and cavity-volume rate [m^3/s] of a chamber with a cavitation floor.
+
+    ``net`` is the chamber's net inflow (:func:`chamber_net_flows`), ``gain = beta(p)/V``,
+    ``vc`` [m^3] the vapour cavity in the chamber, ``p_floor`` the vapour pressure (gauge).
+    While the chamber holds a cavity (``vc > 0``), or sits at the vapour pressure and loses
+    oil (``p <= p_floor``, ``net < 0``), its pressure stays at the vapour pressure and the
+    imbalance fills or empties the cavity (``d vc/dt = -net``); once the cavity has collapsed
+    the pressure builds again by ``gain * net``. This keeps every chamber at or above its
+    vapour pressure (up to one integration step's overshoot) and conserves the oil: the cavity
+    that a rebound opens has to be refilled before the pressure rises (a lumped vapour-cavity
+    model, as in column-separation models of water hammer).
+    """
+    if vc > 0.0 or (p <= p_floor and net < 0.0):
+        return 0.0, -net
+    return gain * net, 0.0
 
 
 # ----------------------------------------------------------------------------- spool
@@ -247,6 +349,60 @@ def end_stop_force(x1, x2, x_min, x_max, k_stop, c_stop):
 
 # ----------------------------------------------------------------------------- Python side
 @dataclass(frozen=True)
+class Fluid:
+    """The oil of the two-chamber model: its bulk modulus and cavitation.
+
+    Parameters
+    ----------
+    bulk_modulus : {'constant', 'entrained_air'}
+        'constant': the plant's :math:`\\beta_e` at every pressure (the modulus of (2)/(5));
+        'entrained_air': :func:`bulk_modulus` with the plant's :math:`\\beta_e` as the liquid's
+        modulus and ``air_fraction`` of entrained air.
+    air_fraction : float
+        Volume fraction of entrained air at atmospheric pressure [-], in [0, 0.5).
+    cavitation : bool
+        Hold each chamber at or above ``vapour_pressure`` (:func:`cavity_rates`).
+    vapour_pressure : float
+        Absolute pressure [Pa] below which the oil cavitates, > 0 (2 kPa: the order of the
+        vapour pressure of mineral oil's volatile fractions; the gaseous air release begins
+        higher, which the entrained-air modulus already covers).
+    """
+
+    bulk_modulus: str = "constant"
+    air_fraction: float = 0.0
+    cavitation: bool = True
+    vapour_pressure: float = 2e3
+
+    def __post_init__(self):
+        choice("bulk_modulus", self.bulk_modulus, ("constant", "entrained_air"))
+        a = nonnegative("air_fraction", self.air_fraction)
+        if a >= 0.5:
+            raise ParameterError(
+                f"air_fraction must be below 0.5 (a volume fraction of entrained air), got {a!r}",
+                field="air_fraction", value=a)
+        object.__setattr__(self, "air_fraction", a)
+        if not isinstance(self.cavitation, bool):
+            raise ParameterError(f"cavitation must be true or false, got {self.cavitation!r}",
+                                 field="cavitation", value=self.cavitation)
+        pv = positive("vapour_pressure", self.vapour_pressure, "Pa")
+        if pv >= P_ATM:
+            raise ParameterError(
+                f"vapour_pressure is absolute and must be below atmospheric ({P_ATM} Pa), got "
+                f"{pv!r} Pa", field="vapour_pressure", value=pv)
+        object.__setattr__(self, "vapour_pressure", pv)
+
+    @property
+    def floor_gauge(self) -> float:
+        """The vapour pressure as a gauge pressure [Pa] (negative)."""
+        return self.vapour_pressure - P_ATM
+
+    def modulus(self, p: float, beta_l: float) -> float:
+        """Effective bulk modulus [Pa] at gauge pressure ``p`` for liquid modulus ``beta_l``."""
+        alpha = self.air_fraction if self.bulk_modulus == "entrained_air" else 0.0
+        return float(bulk_modulus(float(p), float(beta_l), alpha, P_ATM, self.floor_gauge))
+
+
+@dataclass(frozen=True)
 class TwoChamberParameters:
     """Parameters of the two-chamber model beyond Table 1.
 
@@ -259,17 +415,49 @@ class TwoChamberParameters:
         Return (tank) pressure [Pa], >= 0 (gauge).
     C_el : float
         External leakage coefficient of each chamber [m^3/(s Pa)], >= 0.
+    stroke : float or None
+        Cylinder stroke [m]; the rod moves in [-stroke/2, stroke/2] around the centre. ``None``
+        means ``V0/A_p`` (:meth:`resolved_stroke`): at either end the compressed chamber keeps
+        half its centred volume as dead volume (ports, hoses, manifold). The paper gives no
+        stroke; with Table 1 this is 0.101 m, i.e. +-50.5 mm, the span of the bench's
+        +-50 mm displacement sensor. ``A_p stroke/2`` must stay below ``V0``.
+    end_stops : bool
+        Hard stops at +-stroke/2 (:class:`EndStops` defaults) unless
+        :attr:`ehss.plant.Plant.end_stops` gives others; False: none.
+    transition_pressure : float
+        ``p_tr`` of :func:`orifice_root` [Pa], > 0: below this drop a land's flow is the
+        regularising cubic. 1e4 Pa is far below every operating drop (MPa) and keeps the
+        land's slope finite.
+    underlap : float
+        Underlap of each land [V of opening], >= 0 (:func:`valve_flows`); 0: the zero-lap valve.
+    fluid : Fluid
+        Bulk modulus model and cavitation floor.
     """
 
     V0: float | None = None
     p_r: float = 0.0
     C_el: float = 0.0
+    stroke: float | None = None
+    end_stops: bool = True
+    transition_pressure: float = 1e4
+    underlap: float = 0.0
+    fluid: Fluid = field(default_factory=Fluid)
 
     def __post_init__(self):
         if self.V0 is not None:
             object.__setattr__(self, "V0", positive("V0", self.V0, "m^3"))
         object.__setattr__(self, "p_r", nonnegative("p_r", self.p_r, "Pa"))
         object.__setattr__(self, "C_el", nonnegative("C_el", self.C_el, "m^3/(s Pa)"))
+        if self.stroke is not None:
+            object.__setattr__(self, "stroke", positive("stroke", self.stroke, "m"))
+        if not isinstance(self.end_stops, bool):
+            raise ParameterError(f"end_stops must be true or false, got {self.end_stops!r}",
+                                 field="end_stops", value=self.end_stops)
+        object.__setattr__(self, "transition_pressure",
+                           positive("transition_pressure", self.transition_pressure, "Pa"))
+        object.__setattr__(self, "underlap", nonnegative("underlap", self.underlap, "V"))
+        if not isinstance(self.fluid, Fluid):
+            raise ParameterError("fluid must be a Fluid", field="fluid", value=self.fluid)
 
     def resolved_V0(self, V_t: float | None = None) -> float:
         """``V0`` if given, else ``V_t / 2`` [m^3] (``V_t``: total volume of Table 1)."""
@@ -283,6 +471,16 @@ class TwoChamberParameters:
             )
         return positive("V_t", V_t, "m^3") / 2.0
 
+    def resolved_stroke(self, V_t: float, A_p: float) -> float:
+        """``stroke`` if given, else ``V0/A_p`` [m]; checked against the chamber volume."""
+        V0 = self.resolved_V0(V_t)
+        s = self.stroke if self.stroke is not None else V0 / A_p
+        if A_p * s / 2.0 >= V0:
+            raise ParameterError(
+                f"stroke {s!r} m empties a chamber before the end stop (A_p stroke/2 = "
+                f"{A_p * s / 2.0!r} m^3 >= V0 = {V0!r} m^3); shorten the stroke or enlarge V0",
+                field="stroke", value=self.stroke)
+        return s
 
 
 @dataclass(frozen=True)
@@ -436,6 +634,16 @@ class EndStops:
         object.__setattr__(self, "stiffness", positive("stiffness", self.stiffness, "N/m"))
         object.__setattr__(self, "damping", nonnegative("damping", self.damping, "N s/m"))
 
+
+    @classmethod
+    def from_stroke(cls, stroke: float) -> EndStops:
+        """Stops at +-stroke/2 with the default contact (stiffness 1e8 N/m, damping 1e4 N s/m).
+
+        Contact model (:func:`end_stop_force`): a unilateral spring-damper that only pushes.
+        With the bench's 500 kg the contact frequency is sqrt(k/m) = 447 rad/s, the damping
+        ratio c/(2 sqrt(k m)) = 0.022, the coefficient of restitution about 0.93, and a 10 kN
+        push penetrates 0.1 mm: a steel stop without end cushioning."""
+        return cls(x_min=-0.5 * stroke, x_max=0.5 * stroke)
 
     def force(self, x1: float, x2: float) -> float:
         """End-stop force [N] at position x1 [m], velocity x2 [m/s]."""

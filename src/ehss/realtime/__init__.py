@@ -114,8 +114,11 @@ class SimulatedBench:
     scenario has no ``bench``)."""
 
     def __init__(self, scenario: Scenario):
+        from ehss.simulation.logtable import plant_signals
+
         P, I, S, X = scenario.pack()
         self.P, self.I, self.S, self.X = P, I, S, X
+        self._plant_rows = plant_signals(scenario.plant)
         self.dt = scenario.sim.dt
         self.t0 = scenario.sim.t0
         self._k = 0  # integration steps taken
@@ -167,6 +170,14 @@ class SimulatedBench:
     def true_position(self) -> float:
         return float(self.X[L.X_X1])
 
+    @property
+    def plant_signals(self) -> dict[str, tuple[float, str]]:
+        """The plant's own states beyond (5) now, as name -> (value, unit): the chamber
+        pressures ``p1``, ``p2`` [Pa] of the two-chamber model (and its cavity volumes), the
+        spool opening ``spool`` [V] when modelled (what :func:`ehss.simulate` logs under the
+        same names)."""
+        return {n: (float(self.X[row]), unit) for n, unit, row in self._plant_rows}
+
 
 class RealtimeLoop:
     """Read, compute, write every T_s, against a :class:`BenchIO`.
@@ -194,6 +205,11 @@ class RealtimeLoop:
         names = ("t", "y_d", "y", "z1", "u", "Q_L", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1",
                  "Delta_hat2", "alpha1", "alpha2", "barrier", "compute_time", "lateness")
         log = {k: np.zeros(n) for k in names}
+        units = {"compute_time": "s", "lateness": "s"}
+        plant0 = getattr(self.bench, "plant_signals", None) or {}
+        for key, (_v, unit) in plant0.items():
+            log[key] = np.zeros(n)
+            units[key] = unit
         advance = getattr(self.bench, "advance", None)
         start = self.clock()
         overruns = 0
@@ -218,6 +234,9 @@ class RealtimeLoop:
                         "alpha1", "alpha2", "barrier"):
                 log[key][k] = terms[key]
             log["z1"][k] = y - terms["y_d"]
+            if plant0:
+                for key, (v, _unit) in self.bench.plant_signals.items():
+                    log[key][k] = v
             log["compute_time"][k] = done - began
             log["lateness"][k] = began - (start + k * Ts) if self.paced else 0.0
             if done - began > Ts:
@@ -232,7 +251,7 @@ class RealtimeLoop:
         }
         return Result.from_signals(
             log, config=c.scenario.to_dict(), seed=c.scenario.seed, version=__version__,
-            units={"compute_time": "s", "lateness": "s"}, stats=stats,
+            units=units, stats=stats,
         )
 
 

@@ -180,6 +180,8 @@ def live_rows(scenario) -> tuple:
     live |= set(scenario.controller.state_rows())
     if scenario.plant.model == "two_chamber":
         live |= {L.X_P1, L.X_P2}
+        if scenario.plant.chambers.fluid.cavitation:
+            live |= {L.X_VC1, L.X_VC2}
     if scenario.plant.spool is not None:
         live |= {L.X_SP, L.X_DSP}
     return tuple(sorted(live))

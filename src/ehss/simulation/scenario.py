@@ -265,7 +265,8 @@ class Scenario:
         I[L.I_LOG_EVERY] = sim.log_every
         I[L.I_NXA] = self.active_rows()
         I[L.I_LOGMAP : L.I_LOGMAP + L.NLC] = -1
-        for k, (_name, _unit, code) in enumerate(sources(self.controller, self.observer)):
+        srcs = sources(self.controller, self.observer, self.plant)
+        for k, (_name, _unit, code) in enumerate(srcs):
             I[L.I_LOGMAP + k] = code
         rows = self.reference.rows(L.SIG_REF) + self.uncertainty.rows()
         S = np.asarray(rows, dtype=np.float64) if rows else np.zeros((0, L.SIG_COLS))
@@ -273,7 +274,7 @@ class Scenario:
 
     def log_columns(self) -> list:
         """(name, unit, column) of the signals a run of this scenario logs."""
-        return columns(self.controller, self.observer)
+        return columns(self.controller, self.observer, self.plant)
 
     def replace(self, **changes) -> Scenario:
         import dataclasses

@@ -18,6 +18,8 @@ Bench uncertainties (defaults of :func:`bench_plant` / :func:`bench_signal_chain
   chamber pressures 20 kPa std each; 4-20 mA -> 2-10 V -> 16-bit A/D as in Sect. 4.2;
 * 12-bit D/A (+-10 V) in front of the valve;
 * computation delay 0.2 ms (inside T_s = 1 ms);
+* oil: 0.5 % entrained air (pressure-dependent bulk modulus) and a cavitation floor at the
+  vapour pressure (:func:`bench_fluid`); cylinder end stops at +-stroke/2 (stroke V0/A_p);
 * spool dynamics: second order, 1000 Hz, zeta 0.7. Measured (2 s runs, all other uncertainties
   on): with a 200 Hz or 400 Hz second-order spool (or a 300 Hz first-order one) the OCNCS and
   the ESMO-OCNCS violate k_b (their barrier loop with k_2 = 400 is faster than the spool);
@@ -43,7 +45,16 @@ from ehss._version import __version__
 from ehss.controllers import BC, OCNCS, RABC
 from ehss.errors import ParameterError
 from ehss.observers import ESMO
-from ehss.plant import Bench, Friction, Mismatch, Plant, SpoolDynamics, Uncertainty
+from ehss.plant import (
+    Bench,
+    Fluid,
+    Friction,
+    Mismatch,
+    Plant,
+    SpoolDynamics,
+    TwoChamberParameters,
+    Uncertainty,
+)
 from ehss.plant.signal_chain import Sensor
 from ehss.reports.tables import fmt, html_table, markdown_table, write_csv, write_json
 from ehss.signals import Constant, Sine
@@ -84,6 +95,7 @@ LOAD_FORCE = 800.0  # [N], see the module docstring
 DELAY = 2e-4  # [s]
 X_NOISE = 5e-6  # [m]
 P_NOISE = 2e4  # [Pa]
+AIR_FRACTION = 0.005  # entrained air at atmospheric pressure [-], see bench_fluid
 
 #: The bench uncertainties and their magnitudes (what the reports list).
 BENCH_UNCERTAINTIES = {
@@ -97,19 +109,41 @@ BENCH_UNCERTAINTIES = {
                      "chain": "4-20 mA -> 2-10 V -> 16-bit A/D"},
     "actuator": {"dac_bits": 12, "range_V": [-10.0, 10.0]},
     "computation_delay_s": DELAY,
+    "fluid": {"bulk_modulus": "entrained_air", "air_fraction": AIR_FRACTION,
+              "cavitation": True, "vapour_pressure_Pa_abs": 2e3,
+              "note": "isothermal entrained-air modulus; chambers held at or above vapour "
+                      "pressure (cavity volume model)"},
+    "cylinder": {"stroke_m": "V0/A_p = 0.101 (derived: half of each centred chamber volume "
+                             "is dead volume)", "end_stops": "+-stroke/2, k = 1e8 N/m, "
+                                                              "c = 1e4 N s/m"},
     "spool": {"order": 2, "bandwidth_hz": 1000.0, "zeta": 0.7,
               "note": "OCNCS/ESMO-OCNCS violate k_b with 200-400 Hz spools; 1000 Hz is the "
                       "slowest tested at which all four stay stable"},
 }
 
 
+def bench_fluid() -> Fluid:
+    """The bench's oil: 0.5 % entrained air at atmospheric pressure and the cavitation floor.
+
+    Chosen over the constant modulus because the bench runs where the constant modulus is
+    least right: the sealed chamber of a reversal and the rebound from an end stop drive a
+    chamber towards vacuum, where entrained air makes the oil far softer (and a constant
+    modulus would let the pressure fall below absolute vacuum without the floor). 0.5 % is the
+    lower half of the 0.5-2 % (sometimes quoted up to 5 %) of entrained air reported for
+    industrial systems (Gholizadeh et al. 2011); at the bench's mid-supply pressure (4 MPa) it
+    lowers the modulus by 2 %, within the mismatch the study already assumes."""
+    return Fluid(bulk_modulus="entrained_air", air_fraction=AIR_FRACTION, cavitation=True)
+
+
 def bench_plant(**overrides) -> Plant:
-    """The two-chamber plant, valve input, with the bench's mismatch, friction and spool."""
+    """The two-chamber plant, valve input, with the bench's mismatch, friction, spool and oil
+    (:func:`bench_fluid`); end stops at +-stroke/2 of the cylinder (the default)."""
     kw = dict(
         model="two_chamber", input="valve",
         mismatch=Mismatch(B_p=1.3, beta_e=0.85, C_il=2.0),
         friction=Friction(coulomb=150.0, static=250.0, stribeck_velocity=0.005),
         spool=SpoolDynamics(order=2, bandwidth_hz=1000.0, zeta=0.7),
+        chambers=TwoChamberParameters(fluid=bench_fluid()),
     )
     kw.update(overrides)
     return Plant(**kw)

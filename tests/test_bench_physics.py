@@ -18,6 +18,7 @@ from scipy.optimize import fsolve
 
 from ehss import BC
 from ehss import _layout as L
+from ehss.errors import ParameterError
 from ehss.plant import Fluid, Limits, Plant, SpoolDynamics, TwoChamberParameters
 from ehss.plant import realistic as rp
 from ehss.plant.dynamics import plant_deriv_call
@@ -73,8 +74,8 @@ def test_defaults_follow_the_cylinder_geometry():
     assert _plant(end_stops=False).resolved_end_stops is None
     assert Plant(model="two_chamber", input="valve", limits=Limits(stroke=0.3)
                  ).resolved_stroke_limit == 0.3
-    with pytest.raises(Exception, match="empties a chamber"):
-        _plant(stroke=2.0 * V0 / HP.A_p).stroke
+    with pytest.raises(ParameterError, match="empties a chamber"):
+        _ = _plant(stroke=2.0 * V0 / HP.A_p).stroke
     # the spool's own saturation is packed and honoured
     b = _bench(Plant(model="two_chamber", input="valve",
                      spool=SpoolDynamics(order=1, bandwidth_hz=200.0, u_max=4.0)))
@@ -119,7 +120,8 @@ def test_underlap_leaks_at_null_and_zero_lap_does_not():
     d = 1e-4
     g0 = (rp.valve_flows(0.01 + d, p, p, *args, 0.0)[0] - rp.valve_flows(0.01, p, p, *args,
                                                                           0.0)[0]) / d
-    g1 = (rp.valve_flows(d, p, p, *args, 0.2)[0] - rp.valve_flows(-d, p, p, *args, 0.2)[0]) / (2 * d)
+    g1 = (rp.valve_flows(d, p, p, *args, 0.2)[0]
+          - rp.valve_flows(-d, p, p, *args, 0.2)[0]) / (2 * d)
     assert g1 == pytest.approx(2.0 * g0, rel=1e-9)
 
 
@@ -343,9 +345,7 @@ def test_model_5_recovered_for_small_motions_at_mid_stroke():
 def test_two_chamber_runs_log_chamber_pressures_and_spool():
     from ehss import simulate
     from ehss.realtime import RealtimeLoop, SampledController
-    from ehss.studies.experiment import experiment_setup
-
-    from ehss.studies.experiment import bench_signal_chain
+    from ehss.studies.experiment import bench_signal_chain, experiment_setup
 
     # (no computation delay: the simulated bench applies a command for the whole sample)
     sc = experiment_setup("BC", duration=0.05, bench=bench_signal_chain(delay=0.0))

@@ -11,7 +11,10 @@ from ehss.studies.experiment import (
     CONTROLLERS,
     PAPER_TABLES_EXPERIMENT,
     experiment_setup,
+    median_ci,
     run_experiment_study,
+    run_metrics,
+    summarise,
 )
 from ehss.studies.paper import PAPER_TABLES
 
@@ -61,6 +64,50 @@ def test_study_writes_everything(tmp_path):
     head = (tmp_path / "table4.csv").read_text().splitlines()[0]
     assert head.startswith("controller,pe,pe_paper,pe_ratio")
     assert data["BC"]["metrics"]["pe"] == js["BC"]["metrics"]["pe"]
+    # 16 noise seeds per controller: per-seed values, their summary, saturation and chatter
+    for name in CONTROLLERS:
+        r = js[name]
+        assert r["seeds"] == list(range(16))
+        for k in ("pe", "rmse", "r2", "mean", "ci_high", "saturation_share", "reversals_per_s"):
+            assert len(r["per_seed"][k]) == 16
+            assert r["summary"][k]["n"] == 16
+            assert r["summary"][k]["median"] == pytest.approx(np.median(r["per_seed"][k]))
+        assert r["metrics"]["pe"] == r["summary"]["pe"]["median"]
+        sm = r["summary"]["pe"]
+        assert sm["paper"] == PAPER_TABLES_EXPERIMENT[name]["pe"]
+        assert sm["paper_share_below"] == np.mean(np.array(r["per_seed"]["pe"]) < sm["paper"])
+        assert sm["min"] <= sm["ci_median_low"] <= sm["median"] <= sm["ci_median_high"]
+        assert r["saturation_share"]["per_seed"] == r["per_seed"]["saturation_share"]
+        assert set(r["numerical_scatter"]["metrics"]["pe"]) >= {"values", "relative_spread"}
+        assert len(r["numerical_scatter"]["metrics"]["pe"]["values"]) == 4
+    md = (tmp_path / "report.md").read_text()
+    for title in ("Table 4: performance indicators", "Spread over the seeds",
+                  "Command saturation and chatter", "Numerical scatter"):
+        assert title in md and title in html
+    assert "RMSE [m]" in md and "CI high [m]" in md  # Tables 2-3 layout: the column labels
+
+
+def test_median_ci_is_the_order_statistic_interval():
+    lo, hi, cov = median_ci(np.arange(1.0, 17.0))  # n = 16: x_(4), x_(13)
+    assert (lo, hi) == (4.0, 13.0) and cov == pytest.approx(0.97873, abs=1e-5)
+    lo, hi, cov = median_ci(np.arange(5.0))  # too few samples for 95 %
+    assert lo is None and cov == 0.0
+    s = summarise([3.0, 1.0, 2.0, 4.0], paper=2.5)
+    assert s["median"] == 2.5 and s["paper_share_below"] == 0.5 and s["paper_in_range"]
+    assert not summarise([1.0, 2.0], paper=5.0)["paper_in_range"]
+
+
+def test_saturation_share_and_chatter_of_a_run():
+    """The bang-bang OCNCS sits on the valve limits; the BC does not."""
+    sat, rev = {}, {}
+    for name in ("BC", "OCNCS"):
+        m = run_metrics(ehss.simulate(experiment_setup(name, duration=1.0)), (0.5, None))
+        sat[name], rev[name] = m["saturation_share"], m["reversals_per_s"]
+        r = ehss.simulate(experiment_setup(name, duration=1.0))
+        w = r["t"] >= 0.5
+        assert sat[name] == np.mean(np.abs(r["u"][w]) >= 0.999 * 10.0)
+    assert sat["BC"] == 0.0 and sat["OCNCS"] > 0.5
+    assert rev["OCNCS"] > rev["BC"] > 0.0
 
 
 def test_example_loads_and_runs():

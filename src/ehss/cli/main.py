@@ -152,6 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--experiment", action="store_true",
                    help="the experimental study instead (Tables 4-5 analogue on a simulated "
                         "bench: two-chamber plant, sensors, 1 ms sampled control)")
+    r.add_argument("--seeds", type=int, default=16, metavar="N",
+                   help="--experiment: noise seeds per controller (default: 16; the "
+                        "sensitivity rows use half as many)")
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the previous ehss run in --out (only its files are removed)")
@@ -193,11 +196,17 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     say = _Progress(args.quiet)
     out = args.out if args.out != Path("results/paper") else Path("results/experiment")
     window = args.window if args.window is not None else (0.5, None)
+    if args.seeds < 1:
+        _error(f"--seeds must be at least 1, got {args.seeds}")
+        return EXIT_USAGE
     txn = _open(args, out)
-    say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms")
+    say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms, "
+        f"{args.seeds} noise seeds")
     t0 = time.perf_counter()
     data = run_experiment_study(out, controllers=args.controllers, duration=args.duration,
-                                window=window, figures=not args.no_figures)
+                                window=window, figures=not args.no_figures, seeds=args.seeds,
+                                sensitivity=args.sensitivity != "none",
+                                sensitivity_seeds=max(1, args.seeds // 2))
     txn.commit()
     print(table_text(data), end="")
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s (report: {out / 'report.html'})")

@@ -155,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--experiment", action="store_true",
                    help="the experimental study instead (Tables 4-5 analogue on a simulated "
                         "bench: two-chamber plant, sensors, 1 ms sampled control)")
+    r.add_argument("--seeds", type=int, default=16, metavar="N",
+                   help="--experiment: noise seeds per controller (default: 16; the "
+                        "sensitivity rows use half as many)")
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the previous ehss run in --out (only its files are removed)")
@@ -205,7 +208,6 @@ EXPERIMENT_REFUSES = {
     "initial": "the bench starts at rest on the reference",
     "log_rate": "the bench logs every 1 ms control sample",
     "format": "the experiment writes results.json and tables, not result files",
-    "sensitivity": "the sensitivity study belongs to the simulation study",
 }
 
 
@@ -236,14 +238,21 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     say = _Progress(args.quiet)
     out = args.out if args.out != Path("results/paper") else Path("results/experiment")
     window = args.window if args.window is not None else (0.5, None)
+    if args.seeds < 1:
+        _error(f"--seeds must be at least 1, got {args.seeds}")
+        return EXIT_USAGE
     txn = _open(args, out, {"controllers": list(args.controllers), "duration": args.duration,
-                            "window": list(window)})
+                            "window": list(window), "seeds": args.seeds,
+                            "sensitivity": args.sensitivity != "none"})
     if _already_complete(txn, out):
         return EXIT_OK
-    say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms")
+    say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms, "
+        f"{args.seeds} noise seeds")
     t0 = time.perf_counter()
     data = run_experiment_study(out, controllers=args.controllers, duration=args.duration,
-                                window=window, figures=not args.no_figures)
+                                window=window, figures=not args.no_figures, seeds=args.seeds,
+                                sensitivity=args.sensitivity != "none",
+                                sensitivity_seeds=max(1, args.seeds // 2))
     txn.commit()
     print(table_text(data), end="")
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s (report: {out / 'report.html'})")

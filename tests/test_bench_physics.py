@@ -361,3 +361,19 @@ def test_two_chamber_runs_log_chamber_pressures_and_spool():
     from ehss.studies.paper import paper_setup
 
     assert "p1" not in simulate(paper_setup("BC", sim=SimSettings(duration=0.01))).signals
+
+
+def test_a_computation_delay_of_one_whole_period_applies_the_previous_command():
+    """bench.delay = T_s is allowed; the command of instant n reaches the valve at instant
+    n + 1 (before, j never reached m steps and the valve stayed at 0 V for the whole run)."""
+    from ehss import simulate
+    from ehss.studies.experiment import TS, bench_signal_chain, experiment_setup
+
+    def u(delay):
+        return simulate(experiment_setup("BC", duration=0.03,
+                                         bench=bench_signal_chain(delay=delay)))["u"]
+
+    late, at_once = u(TS), u(0.0)
+    assert late[0] == 0.0 and np.count_nonzero(late) >= len(late) - 2
+    assert np.max(np.abs(late)) > 0.1  # volts: the law acts
+    assert not np.array_equal(late, at_once)

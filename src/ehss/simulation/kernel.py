@@ -526,6 +526,9 @@ def run_template(t0, X, S, P, I, log, stats, W):
         if SAMPLED_MODE == 1:
             if j == m:
                 j = 0
+                if I[L.I_DELAY] == m:  # a delay of one whole period: the previous instant's
+                    Qh = mem[L.M_QP]  # command reaches the valve now, before the next one is
+                    uh = mem[L.M_UP]  # computed (j never equals m below)
             if j == 0:
                 if I[L.I_SENSORS] == 1:
                     sample_sensors(X, P, I, mem, stats, n_sample)

@@ -35,6 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("reports",),
     ("realtime",),
     ("studies",),
+    ("study",),
     ("cli",),
 )
 

@@ -1,0 +1,317 @@
+"""``ehss study``: study files (TOML) and the command that runs them.
+
+::
+
+    ehss study examples/study_montecarlo.toml --out out/mc          # run (local cores)
+    ehss study examples/study_montecarlo.toml --out out/mc --resume # continue a killed run
+    ehss study STUDY.toml --out out/mc --dask tcp://10.0.0.5:8786   # on a dask cluster
+    ehss study STUDY.toml --out out/s1 --shard 1/4                  # one of 4 batch jobs
+    ehss study merge out/s1 out/s2 out/s3 out/s4 --out out/mc       # join the shards
+
+A study file has a ``[study]`` table next to the scenario it varies::
+
+    [study]
+    kind = "montecarlo"            # montecarlo | lhs | sobol | sweep | tune
+    scenario = "paper_comparison.toml"   # a compare file ([[controllers]]) or a simulate file
+    controllers = ["BC", "OCNCS"]  # labels of that file (default: all of them)
+    n = 1000                       # draws (sobol: a power of two; sweep: the grid)
+    seed = 2026
+    chunk_draws = 25               # draws per chunk (x every controller)
+    worst = 3                      # worst runs per controller written as scenario files
+    worst_metric = "pe"
+    heatmap = ["beta_e", "B_p"]    # the robustness map's two parameters (names)
+
+    [study.sim]                    # overrides of the scenario's [sim] (e.g. duration = "1 s")
+    [study.metrics]                # window = [t0, t1] [s] (default: the scenario's)
+
+    [[study.parameters]]
+    path = "plant.mismatch.beta_e" # any scenario field by its dotted path
+    name = "beta_e"                # its column (default: the path)
+    dist = "truncnormal"           # normal | truncnormal | uniform | loguniform | choice
+    mean = 1.0
+    sd = 0.1
+    low = 0.6
+    high = 1.4
+    relative = false               # true: every number is a factor on the nominal value
+
+Numbers are SI; absolute values may be quantities with units (``low = "6 MPa"``) where the
+field has a unit, as in scenario files. Paths into signals index their terms:
+``uncertainty.delta1[0].amplitude``. A ``sweep`` parameter gives ``values = [...]`` or
+``low``, ``high``, ``levels`` (and ``log = true``). Every error is one line naming the field,
+before anything runs (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import signal
+import sys
+from pathlib import Path
+
+from ehss.errors import ConfigError
+
+__all__ = ["load_study_config", "register"]
+
+_STUDY_KEYS = {"kind", "scenario", "controllers", "n", "seed", "chunk_draws", "worst",
+               "worst_metric", "heatmap", "sim", "metrics", "parameters", "tune", "name"}
+_PARAM_KEYS = {"path", "name", "dist", "mean", "sd", "low", "high", "values", "weights",
+               "levels", "log", "relative"}
+
+
+def _unit_of(path: str) -> str | None:
+    from ehss.cli.config import FIELD_UNITS, _signal_unit
+
+    m = re.match(r"^(reference|uncertainty\.\w+)\[\d+\]\.(\w+)$", path)
+    if m:
+        return _signal_unit(m.group(1), m.group(2))
+    return FIELD_UNITS.get(path)
+
+
+def _parameter(entry, i: int, kind: str):
+    from ehss.cli.config import to_si
+    from ehss.study.spec import Parameter
+
+    where = f"study.parameters[{i}]"
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{where}: expected a table", path=where)
+    unknown = sorted(set(entry) - _PARAM_KEYS)
+    if unknown:
+        raise ConfigError(f"{where}.{unknown[0]}: unknown field; valid fields: "
+                          f"{', '.join(sorted(_PARAM_KEYS))}", path=f"{where}.{unknown[0]}")
+    if "path" not in entry:
+        raise ConfigError(f"{where}.path: missing (the scenario field, e.g. "
+                          "'plant.mismatch.beta_e')", path=f"{where}.path")
+    path = entry["path"]
+    if not isinstance(path, str):
+        raise ConfigError(f"{where}.path: expected a dotted field name, got {path!r}",
+                          path=f"{where}.path")
+    d = dict(entry)
+    if kind == "sweep":
+        d.setdefault("dist", "choice")
+    unit = _unit_of(path)
+    for key in ("mean", "sd", "low", "high"):
+        v = d.get(key)
+        if isinstance(v, str):
+            if d.get("relative") or unit is None:
+                why = ("relative values are plain factors" if d.get("relative")
+                       else f"{path} takes plain numbers")
+                raise ConfigError(f"{where}.{key}: {v!r}: {why}", path=f"{where}.{key}")
+            d[key] = to_si(v, unit, f"{where}.{key}")
+    for key in ("values", "weights"):
+        if key in d:
+            if not isinstance(d[key], list):
+                raise ConfigError(f"{where}.{key}: expected a list, got {d[key]!r}",
+                                  path=f"{where}.{key}")
+            if key == "values" and unit and not d.get("relative"):
+                d[key] = [to_si(v, unit, f"{where}.values[{k}]") for k, v in enumerate(d[key])]
+    for key in ("log", "relative"):
+        if key in d and not isinstance(d[key], bool):
+            raise ConfigError(f"{where}.{key}: expected true or false, got {d[key]!r}",
+                              path=f"{where}.{key}")
+    if "name" in d and (not isinstance(d["name"], str) or not d["name"]):
+        raise ConfigError(f"{where}.name: expected a non-empty string", path=f"{where}.name")
+    try:
+        return Parameter(**d)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}", path=where) from None
+
+
+def load_study_config(path: str | Path, *, n: int | None = None, duration: float | None = None):
+    """Read a study file (module docstring) into a checked
+    :class:`~ehss.study.spec.StudySpec`; ``n`` and ``duration`` override ``study.n`` and the
+    simulated time. Raises a one-line ConfigError for any fault, before anything runs."""
+    from ehss.cli.config import convert_units, load_compare, load_scenario, load_toml
+    from ehss.study.spec import KINDS, StudySpec
+
+    path = Path(path)
+    raw = load_toml(path)
+    st = raw.get("study")
+    if not isinstance(st, dict):
+        raise ConfigError("study: missing; a study file has a [study] table (kind, scenario, "
+                          "parameters, n, seed)", path="study")
+    extra = sorted(set(raw) - {"study"})
+    if extra:
+        raise ConfigError(f"{extra[0]}: a study file holds only the [study] table; the "
+                          "scenario goes in its own file (study.scenario = 'FILE.toml')",
+                          path=extra[0])
+    unknown = sorted(set(st) - _STUDY_KEYS)
+    if unknown:
+        raise ConfigError(f"study.{unknown[0]}: unknown field; valid fields: "
+                          f"{', '.join(sorted(_STUDY_KEYS))}", path=f"study.{unknown[0]}")
+    kind = st.get("kind")
+    if kind not in KINDS:
+        raise ConfigError(f"study.kind: {'missing' if kind is None else f'unknown {kind!r}'}; "
+                          f"choose one of {', '.join(KINDS)}", path="study.kind")
+    scen = st.get("scenario")
+    if not isinstance(scen, str) or not scen:
+        raise ConfigError("study.scenario: missing; name the scenario file the study varies "
+                          "(a compare file with [[controllers]], or a simulate file), relative "
+                          "to this file", path="study.scenario")
+    sfile = (path.parent / scen) if not Path(scen).is_absolute() else Path(scen)
+    sim = st.get("sim") or {}
+    if not isinstance(sim, dict):
+        raise ConfigError("study.sim: expected a table of [sim] overrides", path="study.sim")
+    overrides = convert_units({"sim": sim}, shown="study")["sim"]
+    if duration is not None:
+        overrides["duration"] = duration
+    sraw = load_toml(sfile)
+    if "controllers" in sraw:
+        cfg = load_compare(sfile, overrides)
+        scenarios, window = cfg.scenarios, cfg.window
+    else:
+        cfg = load_scenario(sfile, overrides)
+        label = cfg.scenario.name or cfg.scenario.controller.type_name
+        scenarios, window = {label: cfg.scenario}, cfg.window
+    met = st.get("metrics")
+    if met is not None:
+        if not isinstance(met, dict) or set(met) - {"window"}:
+            raise ConfigError("study.metrics: expected a table with window = [t0, t1] [s]",
+                              path="study.metrics")
+        w = met.get("window")
+        if (not isinstance(w, list) or len(w) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in w)
+                or not w[0] < w[1]):
+            raise ConfigError(f"study.metrics.window: expected [t0, t1] with t0 < t1 [s], got "
+                              f"{w!r}", path="study.metrics.window")
+        window = (float(w[0]), float(w[1]))
+    if duration is not None and window is not None:  # the same fraction of the shorter run
+        full = float(sraw.get("sim", {}).get("duration", 0) or 0) if isinstance(
+            sraw.get("sim"), dict) else 0.0
+        full = float(convert_units({"sim": {"duration": full}})["sim"]["duration"]) if full \
+            else 0.0
+        if full > 0 and window[1] > duration:
+            window = (window[0] * duration / full, window[1] * duration / full)
+    chosen = st.get("controllers")
+    if chosen is not None:
+        if not isinstance(chosen, list) or not chosen or not all(isinstance(c, str)
+                                                                 for c in chosen):
+            raise ConfigError("study.controllers: expected a non-empty list of labels",
+                              path="study.controllers")
+        for c in chosen:
+            if c not in scenarios:
+                raise ConfigError(f"study.controllers: unknown controller {c!r}; {sfile.name} "
+                                  f"has {', '.join(scenarios)}", path="study.controllers")
+        if len(set(chosen)) != len(chosen):
+            raise ConfigError("study.controllers: a controller is listed twice",
+                              path="study.controllers")
+        scenarios = {c: scenarios[c] for c in chosen}
+    params = st.get("parameters", [])
+    if not isinstance(params, list):
+        raise ConfigError("study.parameters: expected [[study.parameters]] tables",
+                          path="study.parameters")
+    parameters = tuple(_parameter(e, i, kind) for i, e in enumerate(params))
+    heat = st.get("heatmap")
+    opts = {}
+    for key, typ in (("n", int), ("seed", int), ("chunk_draws", int), ("worst", int),
+                     ("worst_metric", str), ("name", str)):
+        if key in st:
+            v = st[key]
+            if not isinstance(v, typ) or isinstance(v, bool):
+                raise ConfigError(f"study.{key}: expected {typ.__name__}, got {v!r}",
+                                  path=f"study.{key}")
+            opts[key] = v
+    if n is not None:
+        opts["n"] = n
+    if "n" not in opts and kind not in ("sweep", "tune"):
+        raise ConfigError("study.n: missing; the number of draws", path="study.n")
+    opts.setdefault("name", path.stem)
+    tune = st.get("tune", {})
+    if not isinstance(tune, dict):
+        raise ConfigError("study.tune: expected a table", path="study.tune")
+    spec = StudySpec(kind=kind, scenarios={k: v.to_dict() for k, v in scenarios.items()},
+                     parameters=parameters, window=window,
+                     heatmap=tuple(heat) if isinstance(heat, list) else heat, tune=tune,
+                     **opts)
+    from ehss.simulation.batch import METRIC_COLUMNS
+
+    if spec.worst_metric not in METRIC_COLUMNS:
+        raise ConfigError(f"study.worst_metric: unknown {spec.worst_metric!r}; choose a "
+                          "metric column such as pe, rmse, max_abs_z1", path="study.worst_metric")
+    spec.check()
+    return spec
+
+
+def _shard(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*/\s*(\d+)\s*", text)
+    if not m or not 1 <= int(m.group(1)) <= int(m.group(2)):
+        raise argparse.ArgumentTypeError(f"--shard must be K/N with 1 <= K <= N, got {text!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def register(sub) -> None:
+    """Add ``ehss study`` to the subcommands ``sub``."""
+    s = sub.add_parser(
+        "study", help="Monte Carlo, LHS, Sobol, sweep or tuning study from a TOML file",
+        description="Run a study file (see ehss.cli.study): every draw for every controller "
+                    "through simulate_batch, chunk by chunk, into one Parquet table "
+                    "(ehss.load_study), worst cases as scenario files and a report. "
+                    "'ehss study merge SHARD_DIR... --out DIR' joins the folders of --shard "
+                    "runs.")
+    s.add_argument("config", metavar="CONFIG.toml", help="study file (or 'merge')")
+    s.add_argument("shards", nargs="*", type=Path, metavar="SHARD_DIR",
+                   help="with 'merge': the shards' folders")
+    s.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    s.add_argument("--resume", action="store_true",
+                   help="continue the interrupted study in --out (nothing lost or repeated)")
+    s.add_argument("--overwrite", action="store_true",
+                   help="replace the previous ehss run in --out (only its files are removed)")
+    s.add_argument("--dask", metavar="tcp://HOST:PORT", default=None,
+                   help="run the chunks on this dask.distributed scheduler's workers")
+    s.add_argument("--shard", type=_shard, default=None, metavar="K/N",
+                   help="run only the K-th of N interleaved parts of the chunks")
+    s.add_argument("--threads", type=_positive_int, default=None, metavar="N",
+                   help="threads per local simulate_batch call (default: numba's)")
+    s.add_argument("-n", "--draws", type=_positive_int, default=None, metavar="N",
+                   help="override study.n")
+    s.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="override the simulated time [s] of every run (a metrics window "
+                        "past it is scaled to the same fraction of the shorter run)")
+    s.add_argument("--signals", action="store_true",
+                   help="also write the full results (signals) of the worst runs")
+    s.add_argument("--no-report", action="store_true", help="skip the report")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_study)
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from ehss.study import StudyInterrupted, merge_studies, run_study
+
+    if args.config == "merge":
+        args.config = None  # errors name no config file
+        merge_studies(args.shards, args.out, overwrite=args.overwrite, signals=args.signals,
+                      report=not args.no_report)
+        print(f"merged {len(args.shards)} shards into {args.out}")
+        return 0
+    if args.shards:
+        raise ConfigError(f"unexpected argument {str(args.shards[0])!r} (folders go after "
+                          "'ehss study merge')", path="argv")
+    args.config = Path(args.config)
+    spec = load_study_config(args.config, n=args.draws, duration=args.duration)
+    if spec.kind == "tune":
+        from ehss.study.tune import run_tune
+
+        best = run_tune(spec, args.out, overwrite=args.overwrite, quiet=args.quiet)
+        print(f"best gains written to {best}")
+        return 0
+    cmd = "ehss " + " ".join(getattr(args, "argv", None) or ["study", str(args.config)])
+    try:
+        run_study(spec, args.out, resume=args.resume, overwrite=args.overwrite,
+                  shard=args.shard, dask=args.dask, threads=args.threads, signals=args.signals,
+                  report=not args.no_report, quiet=args.quiet, command=cmd.strip())
+    except StudyInterrupted as exc:
+        print(f"ehss: interrupted: {exc}", file=sys.stderr)
+        return 143 if exc.signal_number == signal.SIGTERM else 130
+    where = f"shard {args.shard[0]}/{args.shard[1]} " if args.shard else ""
+    print(f"study {where}written into {args.out}", file=sys.stdout)
+    return 0

@@ -255,3 +255,51 @@ def test_ctrl_c_stops_after_the_chunk_in_flight(tmp_path):
     assert n * 2 <= len(done) < 48 and len(done) % 2 == 0  # whole chunks only
     files = sorted(p.name for p in (out / "chunks").iterdir())
     assert len(files) == len(done) // 2  # no partial chunk file
+
+
+# ----------------------------------------------------------------------------- the report
+def test_proportion_intervals_match_their_closed_forms():
+    from scipy.stats import beta
+
+    from ehss.study.report import proportion_interval
+
+    k, n, z = 8, 10, 1.959963984540054
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z / (1 + z * z / n) * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    np.testing.assert_allclose(proportion_interval(k, n), (c - h, c + h), rtol=1e-9)
+    np.testing.assert_allclose(proportion_interval(k, n), (0.4902, 0.9433), atol=1e-4)
+    np.testing.assert_allclose(proportion_interval(k, n, method="exact"),
+                               (beta.ppf(0.025, k, n - k + 1), beta.ppf(0.975, k + 1, n - k)),
+                               rtol=1e-9)
+    assert proportion_interval(10, 10, method="exact")[1] == 1.0
+
+
+def test_sobol_indices_of_a_known_function(tmp_path):
+    """PE = beta_e^2 (p_s plays no part): S1 = ST = 1 for beta_e, 0 for p_s."""
+    from ehss.study.report import sobol_indices
+
+    spec = load_study_config(_files(tmp_path, kind="sobol", n=256))
+    cols, _ = spec.design()
+    df = pd.DataFrame({"controller": "OCNCS", "draw": np.arange(spec.draws()),
+                       "pe": np.asarray(cols["beta_e"]) ** 2})
+    s = sobol_indices(spec, df, "OCNCS")
+    assert abs(s["beta_e"]["S1"] - 1) < 0.1 and abs(s["beta_e"]["ST"] - 1) < 0.1
+    assert abs(s["p_s"]["S1"]) < 0.05 and abs(s["p_s"]["ST"]) < 0.05
+
+
+def test_sobol_study_report(tmp_path):
+    f = _files(tmp_path, kind="sobol", n=4, chunk=8)
+    out = tmp_path / "out"
+    assert main(["study", str(f), "--out", str(out), "-q", "--signals"]) == 0
+    from ehss.outputs import verify_output
+
+    files = verify_output(out)["files"]
+    for name in ("report.html", "report.md", "pe_distribution.png", "pe_distribution.svg",
+                 "paired.svg", "sobol.png", "robustness_map.svg"):
+        assert f"report/{name}" in files, name
+    assert sum(p.endswith(".parquet") and p.startswith("worst/") for p in files) == 2
+    md = (out / "report" / "report.md").read_text()
+    assert "95 % Wilson" in md and "| OCNCS | beta_e |" in md and "P(PE_A < PE_B)" in md
+    df = load_study(out)
+    assert len(df) == 4 * 4 * 2

@@ -303,3 +303,74 @@ def test_sobol_study_report(tmp_path):
     assert "95 % Wilson" in md and "| OCNCS | beta_e |" in md and "P(PE_A < PE_B)" in md
     df = load_study(out)
     assert len(df) == 4 * 4 * 2
+
+
+# ----------------------------------------------------------------------------- tuning
+TUNE = """
+[study]
+kind = "tune"
+scenario = "scenario.toml"
+controllers = ["OCNCS"]
+n = 2
+seed = 3
+[[study.parameters]]
+path = "plant.mismatch.beta_e"
+dist = "uniform"
+low = 0.8
+high = 1.2
+[study.tune]
+trials = 3
+sampler = "{sampler}"
+objective = {{ pe = 1.0, rmse = 1.0 }}
+[[study.tune.gains]]
+path = "controller.k1"
+low = 20.0
+high = 2000.0
+log = true
+"""
+
+
+ON_TRAJECTORY = """
+[initial]
+x2 = 0.06283185307179587
+x3 = 250655.81
+"""
+
+
+@pytest.mark.parametrize("sampler", ["tpe", "cmaes"])
+def test_tuning_is_seeded_and_writes_a_runnable_preset(tmp_path, sampler):
+    import tomllib
+
+    from ehss.cli.config import load_scenario
+    from ehss.simulation import Scenario
+
+    # started on the trajectory (x2 = dy_d(0), x3 = B_p x2 / A_p): from rest the paper's
+    # flow-input start asks for more than the valve can give, and no trial is feasible
+    (tmp_path / "scenario.toml").write_text(SCENARIO + ON_TRAJECTORY)
+    f = tmp_path / "tune.toml"
+    f.write_text(TUNE.format(sampler=sampler))
+    runs = []
+    for k in (1, 2):
+        assert main(["study", str(f), "--out", str(tmp_path / f"t{k}"), "-q"]) == 0
+        runs.append(json.loads((tmp_path / f"t{k}" / "tune.json").read_text()))
+    assert runs[0]["trials"] == runs[1]["trials"]  # reproducible
+    best = runs[0]["best"]
+    feas = [t for t in runs[0]["trials"] if t["feasible"]]
+    assert best["objective"] == min(t["objective"] for t in feas)
+    assert all(t["runs"] == 2 for t in runs[0]["trials"])
+    preset = tmp_path / "t1" / "best.toml"
+    sc = load_scenario(preset).scenario  # ehss simulate reads it ...
+    assert sc.controller.k1 == best["gains"]["controller.k1"]
+    with open(preset, "rb") as fh:  # ... and so does the Python API
+        assert Scenario.from_dict(tomllib.load(fh)).controller.k1 == sc.controller.k1
+    assert (tmp_path / "t1" / "history.svg").is_file()
+
+
+def test_tuning_config_errors(tmp_path, capsys):
+    (tmp_path / "scenario.toml").write_text(SCENARIO)
+    f = tmp_path / "tune.toml"
+    f.write_text(TUNE.format(sampler="tpe").replace("low = 20.0\nhigh = 2000.0\nlog = true",
+                                                    "low = -5.0\nhigh = 2000.0"))
+    assert main(["study", str(f), "--out", str(tmp_path / "t"), "-q"]) == 2
+    assert "outside its valid range" in capsys.readouterr().err
+    assert not (tmp_path / "t").exists()

@@ -216,6 +216,8 @@ def load_study_config(path: str | Path, *, n: int | None = None, duration: float
     if "n" not in opts and kind not in ("sweep", "tune"):
         raise ConfigError("study.n: missing; the number of draws", path="study.n")
     opts.setdefault("name", path.stem)
+    if kind == "tune":
+        opts.setdefault("n", 1)  # the scenario set: n draws of the parameters
     tune = st.get("tune", {})
     if not isinstance(tune, dict):
         raise ConfigError("study.tune: expected a table", path="study.tune")
@@ -301,7 +303,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     if spec.kind == "tune":
         from ehss.study.tune import run_tune
 
-        best = run_tune(spec, args.out, overwrite=args.overwrite, quiet=args.quiet)
+        best = run_tune(spec, args.out, overwrite=args.overwrite, quiet=args.quiet,
+                        command="ehss " + " ".join(getattr(args, "argv", None) or ["study"]))
         print(f"best gains written to {best}")
         return 0
     cmd = "ehss " + " ".join(getattr(args, "argv", None) or ["study", str(args.config)])

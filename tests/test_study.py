@@ -197,6 +197,9 @@ def test_shards_merge_to_the_whole_table(tmp_path):
         merge_studies(parts[:1], tmp_path / "bad")
     merged = load_study(merge_studies(parts, tmp_path / "merged", report=False))
     pd.testing.assert_frame_equal(merged, whole)
+    assert main(["study", "merge", *map(str, parts), "--out", str(tmp_path / "m2"), "-q",
+                 "--no-report"]) == 0
+    pd.testing.assert_frame_equal(load_study(tmp_path / "m2"), whole)
 
 
 def _spawn(cfg: Path, out: Path, *extra: str) -> subprocess.Popen:
@@ -374,3 +377,16 @@ def test_tuning_config_errors(tmp_path, capsys):
     assert main(["study", str(f), "--out", str(tmp_path / "t"), "-q"]) == 2
     assert "outside its valid range" in capsys.readouterr().err
     assert not (tmp_path / "t").exists()
+
+
+# ----------------------------------------------------------------------------- dask
+def test_dask_local_cluster_gives_the_identical_table(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = load_study_config(_files(tmp_path, n=5, chunk=2))
+    local = load_study(run_study(spec, tmp_path / "local", report=False))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  protocol="tcp://", dashboard_address=None,
+                                  host="127.0.0.1") as cluster:  # a real tcp:// scheduler
+        out = run_study(spec, tmp_path / "dask", dask=cluster.scheduler_address,
+                        report=False)
+    pd.testing.assert_frame_equal(load_study(out), local)

@@ -4,6 +4,7 @@ frozen dataclasses of the API. Errors name the offending field by its dotted pat
 from __future__ import annotations
 
 import dataclasses
+import functools
 import types
 import typing
 from typing import Any
@@ -61,7 +62,7 @@ def from_dict(cls, data, path: str):
 
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a table/mapping, got {data!r}", path=path)
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     names = {f.name for f in dataclasses.fields(cls) if f.init}
     kwargs = {}
     for key, value in data.items():
@@ -97,6 +98,13 @@ def from_dict(cls, data, path: str):
         raise ConfigError(f"{field}: {exc}", path=field) from None
     except TypeError as exc:  # pragma: no cover - missing required fields
         raise ConfigError(f"{path}: {exc}", path=path) from None
+
+
+@functools.cache
+def _hints(cls) -> dict:
+    """The type hints of dataclass ``cls`` (resolved once per class: resolving them was two
+    thirds of building a scenario from a mapping, which a study does per run)."""
+    return typing.get_type_hints(cls)
 
 
 def table_fields(cls) -> tuple[str, ...]:

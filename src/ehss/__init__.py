@@ -37,6 +37,7 @@ from ehss.simulation import (
     simulate_batch,
 )
 from ehss.studies.paper import CONTROLLERS, PAPER_TABLES, paper_setup
+from ehss.study import load_study
 
 __all__ = [
     "BC", "CONTROLLERS", "ESMO", "ESO", "OCNCS", "PAPER_TABLES", "PID", "RABC",
@@ -45,5 +46,6 @@ __all__ = [
     "InitialState", "Limits", "Mismatch", "ParameterError", "Plant", "Ramp", "Result",
     "Scenario", "Signal", "SimSettings", "simulate", "Sine", "SimulationError", "Step",
     "Uncertainty", "__version__", "compute_metrics", "load_batch", "load_metrics", "load_result",
+    "load_study",
     "paper_setup", "simulate_batch",
 ]

@@ -426,7 +426,6 @@ def _after(spec, folder: Path, *, signals: bool, report: bool, say) -> list[str]
     from ehss.study.worst import write_worst
 
     df = pq.read_table(folder / RESULTS).to_pandas()
-    df.attrs = {"spec": spec.to_dict()}
     written = write_worst(spec, df, folder / "worst", signals=signals)
     if report:
         from ehss.study.report import write_report
@@ -446,7 +445,8 @@ def _study_doc(folder: Path) -> dict:
 
 def load_study(path: str | os.PathLike, *, partial: bool = False):
     """The table of the study in folder ``path`` as a pandas DataFrame (a row per run, the
-    columns of the module docstring; ``df.attrs['spec']`` holds the study). A study still
+    columns of the module docstring; ``df.attrs`` names the study, its kind, controllers and
+    parameters; the whole study is in ``study.json``). A study still
     running or interrupted is refused unless ``partial=True`` (then: its finished chunks)."""
     import pandas as pd
 
@@ -464,7 +464,11 @@ def load_study(path: str | os.PathLike, *, partial: bool = False):
                  for c in sorted(chunks, key=int)]
         df = (pd.concat(parts, ignore_index=True) if parts
               else pd.DataFrame(columns=study_columns(StudySpec.from_dict(doc["spec"]))))
-    df.attrs = {"spec": doc["spec"], "shard": doc.get("shard")}
+    spec = doc["spec"]  # small labels only: pandas copies attrs on every operation
+    df.attrs = {"study": spec.get("name"), "kind": spec.get("kind"),
+                "controllers": list(spec.get("scenarios", {})),
+                "parameters": [p.get("name") or p["path"] for p in spec.get("parameters", [])],
+                "shard": doc.get("shard")}
     return df
 
 

@@ -390,3 +390,16 @@ def test_dask_local_cluster_gives_the_identical_table(tmp_path):
         out = run_study(spec, tmp_path / "dask", dask=cluster.scheduler_address,
                         report=False)
     pd.testing.assert_frame_equal(load_study(out), local)
+
+
+@pytest.mark.parametrize("name, kind, draws", [("montecarlo", "montecarlo", 1000),
+                                               ("sobol", "sobol", 384), ("tune", "tune", 4)])
+def test_example_studies_load(name, kind, draws):
+    from ehss.study.tune import tune_problem
+
+    spec = load_study_config(Path(__file__).parents[1] / "examples" / "studies" / f"{name}.toml")
+    assert spec.kind == kind and spec.draws() == draws
+    if kind == "tune":
+        assert tune_problem(spec)["label"] == "OCNCS"
+    else:
+        assert len(spec.labels) == (4 if kind == "montecarlo" else 2)

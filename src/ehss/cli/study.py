@@ -2,8 +2,8 @@
 
 ::
 
-    ehss study examples/study_montecarlo.toml --out out/mc          # run (local cores)
-    ehss study examples/study_montecarlo.toml --out out/mc --resume # continue a killed run
+    ehss study examples/studies/montecarlo.toml --out out/mc          # run (local cores)
+    ehss study examples/studies/montecarlo.toml --out out/mc --resume # continue a killed run
     ehss study STUDY.toml --out out/mc --dask tcp://10.0.0.5:8786   # on a dask cluster
     ehss study STUDY.toml --out out/s1 --shard 1/4                  # one of 4 batch jobs
     ehss study merge out/s1 out/s2 out/s3 out/s4 --out out/mc       # join the shards

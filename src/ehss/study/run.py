@@ -202,6 +202,9 @@ def _open(spec: StudySpec, folder: Path, *, resume: bool, overwrite: bool, comma
         doc = json.loads(journal.read_text())
         run = OutputRun(folder, doc["run_id"], doc["command"], h, doc["started"])
         return _Journal(run, folder, doc), False
+    if overwrite and (folder / CHUNKS).is_dir():  # a chunk a kill left half-written
+        for p in (folder / CHUNKS).glob(".chunk-*.parquet.*.tmp"):
+            p.unlink()
     run = open_output(folder, command=command, config=spec.to_dict(), overwrite=overwrite)
     doc = json.loads((folder / JOURNAL).read_text())
     j = _Journal(run, folder, doc)
@@ -280,7 +283,8 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
     signals : bool
         Also write the full results of the worst runs.
     report : bool
-        Write the report (not for a shard).
+        Write the report. A shard writes neither the report nor the worst cases: ``ehss
+        study merge`` does, from the whole table.
     quiet : bool
         No progress bar.
     max_chunks : int or None
@@ -338,8 +342,8 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
         raise StudyInterrupted(
             f"stopped with {len(mine) - len(left)} of {len(mine)} chunks done; continue with "
             f"--resume", stop.signal or 2)
-    _finalise(spec, folder, journal, mine, signals=signals,
-              report=report and shard is None, say=say)
+    _finalise(spec, folder, journal, mine, signals=signals, report=report and shard is None,
+              worst=shard is None, say=say)
     return folder
 
 
@@ -392,7 +396,7 @@ def _read_table(path: Path):
 
 
 def _finalise(spec: StudySpec, folder: Path, journal: _Journal, mine: list[int], *,
-              signals: bool, report: bool, say) -> None:
+              signals: bool, report: bool, worst: bool, say) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -410,7 +414,7 @@ def _finalise(spec: StudySpec, folder: Path, journal: _Journal, mine: list[int],
         if tmp.exists():
             tmp.unlink()
     journal.set_files([RESULTS])
-    written = _after(spec, folder, signals=signals, report=report, say=say)
+    written = _after(spec, folder, signals=signals, report=report, say=say) if worst else []
     journal.set_files(written)
     journal.run.commit([folder / f for f in (STUDY_FILE, RESULTS, *written)])
     for f in files:  # the table holds them now; the manifest does not list them

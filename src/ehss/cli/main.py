@@ -193,6 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "keeping the runs it finished")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
         s.set_defaults(func=func)
+    from ehss.cli import study
+
+    study.register(sub)
     return p
 
 

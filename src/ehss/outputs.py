@@ -52,6 +52,8 @@ JOURNAL = ".ehss-incomplete.json"
 #: Scratch folder of a run: checkpoints for ``--resume``, removed by the commit.
 SCRATCH = ".ehss-resume"
 _FORMAT = "ehss-output"
+_JOURNAL_KEYS = frozenset({"format", "run_id", "command", "config_sha256", "version",
+                           "started", "files"})
 _TMP = re.compile(r"^\..+\.\d+(\.\d+)?\.tmp$")  # the temporary names ehss writes under
 
 _lock = threading.RLock()
@@ -88,7 +90,7 @@ def atomic_file(path: str | os.PathLike, *, durable: bool = True) -> Iterator[Pa
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    run = _owner(path)
+    run = _owner(path) if path.name not in (MANIFEST, JOURNAL) else None
     if run is not None:
         run._note(path, None)
     tmp = _temporary(path)
@@ -176,6 +178,8 @@ class OutputRun:
     #: True when ``resume`` found the complete run of this configuration: nothing to do
     complete: bool = False
     resumed: bool = False
+    #: a command's own entries in the journal (e.g. a study's finished chunks); kept by a resume
+    extra: dict = field(default_factory=dict)
     _files: dict = field(default_factory=dict)
 
     @property
@@ -197,6 +201,21 @@ class OutputRun:
         with _lock:
             return self._files.get(rel) is not None
 
+    def record(self, path: str | os.PathLike, **extra) -> None:
+        """Record ``path`` (written whole by other means than :func:`atomic_file`) with its
+        size and SHA-256, and update the command's own journal entries ``extra``, in one
+        atomic journal write."""
+        path = Path(path)
+        with _lock:
+            self.extra.update(extra)
+            self._note(path, {"bytes": path.stat().st_size, "sha256": _sha256(path)})
+
+    def update_journal(self, **extra) -> None:
+        """Set the command's own journal entries (kept across a resume)."""
+        with _lock:
+            self.extra.update(extra)
+            self._write_journal()
+
     def _note(self, path: Path, entry: dict | None) -> None:
         rel = path.resolve().relative_to(self.root).as_posix()
         with _lock:
@@ -204,9 +223,9 @@ class OutputRun:
             self._write_journal()
 
     def _write_journal(self) -> None:
-        doc = {"format": _FORMAT, "run_id": self.run_id, "command": self.command,
-               "config_sha256": self.config_hash, "version": __version__,
-               "started": self.started, "files": dict(self._files)}
+        doc = {**self.extra, "format": _FORMAT, "run_id": self.run_id,
+               "command": self.command, "config_sha256": self.config_hash,
+               "version": __version__, "started": self.started, "files": dict(self._files)}
         path = self.folder / JOURNAL
         tmp = _temporary(path)
         try:
@@ -279,6 +298,7 @@ def open_output(folder: str | os.PathLike, *, command: str, config: object = Non
     chash = config_hash(config)
     present = sorted(p for p in folder.iterdir()) if folder.is_dir() else []
     kept: dict = {}
+    extra: dict = {}
     complete = False
     run_id = uuid.uuid4().hex
     started = time.time()
@@ -318,6 +338,7 @@ def open_output(folder: str | os.PathLike, *, command: str, config: object = Non
             return run
         if resume:  # keep what the journal recorded whole and still verifies
             run_id, started = previous["run_id"], previous.get("started", started)
+            extra = {k: v for k, v in previous.items() if k not in _JOURNAL_KEYS}
             for rel, entry in previous["files"].items():
                 p = folder / rel
                 if (entry is not None and p.is_file() and p.stat().st_size == entry["bytes"]
@@ -332,7 +353,7 @@ def open_output(folder: str | os.PathLike, *, command: str, config: object = Non
     try:
         folder.mkdir(parents=True, exist_ok=True)
         run = OutputRun(folder, run_id, command, chash, started, kept=kept, complete=complete,
-                        resumed=bool(resume and present))
+                        resumed=bool(resume and present), extra=extra)
         run._files = dict(kept)
         run._write_journal()
     except OSError as exc:

@@ -50,7 +50,14 @@ import numpy as np
 
 from ehss._version import __version__
 from ehss.errors import ConfigError, EhssError
-from ehss.outputs import JOURNAL, MANIFEST, OutputRun, open_output, write_json_atomic
+from ehss.outputs import (
+    JOURNAL,
+    MANIFEST,
+    OutputRun,
+    atomic_file,
+    open_output,
+    write_json_atomic,
+)
 from ehss.study.spec import StudySpec
 
 __all__ = ["StudyInterrupted", "load_study", "merge_studies", "run_chunk", "run_study",
@@ -132,15 +139,8 @@ def run_chunk(spec: StudySpec | dict, first: int, values: dict[str, list], seeds
 def _write_parquet_atomic(path: Path, table) -> str:
     import pyarrow.parquet as pq
 
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_file(path) as tmp:  # named in the journal before it is written
         pq.write_table(table, tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return _sha256(path)
 
 
@@ -156,21 +156,23 @@ def _sha256(path: Path) -> str:
 class _Journal:
     """The folder's journal, with the finished chunks (see the module docstring)."""
 
-    def __init__(self, run: OutputRun, folder: Path, doc: dict):
-        self.run, self.folder, self.doc = run, folder, doc
+    def __init__(self, run: OutputRun, folder: Path):
+        self.run, self.folder = run, folder
+        self.run.extra.setdefault("study", {}).setdefault("chunks", {})
 
     @property
     def chunks(self) -> dict[str, dict]:
-        return self.doc.setdefault("study", {}).setdefault("chunks", {})
+        return self.run.extra["study"]["chunks"]
 
     def add(self, c: int, file: str, rows: int, sha: str) -> None:
+        """Record a finished chunk file: one atomic journal write names it whole (size and
+        SHA-256, :meth:`ehss.outputs.OutputRun.record`) and lists it among the chunks."""
         self.chunks[str(c)] = {"file": file, "rows": rows, "sha256": sha}
-        self.doc["files"] = {**self.doc.get("files", {}), file: {}}
-        write_json_atomic(self.folder / JOURNAL, self.doc)
+        self.run.record(self.folder / file)
 
     def set_files(self, files: Sequence[str]) -> None:
-        self.doc["files"] = {**self.doc.get("files", {}), **{f: {} for f in files}}
-        write_json_atomic(self.folder / JOURNAL, self.doc)
+        for f in files:
+            self.run.record(self.folder / f)
 
 
 def _open(spec: StudySpec, folder: Path, *, resume: bool, overwrite: bool, command: str,
@@ -199,15 +201,15 @@ def _open(spec: StudySpec, folder: Path, *, resume: bool, overwrite: bool, comma
             if (folder / MANIFEST).is_file():
                 return None, True  # complete already
             raise ConfigError(f"--resume {folder}: no journal and no manifest", path="out")
-        doc = json.loads(journal.read_text())
-        run = OutputRun(folder, doc["run_id"], doc["command"], h, doc["started"])
-        return _Journal(run, folder, doc), False
+        run = open_output(folder, command=command, config=spec.to_dict(), resume=True)
+        if run.complete:
+            return None, True
+        return _Journal(run, folder), False
     if overwrite and (folder / CHUNKS).is_dir():  # a chunk a kill left half-written
         for p in (folder / CHUNKS).glob(".chunk-*.parquet.*.tmp"):
             p.unlink()
     run = open_output(folder, command=command, config=spec.to_dict(), overwrite=overwrite)
-    doc = json.loads((folder / JOURNAL).read_text())
-    j = _Journal(run, folder, doc)
+    j = _Journal(run, folder)
     write_json_atomic(folder / STUDY_FILE, {
         "format": "ehss-study", "format_version": 1, "version": __version__,
         "config_sha256": h, "shard": list(shard) if shard else None, "spec": spec.to_dict()})
@@ -402,18 +404,9 @@ def _finalise(spec: StudySpec, folder: Path, journal: _Journal, mine: list[int],
 
     files = [folder / journal.chunks[str(c)]["file"] for c in mine]
     schema = _read_table(files[0]).schema if files else None
-    tmp = folder / f".{RESULTS}.{os.getpid()}.tmp"
-    try:
-        with pq.ParquetWriter(tmp, schema) as w:
-            for f in files:
-                w.write_table(pa.Table.from_batches(_read_table(f).to_batches(), schema))
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, folder / RESULTS)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    journal.set_files([RESULTS])
+    with atomic_file(folder / RESULTS) as tmp, pq.ParquetWriter(tmp, schema) as w:
+        for f in files:
+            w.write_table(pa.Table.from_batches(_read_table(f).to_batches(), schema))
     written = _after(spec, folder, signals=signals, report=report, say=say) if worst else []
     journal.set_files(written)
     journal.run.commit([folder / f for f in (STUDY_FILE, RESULTS, *written)])
@@ -507,8 +500,7 @@ def merge_studies(shards: Sequence[str | os.PathLike], out: str | os.PathLike, *
         raise EhssError("ehss study merge: the shards' rows do not make the whole study once")
     folder = Path(out)
     run = open_output(folder, command=command, config=spec.to_dict(), overwrite=overwrite)
-    doc = json.loads((folder / JOURNAL).read_text())
-    journal = _Journal(run, folder, doc)
+    journal = _Journal(run, folder)
     write_json_atomic(folder / STUDY_FILE, {**docs[0], "shard": None})
     journal.set_files([STUDY_FILE])
     _write_parquet_atomic(folder / RESULTS, pa.Table.from_pandas(df, preserve_index=False))

@@ -37,6 +37,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("studies",),
     ("study",),
     ("cli",),
+    ("__main__",),
 )
 
 #: Upward imports tolerated for now, (importing module, imported unit) -> why. Each is left out

@@ -196,7 +196,7 @@ def test_compare_writes_tables_and_figures(tmp_path, capsys):
         assert set(entry["metrics"]) == set(METRIC_KEYS)
     for name in ("table2.csv", "table3.csv", "runs/BC.npz", "runs/ESMO-OCNCS.npz",
                  "tracking_BC.png", "tracking_ESMO-OCNCS.svg", "estimates_ESMO-OCNCS.png",
-                 "tracking_errors.png"):
+                 "tracking-errors.png"):
         assert (out / name).is_file(), name
     with open(out / "table2.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))

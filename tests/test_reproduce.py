@@ -183,12 +183,12 @@ def test_coarse_run_writes_every_file(coarse):
     rep, out, lines = coarse
     assert not rep.failed
     expected = ["results.json", "table2.csv", "table3.csv", "report.html", "report.md",
-                "sensitivity.csv", "tracking_errors.png", "tracking_errors.svg",
-                "fig7_esmo_estimates.png", "fig7_esmo_estimates.svg"]
+                "sensitivity.csv", "tracking-errors.png", "tracking-errors.svg",
+                "fig7_esmo-estimates.png", "fig7_esmo-estimates.svg"]
     for name in CONTROLLERS:
         slug = name.lower().replace("-", "_")
-        expected += [f"runs/{slug}.npz", f"fig{FIGURE_NUMBERS[name]}_{slug}.png",
-                     f"fig{FIGURE_NUMBERS[name]}_{slug}.svg"]
+        fig = f"fig{FIGURE_NUMBERS[name]}_{name.lower()}"  # e.g. fig5_esmo-rabc
+        expected += [f"runs/{slug}.npz", f"{fig}.png", f"{fig}.svg"]
     for rel in expected:
         path = out / rel
         assert path.is_file() and path.stat().st_size > 0, rel

@@ -436,7 +436,7 @@ def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
             files += save_figure(figure_estimates(res, label or "run"), out / stem,
                                  ("png", "svg"))
     if len(ok) > 1:
-        files += save_figure(figure_comparison(ok, window), out / "tracking_errors",
+        files += save_figure(figure_comparison(ok, window), out / "tracking-errors",
                              ("png", "svg"))
     return files
 

@@ -9,20 +9,21 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ehss.reports.tables import html_table, markdown_table
 
-__all__ = ["Block", "render_html", "render_markdown"]
+__all__ = ["Block", "anchors", "render_html", "render_markdown"]
 
 
 @dataclass
 class Block:
     """One block of a document; ``kind`` says which fields it uses."""
 
-    kind: str  # 'h1', 'h2', 'h3', 'p', 'ul', 'table', 'figure', 'pre'
+    kind: str  # 'h1', 'h2', 'h3', 'p', 'ul', 'table', 'figure', 'pre', 'toc'
     text: str = ""
     items: list[str] = field(default_factory=list)
     header: list[str] = field(default_factory=list)
@@ -32,11 +33,36 @@ class Block:
     bold: set[tuple[int, int]] = field(default_factory=set)  # (row, col) cells to emphasise
 
 
+def anchors(doc: Sequence[Block]) -> dict[int, str]:
+    """Block index -> anchor of every h2 and h3 heading, as GitHub makes them from the text
+    (lower case, punctuation dropped, spaces to hyphens, ``-1``, ``-2`` for repeats), so the
+    table of contents links work in the rendered Markdown and in the HTML alike."""
+    out: dict[int, str] = {}
+    seen: dict[str, int] = {}
+    for i, b in enumerate(doc):
+        if b.kind in ("h1", "h2", "h3"):
+            slug = re.sub(r"[^\w\- ]", "", b.text.lower(), flags=re.UNICODE).replace(" ", "-")
+            n = seen.get(slug, 0)
+            seen[slug] = n + 1
+            if b.kind != "h1":
+                out[i] = slug if n == 0 else f"{slug}-{n}"
+    return out
+
+
+def _toc(doc: Sequence[Block]) -> list[tuple[int, str, str]]:
+    """(level, text, anchor) of the headings a table of contents lists (h2 and h3)."""
+    return [(int(doc[i].kind[1]), doc[i].text, a) for i, a in anchors(doc).items()]
+
+
 def render_markdown(doc: Sequence[Block], base: Path) -> str:
     """The document as Markdown; figure paths relative to ``base`` (the file's folder)."""
     lines: list[str] = []
     for b in doc:
-        if b.kind in ("h1", "h2", "h3"):
+        if b.kind == "toc":
+            lines += ["**Contents**", ""]
+            lines += [("  " * (lvl - 2)) + f"- [{text}](#{a})" for lvl, text, a in _toc(doc)]
+            lines.append("")
+        elif b.kind in ("h1", "h2", "h3"):
             lines += ["#" * int(b.kind[1]) + " " + b.text, ""]
         elif b.kind == "p":
             lines += [b.text, ""]
@@ -76,6 +102,9 @@ figure { margin: 1em 0 2em; }
 figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; }
 code { background: #f3f3f3; padding: 0 0.2em; }
+nav.toc ul { list-style: none; padding-left: 1em; margin: 0.3em 0 1.5em; }
+nav.toc li.toc3 { padding-left: 1.5em; font-size: 0.95em; }
+.scroll { overflow-x: auto; max-width: 100%; }
 """
 
 
@@ -84,9 +113,16 @@ def render_html(doc: Sequence[Block], base: Path, title: str = "ehss report") ->
     esc = html.escape
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              f"<title>{esc(title)}</title>", f"<style>{_CSS}</style></head><body>"]
-    for b in doc:
-        if b.kind in ("h1", "h2", "h3"):
-            parts.append(f"<{b.kind}>{esc(b.text)}</{b.kind}>")
+    ids = anchors(doc)
+    for i, b in enumerate(doc):
+        if b.kind == "toc":
+            parts.append('<nav class="toc"><strong>Contents</strong><ul>')
+            parts += [f'<li class="toc{lvl}"><a href="#{esc(a)}">{esc(text)}</a></li>'
+                      for lvl, text, a in _toc(doc)]
+            parts.append("</ul></nav>")
+        elif b.kind in ("h1", "h2", "h3"):
+            anchor = f' id="{esc(ids[i])}"' if i in ids else ""
+            parts.append(f"<{b.kind}{anchor}>{esc(b.text)}</{b.kind}>")
         elif b.kind == "p":
             parts.append(f"<p>{_inline_code(esc(b.text))}</p>")
         elif b.kind == "ul":
@@ -95,7 +131,9 @@ def render_html(doc: Sequence[Block], base: Path, title: str = "ehss report") ->
         elif b.kind == "pre":
             parts.append(f"<pre>{esc(b.text)}</pre>")
         elif b.kind == "table":
-            parts.append(html_table(b.header, b.rows, b.bold))
+            # a wide table scrolls inside its box instead of widening the page
+            parts.append('<div class="scroll">' + html_table(b.header, b.rows, b.bold)
+                         + "</div>")
         elif b.kind == "figure":
             data = base64.b64encode(Path(b.path).read_bytes()).decode("ascii")
             link = (f' (<a href="{esc(_rel(b.alt, base))}">SVG</a>)' if b.alt else "")

@@ -8,14 +8,20 @@ nothing here knows a study.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from ehss.reports.plots import _envelope, plot_error, plot_estimates, plot_tracking
+from ehss.reports.plots import (
+    LEGEND_BESIDE,
+    _envelope,
+    plot_error,
+    plot_estimates,
+    plot_tracking,
+    si_text,
+)
 
 __all__ = ["figure_comparison", "figure_estimates", "figure_tracking"]
 
@@ -26,13 +32,15 @@ def figure_tracking(result, name: str, window: Sequence[float] | None = None, *,
                     figure_number: int | None = None, paper_pe: float | None = None) -> Figure:
     """(a) y_d and y, (b) z_1 with the +-k_b bounds, (c) z_1 magnified [um] with the metric
     window shaded, its peak |z_1| marked and, given ``paper_pe`` [m], a published PE for
-    comparison (the paper's Figs 3-6 with their ``figure_number``)."""
-    fig = Figure(figsize=(8.5, 8.6), layout="constrained")
+    comparison (the paper's Figs 3-6 with their ``figure_number``). Every legend sits to the
+    right of its panel; a note on clipping goes into the panel's title, not over the data."""
+    fig = Figure(figsize=(11, 8.6), layout="constrained")
     ax_a, ax_b, ax_c = fig.subplots(3, 1, sharex=True)
     plot_tracking(result, ax=ax_a, title=r"(a) position: reference $y_d$ and output $y$")
     plot_error(result, ax=ax_b, title=r"(b) tracking error $z_1$ with the bounds $\pm k_b$")
     t = result.t
     z_um = result["z1"] * 1e6
+    note = ""
     ax_c.plot(*_envelope(t, z_um), color="tab:blue", linewidth=1.1, label=r"$z_1$")
     if window is not None:
         w0, w1 = float(window[0]), float(window[1])
@@ -46,26 +54,24 @@ def figure_tracking(result, name: str, window: Sequence[float] | None = None, *,
             start = float(np.max(np.abs(z_um)))
             if start > lim:  # the start-up transient dwarfs the steady error: clip it
                 ax_c.set_ylim(-lim, lim)
-                ax_c.annotate(f"start-up peak {start:.3g} µm (clipped)", xy=(0.03, 0.1),
-                              xycoords="axes fraction", fontsize="small", color="0.3",
-                              bbox={"fc": "white", "ec": "none", "alpha": 0.85})
+                note = f" (start-up peak {si_text(start * 1e-6, 'm')} clipped)"
             ax_c.axhline(pe, color=_WINDOW_COLOR, linestyle=":", linewidth=1.2,
-                         label=f"PE in window = {pe:.3g} µm")
+                         label=f"PE in window = {si_text(pe * 1e-6, 'm')}")
             ax_c.axhline(-pe, color=_WINDOW_COLOR, linestyle=":", linewidth=1.2)
             if paper_pe:
                 ppe = paper_pe * 1e6
                 ax_c.axhline(ppe, color="tab:red", linestyle="--", linewidth=1.0,
-                             label=f"paper's PE = {ppe:.3g} µm")
+                             label=f"paper's PE = {si_text(paper_pe, 'm')}")
                 ax_c.axhline(-ppe, color="tab:red", linestyle="--", linewidth=1.0)
                 lo, hi = ax_c.get_ylim()
                 if ppe * 1.15 > hi:
                     ax_c.set_ylim(-ppe * 1.15, ppe * 1.15)
     ax_c.set_ylabel(r"$z_1$ [µm]")
     ax_c.set_xlabel("time t [s]")
-    ax_c.set_title("(c) tracking error magnified", loc="left", fontsize="medium")
+    ax_c.set_title("(c) tracking error magnified" + note, loc="left", fontsize="medium")
     ax_c.grid(True, alpha=0.35)
     ax_c.margins(x=0)
-    ax_c.legend(loc="upper right", fontsize="small", framealpha=0.9)
+    ax_c.legend(**LEGEND_BESIDE)
     for ax in (ax_a, ax_b):
         ax.set_xlabel("")
     title = f"{name}: tracking performance"
@@ -78,36 +84,16 @@ def figure_tracking(result, name: str, window: Sequence[float] | None = None, *,
 
 
 def figure_estimates(result, name: str, *, figure_number: int | None = None) -> Figure:
-    """The observer's estimates of x_1, x_2, x_3, Delta_1, Delta_2 against the truth (the
-    paper's Fig. 7 with ``figure_number=7``).
+    """The observer's estimates of x_1, x_2, x_3, Delta_1, Delta_2 against the truth, each
+    beside its estimation error (the paper's Fig. 7 with ``figure_number=7``).
 
     A panel whose start-up spike is more than twice the range of the rest of the run is
-    clipped to that range (with a note), so the steady agreement stays visible."""
+    clipped to that range (its title says so and gives the peak), so the steady agreement
+    stays visible."""
     title = f"ESMO estimates in the {name} run"
     if figure_number is not None:
         title = f"Fig. {figure_number} (simulation) - " + title
-    fig = plot_estimates(result, title=title)
-    t = result.t
-    late = t >= t[0] + 0.05 * (t[-1] - t[0])
-    for ax in fig.axes:
-        lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 1]
-        if not lines or not late.any():
-            continue
-        lo, hi, full = math.inf, -math.inf, 0.0
-        for ln in lines:
-            x = np.asarray(ln.get_xdata(), dtype=float)
-            y = np.asarray(ln.get_ydata(), dtype=float)
-            keep = x >= t[0] + 0.05 * (t[-1] - t[0])
-            if keep.any():
-                lo, hi = min(lo, float(np.min(y[keep]))), max(hi, float(np.max(y[keep])))
-            full = max(full, float(np.max(np.abs(y))))
-        span = hi - lo
-        if span > 0 and full > max(abs(lo), abs(hi)) + span:
-            ax.set_ylim(lo - 0.15 * span, hi + 0.15 * span)
-            ax.annotate(f"start-up transient clipped (peak {full:.3g})", xy=(0.03, 0.1),
-                        xycoords="axes fraction", fontsize="small", color="0.3",
-                        bbox={"fc": "white", "ec": "none", "alpha": 0.85})
-    return fig
+    return plot_estimates(result, title=title, errors=True, clip_startup=True)
 
 
 def figure_comparison(results: Mapping[str, Any], window: Sequence[float] | None = None,
@@ -128,7 +114,7 @@ def figure_comparison(results: Mapping[str, Any], window: Sequence[float] | None
             kb = float(ctrl["kb"])
     if kb is not None:
         ax.axhline(kb * 1e3, color="black", linestyle="--", linewidth=1.4,
-                   label=f"$k_b$ = {kb * 1e3:g} mm")
+                   label=f"$k_b$ = {si_text(kb, 'm')}")
     if paper:
         colors = {ln.get_label(): ln.get_color() for ln in ax.get_lines()}
         for name, pe in paper.items():

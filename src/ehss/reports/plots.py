@@ -16,6 +16,7 @@ visible; bound checks always use the full-resolution data.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -40,6 +41,7 @@ __all__ = [
     "plot_tracking",
     "plot_tracking_and_error",
     "save_figure",
+    "si_text",
 ]
 
 #: Most points drawn per line; longer signals are thinned to a min/max envelope.
@@ -58,9 +60,32 @@ _REF_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.3, "zorder": 3
 _OUT_STYLE = {"color": "tab:blue", "linewidth": 1.4}
 _BOUND_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.3}
 _VIOLATION_COLOR = "tab:red"
+#: Legend placement of every panel: outside the axes, on their right, top-aligned.
+LEGEND_BESIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0,
+                 "fontsize": "small", "framealpha": 0.9}
 
 
 # ---------------------------------------------------------------------------- helpers
+_PREFIXES = {-9: "n", -6: "µ", -3: "m", 0: "", 3: "k", 6: "M", 9: "G"}
+
+
+def si_text(value: float, unit: str, digits: int = 3) -> str:
+    """``value`` [``unit``, an SI unit] with the SI prefix that puts its mantissa in
+    [1, 1000): ``si_text(2.2e-3, 'm') == '2.2 mm'``, ``si_text(8.4e6, 'Pa') == '8.4 MPa'``
+    (``digits`` significant digits; prefixes n to G; the prefix goes on the first symbol,
+    so 'm/s' becomes 'mm/s')."""
+    v = float(value)
+    if not math.isfinite(v) or v == 0.0:
+        return f"{v:g} {_pretty_unit(unit)}"
+    exp3 = int(math.floor(math.log10(abs(v)) / 3.0)) * 3
+    exp3 = min(max(exp3, min(_PREFIXES)), max(_PREFIXES))
+    mant = v / 10.0**exp3
+    if abs(float(f"{mant:.{digits}g}")) >= 1000 and exp3 < max(_PREFIXES):  # 999.97 -> 1
+        exp3 += 3
+        mant = v / 10.0**exp3
+    return f"{mant:.{digits}g} {_PREFIXES[exp3]}{_pretty_unit(unit)}"
+
+
 def _pretty_unit(unit: str) -> str:
     return unit.replace("^2", "²").replace("^3", "³") if unit else "-"
 
@@ -70,6 +95,26 @@ def _display(result: Result, name: str) -> tuple[np.ndarray, str, float]:
     unit = result.units[name]
     shown, factor = _DISPLAY_UNITS.get(unit, (unit, 1.0))
     return result[name] * factor, _pretty_unit(shown), factor
+
+
+def _si_display(value: float, unit: str) -> str:
+    """A stored value as text with a sensible prefix when ``unit`` is SI, else as stored."""
+    if unit in ("m", "Pa", "m/s", "Pa/s", "N", "s"):
+        return si_text(value, unit)
+    shown, factor = _DISPLAY_UNITS.get(unit, (unit, 1.0))
+    return f"{value * factor:.3g} {_pretty_unit(shown)}"
+
+
+def _prefixed(values: np.ndarray, unit: str, ref: float) -> tuple[np.ndarray, str]:
+    """``values`` [SI ``unit``] rescaled by the SI prefix that suits ``ref`` (their typical
+    magnitude), so that an axis shows '500 nm', never '1e-8' above its ticks; units that are
+    not SI (or have no base symbol to prefix) are drawn as :func:`_display` draws them."""
+    if unit.split("/")[0] not in ("m", "Pa", "N", "s") or not (math.isfinite(ref) and ref > 0):
+        shown, factor = _DISPLAY_UNITS.get(unit, (unit, 1.0))
+        return values * factor, _pretty_unit(shown)
+    exp3 = int(math.floor(math.log10(ref) / 3.0)) * 3
+    exp3 = min(max(exp3, min(_PREFIXES)), max(_PREFIXES))
+    return values / 10.0**exp3, _PREFIXES[exp3] + _pretty_unit(unit)
 
 
 def _require(result: Result, names: Sequence[str], what: str) -> None:
@@ -165,8 +210,8 @@ def _finish_axes(ax: Axes, *, xlabel: str | None = "time t [s]", legend: bool = 
         ax.set_xlabel(xlabel)
     ax.grid(True, alpha=0.35)
     ax.margins(x=0)
-    if legend:
-        ax.legend(loc="best", fontsize="small", framealpha=0.9)
+    if legend:  # beside the axes, never over the curves
+        ax.legend(**LEGEND_BESIDE)
 
 
 def _maybe_save(fig: Figure, path: str | os.PathLike | None) -> None:
@@ -286,8 +331,8 @@ def plot_error(
     ax.plot(*_envelope(t, z1), label=r"tracking error $z_1 = y - y_d$", **_OUT_STYLE)
     if kb is not None:
         kb_shown = kb * factor
-        ax.axhline(kb_shown, label=rf"bound $\pm k_b$ = ±{kb_shown:.4g} {unit}", gid="kb_upper",
-                   **_BOUND_STYLE)
+        ax.axhline(kb_shown, label=rf"bound $\pm k_b$ = ±{_si_display(kb, unit_raw)}",
+                   gid="kb_upper", **_BOUND_STYLE)
         ax.axhline(-kb_shown, label="_nolegend_", gid="kb_lower", **_BOUND_STYLE)
         mask = np.abs(z1_raw) > kb  # full-resolution check (NaN counts as not violating)
         if mask.any():
@@ -346,17 +391,33 @@ _ESTIMATE_PANELS = (
 
 
 def plot_estimates(
-    result: Result, title: str | None = None, *, path: str | os.PathLike | None = None
+    result: Result,
+    title: str | None = None,
+    *,
+    errors: bool = False,
+    clip_startup: bool = False,
+    path: str | os.PathLike | None = None,
 ) -> Figure:
-    """Observer performance, Fig. 7 analogue: five panels, truth solid and estimate dashed."""
+    """Observer performance, Fig. 7 analogue: five panels, truth solid and estimate dashed.
+
+    With ``errors=True`` each panel gets a neighbour on its right with the estimation error
+    (estimate - truth), which shows what the overlapping curves hide, and the line styles
+    are explained once, in a legend above the panels. With ``clip_startup=True`` a panel
+    whose start-up spike (the first 5 % of the run) is more than twice the range of the rest
+    is clipped to that range, and its title says so and gives the peak with its unit.
+    """
     needed = ["t"] + [n for p in _ESTIMATE_PANELS for n in p[1:3]]
     _require(result, needed, "plot_estimates")
-    fig = Figure(figsize=(8, 11.5), layout="constrained")
-    axes = fig.subplots(len(_ESTIMATE_PANELS), 1, sharex=True)
+    n = len(_ESTIMATE_PANELS)
+    fig = Figure(figsize=(13 if errors else 9.5, 11.5), layout="constrained")
+    grid = fig.subplots(n, 2 if errors else 1, sharex=True, squeeze=False)
     t = result.t
-    for ax, (panel, truth, est, truth_tex, est_tex) in zip(axes, _ESTIMATE_PANELS, strict=True):
-        x, unit, _ = _display(result, truth)
-        xh, unit_h, _ = _display(result, est)
+    late = t >= t[0] + 0.05 * (t[-1] - t[0])
+    for row, (panel, truth, est, truth_tex, est_tex) in zip(grid, _ESTIMATE_PANELS,
+                                                               strict=True):
+        ax = row[0]
+        x, unit, factor = _display(result, truth)
+        xh, unit_h, factor_h = _display(result, est)
         ax.plot(*_envelope(t, x), color="tab:blue", linewidth=1.4, label=f"true {truth_tex}")
         ax.plot(*_envelope(t, xh), color="tab:orange", linestyle="--", linewidth=1.4,
                 label=f"estimate {est_tex}")
@@ -364,15 +425,62 @@ def plot_estimates(
         if unit_h != unit:  # only if the estimate was logged in another unit
             ylabel += f" / {est_tex} [{unit_h}]"
         ax.set_ylabel(ylabel)
-        ax.set_title(panel, loc="left", fontsize="medium")
-        _finish_axes(ax, xlabel=None)
-    axes[-1].set_xlabel("time t [s]")
+        note = (_clip_startup(ax, (x, xh), late, result.units[truth], factor)
+                if clip_startup else "")
+        ax.set_title(panel + note, loc="left", fontsize="medium")
+        _finish_axes(ax, xlabel=None, legend=not errors)
+        if errors:
+            ax_e = row[1]
+            e_si = result[est] - result[truth]  # both in the truth's SI unit
+            e_late = np.abs(e_si[late]) if late.any() else np.abs(e_si)
+            ref = float(np.nanmax(e_late)) if e_late.size else 0.0
+            e, e_unit = _prefixed(e_si, result.units[truth], ref)
+            ax_e.plot(*_envelope(t, e), color="tab:purple", linewidth=1.1)
+            ax_e.axhline(0.0, color="0.4", linewidth=0.8)
+            ax_e.set_ylabel(f"{est_tex} - {truth_tex} [{e_unit}]")
+            note = (_clip_startup(ax_e, (e,), late, result.units[truth], _scale(e, e_si))
+                    if clip_startup else "")
+            ax_e.set_title(f"({panel[1]}') estimation error" + note, loc="left",
+                           fontsize="medium")
+            _finish_axes(ax_e, xlabel=None, legend=False)
+    for ax in grid[-1]:
+        ax.set_xlabel("time t [s]")
+    if errors:
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], color="tab:blue", linewidth=1.4),
+                   Line2D([], [], color="tab:orange", linestyle="--", linewidth=1.4),
+                   Line2D([], [], color="tab:purple", linewidth=1.1)]
+        fig.legend(handles, ["true state (solid)", "ESMO estimate (dashed)",
+                             "estimation error = estimate - true"],
+                   loc="outside lower center", ncol=3, fontsize="small")
     if title is None:
         label = _run_label(result)
         title = f"ESMO estimation performance: {label}" if label else "ESMO estimation performance"
     fig.suptitle(_with_status(title, result), fontweight="bold")
     _maybe_save(fig, path)
     return fig
+
+
+def _scale(shown: np.ndarray, si: np.ndarray) -> float:
+    """The factor between a signal drawn in ``shown`` units and its SI values."""
+    k = np.flatnonzero(si)
+    return float(shown[k[0]] / si[k[0]]) if k.size else 1.0
+
+
+def _clip_startup(ax: Axes, curves, late: np.ndarray, unit: str, factor: float) -> str:
+    """Clip ``ax`` to the range of ``curves`` (display units) after the start-up when the
+    start-up spike is more than twice that range; returns the note for the panel's title."""
+    if not late.any():
+        return ""
+    lo = min(float(np.nanmin(c[late])) for c in curves)
+    hi = max(float(np.nanmax(c[late])) for c in curves)
+    full = max(float(np.nanmax(np.abs(c))) for c in curves)
+    span = hi - lo
+    if not (span > 0 and full > max(abs(lo), abs(hi)) + span):
+        return ""
+    ax.set_ylim(lo - 0.15 * span, hi + 0.15 * span)
+    return f" (start-up clipped, peak {_si_display(full / factor, unit)})"
 
 
 def plot_comparison(
@@ -413,14 +521,14 @@ def plot_comparison(
         peak = float(np.nanmax(np.abs(z1))) if z1.size else float("nan")
         note = "" if result.status == "ok" else f", {result.status}"
         ax.plot(*_envelope(result.t, z1), linewidth=1.2,
-                label=f"{label} (peak |z₁| = {peak:.3g} {_pretty_unit(shown)}{note})")
+                label=f"{label} (peak |z₁| = {_si_display(peak / factor, unit_raw)}{note})")
     if len(units) > 1:
         raise EhssError(f"the results' tracking errors have different units: {sorted(units)}")
     unit = _pretty_unit(units.pop())
     if kb is not None:
         kb_shown = kb * factor
-        ax.axhline(kb_shown, label=rf"bound $\pm k_b$ = ±{kb_shown:.4g} {unit}", gid="kb_upper",
-                   **_BOUND_STYLE)
+        ax.axhline(kb_shown, label=rf"bound $\pm k_b$ = ±{_si_display(kb, unit_raw)}",
+                   gid="kb_upper", **_BOUND_STYLE)
         ax.axhline(-kb_shown, label="_nolegend_", gid="kb_lower", **_BOUND_STYLE)
     ax.set_ylabel(f"tracking error $z_1$ [{unit}]")
     ax.set_title(title or "Tracking error comparison")

@@ -42,6 +42,8 @@ def build_document(rep: Reproduction) -> list[Block]:
                    f"{rep.wall_s:.1f} s (" + ", ".join(f"{k} {v:.1f} s"
                                                        for k, v in rep.timings.items()) + ")."))
 
+    add(Block("toc"))  # filled in from the h2 and h3 headings by the renderers
+
     # -- summary --------------------------------------------------------------------------
     add(Block("h2", "Summary"))
     items = []
@@ -82,7 +84,8 @@ def build_document(rep: Reproduction) -> list[Block]:
     for title, keys in (("Table 2: performance indicators", TABLE2_KEYS),
                         ("Table 3: statistics of the tracking error z1 = y - y_d", TABLE3_KEYS)):
         add(Block("h2", title))
-        add(Block("p", f"Each cell: ours / paper (ours / paper). Window {w[0]:g}-{w[1]:g} s."))
+        add(Block("p", "Each cell: ours / paper (in brackets the ratio ours / paper). Window "
+                       f"{w[0]:g}-{w[1]:g} s."))
         header = ["controller"] + [KEY_LABELS[k] for k in keys]
         if keys is TABLE2_KEYS:
             header += ["n", "|z1| < k_b, whole run (paper)"]
@@ -107,7 +110,8 @@ def build_document(rep: Reproduction) -> list[Block]:
         "fig5": "Fig. 5 analogue: ESMO-based RABC.",
         "fig6": "Fig. 6 analogue: ESMO-based OCNCS (proposed).",
         "fig7": "Fig. 7 analogue: the ESMO's estimates of x1, x2, x3, Delta_1, Delta_2 "
-                "(dashed) against the truth (solid) in the ESMO-OCNCS run.",
+                "(dashed) against the truth (solid) in the ESMO-OCNCS run, each beside its "
+                "estimation error (estimate - truth).",
         "comparison": "|z1| of all controllers on a log scale, with k_b, the metric window "
                       "and the paper's PE of each (dotted).",
     }

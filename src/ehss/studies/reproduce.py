@@ -405,7 +405,20 @@ class Reproduction:
 
 
 def _slug(name: str) -> str:
+    """The stem of a controller's saved run under ``runs/``."""
     return name.lower().replace("-", "_")
+
+
+def figure_stem(number: int, what: str) -> str:
+    """The one naming style of every figure file: ``fig<number>_<what>``, lower case, words
+    joined by hyphens (``fig5_esmo-rabc``, ``fig7_esmo-estimates``), as the experimental
+    study's ``fig11_esmo-rabc``."""
+    return f"fig{number}_{what.lower().replace('_', '-').replace(' ', '-')}"
+
+
+#: The stem of the overlay of every controller's tracking error (no figure number in the
+#: paper; hyphens as in :func:`figure_stem`).
+COMPARISON_STEM = "tracking-errors"
 
 
 def reproduce(
@@ -421,7 +434,8 @@ def reproduce(
     """Run the study, score it against Tables 2-3 and write every output file into ``out``.
 
     Writes ``results.json``, ``table2.csv``, ``table3.csv``, ``runs/<controller>.<format>``,
-    the figures ``fig3_bc`` ... ``fig7_esmo_estimates`` (PNG and SVG), the sensitivity tables
+    the figures ``fig3_bc`` ... ``fig6_esmo-ocncs``, ``fig7_esmo-estimates`` and
+    ``tracking-errors`` (PNG and SVG; :func:`figure_stem`), the sensitivity tables
     (``sensitivity.csv``) and ``report.html`` / ``report.md``. Runs that stop early are kept
     (partial results) and reported; use :attr:`Reproduction.failed` to see which.
 
@@ -530,17 +544,17 @@ def make_figures(rep: Reproduction, out: Path) -> dict[str, list[Path]]:
         num = FIGURE_NUMBERS[name]
         fig = figure_tracking(run.result, name, rep.window, figure_number=num,
                               paper_pe=PAPER_TABLES[name]["pe"])
-        figs[f"fig{num}"] = _save(fig, out / f"fig{num}_{_slug(name)}")
+        figs[f"fig{num}"] = _save(fig, out / figure_stem(num, name))
     est = rep.runs.get("ESMO-OCNCS")
     if est is not None and est.result is not None and len(est.result) >= 2:
         fig = figure_estimates(est.result, "ESMO-OCNCS", figure_number=7)
-        figs["fig7"] = _save(fig, out / "fig7_esmo_estimates")
+        figs["fig7"] = _save(fig, out / figure_stem(7, "esmo-estimates"))
     if len(results) > 1:
         count = "four" if len(results) == 4 else str(len(results))
         fig = figure_comparison(results, rep.window,
                                 {n: PAPER_TABLES[n]["pe"] for n in results},
                                 title=f"Tracking error magnitude of the {count} controllers")
-        figs["comparison"] = _save(fig, out / "tracking_errors")
+        figs["comparison"] = _save(fig, out / COMPARISON_STEM)
     return figs
 
 

@@ -24,7 +24,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
 #: them, Result.metrics() delegates to them) while the metrics import nothing of ehss; and the
 #: plug-in API ``plugins`` (built on the controller and observer bases) sits right above them.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_jit", "_validate", "_version", "errors", "signals", "_slots", "_config", "outputs"),
+    ("_jit", "_validate", "_version", "errors", "signals", "_slots", "_config", "outputs",
+     "_cache"),
     ("plant",),
     ("_layout",),
     ("observers", "controllers"),

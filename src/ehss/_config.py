@@ -8,7 +8,7 @@ import types
 import typing
 from typing import Any
 
-from ehss.errors import ConfigError, ParameterError
+from ehss.errors import ConfigError, ParameterError, did_you_mean
 
 
 def to_dict(obj) -> Any:
@@ -69,7 +69,8 @@ def from_dict(cls, data, path: str):
             continue
         if key not in names:
             raise ConfigError(
-                f"{path}.{key}: unknown field; valid fields: {', '.join(sorted(names))}",
+                f"{path}.{key}: unknown field{did_you_mean(key, names)}; valid fields: "
+                f"{', '.join(sorted(names))}",
                 path=f"{path}.{key}",
             )
         hint = hints.get(key)
@@ -159,7 +160,8 @@ def _resolve(base, value, path):
         )
     if not isinstance(name, str) or name not in reg:
         raise ConfigError(
-            f"{path}.type: unknown {name!r}; choose one of {', '.join(sorted(reg))}",
+            f"{path}.type: unknown {name!r}{did_you_mean(name, reg)}; choose one of "
+            f"{', '.join(sorted(reg))}",
             path=f"{path}.type",
         )
     return reg[name]

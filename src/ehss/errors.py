@@ -10,6 +10,15 @@ from __future__ import annotations
 from typing import Any
 
 
+def did_you_mean(word: Any, choices) -> str:
+    """`` (did you mean 'duration'?)`` when one of ``choices`` is close to ``word``
+    (:func:`difflib.get_close_matches`), else ``''``: appended to an "unknown ..." message."""
+    import difflib
+
+    found = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {found[0]!r}?)" if found else ""
+
+
 class EhssError(Exception):
     """Base class of every error raised on purpose by ehss."""
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ehss.errors import ConfigError
+from ehss.errors import ConfigError, did_you_mean
 from ehss.simulation import Scenario
 
 __all__ = [
@@ -367,8 +367,9 @@ def _window(data: dict) -> tuple[float, float] | None:
                           path="metrics")
     unknown = set(m) - {"window"}
     if unknown:
-        raise ConfigError(f"scenario.metrics.{sorted(unknown)[0]}: unknown field; valid fields:"
-                          " window", path="metrics")
+        key = sorted(unknown)[0]
+        raise ConfigError(f"scenario.metrics.{key}: unknown field{did_you_mean(key, ['window'])}"
+                          "; valid fields: window", path="metrics")
     w = m.get("window")
     if w is None:
         return None
@@ -384,14 +385,18 @@ def _apply_overrides(data: dict, overrides: dict | None) -> dict:
     if not overrides:
         return data
     data = dict(data)
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if "seed" in overrides:  # the scenario's own field, not one of [sim]
+        data["seed"] = overrides.pop("seed")
     sim = dict(data.get("sim") or {})
-    sim.update({k: v for k, v in overrides.items() if v is not None})
+    sim.update(overrides)
     data["sim"] = sim
     return data
 
 
 def load_scenario(path: str | Path, overrides: dict | None = None) -> RunConfig:
-    """Read one scenario file (``ehss simulate``); ``overrides`` replaces ``[sim]`` fields."""
+    """Read one scenario file (``ehss simulate``); ``overrides`` replaces ``[sim]`` fields
+    (and ``seed``, the scenario's)."""
     raw = load_toml(path)
     _plugin_path(path)
     if "controllers" in raw:
@@ -434,7 +439,9 @@ def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConf
             raise ConfigError(f"{where}: expected a table", path=where)
         unknown = set(entry) - {"label", "controller", "observer"}
         if unknown:
-            raise ConfigError(f"{where}.{sorted(unknown)[0]}: unknown field; valid fields: "
+            key = sorted(unknown)[0]
+            hint = did_you_mean(key, ("label", "controller", "observer"))
+            raise ConfigError(f"{where}.{key}: unknown field{hint}; valid fields: "
                               "controller, label, observer", path=where)
         if "controller" not in entry:
             raise ConfigError(f"{where}.controller: missing", path=f"{where}.controller")

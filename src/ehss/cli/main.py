@@ -105,11 +105,12 @@ def _derivative(text: str):
 
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
+    from ehss.cli import tools
     from ehss.simulation.result import FORMATS
     from ehss.studies.paper import CONTROLLERS
     from ehss.studies.reproduce import DERIVATIVE_MODES, INITIAL_MODES
 
-    p = argparse.ArgumentParser(
+    p = tools.SuggestingParser(
         prog="ehss",
         description="Electro-hydraulic servo systems: simulate scenarios, compare controllers "
                     "and reproduce the paper's simulation study (ESMO-based OCNCS).",
@@ -181,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="replace the previous ehss run in --out (only its files are removed)")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
         s.set_defaults(func=func)
+    tools.register(sub)  # validate, cache; --json, --seed, --threads (ehss.cli.tools)
     return p
 
 
@@ -197,7 +199,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms")
     t0 = time.perf_counter()
     data = run_experiment_study(out, controllers=args.controllers, duration=args.duration,
-                                window=window, figures=not args.no_figures)
+                                window=window, figures=not args.no_figures,
+                                seed=getattr(args, "seed", None) or 0)
     txn.commit()
     print(table_text(data), end="")
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s (report: {out / 'report.html'})")
@@ -442,7 +445,7 @@ def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
 
 
 def _overrides(args) -> dict:
-    return {"duration": args.duration, "dt": args.dt}
+    return {"duration": args.duration, "dt": args.dt, "seed": getattr(args, "seed", None)}
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -1,0 +1,261 @@
+"""The ``ehss`` command's habits beyond running a study: ``ehss validate CONFIG``, ``ehss cache
+info|clear``, "did you mean" on a mistyped command or option, ``--json`` machine output,
+``--seed`` and ``--threads``, and a notice before the kernels compile the first time.
+
+::
+
+    ehss validate examples/paper_esmo_ocncs.toml     # checks only: exit 0 ok, 2 refused
+    ehss cache info                                 # where compiled kernels are, how big
+    ehss cache clear                                # removes ehss's compiled kernels only
+    ehss simulate CONFIG --json | jq .metrics.pe     # metrics on stdout, tables on stderr
+    ehss reproduce --threads 2                      # numba threads of the batch runs
+
+:func:`register` adds all of this to the parser :func:`ehss.cli.main.build_parser` builds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import difflib
+import json
+import re
+import sys
+from pathlib import Path
+
+__all__ = ["SuggestingParser", "register"]
+
+#: Rough compile time of the kernels a command needs, on a 2-core machine (measured on this
+#: project's VM, see README.md): what the first-run notice announces.
+_COMPILE_S = {"reproduce": 45, "experiment": 30, "simulate": 20, "compare": 25}
+
+
+class SuggestingParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose usage errors name the closest valid command,
+    choice or option (:mod:`difflib`): ``ehss reproduc`` -> did you mean 'reproduce'?"""
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._argv = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
+    def error(self, message):
+        super().error(message + self._suggestion(message))
+
+    def _suggestion(self, message: str) -> str:
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:
+            choices = re.findall(r"'([^']*)'", m.group(2)) or [
+                c.strip() for c in m.group(2).split(",")]
+            return _hint(m.group(1), choices)
+        m = re.search(r"unrecognized arguments: (.*)", message)
+        if m:
+            bad = [a.split("=")[0] for a in m.group(1).split() if a.startswith("-")]
+            options = self._option_strings()
+            for word in bad:
+                hint = _hint(word, options)
+                if hint:
+                    return hint
+        return ""
+
+    def _option_strings(self) -> list[str]:
+        """This parser's options and those of the subcommand named on the command line."""
+        out = [s for a in self._actions for s in a.option_strings]
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for word in getattr(self, "_argv", []):
+                    if word in action.choices:
+                        out += [s for a in action.choices[word]._actions
+                                for s in a.option_strings]
+                        break
+        return out
+
+
+def _hint(word: str, choices) -> str:
+    found = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {found[0]!r}?)" if found else ""
+
+
+def _threads(text: str) -> int:
+    import numba
+
+    top = numba.config.NUMBA_NUM_THREADS
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= top:
+        raise argparse.ArgumentTypeError(
+            f"threads must be an integer from 1 to {top} (numba's NUMBA_NUM_THREADS), "
+            f"got {text!r}")
+    return n
+
+
+def _seed(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be an integer, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {text!r}")
+    return n
+
+
+# ----------------------------------------------------------------------------- register
+def register(sub) -> None:
+    """Add ``validate`` and ``cache`` to the subcommands ``sub`` and ``--json``, ``--seed``
+    and ``--threads`` to the running commands, which also say when they compile first."""
+    v = sub.add_parser(
+        "validate", help="check a scenario file without running it (exit 0 ok, 2 refused)",
+        description="Read CONFIG.toml as 'ehss simulate' (one [controller]) or 'ehss compare' "
+                    "([[controllers]]) would, build every scenario and run the checks made "
+                    "before a run starts (|z1(0)| < k_b, the log's size); nothing is simulated "
+                    "or written. Exit 0 when it would run, 2 with the reason when not.")
+    v.add_argument("config", type=Path, metavar="CONFIG.toml", help="scenario file")
+    v.add_argument("--json", action="store_true", help="the summary as JSON on stdout")
+    v.set_defaults(func=cmd_validate)
+
+    c = sub.add_parser(
+        "cache", help="the compiled-kernel cache: 'info' or 'clear'",
+        description="Numba compiles ehss's kernels once and caches them in "
+                    "~/.cache/ehss/numba/<hash of the sources> (or in NUMBA_CACHE_DIR). "
+                    "'info' says where, how many compiled functions and how much space; "
+                    "'clear' removes ehss's compiled code only (the next run compiles again).")
+    c.add_argument("action", choices=("info", "clear"))
+    c.add_argument("--json", action="store_true", help="the answer as JSON on stdout")
+    c.set_defaults(func=cmd_cache)
+
+    for name, parser in sub.choices.items():
+        if name not in ("simulate", "compare", "reproduce"):
+            continue
+        parser.add_argument("--json", action="store_true",
+                            help="print the metrics as JSON on stdout (the content of "
+                                 + ("results.json" if name == "reproduce" else "metrics.json")
+                                 + "); the tables and progress go to stderr")
+        if name == "reproduce":
+            parser.add_argument("--seed", type=_seed, default=None, metavar="N",
+                                help="seed of the simulated bench's noise (--experiment; the "
+                                     "simulation study has no randomness; default 0)")
+            parser.add_argument("--threads", type=_threads, default=None, metavar="N",
+                                help="numba threads of the batch runs (the sensitivity study; "
+                                     "default: numba's, NUMBA_NUM_THREADS)")
+        else:
+            parser.add_argument("--seed", type=_seed, default=None, metavar="N",
+                                help="override the scenario's seed (sensor noise and the other "
+                                     "random parts of a bench)")
+        parser.set_defaults(func=_running(parser.get_default("func"), name))
+
+
+def _running(func, name: str):
+    """``func`` with the first-run notice, ``--threads`` and ``--json`` around it."""
+
+    def run(args: argparse.Namespace) -> int:
+        from ehss.errors import ConfigError
+
+        if name == "reproduce":
+            if args.seed is not None and not args.experiment:
+                raise ConfigError("--seed applies to --experiment (the simulated bench's "
+                                  "noise); the simulation study has no randomness",
+                                  path="seed")
+            if args.threads is not None:
+                import numba
+
+                numba.set_num_threads(args.threads)
+        elif args.out is None:  # the command's default, made explicit for --json
+            args.out = Path("out") / args.config.stem
+        kind = "experiment" if getattr(args, "experiment", False) else name
+        if not args.quiet:
+            first_run_notice(kind)
+        if not args.json:
+            return func(args)
+        with contextlib.redirect_stdout(sys.stderr):
+            code = func(args)
+        out = args.out
+        if name == "reproduce" and args.experiment and out == Path("results/paper"):
+            out = Path("results/experiment")  # as cmd_experiment chooses
+        doc = out / ("results.json" if name == "reproduce" else "metrics.json")
+        if doc.is_file():
+            sys.stdout.write(doc.read_text(encoding="utf-8").rstrip("\n") + "\n")
+        return code
+
+    return run
+
+
+def first_run_notice(kind: str) -> bool:
+    """One line on stderr before the kernels compile for the first time (an empty cache);
+    returns whether it was printed."""
+    from ehss import _cache
+
+    try:
+        cold = _cache.is_cold()
+    except OSError:
+        return False
+    if cold:
+        print(f"ehss: compiling kernels, one time, about {_COMPILE_S.get(kind, 30)} s on two "
+              f"cores (cached in {_cache.current_dir()}; later runs skip this)",
+              file=sys.stderr, flush=True)
+    return cold
+
+
+# ----------------------------------------------------------------------------- commands
+def cmd_validate(args: argparse.Namespace) -> int:
+    from ehss.cli.config import load_compare, load_scenario, load_toml
+    from ehss.cli.main import _precheck
+
+    raw = load_toml(args.config)
+    if isinstance(raw.get("controllers"), list):
+        kind, cfg = "compare", load_compare(args.config)
+        scenarios = cfg.scenarios
+    else:
+        kind, cfg = "simulate", load_scenario(args.config)
+        scenarios = {cfg.scenario.name or args.config.stem: cfg.scenario}
+    _precheck(scenarios)
+    runs = {}
+    for label, sc in scenarios.items():
+        runs[label] = {
+            "controller": sc.controller.type_name,
+            "observer": sc.observer.type_name if sc.observer is not None else None,
+            "duration_s": sc.sim.duration, "dt_s": sc.sim.dt,
+            "adjusted": {k: got for k, (_, got) in sc.sim.adjustments().items()},
+        }
+    summary = {"config": str(args.config), "ok": True, "command": f"ehss {kind}",
+               "window_s": list(cfg.window) if cfg.window else None, "runs": runs}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"{args.config}: ok, for 'ehss {kind}' ({len(runs)} run{'s' * (len(runs) > 1)})")
+    for label, r in runs.items():
+        obs = f" + {r['observer']}" if r["observer"] else ""
+        print(f"  {label}: {r['controller']}{obs}, {r['duration_s']:g} s at dt = "
+              f"{r['dt_s']:g} s")
+    return 0
+
+
+def _size(n: int) -> str:
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n} B"  # pragma: no cover
+
+
+def cmd_cache(args: argparse.Namespace) -> int:
+    from ehss import _cache
+
+    if args.action == "clear":
+        files, size = _cache.clear_cache()
+        if args.json:
+            print(json.dumps({"removed_files": files, "removed_bytes": size}))
+        else:
+            print(f"removed {files} files ({_size(size)}) of ehss's compiled kernels")
+        return 0
+    info = _cache.cache_info()
+    if args.json:
+        print(json.dumps(info.to_json(), indent=2))
+        return 0
+    print(f"location:  {info.location} ({info.chosen_by})")
+    print(f"entries:   {info.functions} compiled functions, {info.files} files, "
+          f"{_size(info.bytes)}" + (" (empty: the next run compiles)" if info.cold else ""))
+    if info.stale:
+        print(f"stale:     {len(info.stale)} caches of other ehss sources, "
+              f"{_size(info.stale_bytes)} ('ehss cache clear' removes them)")
+    return 0

@@ -53,6 +53,7 @@ from ehss.signals import Signal, Sine
 from ehss.simulation import InitialState, Scenario, SimSettings
 from ehss.simulation.result import FORMATS, csv_sidecar
 from ehss.studies import sensitivity as sens
+from ehss.studies import warmup
 from ehss.studies.paper import (
     CONTROLLER_TYPES,
     CONTROLLERS,
@@ -460,6 +461,29 @@ def reproduce(
     runs: dict[str, Run] = {}
     metrics: dict[str, dict | None] = {}
     rep = Reproduction(settings, runs, metrics, window, command=command)
+    # a cold cache: a second process compiles what only the sensitivity study runs
+    second = warmup.start() if sensitivity != "none" else None
+    try:
+        _main_runs(settings, out, rep, say)
+    except BaseException:
+        if second is not None:
+            second.kill()
+        raise
+    rep.timings["simulation"] = time.perf_counter() - t_start
+
+    if sensitivity != "none":
+        t0 = time.perf_counter()
+        warmup.wait(second)
+        rep.sensitivity = sens.run_sensitivity(settings, level=sensitivity, main=rep,
+                                               progress=say)
+        rep.timings["sensitivity"] = time.perf_counter() - t0
+        rep.files += rep.sensitivity.write(out)
+    return _finish(rep, out, t_start, figures=figures, report=report, say=say)
+
+
+def _main_runs(settings: ReproduceSettings, out: Path, rep: Reproduction, say) -> None:
+    """The study's four runs, each saved before it is scored."""
+    runs, metrics, window = rep.runs, rep.metrics, rep.window
     n = len(settings.controllers)
     for i, name in enumerate(settings.controllers, 1):
         say(f"[{i}/{n}] {name}: simulating {settings.duration:g} s at dt = {settings.dt:g} s "
@@ -476,15 +500,11 @@ def reproduce(
         pe = f"PE = {m['pe']:.4g} m" if m is not None else "no metrics"
         state = "ok" if run.ok else f"FAILED: {run.error}"
         say(f"[{i}/{n}] {name}: {state} in {run.wall_s:.2f} s, {pe}")
-    rep.timings["simulation"] = time.perf_counter() - t_start
 
-    if sensitivity != "none":
-        t0 = time.perf_counter()
-        rep.sensitivity = sens.run_sensitivity(settings, level=sensitivity, main=rep,
-                                               progress=say)
-        rep.timings["sensitivity"] = time.perf_counter() - t0
-        rep.files += rep.sensitivity.write(out)
 
+def _finish(rep: Reproduction, out: Path, t_start: float, *, figures: bool, report: bool,
+            say) -> Reproduction:
+    """Tables, figures, results.json and the report of a study that has run."""
     rep.files += write_tables(rep, out)
     if figures:
         t0 = time.perf_counter()

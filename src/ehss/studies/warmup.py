@@ -1,0 +1,71 @@
+"""Cold start of the study: while the first process compiles the continuous-time kernel and
+runs the four main simulations, a second process compiles the kernels the sensitivity study
+needs later and that do not call the continuous kernel (the sampled-data loop and its batch
+runner, the command filters' start-up), so that the two compile at the same time on two cores
+instead of one after the other. Numba's disk cache is the hand-over: what the second process
+writes, the first loads when it gets there (:func:`reproduce` waits for it first, so nothing
+is compiled twice). The compiled code is the same either way, so the results are too.
+
+Started only when the cache is cold (:func:`ehss._cache.is_cold`); ``EHSS_WARMUP=0`` turns
+it off. Run as ``python -m ehss.studies.warmup``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+__all__ = ["compile_later_kernels", "start", "wait"]
+
+
+def compile_later_kernels() -> None:
+    """Compile (and cache) the sampled-data loop, its batch runner and the command filters'
+    start-up by running tiny scenarios of those kinds; nothing is written but the cache."""
+    from ehss.simulation import batch
+    from ehss.studies.reproduce import ReproduceSettings
+    from ehss.studies.runs import run_controller, run_many
+    from ehss.studies.sensitivity.variants import apply_changes
+
+    tiny = ReproduceSettings(duration=0.004, dt=1e-5, window=(0.0, 0.004))
+    sampled = apply_changes(tiny, {"mode": "sampled", "Ts": 1e-3})
+    run_controller(sampled, "ESMO-OCNCS")  # the sampled loop (one run)
+    run_many([(sampled, "ESMO-OCNCS"), (sampled, "BC")])  # and its batch runner
+    filtered = apply_changes(tiny, {"derivative": "filter"})
+    batch._Chunk([filtered.scenario("OCNCS")], 0)  # starts the filters: their kernels
+
+
+def start() -> subprocess.Popen | None:
+    """The second process, when the cache is cold (else, or when it cannot start, None)."""
+    from ehss import _cache
+
+    if os.environ.get("EHSS_WARMUP", "1") == "0":
+        return None
+    try:
+        if not _cache.is_cold():
+            return None
+        env = dict(os.environ)  # the same NUMBA_CACHE_DIR / XDG_CACHE_HOME: the same cache
+        src = str(Path(__file__).resolve().parents[2])  # and the same ehss sources
+        env["PYTHONPATH"] = os.pathsep.join([src, *filter(None, [env.get("PYTHONPATH")])])
+        return subprocess.Popen([sys.executable, "-m", "ehss.studies.warmup"], env=env,
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def wait(proc: subprocess.Popen | None, timeout: float = 600.0) -> None:
+    """Wait for the second process (it only fills the cache; whatever it did, the study goes
+    on and compiles what is missing itself)."""
+    if proc is None:
+        return
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+if __name__ == "__main__":  # pragma: no cover - run in the second process
+    compile_later_kernels()

@@ -25,9 +25,11 @@ from pathlib import Path
 
 __all__ = ["SuggestingParser", "register"]
 
-#: Rough compile time of the kernels a command needs, on a 2-core machine (measured on this
-#: project's VM, see README.md): what the first-run notice announces.
-_COMPILE_S = {"reproduce": 45, "experiment": 30, "simulate": 20, "compare": 25}
+#: Rough compile time of the kernels a command needs on a quiet 2-core machine, read off the
+#: compile timeline of a cold ``ehss reproduce`` in benchmarks/README.md (the continuous loop
+#: about 20 s, which simulate and compare of continuous scenarios need; the sampled loop with
+#: the sensor chain about 15 s; all of the study about 45 s): what the first-run notice says.
+_COMPILE_S = {"reproduce": 45, "experiment": 15, "simulate": 20, "compare": 20}
 
 
 class SuggestingParser(argparse.ArgumentParser):

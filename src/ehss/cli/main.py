@@ -108,11 +108,12 @@ def _derivative(text: str):
 
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
+    from ehss.cli import tools
     from ehss.simulation.result import FORMATS
     from ehss.studies.paper import CONTROLLERS
     from ehss.studies.reproduce import DERIVATIVE_MODES, INITIAL_MODES
 
-    p = argparse.ArgumentParser(
+    p = tools.SuggestingParser(
         prog="ehss",
         description="Electro-hydraulic servo systems: simulate scenarios, compare controllers "
                     "and reproduce the paper's simulation study (ESMO-based OCNCS).",
@@ -196,6 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ehss.cli import study
 
     study.register(sub)
+    tools.register(sub)  # validate, cache; --json, --seed, --threads (ehss.cli.tools)
     return p
 
 
@@ -254,6 +256,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     data = run_experiment_study(out, controllers=args.controllers, duration=args.duration,
                                 window=window, figures=not args.no_figures, seeds=args.seeds,
+                                seed=getattr(args, "seed", None) or 0,
                                 sensitivity=args.sensitivity != "none",
                                 sensitivity_seeds=max(1, args.seeds // 2))
     txn.commit()
@@ -530,13 +533,13 @@ def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
             files += save_figure(figure_estimates(res, label or "run"), out / stem,
                                  ("png", "svg"))
     if len(ok) > 1:
-        files += save_figure(figure_comparison(ok, window), out / "tracking_errors",
+        files += save_figure(figure_comparison(ok, window), out / "tracking-errors",
                              ("png", "svg"))
     return files
 
 
 def _overrides(args) -> dict:
-    return {"duration": args.duration, "dt": args.dt}
+    return {"duration": args.duration, "dt": args.dt, "seed": getattr(args, "seed", None)}
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

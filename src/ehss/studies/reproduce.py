@@ -53,6 +53,7 @@ from ehss.signals import Signal, Sine
 from ehss.simulation import InitialState, Scenario, SimSettings
 from ehss.simulation.result import FORMATS, csv_sidecar
 from ehss.studies import sensitivity as sens
+from ehss.studies import warmup
 from ehss.studies.paper import (
     CONTROLLER_TYPES,
     CONTROLLERS,
@@ -405,7 +406,20 @@ class Reproduction:
 
 
 def _slug(name: str) -> str:
+    """The stem of a controller's saved run under ``runs/``."""
     return name.lower().replace("-", "_")
+
+
+def figure_stem(number: int, what: str) -> str:
+    """The one naming style of every figure file: ``fig<number>_<what>``, lower case, words
+    joined by hyphens (``fig5_esmo-rabc``, ``fig7_esmo-estimates``), as the experimental
+    study's ``fig11_esmo-rabc``."""
+    return f"fig{number}_{what.lower().replace('_', '-').replace(' ', '-')}"
+
+
+#: The stem of the overlay of every controller's tracking error (no figure number in the
+#: paper; hyphens as in :func:`figure_stem`).
+COMPARISON_STEM = "tracking-errors"
 
 
 def reproduce(
@@ -422,7 +436,8 @@ def reproduce(
     """Run the study, score it against Tables 2-3 and write every output file into ``out``.
 
     Writes ``results.json``, ``table2.csv``, ``table3.csv``, ``runs/<controller>.<format>``,
-    the figures ``fig3_bc`` ... ``fig7_esmo_estimates`` (PNG and SVG), the sensitivity tables
+    the figures ``fig3_bc`` ... ``fig6_esmo-ocncs``, ``fig7_esmo-estimates`` and
+    ``tracking-errors`` (PNG and SVG; :func:`figure_stem`), the sensitivity tables
     (``sensitivity.csv``) and ``report.html`` / ``report.md``. Runs that stop early are kept
     (partial results) and reported; use :attr:`Reproduction.failed` to see which.
 
@@ -451,6 +466,31 @@ def reproduce(
     runs: dict[str, Run] = {}
     metrics: dict[str, dict | None] = {}
     rep = Reproduction(settings, runs, metrics, window, command=command)
+    # a cold cache: a second process compiles what only the sensitivity study runs
+    second = warmup.start() if sensitivity != "none" else None
+    try:
+        _main_runs(settings, out, rep, say, txn)
+    except BaseException:
+        if second is not None:
+            second.kill()
+        raise
+    rep.timings["simulation"] = time.perf_counter() - t_start
+
+    if sensitivity != "none":
+        t0 = time.perf_counter()
+        warmup.wait(second)
+        rep.sensitivity = sens.run_sensitivity(
+            settings, level=sensitivity, main=rep, progress=say,
+            store=None if txn is None else RunStore(txn))
+        rep.timings["sensitivity"] = time.perf_counter() - t0
+        rep.files += rep.sensitivity.write(out)
+    return _finish(rep, out, t_start, figures=figures, report=report, say=say)
+
+
+def _main_runs(settings: ReproduceSettings, out: Path, rep: Reproduction, say, txn) -> None:
+    """The study's four runs, each saved before it is scored (or loaded back from the
+    unfinished run ``txn`` resumes)."""
+    runs, metrics, window = rep.runs, rep.metrics, rep.window
     n = len(settings.controllers)
     for i, name in enumerate(settings.controllers, 1):
         path = out / "runs" / f"{_slug(name)}.{settings.result_format}"
@@ -476,16 +516,11 @@ def reproduce(
         pe = f"PE = {m['pe']:.4g} m" if m is not None else "no metrics"
         state = "ok" if run.ok else f"FAILED: {run.error}"
         say(f"[{i}/{n}] {name}: {state} in {run.wall_s:.2f} s, {pe}")
-    rep.timings["simulation"] = time.perf_counter() - t_start
 
-    if sensitivity != "none":
-        t0 = time.perf_counter()
-        rep.sensitivity = sens.run_sensitivity(
-            settings, level=sensitivity, main=rep, progress=say,
-            store=None if txn is None else RunStore(txn))
-        rep.timings["sensitivity"] = time.perf_counter() - t0
-        rep.files += rep.sensitivity.write(out)
 
+def _finish(rep: Reproduction, out: Path, t_start: float, *, figures: bool, report: bool,
+            say) -> Reproduction:
+    """Tables, figures, results.json and the report of a study that has run."""
     rep.files += write_tables(rep, out)
     if figures:
         t0 = time.perf_counter()
@@ -545,17 +580,17 @@ def make_figures(rep: Reproduction, out: Path) -> dict[str, list[Path]]:
         num = FIGURE_NUMBERS[name]
         fig = figure_tracking(run.result, name, rep.window, figure_number=num,
                               paper_pe=PAPER_TABLES[name]["pe"])
-        figs[f"fig{num}"] = _save(fig, out / f"fig{num}_{_slug(name)}")
+        figs[f"fig{num}"] = _save(fig, out / figure_stem(num, name))
     est = rep.runs.get("ESMO-OCNCS")
     if est is not None and est.result is not None and len(est.result) >= 2:
         fig = figure_estimates(est.result, "ESMO-OCNCS", figure_number=7)
-        figs["fig7"] = _save(fig, out / "fig7_esmo_estimates")
+        figs["fig7"] = _save(fig, out / figure_stem(7, "esmo-estimates"))
     if len(results) > 1:
         count = "four" if len(results) == 4 else str(len(results))
         fig = figure_comparison(results, rep.window,
                                 {n: PAPER_TABLES[n]["pe"] for n in results},
                                 title=f"Tracking error magnitude of the {count} controllers")
-        figs["comparison"] = _save(fig, out / "tracking_errors")
+        figs["comparison"] = _save(fig, out / COMPARISON_STEM)
     return figs
 
 

@@ -101,6 +101,8 @@ __all__ = [
     "adc_quantise",
     "adc_step",
     "adc_voltage",
+    "code_to_current",
+    "code_to_physical",
     "current_status",
     "current_to_physical",
     "current_to_voltage",
@@ -112,6 +114,7 @@ __all__ = [
     "physical_to_current",
     "sense",
     "sense_packed",
+    "transmit",
     "valve_current_to_voltage",
     "voltage_to_current",
     "voltage_to_valve_current",
@@ -292,6 +295,41 @@ def current_status(i_mA):
 
 # ----------------------------------------------------------------------------- full paths
 @njit(cache=True)
+def transmit(
+    value, lo, hi, gain_err, offset_err, noise_std, noise_sample, adc_vmin, adc_vmax, adc_bits
+):
+    """The bench side of one sample: physical value [SI] -> (A/D code, status, loop current
+    [mA]), the raw reading a driver or the bench datagram (:mod:`ehss.realtime.protocol`)
+    carries. :func:`sense` is this followed by :func:`code_to_physical`.
+
+    The current is computed as in :func:`sense`; a non-finite current gives code 0, status
+    ``STATUS_INVALID`` and a NaN current; a flagged current (wire break, over-range) still has
+    the code the A/D would show (a conditioner flags it, the A/D saturates).
+    """
+    span = hi - lo
+    i = physical_to_current(value * (1.0 + gain_err) + offset_err, lo, hi)
+    i += (I_SPAN_MA / span) * noise_std * noise_sample
+    if not math.isfinite(i):
+        return 0, STATUS_INVALID, math.nan
+    i = min(max(i, I_LOOP_MIN_MA), I_LOOP_MAX_MA)
+    status = current_status(i)
+    return _code(current_to_voltage(i), adc_vmin, adc_vmax, adc_bits), status, i
+
+
+@njit(cache=True)
+def code_to_current(code, adc_vmin, adc_vmax, adc_bits):
+    """The loop current [mA] an A/D code stands for: ``voltage_to_current(adc_voltage(k))``."""
+    return voltage_to_current(adc_voltage(code, adc_vmin, adc_vmax, adc_bits))
+
+
+@njit(cache=True)
+def code_to_physical(code, lo, hi, adc_vmin, adc_vmax, adc_bits):
+    """The reading [SI] of A/D code k with the nominal scaling: code -> V -> mA -> SI
+    (:func:`adc_voltage`, :func:`voltage_to_current`, :func:`current_to_physical`)."""
+    return current_to_physical(code_to_current(code, adc_vmin, adc_vmax, adc_bits), lo, hi)
+
+
+@njit(cache=True)
 def sense(
     value, lo, hi, gain_err, offset_err, noise_std, noise_sample, adc_vmin, adc_vmax, adc_bits
 ):
@@ -306,8 +344,9 @@ def sense(
     standard deviation ``sigma`` [SI] and the standard normal sample ``n``. The current is
     flagged by :func:`current_status`; if flagged the reading is NaN (not scaled) and the
     status is returned for the caller to act on. Otherwise the current is conditioned to volts
-    (:func:`current_to_voltage`), quantised by the A/D (:func:`adc_quantise`) and converted back
-    with the nominal scaling (:func:`voltage_to_current`, :func:`current_to_physical`).
+    (:func:`current_to_voltage`), quantised by the A/D and converted back with the nominal
+    scaling: :func:`transmit` then :func:`code_to_physical`, the two halves a bench and a
+    real-time loop run on either side of a datagram.
 
     Returns
     -------
@@ -316,17 +355,11 @@ def sense(
     status : int
         ``STATUS_OK``, ``STATUS_WIRE_BREAK``, ``STATUS_OVER_RANGE`` or ``STATUS_INVALID``.
     """
-    span = hi - lo
-    i = physical_to_current(value * (1.0 + gain_err) + offset_err, lo, hi)
-    i += (I_SPAN_MA / span) * noise_std * noise_sample
-    if not math.isfinite(i):
-        return math.nan, STATUS_INVALID
-    i = min(max(i, I_LOOP_MIN_MA), I_LOOP_MAX_MA)
-    status = current_status(i)
+    code, status, _ = transmit(value, lo, hi, gain_err, offset_err, noise_std, noise_sample,
+                               adc_vmin, adc_vmax, adc_bits)
     if status != STATUS_OK:
         return math.nan, status
-    v = adc_quantise(current_to_voltage(i), adc_vmin, adc_vmax, adc_bits)
-    return current_to_physical(voltage_to_current(v), lo, hi), status
+    return code_to_physical(code, lo, hi, adc_vmin, adc_vmax, adc_bits), status
 
 
 @njit(cache=True)

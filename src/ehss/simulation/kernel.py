@@ -51,7 +51,7 @@ from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST, INJ
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv, plant_deriv_call
 from ehss.plant.rng import rng_normal_at
-from ehss.plant.signal_chain import actuate, sense
+from ehss.plant.signal_chain import actuate, code_to_current, code_to_physical, sense, transmit
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
@@ -156,16 +156,7 @@ def sample_sensors(X, P, I, mem, stats, n_sample):
     """Take the sampled readings of x1 and p_L = p1 - p2 through the bench sensor chain
     (:func:`ehss.plant.signal_chain.sense`) into mem[M_Y1], mem[M_Y3]. A flagged reading (wire
     break, over-range) is not scaled: the last good value is kept and the fault counted."""
-    x1 = X[L.X_X1]
-    if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
-        p1 = X[L.X_P1]
-        p2 = X[L.X_P2]
-    else:  # the load-pressure model has no chamber pressures: split p_L symmetrically
-        p1 = 0.5 * (P[L.P_PS] + X[L.X_X3])
-        p2 = 0.5 * (P[L.P_PS] - X[L.X_X3])
-    n1 = rng_normal_at(np.uint64(I[L.I_KEY_X]), np.uint64(n_sample))
-    n2 = rng_normal_at(np.uint64(I[L.I_KEY_P1]), np.uint64(n_sample))
-    n3 = rng_normal_at(np.uint64(I[L.I_KEY_P2]), np.uint64(n_sample))
+    x1, p1, p2, n1, n2, n3 = sensor_inputs(X, P, I, n_sample)
     r1, s1 = _sense(x1, P, L.P_SENS_X, n1)
     r2, s2 = _sense(p1, P, L.P_SENS_P1, n2)
     r3, s3 = _sense(p2, P, L.P_SENS_P2, n3)
@@ -184,6 +175,58 @@ def sample_sensors(X, P, I, mem, stats, n_sample):
         stats[L.S_NFAULT] += 1.0
     else:
         stats[L.S_NFAULT] += 1.0
+
+
+@inline_law
+def sensor_inputs(X, P, I, n_sample):
+    """What the three transmitters see at sample ``n_sample``: (x1, p1, p2) and their noise
+    samples (the load-pressure model has no chamber pressures: p_L is split symmetrically)."""
+    x1 = X[L.X_X1]
+    if I[L.I_PLANT] == L.PLANT_TWO_CHAMBER:
+        p1 = X[L.X_P1]
+        p2 = X[L.X_P2]
+    else:
+        p1 = 0.5 * (P[L.P_PS] + X[L.X_X3])
+        p2 = 0.5 * (P[L.P_PS] - X[L.X_X3])
+    n1 = rng_normal_at(np.uint64(I[L.I_KEY_X]), np.uint64(n_sample))
+    n2 = rng_normal_at(np.uint64(I[L.I_KEY_P1]), np.uint64(n_sample))
+    n3 = rng_normal_at(np.uint64(I[L.I_KEY_P2]), np.uint64(n_sample))
+    return x1, p1, p2, n1, n2, n3
+
+
+@law
+def transmit_sensors(X, P, I, n_sample, out):
+    """The raw side of :func:`sample_sensors` (what a bench puts on the wire): for the
+    displacement, p1 and p2 transmitters in turn, out[3 c] = A/D code, out[3 c + 1] = loop
+    status, out[3 c + 2] = loop current [mA] (:func:`ehss.plant.signal_chain.transmit`), the
+    same inputs and noise samples as :func:`sample_sensors` at sample ``n_sample``."""
+    x1, p1, p2, n1, n2, n3 = sensor_inputs(X, P, I, n_sample)
+    for c in range(3):
+        v = x1 if c == 0 else (p1 if c == 1 else p2)
+        n = n1 if c == 0 else (n2 if c == 1 else n3)
+        o = L.P_SENS_X if c == 0 else (L.P_SENS_P1 if c == 1 else L.P_SENS_P2)
+        code, st, cur = transmit(v, P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], n, P[o + 5],
+                                 P[o + 6], P[o + 7])
+        out[3 * c] = code
+        out[3 * c + 1] = st
+        out[3 * c + 2] = cur
+
+
+@law
+def readings_from_codes(codes, P, out):
+    """The real-time side: A/D codes of the displacement, p1 and p2 transmitters (codes[0..2])
+    -> out[0] = x1 [m], out[1] = p_L = p1 - p2 [Pa] with the nominal scaling
+    (:func:`ehss.plant.signal_chain.code_to_physical`), out[2..4] = the loop currents [mA] the
+    codes stand for. Bit-identical to the readings :func:`sample_sensors` takes."""
+    for c in range(3):
+        o = L.P_SENS_X if c == 0 else (L.P_SENS_P1 if c == 1 else L.P_SENS_P2)
+        out[2 + c] = code_to_current(codes[c], P[o + 5], P[o + 6], P[o + 7])
+    ox = L.P_SENS_X
+    out[0] = code_to_physical(codes[0], P[ox], P[ox + 1], P[ox + 5], P[ox + 6], P[ox + 7])
+    o1 = L.P_SENS_P1
+    o2 = L.P_SENS_P2
+    out[1] = (code_to_physical(codes[1], P[o1], P[o1 + 1], P[o1 + 5], P[o1 + 6], P[o1 + 7])
+              - code_to_physical(codes[2], P[o2], P[o2 + 1], P[o2 + 5], P[o2 + 6], P[o2 + 7]))
 
 
 @inline_law
@@ -308,6 +351,43 @@ def advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
     _eval_signals_pair_call(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh,
                             sv1)
     plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
+
+
+@law
+def bench_advance(S, t0, k0, m, delay, X, Qold, uold, Qnew, unew, P, I, W):
+    """A simulated bench's plant between two sample instants, as the sampled loop of
+    :func:`run_template` integrates it: ``m`` RK4 steps of P[P_DT] from global step ``k0``
+    (time t0 + k0 dt), the held command (Qold [m^3/s], uold [V]) for the first ``delay``
+    steps and (Qnew, unew) after them; the signals carried over in W[WS.sv0] (at step 0 the
+    caller evaluates them at t0). Returns 0, or ST_NONFINITE / ST_LIMIT when the plant state
+    became non-finite or left its limits (the bench keeps integrating; it reports it)."""
+    dt = P[L.P_DT]
+    sv0 = W[WS.sv0]
+    svh = W[WS.svh]
+    sv1 = W[WS.sv1]
+    k1 = W[WS.k1]
+    k2 = W[WS.k2]
+    k3 = W[WS.k3]
+    k4 = W[WS.k4]
+    Xt = W[WS.xt]
+    Qh = Qold
+    uh = uold
+    for j in range(m):
+        if j == delay:
+            Qh = Qnew
+            uh = unew
+        t = t0 + (k0 + j) * dt
+        plant_deriv_call(X, Qh, uh, sv0, P, I, k1)
+        advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
+        for i in range(L.NSV):
+            sv0[i] = sv1[i]
+    for i in range(X_OBS):
+        if not math.isfinite(X[i]):
+            return L.ST_NONFINITE
+    if beyond_limits(X[L.X_X1], X[L.X_X2], X[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
+                     P[L.P_X3LIM]):
+        return L.ST_LIMIT
+    return L.ST_OK
 
 
 @law

@@ -1,0 +1,169 @@
+"""The bench datagrams: one fixed-format binary datagram per tick each way (UDP).
+
+This module is the one place the wire format is defined; ``ehss rt run`` (the target) and
+``ehss bench serve`` (the simulated bench) both use it. All fields are little-endian, packed
+(no padding); the last four bytes of each datagram are the CRC-32 (``zlib.crc32``, the
+IEEE 802.3 polynomial) of every byte before them.
+
+Request, target -> bench (:data:`REQUEST`, 44 bytes)
+----------------------------------------------------
+
+====== ==== ======== ===============================================================
+offset size type     field
+====== ==== ======== ===============================================================
+0      4    4s       magic ``b"EHSq"``
+4      2    uint16   protocol version (:data:`VERSION`)
+6      2    uint16   flags: ``Q_ADVANCE`` 1 (apply the command, advance one tick, reply
+                     with the readings of the next tick), ``Q_RESET`` 2 (restart the
+                     simulated plant at t0), ``Q_SAFE`` 4 (the target is not in RUN: the
+                     command is the safe 0 V)
+8      4    uint32   seq: the tick k this command belongs to (a sample request without
+                     ``Q_ADVANCE`` asks for the readings of tick k)
+12     8    int64    target time at sending [ns, ``time.monotonic_ns``]
+20     4    uint32   D/A code of the command (the 12-bit ACL-6126 convention of
+                     :mod:`ehss.plant.signal_chain`; used when the bench has a D/A)
+24     8    float64  the command u [V] (used by a bench without a D/A)
+32     8    float64  the commanded load flow Q_L [m^3/s] (a flow-input plant)
+40     4    uint32   CRC-32 of bytes 0..39
+====== ==== ======== ===============================================================
+
+Reply, bench -> target (:data:`REPLY`, 72 bytes)
+------------------------------------------------
+
+====== ==== ======== ===============================================================
+offset size type     field
+====== ==== ======== ===============================================================
+0      4    4s       magic ``b"EHSr"``
+4      2    uint16   protocol version
+6      2    uint16   flags: ``R_SIMULATED`` 1 (the truth fields hold the simulated plant's
+                     state), ``R_IDEAL`` 2 (no sensor chain: the readings are the float
+                     fields, the codes are 0), ``R_PLANT_LIMIT`` 4, ``R_PLANT_NONFINITE`` 8,
+                     ``R_RESYNC`` 16 (the bench held the command over ticks whose requests
+                     it never received)
+8      4    uint32   seq: the tick whose readings these are
+12     8    int64    the request's target time, echoed [ns] (round-trip measurement)
+20     8    int64    bench time at sending [ns, the bench's monotonic clock]
+28     12   3 uint32 raw A/D codes: displacement, chamber pressure p1, chamber pressure p2
+40     3    3 uint8  loop status of each transmitter (NE43, from the conditioner: 0 ok,
+                     1 wire break < 3.6 mA, 2 over-range > 21 mA, 3 invalid)
+43     1    uint8    reserved (0)
+44     24   3 f64    x1 [m], x2 [m/s], x3 = p_L [Pa]: the simulated plant's true state
+                     (diagnostics; the law never reads them), or with ``R_IDEAL`` the
+                     ideal readings x1 and p_L
+68     4    uint32   CRC-32 of bytes 0..67
+====== ==== ======== ===============================================================
+
+The raw codes are turned into SI on the target with the bench's own scaling,
+code -> V -> mA -> SI (:func:`ehss.simulation.kernel.readings_from_codes`, built on
+:mod:`ehss.plant.signal_chain`).
+
+Decoding never raises: :func:`decode_request` and :func:`decode_reply` return an error code
+(:data:`E_OK`, ``E_SIZE``, ``E_MAGIC``, ``E_VERSION``, ``E_CRC``, ``E_FIELD``) and, only with
+``E_OK``, the fields; a datagram that is not ``E_OK`` is counted as a link error and never
+reaches the law.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+
+VERSION = 1
+MAGIC_REQUEST = b"EHSq"
+MAGIC_REPLY = b"EHSr"
+
+Q_ADVANCE, Q_RESET, Q_SAFE = 1, 2, 4
+R_SIMULATED, R_IDEAL, R_PLANT_LIMIT, R_PLANT_NONFINITE, R_RESYNC = 1, 2, 4, 8, 16
+_Q_KNOWN = Q_ADVANCE | Q_RESET | Q_SAFE
+_R_KNOWN = R_SIMULATED | R_IDEAL | R_PLANT_LIMIT | R_PLANT_NONFINITE | R_RESYNC
+
+E_OK, E_SIZE, E_MAGIC, E_VERSION, E_CRC, E_FIELD = range(6)
+ERROR_NAMES = ("ok", "size", "magic", "version", "crc", "field")
+
+_REQ_BODY = struct.Struct("<4sHHIqIdd")
+_REP_BODY = struct.Struct("<4sHHIqq3I3BBddd")
+_CRC = struct.Struct("<I")
+REQUEST_SIZE = _REQ_BODY.size + 4
+REPLY_SIZE = _REP_BODY.size + 4
+MAX_DATAGRAM = 512  # receive buffers are this large: longer datagrams are E_SIZE
+U32 = 0xFFFFFFFF
+
+
+def encode_request(buf: bytearray, seq: int, flags: int, host_ns: int, u_code: int,
+                   u: float, q: float) -> int:
+    """Pack a request into ``buf`` (at least :data:`REQUEST_SIZE` bytes); returns its size."""
+    _REQ_BODY.pack_into(buf, 0, MAGIC_REQUEST, VERSION, flags, seq & U32, host_ns, u_code & U32,
+                        u, q)
+    _CRC.pack_into(buf, _REQ_BODY.size, zlib.crc32(memoryview(buf)[:_REQ_BODY.size]))
+    return REQUEST_SIZE
+
+
+def encode_reply(buf: bytearray, seq: int, flags: int, echo_ns: int, bench_ns: int,
+                 c0: int, c1: int, c2: int, s0: int, s1: int, s2: int,
+                 x1: float, x2: float, x3: float) -> int:
+    """Pack a reply into ``buf`` (at least :data:`REPLY_SIZE` bytes); returns its size."""
+    _REP_BODY.pack_into(buf, 0, MAGIC_REPLY, VERSION, flags, seq & U32, echo_ns, bench_ns,
+                        c0 & U32, c1 & U32, c2 & U32, s0, s1, s2, 0, x1, x2, x3)
+    _CRC.pack_into(buf, _REP_BODY.size, zlib.crc32(memoryview(buf)[:_REP_BODY.size]))
+    return REPLY_SIZE
+
+
+def _check(buf, n: int, size: int, body: struct.Struct, magic: bytes) -> int:
+    if n != size or len(buf) < size:
+        return E_SIZE
+    if bytes(buf[0:4]) != magic:
+        return E_MAGIC
+    (version,) = struct.unpack_from("<H", buf, 4)
+    if version != VERSION:
+        return E_VERSION
+    (crc,) = _CRC.unpack_from(buf, body.size)
+    if crc != zlib.crc32(memoryview(buf)[:body.size]):
+        return E_CRC
+    return E_OK
+
+
+def decode_request(buf, n: int):
+    """``(error, fields)``: fields = (seq, flags, host_ns, u_code, u, q) when error is E_OK,
+    else None. Never raises."""
+    try:
+        err = _check(buf, n, REQUEST_SIZE, _REQ_BODY, MAGIC_REQUEST)
+        if err:
+            return err, None
+        _, _, flags, seq, host_ns, code, u, q = _REQ_BODY.unpack_from(buf, 0)
+        if flags & ~_Q_KNOWN:
+            return E_FIELD, None
+        return E_OK, (seq, flags, host_ns, code, u, q)
+    except Exception:  # noqa: BLE001 (a decoder of untrusted bytes must not raise)
+        return E_SIZE, None
+
+
+def decode_reply(buf, n: int):
+    """``(error, fields)``: fields = (seq, flags, echo_ns, bench_ns, c0, c1, c2, s0, s1, s2,
+    x1, x2, x3) when error is E_OK, else None. Never raises. A status byte above 3 or an
+    unknown flag is E_FIELD; the codes' range and the floats' finiteness are the safety
+    layer's to judge (a NaN here is a fault, not a garbled datagram)."""
+    try:
+        err = _check(buf, n, REPLY_SIZE, _REP_BODY, MAGIC_REPLY)
+        if err:
+            return err, None
+        f = _REP_BODY.unpack_from(buf, 0)
+        flags = f[2]
+        if flags & ~_R_KNOWN or f[9] > 3 or f[10] > 3 or f[11] > 3 or f[12] != 0:
+            return E_FIELD, None
+        return E_OK, (f[3], flags, f[4], f[5], f[6], f[7], f[8], f[9], f[10], f[11],
+                      f[13], f[14], f[15])
+    except Exception:  # noqa: BLE001
+        return E_SIZE, None
+
+
+def finite3(a: float, b: float, c: float) -> bool:
+    return math.isfinite(a) and math.isfinite(b) and math.isfinite(c)
+
+
+__all__ = [
+    "E_CRC", "E_FIELD", "E_MAGIC", "E_OK", "E_SIZE", "E_VERSION", "ERROR_NAMES",
+    "MAX_DATAGRAM", "Q_ADVANCE", "Q_RESET", "Q_SAFE", "R_IDEAL", "R_PLANT_LIMIT",
+    "R_PLANT_NONFINITE", "R_RESYNC", "R_SIMULATED", "REPLY_SIZE", "REQUEST_SIZE", "VERSION",
+    "decode_reply", "decode_request", "encode_reply", "encode_request",
+]

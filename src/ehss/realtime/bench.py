@@ -1,0 +1,215 @@
+"""The simulated bench behind the datagrams (``ehss bench serve``).
+
+:class:`BenchCore` is a scenario's plant (any model: load-pressure or two-chamber, spool,
+friction, end stops) with its sensor chain and D/A, answering one request datagram
+(:mod:`ehss.realtime.protocol`) with one reply. Between two ticks it integrates the plant with
+the simulator's own plant step (:func:`ehss.simulation.kernel.bench_advance`: m = T_s/dt calls
+of :func:`~ehss.simulation.kernel.advance_plant`, the command switching after the computation
+delay as in sampled mode), and it reads the transmitters as raw A/D codes and loop statuses
+with the simulator's own sensor model (:func:`~ehss.simulation.kernel.transmit_sensors`, the
+same noise samples), so a target running the scenario's controller against it reproduces
+``ehss.simulate`` sample for sample.
+
+Lock-step rules: a request ``seq = k`` with ``Q_ADVANCE`` carries the command of tick k; the
+bench, at tick k, applies it, advances one period and replies with the readings of tick k+1.
+A request for a later tick (its predecessors were lost) first advances the missing periods
+under the held command (a valve holds its last command) and flags the reply ``R_RESYNC``; a
+request for an earlier tick (a duplicate, a reordered datagram) is ignored. A request without
+``Q_ADVANCE`` is answered with the current readings.
+
+:class:`BenchServer` serves a core over UDP (loopback by default). Faults can be injected for
+tests and commissioning rehearsals (:class:`Injection`): a transmitter wire break, a NaN
+reading (an ideal-sensor bench), a stall (no more replies).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ehss import _layout as L
+from ehss.plant.signal_chain import dac_voltage
+from ehss.realtime import protocol as pr
+from ehss.signals import eval_signals
+from ehss.simulation.kernel import WS, bench_advance, transmit_sensors, workspace
+from ehss.simulation.scenario import Scenario
+
+DEFAULT_PORT = 47010
+
+
+@dataclass(frozen=True)
+class Injection:
+    """A fault the bench injects from tick ``tick`` on: ``'wire_break'`` (the loop current of
+    ``channel`` 0/1/2 drops to 0 mA), ``'nan'`` (the float readings become NaN), ``'stall'``
+    (the bench stops answering)."""
+
+    kind: str
+    tick: int
+    channel: int = 0
+
+    @classmethod
+    def parse(cls, text: str) -> Injection:
+        """``KIND@TICK`` or ``KIND@TICK:CHANNEL``, e.g. ``wire_break@200:0``."""
+        kind, _, rest = text.partition("@")
+        tick, _, ch = rest.partition(":")
+        if kind not in ("wire_break", "nan", "stall") or not tick.isdigit():
+            raise ValueError(f"--inject must be KIND@TICK[:CHANNEL] with KIND one of "
+                             f"wire_break, nan, stall; got {text!r}")
+        return cls(kind, int(tick), int(ch) if ch.isdigit() else 0)
+
+
+class BenchCore:
+    """A scenario's plant as a datagram-answering bench (see the module docstring)."""
+
+    def __init__(self, scenario: Scenario, injections: tuple[Injection, ...] = ()):
+        if scenario.sim.mode != "sampled":
+            from ehss.errors import ParameterError
+
+            raise ParameterError("a bench runs the sampled scenario: use sim.mode='sampled' "
+                                 "with sim.Ts", field="sim.mode", value=scenario.sim.mode)
+        self.scenario = scenario
+        P, I, S, X = scenario.pack()
+        self.P, self.I, self.S, self._X0 = P, I, S, X.copy()
+        self.m = int(I[L.I_M])
+        self.delay = int(I[L.I_DELAY])
+        self.t0 = float(scenario.sim.t0)
+        self.sensors = int(I[L.I_SENSORS]) == 1
+        self.actuator = int(I[L.I_ACTUATOR]) == 1
+        o = L.P_ACT
+        self._dac = (float(P[o]), float(P[o + 1]), float(P[o + 2]))
+        self.injections = tuple(injections)
+        self.W = workspace()
+        self.raw = np.zeros(9)
+        self.tx = bytearray(pr.MAX_DATAGRAM)
+        self.ignored = 0
+        self.resyncs = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.X = self._X0.copy()
+        self.tick = 0
+        self.Qh = 0.0
+        self.uh = 0.0
+        self.status = L.ST_OK
+        self.W[:] = 0.0
+        eval_signals(self.S, self.t0, self.W[WS.sv0], self.W[WS.tmp])
+
+    def _advance(self, q: float, u: float) -> None:
+        st = bench_advance(self.S, self.t0, self.tick * self.m, self.m, self.delay, self.X,
+                           self.Qh, self.uh, q, u, self.P, self.I, self.W)
+        if st != L.ST_OK:
+            self.status = st
+        self.Qh, self.uh = q, u
+        self.tick += 1
+
+    def handle(self, data, n: int, now_ns: int) -> int:
+        """Answer the request in ``data[:n]``; returns the reply's size in :attr:`tx`, or 0
+        (no reply: a bad, stale or duplicate request, or a stalled bench)."""
+        err, f = pr.decode_request(data, n)
+        if err:
+            self.ignored += 1
+            return 0
+        seq, flags, host_ns, code, u, q = f
+        if flags & pr.Q_RESET:
+            self.reset()
+        resync = False
+        if flags & pr.Q_ADVANCE:
+            if seq < self.tick:
+                self.ignored += 1
+                return 0
+            while seq > self.tick:  # requests lost: the valve held its last command
+                self._advance(self.Qh, self.uh)
+                resync = True
+                self.resyncs += 1
+            if self.actuator:
+                u = float(dac_voltage(code, *self._dac))
+            self._advance(q, u)
+        return self.reply(host_ns, now_ns, resync)
+
+    def reply(self, echo_ns: int, now_ns: int, resync: bool = False) -> int:
+        X = self.X
+        x1, x2, x3 = float(X[L.X_X1]), float(X[L.X_X2]), float(X[L.X_X3])
+        flags = pr.R_SIMULATED | (pr.R_RESYNC if resync else 0)
+        if self.status == L.ST_LIMIT:
+            flags |= pr.R_PLANT_LIMIT
+        elif self.status == L.ST_NONFINITE:
+            flags |= pr.R_PLANT_NONFINITE
+        r = self.raw
+        if self.sensors:
+            transmit_sensors(X, self.P, self.I, self.tick, r)
+            c = [int(r[0]), int(r[3]), int(r[6])]
+            s = [int(r[1]), int(r[4]), int(r[7])]
+        else:
+            flags |= pr.R_IDEAL
+            c = [0, 0, 0]
+            s = [0, 0, 0]
+        for inj in self.injections:
+            if self.tick >= inj.tick:
+                if inj.kind == "stall":
+                    return 0
+                if inj.kind == "wire_break":
+                    c[inj.channel] = 0
+                    s[inj.channel] = 1
+                elif inj.kind == "nan":
+                    x1 = x3 = math.nan
+        return pr.encode_reply(self.tx, self.tick, flags, echo_ns, now_ns, c[0], c[1], c[2],
+                               s[0], s[1], s[2], x1, x2, x3)
+
+
+class BenchServer:
+    """Serve a :class:`BenchCore` over UDP on ``host:port`` (``port=0``: any free port, see
+    :attr:`port`) until :meth:`stop` or ``idle_timeout`` seconds without a request."""
+
+    def __init__(self, core: BenchCore, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+                 idle_timeout: float | None = None):
+        self.core = core
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port))
+        self.port = self.sock.getsockname()[1]
+        self.idle_timeout = idle_timeout
+        self._stop = threading.Event()
+        self.requests = 0
+
+    def serve(self) -> None:
+        rx = bytearray(pr.MAX_DATAGRAM)
+        core = self.core
+        sock = self.sock
+        sock.settimeout(0.05)
+        last = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                try:
+                    n, addr = sock.recvfrom_into(rx)
+                except TimeoutError:
+                    if self.idle_timeout is not None and time.monotonic() - last > \
+                            self.idle_timeout:
+                        return
+                    continue
+                except OSError:
+                    continue
+                last = time.monotonic()
+                self.requests += 1
+                size = core.handle(rx, n, time.monotonic_ns())
+                if size:
+                    try:
+                        sock.sendto(memoryview(core.tx)[:size], addr)
+                    except OSError:
+                        pass
+        finally:
+            sock.close()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def start_thread(self) -> threading.Thread:
+        th = threading.Thread(target=self.serve, name="ehss-bench", daemon=True)
+        th.start()
+        return th
+
+
+__all__ = ["DEFAULT_PORT", "BenchCore", "BenchServer", "Injection"]

@@ -1,0 +1,206 @@
+"""I/O backends of the real-time target, and a fault-injecting link for tests.
+
+A backend gives the loop, per tick, the raw readings of the three transmitters and takes the
+command. The loop calls :meth:`send` (the command of tick k, or 0 V when not in RUN) and
+:meth:`poll` (wait until a deadline for the readings of tick k); the readings land in
+preallocated arrays: :attr:`codes` (A/D codes, float64[3]), :attr:`status` (loop status
+from the conditioner, int), :attr:`truth` (x1, x2, x3 of a simulated bench, or the ideal
+readings when :attr:`ideal`), :attr:`flags`.
+
+* :class:`UdpBackend`: the simulated bench of ``ehss bench serve`` over UDP.
+* :class:`MockBackend`: a :class:`~ehss.realtime.bench.BenchCore` in the same process, reached
+  through the same datagrams (encoded, optionally mangled by a :class:`LinkFaults`, decoded):
+  deterministic, for tests and rehearsals.
+* the Comedi backend for the paper's boards lives in :mod:`ehss.realtime.comedi`.
+
+Link errors (a datagram that does not decode, or a reply for another tick: a duplicate, a
+stale or reordered one) are counted in :attr:`errors` with the last kind in
+:attr:`last_error`; the safety layer turns them into faults.
+"""
+
+from __future__ import annotations
+
+import collections
+import socket
+import time
+
+import numpy as np
+
+from ehss.realtime import protocol as pr
+
+GOT, MISSED = 1, 0
+
+
+class DatagramBackend:
+    """What the UDP and the mock backend share: encoding, decoding, sequence checks."""
+
+    simulated = True
+
+    def __init__(self):
+        self.tx = bytearray(pr.MAX_DATAGRAM)
+        self.rx = bytearray(pr.MAX_DATAGRAM)
+        self.codes = np.zeros(3)
+        self.status = [0, 0, 0]
+        self.truth = np.zeros(3)
+        self.flags = 0
+        self.errors = 0
+        self.last_error = ""
+        self.rtt_ns = 0
+        self.sent = 0
+
+    # subclasses: _transmit(n) sends tx[:n]; _receive(timeout_s) -> n or None
+    def send(self, seq: int, flags: int, u_code: int, u: float, q: float) -> None:
+        n = pr.encode_request(self.tx, seq, flags, time.monotonic_ns(), u_code, u, q)
+        self.sent += 1
+        self._transmit(n)
+
+    def poll(self, seq: int, deadline_ns: int) -> int:
+        """Wait until ``deadline_ns`` (monotonic) for the reply of tick ``seq``."""
+        while True:
+            left = (deadline_ns - time.monotonic_ns()) * 1e-9
+            n = self._receive(left if left > 0.0 else 0.0)
+            if n is None:
+                return MISSED
+            err, f = pr.decode_reply(self.rx, n)
+            if err:
+                self.errors += 1
+                self.last_error = pr.ERROR_NAMES[err]
+                continue
+            if f[0] != seq:
+                self.errors += 1
+                self.last_error = "stale" if f[0] < seq else "future"
+                continue
+            self.flags = f[1]
+            self.rtt_ns = time.monotonic_ns() - f[2]
+            c = self.codes
+            c[0] = f[4]
+            c[1] = f[5]
+            c[2] = f[6]
+            s = self.status
+            s[0] = f[7]
+            s[1] = f[8]
+            s[2] = f[9]
+            t = self.truth
+            t[0] = f[10]
+            t[1] = f[11]
+            t[2] = f[12]
+            return GOT
+
+    def close(self) -> None:
+        pass
+
+
+class UdpBackend(DatagramBackend):
+    """The bench at ``host:port`` over UDP (``ehss bench serve``)."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 47010):
+        super().__init__()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.connect((host, port))
+        self._timeout = None
+
+    def _transmit(self, n: int) -> None:
+        try:
+            self.sock.send(memoryview(self.tx)[:n])
+        except OSError:  # e.g. ECONNREFUSED from a previous datagram: the bench is gone
+            pass
+
+    def _receive(self, timeout: float):
+        if timeout != self._timeout:
+            self.sock.settimeout(timeout if timeout > 0.0 else 0.0)
+            self._timeout = timeout
+        try:
+            return self.sock.recv_into(self.rx)
+        except (BlockingIOError, TimeoutError):
+            return None
+        except OSError:  # ECONNREFUSED: nothing listens on the bench port
+            return None
+
+    def drain(self) -> None:
+        """Drop whatever is queued (before a new run)."""
+        while self._receive(0.0) is not None:
+            pass
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class LinkFaults:
+    """Deterministic datagram mangling by tick: rules ``(direction, kind, first, last)`` with
+    direction ``'request'`` or ``'reply'`` and kind ``'drop'``, ``'duplicate'``, ``'delay'``
+    (held back one datagram), ``'reorder'`` (swapped with the next) or ``'corrupt'`` (one byte
+    flipped), applied to datagrams whose tick is in ``[first, last]``."""
+
+    def __init__(self, rules=()):
+        self.rules = tuple(rules)
+        self._held = {"request": collections.deque(), "reply": collections.deque()}
+
+    def apply(self, direction: str, data: bytes, tick: int) -> list[bytes]:
+        out = []
+        held = self._held[direction]
+        kind = None
+        for d, k, a, b in self.rules:
+            if d == direction and a <= tick <= b:
+                kind = k
+                break
+        if kind == "drop":
+            pass
+        elif kind == "duplicate":
+            out += [data, data]
+        elif kind == "corrupt":
+            buf = bytearray(data)
+            buf[len(buf) // 2] ^= 0x5A
+            out.append(bytes(buf))
+        elif kind in ("delay", "reorder"):
+            held.append(data)
+            if kind == "reorder" and len(held) > 1:
+                out += [held.pop(), held.popleft()]
+            return out
+        else:
+            out.append(data)
+        while held and kind != "delay":
+            out.append(held.popleft())
+        return out
+
+
+class MockBackend(DatagramBackend):
+    """A bench core in this process behind the datagram codec (see the module docstring);
+    ``faults`` mangles the datagrams, ``on_request(seq, flags, u_code, u, q)`` sees every
+    command written (tests check that FAULT writes 0 V)."""
+
+    def __init__(self, core, faults: LinkFaults | None = None, on_request=None):
+        super().__init__()
+        self.core = core
+        self.faults = faults
+        self.on_request = on_request
+        self._inbox = collections.deque()
+
+    def send(self, seq, flags, u_code, u, q):
+        if self.on_request is not None:
+            self.on_request(seq, flags, u_code, u, q)
+        super().send(seq, flags, u_code, u, q)
+
+    def _transmit(self, n: int) -> None:
+        data = bytes(self.tx[:n])
+        seq = int.from_bytes(data[8:12], "little")
+        reqs = self.faults.apply("request", data, seq) if self.faults else (data,)
+        for d in reqs:
+            size = self.core.handle(d, len(d), time.monotonic_ns())
+            if size:
+                rep = bytes(self.core.tx[:size])
+                tick = int.from_bytes(rep[8:12], "little")
+                for r in (self.faults.apply("reply", rep, tick) if self.faults else (rep,)):
+                    self._inbox.append(r)
+
+    def _receive(self, timeout: float):
+        if not self._inbox:
+            return None
+        d = self._inbox.popleft()
+        n = len(d)
+        if n > len(self.rx):
+            return len(self.rx) + 1  # too long: decodes as E_SIZE
+        self.rx[:n] = d
+        return n
+
+
+__all__ = ["GOT", "MISSED", "DatagramBackend", "LinkFaults", "MockBackend", "UdpBackend"]

@@ -1,0 +1,617 @@
+"""The real-time target: the scenario's compiled sampled controller in a safe 1 kHz loop.
+
+:class:`Target` runs the very :func:`ehss.simulation.kernel.control_sample` the simulator
+calls in sampled mode (the scenario's family: built-in or plug-in laws,
+:func:`ehss.simulation.family.kernels_for`) against an I/O backend
+(:mod:`ehss.realtime.links`), under the safety layer of :mod:`ehss.realtime.safety`, and logs
+every tick into a preallocated ring buffer that a writer thread drains to disk in chunks.
+
+One tick k (deadline t_k = start + k T_s)
+-----------------------------------------
+1. wait for the absolute deadline on ``time.monotonic_ns``: sleep until ``spin`` seconds
+   before it, then spin;
+2. apply what the host link queued (state requests, a parameter change): tick boundaries are
+   the only place the law's parameters change;
+3. take the readings of tick k (the reply to the command of tick k-1), waiting at most
+   ``reply_wait`` past the deadline (paced) or ``reply_timeout`` (unpaced); count link errors;
+4. in RUN: the checks (transmitter currents and status, codes in range, finite readings, the
+   stroke), the law, the command's checks (finite, |z1| against k_b);
+5. write the command (clamped and slew-limited; 0 V in any state but RUN, so a fault entered
+   in this tick writes 0 V in this tick); on a missed reply the previous command is held;
+6. log the tick (the simulator's columns, with the plant's true state when the bench is
+   simulated, and the timing).
+
+Missed-tick policy: deadlines are absolute and never shifted. A tick whose deadline has already
+passed runs at once (no sleep), so the loop catches up on the original schedule; no tick is
+skipped (a lock-step bench and the law's discrete states both count every sample). A tick
+whose work ends after the next deadline is an overrun: counted in the statistics, and in the
+safety layer's leaky counter (after the start-up grace) that trips FAULT when overruns persist.
+
+During RUN the garbage collector is frozen (``gc.freeze`` then ``gc.disable``) and every buffer
+the loop writes is allocated beforehand; SCHED_FIFO and a CPU affinity are requested when asked
+for (``rt.priority``, ``rt.cpu``) and their refusal is reported, not fatal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import json
+import math
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ehss import _layout as L
+from ehss._version import __version__
+from ehss.errors import ConfigError, EhssError, ParameterError
+from ehss.plant.signal_chain import dac_code
+from ehss.realtime import SampledController
+from ehss.realtime import protocol as pr
+from ehss.realtime.links import GOT
+from ehss.realtime.safety import (
+    C_BAD_READING,
+    CAUSES,
+    FAULT,
+    RUN,
+    STATE_NAMES,
+    STOPPED,
+    Safety,
+    SafetyLimits,
+)
+from ehss.signals import eval_signals
+from ehss.simulation.kernel import readings_from_codes, write_log
+from ehss.simulation.result import Result
+from ehss.simulation.scenario import Scenario
+from ehss.simulation.simulator import log_to_signals
+
+#: the target's own columns, after the simulator's (:data:`ehss._layout.LOG_CORE` and the
+#: scenario's terms): (name, unit)
+EXTRA_COLUMNS = (
+    ("tick", ""), ("state", ""), ("fault_cause", ""), ("reply_missed", ""),
+    ("lateness", "s"), ("compute_time", "s"), ("round_trip", "s"), ("u_cmd", "V"),
+    ("param_epoch", ""),
+)
+(E_TICK, E_STATE, E_CAUSE, E_MISSED, E_LATE, E_COMPUTE, E_RTT, E_UCMD, E_EPOCH) = range(
+    len(EXTRA_COLUMNS))
+NCOLS = L.NL + len(EXTRA_COLUMNS)
+
+
+@dataclass(frozen=True)
+class RtSettings:
+    """The ``[rt]`` table of a scenario file (all optional)."""
+
+    backend: str = "mock"
+    host: str = "127.0.0.1"
+    port: int = 47010
+    paced: bool = True
+    spin: float = 2e-4
+    reply_wait: float | None = None
+    reply_timeout: float = 0.5
+    ring_rows: int = 16384
+    chunk_rows: int = 500
+    priority: int | None = None
+    cpu: int | None = None
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+
+    FIELDS = ("backend", "host", "port", "paced", "spin", "reply_wait", "reply_timeout",
+              "ring_rows", "chunk_rows", "priority", "cpu")
+
+    @classmethod
+    def from_table(cls, table: dict | None, scenario: Scenario, **override) -> RtSettings:
+        """Settings from an ``[rt]`` table: the fields above and those of
+        :class:`~ehss.realtime.safety.SafetyLimits`; the limits default to the scenario's
+        (stroke from ``plant.limits``, k_b and the barrier policy from the controller, the
+        output range from the D/A)."""
+        table = dict(table or {})
+        table.update({k: v for k, v in override.items() if v is not None})
+        limit_fields = {f.name for f in dataclasses.fields(SafetyLimits)} - {"extra"}
+        unknown = set(table) - set(cls.FIELDS) - limit_fields
+        if unknown:
+            name = sorted(unknown)[0]
+            raise ConfigError(f"scenario.rt.{name}: unknown field; valid fields: "
+                              f"{', '.join(sorted(set(cls.FIELDS) | limit_fields))}",
+                              path=f"rt.{name}")
+        lim = default_limits(scenario)
+        lim.update({k: table.pop(k) for k in list(table) if k in limit_fields})
+        try:
+            limits = SafetyLimits(**lim)
+        except TypeError as exc:
+            raise ConfigError(f"scenario.rt: {exc}", path="rt") from None
+        s = cls(**table, limits=limits)
+        if s.backend not in ("mock", "udp", "comedi"):
+            raise ConfigError(f"scenario.rt.backend must be mock, udp or comedi, got "
+                              f"{s.backend!r}", path="rt.backend")
+        for name in ("ring_rows", "chunk_rows", "port"):
+            v = getattr(s, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0 or (name != "port"
+                                                                          and v < 1):
+                raise ConfigError(f"scenario.rt.{name} must be a positive integer, got {v!r}",
+                                  path=f"rt.{name}")
+        if s.chunk_rows * 2 > s.ring_rows:
+            raise ConfigError("scenario.rt.ring_rows must hold at least two chunks "
+                              f"(chunk_rows = {s.chunk_rows})", path="rt.ring_rows")
+        for name in ("spin", "reply_timeout"):
+            v = getattr(s, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"scenario.rt.{name} must be >= 0 s, got {v!r}",
+                                  path=f"rt.{name}")
+        return s
+
+
+def default_limits(scenario: Scenario) -> dict:
+    c = scenario.controller
+    lim = {"stroke": float(scenario.plant.limits.stroke)}
+    kb = float(getattr(c, "kb", 0.0) or 0.0)
+    lim["kb"] = kb
+    barrier = bool(getattr(c, "barrier", False))
+    lim["on_barrier"] = ("fault" if barrier and getattr(c, "on_violation", "raise") == "raise"
+                         else "record")
+    bench = scenario.bench
+    if bench is not None and getattr(bench, "actuator", None) is not None:
+        lo, hi = bench.actuator.dac_range
+        lim["u_min"], lim["u_max"] = float(min(lo, 0.0)), float(max(hi, 0.0))
+    else:
+        um = float(scenario.plant.params.u_max) if hasattr(scenario.plant, "params") else 10.0
+        lim["u_min"], lim["u_max"] = -um, um
+    return lim
+
+
+# ----------------------------------------------------------------------------- logging
+class RingLog:
+    """A preallocated ring of log rows, drained by a writer thread into ``folder/log`` as
+    chunk files ``chunk_NNNNNN.npy`` (each written to a temporary name, fsync'd, renamed), so
+    a crash or a kill loses at most the rows not yet in a chunk. Rows the writer could not
+    take in time (the ring full) are counted in :attr:`dropped`, never waited for."""
+
+    def __init__(self, rows: int, cols: int, folder: Path | None, chunk_rows: int):
+        self.buf = np.zeros((rows, cols))
+        self.rows = rows
+        self.count = 0  # rows written by the loop
+        self.flushed = 0  # rows on disk
+        self.dropped = 0
+        self.chunk_rows = chunk_rows
+        self.folder = None if folder is None else Path(folder) / "log"
+        self.chunks = 0
+        self.files: list[Path] = []
+        self._stop = threading.Event()
+        self._thread = None
+        self.kept: list[np.ndarray] = []  # without a folder: the drained rows, in memory
+        if self.folder is not None:
+            self.folder.mkdir(parents=True, exist_ok=True)
+
+    def row(self) -> np.ndarray | None:
+        """The next row to fill (None when the ring is full: that row is dropped)."""
+        if self.count - self.flushed >= self.rows:
+            self.dropped += 1
+            return None
+        return self.buf[self.count % self.rows]
+
+    def commit_row(self) -> None:
+        self.count += 1
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._work, name="ehss-rt-log", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            if self.count - self.flushed >= self.chunk_rows:
+                self._flush(self.chunk_rows)
+            else:
+                self._stop.wait(0.02)
+        while self.count > self.flushed:
+            self._flush(min(self.chunk_rows, self.count - self.flushed))
+
+    def _flush(self, n: int) -> None:
+        a = self.flushed % self.rows
+        idx = (np.arange(a, a + n)) % self.rows
+        rows = self.buf[idx].copy()
+        if self.folder is None:
+            self.kept.append(rows)
+        else:
+            path = self.folder / f"chunk_{self.chunks:06d}.npy"
+            tmp = path.with_name(f".{path.name}.tmp")
+            with open(tmp, "wb") as fh:
+                np.save(fh, rows)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+            self.files.append(path)
+        self.chunks += 1
+        self.flushed += n
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        else:
+            self._work()
+
+    def all_rows(self) -> np.ndarray:
+        if self.folder is None:
+            return np.concatenate(self.kept) if self.kept else np.zeros((0, self.buf.shape[1]))
+        return read_chunks(self.folder)
+
+
+def read_chunks(log_folder: Path) -> np.ndarray:
+    files = sorted(Path(log_folder).glob("chunk_*.npy"))
+    parts = [np.load(f) for f in files]
+    return np.concatenate(parts) if parts else np.zeros((0, NCOLS))
+
+
+def rows_to_result(rows: np.ndarray, scenario_config: dict, status="ok", message="",
+                   stats=None) -> Result:
+    """The Result of a target's log rows: the simulator's signals, names and units
+    (:func:`ehss.simulation.simulator.log_to_signals`) and the target's columns."""
+    scenario = Scenario.from_dict(scenario_config)
+    sig, units = log_to_signals(rows[:, :L.NL], scenario)
+    for i, (name, unit) in enumerate(EXTRA_COLUMNS):
+        sig[name] = np.ascontiguousarray(rows[:, L.NL + i])
+        units[name] = unit
+    return Result.from_signals(sig, config=scenario.to_dict(), seed=scenario.seed,
+                               version=__version__, units=units, status=status,
+                               message=message, stats=stats or {})
+
+
+def load_rt_log(folder: str | os.PathLike) -> Result:
+    """The Result of a target's output folder, from its chunks (also for a run that was killed:
+    everything up to the last chunk written)."""
+    folder = Path(folder)
+    try:
+        meta = json.loads((folder / "rt_meta.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise EhssError(f"{folder}: not a real-time run folder (rt_meta.json: {exc})") from None
+    rows = read_chunks(folder / "log")
+    summ = {}
+    try:
+        summ = json.loads((folder / "rt_summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        summ = {"state": "unknown (the run did not finish)"}
+    status = "ok" if summ.get("state") == "STOPPED" else "interrupted"
+    msg = "" if status == "ok" else f"target state {summ.get('state')}: {summ.get('faults')}"
+    return rows_to_result(rows, meta["scenario"], status=status, message=msg,
+                          stats={"target": {k: v for k, v in summ.items() if k != "faults"}})
+
+
+# ----------------------------------------------------------------------------- scheduling
+def request_realtime(priority: int | None, cpu: int | None) -> dict:
+    """Ask for SCHED_FIFO at ``priority`` and the affinity ``cpu``; says what was granted."""
+    out = {}
+    if priority is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+            out["sched_fifo"] = f"granted at priority {priority}"
+        except (OSError, AttributeError) as exc:
+            out["sched_fifo"] = f"refused ({exc})"
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {int(cpu)})
+            out["affinity"] = f"pinned to CPU {cpu}"
+        except (OSError, AttributeError) as exc:
+            out["affinity"] = f"refused ({exc})"
+    return out
+
+
+# ----------------------------------------------------------------------------- the target
+class Target:
+    """The scenario's sampled controller at T_s against ``backend`` (see the module
+    docstring). ``folder``: where the log chunks go (None: kept in memory)."""
+
+    def __init__(self, scenario: Scenario, settings: RtSettings, backend, folder=None):
+        self.scenario = scenario
+        self.settings = settings
+        self.backend = backend
+        self.controller = SampledController(scenario)
+        self.Ts = self.controller.Ts
+        self.Ts_ns = int(round(self.Ts * 1e9))
+        self.safety = Safety(settings.limits, self.Ts)
+        self.folder = None if folder is None else Path(folder)
+        c = self.controller
+        P, I = c.P, c.I
+        self.actuator = int(I[L.I_ACTUATOR]) == 1
+        o = L.P_ACT
+        self._dac = (float(P[o]), float(P[o + 1]), float(P[o + 2]))
+        self.delay = int(I[L.I_DELAY])
+        self.ideal = int(scenario.pack()[1][L.I_SENSORS]) == 0
+        self._top = [int(2 ** P[oo + 7]) - 1 for oo in (L.P_SENS_X, L.P_SENS_P1,
+                                                       L.P_SENS_P2)]
+        self._pending_params = None
+        self._pending_state: list[str] = []
+        self._lock = threading.Lock()
+        self.epoch = 0
+        self.param_log: list[dict] = []
+        self.realtime = {}
+        self.stats = {}
+
+    # -------------------------------------------------------------- host requests
+    def request(self, what: str) -> None:
+        """Queue a state change ('arm', 'start', 'stop', 'reset') for the next tick."""
+        with self._lock:
+            self._pending_state.append(what)
+
+    def set_parameters(self, changes: dict) -> dict:
+        """Validate a change of the law's gains (controller or observer fields), refuse any that
+        would change the structure, and queue it for the next tick boundary; returns the
+        fields changed."""
+        sc = self.scenario
+        ctrl = {k[len("controller."):]: v for k, v in changes.items()
+                if k.startswith("controller.")}
+        obs = {k[len("observer."):]: v for k, v in changes.items() if k.startswith("observer.")}
+        if len(ctrl) + len(obs) != len(changes) or not changes:
+            raise ParameterError("set-parameter takes controller.NAME or observer.NAME fields",
+                                 field="set-parameter")
+        if obs and sc.observer is None:
+            raise ParameterError("the scenario has no observer", field="observer")
+        for comp, ch, where in ((sc.controller, ctrl, "controller"), (sc.observer, obs,
+                                                                      "observer")):
+            for name, v in ch.items():
+                names = {f.name for f in dataclasses.fields(comp)}
+                if name not in names:
+                    raise ParameterError(f"{where}.{name}: no such field", field=name)
+                old = getattr(comp, name)
+                if isinstance(old, bool) or not isinstance(old, int | float) or isinstance(
+                        v, bool) or not isinstance(v, int | float):
+                    raise ParameterError(f"{where}.{name}: only numeric gains may change while "
+                                         "running, not structure", field=name)
+        new = sc.replace(
+            controller=dataclasses.replace(sc.controller, **ctrl) if ctrl else sc.controller,
+            observer=dataclasses.replace(sc.observer, **obs) if obs else sc.observer)
+        P2, I2, _, _ = new.pack()
+        P1, I1, _, _ = sc.pack()
+        if not np.array_equal(I1, I2):
+            raise ParameterError("that change alters the law's structure (its switches); "
+                                 "it is refused while running", field="set-parameter")
+        with self._lock:
+            self._pending_params = (new, P2, dict(changes))
+        return dict(changes)
+
+    def _apply_pending(self, tick: int) -> None:
+        with self._lock:
+            states, self._pending_state = self._pending_state, []
+            params, self._pending_params = self._pending_params, None
+        sf = self.safety
+        for what in states:
+            {"arm": sf.arm, "start": sf.start, "stop": sf.stop, "reset": sf.reset}[what]()
+        if params is not None:
+            new, P2, changes = params
+            np.copyto(self.controller.P, P2)
+            self.scenario = new
+            self.controller.scenario = new
+            if "controller.kb" in changes:
+                self.safety.limits = dataclasses.replace(self.safety.limits,
+                                                         kb=float(changes["controller.kb"]))
+            self.epoch += 1
+            self.param_log.append({"tick": tick, "epoch": self.epoch, "changes": changes})
+
+    # -------------------------------------------------------------- the loop
+    def run(self, duration: float | None = None, *, ticks: int | None = None,
+            stop_on_fault: bool = True, start: bool = True) -> Result:
+        """Arm, start and run for ``duration`` seconds (or ``ticks``), then stop (0 V);
+        returns the log as a Result (status 'interrupted' when a fault stopped it)."""
+        if ticks is None:
+            dur = self.scenario.sim.duration if duration is None else duration
+            if not dur > 0:
+                raise ParameterError(f"duration must be > 0 s, got {dur!r}", field="duration")
+            ticks = int(round(dur / self.Ts)) + 1
+        st = self.settings
+        sf = self.safety
+        c = self.controller
+        be = self.backend
+        ring = RingLog(st.ring_rows, NCOLS, self.folder, st.chunk_rows)
+        if self.folder is not None:
+            meta = {"scenario": self.scenario.to_dict(), "version": __version__,
+                    "Ts": self.Ts, "columns": [n for n, _, _ in self.scenario.log_columns()],
+                    "extra_columns": [n for n, _ in EXTRA_COLUMNS],
+                    "settings": _settings_doc(st)}
+            (self.folder / "rt_meta.json").write_text(json.dumps(meta, indent=1))
+        self.realtime = request_realtime(st.priority, st.cpu)
+        # ---- everything the loop touches, bound and allocated now
+        P, I, S, X = c.P, c.I, c.S, c.X
+        mem, sv, tmp, aux, inj, io, dX = c._mem, c._sv, c._tmp, c._aux, c._inj, c._io, c._dX
+        control_sample = c._control_sample
+        Xlog = X.copy()
+        rd = np.zeros(5)
+        codes, status, truth = be.codes, be.status, be.truth
+        Ts, Ts_ns = self.Ts, self.Ts_ns
+        t0 = self.scenario.sim.t0
+        paced = st.paced
+        spin_ns = int(st.spin * 1e9)
+        wait_ns = int((0.5 * Ts if st.reply_wait is None else st.reply_wait) * 1e9) if paced \
+            else int(st.reply_timeout * 1e9)
+        dac = self._dac
+        top0, top1, top2 = self._top
+        delay = self.delay
+        actuator = self.actuator
+        ideal = self.ideal
+        nan = math.nan
+        monotonic_ns = time.monotonic_ns
+        sleep = time.sleep
+        overruns = 0
+        late_max = 0
+        compute = np.zeros(ticks)
+        lateness = np.zeros(ticks)
+        rtts = np.zeros(ticks)
+        u_out = 0.0
+        u_prev = 0.0
+        q_out = 0.0
+        errors_seen = be.errors
+        if hasattr(be, "drain"):
+            be.drain()
+        sf.arm()
+        if start:
+            sf.start()
+        # the readings of tick 0: a sample request
+        be.send(0, pr.Q_RESET, 0, 0.0, 0.0)
+        ring.start()
+        old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)  # the writer thread must not keep the GIL for 5 ms
+        gc.collect()
+        gc.freeze()
+        gc_was = gc.isenabled()
+        gc.disable()
+        k = 0
+        start_ns = monotonic_ns()
+        try:
+            while k < ticks:
+                deadline = start_ns + k * Ts_ns
+                if paced:
+                    now = monotonic_ns()
+                    if deadline - now > spin_ns:
+                        sleep((deadline - now - spin_ns) * 1e-9)
+                    while monotonic_ns() < deadline:
+                        pass
+                began = monotonic_ns()
+                if self._pending_state or self._pending_params is not None:
+                    self._apply_pending(k)
+                t = t0 + k * Ts
+                got = be.poll(k, began + wait_ns) == GOT
+                while be.errors > errors_seen:
+                    errors_seen += 1
+                    sf.link_error(k, be.last_error)
+                if got:
+                    sf.reply_ok()
+                else:
+                    sf.reply_missed(k)
+                ran = False
+                if sf.state == RUN and got:
+                    if ideal or be.flags & pr.R_IDEAL:
+                        y1 = truth[0]
+                        y3 = truth[2]
+                        rd[2] = rd[3] = rd[4] = 12.0
+                        ok = True
+                    else:
+                        ok = (0.0 <= codes[0] <= top0 and 0.0 <= codes[1] <= top1
+                              and 0.0 <= codes[2] <= top2)
+                        if not ok:
+                            sf.trip(k, C_BAD_READING, codes=str(codes.tolist()))
+                        else:
+                            readings_from_codes(codes, P, rd)
+                            y1 = rd[0]
+                            y3 = rd[1]
+                    if ok and be.flags & (pr.R_PLANT_LIMIT | pr.R_PLANT_NONFINITE):
+                        sf.trip(k, C_BAD_READING, bench_flags=be.flags)
+                    elif ok and not sf.check_transmitters(k, rd[2], rd[3], rd[4], status[0],
+                                                         status[1], status[2]) \
+                            and not sf.check_reading(k, y1, y3):
+                        mem[L.M_Y1] = y1
+                        mem[L.M_Y3] = y3
+                        eval_signals(S, t, sv, tmp)
+                        control_sample(t, X, sv, P, I, mem, dX, aux, inj, io)
+                        ran = True
+                        u = mem[L.M_UP]
+                        q = mem[L.M_QP]
+                        if not sf.check_command(k, u, q):
+                            sf.check_barrier(k, y1 - sv[L.SV_YD])
+                if sf.state == RUN:
+                    if ran:
+                        u_out = sf.limit(u)
+                        q_out = q
+                    else:  # a missed reply: hold the last command
+                        u_out = sf.limit(u_out)
+                else:
+                    u_out = sf.limit(0.0)  # 0 V: valve centred
+                    q_out = 0.0
+                code = dac_code(u_out, dac[0], dac[1], dac[2]) if actuator else 0
+                be.send(k, pr.Q_ADVANCE if sf.state == RUN else pr.Q_ADVANCE | pr.Q_SAFE,
+                        code, u_out, q_out)
+                now = monotonic_ns()
+                sf.check_heartbeat(k, now)
+                late = began - deadline
+                if now > deadline + Ts_ns and paced:
+                    overruns += 1
+                    sf.overrun(k, (now - deadline - Ts_ns) * 1e-9)
+                sf.decay()
+                compute[k] = (now - began) * 1e-9
+                lateness[k] = late * 1e-9 if paced else 0.0
+                rtts[k] = be.rtt_ns * 1e-9 if got else nan
+                if late > late_max:
+                    late_max = late
+                row = ring.row()
+                if row is not None:
+                    np.copyto(Xlog, X)
+                    if got and (be.simulated or ideal):
+                        Xlog[L.X_X1] = truth[0]
+                        Xlog[L.X_X2] = truth[1]
+                        Xlog[L.X_X3] = truth[2]
+                    elif got:  # a real bench: the measured state stands for the truth
+                        Xlog[L.X_X1] = mem[L.M_Y1]
+                        Xlog[L.X_X2] = io[3]
+                        Xlog[L.X_X3] = mem[L.M_Y3]
+                    io[1] = q_out
+                    io[2] = u_out if delay == 0 else u_prev
+                    write_log(row, t, Xlog, sv, aux, inj, io, nan, nan, mem, P, I)
+                    x = L.NL
+                    row[x + E_TICK] = k
+                    row[x + E_STATE] = sf.state
+                    row[x + E_CAUSE] = sf.cause
+                    row[x + E_MISSED] = 0.0 if got else 1.0
+                    row[x + E_LATE] = lateness[k]
+                    row[x + E_COMPUTE] = compute[k]
+                    row[x + E_RTT] = rtts[k]
+                    row[x + E_UCMD] = u_out
+                    row[x + E_EPOCH] = self.epoch
+                    ring.commit_row()
+                u_prev = u_out
+                k += 1
+                if stop_on_fault and sf.state == FAULT:
+                    break
+        finally:
+            if gc_was:
+                gc.enable()
+            gc.unfreeze()
+            sys.setswitchinterval(old_switch)
+            if sf.state != FAULT:
+                sf.stop()
+            # the safe command once more (a real D/A holds its last value after the loop)
+            be.send(k, pr.Q_SAFE, dac_code(0.0, dac[0], dac[1], dac[2]) if actuator else 0,
+                    0.0, 0.0)
+            ring.close()
+        n = k
+        self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced)
+        self.stats.update({"ticks": n, "overruns": overruns, "log_rows_dropped": ring.dropped,
+                           "log_chunks": ring.chunks, "realtime": self.realtime,
+                           "param_changes": self.param_log})
+        summary = {**sf.summary(), **self.stats}
+        if self.folder is not None:
+            (self.folder / "rt_summary.json").write_text(json.dumps(summary, indent=1,
+                                                                    default=str))
+        rows = ring.all_rows()
+        status = "ok" if sf.state == STOPPED else "interrupted"
+        msg = "" if status == "ok" else "; ".join(
+            f"FAULT {f['cause']} at tick {f['tick']}" for f in sf.faults)
+        return rows_to_result(rows, self.scenario.to_dict(), status=status, message=msg,
+                              stats={"target": {k: v for k, v in summary.items()
+                                                if k != "faults"}, "faults": sf.faults})
+
+
+def _timing_stats(compute, lateness, rtt, paced) -> dict:
+    def pct(a, q):
+        a = a[np.isfinite(a)]
+        return float(np.percentile(a, q)) if a.size else None
+
+    out = {"compute_p50_s": pct(compute, 50), "compute_p99_s": pct(compute, 99),
+           "compute_max_s": float(compute.max()) if compute.size else None,
+           "round_trip_p50_s": pct(rtt, 50), "round_trip_p99_s": pct(rtt, 99),
+           "paced": paced}
+    if paced:
+        out.update({"lateness_p50_s": pct(lateness, 50), "lateness_p99_s": pct(lateness, 99),
+                    "lateness_p999_s": pct(lateness, 99.9),
+                    "lateness_max_s": float(lateness.max()) if lateness.size else None})
+    return out
+
+
+def _settings_doc(st: RtSettings) -> dict:
+    d = {k: getattr(st, k) for k in RtSettings.FIELDS}
+    d["limits"] = {f.name: getattr(st.limits, f.name) for f in dataclasses.fields(SafetyLimits)
+                   if f.name != "extra"}
+    return json.loads(json.dumps(d, default=str))
+
+
+__all__ = ["EXTRA_COLUMNS", "CAUSES", "STATE_NAMES", "RingLog", "RtSettings", "Target",
+           "load_rt_log", "request_realtime", "rows_to_result"]

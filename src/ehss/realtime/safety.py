@@ -1,0 +1,297 @@
+"""The target's safety layer: the state machine, the fault checks and the output limiter.
+
+States (what an xPC Target / Simulink Real-Time user expects; :data:`STATE_NAMES`)::
+
+    INIT --arm--> ARMED --start--> RUN --stop / end of run--> STOPPED --arm--> ARMED
+                                    |
+                                    +--any fault--> FAULT (latched) --reset--> ARMED
+
+* Only ``RUN`` evaluates the law and drives the valve with its command; every other state
+  writes the safe command, 0 V (valve centred).
+* ``FAULT`` is latched: nothing but an explicit :meth:`Safety.reset` leaves it (back to
+  ``ARMED``, never straight to ``RUN``). Entering it makes the loop write 0 V in the same tick.
+* Each fault is recorded once, with its tick, cause (:data:`CAUSES`) and the values that
+  tripped it; later faults while latched are counted, not recorded.
+
+Faults (thresholds in :class:`SafetyLimits`)
+--------------------------------------------
+``wire_break``       a loop current below 3.6 mA (NE43), from the A/D code or the
+                     conditioner's status
+``over_range``       a loop current above 21 mA, or the conditioner's over-range status
+``bad_reading``      a non-finite reading, an A/D code outside the converter, or a bench that
+                     reports its plant non-finite or past its limits
+``bad_command``      a non-finite command from the law
+``stroke``           the measured rod position beyond +- the stroke limit
+``barrier``          |z1| >= k_b (``on_barrier = 'fault'``; with ``'record'`` it is counted)
+``link_timeout``     ``max_missed`` consecutive ticks without the expected reply
+``link_errors``      missed replies and corrupted, foreign, duplicated, stale or reordered
+                     datagrams: a leaky counter (+1 each, minus ``link_error_decay`` per
+                     tick) reaching ``link_error_limit`` (default 2.5: a lone lost datagram
+                     is tolerated, three link errors within about 50 ticks are not)
+``overrun``          ticks that end after the next deadline: a leaky counter (+1 each, minus
+                     ``overrun_decay`` per tick) reaching ``overrun_limit``, not counted during
+                     the first ``overrun_grace`` ticks (start-up: page faults, first calls);
+                     every overrun is still counted in the run's statistics
+``heartbeat``        an attached host silent for ``heartbeat_timeout`` seconds
+
+The limiter (:meth:`Safety.limit`) clamps the command to ``[u_min, u_max]`` and limits its slew
+rate to ``slew_rate`` V/s; in a non-RUN state it returns 0 V and resets the slew memory.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ehss._validate import positive
+from ehss.errors import ParameterError
+from ehss.plant.signal_chain import I_OVER_RANGE_MA, I_WIRE_BREAK_MA, STATUS_OK
+
+INIT, ARMED, RUN, FAULT, STOPPED = range(5)
+STATE_NAMES = ("INIT", "ARMED", "RUN", "FAULT", "STOPPED")
+
+CAUSES = ("none", "wire_break", "over_range", "bad_reading", "bad_command", "stroke", "barrier",
+          "link_timeout", "link_errors", "overrun", "heartbeat")
+(C_NONE, C_WIRE_BREAK, C_OVER_RANGE, C_BAD_READING, C_BAD_COMMAND, C_STROKE, C_BARRIER,
+ C_LINK_TIMEOUT, C_LINK_ERRORS, C_OVERRUN, C_HEARTBEAT) = range(len(CAUSES))
+CHANNELS = ("displacement", "pressure_1", "pressure_2")
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Thresholds of the safety layer (SI units; ticks are control periods)."""
+
+    stroke: float = 0.1
+    kb: float = 0.0  # 0: no barrier check
+    on_barrier: str = "fault"
+    wire_break_mA: float = I_WIRE_BREAK_MA
+    over_range_mA: float = I_OVER_RANGE_MA
+    max_missed: int = 3
+    link_error_limit: float = 2.5
+    link_error_decay: float = 0.01
+    overrun_limit: float = 10.0
+    overrun_decay: float = 0.01
+    overrun_grace: int = 100
+    heartbeat_timeout: float = 0.5
+    u_min: float = -10.0
+    u_max: float = 10.0
+    slew_rate: float = math.inf
+    extra: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self):
+        positive("rt.stroke", self.stroke, "m")
+        if not (self.kb >= 0 and math.isfinite(self.kb)):
+            raise ParameterError(f"rt.kb must be >= 0 m, got {self.kb!r}", field="rt.kb")
+        if self.on_barrier not in ("fault", "record"):
+            raise ParameterError(f"rt.on_barrier must be 'fault' or 'record', got "
+                                 f"{self.on_barrier!r}", field="rt.on_barrier")
+        if not (isinstance(self.max_missed, int) and self.max_missed >= 1):
+            raise ParameterError(f"rt.max_missed must be an integer >= 1, got "
+                                 f"{self.max_missed!r}", field="rt.max_missed")
+        if not (isinstance(self.overrun_grace, int) and self.overrun_grace >= 0):
+            raise ParameterError(f"rt.overrun_grace must be an integer >= 0 ticks, got "
+                                 f"{self.overrun_grace!r}", field="rt.overrun_grace")
+        for name in ("link_error_limit", "overrun_limit", "heartbeat_timeout"):
+            positive(f"rt.{name}", getattr(self, name), "")
+        if not self.slew_rate > 0:  # inf: no slew limit
+            raise ParameterError(f"rt.slew_rate must be > 0 V/s (inf: none), got "
+                                 f"{self.slew_rate!r}", field="rt.slew_rate")
+        for name in ("link_error_decay", "overrun_decay"):
+            v = getattr(self, name)
+            if not (0.0 <= v < 1.0):
+                raise ParameterError(f"rt.{name} must be in [0, 1) per tick, got {v!r}",
+                                     field=f"rt.{name}")
+        if not (math.isfinite(self.u_min) and math.isfinite(self.u_max)
+                and self.u_min <= 0.0 <= self.u_max and self.u_min < self.u_max):
+            raise ParameterError(f"rt.u_min, rt.u_max must be finite with u_min <= 0 <= u_max,"
+                                 f" got {self.u_min!r}, {self.u_max!r}", field="rt.u_min")
+
+
+class Safety:
+    """The state machine and the checks of one target (see the module docstring). All
+    methods are called from the loop's thread; the host link calls :meth:`request` with a
+    state change that the loop applies at its next tick boundary."""
+
+    def __init__(self, limits: SafetyLimits, Ts: float):
+        self.limits = limits
+        self.Ts = float(Ts)
+        self.state = INIT
+        self.faults: list[dict] = []
+        self.faults_while_latched = 0
+        self.barrier_hits = 0
+        self.overruns = 0
+        self.missed = 0
+        self.link_errors = 0
+        self.host_attached = False
+        self.last_heartbeat_ns = 0
+        self._clear_counters()
+
+    def _clear_counters(self) -> None:
+        self.missed_run = 0
+        self.link_level = 0.0
+        self.overrun_level = 0.0
+        self.u_prev = 0.0
+        self.fault_tick = -1
+        self.cause = C_NONE
+
+    # -------------------------------------------------------------- transitions
+    def arm(self) -> bool:
+        if self.state in (INIT, STOPPED):
+            self.state = ARMED
+            self._clear_counters()
+            return True
+        return False
+
+    def start(self) -> bool:
+        if self.state == ARMED:
+            self.state = RUN
+            return True
+        return False
+
+    def stop(self) -> bool:
+        if self.state in (RUN, ARMED, INIT):
+            self.state = STOPPED
+            return True
+        return False
+
+    def reset(self) -> bool:
+        """FAULT -> ARMED, the only way out of FAULT; the fault records are kept."""
+        if self.state == FAULT:
+            self.state = ARMED
+            self._clear_counters()
+            return True
+        return False
+
+    def trip(self, tick: int, cause: int, **values) -> bool:
+        """Enter FAULT (latched) for ``cause`` at ``tick``; returns True (a fault)."""
+        if self.state == FAULT:
+            self.faults_while_latched += 1
+            return True
+        self.state = FAULT
+        self.fault_tick = tick
+        self.cause = cause
+        self.faults.append({"tick": int(tick), "cause": CAUSES[cause],
+                            "time_s": tick * self.Ts,
+                            "values": {k: _jsonable(v) for k, v in values.items()}})
+        return True
+
+    # -------------------------------------------------------------- checks (True: a fault)
+    def check_transmitters(self, tick, i0, i1, i2, s0, s1, s2) -> bool:
+        lim = self.limits
+        for c, (i, s) in enumerate(((i0, s0), (i1, s1), (i2, s2))):
+            if s != STATUS_OK or not (lim.wire_break_mA <= i <= lim.over_range_mA):
+                if s == 1 or (i == i and i < lim.wire_break_mA):
+                    cause = C_WIRE_BREAK
+                elif s == 2 or i > lim.over_range_mA:
+                    cause = C_OVER_RANGE
+                else:
+                    cause = C_BAD_READING
+                return self.trip(tick, cause, channel=CHANNELS[c], current_mA=i, status=s)
+        return False
+
+    def check_reading(self, tick, y1, y3) -> bool:
+        if not (math.isfinite(y1) and math.isfinite(y3)):
+            return self.trip(tick, C_BAD_READING, x1=y1, p_L=y3)
+        if abs(y1) > self.limits.stroke:
+            return self.trip(tick, C_STROKE, x1=y1, stroke=self.limits.stroke)
+        return False
+
+    def check_command(self, tick, u, q) -> bool:
+        if not (math.isfinite(u) and math.isfinite(q)):
+            return self.trip(tick, C_BAD_COMMAND, u=u, Q_L=q)
+        return False
+
+    def check_barrier(self, tick, z1) -> bool:
+        kb = self.limits.kb
+        if kb > 0.0 and abs(z1) >= kb:
+            self.barrier_hits += 1
+            if self.limits.on_barrier == "fault":
+                return self.trip(tick, C_BARRIER, z1=z1, kb=kb)
+        return False
+
+    def reply_ok(self) -> None:
+        self.missed_run = 0
+
+    def reply_missed(self, tick) -> bool:
+        """No valid reply for this tick: counts towards the link timeout and, like a bad
+        datagram, into the link-error level."""
+        self.missed += 1
+        self.missed_run += 1
+        if self.missed_run >= self.limits.max_missed:
+            return self.trip(tick, C_LINK_TIMEOUT, missed_in_a_row=self.missed_run)
+        self.link_level += 1.0
+        if self.link_level >= self.limits.link_error_limit:
+            return self.trip(tick, C_LINK_ERRORS, last="missed reply", level=self.link_level)
+        return False
+
+    def link_error(self, tick, what: str) -> bool:
+        self.link_errors += 1
+        self.link_level += 1.0
+        if self.link_level >= self.limits.link_error_limit:
+            return self.trip(tick, C_LINK_ERRORS, last=what, level=self.link_level)
+        return False
+
+    def overrun(self, tick, late_s: float) -> bool:
+        self.overruns += 1
+        if tick < self.limits.overrun_grace:
+            return False
+        self.overrun_level += 1.0
+        if self.overrun_level >= self.limits.overrun_limit:
+            return self.trip(tick, C_OVERRUN, late_s=late_s, level=self.overrun_level)
+        return False
+
+    def heartbeat(self, now_ns: int) -> None:
+        self.host_attached = True
+        self.last_heartbeat_ns = now_ns
+
+    def check_heartbeat(self, tick, now_ns: int) -> bool:
+        if not self.host_attached:
+            return False
+        silent = (now_ns - self.last_heartbeat_ns) * 1e-9
+        if silent > self.limits.heartbeat_timeout:
+            return self.trip(tick, C_HEARTBEAT, silent_s=silent)
+        return False
+
+    def decay(self) -> None:
+        """Once per tick: the leaky counters drain."""
+        lim = self.limits
+        self.link_level = max(0.0, self.link_level - lim.link_error_decay)
+        self.overrun_level = max(0.0, self.overrun_level - lim.overrun_decay)
+
+    # -------------------------------------------------------------- output
+    def limit(self, u: float) -> float:
+        """The command to write: clamped and slew-limited in RUN, 0 V otherwise."""
+        if self.state != RUN:
+            self.u_prev = 0.0
+            return 0.0
+        lim = self.limits
+        u = min(max(u, lim.u_min), lim.u_max)
+        du = lim.slew_rate * self.Ts
+        if u > self.u_prev + du:
+            u = self.u_prev + du
+        elif u < self.u_prev - du:
+            u = self.u_prev - du
+        self.u_prev = u
+        return u
+
+    def summary(self) -> dict:
+        return {"state": STATE_NAMES[self.state], "faults": list(self.faults),
+                "faults_while_latched": self.faults_while_latched,
+                "barrier_hits": self.barrier_hits, "overruns": self.overruns,
+                "missed_replies": self.missed, "link_errors": self.link_errors}
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return repr(v)
+    if isinstance(v, int | float | str | bool) or v is None:
+        return v
+    try:
+        f = float(v)
+        return f if math.isfinite(f) else repr(f)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+__all__ = ["ARMED", "CAUSES", "FAULT", "INIT", "RUN", "STATE_NAMES", "STOPPED", "Safety",
+           "SafetyLimits"]

@@ -125,7 +125,8 @@ def test_nonfinite_command_stroke_and_barrier(tmp_path):
 
     def bad_law(t, X, sv, P, I, mem, *rest):
         real(t, X, sv, P, I, mem, *rest)
-        calls.append(t)
+        if mem is tg.controller._mem:  # a tick's call, not the warm-up's on copies
+            calls.append(t)
         if len(calls) > ONSET:
             mem[L.M_UP] = np.nan
 
@@ -152,7 +153,8 @@ def test_garbage_never_reaches_the_law():
     real = tg.controller._control_sample
 
     def law(*a):
-        calls.append(a[0])
+        if a[5] is tg.controller._mem:  # a tick's call, not the warm-up's on copies
+            calls.append(a[0])
         real(*a)
 
     tg.controller._control_sample = law
@@ -168,7 +170,7 @@ def test_overrun_fault_after_the_grace(tmp_path):
     n = [0]
 
     def slow(*a):
-        n[0] += 1
+        n[0] += a[5] is tg.controller._mem
         if n[0] > 30:
             time.sleep(2.5e-3)
         real(*a)
@@ -187,7 +189,7 @@ def test_host_heartbeat_lost():
     n = [0]
 
     def law(*a):
-        n[0] += 1
+        n[0] += a[5] is tg.controller._mem
         if n[0] == 10:  # a host attached at tick 9, then silent
             tg.safety.heartbeat(time.monotonic_ns())
         real(*a)
@@ -208,7 +210,7 @@ def test_parameter_change_takes_effect_at_one_tick():
     n = [0]
 
     def law(*a):
-        n[0] += 1
+        n[0] += a[5] is tg2.controller._mem
         if n[0] == 120:  # queued during tick 119: applied at the boundary of tick 120
             tg2.set_parameters({"controller.k1": 2 * sc.controller.k1})
         real(*a)
@@ -238,7 +240,7 @@ def test_no_allocation_retained_per_tick(tmp_path):
     seen = {}
 
     def law(*a):
-        n[0] += 1
+        n[0] += a[5] is tg.controller._mem
         if n[0] in (1000, 3000):
             seen[n[0]] = tracemalloc.get_traced_memory()[0]
         real(*a)

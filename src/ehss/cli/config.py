@@ -355,7 +355,7 @@ class CompareConfig:
     window: tuple[float, float] | None = None
 
 
-_CLI_SECTIONS = ("metrics",)
+_CLI_SECTIONS = ("metrics", "rt")  # read by the CLI (rt: ehss rt run, bench serve)
 
 
 def _window(data: dict) -> tuple[float, float] | None:

@@ -181,6 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="replace the previous ehss run in --out (only its files are removed)")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
         s.set_defaults(func=func)
+    from ehss.cli import rt
+
+    rt.register(sub)  # ehss rt run|check, ehss bench serve (issue 10)
     return p
 
 

@@ -89,6 +89,19 @@ class BenchCore:
         self.ignored = 0
         self.resyncs = 0
         self.reset()
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """First calls of the compiled plant step and sensor model on scratch copies (numba
+        loads cached code on the first call, which must not be a tick's)."""
+        X = self.X.copy()
+        W = self.W.copy()
+        bench_advance(self.S, self.t0, 0, self.m, self.delay, X, 0.0, 0.0, 0.0, 0.0, self.P,
+                      self.I, W)
+        if self.sensors:
+            transmit_sensors(X, self.P, self.I, 0, self.raw.copy())
+        if self.actuator:
+            dac_voltage(0, *self._dac)
 
     def reset(self) -> None:
         self.X = self._X0.copy()

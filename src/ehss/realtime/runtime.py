@@ -21,11 +21,16 @@ One tick k (deadline t_k = start + k T_s)
 6. log the tick (the simulator's columns, with the plant's true state when the bench is
    simulated, and the timing).
 
-Missed-tick policy: deadlines are absolute and never shifted. A tick whose deadline has already
-passed runs at once (no sleep), so the loop catches up on the original schedule; no tick is
-skipped (a lock-step bench and the law's discrete states both count every sample). A tick
-whose work ends after the next deadline is an overrun: counted in the statistics, and in the
-safety layer's leaky counter (after the start-up grace) that trips FAULT when overruns persist.
+Missed-tick policy: deadlines are absolute (start + k T_s, never accumulated from sleeps). A
+tick that starts late but within one period runs at once (no sleep), so the loop catches up on
+the schedule. A tick that starts one period or more after its deadline is an **overrun**: it
+runs at once, the missed periods are counted (``periods_skipped``) and the schedule is
+re-anchored by whole periods (the next deadline is the first one still ahead), so one stall of
+the machine is one overrun, not a burst of late ticks. No control instant is dropped: tick k is
+still the law's k-th sample (a lock-step bench and the law's discrete states count every
+sample), only wall-clock periods are skipped. Overruns are counted in the statistics and in
+the safety layer's leaky counter, which trips FAULT (after the start-up grace) when they
+persist.
 
 During RUN the garbage collector is frozen (``gc.freeze`` then ``gc.disable``) and every buffer
 the loop writes is allocated beforehand; SCHED_FIFO and a CPU affinity are requested when asked
@@ -390,6 +395,23 @@ class Target:
             self.param_log.append({"tick": tick, "epoch": self.epoch, "changes": changes})
 
     # -------------------------------------------------------------- the loop
+    def _warm_up(self, rd) -> None:
+        """Call every compiled function of the tick once on scratch copies: numba loads
+        cached code on the first call, which must not be a tick's."""
+        c = self.controller
+        if not self.ideal:
+            readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, rd)
+        if self.actuator:
+            dac_code(0.0, *self._dac)
+        sv = c._sv.copy()
+        eval_signals(c.S, self.scenario.sim.t0, sv, c._tmp.copy())
+        mem = c._mem.copy()
+        aux, inj, io = c._aux.copy(), c._inj.copy(), c._io.copy()
+        c._control_sample(self.scenario.sim.t0, c.X.copy(), sv, c.P, c.I.copy(), mem,
+                          c._dX.copy(), aux, inj, io)
+        row = np.zeros(NCOLS)
+        write_log(row, 0.0, c.X.copy(), sv, aux, inj, io, 0.0, 0.0, mem, c.P, c.I)
+
     def run(self, duration: float | None = None, *, ticks: int | None = None,
             stop_on_fault: bool = True, start: bool = True) -> Result:
         """Arm, start and run for ``duration`` seconds (or ``ticks``), then stop (0 V);
@@ -433,6 +455,7 @@ class Target:
         monotonic_ns = time.monotonic_ns
         sleep = time.sleep
         overruns = 0
+        skipped = 0
         late_max = 0
         compute = np.zeros(ticks)
         lateness = np.zeros(ticks)
@@ -441,6 +464,7 @@ class Target:
         u_prev = 0.0
         q_out = 0.0
         errors_seen = be.errors
+        self._warm_up(rd)
         if hasattr(be, "drain"):
             be.drain()
         sf.arm()
@@ -467,6 +491,12 @@ class Target:
                     while monotonic_ns() < deadline:
                         pass
                 began = monotonic_ns()
+                late = began - deadline
+                if paced and late >= Ts_ns:  # a whole period missed: an overrun
+                    overruns += 1
+                    skipped += late // Ts_ns
+                    sf.overrun(k, late * 1e-9)
+                    start_ns += (late // Ts_ns) * Ts_ns  # re-anchor: one overrun per stall
                 if self._pending_state or self._pending_params is not None:
                     self._apply_pending(k)
                 t = t0 + k * Ts
@@ -522,10 +552,6 @@ class Target:
                         code, u_out, q_out)
                 now = monotonic_ns()
                 sf.check_heartbeat(k, now)
-                late = began - deadline
-                if now > deadline + Ts_ns and paced:
-                    overruns += 1
-                    sf.overrun(k, (now - deadline - Ts_ns) * 1e-9)
                 sf.decay()
                 compute[k] = (now - began) * 1e-9
                 lateness[k] = late * 1e-9 if paced else 0.0
@@ -574,7 +600,7 @@ class Target:
             ring.close()
         n = k
         self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced)
-        self.stats.update({"ticks": n, "overruns": overruns, "log_rows_dropped": ring.dropped,
+        self.stats.update({"ticks": n, "overruns": overruns, "periods_skipped": skipped, "log_rows_dropped": ring.dropped,
                            "log_chunks": ring.chunks, "realtime": self.realtime,
                            "param_changes": self.param_log})
         summary = {**sf.summary(), **self.stats}

@@ -283,7 +283,7 @@ class Safety:
 
 def _jsonable(v):
     if isinstance(v, float) and not math.isfinite(v):
-        return repr(v)
+        return repr(float(v))
     if isinstance(v, int | float | str | bool) or v is None:
         return v
     try:

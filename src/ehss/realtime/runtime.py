@@ -449,6 +449,8 @@ class Target:
         dac = self._dac
         top0, top1, top2 = self._top
         delay = self.delay
+        m_steps = int(I[L.I_M])
+        dt = float(P[L.P_DT])
         actuator = self.actuator
         ideal = self.ideal
         nan = math.nan
@@ -560,18 +562,25 @@ class Target:
                     late_max = late
                 row = ring.row()
                 if row is not None:
+                    if not ran:  # the reference of this tick even when the law did not run
+                        eval_signals(S, t, sv, tmp)
                     np.copyto(Xlog, X)
-                    if got and (be.simulated or ideal):
+                    # the plant's state of the last reply received (on a missed tick: the
+                    # previous one, as the measured columns hold the last readings)
+                    if be.simulated or ideal:
                         Xlog[L.X_X1] = truth[0]
                         Xlog[L.X_X2] = truth[1]
                         Xlog[L.X_X3] = truth[2]
-                    elif got:  # a real bench: the measured state stands for the truth
+                    else:  # a real bench: the measured state stands for the truth
                         Xlog[L.X_X1] = mem[L.M_Y1]
                         Xlog[L.X_X2] = io[3]
                         Xlog[L.X_X3] = mem[L.M_Y3]
                     io[1] = q_out
                     io[2] = u_out if delay == 0 else u_prev
-                    write_log(row, t, Xlog, sv, aux, inj, io, nan, nan, mem, P, I)
+                    # logged at the plant's time of the sample, t0 + (k m) dt, as the
+                    # simulator logs it (the law's t0 + k T_s differs by round-off)
+                    write_log(row, t0 + (k * m_steps) * dt, Xlog, sv, aux, inj, io, nan, nan,
+                              mem, P, I)
                     x = L.NL
                     row[x + E_TICK] = k
                     row[x + E_STATE] = sf.state

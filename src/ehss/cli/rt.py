@@ -206,16 +206,30 @@ def cmd_rt_run(args) -> int:
 
 
 def cmd_rt_check(args) -> int:
-    from ehss.realtime.runtime import Target
+    import dataclasses
+
+    import numpy as np
+
+    from ehss.realtime.runtime import Target, measure_round_trip
 
     cfg, settings = _load(args)
     sc = cfg.scenario
+    # a measurement, not a run: overruns and link errors are counted, never halt the law
+    settings = dataclasses.replace(settings, limits=dataclasses.replace(
+        settings.limits, overrun_limit=1e12, link_error_limit=1e12, max_missed=2**62,
+        on_barrier="record"))
     backend = make_backend(sc, settings)
     target = Target(sc, settings, backend)
     try:
+        rtt = measure_round_trip(backend, 2000) if hasattr(backend, "poll") else None
         target.run(args.seconds, stop_on_fault=False)
     finally:
         backend.close()
+    if rtt is not None:
+        ok = rtt[np.isfinite(rtt)]
+        target.stats["round_trip_p50_s"] = float(np.percentile(ok, 50)) if ok.size else None
+        target.stats["round_trip_p99_s"] = float(np.percentile(ok, 99)) if ok.size else None
+        target.stats["round_trip_lost"] = int(rtt.size - ok.size)
     if args.json:
         print(json.dumps({**target.stats, **{k: v for k, v in target.safety.summary().items()
                                              if k != "faults"}}, indent=1, default=str))

@@ -609,9 +609,9 @@ class Target:
             ring.close()
         n = k
         self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced)
-        self.stats.update({"ticks": n, "overruns": overruns, "periods_skipped": skipped, "log_rows_dropped": ring.dropped,
-                           "log_chunks": ring.chunks, "realtime": self.realtime,
-                           "param_changes": self.param_log})
+        self.stats.update({"ticks": n, "overruns": overruns, "periods_skipped": skipped,
+                           "log_rows_dropped": ring.dropped, "log_chunks": ring.chunks,
+                           "realtime": self.realtime, "param_changes": self.param_log})
         summary = {**sf.summary(), **self.stats}
         if self.folder is not None:
             (self.folder / "rt_summary.json").write_text(json.dumps(summary, indent=1,
@@ -623,6 +623,22 @@ class Target:
         return rows_to_result(rows, self.scenario.to_dict(), status=status, message=msg,
                               stats={"target": {k: v for k, v in summary.items()
                                                 if k != "faults"}, "faults": sf.faults})
+
+
+def measure_round_trip(backend, n: int = 1000, timeout: float = 0.1) -> np.ndarray:
+    """Round trips [s] of ``n`` sample requests (no advance) to a datagram bench, each sent
+    when the previous reply arrived: the link and the bench's service time, without the
+    loop's wait for its deadline (which the ``round_trip`` column includes when paced). NaN
+    for a request that got no reply within ``timeout``."""
+    out = np.full(n, np.nan)
+    backend.send(0, pr.Q_RESET, 0, 0.0, 0.0)
+    backend.poll(0, time.monotonic_ns() + int(timeout * 1e9))
+    for i in range(n):
+        t = time.monotonic_ns()
+        backend.send(0, 0, 0, 0.0, 0.0)
+        if backend.poll(0, t + int(timeout * 1e9)) == GOT:
+            out[i] = (time.monotonic_ns() - t) * 1e-9
+    return out
 
 
 def _timing_stats(compute, lateness, rtt, paced) -> dict:
@@ -649,4 +665,4 @@ def _settings_doc(st: RtSettings) -> dict:
 
 
 __all__ = ["EXTRA_COLUMNS", "CAUSES", "STATE_NAMES", "RingLog", "RtSettings", "Target",
-           "load_rt_log", "request_realtime", "rows_to_result"]
+           "load_rt_log", "measure_round_trip", "request_realtime", "rows_to_result"]

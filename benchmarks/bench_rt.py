@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
 from _common import machine
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,15 +52,15 @@ def _run(backend_name: str, seconds: float, config: Path) -> dict:
         env = dict(os.environ, PYTHONPATH=str(ROOT / "src") + os.pathsep
                    + os.environ.get("PYTHONPATH", ""))
         proc = subprocess.Popen([sys.executable, "-m", "ehss.cli.main", "bench", "serve",
-                                 str(config), "--port", "0", "--idle-timeout", "30"],
+                                 str(config), "--port", "0", "--idle-timeout", "300"],
                                 stdout=subprocess.PIPE, text=True, env=env)
         port = int(proc.stdout.readline().rsplit(":", 1)[1])
         backend = UdpBackend(port=port)
     else:
         backend = MockBackend(BenchCore(sc))
     try:
+        tg = Target(sc, st, backend)  # (compiles or loads the law first)
         rtt = measure_round_trip(backend, 2000)
-        tg = Target(sc, st, backend)
         res = tg.run(seconds, stop_on_fault=False)
     finally:
         backend.close()

@@ -50,3 +50,41 @@ def test_rt_check_prints_the_figures(capsys):
                 "overruns", "round_trip_p50_s", "ticks"):
         assert key in doc
     assert doc["ticks"] == 301 and doc["state"] == "STOPPED"
+
+
+def test_rt_run_with_a_host_link_and_rt_monitor(tmp_path, capsys):
+    import threading
+
+    from ehss.realtime.host import request
+
+    out = tmp_path / "hl"
+    port = 47311
+    th = threading.Thread(target=lambda: main(
+        ["rt", "run", CONFIG, "--backend", "mock", "--duration", "20", "--out", str(out),
+         "--host-link", str(port), "-q"]), daemon=True)
+    th.start()
+    import time
+
+    t = time.monotonic()
+    while True:
+        try:
+            if request(port, "status")["state"] == "ARMED":
+                break
+        except OSError:
+            pass
+        assert time.monotonic() - t < 20
+        time.sleep(0.05)
+    request(port, "start")
+    time.sleep(0.3)
+    capsys.readouterr()  # (the run's 'host link on ...' line)
+    assert main(["rt", "monitor", "--port", str(port), "--count", "2", "--rate", "20"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:2] == ["tick", "state"] and len(lines) == 3
+    # RUN, or FAULT overrun when this shared VM stalls (the [rt] limits hold here)
+    assert all(ln.split()[1] in ("RUN", "FAULT") and int(ln.split()[0]) > 0
+               for ln in lines[1:]), lines
+    request(port, "quit")
+    th.join(20)
+    assert not th.is_alive()
+    verify_output(out)
+    assert 2 in load_rt_log(out)["state"]  # it ran (RUN = 2) after the host's start

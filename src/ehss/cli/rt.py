@@ -5,6 +5,8 @@
     ehss bench serve examples/bench.toml --port 47010            # terminal 1: the bench
     ehss rt run examples/bench.toml --backend udp --port 47010 --out out/rt   # terminal 2
     ehss rt check examples/bench.toml --seconds 10               # timing of this machine
+    ehss rt run examples/bench.toml --host-link 47011 ...         # wait for a host's start
+    ehss rt monitor --port 47011                                  # watch it live
 
 The scenario file is the one ``ehss simulate`` reads; its optional ``[rt]`` table holds the
 target's settings (:class:`ehss.realtime.runtime.RtSettings`) and safety limits
@@ -79,12 +81,30 @@ def register(sub) -> None:
                            help="output folder (default: out/rt_<config name>)")
             r.add_argument("--overwrite", action="store_true",
                            help="replace the previous ehss run in --out")
+            r.add_argument("--host-link", type=_port, default=None, metavar="PORT",
+                           help="open the TCP control port (0: any free port); the target "
+                                "then waits in ARMED for the host's start")
+            r.add_argument("--link-address", default="127.0.0.1",
+                           help="address of the control port (default: the loopback; any "
+                                "other needs --token)")
+            r.add_argument("--token", default=None, help="shared token of the control port")
             r.set_defaults(func=cmd_rt_run)
         else:
             r.add_argument("--seconds", type=_seconds, default=10.0, metavar="S",
                            help="how long to measure [s] (default: 10)")
             r.add_argument("--json", action="store_true", help="print the figures as JSON")
             r.set_defaults(func=cmd_rt_check)
+    m = rsub.add_parser("monitor", help="watch a target's state, tracking error, command, "
+                        "faults and timing live over its control port",
+                        description="Poll the target's host link and print one line per poll")
+    m.add_argument("--port", type=_port, default=47011, help="control port (default 47011)")
+    m.add_argument("--address", default="127.0.0.1", help="target address (default loopback)")
+    m.add_argument("--token", default=None, help="shared token")
+    m.add_argument("--rate", type=_seconds, default=5.0, metavar="HZ",
+                   help="polls per second (default 5)")
+    m.add_argument("--count", type=int, default=0, metavar="N",
+                   help="stop after N lines (default: until the target goes away)")
+    m.set_defaults(func=cmd_rt_monitor)
     rt.set_defaults(func=lambda args: _usage(rt))
 
     b = sub.add_parser("bench", help="the simulated bench: a scenario's plant over UDP",
@@ -188,10 +208,18 @@ def cmd_rt_run(args) -> int:
     target = Target(sc, settings, backend)  # refuses a continuous or true-state scenario
     txn = _open(args, out, {"scenario": sc.to_dict(), "rt": str(settings)})
     target.folder = out
+    link = None
+    if args.host_link is not None:
+        from ehss.realtime.host import HostLink
+
+        link = HostLink(target, args.link_address, args.host_link, args.token).start()
+        print(f"host link on {args.link_address}:{link.port}", flush=True)
     try:
-        res = target.run()
+        res = target.run(start=link is None, stop_on_fault=link is None)
     finally:
         backend.close()
+        if link is not None:
+            link.close()
     res.save(out / "result.npz")
     (out / "faults.json").write_text(json.dumps(target.safety.faults, indent=1))
     metrics = {}
@@ -268,4 +296,32 @@ def cmd_bench_serve(args) -> int:
         pass
     print(f"bench served {server.requests} requests; {core.ignored} ignored, "
           f"{core.resyncs} ticks held over lost requests", file=sys.stderr)
+    return 0
+
+
+def cmd_rt_monitor(args) -> int:
+    import time
+
+    from ehss.realtime.host import request
+
+    n = 0
+    print(f"{'tick':>8} {'state':8} {'t [s]':>9} {'z1 [um]':>9} {'u [V]':>8} "
+          f"{'late [us]':>9} {'comp [us]':>9} faults")
+    while args.count <= 0 or n < args.count:
+        try:
+            r = request(args.port, "telemetry", args.address, args.token)
+        except OSError as exc:
+            print(f"target gone: {exc}")
+            return 0 if n else 1
+        if not r.get("ok"):
+            print(f"refused: {r.get('error')}")
+            return 1
+        if "tick" in r:
+            print(f"{r['tick']:8d} {r['state']:8} {r['t']:9.3f} {r['z1'] * 1e6:9.2f} "
+                  f"{r['u']:8.3f} {r['lateness_s'] * 1e6:9.1f} {r['compute_s'] * 1e6:9.1f} "
+                  f"{','.join(r['faults']) or '-'}", flush=True)
+        else:
+            print(f"{'-':>8} {r['state']:8}", flush=True)
+        n += 1
+        time.sleep(1.0 / args.rate)
     return 0

@@ -328,6 +328,8 @@ class Target:
                                                        L.P_SENS_P2)]
         self._pending_params = None
         self._pending_state: list[str] = []
+        self._quit = False
+        self.ring = None
         self._lock = threading.Lock()
         self.epoch = 0
         self.param_log: list[dict] = []
@@ -382,6 +384,9 @@ class Target:
             params, self._pending_params = self._pending_params, None
         sf = self.safety
         for what in states:
+            if what == "quit":
+                self._quit = True
+                continue
             {"arm": sf.arm, "start": sf.start, "stop": sf.stop, "reset": sf.reset}[what]()
         if params is not None:
             new, P2, changes = params
@@ -426,6 +431,8 @@ class Target:
         c = self.controller
         be = self.backend
         ring = RingLog(st.ring_rows, NCOLS, self.folder, st.chunk_rows)
+        self.ring = ring
+        self._quit = False
         if self.folder is not None:
             meta = {"scenario": self.scenario.to_dict(), "version": __version__,
                     "Ts": self.Ts, "columns": [n for n, _, _ in self.scenario.log_columns()],
@@ -501,6 +508,8 @@ class Target:
                     start_ns += (late // Ts_ns) * Ts_ns  # re-anchor: one overrun per stall
                 if self._pending_state or self._pending_params is not None:
                     self._apply_pending(k)
+                    if self._quit or sf.state == STOPPED:  # the host ended the run
+                        break
                 t = t0 + k * Ts
                 got = be.poll(k, began + wait_ns) == GOT
                 while be.errors > errors_seen:

@@ -249,7 +249,7 @@ def cmd_rt_check(args) -> int:
     backend = make_backend(sc, settings)
     target = Target(sc, settings, backend)
     try:
-        rtt = measure_round_trip(backend, 2000) if hasattr(backend, "poll") else None
+        rtt = None if settings.backend == "comedi" else measure_round_trip(backend, 2000)
         target.run(args.seconds, stop_on_fault=False)
     finally:
         backend.close()

@@ -102,10 +102,11 @@ class RtSettings:
     chunk_rows: int = 500
     priority: int | None = None
     cpu: int | None = None
+    comedi: dict | None = None  # the [rt.comedi] table (ehss.realtime.comedi)
     limits: SafetyLimits = field(default_factory=SafetyLimits)
 
     FIELDS = ("backend", "host", "port", "paced", "spin", "reply_wait", "reply_timeout",
-              "ring_rows", "chunk_rows", "priority", "cpu")
+              "ring_rows", "chunk_rows", "priority", "cpu", "comedi")
 
     @classmethod
     def from_table(cls, table: dict | None, scenario: Scenario, **override) -> RtSettings:
@@ -479,8 +480,10 @@ class Target:
         sf.arm()
         if start:
             sf.start()
-        # the readings of tick 0: a sample request
-        be.send(0, pr.Q_RESET, 0, 0.0, 0.0)
+        # the readings of tick 0: a sample request, carrying the safe command (0 V is the
+        # D/A's mid-scale code, not code 0, which is full negative drive)
+        safe_code = dac_code(0.0, dac[0], dac[1], dac[2]) if actuator else 0
+        be.send(0, pr.Q_RESET | pr.Q_SAFE, safe_code, 0.0, 0.0)
         ring.start()
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(1e-4)  # the writer thread must not keep the GIL for 5 ms
@@ -613,8 +616,7 @@ class Target:
             if sf.state != FAULT:
                 sf.stop()
             # the safe command once more (a real D/A holds its last value after the loop)
-            be.send(k, pr.Q_SAFE, dac_code(0.0, dac[0], dac[1], dac[2]) if actuator else 0,
-                    0.0, 0.0)
+            be.send(k, pr.Q_SAFE, safe_code, 0.0, 0.0)
             ring.close()
         n = k
         self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced)
@@ -639,6 +641,10 @@ def measure_round_trip(backend, n: int = 1000, timeout: float = 0.1) -> np.ndarr
     when the previous reply arrived: the link and the bench's service time, without the
     loop's wait for its deadline (which the ``round_trip`` column includes when paced). NaN
     for a request that got no reply within ``timeout``."""
+    from ehss.realtime.links import DatagramBackend
+
+    if not isinstance(backend, DatagramBackend):
+        raise EhssError("the round trip is measured against a datagram bench (udp, mock)")
     out = np.full(n, np.nan)
     backend.send(0, pr.Q_RESET, 0, 0.0, 0.0)
     backend.poll(0, time.monotonic_ns() + int(timeout * 1e9))

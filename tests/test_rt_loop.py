@@ -254,3 +254,22 @@ def test_no_allocation_retained_per_tick(tmp_path):
     assert res.status == "ok" and len(res) == 3001
     grown = seen[3000] - seen[1000]
     assert grown < 4 * 1024, f"{grown} bytes retained over 2000 ticks"
+
+
+def test_a_plugin_law_runs_its_own_compiled_family():
+    import dataclasses
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "examples"))
+    from custom_controller import SlidingMode
+
+    sc = dataclasses.replace(
+        ehss.paper_setup("OCNCS"), controller=SlidingMode(feed="measured"),
+        sim=ehss.SimSettings(duration=0.05, dt=1e-5, mode="sampled", Ts=1e-4,
+                             log_rate=1e4))
+    sim = ehss.simulate(sc)
+    res = _target(sc).run()
+    assert len(res) == len(sim) == 501
+    np.testing.assert_array_equal(res["u"], sim["u"])
+    np.testing.assert_array_equal(res["y"], sim["y"])

@@ -127,3 +127,25 @@ def test_bench_stalls(tmp_path):
     assert f["cause"] == "link_timeout" and 300 <= f["tick"] <= 302
     assert _first_missed(res) == 300
     assert len(load_rt_log(tmp_path)) == f["tick"] + 1
+
+
+@pytest.mark.parametrize("rule,cause", [
+    (("reply", "corrupt", 200, 10**9), "link_errors"),
+    (("reply", "duplicate", 199, 10**9), "link_errors"),
+    (("request", "drop", 199, 10**9), "link_timeout"),
+], ids=["corrupt", "duplicate", "drop"])
+def test_datagrams_mangled_on_the_wire(bench, tmp_path, rule, cause):
+    from ehss.realtime.links import LinkFaults, UdpFaultProxy
+
+    proxy = UdpFaultProxy(bench, LinkFaults([rule])).start()
+    try:
+        sc = _scenario(3.0)
+        st = RtSettings.from_table({"backend": "udp", "port": proxy.port, "paced": False,
+                                    "reply_timeout": 0.05}, sc)
+        res = Target(sc, st, UdpBackend(port=proxy.port), tmp_path).run()
+    finally:
+        proxy.close()
+    f = res.stats["faults"][0]
+    assert f["cause"] == cause and 200 <= f["tick"] <= 202, f
+    assert res["u_cmd"][-1] == 0.0
+    assert len(load_rt_log(tmp_path)) == f["tick"] + 1

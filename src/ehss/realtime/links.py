@@ -13,6 +13,8 @@ readings when :attr:`ideal`), :attr:`flags`.
   deterministic, for tests and rehearsals.
 * the Comedi backend for the paper's boards lives in :mod:`ehss.realtime.comedi`.
 
+:class:`UdpFaultProxy` puts the same :class:`LinkFaults` between a target and a bench process.
+
 Link errors (a datagram that does not decode, or a reply for another tick: a duplicate, a
 stale or reordered one) are counted in :attr:`errors` with the last kind in
 :attr:`last_error`; the safety layer turns them into faults.
@@ -163,6 +165,63 @@ class LinkFaults:
         return out
 
 
+class UdpFaultProxy:
+    """A UDP proxy between a target and a bench that mangles the datagrams with a
+    :class:`LinkFaults` (by tick, so deterministic): point the target at :attr:`port`."""
+
+    def __init__(self, bench_port: int, faults: LinkFaults, host: str = "127.0.0.1"):
+        self.faults = faults
+        self.bench = (host, bench_port)
+        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.front.bind((host, 0))
+        self.port = self.front.getsockname()[1]
+        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.back.connect(self.bench)
+        self._client = None
+        self._stop = False
+        import threading
+
+        self._threads = [threading.Thread(target=self._up, daemon=True),
+                         threading.Thread(target=self._down, daemon=True)]
+
+    def start(self) -> UdpFaultProxy:
+        for th in self._threads:
+            th.start()
+        return self
+
+    def _up(self) -> None:
+        self.front.settimeout(0.1)
+        while not self._stop:
+            try:
+                data, addr = self.front.recvfrom(pr.MAX_DATAGRAM)
+            except (TimeoutError, OSError):
+                continue
+            self._client = addr
+            for d in self.faults.apply("request", data, int.from_bytes(data[8:12], "little")):
+                try:
+                    self.back.send(d)
+                except OSError:
+                    pass
+
+    def _down(self) -> None:
+        self.back.settimeout(0.1)
+        while not self._stop:
+            try:
+                data = self.back.recv(pr.MAX_DATAGRAM)
+            except (TimeoutError, OSError):
+                continue
+            for d in self.faults.apply("reply", data, int.from_bytes(data[8:12], "little")):
+                if self._client is not None:
+                    self.front.sendto(d, self._client)
+
+    def close(self) -> None:
+        self._stop = True
+        for th in self._threads:
+            th.join(1.0)
+        self.front.close()
+        self.back.close()
+
+
 class MockBackend(DatagramBackend):
     """A bench core in this process behind the datagram codec (see the module docstring);
     ``faults`` mangles the datagrams, ``on_request(seq, flags, u_code, u, q)`` sees every
@@ -203,4 +262,5 @@ class MockBackend(DatagramBackend):
         return n
 
 
-__all__ = ["GOT", "MISSED", "DatagramBackend", "LinkFaults", "MockBackend", "UdpBackend"]
+__all__ = ["GOT", "MISSED", "DatagramBackend", "LinkFaults", "MockBackend", "UdpBackend",
+           "UdpFaultProxy"]

@@ -194,9 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "keeping the runs it finished")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
         s.set_defaults(func=func)
-    from ehss.cli import study
+    from ehss.cli import rt, study
 
-    study.register(sub)
+    study.register(sub)  # ehss study, ehss study merge (issue 11)
+    rt.register(sub)  # ehss rt run|check|monitor, ehss bench serve (issue 10)
     tools.register(sub)  # validate, cache; --json, --seed, --threads (ehss.cli.tools)
     return p
 

@@ -273,3 +273,15 @@ def test_a_plugin_law_runs_its_own_compiled_family():
     assert len(res) == len(sim) == 501
     np.testing.assert_array_equal(res["u"], sim["u"])
     np.testing.assert_array_equal(res["y"], sim["y"])
+
+
+def test_the_default_stroke_fault_is_the_end_stop_of_the_cylinder():
+    """With no [plant.limits] stroke, the target trips where the two-chamber cylinder's end
+    stop is (half its stroke), and at the simulator's limit for the load-pressure model."""
+    from ehss.realtime.runtime import default_limits
+    from ehss.studies.experiment import experiment_setup
+    from ehss.studies.paper import paper_setup
+
+    sc = experiment_setup("BC", duration=0.01)
+    assert default_limits(sc)["stroke"] == pytest.approx(sc.plant.stroke / 2)
+    assert default_limits(paper_setup("BC"))["stroke"] == 1.0

@@ -152,7 +152,14 @@ class RtSettings:
 
 def default_limits(scenario: Scenario) -> dict:
     c = scenario.controller
-    lim = {"stroke": float(scenario.plant.limits.stroke)}
+    plant = scenario.plant
+    # the stroke fault: |x1| past the configured limit, else past the cylinder's end stop
+    # (half its stroke) for the two-chamber plant, else the simulator's limit
+    if plant.limits.stroke is None and plant.stroke is not None:
+        stroke = plant.stroke / 2
+    else:
+        stroke = plant.resolved_stroke_limit
+    lim = {"stroke": float(stroke)}
     kb = float(getattr(c, "kb", 0.0) or 0.0)
     lim["kb"] = kb
     barrier = bool(getattr(c, "barrier", False))

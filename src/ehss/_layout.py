@@ -143,8 +143,9 @@ LOG_A, LOG_O, LOG_X = 1, 2, 3
 NL = NL_CORE + NLC
 
 # ----------------------------------------------------------------------------- kernel status
-ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER, ST_INTERRUPTED = codes(
-    "status", ("ok", "nonfinite", "limit", "barrier", "interrupted"))
+ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER, ST_INTERRUPTED, ST_STEPSIZE = codes(
+    "status", ("ok", "nonfinite", "limit", "barrier", "interrupted", "stepsize"))
+# (ST_STEPSIZE: the stiff integrator's step fell below its floor or hit its step limit)
 # stats vector returned by the kernel
 STATS = codes("stats", ("status", "step", "nviol", "firstviol", "maxz1", "nlog", "nfault"))
 S_STATUS, S_STEP, S_NVIOL, S_FIRSTVIOL, S_MAXZ1, S_NLOG, S_NFAULT = STATS

@@ -103,6 +103,19 @@ def _derivative(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _solver_options(p, default="rk4"):
+    """--method and --rtol (ehss.simulation.scenario.SimSettings; README "Solvers")."""
+    p.add_argument("--method", choices=("rk4", "radau"), default=default,
+                   help="continuous-mode integrator: rk4 (fixed step dt, the paper's study) or "
+                        "radau (adaptive stiff Radau IIA, order 5, at --rtol; dt then only sets "
+                        "the log grid)" + (" (default: rk4)" if default else
+                                           " (default: [sim] method, else rk4)"))
+    p.add_argument("--rtol", type=_positive_float("rtol"), default=None if default is None
+                   else 1e-8, metavar="R",
+                   help="relative tolerance of --method radau (default: 1e-8"
+                        + (")" if default else "; or [sim] rtol)"))
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     from ehss.simulation.result import FORMATS
@@ -138,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--derivative", type=_derivative, default="numeric", metavar="MODE",
                    help=f"virtual-control derivatives: one of {', '.join(DERIVATIVE_MODES)} "
                         "for all, or NAME=MODE,... per controller (default: numeric)")
+    _solver_options(r)
     r.add_argument("--initial", choices=INITIAL_MODES, default="rest",
                    help="plant at rest on the reference, or on the reference trajectory "
                         "(default: rest)")
@@ -176,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override sim.dt [s]")
         s.add_argument("--window", type=_window, default=None, metavar="T0,T1",
                        help="metric window [s] (default: [metrics] window, else the whole run)")
+        _solver_options(s, default=None)
         s.add_argument("--no-figures", action="store_true", help="skip the figures")
         s.add_argument("--overwrite", action="store_true",
                        help="replace the previous ehss run in --out (only its files are removed)")
@@ -216,7 +231,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     settings = ReproduceSettings(
         controllers=args.controllers, duration=args.duration, dt=args.dt, window=args.window,
         derivative=args.derivative, initial=args.initial, log_rate=args.log_rate,
-        result_format=args.format,
+        result_format=args.format, method=args.method, rtol=args.rtol,
     )
     say = _Progress(args.quiet)
     command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
@@ -442,7 +457,8 @@ def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
 
 
 def _overrides(args) -> dict:
-    return {"duration": args.duration, "dt": args.dt}
+    return {"duration": args.duration, "dt": args.dt, "method": args.method,
+            "rtol": args.rtol}
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -234,6 +234,11 @@ def _check_scenarios(scenarios, window) -> list[Scenario]:
                 f"scenarios[{k}] is a {type(sc).__name__}, not a Scenario", field=f"scenarios[{k}]",
                 value=sc,
             )
+        if sc.sim.method != "rk4":
+            raise ParameterError(
+                f"scenarios[{k}] has sim.method = {sc.sim.method!r}: the batch runner runs the "
+                "fixed-step RK4 loop only; run it through ehss.simulate()",
+                field=f"scenarios[{k}].sim.method", value=sc.sim.method)
         if window is not None:
             start, end = sc.sim.t0, sc.sim.t0 + sc.sim.duration
             if window[1] < start or window[0] > end:

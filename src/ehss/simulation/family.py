@@ -17,6 +17,7 @@ from ehss._jit import rebind_all
 from ehss.controllers import BUILTIN as BUILTIN_CONTROLLERS
 from ehss.observers import BUILTIN as BUILTIN_OBSERVERS
 from ehss.simulation import kernel as _k
+from ehss.simulation import radau as _r
 from ehss.simulation.dispatch import single_controller, single_observer, source_tag
 
 #: The kernel functions a family provides (those that reach a law).
@@ -47,7 +48,17 @@ class Family:
         _k.simulate_into(t0, X, S, P, I, log, stats, W, self)
 
 
-BUILTIN = Family("builtin", {n: getattr(_k, n) for n in KERNEL_FUNCTIONS}, {})
+#: The stiff integrator's functions a family provides (:mod:`ehss.simulation.radau`).
+RADAU_FUNCTIONS = ("radau_run", "loop_rhs")
+
+
+def _own_laws(module) -> list[str]:
+    return [n for n, v in vars(module).items()
+            if hasattr(v, "py_func") and v.py_func.__module__ == module.__name__]
+
+
+BUILTIN = Family("builtin", {n: getattr(_k, n) for n in KERNEL_FUNCTIONS}
+                 | {n: getattr(_r, n) for n in RADAU_FUNCTIONS}, {})
 _BY_TAG: dict[str, Family] = {"builtin": BUILTIN}
 
 
@@ -91,7 +102,11 @@ def family(key: tuple) -> Family:
     tag = source_tag(*parts)
     names = [n for n, v in vars(_k).items() if hasattr(v, "py_func")]
     fns = rebind_all(vars(_k), names, overrides, tag)
-    fam = Family(tag, {n: fns.get(n, getattr(_k, n)) for n in KERNEL_FUNCTIONS}, fns)
+    # the stiff integrator calls the loop through the kernel's callable closed loop
+    rover = {n: fns[n] for n in ("closed_loop_rhs_call", "controller_project") if n in fns}
+    rfns = rebind_all(vars(_r), _own_laws(_r), rover, tag)
+    fam = Family(tag, {n: fns.get(n, getattr(_k, n)) for n in KERNEL_FUNCTIONS}
+                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns)
     _BY_TAG[tag] = fam
     return fam
 

@@ -45,6 +45,21 @@ class SimSettings:
         :func:`ehss.observers.esmo.esmo_discrete_step`); 'euler' is plain forward Euler,
         what a discrete-time integrator block computes, which chatters and can diverge with
         those gains. Other observers always step by forward Euler.
+    method : {'rk4', 'radau'}
+        Continuous mode only: the integrator. 'rk4' (default) is the fixed-step classical RK4
+        at ``dt`` (the paper's Simulink ode4 study); 'radau' the adaptive stiff integrator
+        Radau IIA of order 5 (:mod:`ehss.simulation.radau`) with error control at ``rtol``,
+        ``atol``, which converges to the continuous-time ODE. With 'radau', ``dt`` only sets
+        the grid of the log and of ``duration``; the derivative mode 'numeric' and the
+        measured-velocity feed need a fixed step and are refused.
+    rtol : float
+        Relative tolerance of 'radau' (default 1e-8).
+    atol : float or None
+        Absolute tolerance of 'radau' for every state, in the state's SI unit; ``None``
+        (default) uses rtol times a typical magnitude of each state's unit
+        (:data:`ehss.simulation.radau.UNIT_SCALE`: 1e-2 m, 0.1 m/s, 1e6 Pa, 1 m/s^2, 1e9 Pa/s).
+    max_steps : int
+        The most steps 'radau' may take (the run stops with status 'diverged' beyond).
     """
 
     duration: float = 5.0
@@ -54,6 +69,10 @@ class SimSettings:
     log_rate: float | None = 1000.0
     t0: float = 0.0
     observer_discretisation: str = "implicit"
+    method: str = "rk4"
+    rtol: float = 1e-8
+    atol: float | None = None
+    max_steps: int = 10_000_000
 
     def __post_init__(self):
         positive("duration", self.duration, "s")
@@ -61,6 +80,22 @@ class SimSettings:
         choice("mode", self.mode, ("continuous", "sampled"))
         choice("observer_discretisation", self.observer_discretisation, ("implicit", "euler"))
         finite("t0", self.t0)
+        choice("method", self.method, ("rk4", "radau"))
+        positive("rtol", self.rtol)
+        if not 1e-14 <= self.rtol <= 0.1:
+            raise ParameterError(f"rtol = {self.rtol!r} is outside [1e-14, 0.1]", field="rtol",
+                                 value=self.rtol)
+        if self.atol is not None:
+            positive("atol", self.atol)
+        if (not isinstance(self.max_steps, int) or isinstance(self.max_steps, bool)
+                or self.max_steps < 1):
+            raise ParameterError(f"max_steps must be a positive integer, got "
+                                 f"{self.max_steps!r}", field="max_steps", value=self.max_steps)
+        if self.method == "radau" and self.mode != "continuous":
+            raise ParameterError(
+                "method 'radau' integrates the continuous-time closed loop (mode "
+                "'continuous'); a sampled-data loop runs its plant by RK4 between the samples",
+                field="method", value=self.method)
         if self.log_rate is not None:
             positive("log_rate", self.log_rate, "Hz")
         if self.mode == "sampled":
@@ -189,6 +224,12 @@ class Scenario:
                     "feed='observer' needs an observer; add one or use feed='true'/'measured'",
                     field="observer",
                 )
+        if self.sim.method == "radau":
+            from ehss.simulation.radau import refusal
+
+            why = refusal(self)
+            if why is not None:
+                raise ParameterError(why, field="sim.method", value="radau")
         if self.bench is not None and self.sim.mode != "sampled":
             raise ParameterError(
                 "a bench signal chain samples at T_s: set sim.mode = 'sampled' and sim.Ts",

@@ -61,18 +61,26 @@ STATUS_NAMES = {
     L.ST_LIMIT: "diverged",
     L.ST_BARRIER: "constraint_violated",
     L.ST_INTERRUPTED: "interrupted",
+    L.ST_STEPSIZE: "diverged",
 }
 
 
-def failure_message(scenario: Scenario, X: np.ndarray, stats: np.ndarray) -> str:
-    """When and why a run stopped, with the state then (simulate() and the batch runner)."""
-    t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
+def failure_message(scenario: Scenario, X: np.ndarray, stats: np.ndarray,
+                    t_fail: float | None = None) -> str:
+    """When and why a run stopped, with the state then (simulate() and the batch runner);
+    ``t_fail`` where the run's time is not a whole number of steps (method 'radau')."""
+    if t_fail is None:
+        t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
     why = {
         L.ST_NONFINITE: "the state became NaN/Inf",
         L.ST_LIMIT: "a state left its physical limits (plant.limits)",
         L.ST_BARRIER: (
             f"|z1| reached k_b = {scenario.controller.kb!r} m (use "
             "controller.on_violation='record' to continue and record violations)"
+        ),
+        L.ST_STEPSIZE: (
+            "the stiff integrator's step size fell below its floor (10 ulps of t) or it took "
+            "sim.max_steps steps; the loop may have a singularity there, or loosen rtol/atol"
         ),
     }[int(stats[L.S_STATUS])]
     return (
@@ -81,7 +89,9 @@ def failure_message(scenario: Scenario, X: np.ndarray, stats: np.ndarray) -> str
     )
 
 
-def build_result(scenario, log, stats, wall=None) -> Result:
+def build_result(scenario, log, stats, wall=None, solver=None) -> Result:
+    """The Result of a kernel run; ``solver`` the stiff integrator that ran it
+    (:class:`ehss.simulation.radau.RadauRun`), None for the RK4 loop."""
     nlog = int(stats[L.S_NLOG])
     st = STATUS_NAMES[int(stats[L.S_STATUS])]
     dt = scenario.sim.dt
@@ -97,6 +107,14 @@ def build_result(scenario, log, stats, wall=None) -> Result:
         "simulated_duration_s": scenario.sim.steps * dt,
         "log_interval_s": scenario.sim.log_every * dt,
     }
+    if solver is not None:
+        from ehss.simulation.radau import RS
+
+        r = solver.rstats
+        s["kb_violation_time"] = float(r[RS.viol_time])
+        s["kb_violation_steps"] = int(stats[L.S_NVIOL])  # accepted steps ending beyond k_b
+        s["simulated_duration_s"] = float(r[RS.t_stop]) - scenario.sim.t0
+        s.update(solver.stats())
     if wall is not None:
         s["wall_time_s"] = wall
         s["ns_per_step"] = wall / max(1, s["steps"]) * 1e9
@@ -199,13 +217,21 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     n_log = check_log_size(scenario, max_log_bytes)
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
+    kernels = kernels_for(scenario)
+    solver = None
+    if scenario.sim.method == "radau":
+        from ehss.simulation.radau import RS, RadauRun
+
+        kernels = solver = RadauRun(kernels, scenario)
     t_start = time.perf_counter()
-    signum = _run_interruptible(kernels_for(scenario), scenario.sim.t0, X, S, P, I, log, stats)
+    signum = _run_interruptible(kernels, scenario.sim.t0, X, S, P, I, log, stats)
     wall = time.perf_counter() - t_start
-    result = build_result(scenario, log, stats, wall)
+    result = build_result(scenario, log, stats, wall, solver)
     status = int(stats[L.S_STATUS])
+    t_stop = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
+    if solver is not None:
+        t_stop = float(solver.rstats[RS.t_stop])
     if status == L.ST_INTERRUPTED:
-        t_stop = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
         msg = (f"interrupted at t = {t_stop:.9g} s; {len(result)} logged samples are kept in "
                "the result")
         result = Result(
@@ -215,11 +241,11 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
         )
         raise RunInterrupted(msg, time=t_stop, result=result, signal_number=signum)
     if status != L.ST_OK:
-        t_fail = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt
+        t_fail = t_stop
         rows = (L.X_X1, L.X_X2, L.X_X3) + EST.offsets
         state = {n: float(X[i]) for n, i in zip(_STATE_NAMES, rows, strict=True)}
         msg = (
-            f"{failure_message(scenario, X, stats)}. {len(result)} logged samples up to "
+            f"{failure_message(scenario, X, stats, t_fail)}. {len(result)} logged samples up to "
             f"t = {result.t[-1] if len(result) else 0:.6g} s are kept in the error's .result"
         )
         result = Result(

@@ -159,6 +159,10 @@ class ReproduceSettings:
         in the brace of (5).
     valve : bool
         Put the servo valve (3)-(4) between the law's Q_L and the plant.
+    method, rtol : str, float
+        The integrator of continuous mode, 'rk4' (default: the paper's fixed-step study) or
+        'radau' (the adaptive stiff integrator at relative tolerance ``rtol``; it needs a
+        derivative mode other than 'numeric'), see :class:`~ehss.simulation.scenario.SimSettings`.
     overrides : mapping of str to mapping
         Controller fields replaced per controller name (``{'BC': {'k1': 130.0}}``) or for all
         (key ``'*'``); e.g. ``feed``, ``signs``, ``estimate_rate``, gains. A name that is not a
@@ -178,6 +182,8 @@ class ReproduceSettings:
     Ts: float | None = None
     delta2_sign: int = 1
     valve: bool = False
+    method: str = "rk4"
+    rtol: float = 1e-8
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -255,13 +261,16 @@ class ReproduceSettings:
     def sim(self) -> SimSettings:
         try:
             return SimSettings(duration=self.duration, dt=self.dt, log_rate=self.log_rate,
-                               mode=self.mode, Ts=self.Ts)
+                               mode=self.mode, Ts=self.Ts, method=self.method, rtol=self.rtol)
         except ParameterError as exc:
             raise ConfigError(f"{exc.field or 'sim'}: {exc}", path=exc.field) from None
 
     def scenario(self, name: str) -> Scenario:
         """The scenario of controller ``name`` under these conditions."""
-        sc = paper_setup(name, sim=self.sim(), derivative=self.derivative_for(name))
+        try:
+            sc = paper_setup(name, sim=self.sim(), derivative=self.derivative_for(name))
+        except ParameterError as exc:  # e.g. method 'radau' with derivative 'numeric'
+            raise ConfigError(f"{name}: {exc}", path=exc.field) from None
         changes = {**self.overrides.get("*", {}), **self.overrides.get(name, {})}
         if changes:  # field names checked in __post_init__, values here
             try:

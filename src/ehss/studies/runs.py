@@ -113,6 +113,8 @@ def _batch_failure(sc: Scenario, res: Result) -> SimulationError:
     """The error :func:`~ehss.simulation.simulate` would have raised for this stopped run (the
     batch runner returns the partial result instead)."""
     t_stop = sc.sim.t0 + res.stats["steps"] * sc.sim.dt
+    if res.stats.get("method") == "radau":  # adaptive steps: the time it stopped at
+        t_stop = sc.sim.t0 + res.stats["simulated_duration_s"]
     cls = ConstraintViolationError if res.status == "constraint_violated" else DivergenceError
     return cls(res.message or res.status, time=t_stop, result=res)
 
@@ -134,6 +136,16 @@ def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
             todo.append(k)
         except ParameterError as exc:  # refused to start: no result
             runs[k] = Run(jobs[k][1], sc, None, str(exc), failure=exc)
+    for k in [k for k in todo if scenarios[k].sim.method != "rk4"]:
+        # the stiff integrator (not in the batch runner's fixed-step kernels): one at a time
+        from ehss.simulation.simulator import simulate
+
+        t0 = time.perf_counter()
+        res = simulate(scenarios[k], raise_on_failure=False)
+        failure = None if res.status == "ok" else _batch_failure(scenarios[k], res)
+        runs[k] = Run(jobs[k][1], scenarios[k], res, None if failure is None else str(failure),
+                      time.perf_counter() - t0, failure)
+        todo.remove(k)
     step = 2 * max(1, batch.numba.get_num_threads())
     done = len(jobs) - len(todo)
     for a in range(0, len(todo), step):

@@ -1,0 +1,856 @@
+"""The stiff integrator of continuous mode: Radau IIA of order 5 with error control and dense
+output, compiled over the kernel's closed-loop right-hand side (``SimSettings(method='radau')``).
+
+Why. The saturation injections of the ESMO (29) give the observer a boundary layer whose rate
+is L_3/delta_3 (1.8e11 1/s with the simulation gains), and the hydraulic plant itself is stiff
+(bulk modulus over small chamber volumes). Fixed-step RK4 cannot resolve such a layer at any
+practical step, so it chatters numerically and converges only to first order in dt. An
+L-stable implicit method steps over the layer: it answers "what does this continuous-time design
+do" to the requested tolerance. (The fixed-step RK4 of :mod:`ehss.simulation.kernel` stays the
+default: it is what the paper's Simulink ode4 study computes.)
+
+The method (Hairer & Wanner, *Solving Ordinary Differential Equations II*, 2nd ed., Springer
+1996, Sect. IV.8, and their Fortran code RADAU5; the iteration and step control follow the
+port in scipy's ``scipy/integrate/_ivp/radau.py``):
+
+* the 3-stage Radau IIA collocation method, order 5, stiffly accurate and L-stable; nodes
+  c = ((4 - sqrt 6)/10, (4 + sqrt 6)/10, 1);
+* the stage equations solved by simplified Newton iterations on the transformed system
+  (IV.8.17)-(IV.8.19): T^-1 A^-1 T = diag(gamma, alpha +- i beta) splits the 3n system into one
+  real n x n system (gamma/h I - J) and one complex one ((alpha - i beta)/h I - J), which is
+  solved here in its real 2n x 2n form; both are LU-factorised with partial pivoting (n <= 24
+  here, so the dense factorisation is the whole cost model). Starting values from the previous
+  step's collocation polynomial; the iteration stops when the contraction-rate estimate says
+  the remaining error is below kappa = max(10 eps/rtol, min(0.03, sqrt rtol)) (IV.8.10);
+* the Jacobian J of the closed loop by forward differences of the compiled right-hand side with
+  RADAU5's increments sqrt(eps max(1e-5, |y_j|)); it is re-evaluated after a step whose Newton
+  iteration needed more than two iterations at a rate above 1e-3, or when the iteration fails;
+* the embedded error estimate (IV.8.19)-(IV.8.20) err = (gamma/h I - J)^-1 (f(y_0) + (e_1 Z_1 +
+  e_2 Z_2 + e_3 Z_3)/h), with the extra solve after a rejected step (IV.8.21), in the RMS norm
+  of err_i/(atol_i + rtol max(|y_i|, |y_new,i|));
+* Gustafsson's predictive step-size controller (IV.8.25): the new step is h times
+  safety min(err^-1/4, (h/h_acc) (err_acc^1/4 / err^1/2)), safety = 0.9 (2 k_max + 1)/(2 k_max +
+  k), bounded to [0.2, 10]; a step kept when the factor is in [1, 1.2] (no new factorisation);
+* dense output by the collocation polynomial u(t_old + x h) = y_old + Q_1 x + Q_2 x^2 + Q_3 x^3
+  (IV.8, "continuous output" of RADAU5), which gives the log at ``log_rate`` without changing
+  the steps;
+* the barrier crossing as an event: g(t) = k_b - |x_1(t) - y_d(t)| is watched at the nodes of
+  every step, and a sign change is located on the collocation polynomial by bisection (to a few
+  ulps of t), so the run stops (or, in 'record' mode, counts the violation time) at the crossing
+  and not at the end of the step that overshot it.
+
+What a run reports (``Result.stats``): ``method``, ``rtol``, ``atol`` (per state or scalar),
+accepted and rejected steps, Jacobian evaluations, LU factorisations (each of the real and
+complex pair counts one), right-hand-side evaluations and Newton iterations.
+
+Only pure ODEs can be integrated this way: the derivative mode 'numeric' and the measured-
+velocity feed difference the loop against its value at the last major step of a fixed-step
+solver, a memory that does not exist between adaptive steps (:func:`refusal`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ehss import _layout as L
+from ehss._jit import law
+from ehss._slots import codes
+from ehss.controllers.base import COMMON_I, COMMON_P
+from ehss.plant.dynamics import lumped_uncertainty
+from ehss.signals import eval_signals as _eval_signals_call
+from ehss.simulation.kernel import (
+    WS,
+    beyond_limits,
+    closed_loop_rhs_call,
+    controller_project,
+    init_command_filters,
+    workspace,
+    write_log,
+)
+
+CI = COMMON_I.at
+CP = COMMON_P.at
+
+# ----------------------------------------------------------------------------- the tableau
+S6 = math.sqrt(6.0)
+C1 = (4.0 - S6) / 10.0
+C2 = (4.0 + S6) / 10.0
+# error estimate weights (Hairer & Wanner IV.8.20; RADAU5's DD1..DD3)
+E1 = (-13.0 - 7.0 * S6) / 3.0
+E2 = (-13.0 + 7.0 * S6) / 3.0
+E3 = -1.0 / 3.0
+# eigenvalues of A^-1: gamma (real) and alpha - i beta (the complex pair)
+MU_REAL = 3.0 + 3.0 ** (2.0 / 3.0) - 3.0 ** (1.0 / 3.0)
+MU_CRE = 3.0 + 0.5 * (3.0 ** (1.0 / 3.0) - 3.0 ** (2.0 / 3.0))
+MU_CIM = -0.5 * (3.0 ** (5.0 / 6.0) + 3.0 ** (7.0 / 6.0))
+# T and T^-1 of the transformation (RADAU5's T11..T33, TI11..TI33)
+T11, T12, T13 = 0.09443876248897524, -0.14125529502095421, 0.03002919410514742
+T21, T22, T23 = 0.25021312296533332, 0.20412935229379994, -0.38294211275726192
+T31, T32, T33 = 1.0, 1.0, 0.0
+TI11, TI12, TI13 = 4.17871859155190428, 0.32768282076106237, 0.52337644549944951
+TI21, TI22, TI23 = -4.17871859155190428, -0.32768282076106237, 0.47662355450055044
+TI31, TI32, TI33 = 0.50287263494578682, -2.57192694985560522, 0.59603920482822492
+# dense output: Q_j = sum_s Z_s P_sj (the collocation polynomial in powers of x = (t - t_old)/h)
+P11, P12, P13 = 13.0 / 3.0 + 7.0 * S6 / 3.0, -23.0 / 3.0 - 22.0 * S6 / 3.0, 10.0 / 3.0 + 5.0 * S6
+P21, P22, P23 = 13.0 / 3.0 - 7.0 * S6 / 3.0, -23.0 / 3.0 + 22.0 * S6 / 3.0, 10.0 / 3.0 - 5.0 * S6
+P31, P32, P33 = 1.0 / 3.0, -8.0 / 3.0, 10.0 / 3.0
+
+NEWTON_MAXITER = 6
+MIN_FACTOR = 0.2
+MAX_FACTOR = 10.0
+EPS = 2.220446049250313e-16
+
+#: Options vector (``opts``): relative tolerance, first step (0: automatic), largest step,
+#: the most steps, and 1 for fixed steps of h0 without error control (convergence tests).
+RO = codes("radau_options", ("rtol", "h0", "hmax", "max_steps", "fixed"))
+NRO = len(RO)
+#: Statistics vector (``rstats``).
+RS = codes("radau_stats", ("accepted", "rejected", "jac", "lu", "fev", "newton", "t_stop",
+                           "viol_time", "event", "viol_entries"))
+NRS = len(RS)
+#: Rows of the vector workspace (``V``, each of length 2 NX).
+RV = codes("radau_vectors", ("y", "ynew", "f", "z1", "z2", "z3", "w1", "w2", "w3", "f1", "f2",
+                             "f3", "xs", "fx", "scale", "err", "ze", "q1", "q2", "q3", "yold",
+                             "b1", "b2", "b3"))
+NRV = len(RV)
+NX2 = 2 * L.NX
+
+
+def work_arrays():
+    """(V, J, LR, LC, pr, pc): the integrator's scratch memory (it never allocates); the rows
+    of V are 2 NX long (the complex system's right-hand side in its real form)."""
+    return (np.zeros((NRV, NX2)), np.zeros((L.NX, L.NX)), np.zeros((L.NX, L.NX)),
+            np.zeros((NX2, NX2)), np.zeros(L.NX, dtype=np.int64), np.zeros(NX2, dtype=np.int64))
+
+
+# ----------------------------------------------------------------------------- linear algebra
+@law
+def lu_factor(A, piv, n):
+    """In-place LU factorisation with partial pivoting of A[:n, :n] (rows swapped whole, as
+    LAPACK's getrf); False when a pivot is zero."""
+    for k in range(n):
+        p = k
+        amax = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > amax:
+                amax = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if amax == 0.0 or not math.isfinite(amax):
+            return False
+        if p != k:
+            for j in range(n):
+                tmp = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = tmp
+        inv = 1.0 / A[k, k]
+        for i in range(k + 1, n):
+            a = A[i, k] * inv
+            A[i, k] = a
+            if a != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= a * A[k, j]
+    return True
+
+
+@law
+def lu_solve(A, piv, b, n):
+    """Solve (LU) x = b in place for the factors of :func:`lu_factor`."""
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s -= A[i, j] * b[j]
+        b[i] = s
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= A[i, j] * b[j]
+        b[i] = s / A[i, i]
+
+
+@law
+def factor_pair(J, LR, LC, pr, pc, h, n):
+    """LU of gamma/h I - J (real) and of the real form of (alpha - i beta)/h I - J."""
+    mr = MU_REAL / h
+    ar = MU_CRE / h
+    ai = MU_CIM / h
+    for i in range(n):
+        for j in range(n):
+            LR[i, j] = -J[i, j]
+            LC[i, j] = -J[i, j]
+            LC[n + i, n + j] = -J[i, j]
+            LC[i, n + j] = 0.0
+            LC[n + i, j] = 0.0
+        LR[i, i] += mr
+        LC[i, i] += ar
+        LC[n + i, n + i] += ar
+        LC[i, n + i] = -ai
+        LC[n + i, i] = ai
+    return lu_factor(LR, pr, n) and lu_factor(LC, pc, 2 * n)
+
+
+# ----------------------------------------------------------------------------- the loop's RHS
+@law
+def loop_rhs(t, Xs, S, P, I, Wk, dX):
+    """The closed loop at (t, Xs): the signals at t (into Wk[WS.sv0]), then the kernel's
+    :func:`~ehss.simulation.kernel.closed_loop_rhs_call` (the one definition of the loop)."""
+    sv = Wk[WS.sv0]
+    _eval_signals_call(S, t, sv, Wk[WS.tmp])
+    closed_loop_rhs_call(t, Xs, sv, P, I, Wk[WS.mem], dX, Wk[WS.aux], Wk[WS.inj], Wk[WS.io])
+
+
+@law
+def rms(v, scale, n):
+    s = 0.0
+    for i in range(n):
+        q = v[i] / scale[i]
+        s += q * q
+    return math.sqrt(s / n)
+
+
+@law
+def fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs):
+    """J = df/dy by forward differences (RADAU5's increments sqrt(eps max(1e-5, |y_j|)))."""
+    for i in range(L.NX):
+        xs[i] = y[i]
+    for j in range(n):
+        yj = y[j]
+        xs[j] = yj + math.sqrt(EPS * max(1e-5, abs(yj)))
+        d = xs[j] - yj
+        loop_rhs(t, xs, S, P, I, Wk, fx)
+        inv = 1.0 / d
+        for i in range(n):
+            J[i, j] = (fx[i] - f[i]) * inv
+        xs[j] = yj
+    rs[RS.jac] += 1.0
+    rs[RS.fev] += n
+
+
+@law
+def dense_at(V, t, t_old, hs, n, out):
+    """The last accepted step's collocation polynomial at t (rows >= n are left as they are)."""
+    x = (t - t_old) / hs
+    q1 = V[RV.q1]
+    q2 = V[RV.q2]
+    q3 = V[RV.q3]
+    yo = V[RV.yold]
+    for i in range(n):
+        out[i] = yo[i] + x * (q1[i] + x * (q2[i] + x * q3[i]))
+
+
+@law
+def newton(t, h, S, P, I, Wk, V, LR, LC, pr, pc, n, tol, rs):
+    """Simplified Newton iterations on the transformed collocation system (IV.8.17): returns
+    (converged, iterations, rate). Z (rows z1..z3 of V) holds the starting values on entry and
+    the solution on exit."""
+    y = V[RV.y]
+    z1 = V[RV.z1]
+    z2 = V[RV.z2]
+    z3 = V[RV.z3]
+    w1 = V[RV.w1]
+    w2 = V[RV.w2]
+    w3 = V[RV.w3]
+    f1 = V[RV.f1]
+    f2 = V[RV.f2]
+    f3 = V[RV.f3]
+    xs = V[RV.xs]
+    scale = V[RV.scale]
+    b1 = V[RV.b1]
+    b2 = V[RV.b2]
+    b3 = V[RV.b3]
+    mr = MU_REAL / h
+    ar = MU_CRE / h
+    ai = MU_CIM / h
+    for i in range(n):
+        w1[i] = TI11 * z1[i] + TI12 * z2[i] + TI13 * z3[i]
+        w2[i] = TI21 * z1[i] + TI22 * z2[i] + TI23 * z3[i]
+        w3[i] = TI31 * z1[i] + TI32 * z2[i] + TI33 * z3[i]
+    for i in range(L.NX):
+        xs[i] = y[i]
+    old = -1.0
+    rate = -1.0
+    converged = False
+    k = 0
+    for k in range(NEWTON_MAXITER):
+        for i in range(n):
+            xs[i] = y[i] + z1[i]
+        loop_rhs(t + C1 * h, xs, S, P, I, Wk, f1)
+        for i in range(n):
+            xs[i] = y[i] + z2[i]
+        loop_rhs(t + C2 * h, xs, S, P, I, Wk, f2)
+        for i in range(n):
+            xs[i] = y[i] + z3[i]
+        loop_rhs(t + h, xs, S, P, I, Wk, f3)
+        rs[RS.fev] += 3.0
+        rs[RS.newton] += 1.0
+        finite = True
+        for i in range(n):
+            if not (math.isfinite(f1[i]) and math.isfinite(f2[i]) and math.isfinite(f3[i])):
+                finite = False
+        if not finite:
+            break
+        for i in range(n):
+            b1[i] = TI11 * f1[i] + TI12 * f2[i] + TI13 * f3[i] - mr * w1[i]
+            b2[i] = TI21 * f1[i] + TI22 * f2[i] + TI23 * f3[i] - (ar * w2[i] - ai * w3[i])
+            b3[i] = TI31 * f1[i] + TI32 * f2[i] + TI33 * f3[i] - (ar * w3[i] + ai * w2[i])
+        lu_solve(LR, pr, b1, n)
+        for i in range(n):  # the complex system in its real form: [Re; Im] in one 2n vector
+            b2[n + i] = b3[i]
+        lu_solve(LC, pc, b2, 2 * n)
+        s = 0.0
+        for i in range(n):
+            q = b1[i] / scale[i]
+            s += q * q
+            q = b2[i] / scale[i]
+            s += q * q
+            q = b2[n + i] / scale[i]
+            s += q * q
+        dn = math.sqrt(s / (3 * n))
+        if not math.isfinite(dn):
+            break
+        if old > 0.0:
+            rate = dn / old
+        if rate >= 0.0 and (rate >= 1.0 or rate ** (NEWTON_MAXITER - k) / (1.0 - rate) * dn
+                            > tol):
+            break
+        for i in range(n):
+            w1[i] += b1[i]
+            w2[i] += b2[i]
+            w3[i] += b2[n + i]
+            z1[i] = T11 * w1[i] + T12 * w2[i] + T13 * w3[i]
+            z2[i] = T21 * w1[i] + T22 * w2[i] + T23 * w3[i]
+            z3[i] = T31 * w1[i] + T32 * w2[i] + T33 * w3[i]
+        if dn == 0.0 or (rate >= 0.0 and rate / (1.0 - rate) * dn < tol):
+            converged = True
+            break
+        old = dn
+    return converged, k + 1, rate
+
+
+@law
+def barrier_gap(t, X, S, P, Wk):
+    """g = k_b - |x_1 - y_d(t)| (the signals at t into Wk[WS.svh]) and |z_1|."""
+    sv = Wk[WS.svh]
+    _eval_signals_call(S, t, sv, Wk[WS.tmp])
+    z = abs(X[L.X_X1] - sv[L.SV_YD])
+    return P[CP.kb] - z, z
+
+
+@law
+def locate_crossing(a, b, ga, S, P, Wk, V, t_old, hs, n):
+    """The time in [a, b] where g changes sign (g(a) = ga, g(b) of the other sign), on the
+    step's collocation polynomial, by bisection to a few ulps of t."""
+    xs = V[RV.xs]
+    for i in range(L.NX):
+        xs[i] = V[RV.y][i]
+    sa = ga > 0.0
+    for _ in range(200):
+        if b - a <= 4.0 * EPS * max(abs(a), abs(b)) + 1e-300:
+            break
+        m = 0.5 * (a + b)
+        dense_at(V, m, t_old, hs, n, xs)
+        gm, _z = barrier_gap(m, xs, S, P, Wk)
+        if (gm > 0.0) == sa:
+            a = m
+        else:
+            b = m
+    return b
+
+
+@law
+def log_row(log, nlog, t, Xl, S, P, I, Wk, fx):
+    """One log row at (t, Xl): the loop evaluated there, then the kernel's write_log."""
+    loop_rhs(t, Xl, S, P, I, Wk, fx)
+    io = Wk[WS.io]
+    d1, d2 = lumped_uncertainty(Xl, fx, io[1], P)
+    write_log(log[nlog], t, Xl, Wk[WS.sv0], Wk[WS.aux], Wk[WS.inj], io, d1, d2, Wk[WS.mem],
+              P, I)
+
+
+@law
+def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, rs):
+    """Integrate the closed loop from (t0, X) to t0 + I[I_NSTEPS] P[P_DT] with Radau IIA (5)
+    (see the module docstring); log rows at the fixed grid of the RK4 loop (every
+    I[I_LOG_EVERY] steps of P[P_DT], the last at the final time) from the dense output.
+
+    ``opts`` (:data:`RO`), ``atol`` (per row of X), ``rs`` the statistics (:data:`RS`); ``X``
+    holds the final (or failing) state on exit; ``stats`` as for the RK4 loop, with
+    stats[S_STEP] the accepted steps."""
+    dt = P[L.P_DT]
+    nsteps = I[L.I_NSTEPS]
+    every = I[L.I_LOG_EVERY]
+    nlog_max = log.shape[0]
+    n = I[L.I_NXA]
+    t_end = t0 + nsteps * dt
+    rtol = opts[RO.rtol]
+    hmax = opts[RO.hmax]
+    fixed = opts[RO.fixed] != 0.0
+    max_steps = opts[RO.max_steps]
+    for i in range(L.NS):
+        stats[i] = 0.0
+    stats[L.S_FIRSTVIOL] = -1.0
+    for i in range(NRS):
+        rs[i] = 0.0
+    rs[RS.event] = -1.0
+    for r in range(WS.ctl):
+        for c in range(Wk.shape[1]):
+            Wk[r, c] = 0.0
+    for r in range(NRV):
+        for c in range(L.NX):
+            V[r, c] = 0.0
+    y = V[RV.y]
+    ynew = V[RV.ynew]
+    f = V[RV.f]
+    z1 = V[RV.z1]
+    z2 = V[RV.z2]
+    z3 = V[RV.z3]
+    xs = V[RV.xs]
+    fx = V[RV.fx]
+    scale = V[RV.scale]
+    err = V[RV.err]
+    ze = V[RV.ze]
+    yold = V[RV.yold]
+    for i in range(L.NX):
+        y[i] = X[i]
+        ynew[i] = X[i]
+        yold[i] = X[i]
+    tol = max(10.0 * EPS / rtol, min(0.03, math.sqrt(rtol)))
+    kb_on = P[CP.kb] > 0.0
+    stop_at_barrier = I[CI.barrier] == 1 and I[CI.on_violation] == 0
+
+    t = t0
+    loop_rhs(t, y, S, P, I, Wk, f)
+    rs[RS.fev] += 1.0
+    # the first log row, and the barrier function at the start
+    nlog = 0
+    klog = 0  # grid index of the next log row
+    log_row(log, nlog, t, y, S, P, I, Wk, fx)
+    nlog += 1
+    klog = every if every < nsteps else nsteps
+    g_prev, zabs = barrier_gap(t, y, S, P, Wk)
+    stats[L.S_MAXZ1] = zabs
+    inside = kb_on and g_prev <= 0.0
+    t_in = t0
+    if inside:
+        stats[L.S_FIRSTVIOL] = t0
+        rs[RS.event] = t0
+        rs[RS.viol_entries] += 1.0
+
+    # the first step
+    for i in range(n):
+        scale[i] = atol[i] + rtol * abs(y[i])
+    if opts[RO.h0] > 0.0:
+        h = opts[RO.h0]
+    else:  # Hairer, Norsett & Wanner I, Sect. II.4 (scipy's select_initial_step), order 3
+        d0 = rms(y, scale, n)
+        d1 = rms(f, scale, n)
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        h0 = min(h0, t_end - t)
+        for i in range(L.NX):
+            xs[i] = y[i]
+        for i in range(n):
+            xs[i] = y[i] + h0 * f[i]
+        loop_rhs(t + h0, xs, S, P, I, Wk, fx)
+        rs[RS.fev] += 1.0
+        for i in range(n):
+            err[i] = fx[i] - f[i]
+        d2 = rms(err, scale, n) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** 0.25
+        h = min(100.0 * h0, h1)
+    h = min(h, hmax, t_end - t0)
+    fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+    current_jac = True
+    lu_ok = False
+    lu_h = 0.0
+    have_poly = False
+    t_old = t0
+    hs = 1.0
+    h_acc = -1.0
+    err_acc = -1.0
+    first = True
+    status = L.ST_OK
+    niter = 0
+    rate = -1.0
+    en = 0.0
+    while t < t_end:
+        if Wk[WS.ctl, 0] != 0.0:
+            status = L.ST_INTERRUPTED
+            break
+        if rs[RS.accepted] >= max_steps:
+            status = L.ST_STEPSIZE
+            break
+        min_step = 10.0 * EPS * max(abs(t), abs(t_end))
+        rejected = False
+        accepted = False
+        safety = 0.9
+        while not accepted:
+            if h < min_step:
+                status = L.ST_STEPSIZE
+                break
+            tn = t + h
+            if tn >= t_end or (t_end - tn) < min_step:
+                tn = t_end
+            hh = tn - t
+            # starting values: the last step's collocation polynomial, extrapolated
+            if have_poly:
+                dense_at(V, t + C1 * hh, t_old, hs, n, z1)
+                dense_at(V, t + C2 * hh, t_old, hs, n, z2)
+                dense_at(V, tn, t_old, hs, n, z3)
+                for i in range(n):
+                    z1[i] -= y[i]
+                    z2[i] -= y[i]
+                    z3[i] -= y[i]
+            else:
+                for i in range(n):
+                    z1[i] = 0.0
+                    z2[i] = 0.0
+                    z3[i] = 0.0
+            for i in range(n):
+                scale[i] = atol[i] + rtol * abs(y[i])
+            converged = False
+            while True:
+                if not lu_ok or lu_h != hh:
+                    lu_ok = factor_pair(J, LR, LC, pr, pc, hh, n)
+                    lu_h = hh
+                    rs[RS.lu] += 1.0
+                if lu_ok:
+                    converged, niter, rate = newton(t, hh, S, P, I, Wk, V, LR, LC, pr, pc, n,
+                                                    tol, rs)
+                if converged or current_jac:
+                    break
+                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+                current_jac = True
+                lu_ok = False
+                if have_poly:  # fresh starting values for the new iteration
+                    dense_at(V, t + C1 * hh, t_old, hs, n, z1)
+                    dense_at(V, t + C2 * hh, t_old, hs, n, z2)
+                    dense_at(V, tn, t_old, hs, n, z3)
+                    for i in range(n):
+                        z1[i] -= y[i]
+                        z2[i] -= y[i]
+                        z3[i] -= y[i]
+            if not converged:
+                if fixed:
+                    status = L.ST_STEPSIZE
+                    break
+                h = 0.5 * hh
+                lu_ok = False
+                rs[RS.rejected] += 1.0
+                rejected = True
+                continue
+            for i in range(n):
+                ynew[i] = y[i] + z3[i]
+            if fixed:
+                accepted = True
+                en = 0.0
+                break
+            inv = 1.0 / hh
+            for i in range(n):
+                ze[i] = (E1 * z1[i] + E2 * z2[i] + E3 * z3[i]) * inv
+                err[i] = f[i] + ze[i]
+            lu_solve(LR, pr, err, n)
+            for i in range(n):
+                scale[i] = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
+            en = rms(err, scale, n)
+            safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + niter)
+            if (rejected or first) and en >= 1.0:  # (IV.8.21)
+                for i in range(L.NX):
+                    xs[i] = y[i]
+                for i in range(n):
+                    xs[i] = y[i] + err[i]
+                loop_rhs(t, xs, S, P, I, Wk, fx)
+                rs[RS.fev] += 1.0
+                for i in range(n):
+                    err[i] = fx[i] + ze[i]
+                lu_solve(LR, pr, err, n)
+                en = rms(err, scale, n)
+            if not math.isfinite(en):
+                en = 1e10
+            if en > 1.0:
+                if first:
+                    h = 0.1 * hh
+                else:
+                    fac = en ** -0.25
+                    if h_acc > 0.0:
+                        fac = min(fac, hh / h_acc * err_acc ** 0.25 / math.sqrt(en))
+                    h = hh * max(MIN_FACTOR, safety * fac)
+                lu_ok = False
+                rejected = True
+                rs[RS.rejected] += 1.0
+            else:
+                accepted = True
+        if status != L.ST_OK:
+            break
+        # ---- the step [t, tn] is accepted
+        rs[RS.accepted] += 1.0
+        first = False
+        recompute_jac = niter > 2 and rate > 1e-3
+        if fixed:
+            fac = 1.0
+        else:
+            ev = max(en, 1e-10)
+            fac = ev ** -0.25
+            if h_acc > 0.0:  # Gustafsson's predictive controller (IV.8.25)
+                fac = min(fac, hh / h_acc * err_acc ** 0.25 / math.sqrt(ev))
+            fac = min(MAX_FACTOR, max(MIN_FACTOR, safety * fac))
+            h_acc = hh
+            err_acc = max(1e-2, en)
+            if not recompute_jac and 1.0 <= fac <= 1.2:
+                fac = 1.0
+        # the collocation polynomial of this step
+        q1 = V[RV.q1]
+        q2 = V[RV.q2]
+        q3 = V[RV.q3]
+        for i in range(n):
+            q1[i] = P11 * z1[i] + P21 * z2[i] + P31 * z3[i]
+            q2[i] = P12 * z1[i] + P22 * z2[i] + P32 * z3[i]
+            q3[i] = P13 * z1[i] + P23 * z2[i] + P33 * z3[i]
+            yold[i] = y[i]
+        have_poly = True
+        t_old = t
+        hs = hh
+        for i in range(n):
+            y[i] = ynew[i]
+        t = tn
+        controller_project(I[CI.kind], y, P, I)
+        # post-step checks (the RK4 loop's: finite, physical limits)
+        bad = False
+        for i in range(n):
+            if not math.isfinite(y[i]):
+                bad = True
+        if bad:
+            status = L.ST_NONFINITE
+            break
+        if beyond_limits(y[L.X_X1], y[L.X_X2], y[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
+                         P[L.P_X3LIM]):
+            status = L.ST_LIMIT
+            break
+        # the barrier as an event: g at the interior nodes and the end of the step
+        t_cut = t  # the run ends here (a located crossing in 'raise' mode)
+        if kb_on:
+            ta = t_old
+            for s in range(3):
+                tb = t_old + (C1 if s == 0 else (C2 if s == 1 else 1.0)) * hs
+                if s < 2:
+                    dense_at(V, tb, t_old, hs, n, xs)
+                    gb, zb = barrier_gap(tb, xs, S, P, Wk)
+                else:
+                    gb, zb = barrier_gap(tb, y, S, P, Wk)
+                if zb > stats[L.S_MAXZ1]:
+                    stats[L.S_MAXZ1] = zb
+                if (gb > 0.0) != (g_prev > 0.0):
+                    tc = locate_crossing(ta, tb, g_prev, S, P, Wk, V, t_old, hs, n)
+                    if g_prev > 0.0:  # entering |z1| >= k_b
+                        inside = True
+                        t_in = tc
+                        rs[RS.viol_entries] += 1.0
+                        if stats[L.S_FIRSTVIOL] < 0.0:
+                            stats[L.S_FIRSTVIOL] = tc
+                            rs[RS.event] = tc
+                        if stop_at_barrier:
+                            t_cut = tc
+                            status = L.ST_BARRIER
+                            g_prev = gb
+                            break
+                    else:
+                        inside = False
+                        rs[RS.viol_time] += tc - t_in
+                g_prev = gb
+                ta = tb
+            if inside:
+                stats[L.S_NVIOL] += 1.0
+        # log rows on the grid up to t_cut, from the dense output
+        while nlog < nlog_max and klog <= nsteps:
+            tl = t0 + klog * dt
+            if klog == nsteps:
+                tl = t_end
+            if tl > t_cut:
+                break
+            if tl == t:
+                for i in range(L.NX):
+                    xs[i] = y[i]
+            else:
+                for i in range(L.NX):
+                    xs[i] = y[i]
+                dense_at(V, tl, t_old, hs, n, xs)
+            log_row(log, nlog, tl, xs, S, P, I, Wk, fx)
+            rs[RS.fev] += 1.0
+            gl = P[CP.kb] - abs(xs[L.X_X1] - Wk[WS.sv0][L.SV_YD])
+            if P[CP.kb] - gl > stats[L.S_MAXZ1]:
+                stats[L.S_MAXZ1] = P[CP.kb] - gl
+            nlog += 1
+            if klog == nsteps:
+                klog = nsteps + 1
+            else:
+                klog = klog + every if klog + every < nsteps else nsteps
+        if status == L.ST_BARRIER:
+            dense_at(V, t_cut, t_old, hs, n, y)
+            t = t_cut
+            break
+        # the next step
+        if t >= t_end:
+            break
+        loop_rhs(t, y, S, P, I, Wk, f)
+        rs[RS.fev] += 1.0
+        if fixed:
+            h = opts[RO.h0]
+            if recompute_jac:
+                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+                current_jac = True
+            else:
+                current_jac = False
+            continue
+        if recompute_jac:
+            fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+            current_jac = True
+            lu_ok = False
+        else:
+            current_jac = False
+        h = min(hh * fac, hmax)
+    if inside:
+        rs[RS.viol_time] += t - t_in
+    for i in range(L.NX):
+        X[i] = y[i]
+    rs[RS.t_stop] = t
+    stats[L.S_STATUS] = status
+    stats[L.S_STEP] = rs[RS.accepted]
+    stats[L.S_NLOG] = nlog
+
+
+# ----------------------------------------------------------------------------- Python side
+def refusal(scenario) -> str | None:
+    """Why ``scenario`` cannot be integrated by the adaptive method (None: it can)."""
+    c = scenario.controller
+    if scenario.sim.mode != "continuous":
+        return ("method 'radau' integrates the continuous-time closed loop (mode "
+                "'continuous'); a sampled-data loop holds its command over fixed steps")
+    if c.derivative == "numeric":
+        return ("derivative='numeric' differences each virtual control against its value at "
+                "the last major step of a fixed-step solver (a Simulink Derivative block), so "
+                "the loop is not an ODE and its result depends on the step itself: it needs "
+                "method='rk4'. Use derivative='analytic' or 'filter' (pure ODEs) with "
+                "method='radau'")
+    if c.feed == "measured":
+        return ("feed='measured' differentiates the measured position over the last fixed "
+                "step (velocity by backward difference), which an adaptive step does not "
+                "have: it needs method='rk4'")
+    return None
+
+
+#: Typical magnitudes by unit (those of the paper's study, the scales bench_peers.py uses):
+#: the default absolute tolerance of a state is rtol times the magnitude of its unit.
+UNIT_SCALE = {"m": 1e-2, "m/s": 1e-1, "Pa": 1e6, "m/s^2": 1.0, "Pa/s": 1e9}
+
+
+def state_units(scenario) -> list[str]:
+    """The unit of each row of X this scenario integrates ('' where no block declares one)."""
+    from ehss.controllers.backstepping import FILTER_X
+    from ehss.observers.base import EST
+    from ehss.plant.model import PLANT_X
+    from ehss.plant.realistic import PLANT_EXTRA_X
+
+    units = [""] * L.NX
+    c = scenario.controller
+    blocks = [PLANT_X, EST, PLANT_EXTRA_X, c.states]
+    if scenario.observer is not None:
+        blocks.append(scenario.observer.states)
+    if c.derivative == "filter" and c.uses_command_filter:
+        blocks.append(FILTER_X)
+    for b in blocks:
+        if b is not None:
+            for s, o in zip(b.slots, b.offsets, strict=True):
+                units[o] = s.unit
+    return units
+
+
+def default_atol(scenario, rtol: float) -> np.ndarray:
+    """Per-row absolute tolerances: rtol times the typical magnitude of each state's unit
+    (:data:`UNIT_SCALE`; 1 in SI units for a unit not listed), so that each state is
+    controlled to about rtol of its own scale while the relative part rtol |y| takes over
+    where it grows."""
+    return rtol * np.array([UNIT_SCALE.get(u, 1.0) for u in state_units(scenario)])
+
+
+class RadauRun:
+    """What :func:`ehss.simulation.simulator.simulate` runs for ``method='radau'``: the
+    command filters' start (mode 'filter'), then :func:`radau_run` of the scenario's compiled
+    family; ``rstats`` holds the statistics after the run."""
+
+    def __init__(self, family, scenario):
+        sim = scenario.sim
+        self.family = family
+        self.opts = np.zeros(NRO)
+        self.opts[RO.rtol] = sim.rtol
+        self.opts[RO.hmax] = sim.duration
+        self.opts[RO.max_steps] = sim.max_steps
+        if sim.atol is None:
+            self.atol = default_atol(scenario, sim.rtol)
+        else:
+            self.atol = np.full(L.NX, float(sim.atol))
+        self.rstats = np.zeros(NRS)
+
+    def simulate_into(self, t0, X, S, P, I, log, stats, W):
+        from ehss.controllers.base import DERIV
+
+        fns = self.family.fns
+        if I[CI.derivative] == DERIV.filter:
+            fns["init_command_filters"](t0, X, S, P, I, W)
+        fns["radau_run"](t0, X, S, P, I, log, stats, W, *work_arrays(), self.opts, self.atol,
+                         self.rstats)
+
+    def stats(self) -> dict:
+        r = self.rstats
+        return {
+            "method": "radau",
+            "rtol": float(self.opts[RO.rtol]),
+            "atol": [float(v) for v in self.atol],
+            "accepted_steps": int(r[RS.accepted]),
+            "rejected_steps": int(r[RS.rejected]),
+            "jacobian_evaluations": int(r[RS.jac]),
+            "lu_factorizations": int(r[RS.lu]),
+            "rhs_evaluations": int(r[RS.fev]),
+            "newton_iterations": int(r[RS.newton]),
+            "barrier_event_time": None if r[RS.event] < 0 else float(r[RS.event]),
+        }
+
+
+def closed_loop_function(scenario):
+    """(f, x0, n): the scenario's compiled closed loop as a Python function f(t, x) of its n
+    integrated states (``loop_rhs`` of its compiled family, the function :func:`radau_run`
+    integrates), for a reference solver such as ``scipy.integrate.solve_ivp``; x0 the initial
+    state (command filters started as the loop starts them)."""
+    from ehss.controllers.base import DERIV
+    from ehss.simulation.family import kernels_for
+
+    fam = kernels_for(scenario)
+    P, I, S, X = scenario.pack()
+    W = workspace()
+    if I[CI.derivative] == DERIV.filter:
+        fam.fns["init_command_filters"](scenario.sim.t0, X, S, P, I, W)
+    W[:WS.ctl] = 0.0
+    n = int(I[L.I_NXA])
+    rhs = fam.fns["loop_rhs"]
+    full = X.copy()
+    dX = np.zeros(L.NX)
+
+    def f(t, x):
+        full[:n] = x
+        rhs(t, full, S, P, I, W, dX)
+        return dX[:n].copy()
+
+    return f, X[:n].copy(), n
+
+
+# exported so the family mechanism rebinds them (a plug-in's loop gets its own copy)
+__all__ = ["radau_run", "loop_rhs", "RadauRun", "refusal", "workspace", "init_command_filters"]

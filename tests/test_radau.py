@@ -205,3 +205,37 @@ def test_radau_in_toml_and_a_plugin_law(tmp_path):
     b = ehss.simulate(base.replace(controller=PIDPlugin(**gains)))
     assert np.array_equal(a["x1"], b["x1"])
     assert math.isfinite(a["x1"][-1]) and a.stats["accepted_steps"] > 0
+
+
+SHORT = """
+[sim]
+duration = 0.05
+dt = 1e-5
+[controller]
+type = "OCNCS"
+derivative = "{deriv}"
+"""
+
+
+def test_cli_method_option(tmp_path, capsys):
+    from ehss.cli.main import main
+
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(SHORT.format(deriv="analytic"))
+    rc = main(["simulate", str(cfg), "--method", "radau", "--rtol", "1e-9", "--out",
+               str(tmp_path / "o"), "-q", "--no-figures"])
+    assert rc == 0, capsys.readouterr().err
+    res = ehss.load_result(tmp_path / "o" / "result.npz")
+    assert res.stats["method"] == "radau" and res.stats["rtol"] == 1e-9
+    cfg.write_text(SHORT.format(deriv="numeric"))
+    rc = main(["simulate", str(cfg), "--method", "radau", "--out", str(tmp_path / "p"), "-q"])
+    assert rc == 2 and "fixed-step solver" in capsys.readouterr().err
+    # the reproduction's default derivative mode is 'numeric': refused before anything runs
+    rc = main(["reproduce", "--method", "radau", "--out", str(tmp_path / "r"), "-q"])
+    assert rc == 2 and "--derivative analytic" in capsys.readouterr().err
+    rc = main(["reproduce", "--method", "radau", "--derivative", "analytic", "--controllers",
+               "BC,ESMO-OCNCS", "--duration", "0.2", "--window", "0.1,0.2", "--sensitivity",
+               "none", "--no-figures", "--out", str(tmp_path / "r"), "-q"])
+    assert rc == 0, capsys.readouterr().err
+    st = ehss.load_result(tmp_path / "r" / "runs" / "esmo_ocncs.npz").stats
+    assert st["method"] == "radau"

@@ -242,6 +242,14 @@ class ReproduceSettings:
                 check_fields(CONTROLLER_TYPES[name], overrides[key], f"overrides.{key}")
         object.__setattr__(self, "overrides", overrides)
         self.sim()  # validates dt/duration/mode/Ts together
+        if self.method == "radau":
+            numeric = [n for n in ctrls if self.derivative_for(n) == "numeric"]
+            if numeric:
+                raise ConfigError(
+                    f"method 'radau' integrates pure ODEs, but {', '.join(numeric)} would use "
+                    "derivative 'numeric' (the reproduction's default), a difference against "
+                    "the last fixed step: add --derivative analytic (or filter)",
+                    path="derivative")
 
     # ------------------------------------------------------------------ derived
     def replace(self, **changes) -> ReproduceSettings:

@@ -263,7 +263,7 @@ PE_BOUND = {"BC": 6e-4, "OCNCS": 1.2e-4, "ESMO-RABC": 8e-4, "ESMO-OCNCS": 1.2e-4
 # R^2 of y against y_d (measured >= 0.9999 for the four laws of the paper, 0.834 for the PID,
 # whose loop gain is limited to kp/A_p < 20 rad/s by the hydraulic mode)
 R2_BOUND = {"BC": 0.999, "OCNCS": 0.999, "ESMO-RABC": 0.999, "ESMO-OCNCS": 0.999, "PID": 0.75}
-MODES = ["analytic", "numeric", "filter"]
+MODES = ["analytic", "numeric", "filter", "simulink"]
 SHORT = SimSettings(duration=0.3, dt=1e-6)
 
 

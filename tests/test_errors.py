@@ -115,7 +115,7 @@ def test_sampled_period_must_be_a_multiple_of_dt():
 
 def test_unknown_choices_name_the_options():
     with pytest.raises(ParameterError, match=r"derivative must be one of 'analytic', "
-                       r"'numeric', 'filter'; got 'spline'"):
+                       r"'numeric', 'filter', 'simulink'; got 'spline'"):
         BC(derivative="spline")
     with pytest.raises(ParameterError, match=r"feed must be one of .*; got 'psychic'"):
         OCNCS(feed="psychic")

@@ -161,6 +161,7 @@ def test_the_barrier_crossing_is_located_as_an_event():
 
 @pytest.mark.parametrize("change, words", [
     (dict(derivative="numeric"), "fixed-step solver"),
+    (dict(derivative="simulink"), "fixed-step solver"),
     (dict(feed="measured"), "fixed step"),
 ])
 def test_what_is_not_an_ode_is_refused_with_the_reason(change, words):
@@ -230,7 +231,7 @@ def test_cli_method_option(tmp_path, capsys):
     cfg.write_text(SHORT.format(deriv="numeric"))
     rc = main(["simulate", str(cfg), "--method", "radau", "--out", str(tmp_path / "p"), "-q"])
     assert rc == 2 and "fixed-step solver" in capsys.readouterr().err
-    # the reproduction's default derivative mode is 'numeric': refused before anything runs
+    # the reproduction's default derivative mode is 'simulink': refused before anything runs
     rc = main(["reproduce", "--method", "radau", "--out", str(tmp_path / "r"), "-q"])
     assert rc == 2 and "--derivative analytic" in capsys.readouterr().err
     rc = main(["reproduce", "--method", "radau", "--derivative", "analytic", "--controllers",

@@ -309,7 +309,7 @@ def test_a_failed_run_is_reported_and_the_others_are_written(tmp_path):
 
 # ------------------------------------------------------------------------------ golden data
 
-#: Table 2 at the default settings (dt = 1e-6 s, 5 s from rest, numeric derivatives, window
+#: Table 2 at the default settings (dt = 1e-6 s, 5 s from rest, 'simulink' derivatives, window
 #: 3-5 s, 2001 samples), computed once with this code. Tolerances: a 1e-15 m change of x1(0)
 #: moves PE by at most 7e-5 (relative, ESMO-RABC, whose saturation widths are narrow); rtol =
 #: 2e-3 leaves a 30x margin for platform floating point and still catches any change of the

@@ -111,8 +111,11 @@ MEM = codes("mem", (
     "ql", "u",  # held control (sampled mode)
     "y1", "y3",  # sampled sensor readings x1 [m], p_L [Pa]
     "qp", "up",  # pending command during the computation delay
+    "da1", "da2",  # alpha1-dot, alpha2-dot then (mode 'numeric' holds them over RK4 stages)
+    "hold",  # 1 between a major step and the next (continuous mode): use the held da1, da2
 ))
-M_T, M_A1, M_A2, M_X1, M_V, M_N, M_QL, M_U, M_Y1, M_Y3, M_QP, M_UP = MEM
+(M_T, M_A1, M_A2, M_X1, M_V, M_N, M_QL, M_U, M_Y1, M_Y3, M_QP, M_UP, M_DA1, M_DA2,
+ M_HOLD) = MEM
 NM = 16
 
 # ----------------------------------------------------------------------------- loop outputs

@@ -78,7 +78,7 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("sim", 6, "shared"),
         ("bench", 6, "shared"),
         ("plant", 7, "shared"),
-        ("controller.common", 8, "shared"),
+        ("controller.common", 9, "shared"),
         ("observer.common", 1, "shared"),
         ("observer", 2, "component"),
         ("controller", 2, "component"),

@@ -48,9 +48,11 @@ def cases() -> dict:
 
     out = _example_cases()
     sim = SimSettings(duration=0.5, dt=1e-6, log_rate=2000.0)
+    # (the cases named ':numeric' were recorded with what is now the mode 'simulink': issue 12
+    # made 'numeric' converge and kept the old behaviour, bit for bit, under that name)
     for name in CONTROLLERS:
-        for deriv in ("analytic", "numeric"):
-            out[f"paper:{name}:{deriv}"] = paper_setup(name, sim=sim, derivative=deriv)
+        for label, deriv in (("analytic", "analytic"), ("numeric", "simulink")):
+            out[f"paper:{name}:{label}"] = paper_setup(name, sim=sim, derivative=deriv)
     for name in BENCH:
         out[f"bench:{name}"] = experiment_setup(name, duration=0.5)
     base = paper_setup("ESMO-OCNCS", sim=SimSettings(duration=0.3, dt=1e-6, log_rate=2000.0))
@@ -75,7 +77,8 @@ def cases() -> dict:
         sim=SimSettings(duration=0.1, dt=1e-6, log_rate=2000.0),
         controller=rep(experiment_setup("BC").controller, feed="true"))
     out["mode:sampled-filter"] = rep(bench, controller=rep(bench.controller, derivative="filter"))
-    out["mode:sampled-numeric"] = rep(bench, controller=rep(bench.controller, derivative="numeric"))
+    out["mode:sampled-numeric"] = rep(bench, controller=rep(bench.controller,
+                                                            derivative="simulink"))
     return out
 
 

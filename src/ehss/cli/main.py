@@ -152,9 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="RK4 step [s] (default: 1e-6)")
     r.add_argument("--window", type=_window, default=None, metavar="T0,T1",
                    help="metric window [s] (default: the last 2 s of the run)")
-    r.add_argument("--derivative", type=_derivative, default="numeric", metavar="MODE",
+    r.add_argument("--derivative", type=_derivative, default="simulink", metavar="MODE",
                    help=f"virtual-control derivatives: one of {', '.join(DERIVATIVE_MODES)} "
-                        "for all, or NAME=MODE,... per controller (default: numeric)")
+                        "for all, or NAME=MODE,... per controller (default: simulink)")
     _solver_options(r)
     r.add_argument("--initial", choices=INITIAL_MODES, default="rest",
                    help="plant at rest on the reference, or on the reference trajectory "

@@ -14,8 +14,25 @@ Virtual-control derivatives (``I[COMMON_I.derivative]``)
     Delta_hat_1-dot from the observer's own injection (29)). Implementable on a bench because
     everything it uses is measured or estimated.
 ``numeric``
-    Backward difference of the virtual control against its value at the last control instant
-    (what a Simulink Derivative block computes); zero at the first instant.
+    Backward differences taken once per control instant and held in between: in continuous
+    mode at each major step t_k, alpha_1-dot = (alpha_1(t_k) - alpha_1(t_{k-1}))/dt, alpha_2
+    built from it, alpha_2-dot = (alpha_2(t_k) - alpha_2(t_{k-1}))/dt, and the RK4 stages of
+    the step use these held values (kernel memory ``M_DA1``, ``M_DA2`` while ``M_HOLD`` is set);
+    in sampled mode the same differences over T_s. Both quotients are backward differences of
+    the same kind, so the error against the true alpha-dot is O(dt) (tests/test_derivatives.py
+    measures it). At the first instant there is nothing to difference against: the analytic
+    value is used (``numeric_start='analytic'``, the default), or zero
+    (``numeric_start='zero'``); with the analytic start the second instant's alpha_2-dot is
+    analytic too (its difference would pair an alpha_2 built from an analytic alpha_1-dot with
+    one built from a difference).
+``simulink``
+    Chained Simulink Derivative blocks: the difference of the virtual control against its
+    value at the last control instant, evaluated at every RK4 stage; zero at the first instant.
+    In continuous mode the half-step stages' inner quotient is a forward difference over dt/2
+    while the stored alpha_2 came from a backward one, and the RK4 average of alpha_2-dot is
+    alpha_2-dot + alpha_1-ddot/(3 theta_1): a bias that does not shrink with dt. This was
+    ehss's 'numeric' mode before issue 12; the paper reproduction keeps it as its default so
+    that its published numbers are unchanged (README, "Defaults of the reproduction").
 ``filter``
     A second-order command filter alpha_c'' = w_f^2 (alpha - alpha_c) - 2 zeta_f w_f alpha_c'
     whose output rate alpha_c' replaces alpha-dot (command-filtered backstepping). The tracking
@@ -66,12 +83,21 @@ Q_STANDARD, Q_PAPER_BC, Q_PAPER_RABC = 0, 1, 2
 
 
 @inline_law
-def virtual_derivative(mode, alpha, analytic, xf, X, prev, inv_h, valid, P, dX):
+def virtual_derivative(mode, alpha, analytic, xf, X, prev, held, hold, start, inv_h, valid, P,
+                       dX):
     """alpha-dot by the selected mode (``inv_h`` = 1/h, h the time since the last control
-    instant); in mode 'filter' also writes the filter state derivative into dX[xf], dX[xf + 1]."""
+    instant; ``held``: the value mode 'numeric' took at that instant, used while ``hold``;
+    ``start``: mode 'numeric' gives the analytic value when not ``valid``); in mode 'filter'
+    also writes the filter state derivative into dX[xf], dX[xf + 1]."""
     if mode == DERIV.analytic:
         return analytic
     if mode == DERIV.numeric:
+        if hold:
+            return held
+        if valid:
+            return (alpha - prev) * inv_h
+        return analytic if start else 0.0
+    if mode == DERIV.simulink:
         if valid:
             return (alpha - prev) * inv_h
         return 0.0
@@ -88,7 +114,8 @@ def virtual_derivative(mode, alpha, analytic, xf, X, prev, inv_h, valid, P, dX):
 def inverse_step(h, valid, I):
     """1/h for the numeric derivatives (0 when they are not used). Divisions are the slowest
     arithmetic of the loop, so each divisor is inverted once and multiplied."""
-    return 1.0 / h if (valid and I[CIA.derivative] == DERIV.numeric) else 0.0
+    mode = I[CIA.derivative]
+    return 1.0 / h if (valid and (mode == DERIV.numeric or mode == DERIV.simulink)) else 0.0
 
 
 @inline_law
@@ -121,8 +148,10 @@ def backstep(x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
     - bar - Delta_hat_1)/theta_1 and Q_L (form ``q_form``). Writes the common terms to ``aux``
     (the barrier term is the law's) and returns (Q_L, z2, z3)."""
     mode = I[CIA.derivative]
-    da1 = virtual_derivative(mode, alpha1, da1_an, F.alpha1_c, X, mem[L.M_A1], inv_h, valid, P,
-                             dX)
+    hold = mem[L.M_HOLD] > 0.5
+    start = I[CIA.numeric_start] == 0  # mode 'numeric': analytic at the first instant
+    da1 = virtual_derivative(mode, alpha1, da1_an, F.alpha1_c, X, mem[L.M_A1], mem[L.M_DA1],
+                             hold, start, inv_h, valid, P, dX)
     z2 = x2 - alpha1
     if paper_bc:  # Sect. 4 i as printed
         alpha2 = (k2 * z2 + bar + th2 * x2 + da1) * inv1
@@ -130,8 +159,10 @@ def backstep(x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
     else:
         alpha2 = (th2 * x2 - k2 * z2 + da1 - bar - d1h) * inv1  # (31)
         da2_an = (th2 * x2d + dth2 * x2 - k2 * (x2d - da1_an) + dda1_an - dbar - dd1h) * inv1
-    da2 = virtual_derivative(mode, alpha2, da2_an, F.alpha2_c, X, mem[L.M_A2], inv_h, valid, P,
-                             dX)
+    # (the analytic start: the second instant's alpha_2-dot is analytic as well)
+    valid2 = valid and not (start and mode == DERIV.numeric and mem[L.M_N] < 1.5)
+    da2 = virtual_derivative(mode, alpha2, da2_an, F.alpha2_c, X, mem[L.M_A2], mem[L.M_DA2],
+                             hold, start, inv_h, valid2, P, dX)
     z3 = x3 - alpha2
     if q_form == Q_PAPER_BC:
         Q = (th1 * z2 + k3 * z3 + da2 + th3 * x2 + th4 * x3) / th5

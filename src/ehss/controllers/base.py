@@ -16,8 +16,14 @@ name: ``P[GAINS.k1]``, ``X[STATES.theta_hat2]``, ``aux[TERMS.z2]``.
 
 Common options
 --------------
-derivative : {'analytic', 'numeric', 'filter'}
-    How alpha_1-dot and alpha_2-dot are obtained (see :mod:`ehss.controllers.backstepping`).
+derivative : {'analytic', 'numeric', 'filter', 'simulink'}
+    How alpha_1-dot and alpha_2-dot are obtained (see :mod:`ehss.controllers.backstepping`):
+    'numeric' converges to the true derivative as O(dt); 'simulink' is the chained Simulink
+    Derivative blocks (the reproduction's default), whose continuous-mode bias does not shrink.
+numeric_start : {'analytic', 'zero'}
+    What mode 'numeric' gives at the first control instant, where there is no earlier value to
+    difference against: the analytic alpha-dot (default), or zero (what a Simulink Derivative
+    block outputs; mode 'simulink' always starts at zero).
 feed : {'true', 'observer', 'measured'}
     The signals the law is given: the true states (the paper's simulation), the observer
     estimates x_hat_1..3, or measurements (x_1 and p_L measured, velocity by differentiating x_1,
@@ -45,11 +51,13 @@ from ehss._slots import Block, Component, Registry, Slot, codes, declare
 from ehss._validate import choice, positive
 from ehss.errors import ParameterError
 
-DERIV = codes("derivative", ("analytic", "numeric", "filter"))
+#: (codes 0-2 keep their values; 'simulink' is the old 'numeric', now a mode of its own)
+DERIV = codes("derivative", ("analytic", "numeric", "filter", "simulink"))
 FEED = codes("feed", ("true", "observer", "measured"))
 DERIVATIVES = DERIV._asdict()
 FEEDS = FEED._asdict()
 SIGNS = {"corrected": 0, "paper": 1}
+NUMERIC_STARTS = {"analytic": 0, "zero": 1}
 
 #: Parameters every controller has.
 COMMON_P = declare("P", "controller.common", "controller", (
@@ -70,6 +78,8 @@ COMMON_I = declare("I", "controller.common", "controller", (
     Slot("barrier", "", "1: a barrier (BLF) law: |z1| < k_b is enforced"),
     Slot("estimate_rate", "", "1: analytic alpha_2-dot includes d(Delta_hat_1)/dt"),
     Slot("on_violation", "", "0: stop at |z1| >= k_b (barrier laws); 1: record and continue"),
+    Slot("numeric_start", "", "mode 'numeric' at the first instant: 0 analytic alpha-dot, "
+         "1 zero"),
 ))
 #: Terms every controller writes (zero where a law has no such term); logged unless marked.
 TERMS = declare("A", "controller.common", "controller", (
@@ -113,6 +123,7 @@ class Controller(Component):
     filter_omega: float = 1.0e4
     filter_zeta: float = 0.9
     velocity_tau: float = 0.0
+    numeric_start: str = "analytic"
 
     type_name: ClassVar[str] = "none"
     barrier: ClassVar[bool] = False
@@ -129,6 +140,7 @@ class Controller(Component):
         choice("derivative", self.derivative, tuple(DERIVATIVES))
         choice("feed", self.feed, tuple(FEEDS))
         choice("signs", self.signs, tuple(SIGNS))
+        choice("numeric_start", self.numeric_start, tuple(NUMERIC_STARTS))
         positive("kb", self.kb, "m")
         positive("filter_omega", self.filter_omega, "rad/s")
         positive("filter_zeta", self.filter_zeta)
@@ -152,6 +164,7 @@ class Controller(Component):
         I[CIA.use_estimates] = int(self.use_estimates)
         I[CIA.estimate_rate] = int(self.estimate_rate)
         I[CIA.barrier] = int(self.barrier)
+        I[CIA.numeric_start] = NUMERIC_STARTS[self.numeric_start]
         I[CIA.on_violation] = 0 if getattr(self, "on_violation", "raise") == "raise" else 1
         COMMON_P.pack(P, {"kb": self.kb, "filter_omega": self.filter_omega,
                           "filter_zeta": self.filter_zeta, "velocity_tau": self.velocity_tau})

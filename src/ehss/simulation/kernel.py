@@ -16,7 +16,8 @@ continuous (``I_SAMPLED = 0``)
     state, the control law evaluated at every RK4 stage (the closed loop is one ODE, as in a
     Simulink model of continuous blocks with a fixed-step ode4 solver). Memory for numeric
     derivatives and measured velocity is updated after the first stage of each step, as a
-    Simulink Derivative block updates at major time steps.
+    Simulink Derivative block updates at major time steps; mode 'numeric' holds the
+    derivatives of the major step over the step's other stages (``M_HOLD``).
 sampled (``I_SAMPLED = 1``)
     Sampled-data control (:func:`control_sample`): every m = T_s/dt steps the measurements
     are sampled (through the bench's sensor chain when configured), the law is evaluated, the
@@ -271,13 +272,24 @@ def command_filter_backward_euler(X, xf, alpha, T, P):
 @inline_law
 def remember(mem, t, aux, x1, io):
     """What the numeric derivatives and the velocity difference need from a control instant
-    (continuous mode: each major step; sampled mode: each sample), in one place."""
+    (continuous mode: each major step; sampled mode: each sample), in one place. Sets
+    ``M_HOLD``: until :func:`release` the law of mode 'numeric' uses the alpha-dots of this
+    instant (the RK4 stages of the step it starts)."""
     mem[L.M_T] = t
     mem[L.M_A1] = aux[T.alpha1]
     mem[L.M_A2] = aux[T.alpha2]
+    mem[L.M_DA1] = aux[T.dalpha1]
+    mem[L.M_DA2] = aux[T.dalpha2]
+    mem[L.M_HOLD] = 1.0
     mem[L.M_X1] = x1
     mem[L.M_V] = io[3]
     mem[L.M_N] += 1.0
+
+
+@inline_law
+def release(mem):
+    """End the hold :func:`remember` set: the next law evaluation is a control instant."""
+    mem[L.M_HOLD] = 0.0
 
 
 @law
@@ -292,6 +304,7 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     The kernel calls it every T_s in sampled mode and :mod:`ehss.realtime` calls it on a bench;
     with ``I[I_SENSORS] = 1`` the readings are mem[M_Y1] (x1 [m]) and mem[M_Y3] (p_L [Pa]).
     """
+    release(mem)  # a control instant: mode 'numeric' differences afresh
     closed_loop_rhs_call(t, X, sv, P, I, mem, dXs, aux, inj, io)
     if I[L.I_VALVE] == 0:  # 'flow' input: record the voltage (4) of the held command
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
@@ -674,6 +687,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
                     remember(mem, t, aux, X[L.X_X1], io)
             if k == n or stop:
                 break
+            release(mem)  # the next stage 0 is a major step
             _rk4_update(X, dt, k1, k2, k3, k4, full)
             controller_project(I[CI.kind], X, P, I)
         for i in range(L.NSV):

@@ -76,6 +76,7 @@ from ehss.simulation.kernel import (
     check,
     closed_loop_rhs,
     controller_project,
+    release,
     remember,
     write_log,
 )
@@ -406,6 +407,12 @@ def _build(key: tuple):
                      lane_view(B, R_AUX * LANES + j, L.NA), B[(R_X + L.X_X1) * LANES + j],
                      lane_view(B, R_IO * LANES + j, L.NIO))
 
+    @inline_law
+    def release_lanes(B):
+        """The kernel's :func:`~ehss.simulation.kernel.release` for every lane."""
+        for j in range(nlanes(B, BROWS)):
+            release(lane_view(B, R_MEM * LANES + j, L.NM))
+
     @njit(**_JIT)
     def screen(B):
         """Vectorised part of the post-step check: running max |z1| and whether a lane may
@@ -548,6 +555,7 @@ def _build(key: tuple):
             signals(t + rk4.stage_offset(3, dt), B)
             stage(t + rk4.stage_offset(3, dt), B)
             keep(B, R_K4)
+            release_lanes(B)
             update(B, dt)
             clamp(B)
             k += 1

@@ -735,9 +735,9 @@ def refusal(scenario) -> str | None:
     if scenario.sim.mode != "continuous":
         return ("method 'radau' integrates the continuous-time closed loop (mode "
                 "'continuous'); a sampled-data loop holds its command over fixed steps")
-    if c.derivative == "numeric":
-        return ("derivative='numeric' differences each virtual control against its value at "
-                "the last major step of a fixed-step solver (a Simulink Derivative block), so "
+    if c.derivative in ("numeric", "simulink"):
+        return (f"derivative={c.derivative!r} differences each virtual control against its "
+                "value at a control instant of a fixed-step solver (the last major step), so "
                 "the loop is not an ODE and its result depends on the step itself: it needs "
                 "method='rk4'. Use derivative='analytic' or 'filter' (pure ODEs) with "
                 "method='radau'")

@@ -15,10 +15,13 @@ What the paper does not state, and what this module chooses by default (the sens
 ========================  ==================================================================
 integration               RK4 at ``dt = 1e-6`` s, the law at every stage (one continuous ODE,
                           a Simulink ode4 model of continuous blocks)
-virtual-control rates     ``derivative='numeric'`` for every controller: the backward
-                          difference of alpha_1, alpha_2 (a Simulink Derivative block), which
-                          at dt = 1e-6 s is the exact time derivative the proof of (31), (49),
-                          differentiates
+virtual-control rates     ``derivative='simulink'`` for every controller: the backward
+                          difference of alpha_1, alpha_2 at every RK4 stage (chained Simulink
+                          Derivative blocks), ehss's 'numeric' mode before issue 12, kept so
+                          the published numbers do not change; its alpha_2-dot carries a
+                          bias alpha_1-ddot/(3 theta_1) that does not shrink with dt (use
+                          ``'numeric'``, O(dt), or ``'analytic'`` for the derivative the
+                          proof of (31), (49) differentiates)
 signals fed               the true states x_1, x_2, x_3 to every law; the ESMO-based laws also
                           get Delta_hat_1, Delta_hat_2 (Sect. 4 iii-iv)
 initial state             plant at rest on the reference, x = [y_d(0), 0, 0]; observer at
@@ -84,7 +87,9 @@ __all__ = [
 
 #: The paper's figure of each controller's tracking performance (simulation study).
 FIGURE_NUMBERS: dict[str, int] = {"BC": 3, "OCNCS": 4, "ESMO-RABC": 5, "ESMO-OCNCS": 6}
-DERIVATIVE_MODES: tuple[str, ...] = ("analytic", "numeric", "filter")
+DERIVATIVE_MODES: tuple[str, ...] = ("analytic", "numeric", "filter", "simulink")
+#: The reproduction's derivative mode (the chained Simulink Derivative blocks; see above).
+DEFAULT_DERIVATIVE = "simulink"
 #: ``'rest'``: x = [y_d(0), 0, 0]; ``'trajectory'``: on the reference trajectory (no transient).
 INITIAL_MODES: tuple[str, ...] = ("rest", "trajectory")
 DEFAULT_WINDOW_LENGTH = 2.0  # [s]: the last 2 s of the run are scored (n ~ 2000 at 1 kHz)
@@ -147,7 +152,7 @@ class ReproduceSettings:
         Metric window [s]; ``None`` scores the last 2 s of the run (the whole run if shorter).
     derivative : str or mapping
         Virtual-control derivative mode for every controller, or per controller (missing ones
-        use ``'numeric'``).
+        use ``'simulink'``).
     initial : {'rest', 'trajectory'}
         Plant at rest on the reference, or on the reference trajectory
         (:func:`trajectory_initial_state`).
@@ -163,7 +168,8 @@ class ReproduceSettings:
     method, rtol : str, float
         The integrator of continuous mode, 'rk4' (default: the paper's fixed-step study) or
         'radau' (the adaptive stiff integrator at relative tolerance ``rtol``; it needs a
-        derivative mode other than 'numeric'), see :class:`~ehss.simulation.scenario.SimSettings`.
+        derivative mode other than 'numeric' and 'simulink'), see
+        :class:`~ehss.simulation.scenario.SimSettings`.
     overrides : mapping of str to mapping
         Controller fields replaced per controller name (``{'BC': {'k1': 130.0}}``) or for all
         (key ``'*'``); e.g. ``feed``, ``signs``, ``estimate_rate``, gains. A name that is not a
@@ -176,7 +182,7 @@ class ReproduceSettings:
     dt: float = 1e-6
     log_rate: float = 1000.0
     window: tuple[float, float] | None = None
-    derivative: str | Mapping[str, str] = "numeric"
+    derivative: str | Mapping[str, str] = DEFAULT_DERIVATIVE
     initial: str = "rest"
     result_format: str = "npz"
     mode: str = "continuous"
@@ -244,12 +250,14 @@ class ReproduceSettings:
         object.__setattr__(self, "overrides", overrides)
         self.sim()  # validates dt/duration/mode/Ts together
         if self.method == "radau":
-            numeric = [n for n in ctrls if self.derivative_for(n) == "numeric"]
+            numeric = [n for n in ctrls
+                       if self.derivative_for(n) in ("numeric", "simulink")]
             if numeric:
                 raise ConfigError(
                     f"method 'radau' integrates pure ODEs, but {', '.join(numeric)} would use "
-                    "derivative 'numeric' (the reproduction's default), a difference against "
-                    "the last fixed step: add --derivative analytic (or filter)",
+                    "derivative 'simulink' (the reproduction's default) or 'numeric', a "
+                    "difference against the last fixed step: add --derivative analytic (or "
+                    "filter)",
                     path="derivative")
 
     # ------------------------------------------------------------------ derived
@@ -259,7 +267,7 @@ class ReproduceSettings:
     def derivative_for(self, name: str) -> str:
         if isinstance(self.derivative, str):
             return self.derivative
-        return self.derivative.get(name, "numeric")
+        return self.derivative.get(name, DEFAULT_DERIVATIVE)
 
     def metric_window(self) -> tuple[float, float]:
         """The scored window [s]: ``window``, or the last 2 s of the run."""

@@ -99,7 +99,7 @@ def conclusions(study: SensitivityStudy) -> dict[str, list[str]]:
 
     # -- derivative mode -------------------------------------------------------------------
     txt = []
-    base_mode = study.base.derivative if isinstance(study.base.derivative, str) else "numeric"
+    base_mode = study.base.derivative if isinstance(study.base.derivative, str) else "simulink"
     pairs = []
     for c in ctrls:
         r_d, r_a, r_f = (study.get("default", c), study.get("analytic", c),

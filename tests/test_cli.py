@@ -114,7 +114,7 @@ def test_reproduce_prints_the_tables_and_writes_the_files(tmp_path, capsys):
     assert "[1/2] BC" in cap.err and "[2/2] OCNCS" in cap.err  # progress on stderr
     data = json.loads((out / "results.json").read_text())
     assert set(data) >= {"BC", "OCNCS", "assumptions", "version"}
-    assert data["assumptions"]["derivative"] == {"BC": "analytic", "OCNCS": "numeric"}
+    assert data["assumptions"]["derivative"] == {"BC": "analytic", "OCNCS": "simulink"}
     assert data["assumptions"]["metric_window_s"] == [0.5, 1.0]
     assert ehss.load_result(out / "runs" / "bc.csv").status == "ok"
     with open(out / "table2.csv", newline="") as fh:

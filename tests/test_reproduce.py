@@ -116,7 +116,7 @@ def test_settings_validation_and_derivative_parsing():
     assert parse_derivative("BC=analytic, ESMO-OCNCS=filter") == {
         "BC": "analytic", "ESMO-OCNCS": "filter"}
     s = ReproduceSettings(derivative="BC=analytic")
-    assert s.derivative_for("BC") == "analytic" and s.derivative_for("OCNCS") == "numeric"
+    assert s.derivative_for("BC") == "analytic" and s.derivative_for("OCNCS") == "simulink"
     assert s.metric_window() == (3.0, 5.0)
     assert ReproduceSettings(duration=1.0).metric_window() == (0.0, 1.0)
     for bad in (dict(controllers=("LQR",)), dict(derivative="euler"),

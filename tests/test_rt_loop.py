@@ -234,7 +234,9 @@ def test_no_allocation_retained_per_tick(tmp_path):
     timing arrays); only the writer thread's list of chunk files grows, by one path a chunk."""
     sc = _scenario(duration=10.0)
     _target(sc).run(ticks=300)  # warm every call path
-    tg = _target(sc, tmp_path, chunk_rows=500, ring_rows=2000)
+    # a ring that holds every row: unpaced (and slowed by tracemalloc), the loop may outrun the
+    # writer thread, and a full ring drops rows by design (counted in log_rows_dropped)
+    tg = _target(sc, tmp_path, chunk_rows=500, ring_rows=4000)
     real = tg.controller._control_sample
     n = [0]
     seen = {}

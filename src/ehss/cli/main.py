@@ -264,6 +264,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     txn = _open(args, out, {"controllers": list(args.controllers), "duration": args.duration,
                             "window": list(window), "seeds": args.seeds,
+                            "seed": getattr(args, "seed", None) or 0,
                             "sensitivity": args.sensitivity != "none"})
     if _already_complete(txn, out):
         return EXIT_OK

@@ -54,6 +54,7 @@ from ehss.outputs import (
     JOURNAL,
     MANIFEST,
     OutputRun,
+    _sha256,
     atomic_file,
     open_output,
     write_json_atomic,
@@ -142,14 +143,6 @@ def _write_parquet_atomic(path: Path, table) -> str:
     with atomic_file(path) as tmp:  # named in the journal before it is written
         pq.write_table(table, tmp)
     return _sha256(path)
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 # ----------------------------------------------------------------------------- the journal

@@ -3,6 +3,7 @@ datagram codec (MockBackend): it equals ehss.simulate, each fault latches FAULT 
 ticks with 0 V written and the cause recorded, the log on disk loads as a Result, a
 parameter change takes effect at one tick, and a tick allocates nothing that stays."""
 
+import inspect
 import time
 import tracemalloc
 
@@ -15,7 +16,7 @@ from ehss.plant import Bench
 from ehss.realtime import protocol as pr
 from ehss.realtime.bench import BenchCore, Injection
 from ehss.realtime.links import LinkFaults, MockBackend
-from ehss.realtime.runtime import RtSettings, Target, load_rt_log
+from ehss.realtime.runtime import RingLog, RtSettings, Target, load_rt_log
 
 ONSET = 100
 
@@ -228,6 +229,25 @@ def test_parameter_change_takes_effect_at_one_tick():
         tg2.set_parameters({"controller.k1": -1.0})  # validated like a config
 
 
+def _loop_traces(flush_lines):
+    """A measure of the traced blocks the loop itself holds: without the writer thread's chunk
+    in flight (any frame in ``RingLog._flush``: its copy of the rows and the file being
+    written; the thread runs concurrently, so the instant it is sampled at must not matter)
+    and without the measurement's own bookkeeping (tracemalloc's objects, this file's)."""
+    from ehss.realtime import runtime
+
+    fname = runtime.__file__
+
+    own = {tracemalloc.__file__, __file__}  # compared by hand: Filter's fnmatch caches regexes
+
+    def measure():
+        return sum(t.size for t in tracemalloc.take_snapshot().traces
+                   if t.traceback[-1].filename not in own  # most recent frame
+                   and not any(f.filename == fname and f.lineno in flush_lines
+                               for f in t.traceback))
+    return measure
+
+
 def test_no_allocation_retained_per_tick(tmp_path):
     """Traced memory inside the running loop, between tick 1000 and tick 3000: what the ticks
     allocate is freed (the floats of the arithmetic) or was allocated up front (the ring, the
@@ -240,15 +260,17 @@ def test_no_allocation_retained_per_tick(tmp_path):
     real = tg.controller._control_sample
     n = [0]
     seen = {}
+    lines, first = inspect.getsourcelines(RingLog._flush)  # before tracing: linecache grows
+    measure = _loop_traces(range(first, first + len(lines)))
 
     def law(*a):
         n[0] += a[5] is tg.controller._mem
         if n[0] in (1000, 3000):
-            seen[n[0]] = tracemalloc.get_traced_memory()[0]
+            seen[n[0]] = measure()
         real(*a)
 
     tg.controller._control_sample = law
-    tracemalloc.start()
+    tracemalloc.start(16)
     try:
         res = tg.run(ticks=3001)
     finally:

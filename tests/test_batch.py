@@ -313,3 +313,39 @@ def test_per_thread_rows_start_on_their_own_cache_line():
         assert a.flags.c_contiguous and a.ctypes.data % 64 == 0
         assert (a.strides[-2] if a.ndim > 1 else 64) % 64 == 0
         assert not a.any()
+
+
+def test_default_chunks_are_balanced_in_whole_lane_groups():
+    """Greedy filling of the log budget left a small last chunk (256 scenarios of 1 s at
+    1 kHz: 226 + 30, the 14 short of a lane group through the single-run kernel); the default
+    split keeps the greedy count with equal chunks, each a whole number of lane groups."""
+    from ehss.simulation import batch as B
+    from ehss.simulation.lanes import LANES
+
+    budget = B.CHUNK_BYTES // B._ROW_BYTES
+    for n in (256, 1000, 10_000):
+        rows = [budget // 226] * n  # the 256-scenario benchmark's proportions
+        bounds = B._chunks(rows, None, 2, [10**5] * n)
+        assert bounds[0][0] == 0 and bounds[-1][1] == n
+        assert all(b0 == a1 for (_, b0), (a1, _) in zip(bounds, bounds[1:], strict=False))
+        sizes = [b - a for a, b in bounds]
+        assert all(sum(rows[a:b]) <= budget for a, b in bounds)
+        assert all(s % LANES == 0 for s in sizes[:-1])
+        assert max(sizes) - min(sizes) <= LANES * len(sizes)  # rounding to lane groups only
+    assert B._chunks([budget // 226] * 256, None, 2, [10**5] * 256) == [(0, 128), (128, 256)]
+    assert B._chunks([10] * 10, 3, 2) == [(0, 3), (3, 6), (6, 9), (9, 10)]  # asked: as asked
+
+
+def test_lane_groups_worth_is_decided_over_the_batch():
+    """A structure's lane kernel compiles once, so whether it is worth it depends on the
+    steps of the whole batch, not of the chunk at hand."""
+    from ehss.simulation import batch as B
+    from ehss.simulation.lanes import LANES
+
+    sim = SimSettings(duration=0.01, dt=1e-5, log_rate=1e3)
+    scs = [ehss.paper_setup("OCNCS", sim=sim)] * LANES
+    chunk = B._Chunk(scs, 0)
+    assert chunk.lane_groups(None)[0] == []  # 16 x 1000 steps: not worth a compile
+    groups, rest = chunk.lane_groups(None, {B._coarse_key(scs[0]): B.LANES_MIN_STEPS})
+    assert len(groups) == 1 and rest.size == 0
+    assert chunk.lane_groups(None, {("other",): 10**9})[0] == []

@@ -113,7 +113,8 @@ CHUNK_BYTES = 64 * 2**20
 CHUNK_STEPS = 200_000_000
 
 #: With ``lanes=None`` (auto), a structure runs in lane groups when the chunk holds at least
-#: ``lanes.LANES`` of its scenarios with this many integration steps in all. Smaller batches
+#: ``lanes.LANES`` of its scenarios and the chunk or the whole batch this many integration
+#: steps of it in all. Smaller batches
 #: are not worth the first compilation of a group kernel (once per structure and machine: it
 #: is cached on disk); larger ones save three quarters of every run (``benchmarks/README.md``
 #: has both figures).
@@ -282,6 +283,12 @@ def _check_threads(threads) -> int | None:
     return int(threads)
 
 
+def _coarse_key(sc: Scenario) -> tuple:
+    """What every scenario of a lane group shares, read without packing: the compiled family,
+    start, step, step count and log interval (a lane group's structure refines it)."""
+    return (kernels_for(sc).tag, sc.sim.t0, sc.sim.dt, sc.sim.steps, sc.sim.log_every)
+
+
 def _log_rows(sc: Scenario) -> int:
     """Rows of the kernel log of ``sc`` (as :func:`ehss.simulate` allocates them)."""
     return sc.sim.steps // sc.sim.log_every + 2
@@ -320,12 +327,15 @@ class _Chunk:
                 kernels_for(sc).init_command_filters(float(self.t0[k]), self.X[k], self.S[k],
                                                      self.P[k], self.I[k], W)
 
-    def lane_groups(self, mode: bool | None) -> tuple[list[tuple[tuple, np.ndarray]], np.ndarray]:
+    def lane_groups(self, mode: bool | None, batch_steps: dict | None = None
+                    ) -> tuple[list[tuple[tuple, np.ndarray]], np.ndarray]:
         """Split the chunk into groups of :data:`~ehss.simulation.lanes.LANES` scenarios of one
         structure, start time, dt, step count and log interval (the last group of a structure
         filled up by repeating its last scenario) and the scenarios left to the single-run
         kernel. ``mode``: False, no groups; True, every eligible scenario; None (auto), the
-        structures with at least LANES scenarios and LANES_MIN_STEPS steps in the chunk."""
+        structures with at least LANES scenarios in the chunk and LANES_MIN_STEPS steps in the
+        chunk, or in the whole batch (``batch_steps``: steps by :func:`_coarse_key`; the group
+        kernel compiles once, so its worth is the batch's, not one chunk's)."""
         n = len(self.scenarios)
         if mode is False:
             return [], np.arange(n, dtype=np.int64)
@@ -343,8 +353,10 @@ class _Chunk:
         groups = []
         grouped = np.zeros(n, dtype=bool)
         for key, ks in buckets.items():
-            if mode is None and (len(ks) < _lanes.LANES
-                                 or len(ks) * key[3] < LANES_MIN_STEPS):
+            steps = len(ks) * key[3]
+            if batch_steps is not None:
+                steps = max(steps, batch_steps.get(_coarse_key(self.scenarios[ks[0]]), 0))
+            if mode is None and (len(ks) < _lanes.LANES or steps < LANES_MIN_STEPS):
                 continue
             for a in range(0, len(ks), _lanes.LANES):
                 part = ks[a : a + _lanes.LANES]
@@ -354,7 +366,8 @@ class _Chunk:
         return groups, np.flatnonzero(~grouped).astype(np.int64)
 
     def run(self, mode: bool | None = None,
-            finished: Callable[[list[int]], None] | None = None) -> None:
+            finished: Callable[[list[int]], None] | None = None,
+            batch_steps: dict | None = None) -> None:
         """Run every scenario: the lane groups (:mod:`ehss.simulation.lanes`) on a pool of
         ``numba.get_num_threads()`` threads, then the rest through :func:`simulate_into` in a
         ``prange``. Either way each scenario's outputs are the single-run kernel's.
@@ -363,7 +376,7 @@ class _Chunk:
         completes (and with the rest at the end), so their Python post-processing (metrics,
         Results) overlaps the groups still running instead of leaving a core idle after."""
         workers = numba.get_num_threads()
-        groups, rest = self.lane_groups(mode)
+        groups, rest = self.lane_groups(mode, batch_steps)
         if groups:
             kernels = {key: _lanes.lane_kernel(key) for key, _ in groups}
 
@@ -452,26 +465,48 @@ def _chunks(n_rows: list[int], chunk_size: int | None, workers: int,
             n_steps: list[int] | None = None) -> list[tuple[int, int]]:
     """Split scenarios into consecutive chunks of at most ``chunk_size`` scenarios (default:
     as many as fit in CHUNK_BYTES of log rows and CHUNK_STEPS of work, at least
-    ``workers``)."""
-    bounds = []
-    a = 0
+    ``workers``; see :func:`_balanced`)."""
     n = len(n_rows)
+    if chunk_size is not None:
+        return [(a, min(n, a + chunk_size)) for a in range(0, n, chunk_size)]
     budget = CHUNK_BYTES // _ROW_BYTES
     n_steps = n_steps or [0] * n
-    while a < n:
-        if chunk_size is not None:
-            b = min(n, a + chunk_size)
-        else:
-            b = a
-            rows = steps = 0
-            while b < n and (b - a < workers or (rows + n_rows[b] <= budget
-                                                 and steps + n_steps[b] <= CHUNK_STEPS)):
-                rows += n_rows[b]
-                steps += n_steps[b]
-                b += 1
+
+    def fits(a: int, b: int) -> bool:
+        return b - a <= workers or (sum(n_rows[a:b]) <= budget
+                                    and sum(n_steps[a:b]) <= CHUNK_STEPS)
+
+    bounds = []
+    a = 0
+    while a < n:  # greedy: each chunk as full as the budgets allow
+        b = a
+        rows = steps = 0
+        while b < n and (b - a < workers or (rows + n_rows[b] <= budget
+                                             and steps + n_steps[b] <= CHUNK_STEPS)):
+            rows += n_rows[b]
+            steps += n_steps[b]
+            b += 1
         bounds.append((a, b))
         a = b
-    return bounds
+    return _balanced(bounds, n, fits)
+
+
+def _balanced(greedy: list[tuple[int, int]], n: int, fits) -> list[tuple[int, int]]:
+    """The greedy chunking's number of chunks (or one more) with equal scenario counts,
+    each a whole number of SIMD lane groups where the budgets allow. Greedy filling leaves a
+    small last chunk (256 scenarios in chunks of 226 and 30): its scenarios short of a lane
+    group run through the single-run kernel at a quarter of the throughput, and the threads
+    drain twice. Falls back to the greedy split when no balanced one fits the budgets."""
+    if len(greedy) < 2:
+        return greedy
+    lanes = _lanes.LANES
+    for m in (len(greedy), len(greedy) + 1):
+        size = -(-n // m)
+        for s in (-(-size // lanes) * lanes, size):
+            bounds = [(a, min(n, a + s)) for a in range(0, n, s)]
+            if len(bounds) <= m and all(fits(a, b) for a, b in bounds):
+                return bounds
+    return greedy
 
 
 # ----------------------------------------------------------------------------- tables
@@ -627,8 +662,8 @@ def simulate_batch(
         plant model, signal terms, dt, duration and log rate; any parameter values) run
         :data:`~ehss.simulation.lanes.LANES` at a time in SIMD registers
         (:mod:`ehss.simulation.lanes`, about 4x the throughput). None (default): when a
-        structure has at least LANES scenarios and :data:`LANES_MIN_STEPS` steps in a chunk
-        (its group kernel compiles once per structure and machine). True: always. False:
+        structure has at least LANES scenarios in a chunk and :data:`LANES_MIN_STEPS` steps in
+        the batch (its group kernel compiles once per structure and machine). True: always. False:
         never (every scenario through the single-run kernel in a ``prange``). Sampled-data
         scenarios always take the single-run kernel. Results do not depend on it.
     as_frame : bool
@@ -712,6 +747,12 @@ def simulate_batch(
         workers = numba.get_num_threads()
         bounds = planned or _chunks([_log_rows(sc) for sc in items], chunk_size, workers,
                                     [sc.sim.steps for sc in items])
+        batch_steps: dict[tuple, int] | None = None
+        if lanes is None and len(bounds) > 1:
+            batch_steps = {}
+            for sc in items:
+                k = _coarse_key(sc)
+                batch_steps[k] = batch_steps.get(k, 0) + sc.sim.steps
         results: list[Result] = []
         tables: list[dict[str, np.ndarray]] = []
         files: list[dict] = list(kept)
@@ -740,7 +781,7 @@ def simulate_batch(
                 for k in ks:
                     done[k] = chunk.metrics_row(k, win) if metrics_only else chunk.result(k)
 
-            chunk.run(lanes, finished)
+            chunk.run(lanes, finished, batch_steps)
             if metrics_only:
                 table = _table(done)
                 tables.append(table)

@@ -340,3 +340,72 @@ def test_golden_table2_at_the_default_settings(tmp_path):
         assert 1 - m["nse"] == pytest.approx(g["one_minus_nse"], rel=1e-2), name
         assert m["rsr"] - 1 == pytest.approx(g["rsr_minus_one"], rel=1e-2), name
         assert rep.runs[name].kb_held
+
+
+# ------------------------------------------------------------ converged rows (issue 12, item 4)
+def test_converged_rows_beside_the_rk4_rows(coarse):
+    """Every row carries the converged continuous-time value (Radau IIA, exact derivatives
+    for the 'simulink' rows) and the difference RK4 - converged, in results.json, the CSV
+    tables, the console tables and the report."""
+    from ehss.studies.reproduce import CONVERGED_RTOL
+
+    rep, out, _ = coarse
+    data = json.loads((out / "results.json").read_text())
+    assert "Radau" in data["assumptions"]["converged_rows"]
+    for name in CONTROLLERS:
+        conv = data[name]["converged"]
+        assert conv["method"] == "radau" and conv["rtol"] == CONVERGED_RTOL
+        assert conv["derivative"] == "analytic" and conv["status"] == "ok"
+        assert conv["solver"]["accepted_steps"] > 0
+        for k in ("pe", "rmse", "kurtosis"):
+            assert conv["difference"][k] == pytest.approx(
+                data[name]["metrics"][k] - conv["metrics"][k], rel=1e-12, abs=1e-300)
+        # the converged run is the scenario under the stiff integrator, nothing else changed
+        sc = ehss.Scenario.from_dict(data[name]["scenario"])
+        assert rep.converged[name].run.scenario.replace(
+            sim=sc.sim, controller=sc.controller) == sc
+    with open(out / "table2.csv", newline="") as fh:
+        rows = {r["controller"]: r for r in csv.DictReader(fh)}
+    for name in CONTROLLERS:
+        assert float(rows[name]["pe_converged"]) == pytest.approx(
+            data[name]["converged"]["metrics"]["pe"], rel=1e-9)
+        assert float(rows[name]["pe_minus_converged"]) == pytest.approx(
+            data[name]["converged"]["difference"]["pe"], rel=1e-9)
+    text = format_tables(rep)
+    assert text.count("converged  ") >= 8 and text.count("difference") >= 8
+    assert "Discretisation error" in (out / "report.md").read_text()
+
+
+def test_converged_difference_is_the_discretisation_error():
+    """Rows in a pure-ODE derivative mode keep it: the difference is then RK4's own error.
+    OCNCS on the true states is smooth (RK4 at dt = 1e-5 s agrees to far below the PE); the
+    ESMO's boundary layer makes ESMO-OCNCS first order in dt (issue 12): halving dt halves the
+    difference."""
+    from ehss.studies.reproduce import ReproduceSettings, converged_runs
+
+    def diff(name, dt, duration):
+        st = ReproduceSettings(controllers=(name,), duration=duration, dt=dt,
+                               window=(duration / 2, duration), derivative="analytic")
+        rk4 = score(run_controller(st, name).result, st.metric_window(), 0.001)
+        conv = converged_runs(st, st.metric_window(), lambda _m: None)[name]
+        assert conv.run.scenario.controller.derivative == "analytic"
+        return abs(rk4["pe"] - conv.metrics["pe"]) / conv.metrics["pe"]
+
+    assert diff("OCNCS", 1e-5, 0.6) < 1e-6
+    coarse, fine = diff("ESMO-OCNCS", 2e-6, 0.1), diff("ESMO-OCNCS", 1e-6, 0.1)
+    assert 1.6 < coarse / fine < 2.5, (coarse, fine)
+
+
+def test_converged_rows_are_skipped_where_they_do_not_apply(tmp_path):
+    from ehss.studies.reproduce import ReproduceSettings, converged_settings, converged_text
+
+    st = ReproduceSettings(controllers=("OCNCS",), duration=0.02, dt=1e-5, window=(0.0, 0.02))
+    assert converged_settings(st.replace(mode="sampled", Ts=1e-4)) is None
+    assert converged_settings(st.replace(method="radau", derivative="analytic")) is None
+    off = st.replace(converged=False)
+    assert converged_text(off).startswith("off")
+    rep = reproduce(off, tmp_path, sensitivity="none", figures=False, report=False)
+    assert rep.converged == {} and "converged" not in rep.row("OCNCS")
+    with open(tmp_path / "table2.csv", newline="") as fh:
+        row = next(csv.DictReader(fh))
+    assert row["pe_converged"] == "" and row["pe_minus_converged"] == ""

@@ -173,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=int, default=16, metavar="N",
                    help="--experiment: noise seeds per controller (default: 16; the "
                         "sensitivity rows use half as many)")
+    r.add_argument("--no-converged", action="store_true",
+                   help="skip the converged continuous-time rows (each controller by the "
+                        "stiff integrator, reported beside its RK4 row with the difference)")
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the previous ehss run in --out (only its files are removed)")
@@ -229,6 +232,8 @@ EXPERIMENT_REFUSES = {
     "initial": "the bench starts at rest on the reference",
     "log_rate": "the bench logs every 1 ms control sample",
     "format": "the experiment writes results.json and tables, not result files",
+    "no_converged": "the converged rows are those of the continuous-time simulation study; "
+                    "the bench is a sampled-data loop",
 }
 
 
@@ -295,6 +300,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         controllers=args.controllers, duration=args.duration, dt=args.dt, window=args.window,
         derivative=args.derivative, initial=args.initial, log_rate=args.log_rate,
         result_format=args.format, method=args.method, rtol=args.rtol,
+        converged=not args.no_converged,
     )
     say = _Progress(args.quiet)
     command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)

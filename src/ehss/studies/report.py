@@ -76,6 +76,7 @@ def build_document(rep: Reproduction) -> list[Block]:
         ["servo valve", a["valve"]],
         ["Delta_2 sign in x_3-dot", a["delta2_sign"]],
         ["output bound", f"k_b = {a['kb_m']:g} m"],
+        ["converged rows", a["converged_rows"]],
     ]
     add(Block("table", header=["choice", "value"], rows=rows))
     add(Block("p", "Why these defaults: see 'Why the default conditions' below; each "
@@ -102,6 +103,32 @@ def build_document(rep: Reproduction) -> list[Block]:
                 cells.append(f"{fmt(row['kb_held_whole_run'])} ({fmt(row['kb_held_paper'])})")
             trows.append(cells)
         add(Block("table", header=header, rows=trows))
+
+    # -- discretisation error ---------------------------------------------------------------
+    if rep.converged:
+        from ehss.studies.reproduce import converged_text
+
+        add(Block("h2", "Discretisation error: the converged continuous-time values"))
+        add(Block("p", "The rows above are fixed-step RK4 runs (the paper's Simulink ode4 "
+                       "study). Here the same closed loops are integrated to convergence: "
+                       f"{converged_text(s)}. Each cell: converged value (in brackets the "
+                       "RK4 row minus it: the discretisation error of the fixed step, plus "
+                       "the bias of 'simulink' derivatives where a row uses them)."))
+        keys = TABLE2_KEYS + TABLE3_KEYS
+        crows = []
+        for name in s.controllers:
+            conv = rep.row(name).get("converged")
+            if conv is None:
+                continue
+            cells = [name]
+            for k in keys:
+                d = conv["difference"][k]
+                cells.append(f"{fmt(conv['metrics'][k], k)} "
+                             f"({'-' if d is None else format(d, '+.3g')})")
+            cells.append(conv.get("note") or conv.get("status", ""))
+            crows.append(cells)
+        add(Block("table", header=["controller"] + [KEY_LABELS[k] for k in keys] + ["status"],
+                  rows=crows))
 
     # -- figures -----------------------------------------------------------------------------
     add(Block("h2", "Figures"))

@@ -77,8 +77,11 @@ __all__ = [
     "INITIAL_MODES",
     "TABLE2_KEYS",
     "TABLE3_KEYS",
+    "CONVERGED_RTOL",
+    "Converged",
     "Reproduction",
     "ReproduceSettings",
+    "converged_settings",
     "format_tables",
     "parse_derivative",
     "reproduce",
@@ -93,6 +96,12 @@ DEFAULT_DERIVATIVE = "simulink"
 #: ``'rest'``: x = [y_d(0), 0, 0]; ``'trajectory'``: on the reference trajectory (no transient).
 INITIAL_MODES: tuple[str, ...] = ("rest", "trajectory")
 DEFAULT_WINDOW_LENGTH = 2.0  # [s]: the last 2 s of the run are scored (n ~ 2000 at 1 kHz)
+#: Relative tolerance of the converged continuous-time rows (Radau IIA, per-state absolute
+#: tolerances from ``ehss.simulation.radau.default_atol``). At 1e-8 the integrator already
+#: meets 1e-10 m on x_1 against scipy's Radau at 1e-10 (``benchmarks/bench_stiff.py``); 1e-9
+#: leaves a factor of ten (the Tables 2-3 metrics of the four laws agree to 6 digits between
+#: 1e-8, 1e-9 and 1e-10).
+CONVERGED_RTOL = 1e-9
 # the signals each law is given, per ``feed`` option, for the assumptions record
 _FEED_TEXT = {
     "true": "true states x1, x2, x3",
@@ -170,6 +179,11 @@ class ReproduceSettings:
         'radau' (the adaptive stiff integrator at relative tolerance ``rtol``; it needs a
         derivative mode other than 'numeric' and 'simulink'), see
         :class:`~ehss.simulation.scenario.SimSettings`.
+    converged : bool
+        Also run each controller's continuous-time closed loop to convergence
+        (:func:`converged_settings`: Radau IIA at :data:`CONVERGED_RTOL`, exact derivatives)
+        and report its metrics beside the fixed-step RK4 rows, with the difference (issue 12).
+        Applies to the default study (mode 'continuous', method 'rk4').
     overrides : mapping of str to mapping
         Controller fields replaced per controller name (``{'BC': {'k1': 130.0}}``) or for all
         (key ``'*'``); e.g. ``feed``, ``signs``, ``estimate_rate``, gains. A name that is not a
@@ -191,6 +205,7 @@ class ReproduceSettings:
     valve: bool = False
     method: str = "rk4"
     rtol: float = 1e-8
+    converged: bool = True
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -341,6 +356,7 @@ class ReproduceSettings:
                             else "- (as printed in (5))"),
             "kb_m": first.controller.kb,
             "controller_overrides": self.overrides,
+            "converged_rows": converged_text(self),
         }
 
 
@@ -373,6 +389,113 @@ def trajectory_initial_state(sc: Scenario) -> InitialState:
 
 
 # ------------------------------------------------------------------------- reproduction
+def converged_settings(settings: ReproduceSettings) -> ReproduceSettings | None:
+    """The settings of the converged continuous-time rows: the same scenarios integrated by
+    the stiff integrator (Radau IIA, order 5, :mod:`ehss.simulation.radau`) at
+    :data:`CONVERGED_RTOL`. Rows in derivative mode 'analytic' or 'filter' are pure ODEs and
+    keep their mode: the difference is then the fixed-step RK4's discretisation error alone.
+    'numeric' and 'simulink' difference the loop against its last fixed step, which no ODE
+    does (:func:`ehss.simulation.radau.refusal`); their converged row is the continuous-time
+    design with the analytic derivatives (the chain rule on the design model (5) that the
+    proofs of (31), (49), (57) differentiate), so their difference is the discretisation
+    error plus the effect of the derivative mode (the unknown Delta_1 that a difference sees
+    and the design model does not, and the 'simulink' bias). None where the rows are not
+    fixed-step continuous-time (mode 'sampled', or already method 'radau')."""
+    if settings.mode != "continuous" or settings.method != "rk4":
+        return None
+    deriv = {}
+    for name in settings.controllers:
+        mode = settings.derivative_for(name)
+        deriv[name] = "analytic" if mode in ("numeric", "simulink") else mode
+    return settings.replace(method="radau", rtol=CONVERGED_RTOL, derivative=deriv,
+                            converged=False)
+
+
+def converged_text(settings: ReproduceSettings) -> str:
+    """The converged rows' conditions, as the assumptions record and the report state them."""
+    if not settings.converged:
+        return "off (--no-converged)"
+    if converged_settings(settings) is None:
+        return ("not computed: the rows are not fixed-step continuous-time runs (mode "
+                f"{settings.mode!r}, method {settings.method!r})")
+    conv = converged_settings(settings)
+    swapped = [n for n in settings.controllers
+               if conv.derivative_for(n) != settings.derivative_for(n)]
+    text = (f"Radau IIA(5) at rtol {CONVERGED_RTOL:g} (atol per state: rtol x its unit's "
+            "typical magnitude), each row's own law")
+    if swapped:
+        text += (f"; {', '.join(swapped)} with analytic derivatives instead of "
+                 f"{', '.join(sorted({settings.derivative_for(n) for n in swapped}))} (a "
+                 "difference against the last fixed step has no ODE), so their difference "
+                 "is the discretisation error plus the derivative mode's effect; with "
+                 "--derivative analytic it is the discretisation error alone")
+    return text
+
+
+@dataclass
+class Converged:
+    """One controller's converged continuous-time run: the :class:`Run` and its metrics, or
+    why there is none (``note``)."""
+
+    run: Run | None
+    metrics: dict | None
+    note: str = ""
+
+    def to_json(self, rk4: dict | None) -> dict:
+        """results.json's ``converged`` entry of a row whose RK4 metrics are ``rk4``: the
+        converged metrics and the difference RK4 - converged (the discretisation error of the
+        published row's method, plus the bias of 'simulink' derivatives)."""
+        m = self.metrics
+        out: dict[str, Any] = {
+            "metrics": {k: (json_num(m[k]) if m is not None else None) for k in METRIC_KEYS},
+            "difference": {k: json_num(_difference(rk4, m, k)) for k in METRIC_KEYS},
+            "method": "radau", "rtol": CONVERGED_RTOL, "note": self.note,
+        }
+        if self.run is not None:
+            res = self.run.result
+            out.update({
+                "derivative": self.run.scenario.controller.derivative,
+                "kb_held_whole_run": self.run.kb_held,
+                "status": res.status if res is not None else "not_started",
+                "message": self.run.error or "",
+                "wall_time_s": round(self.run.wall_s, 4),
+                "solver": {k: res.stats.get(k) for k in (
+                    "accepted_steps", "rejected_steps", "jacobian_evaluations",
+                    "lu_factorizations", "rhs_evaluations")} if res is not None else {},
+            })
+        return out
+
+
+def _difference(a: dict | None, b: dict | None, key: str) -> float | None:
+    if a is None or b is None or a.get(key) is None or b.get(key) is None:
+        return None
+    d = float(a[key]) - float(b[key])
+    return d if math.isfinite(d) else None
+
+
+def converged_runs(settings: ReproduceSettings, window: tuple[float, float],
+                   say: Callable[[str], None]) -> dict[str, Converged]:
+    """Run :func:`converged_settings` for every controller and score each on ``window``."""
+    conv = converged_settings(settings)
+    if conv is None or not settings.converged:
+        return {}
+    out: dict[str, Converged] = {}
+    for name in settings.controllers:
+        try:
+            run = run_controller(conv, name)
+        except (ConfigError, ParameterError) as exc:  # e.g. feed='measured': needs RK4
+            out[name] = Converged(None, None, f"not computed: {exc}")
+            say(f"{name}: no converged row ({exc})")
+            continue
+        m = score(run.result, window, run.scenario.controller.kb)
+        out[name] = Converged(run, m, "" if run.ok else f"stopped early: {run.error}")
+        pe = f"PE = {m['pe']:.6g} m" if m is not None else "no metrics"
+        steps = run.result.stats.get("accepted_steps") if run.result is not None else None
+        say(f"{name}: converged continuous-time run in {run.wall_s:.2f} s ({steps} Radau "
+            f"steps), {pe}")
+    return out
+
+
 @dataclass
 class Reproduction:
     """Everything one reproduction produced (see :func:`reproduce`)."""
@@ -387,6 +510,8 @@ class Reproduction:
     figures: dict[str, list[Path]] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     command: str = ""
+    #: per controller, the converged continuous-time run (:func:`converged_runs`)
+    converged: dict[str, Converged] = field(default_factory=dict)
 
     @property
     def failed(self) -> list[str]:
@@ -415,6 +540,8 @@ class Reproduction:
             "result_file": next((str(p.name) for p in self.files
                                  if p.stem == _slug(name) and p.parent.name == "runs"), None),
             "scenario": run.scenario.to_dict(),
+            **({"converged": self.converged[name].to_json(metrics)}
+               if name in self.converged else {}),
         }
 
     def to_json(self) -> dict:
@@ -509,6 +636,11 @@ def reproduce(
             store=None if txn is None else RunStore(txn))
         rep.timings["sensitivity"] = time.perf_counter() - t0
         rep.files += rep.sensitivity.write(out)
+    if settings.converged and converged_settings(settings) is not None:
+        t0 = time.perf_counter()
+        say(f"converged continuous-time rows (Radau IIA, rtol {CONVERGED_RTOL:g}) ...")
+        rep.converged = converged_runs(settings, window, say)
+        rep.timings["converged"] = time.perf_counter() - t0
     return _finish(rep, out, t_start, figures=figures, report=report, say=say)
 
 
@@ -579,6 +711,10 @@ def write_tables(rep: Reproduction, out: Path) -> list[Path]:
         for k in keys:
             header += [k, f"{k}_paper", f"{k}_ratio"]
         header += ["n", "window_start_s", "window_end_s", "kb_held_whole_run", "status"]
+        # the converged continuous-time value of each cell and ours - converged (empty when
+        # not computed: --no-converged, or a sampled or Radau study)
+        for k in keys:
+            header += [f"{k}_converged", f"{k}_minus_converged"]
         lines = []
         for name in rep.settings.controllers:
             row = rep.row(name)
@@ -588,6 +724,9 @@ def write_tables(rep: Reproduction, out: Path) -> list[Path]:
             extra = row["extra_metrics"]
             line += [extra.get("n"), extra.get("t_start"), extra.get("t_end"),
                      row["kb_held_whole_run"], row["status"]]
+            conv = row.get("converged")
+            for k in keys:
+                line += ([conv["metrics"][k], conv["difference"][k]] if conv else [None, None])
             lines.append(line)
         paths.append(write_csv(out / fname, header, lines))
     return paths
@@ -625,7 +764,8 @@ def _save(fig, stem: Path) -> list[Path]:
 
 # ------------------------------------------------------------------------ console tables
 def table_cells(rep: Reproduction, keys: Sequence[str]) -> list[tuple[str, list[list[str]]]]:
-    """Per controller, three rows (ours, paper, ratio) of formatted cells for ``keys``."""
+    """Per controller, three rows (ours, paper, ratio) of formatted cells for ``keys``, and
+    two more (converged, difference = ours - converged) where the converged rows exist."""
     out = []
     for name in rep.settings.controllers:
         row = rep.row(name)
@@ -633,7 +773,13 @@ def table_cells(rep: Reproduction, keys: Sequence[str]) -> list[tuple[str, list[
         paper = [fmt(row["paper"][k], k) for k in keys]
         rat = [f"{row['ratio'][k]:.4g}" if row["ratio"][k] is not None else "-"
                for k in keys]
-        out.append((name, [ours, paper, rat]))
+        rows = [ours, paper, rat]
+        conv = row.get("converged")
+        if conv is not None:
+            rows.append([fmt(conv["metrics"][k], k) for k in keys])
+            rows.append([f"{conv['difference'][k]:+.3g}" if conv["difference"][k] is not None
+                         else "-" for k in keys])
+        out.append((name, rows))
     return out
 
 
@@ -652,18 +798,27 @@ def format_tables(rep: Reproduction) -> str:
         if keys is TABLE2_KEYS:
             head.append("|z1| < k_b whole run")
         rows = [head]
-        for name, (ours, paper, rat) in table_cells(rep, keys):
+        per = 3
+        for name, cells in table_cells(rep, keys):
+            per = len(cells)
             extra = []
             if keys is TABLE2_KEYS:
                 held = rep.runs[name].kb_held
                 pk = PAPER_KB_HELD.get(name)
-                extra = [[fmt(held)], [fmt(pk)], [""]]
-            rows.append([name, "ours"] + ours + (extra[0] if extra else []))
-            rows.append(["", "paper"] + paper + (extra[1] if extra else []))
-            rows.append(["", "ratio"] + rat + (extra[2] if extra else []))
-        # a rule under the header and under each controller's three rows
-        lines += text_table(rows, rule_after=lambda j: j % 3 == 0)
+                conv = rep.converged.get(name)
+                extra = [[fmt(held)], [fmt(pk)], [""],
+                         [fmt(conv.run.kb_held if conv and conv.run else None)], [""]]
+            for j, (label, part) in enumerate(zip(
+                    ("ours", "paper", "ratio", "converged", "difference"), cells, strict=False)):
+                rows.append([name if j == 0 else "", label] + part
+                            + (extra[j] if extra else []))
+        # a rule under the header and under each controller's rows
+        lines += text_table(rows, rule_after=lambda j, per=per: j % per == 0)
         lines.append("")
+    if rep.converged:
+        lines.append("converged: the continuous-time closed loop, by "
+                     f"{converged_text(rep.settings)}; difference: the fixed-step RK4 row "
+                     "minus converged")
     for name in rep.failed:
         lines.append(f"{name} did not finish: {rep.runs[name].error}")
     return "\n".join(lines).rstrip() + "\n"

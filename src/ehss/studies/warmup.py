@@ -1,10 +1,11 @@
 """Cold start of the study: while the first process compiles the continuous-time kernel and
 runs the four main simulations, a second process compiles the kernels the sensitivity study
 needs later and that do not call the continuous kernel (the sampled-data loop and its batch
-runner, the command filters' start-up), so that the two compile at the same time on two cores
-instead of one after the other. Numba's disk cache is the hand-over: what the second process
-writes, the first loads when it gets there (:func:`reproduce` waits for it first, so nothing
-is compiled twice). The compiled code is the same either way, so the results are too.
+runner, the command filters' start-up), and the stiff integrator of the converged rows, so
+that the two compile at the same time on two cores instead of one after the other. Numba's
+disk cache is the hand-over: what the second process writes, the first loads when it gets
+there (:func:`reproduce` waits for it first, so nothing is compiled twice). The compiled code
+is the same either way, so the results are too.
 
 Started only when the cache is cold (:func:`ehss._cache.is_cold`); ``EHSS_WARMUP=0`` turns
 it off. Run as ``python -m ehss.studies.warmup``.
@@ -21,10 +22,11 @@ __all__ = ["compile_later_kernels", "start", "wait"]
 
 
 def compile_later_kernels() -> None:
-    """Compile (and cache) the sampled-data loop, its batch runner and the command filters'
-    start-up by running tiny scenarios of those kinds; nothing is written but the cache."""
+    """Compile (and cache) the sampled-data loop, its batch runner, the command filters'
+    start-up and the stiff integrator by running tiny scenarios of those kinds; nothing is
+    written but the cache."""
     from ehss.simulation import batch
-    from ehss.studies.reproduce import ReproduceSettings
+    from ehss.studies.reproduce import ReproduceSettings, converged_settings
     from ehss.studies.runs import run_controller, run_many
     from ehss.studies.sensitivity.variants import apply_changes
 
@@ -34,6 +36,7 @@ def compile_later_kernels() -> None:
     run_many([(sampled, "ESMO-OCNCS"), (sampled, "BC")])  # and its batch runner
     filtered = apply_changes(tiny, {"derivative": "filter"})
     batch._Chunk([filtered.scenario("OCNCS")], 0)  # starts the filters: their kernels
+    run_controller(converged_settings(tiny), "ESMO-OCNCS")  # the stiff integrator
 
 
 def start() -> subprocess.Popen | None:

@@ -29,6 +29,9 @@ initial state             plant at rest on the reference, x = [y_d(0), 0, 0]; ob
 run and metric window     5 s simulated, metrics on the last 2 s, [3, 5] s
 samples                   logged at 1 kHz, so the window holds n = 2001 samples
 valve                     off: Q_L is the plant input, as in the paper's simulation study
+converged rows            each row also by the stiff integrator at rtol 1e-9
+                          (:func:`converged_settings`), printed beside it with the difference
+                          RK4 - converged: the study states its own discretisation error
 ========================  ==================================================================
 
 Why these: every published row has PE = sqrt(2) RMSE and kurtosis 1.5 (a pure sinusoid: no

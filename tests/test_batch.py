@@ -8,6 +8,7 @@ kernels are compiled (numba caches them on disk).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numba
@@ -349,3 +350,29 @@ def test_lane_groups_worth_is_decided_over_the_batch():
     groups, rest = chunk.lane_groups(None, {B._coarse_key(scs[0]): B.LANES_MIN_STEPS})
     assert len(groups) == 1 and rest.size == 0
     assert chunk.lane_groups(None, {("other",): 10**9})[0] == []
+
+
+def test_stiff_integrator_scenarios_run_in_a_batch_as_simulate_runs_them(tmp_path):
+    """method='radau' in a batch: one scenario per thread, beside RK4 ones, each Result equal
+    to simulate()'s (signals bit for bit, the solver's statistics, a barrier stop located as
+    simulate() locates it), in memory and streamed to disk."""
+    sim = SimSettings(duration=0.02, dt=1e-6, log_rate=2e3, method="radau", rtol=1e-8)
+    stiff = [ehss.paper_setup(n, sim=sim, derivative="analytic") for n in ("ESMO-OCNCS", "BC")]
+    tight = ehss.paper_setup("BC", sim=sim, derivative="analytic")  # crosses k_b: an event
+    tight = tight.replace(controller=dataclasses.replace(tight.controller, kb=2e-5))
+    rk4 = ehss.paper_setup("OCNCS", sim=SimSettings(duration=0.01, dt=1e-5, log_rate=1e3))
+    scs = [stiff[0], rk4, stiff[1], tight]
+    res = simulate_batch(scs, threads=2)
+    for sc, r in zip(scs, res, strict=True):
+        ref = ehss.simulate(sc, raise_on_failure=False)
+        assert r.status == ref.status
+        for name in ref.signals:
+            np.testing.assert_array_equal(r[name], ref[name], err_msg=name)
+        keep = {k: v for k, v in ref.stats.items() if k not in WALL_KEYS}
+        assert {k: r.stats[k] for k in keep} == keep
+    assert res[0].stats["method"] == "radau" and res[0].stats["accepted_steps"] > 0
+    assert res[3].stats["barrier_event_time"] is not None
+    assert res[3].stats["kb_violation_time"] > 0
+    table = simulate_batch(scs, metrics_only=True, out=tmp_path / "m")
+    assert list(table["status"]) == [r.status for r in res]
+    np.testing.assert_array_equal(table["pe"][:3], [r.metrics()["pe"] for r in res[:3]])

@@ -171,13 +171,9 @@ def test_what_is_not_an_ode_is_refused_with_the_reason(change, words):
                    sim=SimSettings(duration=0.01, method="radau"))
 
 
-def test_sampled_mode_and_the_batch_runner_refuse_radau():
+def test_sampled_mode_refuses_radau():  # (batches run it: tests/test_batch.py)
     with pytest.raises(ParameterError, match="continuous"):
         SimSettings(duration=0.01, mode="sampled", Ts=1e-3, dt=1e-5, method="radau")
-    sc = ehss.paper_setup("BC", sim=SimSettings(duration=0.01, method="radau"),
-                          derivative="analytic")
-    with pytest.raises(ParameterError, match="ehss.simulate"):
-        ehss.simulate_batch([sc])
     with pytest.raises(ParameterError, match="rtol"):
         SimSettings(rtol=1.0)
 

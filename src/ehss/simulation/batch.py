@@ -246,11 +246,6 @@ def _check_scenarios(scenarios, window) -> list[Scenario]:
                 f"scenarios[{k}] is a {type(sc).__name__}, not a Scenario", field=f"scenarios[{k}]",
                 value=sc,
             )
-        if sc.sim.method != "rk4":
-            raise ParameterError(
-                f"scenarios[{k}] has sim.method = {sc.sim.method!r}: the batch runner runs the "
-                "fixed-step RK4 loop only; run it through ehss.simulate()",
-                field=f"scenarios[{k}].sim.method", value=sc.sim.method)
         if window is not None:
             start, end = sc.sim.t0, sc.sim.t0 + sc.sim.duration
             if window[1] < start or window[0] > end:
@@ -321,8 +316,17 @@ class _Chunk:
         self.rows = np.zeros((int(self.offsets[-1]), L.NL))
         self.stats = _padded_zeros((n, L.NS))
         self.cost = self.I[:, L.I_NSTEPS].astype(np.float64)
+        # method 'radau': the stiff integrator, one scenario per thread (see run())
+        self.solvers: dict[int, Any] = {}
+        for k, sc in enumerate(scenarios):
+            if sc.sim.method == "radau":
+                from ehss.simulation.radau import RadauRun
+
+                self.solvers[k] = RadauRun(kernels_for(sc), sc)
         W = workspace()
         for k, sc in enumerate(scenarios):  # the command filters' start, as simulate() does
+            if k in self.solvers:
+                continue  # RadauRun.simulate_into starts them itself
             if self.I[k, COMMON_I.at.derivative] == DERIV.filter:
                 kernels_for(sc).init_command_filters(float(self.t0[k]), self.X[k], self.S[k],
                                                      self.P[k], self.I[k], W)
@@ -338,10 +342,10 @@ class _Chunk:
         kernel compiles once, so its worth is the batch's, not one chunk's)."""
         n = len(self.scenarios)
         if mode is False:
-            return [], np.arange(n, dtype=np.int64)
+            return [], np.array([k for k in range(n) if k not in self.solvers], dtype=np.int64)
         buckets: dict[tuple, list[int]] = {}
         for k in range(n):
-            if not _lanes.eligible(self.I[k]):
+            if not _lanes.eligible(self.I[k]) or k in self.solvers:
                 continue
             sc = self.scenarios[k]
             sk = _lanes.structure_key(self.I[k], self.S[k], _lanes.live_rows(sc),
@@ -363,6 +367,7 @@ class _Chunk:
                 part = part + [part[-1]] * (_lanes.LANES - len(part))
                 groups.append((key[0], np.array(part, dtype=np.int64)))
             grouped[ks] = True
+        grouped[list(self.solvers)] = True  # not groups, not single RK4 runs either
         return groups, np.flatnonzero(~grouped).astype(np.int64)
 
     def run(self, mode: bool | None = None,
@@ -400,6 +405,8 @@ class _Chunk:
                     fut.result()
                     if finished is not None:
                         finished(sorted(set(groups[futures[fut]][1].tolist())))
+        if self.solvers:
+            self._run_stiff(workers, finished)
         by_loop: dict[tuple[str, bool], list[int]] = {}
         for k in rest.tolist():
             key = (kernels_for(self.scenarios[k]).tag, bool(self.I[k, L.I_SAMPLED] == 1))
@@ -414,6 +421,25 @@ class _Chunk:
             if finished is not None:
                 finished(ks)
 
+    def _run_stiff(self, workers: int, finished) -> None:
+        """The scenarios of method 'radau', one per thread of a pool of ``workers`` (the
+        stiff integrator adapts its step to each scenario, so they cannot share SIMD lanes;
+        the compiled loop releases the GIL), longest first; each through the same
+        :meth:`~ehss.simulation.radau.RadauRun.simulate_into` as :func:`ehss.simulate`."""
+        def work(k: int) -> int:
+            a, b = self.offsets[k], self.offsets[k + 1]
+            self.solvers[k].simulate_into(self.t0[k], self.X[k], self.S[k], self.P[k],
+                                          self.I[k], self.rows[a:b], self.stats[k],
+                                          workspace())
+            return k
+
+        order = sorted(self.solvers, key=lambda k: -self.cost[k])
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for fut in as_completed([pool.submit(work, k) for k in order]):
+                k = fut.result()
+                if finished is not None:
+                    finished([k])
+
     def log(self, k: int, window=None) -> np.ndarray:
         """Rows logged by scenario k (a view into the chunk buffer), those with t in
         ``window`` if one is given (a copy)."""
@@ -427,10 +453,17 @@ class _Chunk:
     def result(self, k: int) -> Result:
         sc = self.scenarios[k]
         stats = self.stats[k]
-        res = build_result(sc, self.rows[self.offsets[k] : self.offsets[k + 1]], stats)
+        res = build_result(sc, self.rows[self.offsets[k] : self.offsets[k + 1]], stats,
+                           solver=self.solvers.get(k))
         status = int(stats[L.S_STATUS])
         if status != L.ST_OK:
-            res.message = failure_message(sc, self.X[k], stats)
+            solver = self.solvers.get(k)
+            t_fail = None
+            if solver is not None:
+                from ehss.simulation.radau import RS
+
+                t_fail = float(solver.rstats[RS.t_stop])
+            res.message = failure_message(sc, self.X[k], stats, t_fail)
         return res
 
     def metrics_row(self, k: int, window) -> dict[str, Any]:
@@ -665,7 +698,8 @@ def simulate_batch(
         structure has at least LANES scenarios in a chunk and :data:`LANES_MIN_STEPS` steps in
         the batch (its group kernel compiles once per structure and machine). True: always. False:
         never (every scenario through the single-run kernel in a ``prange``). Sampled-data
-        scenarios always take the single-run kernel. Results do not depend on it.
+        scenarios always take the single-run kernel, and scenarios of ``sim.method='radau'``
+        the stiff integrator, one scenario per thread. Results do not depend on it.
     as_frame : bool
         With ``metrics_only``: return the metrics table as a pandas DataFrame
         (:func:`metrics_frame`) instead of a dict of arrays. Needs pandas; without

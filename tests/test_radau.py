@@ -159,6 +159,27 @@ def test_the_barrier_crossing_is_located_as_an_event():
     assert r.stats["kb_violation_time"] == pytest.approx(inside, abs=1e-8)
 
 
+def test_a_raise_mode_barrier_law_stops_on_the_crossing():
+    """OCNCS with on_violation='raise', started at rest on a fast reference it cannot follow
+    (through the valve): the run stops at the root of k_b - |z1| on the collocation polynomial,
+    not at the end of the step that overshot it; the final state and the largest |z1|
+    reported are those at the crossing."""
+    sim = SimSettings(duration=0.01, dt=1e-5, log_rate=1e3, method="radau", rtol=1e-9)
+    sc = ehss.paper_setup("OCNCS", sim=sim, derivative="analytic")
+    sc = sc.replace(controller=dataclasses.replace(sc.controller, kb=2e-4, on_violation="raise"),
+                    reference=ehss.Sine(0.02, 20.0),
+                    plant=dataclasses.replace(sc.plant, input="valve"))
+    with pytest.raises(ehss.ConstraintViolationError) as info:
+        ehss.simulate(sc)
+    err = info.value
+    t_hit = err.result.stats["barrier_event_time"]
+    assert err.time == t_hit == err.result.stats["kb_first_violation"]
+    z1 = err.state["x1"] - float(sc.reference(t_hit))
+    assert abs(abs(z1) - 2e-4) < 1e-12
+    assert err.result.stats["max_abs_z1"] == pytest.approx(2e-4, rel=1e-9)
+    assert err.result.stats["accepted_steps"] >= 1 and t_hit < 1e-3
+
+
 @pytest.mark.parametrize("change, words", [
     (dict(derivative="numeric"), "fixed-step solver"),
     (dict(derivative="simulink"), "fixed-step solver"),

@@ -647,8 +647,6 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                     gb, zb = barrier_gap(tb, xs, S, P, Wk)
                 else:
                     gb, zb = barrier_gap(tb, y, S, P, Wk)
-                if zb > stats[L.S_MAXZ1]:
-                    stats[L.S_MAXZ1] = zb
                 if (gb > 0.0) != (g_prev > 0.0):
                     tc = locate_crossing(ta, tb, g_prev, S, P, Wk, V, t_old, hs, n)
                     if g_prev > 0.0:  # entering |z1| >= k_b
@@ -658,14 +656,18 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                         if stats[L.S_FIRSTVIOL] < 0.0:
                             stats[L.S_FIRSTVIOL] = tc
                             rs[RS.event] = tc
-                        if stop_at_barrier:
+                        if stop_at_barrier:  # the run ends on the crossing: |z1| = k_b
                             t_cut = tc
                             status = L.ST_BARRIER
+                            if P[CP.kb] > stats[L.S_MAXZ1]:
+                                stats[L.S_MAXZ1] = P[CP.kb]
                             g_prev = gb
                             break
                     else:
                         inside = False
                         rs[RS.viol_time] += tc - t_in
+                if zb > stats[L.S_MAXZ1]:  # (after the stop: not past the crossing)
+                    stats[L.S_MAXZ1] = zb
                 g_prev = gb
                 ta = tb
             if inside:

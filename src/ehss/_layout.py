@@ -113,10 +113,13 @@ MEM = codes("mem", (
     "qp", "up",  # pending command during the computation delay
     "da1", "da2",  # alpha1-dot, alpha2-dot then (mode 'numeric' holds them over RK4 stages)
     "hold",  # 1 between a major step and the next (continuous mode): use the held da1, da2
+    "dd1h",  # sampled mode: the rate the observer's own discrete step gave Delta_hat_1 over
+    # the last period, (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s (what the law's rate is then)
+    "stepped",  # 1 once the observer's own discrete step has run (dd1h is set)
 ))
 (M_T, M_A1, M_A2, M_X1, M_V, M_N, M_QL, M_U, M_Y1, M_Y3, M_QP, M_UP, M_DA1, M_DA2,
- M_HOLD) = MEM
-NM = 16
+ M_HOLD, M_DD1H, M_STEPPED) = MEM
+NM = 17
 
 # ----------------------------------------------------------------------------- loop outputs
 IO = codes("io", ("q_cmd", "q_applied", "u", "v_measured", "q_observer"))

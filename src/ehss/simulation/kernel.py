@@ -129,7 +129,10 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
         d1h = X[E.Delta_hat1]
         d2h = X[E.Delta_hat2]
         if I[CI.estimate_rate] == 1:
-            dd1h = inj[INJR1]
+            # Delta_hat_1-dot of (29): the injection r_1 at (t, X), unless the observer steps by
+            # its own discrete step (sampled mode), whose rate is the one it applied
+            # (see control_sample)
+            dd1h = mem[L.M_DD1H] if mem[L.M_STEPPED] > 0.5 else inj[INJR1]
     Q = control_law(I[CI.kind], c1, c2, c3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux,
                     dX)
     ps = P[L.P_PS]
@@ -319,8 +322,14 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
         # the controller states by forward Euler
         y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
+        d1_old = X[E.Delta_hat1]
         if observer_discrete_step(I[OI.kind], X, y1, y3, io[4], ts, P, inj):
             first = X_CTRL
+            # the law's Delta_hat_1 rate from the next instant on: the one this step applied
+            # (its backward difference; for the semi-implicit ESMO L_4 v_2 of the implicit
+            # injection, not the explicit r_1 the loop evaluated above)
+            mem[L.M_DD1H] = (X[E.Delta_hat1] - d1_old) / ts
+            mem[L.M_STEPPED] = 1.0
     filt = I[CI.derivative] == DERIV.filter
     for i in range(first, L.X_PLANT_EXTRA):  # forward Euler of observer + controller states
         if i < FX.alpha1_c or i > FX.dalpha2_c or not filt:

@@ -46,7 +46,8 @@ observer ``injections(X, y1, y2, y3, P, I, inj)``
     writes v1, v2, v3, r1, r2 (``inj[INJ.inj1]`` ...) from the measured y1 [m], y2 [m/s], y3
     [Pa]; the estimates ``X[EST.x_hat1]`` ... integrate the design model plus these unless the
     observer brings ``deriv(X, Q_L, P, I, inj, dX)``; a sampled-mode ``discrete_step(X, y1, y3,
-    Q_L, T, P, inj)`` is optional (forward Euler otherwise).
+    Q_L, T, P, inj)`` is optional (forward Euler otherwise); after it, the law's Delta_hat_1
+    rate is the one the step applied, (Delta_hat_1 after - before)/T.
 
 Limits: a controller has at most 12 parameters, 8 states and 7 terms of its own, an observer 10
 parameters and 4 extra states (:data:`ehss._slots.REGIONS`); a declaration past them raises.

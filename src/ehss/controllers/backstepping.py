@@ -11,8 +11,9 @@ Virtual-control derivatives (``I[COMMON_I.derivative]``)
 ``analytic``
     Chain rule on the design model (5) with the available estimates: x1-dot = x2,
     x2-dot = theta_1 x3 - theta_2 x2 + Delta_hat_1 (and, when ``estimate_rate`` is set,
-    Delta_hat_1-dot from the observer's own injection (29)). Implementable on a bench because
-    everything it uses is measured or estimated.
+    Delta_hat_1-dot from the observer's own injection (29); in sampled mode the rate its
+    discrete step applies, see :func:`ehss.observers.esmo.esmo_discrete_step`). Implementable
+    on a bench because everything it uses is measured or estimated.
 ``numeric``
     Backward differences taken once per control instant and held in between: in continuous
     mode at each major step t_k, alpha_1-dot = (alpha_1(t_k) - alpha_1(t_{k-1}))/dt, alpha_2

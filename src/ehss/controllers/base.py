@@ -39,7 +39,9 @@ use_estimates : bool
     Compensate with Delta_hat_1, Delta_hat_2 from the observer.
 estimate_rate : bool
     In mode 'analytic', include d(Delta_hat_1)/dt (the observer's own injection L_4 v_2) in
-    alpha_2-dot; without it the chain rule treats Delta_hat_1 as piecewise constant.
+    alpha_2-dot; without it the chain rule treats Delta_hat_1 as piecewise constant. In sampled
+    mode it is the rate the observer's discrete step applies (after the semi-implicit ESMO
+    step: (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s; see ``SimSettings.observer_discretisation``).
 """
 
 from __future__ import annotations

@@ -86,6 +86,24 @@ def esmo_discrete_step(X, y1, y3, Q_L, T, P, inj):
     (e_1^+, e_3^+) (:func:`sat_injections`); then x_hat_1 = y_1 - e_1^+,
     x_hat_2 = x_hat_2^- + T v_2, Delta_hat_1 += T L_4 v_2, Delta_hat_2 += T L_5 v_3,
     x_hat_3 = y_3 - e_3^+ (= x_hat_3^- + T v_3 + T (Delta_hat_2^+ - Delta_hat_2)).
+
+    The Delta_hat_1 rate the law uses. With ``estimate_rate`` the analytic alpha_2-dot of (31)
+    contains -Delta_hat_1-dot/theta_1 (alpha_2 holds -Delta_hat_1/theta_1), and (29) gives
+    Delta_hat_1-dot = L_4 v_2. This step advances Delta_hat_1 by T L_4 v_2(e_1^+), the implicit
+    injection, so the sampled loop (:func:`ehss.simulation.kernel.control_sample`) feeds the
+    law at sample k the rate this step applied over the last period,
+    (Delta_hat_1[k] - Delta_hat_1[k-1])/T = L_4 v_2(e_1^+[k-1]): the backward difference of the
+    very sequence Delta_hat_1[k] the law compensates with, which tends to (29)'s L_4 v_2 as
+    T -> 0 (the first sample, with no step behind it, uses (29) at t_0). Not the explicit
+    r_1 = L_4 v_2(y_1[k] - x_hat_1[k]): since x_hat_1[k] = y_1[k-1] - e_1^+[k-1], that error is
+    e_1^+[k-1] + (y_1[k] - y_1[k-1]), one period of motion the observer's state never responds
+    to, amplified by L_4 (L_2/delta_2)(L_1/delta_1) (1.4e12 1/s^3 with the simulation gains: a
+    rate error of about 1.4e6 x_2 m/s^3 at T = 1 us, which put sampled ESMO-OCNCS at T = dt =
+    1 us 3.5e-4 m away from continuous mode, PE 260 times larger). Not the forward difference
+    (Delta_hat_1[k+1] - Delta_hat_1[k])/T either: it needs this step, whose prediction needs the
+    law's Q_L, an algebraic loop. Mode 'numeric' differences alpha_2, which contains the same
+    backward difference of Delta_hat_1, so both modes now treat Delta_hat_1 alike
+    (tests/test_sampled_consistency.py).
     """
     th1 = P[D.m_th1]
     th2 = P[D.m_th2]

@@ -24,7 +24,12 @@ sampled (``I_SAMPLED = 1``)
     observer steps once (the semi-implicit ESMO step by default, else forward Euler, what a
     discrete-time integrator on a target computer does), the controller states take a
     forward-Euler step (command filters backward Euler), and the command, after the D/A and
-    the computation delay, is held (ZOH) while the plant is integrated by RK4 at dt.
+    the computation delay, is held (ZOH) while the plant is integrated by RK4 at dt. The
+    Delta_hat_1 rate of the analytic alpha_2-dot (``estimate_rate``) is the one the observer's
+    step applies: under forward Euler the injection r_1 it is about to apply; after the
+    observer's own discrete step, the rate that step applied over the last period,
+    (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s (mem[M_DD1H]; see
+    :func:`ehss.observers.esmo.esmo_discrete_step` for why).
 
 Signals depend only on time, so each step evaluates them at t + dt/2 and t + dt only (in one
 pass over the signal table, :func:`ehss.signals.eval_signals_pair`) and carries the latter over
@@ -303,6 +308,9 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     one step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
     :func:`ehss.observers.esmo.esmo_discrete_step` when I[I_OBS_DISC] = 1) and of the
     controller states (forward Euler; the command filters of mode 'filter' by backward Euler).
+    After the observer's own discrete step, its applied Delta_hat_1 rate
+    (Delta_hat_1[k+1] - Delta_hat_1[k])/T_s goes to mem[M_DD1H], and the law reads it at the
+    next instant in place of the explicit r_1 (:func:`_closed_loop_rhs`).
 
     The kernel calls it every T_s in sampled mode and :mod:`ehss.realtime` calls it on a bench;
     with ``I[I_SENSORS] = 1`` the readings are mem[M_Y1] (x1 [m]) and mem[M_Y3] (p_L [Pa]).

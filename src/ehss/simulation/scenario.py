@@ -44,7 +44,10 @@ class SimSettings:
         (29) injections by backward Euler (stable at 1 ms with the experimental gains; see
         :func:`ehss.observers.esmo.esmo_discrete_step`); 'euler' is plain forward Euler,
         what a discrete-time integrator block computes, which chatters and can diverge with
-        those gains. Other observers always step by forward Euler.
+        those gains. Other observers always step by forward Euler. Either way the law's
+        Delta_hat_1 rate (``estimate_rate``) is the one the observer's step applies: the
+        injection r_1 under forward Euler, the rate the semi-implicit step applied over the
+        last period, (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s, under 'implicit'.
     method : {'rk4', 'radau'}
         Continuous mode only: the integrator. 'rk4' (default) is the fixed-step classical RK4
         at ``dt`` (the paper's Simulink ode4 study); 'radau' the adaptive stiff integrator

@@ -9,12 +9,15 @@ injection v_2(e_1^+), e_1^+ = y_1[k] - x_hat_1[k+1]; the explicit r_1 at (y_1[k]
 sees an error larger by y_1[k] - y_1[k-1] ~ x_2 T_s, which the gains L_4 (L_2/delta_2)
 (L_1/delta_1) = 1.4e12 1/s^3 of the simulation study turn into a rate error of about 1.4e6 x_2
 m/s^3 at T_s = 1 us. Before the fix the law was fed that explicit r_1: at dt = 1 us the
-ESMO-OCNCS position was 3e-4 m away from continuous mode (PE 260 times the continuous PE on the
-paper's 1 Hz reference, 600 times on 5 Hz), first order in dt but with that enormous constant.
-Now the law reads the rate the observer's step applied, (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s
-(:func:`ehss.simulation.kernel.control_sample`), and the difference is 1e-7 m. The cases
-marked ``OLD`` in :data:`CASES` fail on the old code (their bound ``AT_1US`` by three orders of
-magnitude); the others check that nothing else drifted.
+ESMO-OCNCS position was 3.5e-4 m away from continuous mode (PE 260 times the continuous PE on
+the paper's 1 Hz reference, 600 times on 5 Hz), shrinking with dt only slowly from that
+enormous constant. Now the law reads the rate the observer's step applied,
+(Delta_hat_1[k] - Delta_hat_1[k-1])/T_s (:func:`ehss.simulation.kernel.control_sample`), and
+the difference is 1e-7 m, first order. On the old code three tests here fail: the cases
+'ocncs-analytic-implicit' (8.2e-4, 7.2e-4 m at 2, 1 us: ratio 1.14, 700 times ``AT_1US``) and
+'rabc-analytic-implicit' (5.4e-6, 3.4e-6 m: ratio 1.58, 3.4 times ``AT_1US``), and
+:func:`test_the_law_reads_the_rate_the_semi_implicit_step_applied` (a rate of 6.2e5 m/s^3 where
+the step applied 3.9e5); the other cases check that nothing else drifted.
 
 Meaningful combinations (continuous counterpart in brackets):
 
@@ -50,9 +53,8 @@ AT_1US = 1e-6  # [m]: bound on max |x1 sampled - x1 continuous| at dt = 1 us
 
 # (controller, sampled derivative mode, continuous derivative mode, discretisation, options,
 #  observer): measured max |dx1| at dt = 2, 1, 0.5 us in the comments
-OLD = "fails on the old code"
 CASES = {
-    # 2.50e-7, 1.27e-7, 6.3e-8 m (old code: 3.5e-4 m at 1 us)  OLD
+    # 2.50e-7, 1.27e-7, 6.3e-8 m (old code: 8.2e-4, 7.2e-4 m at 2, 1 us)
     "ocncs-analytic-implicit": ("ESMO-OCNCS", "analytic", "analytic", "implicit", {}, None),
     "ocncs-analytic-euler": ("ESMO-OCNCS", "analytic", "analytic", "euler", {}, None),
     "ocncs-analytic-implicit-norate": ("ESMO-OCNCS", "analytic", "analytic", "implicit",
@@ -65,7 +67,7 @@ CASES = {
                                 {"numeric_start": "zero"}, None),
     "ocncs-simulink-euler": ("ESMO-OCNCS", "simulink", "numeric", "euler",
                              {"numeric_start": "zero"}, None),
-    # 5.8e-7, 2.9e-7, 1.4e-7 m  OLD
+    # 5.8e-7, 2.9e-7, 1.4e-7 m (old code: 5.4e-6, 3.4e-6 m)
     "rabc-analytic-implicit": ("ESMO-RABC", "analytic", "analytic", "implicit", {}, None),
     "rabc-analytic-euler": ("ESMO-RABC", "analytic", "analytic", "euler", {}, None),
     "rabc-analytic-implicit-norate": ("ESMO-RABC", "analytic", "analytic", "implicit",

@@ -257,3 +257,28 @@ def test_cli_method_option(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     st = ehss.load_result(tmp_path / "r" / "runs" / "esmo_ocncs.npz").stats
     assert st["method"] == "radau"
+
+
+def test_a_tolerance_looser_than_the_sliding_layer_is_warned_about():
+    """The ESMO's x_hat3 layer is delta3 = 0.05 Pa wide against |x3| ~ 1e7 Pa: at rtol 1e-6 a
+    step may leave it and the steps collapse (10 million to reach 0.5 s, measured), so the
+    run says so before it starts; the paper's rtol of 1e-8 holds the layer."""
+    from ehss.simulation.family import kernels_for
+    from ehss.simulation.radau import RadauRun, ToleranceWarning
+
+    def scenario(rtol):
+        return ehss.paper_setup("ESMO-OCNCS", derivative="analytic",
+                                sim=SimSettings(duration=0.001, method="radau", rtol=rtol))
+
+    loose = scenario(1e-6)
+    with pytest.warns(ToleranceWarning, match=r"delta3 = 0\.05 Pa.*Tighten rtol"):
+        RadauRun(kernels_for(loose), loose)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ToleranceWarning)
+        tight = scenario(1e-8)
+        RadauRun(kernels_for(tight), tight)
+        bc = ehss.paper_setup("BC", derivative="analytic",  # no observer: no layer
+                              sim=SimSettings(duration=0.001, method="radau", rtol=1e-4))
+        RadauRun(kernels_for(bc), bc)

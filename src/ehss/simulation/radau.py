@@ -784,6 +784,41 @@ def default_atol(scenario, rtol: float) -> np.ndarray:
     return rtol * np.array([UNIT_SCALE.get(u, 1.0) for u in state_units(scenario)])
 
 
+class ToleranceWarning(UserWarning):
+    """The stiff integrator's tolerance is looser than a sliding layer of the loop."""
+
+
+def boundary_layer_hint(scenario, rtol: float, atol) -> str | None:
+    """Why ``rtol``/``atol`` may be too loose for the observer's saturation boundary layers
+    (None when they are not): the saturation functions of (29) are linear only for
+    |y_1 - x_hat_1| < delta_1 and |p_L - x_hat_3| < delta_3 (0.01 m... 0.05 Pa in the paper's
+    simulation gains, against |x_3| ~ 1e7 Pa). An error allowance wider than the layer lets a
+    step leave it, where the injection saturates and the loop switches at the step size: the
+    steps then collapse (measured: ESMO-OCNCS at rtol 1e-6 took 10 million steps to reach
+    t = 0.5 s; at 3e-7 and tighter, about 1300 for 5 s). The allowance of x_hat_i is taken as
+    atol_i + rtol times the typical magnitude of its unit (:data:`UNIT_SCALE`)."""
+    from ehss.observers.base import EST
+
+    obs = scenario.observer
+    if obs is None:
+        return None
+    atol = np.broadcast_to(np.asarray(atol, dtype=float), (L.NX,))
+    out = []
+    for i, (field, unit) in enumerate((("delta1", "m"), (None, None), ("delta3", "Pa"))):
+        width = getattr(obs, field, None) if field else None
+        if not isinstance(width, int | float) or width <= 0:
+            continue
+        row = EST.offsets[i]
+        allow = float(atol[row]) + rtol * UNIT_SCALE[unit]
+        if allow > 10.0 * width:
+            out.append(f"x_hat{i + 1} is allowed errors of about {allow:.3g} {unit} against "
+                       f"the observer's boundary layer {field} = {width:g} {unit}")
+    if not out:
+        return None
+    return ("; ".join(out) + ": a step can leave the sliding layer, and the steps collapse. "
+            "Tighten rtol (1e-8 holds the paper's layers) or widen the layer")
+
+
 class RadauRun:
     """What :func:`ehss.simulation.simulator.simulate` runs for ``method='radau'``: the
     command filters' start (mode 'filter'), then :func:`radau_run` of the scenario's compiled
@@ -801,6 +836,12 @@ class RadauRun:
         else:
             self.atol = np.full(L.NX, float(sim.atol))
         self.rstats = np.zeros(NRS)
+        self.hint = boundary_layer_hint(scenario, sim.rtol, self.atol)
+        if self.hint is not None:
+            import warnings
+
+            warnings.warn(f"method 'radau' at rtol {sim.rtol:g}: {self.hint}",
+                          ToleranceWarning, stacklevel=3)
 
     def simulate_into(self, t0, X, S, P, I, log, stats, W):
         from ehss.controllers.base import DERIV
@@ -855,4 +896,5 @@ def closed_loop_function(scenario):
 
 
 # exported so the family mechanism rebinds them (a plug-in's loop gets its own copy)
-__all__ = ["radau_run", "loop_rhs", "RadauRun", "refusal", "workspace", "init_command_filters"]
+__all__ = ["radau_run", "loop_rhs", "RadauRun", "ToleranceWarning", "boundary_layer_hint",
+           "refusal", "workspace", "init_command_filters"]

@@ -80,7 +80,9 @@ def failure_message(scenario: Scenario, X: np.ndarray, stats: np.ndarray,
         ),
         L.ST_STEPSIZE: (
             "the stiff integrator's step size fell below its floor (10 ulps of t) or it took "
-            "sim.max_steps steps; the loop may have a singularity there, or loosen rtol/atol"
+            "sim.max_steps steps; the loop may have a singularity there, or a sliding layer "
+            "narrower than the tolerance (see the ToleranceWarning, if one was given: then "
+            "tighten rtol)"
         ),
     }[int(stats[L.S_STATUS])]
     return (

@@ -90,16 +90,19 @@ def main() -> None:
         return f"{v * 1e6:9.1f}"
 
     print(f"{args.seconds:g} s paced at 1 kHz per backend (figures in us)")
-    print("backend | lateness p50 | p99 | p99.9 | max | compute p50 | p99 | overruns | "
-          "periods skipped | missed replies | round trip p50 | p99")
+    print("backend | lateness p50 | p99 | p99.9 | max | compute p50 | p99 | io p50 | p99 | "
+          "work p50 | p99 | overruns | periods skipped | missed replies | round trip p50 | p99")
     for name, s in rows.items():
         print(f"{name:7s} | {us(s['lateness_p50_s'])} | {us(s['lateness_p99_s'])} | "
               f"{us(s['lateness_p999_s'])} | {us(s['lateness_max_s'])} | "
-              f"{us(s['compute_p50_s'])} | {us(s['compute_p99_s'])} | {s['overruns']:8d} | "
+              f"{us(s['compute_p50_s'])} | {us(s['compute_p99_s'])} | {us(s['io_p50_s'])} | "
+              f"{us(s['io_p99_s'])} | {us(s['work_p50_s'])} | {us(s['work_p99_s'])} | "
+              f"{s['overruns']:8d} | "
               f"{s['periods_skipped']:6d} | {s['missed']:6d} | {us(s['rtt_p50_s'])} | "
               f"{us(s['rtt_p99_s'])}")
     u = rows["udp"]
-    print(f"udp: compute p99 {u['compute_p99_s'] * 1e6:.1f} us, lateness p99 "
+    print(f"udp: compute p99 {u['compute_p99_s'] * 1e6:.1f} us (work {u['work_p99_s'] * 1e6:.1f}"
+          f" us, io {u['io_p99_s'] * 1e6:.1f} us), lateness p99 "
           f"{u['lateness_p99_s'] * 1e6:.1f} us, overruns {u['overruns']} in {u['ticks']} ticks")
 
 

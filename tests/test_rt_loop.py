@@ -309,3 +309,24 @@ def test_the_default_stroke_fault_is_the_end_stop_of_the_cylinder():
     sc = experiment_setup("BC", duration=0.01)
     assert default_limits(sc)["stroke"] == pytest.approx(sc.plant.stroke / 2)
     assert default_limits(paper_setup("BC"))["stroke"] == 1.0
+
+
+def test_the_fused_tick_equals_its_halves_with_the_law_between():
+    """By default a tick is one compiled call (the scenario's law compiled into
+    ehss.realtime.tick.rt_tick); a law given as a Python callable runs between the same two
+    compiled halves. Both give the same log, and the same fault record, bit for bit."""
+    sc = _scenario(bench=True)
+    inj = (Injection("wire_break", ONSET, 1),)
+    fused = _target(sc, injections=inj)
+    a = fused.run()
+    split = _target(sc, injections=inj)
+    real = split.controller._control_sample
+    split.controller._control_sample = lambda *args: real(*args)
+    b = split.run()
+    assert fused.fused and not split.fused
+    assert a.stats["faults"] == b.stats["faults"] and a.stats["faults"][0]["cause"] == \
+        "wire_break"
+    timing = {"lateness", "compute_time", "round_trip", "io_time"}
+    for name in a.names:
+        if name not in timing:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)

@@ -115,3 +115,26 @@ def test_transmit_then_code_to_physical_is_sense():
     assert status == 1 and cur < 3.6
     assert np.isnan(sense(-0.06, s.lo, s.hi, 0.0, 0.0, 0.0, 0.0, *s.adc_range,
                           s.adc_bits)[0])
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.binary(max_size=200))
+def test_the_compiled_crc_is_zlibs(data):
+    assert pr.crc32(np.frombuffer(data, dtype=np.uint8), len(data)) == zlib.crc32(data)
+
+
+def test_reply_into_decodes_in_place_and_checks_the_tick():
+    """The target's per-tick decoder writes the fields into its buffers only for a valid reply
+    of the tick it waits for: a stale or a future one is refused and leaves them as they were."""
+    buf = bytearray(pr.MAX_DATAGRAM)
+    n = pr.encode_reply(buf, 41, pr.R_SIMULATED, -3, 9, 1, 65535, 3, 0, 1, 2, 0.01, -2.5, 1e6)
+    u8 = np.frombuffer(buf, dtype=np.uint8)
+    meta, codes, status = np.zeros(4, dtype=np.int64), np.zeros(3), np.zeros(3, dtype=np.int64)
+    x = np.zeros(3)
+    for want, err in ((40, pr.E_FUTURE), (42, pr.E_STALE)):
+        assert pr.reply_into(u8, n, want, meta, codes, status, x.view(np.uint8)) == err
+        assert not codes.any() and not x.any() and meta[0] == 41
+    assert pr.reply_into(u8, n, 41, meta, codes, status, x.view(np.uint8)) == pr.E_OK
+    assert meta.tolist() == [41, pr.R_SIMULATED, -3, 9]
+    assert codes.tolist() == [1.0, 65535.0, 3.0] and status.tolist() == [0, 1, 2]
+    assert x.tolist() == [0.01, -2.5, 1e6]

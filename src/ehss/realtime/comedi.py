@@ -120,7 +120,7 @@ class ComediBackend:
         self._data = ctypes.c_uint(0)
         self._ptr = ctypes.pointer(self._data)
         self.codes = np.zeros(3)
-        self.status = [0, 0, 0]
+        self.status = np.zeros(3, dtype=np.int64)  # no conditioner status line: ok
         self.truth = np.full(3, math.nan)
         self.flags = 0
         self.errors = 0

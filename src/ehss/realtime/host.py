@@ -130,7 +130,7 @@ def telemetry(target) -> dict:
     ring = getattr(target, "ring", None)
     if ring is None or ring.count == 0:
         return {"state": STATE_NAMES[target.safety.state]}
-    from ehss.realtime.runtime import E_COMPUTE, E_LATE, E_TICK
+    from ehss.realtime.tick import E_COMPUTE, E_LATE, E_TICK
 
     row = ring.buf[(ring.count - 1) % ring.rows].copy()
     x = L.NL

@@ -4,7 +4,7 @@ A backend gives the loop, per tick, the raw readings of the three transmitters a
 command. The loop calls :meth:`send` (the command of tick k, or 0 V when not in RUN) and
 :meth:`poll` (wait until a deadline for the readings of tick k); the readings land in
 preallocated arrays: :attr:`codes` (A/D codes, float64[3]), :attr:`status` (loop status
-from the conditioner, int), :attr:`truth` (x1, x2, x3 of a simulated bench, or the ideal
+from the conditioner, int64[3]), :attr:`truth` (x1, x2, x3 of a simulated bench, or the ideal
 readings when :attr:`ideal`), :attr:`flags`.
 
 * :class:`UdpBackend`: the simulated bench of ``ehss bench serve`` over UDP.
@@ -41,9 +41,12 @@ class DatagramBackend:
     def __init__(self):
         self.tx = bytearray(pr.MAX_DATAGRAM)
         self.rx = bytearray(pr.MAX_DATAGRAM)
+        self._rx_u8 = np.frombuffer(self.rx, dtype=np.uint8)  # the same bytes
+        self._meta = np.zeros(4, dtype=np.int64)
         self.codes = np.zeros(3)
-        self.status = [0, 0, 0]
+        self.status = np.zeros(3, dtype=np.int64)
         self.truth = np.zeros(3)
+        self._truth_u8 = self.truth.view(np.uint8)
         self.flags = 0
         self.errors = 0
         self.last_error = ""
@@ -63,29 +66,16 @@ class DatagramBackend:
             n = self._receive(left if left > 0.0 else 0.0)
             if n is None:
                 return MISSED
-            err, f = pr.decode_reply(self.rx, n)
+            # decoded in place (protocol.reply_into): the fields land in codes, status,
+            # truth only for a valid reply of tick seq
+            err = pr.reply_into(self._rx_u8, n, seq, self._meta, self.codes, self.status,
+                                self._truth_u8)
             if err:
                 self.errors += 1
                 self.last_error = pr.ERROR_NAMES[err]
                 continue
-            if f[0] != seq:
-                self.errors += 1
-                self.last_error = "stale" if f[0] < seq else "future"
-                continue
-            self.flags = f[1]
-            self.rtt_ns = time.monotonic_ns() - f[2]
-            c = self.codes
-            c[0] = f[4]
-            c[1] = f[5]
-            c[2] = f[6]
-            s = self.status
-            s[0] = f[7]
-            s[1] = f[8]
-            s[2] = f[9]
-            t = self.truth
-            t[0] = f[10]
-            t[1] = f[11]
-            t[2] = f[12]
+            self.flags = int(self._meta[1])
+            self.rtt_ns = time.monotonic_ns() - int(self._meta[2])
             return GOT
 
     def close(self) -> None:
@@ -99,24 +89,33 @@ class UdpBackend(DatagramBackend):
         super().__init__()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.connect((host, port))
-        self._timeout = None
+        self.sock.setblocking(False)
+        self._txv = memoryview(self.tx)
 
     def _transmit(self, n: int) -> None:
         try:
-            self.sock.send(memoryview(self.tx)[:n])
+            self.sock.send(self._txv[:n])
         except OSError:  # e.g. ECONNREFUSED from a previous datagram: the bench is gone
             pass
 
     def _receive(self, timeout: float):
-        if timeout != self._timeout:
-            self.sock.settimeout(timeout if timeout > 0.0 else 0.0)
-            self._timeout = timeout
+        # a reply is usually queued already (paced: it came during the previous period): one
+        # non-blocking recv; only when none is there, wait for one up to the timeout
         try:
             return self.sock.recv_into(self.rx)
-        except (BlockingIOError, TimeoutError):
-            return None
+        except BlockingIOError:
+            pass
         except OSError:  # ECONNREFUSED: nothing listens on the bench port
             return None
+        if not timeout > 0.0:
+            return None
+        self.sock.settimeout(timeout)
+        try:
+            return self.sock.recv_into(self.rx)
+        except (BlockingIOError, TimeoutError, OSError):
+            return None
+        finally:
+            self.sock.setblocking(False)
 
     def drain(self) -> None:
         """Drop whatever is queued (before a new run)."""

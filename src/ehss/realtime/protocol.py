@@ -60,7 +60,9 @@ code -> V -> mA -> SI (:func:`ehss.simulation.kernel.readings_from_codes`, built
 Decoding never raises: :func:`decode_request` and :func:`decode_reply` return an error code
 (:data:`E_OK`, ``E_SIZE``, ``E_MAGIC``, ``E_VERSION``, ``E_CRC``, ``E_FIELD``) and, only with
 ``E_OK``, the fields; a datagram that is not ``E_OK`` is counted as a link error and never
-reaches the law.
+reaches the law. The reply is decoded by one compiled function, :func:`reply_into` (the
+target's backend calls it every tick, on its receive buffer; :func:`decode_reply` wraps it),
+with its own CRC-32, equal to ``zlib.crc32``.
 """
 
 from __future__ import annotations
@@ -68,6 +70,10 @@ from __future__ import annotations
 import math
 import struct
 import zlib
+
+import numpy as np
+
+from ehss._jit import inline_law, law
 
 VERSION = 1
 MAGIC_REQUEST = b"EHSq"
@@ -78,14 +84,16 @@ R_SIMULATED, R_IDEAL, R_PLANT_LIMIT, R_PLANT_NONFINITE, R_RESYNC = 1, 2, 4, 8, 1
 _Q_KNOWN = Q_ADVANCE | Q_RESET | Q_SAFE
 _R_KNOWN = R_SIMULATED | R_IDEAL | R_PLANT_LIMIT | R_PLANT_NONFINITE | R_RESYNC
 
-E_OK, E_SIZE, E_MAGIC, E_VERSION, E_CRC, E_FIELD = range(6)
-ERROR_NAMES = ("ok", "size", "magic", "version", "crc", "field")
+E_OK, E_SIZE, E_MAGIC, E_VERSION, E_CRC, E_FIELD, E_STALE, E_FUTURE = range(8)
+ERROR_NAMES = ("ok", "size", "magic", "version", "crc", "field", "stale", "future")
 
 _REQ_BODY = struct.Struct("<4sHHIqIdd")
 _REP_BODY = struct.Struct("<4sHHIqq3I3BBddd")
 _CRC = struct.Struct("<I")
 REQUEST_SIZE = _REQ_BODY.size + 4
 REPLY_SIZE = _REP_BODY.size + 4
+_REP_CRC_AT = _REP_BODY.size
+_MAGIC_REPLY_U8 = tuple(MAGIC_REPLY)
 MAX_DATAGRAM = 512  # receive buffers are this large: longer datagrams are E_SIZE
 U32 = 0xFFFFFFFF
 
@@ -138,21 +146,92 @@ def decode_request(buf, n: int):
         return E_SIZE, None
 
 
+def _crc_table() -> np.ndarray:
+    t = np.zeros(256, dtype=np.int64)
+    for i in range(256):
+        c = i
+        for _ in range(8):
+            c = (c >> 1) ^ 0xEDB88320 if c & 1 else c >> 1
+        t[i] = c
+    return t
+
+
+_CRC_TABLE = _crc_table()  # the reflected IEEE 802.3 polynomial, as zlib's
+
+
+@inline_law
+def crc32(u8, n):
+    """CRC-32 of u8[:n] (uint8), equal to ``zlib.crc32``."""
+    c = 0xFFFFFFFF
+    for i in range(n):
+        c = _CRC_TABLE[(c ^ u8[i]) & 0xFF] ^ (c >> 8)
+    return c ^ 0xFFFFFFFF
+
+
+@inline_law
+def _le(u8, o, size):
+    """The little-endian unsigned integer of u8[o:o + size] (size <= 4), or for size 8 the
+    int64 of the two's complement."""
+    v = 0
+    for j in range(size):
+        v |= np.int64(u8[o + j]) << (8 * j)
+    return v
+
+
+@law
+def reply_into(u8, n, want, meta, codes, status, truth_u8):
+    """Decode a reply of ``n`` bytes in ``u8`` (uint8): returns its error code (``E_*``) and,
+    only with ``E_OK``, writes meta = (seq, flags, echo_ns, bench_ns), codes (float64[3]),
+    status (int64[3]) and the three floats into ``truth_u8`` (the bytes of a float64[3]).
+    With ``want >= 0`` a reply for another tick is ``E_STALE`` (older) or ``E_FUTURE`` and
+    writes nothing but meta[0]. Never raises."""
+    if n != REPLY_SIZE or u8.size < REPLY_SIZE:
+        return E_SIZE
+    for j in range(4):
+        if u8[j] != _MAGIC_REPLY_U8[j]:
+            return E_MAGIC
+    if _le(u8, 4, 2) != VERSION:
+        return E_VERSION
+    if _le(u8, _REP_CRC_AT, 4) != crc32(u8, _REP_CRC_AT):
+        return E_CRC
+    flags = _le(u8, 6, 2)
+    if flags & ~_R_KNOWN or u8[40] > 3 or u8[41] > 3 or u8[42] > 3 or u8[43] != 0:
+        return E_FIELD
+    seq = _le(u8, 8, 4)
+    meta[0] = seq
+    if want >= 0 and seq != (want & U32):
+        return E_STALE if seq < (want & U32) else E_FUTURE
+    meta[1] = flags
+    meta[2] = _le(u8, 12, 8)
+    meta[3] = _le(u8, 20, 8)
+    for c in range(3):
+        codes[c] = _le(u8, 28 + 4 * c, 4)
+        status[c] = u8[40 + c]
+    for j in range(24):
+        truth_u8[j] = u8[44 + j]
+    return E_OK
+
+
 def decode_reply(buf, n: int):
     """``(error, fields)``: fields = (seq, flags, echo_ns, bench_ns, c0, c1, c2, s0, s1, s2,
     x1, x2, x3) when error is E_OK, else None. Never raises. A status byte above 3 or an
     unknown flag is E_FIELD; the codes' range and the floats' finiteness are the safety
-    layer's to judge (a NaN here is a fault, not a garbled datagram)."""
+    layer's to judge (a NaN here is a fault, not a garbled datagram). (:func:`reply_into`
+    on a copy of the bytes.)"""
     try:
-        err = _check(buf, n, REPLY_SIZE, _REP_BODY, MAGIC_REPLY)
+        if n != REPLY_SIZE or len(buf) < REPLY_SIZE:
+            return E_SIZE, None
+        u8 = np.frombuffer(bytes(buf[:REPLY_SIZE]), dtype=np.uint8)
+        meta = np.zeros(4, dtype=np.int64)
+        codes = np.zeros(3)
+        status = np.zeros(3, dtype=np.int64)
+        x = np.zeros(3)
+        err = reply_into(u8, n, -1, meta, codes, status, x.view(np.uint8))
         if err:
             return err, None
-        f = _REP_BODY.unpack_from(buf, 0)
-        flags = f[2]
-        if flags & ~_R_KNOWN or f[9] > 3 or f[10] > 3 or f[11] > 3 or f[12] != 0:
-            return E_FIELD, None
-        return E_OK, (f[3], flags, f[4], f[5], f[6], f[7], f[8], f[9], f[10], f[11],
-                      f[13], f[14], f[15])
+        return E_OK, (int(meta[0]), int(meta[1]), int(meta[2]), int(meta[3]), int(codes[0]),
+                      int(codes[1]), int(codes[2]), int(status[0]), int(status[1]),
+                      int(status[2]), float(x[0]), float(x[1]), float(x[2]))
     except Exception:  # noqa: BLE001
         return E_SIZE, None
 
@@ -162,8 +241,9 @@ def finite3(a: float, b: float, c: float) -> bool:
 
 
 __all__ = [
-    "E_CRC", "E_FIELD", "E_MAGIC", "E_OK", "E_SIZE", "E_VERSION", "ERROR_NAMES",
+    "E_CRC", "E_FIELD", "E_FUTURE", "E_MAGIC", "E_OK", "E_SIZE", "E_STALE", "E_VERSION",
+    "ERROR_NAMES",
     "MAX_DATAGRAM", "Q_ADVANCE", "Q_RESET", "Q_SAFE", "R_IDEAL", "R_PLANT_LIMIT",
     "R_PLANT_NONFINITE", "R_RESYNC", "R_SIMULATED", "REPLY_SIZE", "REQUEST_SIZE", "VERSION",
-    "decode_reply", "decode_request", "encode_reply", "encode_request",
+    "crc32", "decode_reply", "decode_request", "encode_reply", "encode_request", "reply_into",
 ]

@@ -14,12 +14,23 @@ One tick k (deadline t_k = start + k T_s)
    the only place the law's parameters change;
 3. take the readings of tick k (the reply to the command of tick k-1), waiting at most
    ``reply_wait`` past the deadline (paced) or ``reply_timeout`` (unpaced); count link errors;
-4. in RUN: the checks (transmitter currents and status, codes in range, finite readings, the
-   stroke), the law, the command's checks (finite, |z1| against k_b);
-5. write the command (clamped and slew-limited; 0 V in any state but RUN, so a fault entered
-   in this tick writes 0 V in this tick); on a missed reply the previous command is held;
-6. log the tick (the simulator's columns, with the plant's true state when the bench is
-   simulated, and the timing).
+4. one compiled call (:func:`ehss.realtime.tick.rt_tick`): in RUN the checks (transmitter
+   currents and status, codes in range, finite readings, the stroke), the law, the command's
+   checks (finite, |z1| against k_b); the command to write (clamped and slew-limited; 0 V in
+   any state but RUN, so a fault found in this tick writes 0 V in this tick; on a missed
+   reply the previous command is held) and its D/A code; the log row (the simulator's
+   columns, with the plant's true state when the bench is simulated, and the timing); a
+   fault it found is recorded by the safety layer's method of the same check;
+5. write the command;
+6. the heartbeat check and the leaky counters; the row's state, cause and timing, and the
+   row is committed to the ring.
+
+``compute_time`` is the tick's own work: from the end of the wait for the deadline (step 1)
+to the last clock read of step 6, everything the Python loop does in a tick included (the host
+requests, the backend's poll and send, the compiled call, the bookkeeping); outside it are
+only the four last stores into the row, the ring's commit and the loop's increment.
+``io_time`` is the part of it spent in the backend's ``poll`` (with any wait for a reply
+that is late) and ``send``.
 
 Missed-tick policy: deadlines are absolute (start + k T_s, never accumulated from sleeps). A
 tick that starts late but within one period runs at once (no sleep), so the loop catches up on
@@ -69,22 +80,36 @@ from ehss.realtime.safety import (
     Safety,
     SafetyLimits,
 )
+from ehss.realtime.tick import (
+    E_CAUSE,
+    E_COMPUTE,
+    E_IO,
+    E_STATE,
+    EXTRA_COLUMNS,
+    K_BARRIER_HIT,
+    K_BENCH_FLAGS,
+    K_CODES,
+    K_COMMAND,
+    K_READING,
+    K_TRANSMITTER,
+    NCOLS,
+    NT,
+    T_CODE,
+    T_Q_OUT,
+    T_U_OUT,
+    T_Y1,
+    T_Y3,
+    T_Z1,
+    tick_for,
+    tick_post,
+    tick_pre,
+)
 from ehss.signals import eval_signals
+from ehss.simulation.family import kernels_for
 from ehss.simulation.kernel import readings_from_codes, write_log
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import log_to_signals
-
-#: the target's own columns, after the simulator's (:data:`ehss._layout.LOG_CORE` and the
-#: scenario's terms): (name, unit)
-EXTRA_COLUMNS = (
-    ("tick", ""), ("state", ""), ("fault_cause", ""), ("reply_missed", ""),
-    ("lateness", "s"), ("compute_time", "s"), ("round_trip", "s"), ("u_cmd", "V"),
-    ("param_epoch", ""),
-)
-(E_TICK, E_STATE, E_CAUSE, E_MISSED, E_LATE, E_COMPUTE, E_RTT, E_UCMD, E_EPOCH) = range(
-    len(EXTRA_COLUMNS))
-NCOLS = L.NL + len(EXTRA_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -334,6 +359,7 @@ class Target:
         self.ideal = int(scenario.pack()[1][L.I_SENSORS]) == 0
         self._top = [int(2 ** P[oo + 7]) - 1 for oo in (L.P_SENS_X, L.P_SENS_P1,
                                                        L.P_SENS_P2)]
+        self._top_a = np.array(self._top, dtype=float)
         self._pending_params = None
         self._pending_state: list[str] = []
         self._quit = False
@@ -408,22 +434,78 @@ class Target:
             self.param_log.append({"tick": tick, "epoch": self.epoch, "changes": changes})
 
     # -------------------------------------------------------------- the loop
-    def _warm_up(self, rd) -> None:
+    def _compiled_tick(self):
+        """The fused compiled tick of the scenario's family (:func:`ehss.realtime.tick.rt_tick`)
+        when the controller's law is that family's compiled ``control_sample``; None when the
+        law is a Python callable (a test's wrapper): the tick then runs the same compiled
+        halves with the law called between them."""
+        fam = kernels_for(self.scenario)
+        if self.controller._control_sample is fam.control_sample:
+            return tick_for(fam)
+        return None
+
+    def _tick_args(self, c, be, rd, Xlog, T, scratch_row):
+        """The tick's arrays and constants, bound once before RUN (warm-up and loop share
+        them, so the warm-up compiles or loads exactly the loop's signature)."""
+        return dict(codes=be.codes, status=be.status, truth=be.truth, top=self._top_a, rd=rd,
+                    X=c.X, Xlog=Xlog, truth_known=bool(be.simulated or self.ideal), P=c.P,
+                    I=c.I, S=c.S, W=c._W, vec=self.safety.vec, T=T,
+                    dac_on=bool(self.actuator), dac=self._dac, delay=int(self.delay),
+                    row=scratch_row)
+
+    def _warm_up(self, a: dict, fused) -> None:
         """Call every compiled function of the tick once on scratch copies: numba loads
         cached code on the first call, which must not be a tick's."""
         c = self.controller
+        cp = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in a.items()}
+        t0 = float(self.scenario.sim.t0)
+        lo, hi, bits = cp["dac"]
+        pre = (True, True, 0, self.ideal, cp["codes"], cp["status"], cp["truth"], cp["top"],
+               cp["rd"], cp["P"], cp["S"], cp["W"], cp["vec"], cp["T"], t0)
+        post = (cp["X"], cp["Xlog"], cp["truth"], cp["truth_known"], cp["P"], cp["I"], cp["S"],
+                cp["W"], cp["vec"], cp["T"], cp["dac_on"], lo, hi, bits, cp["delay"],
+                cp["row"], True, 0.0, 0.0, 0.0, 0)
+        if fused is not None:
+            fused(*pre[:9], t0, 0, t0, cp["X"], cp["Xlog"], cp["truth_known"], cp["P"],
+                  cp["I"], cp["S"], cp["W"], cp["vec"], cp["T"], *post[10:])
+        else:
+            tick_pre(*pre)
+            tick_post(0, False, True, t0, 0, t0, *post)
         if not self.ideal:
-            readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, rd)
+            readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, cp["rd"])
         if self.actuator:
             dac_code(0.0, *self._dac)
         sv = c._sv.copy()
         eval_signals(c.S, self.scenario.sim.t0, sv, c._tmp.copy())
-        mem = c._mem.copy()
-        aux, inj, io = c._aux.copy(), c._inj.copy(), c._io.copy()
-        c._control_sample(self.scenario.sim.t0, c.X.copy(), sv, c.P, c.I.copy(), mem,
-                          c._dX.copy(), aux, inj, io)
-        row = np.zeros(NCOLS)
-        write_log(row, 0.0, c.X.copy(), sv, aux, inj, io, 0.0, 0.0, mem, c.P, c.I)
+        if fused is None:
+            mem = c._mem.copy()
+            aux, inj, io = c._aux.copy(), c._inj.copy(), c._io.copy()
+            c._control_sample(self.scenario.sim.t0, c.X.copy(), sv, c.P, c.I.copy(), mem,
+                              c._dX.copy(), aux, inj, io)
+            row = np.zeros(NCOLS)
+            write_log(row, 0.0, c.X.copy(), sv, aux, inj, io, 0.0, 0.0, mem, c.P, c.I)
+
+    def _record(self, check: int, k: int, a: dict, flags: int) -> None:
+        """Record the fault the compiled tick found through the Python method of the same
+        check (:class:`~ehss.realtime.safety.Safety`: the same compiled predicate), so the
+        record (tick, cause, values) has one definition."""
+        sf = self.safety
+        T, rd, st = a["T"], a["rd"], a["status"]
+        mem = self.controller._mem
+        if check == K_CODES:
+            sf.trip(k, C_BAD_READING, codes=str(a["codes"].tolist()))
+        elif check == K_BENCH_FLAGS:
+            sf.trip(k, C_BAD_READING, bench_flags=flags)
+        elif check == K_TRANSMITTER:
+            sf.check_transmitters(k, rd[2], rd[3], rd[4], int(st[0]), int(st[1]), int(st[2]))
+        elif check == K_READING:
+            sf.check_reading(k, T[T_Y1], T[T_Y3])
+        elif check == K_COMMAND:
+            sf.check_command(k, mem[L.M_UP], mem[L.M_QP])
+        else:  # K_BARRIER (a fault) or K_BARRIER_HIT (recorded)
+            sf.check_barrier(k, T[T_Z1])
+        if check != K_BARRIER_HIT and sf.state != FAULT:  # pragma: no cover (one predicate)
+            sf.trip(k, C_BAD_READING, check=check)
 
     def run(self, duration: float | None = None, *, ticks: int | None = None,
             stop_on_fault: bool = True, start: bool = True) -> Result:
@@ -449,39 +531,42 @@ class Target:
             (self.folder / "rt_meta.json").write_text(json.dumps(meta, indent=1))
         self.realtime = request_realtime(st.priority, st.cpu)
         # ---- everything the loop touches, bound and allocated now
-        P, I, S, X = c.P, c.I, c.S, c.X
-        mem, sv, tmp, aux, inj, io, dX = c._mem, c._sv, c._tmp, c._aux, c._inj, c._io, c._dX
+        P, I, S, X, W = c.P, c.I, c.S, c.X, c._W
+        mem, sv, aux, inj, io, dX = c._mem, c._sv, c._aux, c._inj, c._io, c._dX
         control_sample = c._control_sample
+        fused = self._compiled_tick()
+        self.fused = fused is not None
         Xlog = X.copy()
         rd = np.zeros(5)
-        codes, status, truth = be.codes, be.status, be.truth
+        T = np.zeros(NT)
+        scratch_row = np.zeros(NCOLS)  # written when the ring is full (the row is dropped)
+        a = self._tick_args(c, be, rd, Xlog, T, scratch_row)
+        codes, status, truth, top = a["codes"], a["status"], a["truth"], a["top"]
+        truth_known, vec, dac_on, delay = a["truth_known"], a["vec"], a["dac_on"], a["delay"]
+        dac_lo, dac_hi, dac_bits = a["dac"]
         Ts, Ts_ns = self.Ts, self.Ts_ns
         t0 = self.scenario.sim.t0
         paced = st.paced
         spin_ns = int(st.spin * 1e9)
         wait_ns = int((0.5 * Ts if st.reply_wait is None else st.reply_wait) * 1e9) if paced \
             else int(st.reply_timeout * 1e9)
-        dac = self._dac
-        top0, top1, top2 = self._top
-        delay = self.delay
         m_steps = int(I[L.I_M])
         dt = float(P[L.P_DT])
-        actuator = self.actuator
         ideal = self.ideal
         nan = math.nan
         monotonic_ns = time.monotonic_ns
         sleep = time.sleep
+        poll, send = be.poll, be.send
+        x = L.NL
         overruns = 0
         skipped = 0
         late_max = 0
         compute = np.zeros(ticks)
+        io_time = np.zeros(ticks)
         lateness = np.zeros(ticks)
         rtts = np.zeros(ticks)
-        u_out = 0.0
-        u_prev = 0.0
-        q_out = 0.0
         errors_seen = be.errors
-        self._warm_up(rd)
+        self._warm_up(a, fused)
         if hasattr(be, "drain"):
             be.drain()
         sf.arm()
@@ -489,7 +574,7 @@ class Target:
             sf.start()
         # the readings of tick 0: a sample request, carrying the safe command (0 V is the
         # D/A's mid-scale code, not code 0, which is full negative drive)
-        safe_code = dac_code(0.0, dac[0], dac[1], dac[2]) if actuator else 0
+        safe_code = dac_code(0.0, dac_lo, dac_hi, dac_bits) if dac_on else 0
         be.send(0, pr.Q_RESET | pr.Q_SAFE, safe_code, 0.0, 0.0)
         ring.start()
         old_switch = sys.getswitchinterval()
@@ -509,6 +594,7 @@ class Target:
                         sleep((deadline - now - spin_ns) * 1e-9)
                     while monotonic_ns() < deadline:
                         pass
+                # ---- the tick's work: compute_time runs from here to `end` below
                 began = monotonic_ns()
                 late = began - deadline
                 if paced and late >= Ts_ns:  # a whole period missed: an overrun
@@ -521,7 +607,8 @@ class Target:
                     if self._quit or sf.state == STOPPED:  # the host ended the run
                         break
                 t = t0 + k * Ts
-                got = be.poll(k, began + wait_ns) == GOT
+                got = poll(k, began + wait_ns) == GOT
+                polled = monotonic_ns()
                 while be.errors > errors_seen:
                     errors_seen += 1
                     sf.link_error(k, be.last_error)
@@ -529,89 +616,51 @@ class Target:
                     sf.reply_ok()
                 else:
                     sf.reply_missed(k)
-                ran = False
-                if sf.state == RUN and got:
-                    if ideal or be.flags & pr.R_IDEAL:
-                        y1 = truth[0]
-                        y3 = truth[2]
-                        rd[2] = rd[3] = rd[4] = 12.0
-                        ok = True
-                    else:
-                        ok = (0.0 <= codes[0] <= top0 and 0.0 <= codes[1] <= top1
-                              and 0.0 <= codes[2] <= top2)
-                        if not ok:
-                            sf.trip(k, C_BAD_READING, codes=str(codes.tolist()))
-                        else:
-                            readings_from_codes(codes, P, rd)
-                            y1 = rd[0]
-                            y3 = rd[1]
-                    if ok and be.flags & (pr.R_PLANT_LIMIT | pr.R_PLANT_NONFINITE):
-                        sf.trip(k, C_BAD_READING, bench_flags=be.flags)
-                    elif ok and not sf.check_transmitters(k, rd[2], rd[3], rd[4], status[0],
-                                                         status[1], status[2]) \
-                            and not sf.check_reading(k, y1, y3):
-                        mem[L.M_Y1] = y1
-                        mem[L.M_Y3] = y3
-                        eval_signals(S, t, sv, tmp)
-                        control_sample(t, X, sv, P, I, mem, dX, aux, inj, io)
-                        ran = True
-                        u = mem[L.M_UP]
-                        q = mem[L.M_QP]
-                        if not sf.check_command(k, u, q):
-                            sf.check_barrier(k, y1 - sv[L.SV_YD])
-                if sf.state == RUN:
-                    if ran:
-                        u_out = sf.limit(u)
-                        q_out = q
-                    else:  # a missed reply: hold the last command
-                        u_out = sf.limit(u_out)
+                run = sf.state == RUN
+                row = ring.row()
+                log_it = row is not None
+                if not log_it:
+                    row = scratch_row
+                late_s = late * 1e-9 if paced else 0.0
+                rtt_s = be.rtt_ns * 1e-9 if got else nan
+                missed = 0.0 if got else 1.0
+                tlog = t0 + (k * m_steps) * dt
+                flags = be.flags
+                if fused is not None:
+                    check = fused(run, got, flags, ideal, codes, status, truth, top, rd, t, k,
+                                  tlog, X, Xlog, truth_known, P, I, S, W, vec, T, dac_on,
+                                  dac_lo, dac_hi, dac_bits, delay, row, log_it, missed,
+                                  late_s, rtt_s, self.epoch)
                 else:
-                    u_out = sf.limit(0.0)  # 0 V: valve centred
-                    q_out = 0.0
-                code = dac_code(u_out, dac[0], dac[1], dac[2]) if actuator else 0
-                be.send(k, pr.Q_ADVANCE if sf.state == RUN else pr.Q_ADVANCE | pr.Q_SAFE,
-                        code, u_out, q_out)
+                    check, go = tick_pre(run, got, flags, ideal, codes, status, truth, top,
+                                         rd, P, S, W, vec, T, t)
+                    if go:
+                        control_sample(t, X, sv, P, I, mem, dX, aux, inj, io)
+                    check = tick_post(check, go == 1, run, t, k, tlog, X, Xlog, truth,
+                                      truth_known, P, I, S, W, vec, T, dac_on, dac_lo,
+                                      dac_hi, dac_bits, delay, row, log_it, missed, late_s,
+                                      rtt_s, self.epoch)
+                if check:
+                    self._record(check, k, a, flags)
+                sending = monotonic_ns()
+                send(k, pr.Q_ADVANCE if sf.state == RUN else pr.Q_ADVANCE | pr.Q_SAFE,
+                     int(T[T_CODE]), T[T_U_OUT], T[T_Q_OUT])
                 now = monotonic_ns()
                 sf.check_heartbeat(k, now)
                 sf.decay()
-                compute[k] = (now - began) * 1e-9
-                lateness[k] = late * 1e-9 if paced else 0.0
-                rtts[k] = be.rtt_ns * 1e-9 if got else nan
+                lateness[k] = late_s
+                rtts[k] = rtt_s
                 if late > late_max:
                     late_max = late
-                row = ring.row()
-                if row is not None:
-                    if not ran:  # the reference of this tick even when the law did not run
-                        eval_signals(S, t, sv, tmp)
-                    np.copyto(Xlog, X)
-                    # the plant's state of the last reply received (on a missed tick: the
-                    # previous one, as the measured columns hold the last readings)
-                    if be.simulated or ideal:
-                        Xlog[L.X_X1] = truth[0]
-                        Xlog[L.X_X2] = truth[1]
-                        Xlog[L.X_X3] = truth[2]
-                    else:  # a real bench: the measured state stands for the truth
-                        Xlog[L.X_X1] = mem[L.M_Y1]
-                        Xlog[L.X_X2] = io[3]
-                        Xlog[L.X_X3] = mem[L.M_Y3]
-                    io[1] = q_out
-                    io[2] = u_out if delay == 0 else u_prev
-                    # logged at the plant's time of the sample, t0 + (k m) dt, as the
-                    # simulator logs it (the law's t0 + k T_s differs by round-off)
-                    write_log(row, t0 + (k * m_steps) * dt, Xlog, sv, aux, inj, io, nan, nan,
-                              mem, P, I)
-                    x = L.NL
-                    row[x + E_TICK] = k
+                end = monotonic_ns()
+                compute[k] = ct = (end - began) * 1e-9
+                io_time[k] = iot = ((polled - began) + (now - sending)) * 1e-9
+                if log_it:
                     row[x + E_STATE] = sf.state
                     row[x + E_CAUSE] = sf.cause
-                    row[x + E_MISSED] = 0.0 if got else 1.0
-                    row[x + E_LATE] = lateness[k]
-                    row[x + E_COMPUTE] = compute[k]
-                    row[x + E_RTT] = rtts[k]
-                    row[x + E_UCMD] = u_out
-                    row[x + E_EPOCH] = self.epoch
+                    row[x + E_COMPUTE] = ct
+                    row[x + E_IO] = iot
                     ring.commit_row()
-                u_prev = u_out
                 k += 1
                 if stop_on_fault and sf.state == FAULT:
                     break
@@ -626,7 +675,7 @@ class Target:
             be.send(k, pr.Q_SAFE, safe_code, 0.0, 0.0)
             ring.close()
         n = k
-        self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced)
+        self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced, io_time[:n])
         self.stats.update({"ticks": n, "overruns": overruns, "periods_skipped": skipped,
                            "log_rows_dropped": ring.dropped, "log_chunks": ring.chunks,
                            "realtime": self.realtime, "param_changes": self.param_log})
@@ -663,7 +712,7 @@ def measure_round_trip(backend, n: int = 1000, timeout: float = 0.1) -> np.ndarr
     return out
 
 
-def _timing_stats(compute, lateness, rtt, paced) -> dict:
+def _timing_stats(compute, lateness, rtt, paced, io_time=None) -> dict:
     def pct(a, q):
         a = a[np.isfinite(a)]
         return float(np.percentile(a, q)) if a.size else None
@@ -672,6 +721,10 @@ def _timing_stats(compute, lateness, rtt, paced) -> dict:
            "compute_max_s": float(compute.max()) if compute.size else None,
            "round_trip_p50_s": pct(rtt, 50), "round_trip_p99_s": pct(rtt, 99),
            "paced": paced}
+    if io_time is not None:  # the backend's poll and send within compute_time
+        out.update({"io_p50_s": pct(io_time, 50), "io_p99_s": pct(io_time, 99),
+                    "work_p50_s": pct(compute - io_time, 50),
+                    "work_p99_s": pct(compute - io_time, 99)})
     if paced:
         out.update({"lateness_p50_s": pct(lateness, 50), "lateness_p99_s": pct(lateness, 99),
                     "lateness_p999_s": pct(lateness, 99.9),

@@ -43,6 +43,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from ehss._jit import inline_law
 from ehss._validate import positive
 from ehss.errors import ParameterError
 from ehss.plant.signal_chain import I_OVER_RANGE_MA, I_WIRE_BREAK_MA, STATUS_OK
@@ -55,6 +58,74 @@ CAUSES = ("none", "wire_break", "over_range", "bad_reading", "bad_command", "str
 (C_NONE, C_WIRE_BREAK, C_OVER_RANGE, C_BAD_READING, C_BAD_COMMAND, C_STROKE, C_BARRIER,
  C_LINK_TIMEOUT, C_LINK_ERRORS, C_OVERRUN, C_HEARTBEAT) = range(len(CAUSES))
 CHANNELS = ("displacement", "pressure_1", "pressure_2")
+
+#: Slots of :attr:`Safety.vec`, the limits and the limiter's memory as the compiled tick
+#: (:mod:`ehss.realtime.tick`) reads them: the output range, the slew step per tick, the
+#: stroke, k_b and whether reaching it is a fault, the loop-current window, the last
+#: limited command
+(V_U_MIN, V_U_MAX, V_DU, V_STROKE, V_KB, V_BARRIER_FAULT, V_WIRE_BREAK, V_OVER_RANGE,
+ V_U_PREV) = range(9)
+NV = 9
+
+
+# ----------------------------------------------------------------------------- the checks
+# One definition of each check and of the limiter, compiled: the loop's compiled tick calls
+# them, and the methods of Safety below (the host side, the tests, a law given as a Python
+# callable) call the same functions (numba compiles a callable copy of each for Python).
+@inline_law
+def transmitter_fault(i_mA, status, wire_break_mA, over_range_mA):
+    """The fault of one transmitter (C_NONE when sound): its loop current [mA] and the
+    conditioner's status (0 ok, 1 wire break, 2 over-range, 3 invalid)."""
+    if status != STATUS_OK or not (wire_break_mA <= i_mA <= over_range_mA):
+        if status == 1 or (i_mA == i_mA and i_mA < wire_break_mA):
+            return C_WIRE_BREAK
+        if status == 2 or i_mA > over_range_mA:
+            return C_OVER_RANGE
+        return C_BAD_READING
+    return C_NONE
+
+
+@inline_law
+def reading_fault(y1, y3, stroke):
+    """C_BAD_READING for a non-finite x1 [m] or p_L [Pa], C_STROKE for |x1| > stroke."""
+    if not (math.isfinite(y1) and math.isfinite(y3)):
+        return C_BAD_READING
+    if abs(y1) > stroke:
+        return C_STROKE
+    return C_NONE
+
+
+@inline_law
+def command_fault(u, q):
+    """C_BAD_COMMAND for a non-finite command u [V] or Q_L [m^3/s]."""
+    if not (math.isfinite(u) and math.isfinite(q)):
+        return C_BAD_COMMAND
+    return C_NONE
+
+
+@inline_law
+def barrier_reached(z1, kb):
+    """|z1| >= k_b with a barrier configured (k_b > 0)."""
+    return kb > 0.0 and abs(z1) >= kb
+
+
+@inline_law
+def limit_command(run, u, vec):
+    """The command to write: in RUN clamped to [u_min, u_max] and slew-limited against the
+    last one (vec[V_U_PREV], updated); otherwise 0 V, and the slew memory restarts at 0."""
+    if not run:
+        vec[V_U_PREV] = 0.0
+        return 0.0
+    u = min(max(u, vec[V_U_MIN]), vec[V_U_MAX])
+    du = vec[V_DU]
+    up = vec[V_U_PREV]
+    if u > up + du:
+        u = up + du
+    elif u < up - du:
+        u = up - du
+    vec[V_U_PREV] = u
+    return u
+
 
 
 @dataclass(frozen=True)
@@ -113,8 +184,9 @@ class Safety:
     state change that the loop applies at its next tick boundary."""
 
     def __init__(self, limits: SafetyLimits, Ts: float):
-        self.limits = limits
         self.Ts = float(Ts)
+        self.vec = np.zeros(NV)
+        self.limits = limits
         self.state = INIT
         self.faults: list[dict] = []
         self.faults_while_latched = 0
@@ -125,6 +197,32 @@ class Safety:
         self.host_attached = False
         self.last_heartbeat_ns = 0
         self._clear_counters()
+
+    @property
+    def limits(self) -> SafetyLimits:
+        return self._limits
+
+    @limits.setter
+    def limits(self, lim: SafetyLimits) -> None:
+        self._limits = lim
+        v = self.vec
+        v[V_U_MIN] = lim.u_min
+        v[V_U_MAX] = lim.u_max
+        v[V_DU] = lim.slew_rate * self.Ts
+        v[V_STROKE] = lim.stroke
+        v[V_KB] = lim.kb
+        v[V_BARRIER_FAULT] = 1.0 if lim.on_barrier == "fault" else 0.0
+        v[V_WIRE_BREAK] = lim.wire_break_mA
+        v[V_OVER_RANGE] = lim.over_range_mA
+
+    @property
+    def u_prev(self) -> float:
+        """The last command the limiter let through [V] (its slew memory)."""
+        return float(self.vec[V_U_PREV])
+
+    @u_prev.setter
+    def u_prev(self, u: float) -> None:
+        self.vec[V_U_PREV] = u
 
     def _clear_counters(self) -> None:
         self.missed_run = 0
@@ -179,31 +277,27 @@ class Safety:
     def check_transmitters(self, tick, i0, i1, i2, s0, s1, s2) -> bool:
         lim = self.limits
         for c, (i, s) in enumerate(((i0, s0), (i1, s1), (i2, s2))):
-            if s != STATUS_OK or not (lim.wire_break_mA <= i <= lim.over_range_mA):
-                if s == 1 or (i == i and i < lim.wire_break_mA):
-                    cause = C_WIRE_BREAK
-                elif s == 2 or i > lim.over_range_mA:
-                    cause = C_OVER_RANGE
-                else:
-                    cause = C_BAD_READING
+            cause = transmitter_fault(i, s, lim.wire_break_mA, lim.over_range_mA)
+            if cause != C_NONE:
                 return self.trip(tick, cause, channel=CHANNELS[c], current_mA=i, status=s)
         return False
 
     def check_reading(self, tick, y1, y3) -> bool:
-        if not (math.isfinite(y1) and math.isfinite(y3)):
+        cause = reading_fault(y1, y3, self.limits.stroke)
+        if cause == C_BAD_READING:
             return self.trip(tick, C_BAD_READING, x1=y1, p_L=y3)
-        if abs(y1) > self.limits.stroke:
+        if cause == C_STROKE:
             return self.trip(tick, C_STROKE, x1=y1, stroke=self.limits.stroke)
         return False
 
     def check_command(self, tick, u, q) -> bool:
-        if not (math.isfinite(u) and math.isfinite(q)):
+        if command_fault(u, q) != C_NONE:
             return self.trip(tick, C_BAD_COMMAND, u=u, Q_L=q)
         return False
 
     def check_barrier(self, tick, z1) -> bool:
         kb = self.limits.kb
-        if kb > 0.0 and abs(z1) >= kb:
+        if barrier_reached(z1, kb):
             self.barrier_hits += 1
             if self.limits.on_barrier == "fault":
                 return self.trip(tick, C_BARRIER, z1=z1, kb=kb)
@@ -260,19 +354,9 @@ class Safety:
 
     # -------------------------------------------------------------- output
     def limit(self, u: float) -> float:
-        """The command to write: clamped and slew-limited in RUN, 0 V otherwise."""
-        if self.state != RUN:
-            self.u_prev = 0.0
-            return 0.0
-        lim = self.limits
-        u = min(max(u, lim.u_min), lim.u_max)
-        du = lim.slew_rate * self.Ts
-        if u > self.u_prev + du:
-            u = self.u_prev + du
-        elif u < self.u_prev - du:
-            u = self.u_prev - du
-        self.u_prev = u
-        return u
+        """The command to write: clamped and slew-limited in RUN, 0 V otherwise
+        (:func:`limit_command`)."""
+        return limit_command(self.state == RUN, u, self.vec)
 
     def summary(self) -> dict:
         return {"state": STATE_NAMES[self.state], "faults": list(self.faults),
@@ -293,5 +377,5 @@ def _jsonable(v):
         return str(v)
 
 
-__all__ = ["ARMED", "CAUSES", "FAULT", "INIT", "RUN", "STATE_NAMES", "STOPPED", "Safety",
+__all__ = ["ARMED", "CAUSES", "NV", "FAULT", "INIT", "RUN", "STATE_NAMES", "STOPPED", "Safety",
            "SafetyLimits"]

@@ -1,0 +1,208 @@
+"""The compiled part of one tick of the real-time target (:class:`ehss.realtime.runtime.Target`).
+
+Everything a tick does between reading the backend and writing it that is arithmetic runs in
+one compiled call, :func:`rt_tick`, over buffers allocated before RUN: the raw readings to SI
+(:func:`ehss.simulation.kernel.readings_from_codes`, the scaling the simulated sensor chain
+uses), the checks of the readings and of the command (:mod:`ehss.realtime.safety`'s compiled
+predicates), the scenario's :func:`~ehss.simulation.kernel.control_sample` (the simulator's
+own, built-in or a plug-in family's compiled copy), the output limiter, the D/A code and the
+log row (:func:`~ehss.simulation.kernel.write_log`, the simulator's columns, then the
+target's). The Python side of a tick is then the clock, the backend's ``poll`` and ``send``,
+this one call, and the safety layer's bookkeeping (link counters, the heartbeat).
+
+The call never changes the safety layer's state: it returns which check tripped
+(:data:`K_NONE` when none), and the loop records the fault through the Python method of the
+same check (:class:`~ehss.realtime.safety.Safety`, which calls the same compiled predicate),
+so the record (tick, cause, values) has one definition. Its command already is the one of the
+new state: 0 V in the tick a check trips.
+
+:func:`rt_tick` is :func:`tick_pre`, the law, :func:`tick_post`. A law given as a Python
+callable (tests wrap the compiled one to inject faults) runs through the same two compiled
+halves with the law called between them from Python (:meth:`Target.run` picks the path).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ehss import _layout as L
+from ehss._jit import law, rebind
+from ehss.plant.signal_chain import dac_code
+from ehss.realtime import protocol as pr
+from ehss.realtime.safety import (
+    C_NONE,
+    V_BARRIER_FAULT,
+    V_KB,
+    V_OVER_RANGE,
+    V_STROKE,
+    V_WIRE_BREAK,
+    barrier_reached,
+    command_fault,
+    limit_command,
+    reading_fault,
+    transmitter_fault,
+)
+from ehss.signals import eval_signals
+from ehss.simulation.kernel import WS, control_sample, readings_from_codes, write_log
+
+#: the target's own columns, after the simulator's (:data:`ehss._layout.LOG_CORE` and the
+#: scenario's terms): (name, unit)
+EXTRA_COLUMNS = (
+    ("tick", ""), ("state", ""), ("fault_cause", ""), ("reply_missed", ""),
+    ("lateness", "s"), ("compute_time", "s"), ("round_trip", "s"), ("u_cmd", "V"),
+    ("param_epoch", ""), ("io_time", "s"),
+)
+(E_TICK, E_STATE, E_CAUSE, E_MISSED, E_LATE, E_COMPUTE, E_RTT, E_UCMD, E_EPOCH,
+ E_IO) = range(len(EXTRA_COLUMNS))
+NCOLS = L.NL + len(EXTRA_COLUMNS)
+
+#: what :func:`rt_tick` returns: the check that tripped (the loop records it), or
+#: K_BARRIER_HIT for |z1| >= k_b under ``on_barrier = 'record'`` (counted, no fault)
+(K_NONE, K_CODES, K_BENCH_FLAGS, K_TRANSMITTER, K_READING, K_COMMAND, K_BARRIER,
+ K_BARRIER_HIT) = range(8)
+
+#: slots of the tick's float vector T (the loop's own state across ticks and this tick's
+#: outputs): the command written [V], its load flow [m^3/s], the command of the previous
+#: tick [V] (logged under a computation delay), the D/A code written, whether the law ran,
+#: the readings x1 [m] and p_L [Pa] of this tick, z1 [m], the transmitter that tripped
+(T_U_OUT, T_Q_OUT, T_U_PREV, T_CODE, T_RAN, T_Y1, T_Y3, T_Z1, T_CHANNEL) = range(9)
+NT = 9
+
+
+@law
+def tick_pre(run, got, flags, ideal, codes, status, truth, top, rd, P, S, W, vec, T, t):
+    """The readings and their checks; returns 1 when the law is to run (RUN, a reply, no
+    fault), and sets T and the law's inputs mem[M_Y1], mem[M_Y3] and the signals at t."""
+    T[T_RAN] = 0.0
+    if not (run and got):
+        return K_NONE, 0
+    if ideal or (flags & pr.R_IDEAL) != 0:
+        y1 = truth[0]
+        y3 = truth[2]
+        rd[2] = 12.0
+        rd[3] = 12.0
+        rd[4] = 12.0
+    else:
+        if not (0.0 <= codes[0] <= top[0] and 0.0 <= codes[1] <= top[1]
+                and 0.0 <= codes[2] <= top[2]):
+            return K_CODES, 0
+        readings_from_codes(codes, P, rd)
+        y1 = rd[0]
+        y3 = rd[1]
+    T[T_Y1] = y1
+    T[T_Y3] = y3
+    if (flags & (pr.R_PLANT_LIMIT | pr.R_PLANT_NONFINITE)) != 0:
+        return K_BENCH_FLAGS, 0
+    for c in range(3):
+        if transmitter_fault(rd[2 + c], status[c], vec[V_WIRE_BREAK],
+                             vec[V_OVER_RANGE]) != C_NONE:
+            T[T_CHANNEL] = c
+            return K_TRANSMITTER, 0
+    if reading_fault(y1, y3, vec[V_STROKE]) != C_NONE:
+        return K_READING, 0
+    mem = W[WS.mem]
+    mem[L.M_Y1] = y1
+    mem[L.M_Y3] = y3
+    eval_signals(S, t, W[WS.sv0], W[WS.tmp])
+    return K_NONE, 1
+
+
+@law
+def tick_post(check, ran, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S, W, vec, T,
+              dac_on, dac_lo, dac_hi, dac_bits, delay, row, log_it, missed, late_s, rtt_s,
+              epoch):
+    """The command's checks, the command to write (T[T_U_OUT], T[T_CODE]) and the log row;
+    returns the check that tripped (or ``check``, a reading's, from :func:`tick_pre`)."""
+    mem = W[WS.mem]
+    sv = W[WS.sv0]
+    u = 0.0
+    q = 0.0
+    if ran:
+        T[T_RAN] = 1.0
+        u = mem[L.M_UP]
+        q = mem[L.M_QP]
+        if command_fault(u, q) != C_NONE:
+            check = K_COMMAND
+        else:
+            z1 = T[T_Y1] - sv[L.SV_YD]
+            T[T_Z1] = z1
+            if barrier_reached(z1, vec[V_KB]):
+                check = K_BARRIER if vec[V_BARRIER_FAULT] != 0.0 else K_BARRIER_HIT
+    run_now = run and (check == K_NONE or check == K_BARRIER_HIT)
+    if run_now:
+        if ran:
+            u_out = limit_command(True, u, vec)
+            T[T_Q_OUT] = q
+        else:  # a missed reply: hold the last command
+            u_out = limit_command(True, T[T_U_OUT], vec)
+    else:  # 0 V: valve centred
+        u_out = limit_command(False, 0.0, vec)
+        T[T_Q_OUT] = 0.0
+    T[T_U_OUT] = u_out
+    T[T_CODE] = dac_code(u_out, dac_lo, dac_hi, dac_bits) if dac_on else 0.0
+    if log_it:
+        if not ran:  # the reference of this tick even when the law did not run
+            eval_signals(S, t, sv, W[WS.tmp])
+        for i in range(L.NX):
+            Xlog[i] = X[i]
+        # the plant's state of the last reply received (on a missed tick: the previous one,
+        # as the measured columns hold the last readings)
+        io = W[WS.io]
+        if truth_known:
+            Xlog[L.X_X1] = truth[0]
+            Xlog[L.X_X2] = truth[1]
+            Xlog[L.X_X3] = truth[2]
+        else:  # a real bench: the measured state stands for the truth
+            Xlog[L.X_X1] = mem[L.M_Y1]
+            Xlog[L.X_X2] = io[3]
+            Xlog[L.X_X3] = mem[L.M_Y3]
+        io[1] = T[T_Q_OUT]
+        io[2] = u_out if delay == 0 else T[T_U_PREV]
+        # logged at the plant's time of the sample, t0 + (k m) dt, as the simulator logs it
+        # (the law's t0 + k T_s differs by round-off)
+        write_log(row, tlog, Xlog, sv, W[WS.aux], W[WS.inj], io, math.nan, math.nan, mem, P,
+                  I)
+        x = L.NL
+        row[x + E_TICK] = k
+        row[x + E_MISSED] = missed
+        row[x + E_LATE] = late_s
+        row[x + E_RTT] = rtt_s
+        row[x + E_UCMD] = u_out
+        row[x + E_EPOCH] = epoch
+    T[T_U_PREV] = u_out
+    return check
+
+
+@law
+def rt_tick(run, got, flags, ideal, codes, status, truth, top, rd, t, k, tlog, X, Xlog,
+            truth_known, P, I, S, W, vec, T, dac_on, dac_lo, dac_hi, dac_bits, delay, row,
+            log_it, missed, late_s, rtt_s, epoch):
+    """One tick's arithmetic (the module docstring): :func:`tick_pre`, the scenario's
+    :func:`~ehss.simulation.kernel.control_sample`, :func:`tick_post`; returns the check
+    that tripped (``K_*``)."""
+    check, go = tick_pre(run, got, flags, ideal, codes, status, truth, top, rd, P, S, W, vec,
+                         T, t)
+    if go:
+        control_sample(t, X, W[WS.sv0], P, I, W[WS.mem], W[WS.dxs], W[WS.aux], W[WS.inj],
+                       W[WS.io])
+    return tick_post(check, go == 1, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
+                     W, vec, T, dac_on, dac_lo, dac_hi, dac_bits, delay, row, log_it, missed,
+                     late_s, rtt_s, epoch)
+
+
+_TICKS: dict = {}
+
+
+def tick_for(family):
+    """:func:`rt_tick` over ``family``'s compiled ``control_sample`` (a plug-in's family gets
+    its own compiled copy, cached on disk under the family's tag, like the kernel's)."""
+    if family.tag == "builtin":
+        return rt_tick
+    fn = _TICKS.get(family.tag)
+    if fn is None:
+        fn = _TICKS[family.tag] = rebind(rt_tick, {"control_sample": family.control_sample},
+                                         family.tag)
+    return fn
+
+
+__all__ = ["EXTRA_COLUMNS", "NCOLS", "NT", "rt_tick", "tick_for", "tick_post", "tick_pre"]

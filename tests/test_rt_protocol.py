@@ -138,3 +138,10 @@ def test_reply_into_decodes_in_place_and_checks_the_tick():
     assert meta.tolist() == [41, pr.R_SIMULATED, -3, 9]
     assert codes.tolist() == [1.0, 65535.0, 3.0] and status.tolist() == [0, 1, 2]
     assert x.tolist() == [0.01, -2.5, 1e6]
+
+
+def test_the_compiled_request_is_the_documented_layout():
+    buf = bytearray(pr.MAX_DATAGRAM)
+    n = pr.encode_request(buf, 2**32 + 5, pr.Q_ADVANCE | pr.Q_SAFE, -7, 4095, -1.25, 3.5e-5)
+    body = struct.pack("<4sHHIqIdd", b"EHSq", pr.VERSION, 5, 5, -7, 4095, -1.25, 3.5e-5)
+    assert n == pr.REQUEST_SIZE and bytes(buf[:n]) == body + struct.pack("<I", zlib.crc32(body))

@@ -93,18 +93,46 @@ _CRC = struct.Struct("<I")
 REQUEST_SIZE = _REQ_BODY.size + 4
 REPLY_SIZE = _REP_BODY.size + 4
 _REP_CRC_AT = _REP_BODY.size
+_REQ_CRC_AT = _REQ_BODY.size
 _MAGIC_REPLY_U8 = tuple(MAGIC_REPLY)
+_MAGIC_REQUEST_U8 = tuple(MAGIC_REQUEST)
 MAX_DATAGRAM = 512  # receive buffers are this large: longer datagrams are E_SIZE
 U32 = 0xFFFFFFFF
 
 
+@inline_law
+def _put(u8, o, size, v):
+    """Store the little-endian ``size`` low bytes of the integer v at u8[o:o + size]."""
+    for j in range(size):
+        u8[o + j] = (v >> (8 * j)) & 0xFF
+
+
+@law
+def request_into(u8, seq, flags, host_ns, u_code, u, q, f2, f2_u8):
+    """Pack a request into ``u8`` (uint8, at least :data:`REQUEST_SIZE`); ``f2`` is a scratch
+    float64[2] and ``f2_u8`` its bytes (the floats' IEEE 754 bytes). Returns its size."""
+    for j in range(4):
+        u8[j] = _MAGIC_REQUEST_U8[j]
+    _put(u8, 4, 2, VERSION)
+    _put(u8, 6, 2, flags)
+    _put(u8, 8, 4, seq & U32)
+    _put(u8, 12, 8, host_ns)
+    _put(u8, 20, 4, u_code & U32)
+    f2[0] = u
+    f2[1] = q
+    for j in range(16):
+        u8[24 + j] = f2_u8[j]
+    _put(u8, _REQ_CRC_AT, 4, crc32(u8, _REQ_CRC_AT))
+    return REQUEST_SIZE
+
+
 def encode_request(buf: bytearray, seq: int, flags: int, host_ns: int, u_code: int,
                    u: float, q: float) -> int:
-    """Pack a request into ``buf`` (at least :data:`REQUEST_SIZE` bytes); returns its size."""
-    _REQ_BODY.pack_into(buf, 0, MAGIC_REQUEST, VERSION, flags, seq & U32, host_ns, u_code & U32,
-                        u, q)
-    _CRC.pack_into(buf, _REQ_BODY.size, zlib.crc32(memoryview(buf)[:_REQ_BODY.size]))
-    return REQUEST_SIZE
+    """Pack a request into ``buf`` (at least :data:`REQUEST_SIZE` bytes); returns its size
+    (:func:`request_into`, which the target's backend calls on its own buffers)."""
+    f2 = np.zeros(2)
+    return request_into(np.frombuffer(buf, dtype=np.uint8), int(seq), int(flags),
+                        int(host_ns), int(u_code), float(u), float(q), f2, f2.view(np.uint8))
 
 
 def encode_reply(buf: bytearray, seq: int, flags: int, echo_ns: int, bench_ns: int,
@@ -246,4 +274,5 @@ __all__ = [
     "MAX_DATAGRAM", "Q_ADVANCE", "Q_RESET", "Q_SAFE", "R_IDEAL", "R_PLANT_LIMIT",
     "R_PLANT_NONFINITE", "R_RESYNC", "R_SIMULATED", "REPLY_SIZE", "REQUEST_SIZE", "VERSION",
     "crc32", "decode_reply", "decode_request", "encode_reply", "encode_request", "reply_into",
+    "request_into",
 ]

@@ -29,9 +29,10 @@ def test_bit_identical_to_the_recorded_run(name):
     got = fingerprint(run(CASES[name]))
     want = GOLDEN[name]
     assert got["status"] == want["status"] and got["n"] == want["n"]
-    # stats: every recorded counter unchanged; the two added later (issue 13: what the fixed
-    # step made of the requested duration and log interval) are the only new keys
-    added = {"simulated_duration_s", "log_interval_s"}
+    # stats: every recorded counter unchanged; those added later (issue 13: what the fixed
+    # step made of the requested duration and log interval; issue 10: the sampled sensor
+    # chain's readings held over a flagged transmitter) are the only new keys
+    added = {"simulated_duration_s", "log_interval_s", "sensor_readings_held"}
     assert set(got["stats"]) - set(want["stats"]) <= added
     assert {k: got["stats"][k] for k in want["stats"]} == want["stats"]
     # the one change the redesign made on purpose: a block's logged states are signals only of

@@ -358,3 +358,25 @@ def test_actuator_validation_names_the_field(kwargs, field):
 def test_sensor_is_frozen():
     with pytest.raises(AttributeError):
         DISP.lo = 0.0  # type: ignore[misc]
+
+
+def test_a_wire_break_holds_the_reading_and_is_counted():
+    """A displacement transmitter ranged [-5, 50] mm sees the 10 mm sine go below its range:
+    below lo - 0.025 (hi - lo) its loop current is under 3.6 mA, the wire-break flag. Those
+    samples keep the last good reading, and simulate reports how many readings it held."""
+    import ehss
+    from ehss.plant import Bench
+
+    lo, hi = -0.005, 0.05
+    scen = ehss.Scenario(
+        controller=ehss.BC.paper_experiment(feed="measured"), plant=ehss.Plant(input="valve"),
+        sim=ehss.SimSettings(duration=1.0, dt=1e-4, mode="sampled", Ts=1e-3, log_rate=1000.0),
+        bench=Bench(displacement=sc.Sensor(lo=lo, hi=hi, unit="m")), seed=1)
+    res = ehss.simulate(scen)
+    y, ym = res["y"], res["y_measured"]
+    broken = y < lo + (3.6 - 4.0) / 16.0 * (hi - lo)  # the transmitters here have no noise
+    assert 50 < broken.sum() < len(y) // 2
+    assert res.stats["sensor_readings_held"] == broken.sum()
+    k = np.flatnonzero(broken)
+    np.testing.assert_array_equal(ym[k], ym[k - 1])  # held at the last good value
+    assert ehss.simulate(scen.replace(bench=Bench())).stats["sensor_readings_held"] == 0

@@ -107,6 +107,11 @@ def build_result(scenario, log, stats, wall=None, solver=None) -> Result:
         "simulated_duration_s": scenario.sim.steps * dt,
         "log_interval_s": scenario.sim.log_every * dt,
     }
+    if scenario.bench is not None and scenario.sim.mode == "sampled":
+        # readings (x1 or p_L, each counted) that a flagged transmitter (wire break below
+        # 3.6 mA, over-range above 21 mA) made the sampler hold at the last good value
+        # (kernel.sample_sensors): a held reading is not silent
+        s["sensor_readings_held"] = int(stats[L.S_NFAULT])
     if solver is not None:
         from ehss.simulation.radau import RS
 

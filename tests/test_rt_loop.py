@@ -330,3 +330,43 @@ def test_the_fused_tick_equals_its_halves_with_the_law_between():
     for name in a.names:
         if name not in timing:
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_reset_restarts_the_law_from_its_initial_values():
+    """FAULT (three replies lost) -> reset -> ARMED -> start -> RUN: the law's memory (the
+    ESMO's estimates, the numeric derivatives' history, the velocity difference) restarts as
+    a fresh controller's, so from the restart on the commands are those of a fresh
+    SampledController fed the same readings; the tuned gains are kept."""
+    from ehss.observers.base import EST
+    from ehss.realtime import SampledController
+
+    sc = _scenario(controller=ehss.OCNCS.paper_experiment(feed="measured", use_estimates=True),
+                   observer=ehss.ESMO.paper_experiment())
+    holder = []
+
+    def on_request(seq, flags, *_):
+        if flags & pr.Q_ADVANCE:
+            if seq == 120:
+                holder[0].request("reset")
+            elif seq == 130:
+                holder[0].request("start")
+
+    be = MockBackend(BenchCore(sc), LinkFaults([("reply", "drop", ONSET, ONSET + 2)]),
+                     on_request=on_request)
+    # (30 ticks at 0 V leave |z1| beyond k_b: recorded, not a second fault)
+    tg = Target(sc, RtSettings.from_table({"paced": False, "on_barrier": "record"}, sc), be)
+    holder.append(tg)
+    res = tg.run(ticks=200, stop_on_fault=False)
+    state = res["state"]
+    assert res.stats["faults"][0]["cause"] == "link_timeout"
+    assert state[ONSET + 5] == 3 and state[125] == 1 and state[131] == 2  # FAULT, ARMED, RUN
+    x0 = tg.controller._X0
+    assert res["x_hat1"][ONSET + 5] != x0[EST.at.x_hat1]  # frozen at the fault, not restarted
+    assert res["x_hat1"][125] == x0[EST.at.x_hat1]  # ARMED after the reset: the initial estimates
+    fresh = SampledController(sc)
+    first = 131  # the first tick of the second RUN
+    assert state[first - 1] == 1 and (state[first:] == 2).all()
+    for k in range(first, 200):
+        u, _ = fresh.step(sc.sim.t0 + k * sc.sim.Ts, res["y_measured"][k],
+                          res["p_L_measured"][k])
+        assert res["u_cmd"][k] == u, k

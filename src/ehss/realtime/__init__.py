@@ -85,6 +85,16 @@ class SampledController:
         self._inj = self._W[WS.inj]
         self._io = self._W[WS.io]
         self._dX = self._W[WS.dxs]
+        self._X0 = X.copy()  # the law's initial states, for restart()
+
+    def restart(self) -> None:
+        """Restart the law's memory from the scenario's initial values, in place (the arrays
+        a running loop holds stay the same): the observer and controller states (integrators,
+        adaptive estimates, command filters) back to their initial values, the
+        numeric-derivative and velocity-difference history and the held command cleared, as
+        a fresh controller has them. The parameters (gains changed while running) stay."""
+        np.copyto(self.X, self._X0)
+        self._W[:] = 0.0
 
     def step(self, t: float, x1: float, p_L: float) -> tuple[float, float]:
         """One control instant at time t [s] with readings x1 [m], p_L [Pa]; returns the

@@ -408,8 +408,9 @@ class Target:
         if not np.array_equal(I1, I2):
             raise ParameterError("that change alters the law's structure (its switches); "
                                  "it is refused while running", field="set-parameter")
+        X0 = SampledController(new)._X0  # the initial states a restart then returns to
         with self._lock:
-            self._pending_params = (new, P2, dict(changes))
+            self._pending_params = (new, P2, X0, dict(changes))
         return dict(changes)
 
     def _apply_pending(self, tick: int) -> None:
@@ -421,10 +422,15 @@ class Target:
             if what == "quit":
                 self._quit = True
                 continue
-            {"arm": sf.arm, "start": sf.start, "stop": sf.stop, "reset": sf.reset}[what]()
+            done = {"arm": sf.arm, "start": sf.start, "stop": sf.stop, "reset": sf.reset}[what]()
+            if done and what in ("arm", "reset"):
+                # back to ARMED (after a fault, or a stop): the law restarts from its initial
+                # values when it next runs, as a restarted xPC Target model does
+                self.controller.restart()
         if params is not None:
-            new, P2, changes = params
+            new, P2, X0, changes = params
             np.copyto(self.controller.P, P2)
+            self.controller._X0 = X0
             self.scenario = new
             self.controller.scenario = new
             if "controller.kb" in changes:
@@ -569,7 +575,8 @@ class Target:
         self._warm_up(a, fused)
         if hasattr(be, "drain"):
             be.drain()
-        sf.arm()
+        if sf.arm():  # a run starts the law from its initial values (a no-op on a fresh one)
+            c.restart()
         if start:
             sf.start()
         # the readings of tick 0: a sample request, carrying the safe command (0 V is the

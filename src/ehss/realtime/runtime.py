@@ -205,7 +205,8 @@ class RingLog:
     """A preallocated ring of log rows, drained by a writer thread into ``folder/log`` as
     chunk files ``chunk_NNNNNN.npy`` (each written to a temporary name, fsync'd, renamed), so
     a crash or a kill loses at most the rows not yet in a chunk. Rows the writer could not
-    take in time (the ring full) are counted in :attr:`dropped`, never waited for."""
+    take in time (the ring full) are counted in :attr:`dropped`, never waited for. The loop wakes
+    the writer once a chunk is due (not a polling timer, so it takes the GIL only then)."""
 
     def __init__(self, rows: int, cols: int, folder: Path | None, chunk_rows: int):
         self.buf = np.zeros((rows, cols))
@@ -218,6 +219,8 @@ class RingLog:
         self.chunks = 0
         self.files: list[Path] = []
         self._stop = threading.Event()
+        self._ready = threading.Event()  # set by the loop once per chunk of rows committed
+        self._next_signal = chunk_rows
         self._thread = None
         self.kept: list[np.ndarray] = []  # without a folder: the drained rows, in memory
         if self.folder is not None:
@@ -232,6 +235,9 @@ class RingLog:
 
     def commit_row(self) -> None:
         self.count += 1
+        if self.count >= self._next_signal:  # a chunk is due: wake the writer (once a chunk,
+            self._next_signal += self.chunk_rows  # not a timer: it takes the GIL only then)
+            self._ready.set()
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._work, name="ehss-rt-log", daemon=True)
@@ -239,10 +245,11 @@ class RingLog:
 
     def _work(self) -> None:
         while not self._stop.is_set():
+            self._ready.clear()  # before the check: a chunk committed after it sets it again
             if self.count - self.flushed >= self.chunk_rows:
                 self._flush(self.chunk_rows)
             else:
-                self._stop.wait(0.02)
+                self._ready.wait(1.0)
         while self.count > self.flushed:
             self._flush(min(self.chunk_rows, self.count - self.flushed))
 
@@ -266,6 +273,7 @@ class RingLog:
 
     def close(self) -> None:
         self._stop.set()
+        self._ready.set()
         if self._thread is not None:
             self._thread.join()
         else:

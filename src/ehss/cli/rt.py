@@ -186,6 +186,9 @@ def _report(target, res) -> list[str]:
                      f"{json.dumps(f['values'])}")
     lines.append(f"compute p50 {us(s['compute_p50_s'])}, p99 {us(s['compute_p99_s'])}, "
                  f"max {us(s['compute_max_s'])}; overruns {s['overruns']}")
+    lines.append(f"  of which backend poll + send p50 {us(s.get('io_p50_s'))}, p99 "
+                 f"{us(s.get('io_p99_s'))}; the rest p50 {us(s.get('work_p50_s'))}, p99 "
+                 f"{us(s.get('work_p99_s'))}")
     if s["paced"]:
         lines.append(f"lateness p50 {us(s['lateness_p50_s'])}, p99 {us(s['lateness_p99_s'])}, "
                      f"p99.9 {us(s['lateness_p999_s'])}, max {us(s['lateness_max_s'])}")

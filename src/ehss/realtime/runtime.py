@@ -19,9 +19,9 @@ One tick k (deadline t_k = start + k T_s)
    checks (finite, |z1| against k_b); the command to write (clamped and slew-limited; 0 V in
    any state but RUN, so a fault found in this tick writes 0 V in this tick; on a missed
    reply the previous command is held) and its D/A code; the log row (the simulator's
-   columns, with the plant's true state when the bench is simulated, and the timing); a
-   fault it found is recorded by the safety layer's method of the same check;
-5. write the command;
+   columns, with the plant's true state when the bench is simulated, and the timing); it
+   returns the check that tripped, recorded by the safety layer's method of that check;
+5. write the command (then record a fault the compiled call found);
 6. the heartbeat check and the leaky counters; the row's state, cause and timing, and the
    row is committed to the ring.
 
@@ -485,6 +485,14 @@ class Target:
         else:
             tick_pre(*pre)
             tick_post(0, False, True, t0, 0, t0, *post)
+        # the safety layer's predicates as the fault records call them from Python
+        sf = Safety(self.safety.limits, self.Ts)
+        sf.state = RUN
+        sf.check_transmitters(0, cp["rd"][2], cp["rd"][3], cp["rd"][4], 0, 0, 0)
+        sf.check_reading(0, cp["T"][T_Y1], cp["T"][T_Y3])
+        sf.check_command(0, c._mem[L.M_UP], c._mem[L.M_QP])
+        sf.check_barrier(0, cp["T"][T_Z1])
+        sf.limit(0.0)
         if not self.ideal:
             readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, cp["rd"])
         if self.actuator:
@@ -655,12 +663,14 @@ class Target:
                                       truth_known, P, I, S, W, vec, T, dac_on, dac_lo,
                                       dac_hi, dac_bits, delay, row, log_it, missed, late_s,
                                       rtt_s, self.epoch)
-                if check:
-                    self._record(check, k, a, flags)
+                if check and check != K_BARRIER_HIT:
+                    run = False  # a fault found in this tick: its command is already 0 V
                 sending = monotonic_ns()
-                send(k, pr.Q_ADVANCE if sf.state == RUN else pr.Q_ADVANCE | pr.Q_SAFE,
-                     int(T[T_CODE]), T[T_U_OUT], T[T_Q_OUT])
+                send(k, pr.Q_ADVANCE if run else pr.Q_ADVANCE | pr.Q_SAFE, int(T[T_CODE]),
+                     T[T_U_OUT], T[T_Q_OUT])
                 now = monotonic_ns()
+                if check:  # recorded once the safe command is out
+                    self._record(check, k, a, flags)
                 sf.check_heartbeat(k, now)
                 sf.decay()
                 lateness[k] = late_s

@@ -11,10 +11,10 @@ target's). The Python side of a tick is then the clock, the backend's ``poll`` a
 this one call, and the safety layer's bookkeeping (link counters, the heartbeat).
 
 The call never changes the safety layer's state: it returns which check tripped
-(:data:`K_NONE` when none), and the loop records the fault through the Python method of the
-same check (:class:`~ehss.realtime.safety.Safety`, which calls the same compiled predicate),
-so the record (tick, cause, values) has one definition. Its command already is the one of the
-new state: 0 V in the tick a check trips.
+(:data:`K_NONE` when none), and once the command is sent the loop records the fault through
+the Python method of the same check (:class:`~ehss.realtime.safety.Safety`, which calls the
+same compiled predicate), so the record (tick, cause, values) has one definition. Its command
+already is the one of the new state: 0 V in the tick a check trips.
 
 :func:`rt_tick` is :func:`tick_pre`, the law, :func:`tick_post`. A law given as a Python
 callable (tests wrap the compiled one to inject faults) runs through the same two compiled

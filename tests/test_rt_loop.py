@@ -293,7 +293,9 @@ def test_a_plugin_law_runs_its_own_compiled_family():
         sim=ehss.SimSettings(duration=0.05, dt=1e-5, mode="sampled", Ts=1e-4,
                              log_rate=1e4))
     sim = ehss.simulate(sc)
-    res = _target(sc).run()
+    tg = _target(sc)
+    res = tg.run()
+    assert tg.fused  # the plug-in's law compiled into the tick (rt_tick's copy for its family)
     assert len(res) == len(sim) == 501
     np.testing.assert_array_equal(res["u"], sim["u"])
     np.testing.assert_array_equal(res["y"], sim["y"])

@@ -293,7 +293,9 @@ def test_a_plugin_law_runs_its_own_compiled_family():
         sim=ehss.SimSettings(duration=0.05, dt=1e-5, mode="sampled", Ts=1e-4,
                              log_rate=1e4))
     sim = ehss.simulate(sc)
-    res = _target(sc).run()
+    tg = _target(sc)
+    res = tg.run()
+    assert tg.fused  # the plug-in's law compiled into the tick (rt_tick's copy for its family)
     assert len(res) == len(sim) == 501
     np.testing.assert_array_equal(res["u"], sim["u"])
     np.testing.assert_array_equal(res["y"], sim["y"])
@@ -309,3 +311,64 @@ def test_the_default_stroke_fault_is_the_end_stop_of_the_cylinder():
     sc = experiment_setup("BC", duration=0.01)
     assert default_limits(sc)["stroke"] == pytest.approx(sc.plant.stroke / 2)
     assert default_limits(paper_setup("BC"))["stroke"] == 1.0
+
+
+def test_the_fused_tick_equals_its_halves_with_the_law_between():
+    """By default a tick is one compiled call (the scenario's law compiled into
+    ehss.realtime.tick.rt_tick); a law given as a Python callable runs between the same two
+    compiled halves. Both give the same log, and the same fault record, bit for bit."""
+    sc = _scenario(bench=True)
+    inj = (Injection("wire_break", ONSET, 1),)
+    fused = _target(sc, injections=inj)
+    a = fused.run()
+    split = _target(sc, injections=inj)
+    real = split.controller._control_sample
+    split.controller._control_sample = lambda *args: real(*args)
+    b = split.run()
+    assert fused.fused and not split.fused
+    assert a.stats["faults"] == b.stats["faults"] and a.stats["faults"][0]["cause"] == \
+        "wire_break"
+    timing = {"lateness", "compute_time", "round_trip", "io_time"}
+    for name in a.names:
+        if name not in timing:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_reset_restarts_the_law_from_its_initial_values():
+    """FAULT (three replies lost) -> reset -> ARMED -> start -> RUN: the law's memory (the
+    ESMO's estimates, the numeric derivatives' history, the velocity difference) restarts as
+    a fresh controller's, so from the restart on the commands are those of a fresh
+    SampledController fed the same readings; the tuned gains are kept."""
+    from ehss.observers.base import EST
+    from ehss.realtime import SampledController
+
+    sc = _scenario(controller=ehss.OCNCS.paper_experiment(feed="measured", use_estimates=True),
+                   observer=ehss.ESMO.paper_experiment())
+    holder = []
+
+    def on_request(seq, flags, *_):
+        if flags & pr.Q_ADVANCE:
+            if seq == 120:
+                holder[0].request("reset")
+            elif seq == 130:
+                holder[0].request("start")
+
+    be = MockBackend(BenchCore(sc), LinkFaults([("reply", "drop", ONSET, ONSET + 2)]),
+                     on_request=on_request)
+    # (30 ticks at 0 V leave |z1| beyond k_b: recorded, not a second fault)
+    tg = Target(sc, RtSettings.from_table({"paced": False, "on_barrier": "record"}, sc), be)
+    holder.append(tg)
+    res = tg.run(ticks=200, stop_on_fault=False)
+    state = res["state"]
+    assert res.stats["faults"][0]["cause"] == "link_timeout"
+    assert state[ONSET + 5] == 3 and state[125] == 1 and state[131] == 2  # FAULT, ARMED, RUN
+    x0 = tg.controller._X0
+    assert res["x_hat1"][ONSET + 5] != x0[EST.at.x_hat1]  # frozen at the fault, not restarted
+    assert res["x_hat1"][125] == x0[EST.at.x_hat1]  # ARMED after the reset: the initial estimates
+    fresh = SampledController(sc)
+    first = 131  # the first tick of the second RUN
+    assert state[first - 1] == 1 and (state[first:] == 2).all()
+    for k in range(first, 200):
+        u, _ = fresh.step(sc.sim.t0 + k * sc.sim.Ts, res["y_measured"][k],
+                          res["p_L_measured"][k])
+        assert res["u_cmd"][k] == u, k

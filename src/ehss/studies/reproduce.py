@@ -639,12 +639,45 @@ def reproduce(
             store=None if txn is None else RunStore(txn))
         rep.timings["sensitivity"] = time.perf_counter() - t0
         rep.files += rep.sensitivity.write(out)
+    pending = None
     if settings.converged and converged_settings(settings) is not None:
-        t0 = time.perf_counter()
-        say(f"converged continuous-time rows (Radau IIA, rtol {CONVERGED_RTOL:g}) ...")
-        rep.converged = converged_runs(settings, window, say)
-        rep.timings["converged"] = time.perf_counter() - t0
-    return _finish(rep, out, t_start, figures=figures, report=report, say=say)
+        say(f"converged continuous-time rows (Radau IIA, rtol {CONVERGED_RTOL:g}), beside the "
+            "figures ...")
+        pending = _Background(lambda: converged_runs(settings, window, say))
+    return _finish(rep, out, t_start, figures=figures, report=report, say=say, pending=pending)
+
+
+class _Background:
+    """A call run in a daemon thread (the stiff integrator releases the GIL, so the converged
+    rows use the second core while this thread draws the figures); :meth:`result` waits for
+    it in short slices, so Ctrl-C still reaches the main thread, and re-raises its error."""
+
+    def __init__(self, fn: Callable[[], Any]):
+        import threading
+
+        self.value: Any = None
+        self.error: BaseException | None = None
+        self.wall = 0.0
+        self._done = threading.Event()
+
+        def work():
+            t0 = time.perf_counter()
+            try:
+                self.value = fn()
+            except BaseException as exc:  # handed to the caller's thread
+                self.error = exc
+            finally:
+                self.wall = time.perf_counter() - t0
+                self._done.set()
+
+        threading.Thread(target=work, name="ehss-converged", daemon=True).start()
+
+    def result(self) -> Any:
+        while not self._done.wait(0.05):
+            pass
+        if self.error is not None:
+            raise self.error
+        return self.value
 
 
 def _main_runs(settings: ReproduceSettings, out: Path, rep: Reproduction, say, txn) -> None:
@@ -679,15 +712,19 @@ def _main_runs(settings: ReproduceSettings, out: Path, rep: Reproduction, say, t
 
 
 def _finish(rep: Reproduction, out: Path, t_start: float, *, figures: bool, report: bool,
-            say) -> Reproduction:
-    """Tables, figures, results.json and the report of a study that has run."""
-    rep.files += write_tables(rep, out)
+            say, pending: _Background | None = None) -> Reproduction:
+    """Figures, tables, results.json and the report of a study that has run (``pending``: the
+    converged rows, still running beside the figures)."""
     if figures:
         t0 = time.perf_counter()
         say("drawing figures ...")
         rep.figures = make_figures(rep, out)
         rep.files += [p for paths in rep.figures.values() for p in paths]
         rep.timings["figures"] = time.perf_counter() - t0
+    if pending is not None:
+        rep.converged = pending.result()
+        rep.timings["converged"] = pending.wall  # (beside the figures: the two overlap)
+    rep.files += write_tables(rep, out)
     rep.wall_s = time.perf_counter() - t_start
     rep.files.append(write_results_json(rep, out))
     if report:

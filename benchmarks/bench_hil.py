@@ -41,7 +41,7 @@ def main() -> None:
     sc = load_scenario(args.config, {"duration": args.seconds}).scenario
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src") + os.pathsep
                + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-m", "ehss.cli.main", "bench", "serve",
+    proc = subprocess.Popen([sys.executable, "-m", "ehss", "bench", "serve",
                              str(args.config), "--port", "0", "--idle-timeout", "300"],
                             stdout=subprocess.PIPE, text=True, env=env)
     try:

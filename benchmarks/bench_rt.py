@@ -51,7 +51,7 @@ def _run(backend_name: str, seconds: float, config: Path) -> dict:
     if backend_name == "udp":
         env = dict(os.environ, PYTHONPATH=str(ROOT / "src") + os.pathsep
                    + os.environ.get("PYTHONPATH", ""))
-        proc = subprocess.Popen([sys.executable, "-m", "ehss.cli.main", "bench", "serve",
+        proc = subprocess.Popen([sys.executable, "-m", "ehss", "bench", "serve",
                                  str(config), "--port", "0", "--idle-timeout", "300"],
                                 stdout=subprocess.PIPE, text=True, env=env)
         port = int(proc.stdout.readline().rsplit(":", 1)[1])

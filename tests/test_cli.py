@@ -55,7 +55,7 @@ def _ehss_script() -> list[str]:
     if exe.is_file():
         return [str(exe)]
     found = shutil.which("ehss")
-    return [found] if found else [sys.executable, "-m", "ehss.cli.main"]
+    return [found] if found else [sys.executable, "-m", "ehss"]
 
 
 # ------------------------------------------------------------------------------ basics

@@ -29,7 +29,7 @@ def _bench(*extra):
     src = str(Path(ehss.__file__).parents[1])
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ehss.cli.main", "bench", "serve", str(CONFIG), "--port", "0",
+        [sys.executable, "-m", "ehss", "bench", "serve", str(CONFIG), "--port", "0",
          "--idle-timeout", "120", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()

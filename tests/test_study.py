@@ -204,7 +204,7 @@ def test_shards_merge_to_the_whole_table(tmp_path):
 
 def _spawn(cfg: Path, out: Path, *extra: str) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(SRC)}
-    return subprocess.Popen([sys.executable, "-m", "ehss.cli.main", "study", str(cfg), "--out",
+    return subprocess.Popen([sys.executable, "-m", "ehss", "study", str(cfg), "--out",
                              str(out), "-q", "--no-report", *extra], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 

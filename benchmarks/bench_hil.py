@@ -4,8 +4,8 @@ against ``ehss simulate`` of the same sampled scenario.
 
     python benchmarks/bench_hil.py [--seconds 10] [--config examples/bench_rt.toml]
 
-The test suite runs the same comparison for 2 s (tests/test_rt_hil.py, within its time
-budget); this is the issue's 10 s. As there, the VM's stalls are counted, not held against the
+The test suite runs the same 10 s comparison (tests/test_rt_hil.py); this script prints the
+figures and takes other lengths and configurations. As there, the VM's stalls are counted, not held against the
 run (overrun and link-error trips off, 50 missed replies in a row allowed, 0.9 T_s for the
 bench to answer): a missed reply holds the last command, which is what the paced run may do
 differently from the simulation. Printed: PE and RMSE of both and their ratios (target: within

@@ -68,7 +68,9 @@ def test_unpaced_run_equals_simulate_sample_for_sample(bench, tmp_path, capsys):
 
 
 def test_paced_run_scores_within_five_percent(bench):
-    sc = _scenario(2.0)
+    """The issue's 10 s hardware-in-the-loop run: rt against bench serve, two processes,
+    paced at 1 kHz (10 s of wall time, the longest test here)."""
+    sc = _scenario(10.0)
     # the timing of this shared VM is not the point here (benchmarks/README.md): its stalls
     # are counted, not held against the run, and the bench process, often scheduled late on
     # its two cores, is given 0.9 T_s past each deadline to answer

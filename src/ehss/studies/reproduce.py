@@ -631,26 +631,45 @@ def reproduce(
         raise
     rep.timings["simulation"] = time.perf_counter() - t_start
 
+    # The order keeps both cores busy. The converged rows (the stiff integrator releases the
+    # GIL) run in a thread beside the figures (matplotlib holds it), or, on a cold cache, once
+    # the second process has compiled the integrator, beside the sensitivity study; the
+    # figures, which need only the main runs, are drawn while that process still compiles.
+    pending = None
+    converge = settings.converged and converged_settings(settings) is not None
+
+    def start_converged() -> _Background:
+        say(f"converged continuous-time rows (Radau IIA, rtol {CONVERGED_RTOL:g}) ...")
+        return _Background(lambda: converged_runs(settings, window, say))
+
+    if converge and second is None:
+        pending = start_converged()
+    if figures:
+        _draw_figures(rep, out, say)
     if sensitivity != "none":
         t0 = time.perf_counter()
         warmup.wait(second)
+        if converge and pending is None:
+            pending = start_converged()
         rep.sensitivity = sens.run_sensitivity(
             settings, level=sensitivity, main=rep, progress=say,
             store=None if txn is None else RunStore(txn))
         rep.timings["sensitivity"] = time.perf_counter() - t0
         rep.files += rep.sensitivity.write(out)
-    pending = None
-    if settings.converged and converged_settings(settings) is not None:
-        say(f"converged continuous-time rows (Radau IIA, rtol {CONVERGED_RTOL:g}), beside the "
-            "figures ...")
-        pending = _Background(lambda: converged_runs(settings, window, say))
-    return _finish(rep, out, t_start, figures=figures, report=report, say=say, pending=pending)
+    return _finish(rep, out, t_start, report=report, pending=pending)
+
+
+def _draw_figures(rep: Reproduction, out: Path, say) -> None:
+    t0 = time.perf_counter()
+    say("drawing figures ...")
+    rep.figures = make_figures(rep, out)
+    rep.files += [p for paths in rep.figures.values() for p in paths]
+    rep.timings["figures"] = time.perf_counter() - t0
 
 
 class _Background:
-    """A call run in a daemon thread (the stiff integrator releases the GIL, so the converged
-    rows use the second core while this thread draws the figures); :meth:`result` waits for
-    it in short slices, so Ctrl-C still reaches the main thread, and re-raises its error."""
+    """A call run in a daemon thread; :meth:`result` waits for it in short slices, so Ctrl-C
+    still reaches the main thread, and re-raises its error there."""
 
     def __init__(self, fn: Callable[[], Any]):
         import threading
@@ -711,19 +730,13 @@ def _main_runs(settings: ReproduceSettings, out: Path, rep: Reproduction, say, t
         say(f"[{i}/{n}] {name}: {state} in {run.wall_s:.2f} s, {pe}")
 
 
-def _finish(rep: Reproduction, out: Path, t_start: float, *, figures: bool, report: bool,
-            say, pending: _Background | None = None) -> Reproduction:
-    """Figures, tables, results.json and the report of a study that has run (``pending``: the
-    converged rows, still running beside the figures)."""
-    if figures:
-        t0 = time.perf_counter()
-        say("drawing figures ...")
-        rep.figures = make_figures(rep, out)
-        rep.files += [p for paths in rep.figures.values() for p in paths]
-        rep.timings["figures"] = time.perf_counter() - t0
+def _finish(rep: Reproduction, out: Path, t_start: float, *, report: bool,
+            pending: _Background | None = None) -> Reproduction:
+    """Tables, results.json and the report of a study that has run (``pending``: the
+    converged rows, which may still be running)."""
     if pending is not None:
         rep.converged = pending.result()
-        rep.timings["converged"] = pending.wall  # (beside the figures: the two overlap)
+        rep.timings["converged"] = pending.wall  # (in a thread: it overlaps other steps)
     rep.files += write_tables(rep, out)
     rep.wall_s = time.perf_counter() - t_start
     rep.files.append(write_results_json(rep, out))

@@ -622,6 +622,9 @@ def reproduce(
     metrics: dict[str, dict | None] = {}
     rep = Reproduction(settings, runs, metrics, window, command=command)
     # a cold cache: a second process compiles what only the sensitivity study runs
+    from ehss import _cache
+
+    cold = _cache.is_cold()
     second = warmup.start() if sensitivity != "none" else None
     try:
         _main_runs(settings, out, rep, say, txn)
@@ -632,9 +635,11 @@ def reproduce(
     rep.timings["simulation"] = time.perf_counter() - t_start
 
     # The order keeps both cores busy. The converged rows (the stiff integrator releases the
-    # GIL) run in a thread beside the figures (matplotlib holds it), or, on a cold cache, once
-    # the second process has compiled the integrator, beside the sensitivity study; the
-    # figures, which need only the main runs, are drawn while that process still compiles.
+    # GIL) run in a thread beside the figures (matplotlib holds it) when the cache was warm;
+    # on a cold one, once the second process has compiled the integrator, beside the
+    # sensitivity study, and without a second process after it (two compilations in one
+    # process share its GIL: 92 s against 72 s cold with EHSS_WARMUP=0). The figures need
+    # only the main runs: they are drawn while the second process still compiles.
     pending = None
     converge = settings.converged and converged_settings(settings) is not None
 
@@ -642,20 +647,22 @@ def reproduce(
         say(f"converged continuous-time rows (Radau IIA, rtol {CONVERGED_RTOL:g}) ...")
         return _Background(lambda: converged_runs(settings, window, say))
 
-    if converge and second is None:
+    if converge and not cold:
         pending = start_converged()
     if figures:
         _draw_figures(rep, out, say)
     if sensitivity != "none":
         t0 = time.perf_counter()
         warmup.wait(second)
-        if converge and pending is None:
+        if converge and pending is None and second is not None:
             pending = start_converged()
         rep.sensitivity = sens.run_sensitivity(
             settings, level=sensitivity, main=rep, progress=say,
             store=None if txn is None else RunStore(txn))
         rep.timings["sensitivity"] = time.perf_counter() - t0
         rep.files += rep.sensitivity.write(out)
+    if converge and pending is None:
+        pending = start_converged()
     return _finish(rep, out, t_start, report=report, pending=pending)
 
 

@@ -247,6 +247,19 @@ def dense_at(V, t, t_old, hs, n, out):
 
 
 @law
+def starting_values(V, t, hh, tn, t_old, hs, n, y, z1, z2, z3):
+    """Newton's starting values for the step [t, tn] of length hh: the last accepted step's
+    collocation polynomial, extrapolated to the three nodes, minus y."""
+    dense_at(V, t + C1 * hh, t_old, hs, n, z1)
+    dense_at(V, t + C2 * hh, t_old, hs, n, z2)
+    dense_at(V, tn, t_old, hs, n, z3)
+    for i in range(n):
+        z1[i] -= y[i]
+        z2[i] -= y[i]
+        z3[i] -= y[i]
+
+
+@law
 def newton(t, h, S, P, I, Wk, V, LR, LC, pr, pc, n, tol, rs):
     """Simplified Newton iterations on the transformed collocation system (IV.8.17): returns
     (converged, iterations, rate). Z (rows z1..z3 of V) holds the starting values on entry and
@@ -504,13 +517,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             hh = tn - t
             # starting values: the last step's collocation polynomial, extrapolated
             if have_poly:
-                dense_at(V, t + C1 * hh, t_old, hs, n, z1)
-                dense_at(V, t + C2 * hh, t_old, hs, n, z2)
-                dense_at(V, tn, t_old, hs, n, z3)
-                for i in range(n):
-                    z1[i] -= y[i]
-                    z2[i] -= y[i]
-                    z3[i] -= y[i]
+                starting_values(V, t, hh, tn, t_old, hs, n, y, z1, z2, z3)
             else:
                 for i in range(n):
                     z1[i] = 0.0
@@ -533,13 +540,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                 current_jac = True
                 lu_ok = False
                 if have_poly:  # fresh starting values for the new iteration
-                    dense_at(V, t + C1 * hh, t_old, hs, n, z1)
-                    dense_at(V, t + C2 * hh, t_old, hs, n, z2)
-                    dense_at(V, tn, t_old, hs, n, z3)
-                    for i in range(n):
-                        z1[i] -= y[i]
-                        z2[i] -= y[i]
-                        z3[i] -= y[i]
+                    starting_values(V, t, hh, tn, t_old, hs, n, y, z1, z2, z3)
             if not converged:
                 if fixed:
                     status = L.ST_STEPSIZE

@@ -96,3 +96,16 @@ def table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def start_bench(config, root) -> tuple[subprocess.Popen, int]:
+    """``ehss bench serve CONFIG`` in a second process (this tree's sources, a free loopback
+    port, 300 s idle timeout); returns the process and the port it answers on."""
+    from pathlib import Path
+
+    env = dict(os.environ, PYTHONPATH=str(Path(root) / "src") + os.pathsep
+               + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "ehss", "bench", "serve", str(config),
+                             "--port", "0", "--idle-timeout", "300"],
+                            stdout=subprocess.PIPE, text=True, env=env)
+    return proc, int(proc.stdout.readline().rsplit(":", 1)[1])

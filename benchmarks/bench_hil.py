@@ -5,11 +5,11 @@ against ``ehss simulate`` of the same sampled scenario.
     python benchmarks/bench_hil.py [--seconds 10] [--config examples/bench_rt.toml]
 
 The test suite runs the same 10 s comparison (tests/test_rt_hil.py); this script prints the
-figures and takes other lengths and configurations. As there, the VM's stalls are counted, not held against the
-run (overrun and link-error trips off, 50 missed replies in a row allowed, 0.9 T_s for the
-bench to answer): a missed reply holds the last command, which is what the paced run may do
-differently from the simulation. Printed: PE and RMSE of both and their ratios (target: within
-5 %), missed replies, overruns and lateness.
+figures and takes other lengths and configurations. As there, the VM's stalls are counted,
+not held against the run (overrun and link-error trips off, 50 missed replies in a row
+allowed, 0.9 T_s for the bench to answer): a missed reply holds the last command, which is
+what the paced run may do differently from the simulation. Printed: PE and RMSE of both and
+their ratios (target: within 5 %), missed replies, overruns and lateness.
 
 Last line: the PE and RMSE ratios (target / simulate).
 """
@@ -17,12 +17,9 @@ Last line: the PE and RMSE ratios (target / simulate).
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
 from pathlib import Path
 
-from _common import machine
+from _common import machine, start_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,13 +36,8 @@ def main() -> None:
 
     print(machine())
     sc = load_scenario(args.config, {"duration": args.seconds}).scenario
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src") + os.pathsep
-               + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-m", "ehss", "bench", "serve",
-                             str(args.config), "--port", "0", "--idle-timeout", "300"],
-                            stdout=subprocess.PIPE, text=True, env=env)
+    proc, port = start_bench(args.config, ROOT)
     try:
-        port = int(proc.stdout.readline().rsplit(":", 1)[1])
         st = RtSettings.from_table({"backend": "udp", "port": port, "overrun_limit": 1e9,
                                     "link_error_limit": 1e9, "max_missed": 50,
                                     "reply_wait": 0.9e-3}, sc)

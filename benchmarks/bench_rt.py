@@ -24,14 +24,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from _common import machine
+from _common import machine, start_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -49,12 +46,7 @@ def _run(backend_name: str, seconds: float, config: Path) -> dict:
         on_barrier="record"))
     proc = None
     if backend_name == "udp":
-        env = dict(os.environ, PYTHONPATH=str(ROOT / "src") + os.pathsep
-                   + os.environ.get("PYTHONPATH", ""))
-        proc = subprocess.Popen([sys.executable, "-m", "ehss", "bench", "serve",
-                                 str(config), "--port", "0", "--idle-timeout", "300"],
-                                stdout=subprocess.PIPE, text=True, env=env)
-        port = int(proc.stdout.readline().rsplit(":", 1)[1])
+        proc, port = start_bench(config, ROOT)
         backend = UdpBackend(port=port)
     else:
         backend = MockBackend(BenchCore(sc))

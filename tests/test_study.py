@@ -308,6 +308,45 @@ def test_sobol_study_report(tmp_path):
     assert len(df) == 4 * 4 * 2
 
 
+def test_morris_design_and_indices_of_a_known_function(tmp_path):
+    """PE = 3 beta_e, beta_e uniform on [0.7, 1.3]: the level coordinate X maps to the quantile
+    u = (3 X + 1/2) / 4 (4 levels), so every elementary effect is 3 * 0.6 * 3/4 = 1.35 for
+    beta_e (mu = mu* = 1.35, sigma = 0) and exactly 0 for p_s."""
+    from ehss.study.report import morris_indices
+
+    spec = load_study_config(_files(tmp_path, kind="morris", n=10))
+    assert spec.draws() == 10 * 3
+    cols, _ = spec.design()
+    u = spec.unit_design()
+    assert set(np.round(u.ravel() * 8).astype(int)) <= {1, 3, 5, 7}  # bin centres, finite
+    ps = np.asarray(cols["p_s"])
+    assert np.all((ps > 6e6) & (ps < 10e6))
+    df = pd.DataFrame({"controller": "OCNCS", "draw": np.arange(spec.draws()),
+                       "pe": 3.0 * np.asarray(cols["beta_e"])})
+    m = morris_indices(spec, df, "OCNCS")
+    np.testing.assert_allclose([m["beta_e"]["mu_star"], m["beta_e"]["mu"]], 1.35, rtol=1e-12)
+    assert m["beta_e"]["sigma"] < 1e-12
+    assert m["p_s"]["mu_star"] == 0.0 and m["p_s"]["sigma"] == 0.0
+    assert morris_indices(load_study_config(_files(tmp_path, kind="lhs", n=4)), df,
+                          "OCNCS") is None
+
+
+def test_morris_study_report_and_levels_check(tmp_path, capsys):
+    f = _files(tmp_path, kind="morris", n=2, chunk=6)
+    out = tmp_path / "out"
+    assert main(["study", str(f), "--out", str(out), "-q"]) == 0
+    md = (out / "report" / "report.md").read_text()
+    assert "Morris screening (2 trajectories, 4 levels)" in md and "| OCNCS | beta_e |" in md
+    assert (out / "report" / "morris.svg").exists()
+    assert len(load_study(out)) == 2 * 3 * 2
+    bad = _files(tmp_path, kind="morris", n=2, extra="").read_text().replace(
+        "worst = 1", "worst = 1\nmorris_levels = 3")
+    (tmp_path / "study.toml").write_text(bad)
+    assert main(["study", str(tmp_path / "study.toml"), "--out", str(tmp_path / "o2")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "study.morris_levels: an even integer >= 2, got 3" in err[0]
+
+
 # ----------------------------------------------------------------------------- tuning
 TUNE = """
 [study]
@@ -393,7 +432,8 @@ def test_dask_local_cluster_gives_the_identical_table(tmp_path):
 
 
 @pytest.mark.parametrize("name, kind, draws", [("montecarlo", "montecarlo", 1000),
-                                               ("sobol", "sobol", 384), ("tune", "tune", 4)])
+                                               ("sobol", "sobol", 384), ("morris", "morris", 160),
+                                               ("tune", "tune", 4)])
 def test_example_studies_load(name, kind, draws):
     from ehss.study.tune import tune_problem
 

@@ -11,10 +11,12 @@
 A study file has a ``[study]`` table next to the scenario it varies::
 
     [study]
-    kind = "montecarlo"            # montecarlo | lhs | sobol | sweep | tune
+    kind = "montecarlo"            # montecarlo | lhs | sobol | morris | sweep | tune
     scenario = "paper_comparison.toml"   # a compare file ([[controllers]]) or a simulate file
     controllers = ["BC", "OCNCS"]  # labels of that file (default: all of them)
-    n = 1000                       # draws (sobol: a power of two; sweep: the grid)
+    n = 1000                       # draws (sobol: a power of two, n (d + 2) draws; morris:
+                                   # trajectories of d + 1 draws; sweep: the grid)
+    morris_levels = 4              # morris: the grid's levels (even)
     seed = 2026
     chunk_draws = 25               # draws per chunk (x every controller)
     worst = 3                      # worst runs per controller written as scenario files
@@ -54,7 +56,8 @@ from ehss.errors import ConfigError
 __all__ = ["load_study_config", "register"]
 
 _STUDY_KEYS = {"kind", "scenario", "controllers", "n", "seed", "chunk_draws", "worst",
-               "worst_metric", "heatmap", "sim", "metrics", "parameters", "tune", "name"}
+               "worst_metric", "heatmap", "morris_levels", "sim", "metrics", "parameters",
+               "tune", "name"}
 _PARAM_KEYS = {"path", "name", "dist", "mean", "sd", "low", "high", "values", "weights",
                "levels", "log", "relative"}
 
@@ -204,7 +207,7 @@ def load_study_config(path: str | Path, *, n: int | None = None, duration: float
     heat = st.get("heatmap")
     opts = {}
     for key, typ in (("n", int), ("seed", int), ("chunk_draws", int), ("worst", int),
-                     ("worst_metric", str), ("name", str)):
+                     ("worst_metric", str), ("name", str), ("morris_levels", int)):
         if key in st:
             v = st[key]
             if not isinstance(v, typ) or isinstance(v, bool):

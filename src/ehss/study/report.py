@@ -8,8 +8,9 @@
   lower PE, the median PE ratio, the Wilcoxon signed-rank test, and the draws where only one
   of them held |z1| < k_b;
 * Sobol indices of PE per parameter (first order S1 and total ST, SALib's Saltelli estimator;
-  for a ``kind = "sobol"`` study) and, for every study, Spearman rank correlations of PE with
-  each parameter;
+  for a ``kind = "sobol"`` study), Morris elementary effects (mu*, mu, sigma, SALib's
+  estimator; for a ``kind = "morris"`` study) and, for every study, Spearman rank correlations
+  of PE with each parameter;
 * a robustness map: the violation probability and the median PE over two parameters
   (``study.heatmap``, default the first two), as heat maps.
 
@@ -28,8 +29,8 @@ import numpy as np
 from ehss.reports.document import Block, render_html, render_markdown
 from ehss.reports.plots import save_figure
 
-__all__ = ["paired_comparison", "proportion_interval", "sobol_indices", "summary",
-           "write_report"]
+__all__ = ["morris_indices", "paired_comparison", "proportion_interval", "sobol_indices",
+           "summary", "write_report"]
 
 
 def proportion_interval(k: int, n: int, level: float = 0.95,
@@ -103,6 +104,28 @@ def sobol_indices(spec, df, label: str, metric: str = "pe") -> dict | None:
     res = sobol.analyze(spec.salib_problem(), y, calc_second_order=False, seed=spec.seed)
     return {p.name: {"S1": float(res["S1"][i]), "S1_conf": float(res["S1_conf"][i]),
                      "ST": float(res["ST"][i]), "ST_conf": float(res["ST_conf"][i])}
+            for i, p in enumerate(spec.parameters)}
+
+
+def morris_indices(spec, df, label: str, metric: str = "pe") -> dict | None:
+    """Morris screening of ``metric`` per parameter for controller ``label`` of a
+    ``kind = "morris"`` study (SALib's estimator on the study's own trajectories): mu* (the
+    mean absolute elementary effect, with its 95 % bootstrap half-width), mu and sigma, in the
+    metric's unit per unit of the level coordinate (:mod:`ehss.study.spec`); None when the
+    study is of another kind or a run was not scored."""
+    if spec.kind != "morris":
+        return None
+    from SALib.analyze import morris
+
+    g = df[df["controller"] == label].sort_values("draw")
+    y = g[metric].to_numpy(float)
+    if y.size != spec.draws() or not np.all(np.isfinite(y)):
+        return None
+    res = morris.analyze(spec.salib_problem(), spec.morris_grid(), y,
+                         num_levels=spec.morris_levels, seed=spec.seed)
+    return {p.name: {"mu_star": float(res["mu_star"][i]),
+                     "mu_star_conf": float(res["mu_star_conf"][i]),
+                     "mu": float(res["mu"][i]), "sigma": float(res["sigma"][i])}
             for i, p in enumerate(spec.parameters)}
 
 
@@ -253,6 +276,38 @@ def _fig_sobol(indices: dict):
     return fig
 
 
+def _fig_morris(indices: dict):
+    """mu* (bars, with the bootstrap half-width) and sigma (dots) of PE per parameter, one
+    panel per controller, on a log axis in um (effects span decades between controllers)."""
+    from matplotlib.figure import Figure
+
+    labs = list(indices)
+    names = list(next(iter(indices.values())))
+    fig = Figure(figsize=(4.2 * len(labs), 0.45 * len(names) + 1.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(labs), sharey=True))
+    y = np.arange(len(names))
+    for ax, lab in zip(axes, labs, strict=True):
+        v = indices[lab]
+        mu = np.array([v[n]["mu_star"] for n in names]) * 1e6
+        conf = np.array([v[n]["mu_star_conf"] for n in names]) * 1e6
+        sig = np.array([v[n]["sigma"] for n in names]) * 1e6
+        ax.barh(y, mu, xerr=np.minimum(conf, 0.999 * mu), capsize=2, alpha=0.7, label="mu*")
+        ax.plot(sig, y, "k.", label="sigma")
+        pos = np.concatenate([mu[mu > 0], sig[sig > 0]])
+        if pos.size:
+            ax.set_xscale("log")
+            ax.set_xlim(pos.min() / 3, pos.max() * 3)
+        ax.set_yticks(y, names)
+        ax.invert_yaxis()
+        ax.set_xlabel("PE effect [um per level range]")
+        ax.set_title(lab, fontsize=9)
+        ax.grid(alpha=0.3, axis="x")
+    axes[-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("Morris screening of PE: mu* (importance) and sigma (interaction)",
+                 fontsize=10)
+    return fig
+
+
 # ----------------------------------------------------------------------------- the report
 def _g(v, digits=3):
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else \
@@ -327,11 +382,30 @@ def write_report(spec, df, folder: Path) -> list[Path]:
         files += f
         doc.append(Block("figure", text="Sobol indices of PE (95 % bootstrap half-widths)",
                          path=f[0], alt=f[1]))
-    else:
+    elif spec.kind != "morris":
         why = ("this study is not of kind 'sobol' (the Saltelli design the estimators need)"
                if spec.kind != "sobol" else "some runs were not scored (PE is NaN)")
         doc.append(Block("p", f"Sobol indices: not computed: {why}; run a kind = 'sobol' "
-                              "study for S1 and ST."))
+                              "study for S1 and ST, or a kind = 'morris' study to screen."))
+    if spec.kind == "morris":
+        mor = {lab: morris_indices(spec, df, lab) for lab in labels}
+        if mor and all(v is not None for v in mor.values()):
+            doc.append(Block("p", f"Morris screening ({spec.n} trajectories, "
+                                  f"{spec.morris_levels} levels): elementary effects of PE per "
+                                  "unit of the level coordinate (first to last level); mu* "
+                                  "ranks importance, sigma shows interaction or nonlinearity."))
+            doc.append(Block("table", header=["controller", "parameter", "mu* [m]", "+-",
+                                              "mu [m]", "sigma [m]"],
+                             rows=[[lab, n, _g(v[n]["mu_star"]), _g(v[n]["mu_star_conf"]),
+                                    _g(v[n]["mu"]), _g(v[n]["sigma"])]
+                                   for lab, v in mor.items() for n in v]))
+            f = save_figure(_fig_morris(mor), folder / "morris", ("png", "svg"))
+            files += f
+            doc.append(Block("figure", text="Morris mu* against sigma of PE per parameter",
+                             path=f[0], alt=f[1]))
+        else:
+            doc.append(Block("p", "Morris indices: not computed: some runs were not scored "
+                                  "(PE is NaN)."))
     doc.append(Block("p", "Spearman rank correlation of PE with each parameter:"))
     doc.append(Block("table", header=["controller", *names],
                      rows=[[lab, *(_g(v) for v in _spearman(df, lab, names).values())]

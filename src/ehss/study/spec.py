@@ -13,6 +13,13 @@ its dotted path (``plant.mismatch.beta_e``, ``uncertainty.delta1[0].amplitude``)
 ``sobol``
     SALib's Saltelli/Sobol design (:func:`SALib.sample.sobol.sample`, first-order and total
     indices): ``n (d + 2)`` draws for ``d`` parameters, ``n`` a power of two.
+``morris``
+    SALib's Morris design (:func:`SALib.sample.morris.sample`): ``n`` one-at-a-time
+    trajectories of ``d + 1`` draws each for ``d`` parameters, on a grid of ``morris_levels``
+    levels (even, default 4). SALib's levels ``i / (p - 1)`` are taken as the quantiles
+    ``(i + 1/2) / p`` of each distribution, the centres of ``p`` equal-probability bins, so an
+    unbounded (normal) distribution has finite levels; the elementary effects are per unit of
+    SALib's level coordinate (0 is the first level, 1 the last).
 ``sweep``
     The full factorial grid of every parameter's ``values`` (or ``levels`` points from
     ``low`` to ``high``).
@@ -45,7 +52,7 @@ from ehss.simulation import Scenario
 __all__ = ["DISTRIBUTIONS", "KINDS", "Parameter", "StudySpec", "get_path", "set_path",
            "split_path"]
 
-KINDS = ("montecarlo", "lhs", "sobol", "sweep", "tune")
+KINDS = ("montecarlo", "lhs", "sobol", "morris", "sweep", "tune")
 DISTRIBUTIONS = ("normal", "truncnormal", "uniform", "loguniform", "choice")
 #: Tail probed on each side of an unbounded (normal) distribution when its range is checked:
 #: the draws lie inside mean +- 6 sd with probability 1 - 2e-9.
@@ -319,6 +326,7 @@ class StudySpec:
     worst: int = 3
     worst_metric: str = "pe"
     heatmap: tuple[str, str] | None = None
+    morris_levels: int = 4
     tune: dict = field(default_factory=dict)
     name: str = "study"
 
@@ -369,6 +377,11 @@ class StudySpec:
         if self.kind == "sobol" and self.n & (self.n - 1):
             raise ConfigError(f"study.n: a Sobol design needs a power of two, got {self.n} "
                               f"(e.g. {1 << max(0, self.n.bit_length() - 1)})", path="study.n")
+        if self.kind == "morris" and (isinstance(self.morris_levels, bool)
+                                      or not isinstance(self.morris_levels, int)
+                                      or self.morris_levels < 2 or self.morris_levels % 2):
+            raise ConfigError(f"study.morris_levels: an even integer >= 2, got "
+                              f"{self.morris_levels!r}", path="study.morris_levels")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"study.seed: a non-negative integer, got {self.seed!r}",
                               path="study.seed")
@@ -386,7 +399,7 @@ class StudySpec:
                         f"study.metrics.window: {list(self.window)} does not overlap the run of "
                         f"{label} (t = [{t0}, {t1}] s); set [study.metrics] window inside it",
                         path="study.metrics.window")
-        if self.kind in ("montecarlo", "lhs", "sobol", "sweep") and not self.parameters:
+        if self.kind != "tune" and not self.parameters:
             raise ConfigError("study.parameters: a study varies at least one parameter; add "
                               "[[study.parameters]] tables", path="study.parameters")
         names = [p.name for p in self.parameters]
@@ -433,7 +446,18 @@ class StudySpec:
 
             return sobol.sample(self.salib_problem(unit=True), self.n,
                                 calc_second_order=False, scramble=True, seed=self.seed)
+        if self.kind == "morris":
+            p = self.morris_levels
+            return (self.morris_grid() * (p - 1) + 0.5) / p
         raise EhssError(f"a {self.kind} study has no unit-cube design")
+
+    def morris_grid(self) -> np.ndarray:
+        """SALib's Morris trajectories on its level grid {0, 1/(p-1), ..., 1}, shape
+        (n (d + 1), d): what :func:`SALib.analyze.morris.analyze` takes as ``X``."""
+        from SALib.sample import morris
+
+        return morris.sample(self.salib_problem(unit=True), self.n,
+                             num_levels=self.morris_levels, seed=self.seed)
 
     def salib_problem(self, unit: bool = False) -> dict:
         return {"num_vars": len(self.parameters), "names": [p.name for p in self.parameters],
@@ -462,6 +486,8 @@ class StudySpec:
             return math.prod(len(p.grid(self.nominal(p))) for p in self.parameters)
         if self.kind == "sobol":
             return self.n * (len(self.parameters) + 2)
+        if self.kind == "morris":
+            return self.n * (len(self.parameters) + 1)
         return self.n
 
     def scenario_dict(self, label: str, values: dict[str, Any], seed: int) -> dict:

@@ -10,6 +10,17 @@ on the defining file only, so a kernel that inlines a law from another file woul
 copy after that file changed. Unless ``NUMBA_CACHE_DIR`` is set, ehss therefore caches under
 ``$XDG_CACHE_HOME/ehss/numba/<hash of the compiled sources>``: any change to a file holding
 compiled code gives a fresh cache, and an unchanged installation reuses its compiled code.
+
+Compiling faster without changing what is compiled (:func:`_fast_inlining`): numba inlines an
+``inline="always"`` function at IR level by building the callee's IR afresh
+(``InlineWorker.run_untyped_passes``) and then deep-copying it twice, block by block, each block
+with its own copy of the whole variable scope (numba issue #8989; NVIDIA/numba-cuda#688 and
+#689 measured and removed the same copies). The fresh IR belongs to nobody else, and the second
+("unmutated original") copy is discarded by the one caller, so the copies change nothing but the
+compile time, which they dominate here (``benchmarks/README.md``). ehss therefore lets
+``inline_ir`` copy by identity while it inlines a fresh callee, and only on the numba sources
+it was checked against (their hash, :data:`_AUDITED_INLINER`); the golden outputs are
+bit-identical either way. ``EHSS_FAST_INLINE=0`` keeps numba's own copies.
 """
 
 from __future__ import annotations
@@ -53,6 +64,59 @@ def _configure_cache() -> None:
 
 
 _configure_cache()
+
+#: sha256[:16] of ``InlineWorker.inline_function`` + ``inline_ir`` sources that
+#: :func:`_fast_inlining` was checked against (numba 0.68.1)
+_AUDITED_INLINER = frozenset({"1052507e1b16a791"})
+
+
+class _IdentityCopy:
+    """Stands in for the ``copy`` module inside numba's ``inline_ir`` while it inlines a callee
+    whose IR was just built for it: its two defensive deep copies become the IR itself."""
+
+    @staticmethod
+    def deepcopy(x, memo=None):
+        return x
+
+
+def _fast_inlining() -> bool:
+    """Make numba's IR inliner skip its redundant deep copies (module docstring); returns
+    whether it did. Numba compiles under one global lock, so the swapped ``copy`` name is
+    seen only by the inlining of that one fresh callee."""
+    if os.environ.get("EHSS_FAST_INLINE", "1") == "0":
+        return False
+    import copy
+    import inspect
+
+    from numba.core import inline_closurecall as ic
+
+    worker = ic.InlineWorker
+    if getattr(worker.inline_function, "_ehss", False):
+        return True
+    try:
+        src = inspect.getsource(worker.inline_function) + inspect.getsource(worker.inline_ir)
+    except (OSError, TypeError):
+        return False
+    if hashlib.sha256(src.encode()).hexdigest()[:16] not in _AUDITED_INLINER \
+            or getattr(ic, "copy", None) is not copy:
+        return False
+
+    def inline_function(self, caller_ir, block, i, function, arg_typs=None):
+        callee_ir = self.run_untyped_passes(function)  # fresh: nobody else holds it
+        ic.copy = _IdentityCopy
+        try:
+            return self.inline_ir(caller_ir, block, i, callee_ir,
+                                  function.__code__.co_freevars, arg_typs=arg_typs)
+        finally:
+            ic.copy = copy
+
+    inline_function._ehss = True
+    inline_function.__doc__ = worker.inline_function.__doc__
+    worker.inline_function = inline_function
+    return True
+
+
+FAST_INLINING = _fast_inlining()
 
 law = njit(cache=True, _nrt=False, nogil=True)
 """Decorator for a compiled, non-allocating law (it releases the GIL: the simulator runs the

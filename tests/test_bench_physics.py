@@ -90,6 +90,15 @@ def test_command_is_clamped_to_the_valve_range():
     X = b.X.copy()
     assert _deriv(b, X, 12.0)[L.X_P1] == _deriv(b, X, 10.0)[L.X_P1]
     assert _deriv(b, X, -12.0)[L.X_P1] == _deriv(b, X, -10.0)[L.X_P1]
+    # a spool that travels past the valve's range (its own u_max 12 V) meters as 10 V: the
+    # opening is clamped in valve_flows whatever feeds it
+    b = _bench(Plant(model="two_chamber", input="valve",
+                     spool=SpoolDynamics(order=1, bandwidth_hz=200.0, u_max=12.0)))
+    _run(b, lambda t: 12.0, 0.05)
+    assert b.X[L.X_SP] == pytest.approx(12.0, rel=1e-6)
+    X10, X12 = b.X.copy(), b.X.copy()
+    X10[L.X_SP] = 10.0
+    assert _deriv(b, X12, 12.0)[L.X_P1] == _deriv(b, X10, 12.0)[L.X_P1]
 
 
 def test_orifice_root_is_c1_and_exact_outside_the_transition():

@@ -155,7 +155,7 @@ def valve_flows(u_eff, p1, p2, ps, pr, Kq, u_max, p_tr, u_lap):
     pushes oil back into the supply line; a chamber below tank pressure draws oil from the
     return line), as in a real valve; it is never a check valve.
     """
-    u = min(max(u_eff, -u_max), u_max)
+    u = spool_opening(u_eff, u_max)
     ap = u + u_lap
     am = u_lap - u
     ap = ap if ap > 0.0 else 0.0
@@ -264,9 +264,12 @@ def cavity_rates(p, vc, net, gain, p_floor):
 
 
 # ----------------------------------------------------------------------------- spool
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def spool_opening(u_eff, u_max):
-    """The effective opening used by the flows: ``u_eff`` clamped to ``[-u_max, u_max]`` [V]."""
+    """The effective opening used by the flows: ``u_eff`` clamped to ``[-u_max, u_max]`` [V].
+
+    The one definition of the clamp: :func:`valve_flows` applies it with the valve's range
+    (Table 1's u_max), the spool models with the spool's own ``SpoolDynamics.u_max``."""
     return min(max(u_eff, -u_max), u_max)
 
 
@@ -287,7 +290,7 @@ def spool_first_order_deriv(u_eff, u_cmd, tau, u_max):
     ``+-u_max`` is zeroed (a hard stop of the spool), so the state stays within the limits up to
     one integration step.
     """
-    uc = min(max(u_cmd, -u_max), u_max)
+    uc = spool_opening(u_cmd, u_max)
     return _stop_rate(u_eff, (uc - u_eff) / tau, u_max)
 
 
@@ -304,7 +307,7 @@ def spool_second_order_deriv(u_eff, du_eff, u_cmd, omega, zeta, u_max):
     outward position rate is zeroed; the velocity state then decays through the damping term
     (a spool resting on its stop), so an underdamped spool cannot overshoot the limit.
     """
-    uc = min(max(u_cmd, -u_max), u_max)
+    uc = spool_opening(u_cmd, u_max)
     acc = omega * omega * (uc - u_eff) - 2.0 * zeta * omega * du_eff
     return _stop_rate(u_eff, du_eff, u_max), acc
 

@@ -313,6 +313,23 @@ def test_the_default_stroke_fault_is_the_end_stop_of_the_cylinder():
     assert default_limits(paper_setup("BC"))["stroke"] == 1.0
 
 
+def test_two_chamber_target_leaves_out_the_chamber_states_it_never_receives():
+    """The bench's reply carries x1, x2, x3 only: the target's rows hold the initial p1, p2
+    (4 MPa) and spool (0 V) of its own copy of the state, which its Result must not report as
+    the plant's (before, p1 and p2 stayed at 4 MPa while the simulated chambers moved by 0.9
+    MPa). x1 and x3 = p1 - p2 still come from the bench and equal simulate's."""
+    from ehss.studies.experiment import bench_signal_chain, experiment_setup
+
+    sc = experiment_setup("BC", duration=0.05, bench=bench_signal_chain(delay=0.0))
+    sim = ehss.simulate(sc)
+    res = _target(sc).run()
+    assert {"p1", "p2", "spool"} <= set(sim.names)
+    assert not {"p1", "p2", "spool", "V_cav1", "V_cav2"} & set(res.names)
+    assert not {"p1", "p2", "spool"} & set(res.units)
+    for name in ("x1", "x3", "y_measured", "u"):
+        np.testing.assert_array_equal(res[name], sim[name], err_msg=name)
+
+
 def test_the_fused_tick_equals_its_halves_with_the_law_between():
     """By default a tick is one compiled call (the scenario's law compiled into
     ehss.realtime.tick.rt_tick); a law given as a Python callable runs between the same two

@@ -294,9 +294,20 @@ def read_chunks(log_folder: Path) -> np.ndarray:
 def rows_to_result(rows: np.ndarray, scenario_config: dict, status="ok", message="",
                    stats=None) -> Result:
     """The Result of a target's log rows: the simulator's signals, names and units
-    (:func:`ehss.simulation.simulator.log_to_signals`) and the target's columns."""
+    (:func:`ehss.simulation.simulator.log_to_signals`) and the target's columns.
+
+    The plant's own states beyond (5) (:func:`ehss.simulation.logtable.plant_signals`: the
+    chamber pressures ``p1``, ``p2``, the cavity volumes, the spool opening) are left out: the
+    bench's reply carries only x1, x2, x3 (a real bench not even those), so the target's rows
+    hold their initial values there, not the plant's; ``SimulatedBench.plant_signals`` and
+    ``ehss.simulate`` have them."""
+    from ehss.simulation.logtable import plant_signals
+
     scenario = Scenario.from_dict(scenario_config)
     sig, units = log_to_signals(rows[:, :L.NL], scenario)
+    for name, _unit, _row in plant_signals(scenario.plant):
+        sig.pop(name, None)
+        units.pop(name, None)
     for i, (name, unit) in enumerate(EXTRA_COLUMNS):
         sig[name] = np.ascontiguousarray(rows[:, L.NL + i])
         units[name] = unit

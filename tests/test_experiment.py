@@ -57,6 +57,7 @@ def test_study_writes_everything(tmp_path):
               "samples", "valve", "uncertainties"):
         assert k in a, k
     assert a["samples"] == 501 and a["valve"] is True
+    assert "sensitivity" not in js  # sensitivity=False (the CLI's --sensitivity none)
     assert set(a["uncertainties"]) == set(BENCH_UNCERTAINTIES)
     html = (tmp_path / "report.html").read_text()
     assert "SIMULATED" in html and "<svg" in html and "<img" not in html
@@ -85,6 +86,19 @@ def test_study_writes_everything(tmp_path):
                   "Command saturation and chatter", "Numerical scatter"):
         assert title in md and title in html
     assert "RMSE [m]" in md and "CI high [m]" in md  # Tables 2-3 layout: the column labels
+    # the report shows the per-seed values, not only their summary (issue 15, "Must hold")
+    from ehss.reports.tables import fmt
+
+    assert "Per-seed values" in md and "Per-seed values" in html
+    per_seed = md.split("## Per-seed values")[1].split("\n## ")[0]
+    for name in CONTROLLERS:
+        ps = js[name]["per_seed"]
+        for i in (0, 15):
+            row = (f"| {name} | {i} | {ps['status'][i]} | {fmt(ps['pe'][i], 'pe')} | "
+                   f"{fmt(ps['rmse'][i], 'rmse')} |")
+            assert row in per_seed, row
+            assert per_seed.split(row)[1].split("\n")[0].endswith(
+                f"| {fmt(ps['saturation_share'][i])} | {fmt(ps['reversals_per_s'][i])} |")
 
 
 def test_median_ci_is_the_order_statistic_interval():
@@ -146,3 +160,45 @@ def test_cli_reproduce_experiment_writes_the_study(tmp_path, capsys):
         assert data[name]["metrics"]["pe_true_x1"] > 0
     assert "sensor" in data["assumptions"]["metrics_on"]
     assert (out / "table4.csv").exists() and (out / "table5.csv").exists()
+    # the sensitivity section runs by default (every variant, half the seeds) and is reported
+    from ehss.studies.experiment import SENSITIVITY_VARIANTS
+
+    assert list(data["sensitivity"]["variants"]) == list(SENSITIVITY_VARIANTS)
+    assert data["sensitivity"]["seeds"] == list(range(8))
+    assert "## Sensitivity to the unstated choices" in (out / "report.md").read_text()
+
+
+def test_sensitivity_variants_change_what_they_name():
+    """Each variant of the sensitivity section changes only its own choice: the feed of the
+    ESMO-based laws (Remark 6) leaves the BC and the OCNCS bit for bit alone, the fluid moves
+    every row; the ranking verdict is the paper's order on the medians."""
+    from ehss.studies.experiment import (
+        PAPER_RANKING,
+        SENSITIVITY_VARIANTS,
+        _ranking_holds,
+        _sensitivity_text,
+        sensitivity_study,
+    )
+
+    assert _ranking_holds({"ESMO-OCNCS": 1.0, "ESMO-RABC": 2.0, "OCNCS": 3.0, "BC": 4.0})
+    assert not _ranking_holds({"ESMO-OCNCS": 2.0, "ESMO-RABC": 1.0, "OCNCS": 3.0, "BC": 4.0})
+    assert _ranking_holds({"ESMO-OCNCS": 1.0, "ESMO-RABC": 2.0, "OCNCS": None, "BC": 4.0}) is None
+    names = ["default", "esmo_feed=observer", "fluid=constant"]
+    s = sensitivity_study(seeds=range(2), duration=0.8, window=(0.5, None), variants=names)
+    v = s["variants"]
+    assert list(v) == names and s["seeds"] == [0, 1]
+    pe = {n: {c: v[n]["controllers"][c]["pe_median"] for c in CONTROLLERS} for n in names}
+    for c in ("BC", "OCNCS"):
+        assert pe["esmo_feed=observer"][c] == pe["default"][c]
+    for c in ("ESMO-RABC", "ESMO-OCNCS"):
+        assert pe["esmo_feed=observer"][c] != pe["default"][c]
+    for c in CONTROLLERS:
+        assert pe["fluid=constant"][c] != pe["default"][c]
+    for n in names:
+        assert v[n]["what"] == SENSITIVITY_VARIANTS[n][0]
+        assert v[n]["ranking"] == sorted(CONTROLLERS, key=pe[n].get)
+        assert v[n]["ranking_holds_on_medians"] == (v[n]["ranking"] == list(PAPER_RANKING))
+        assert 0.0 <= v[n]["ranking_share_of_seeds"] <= 1.0
+    text = _sensitivity_text(s)
+    held = [n for n in names if v[n]["ranking_holds_on_medians"]]
+    assert ("No variant restores" in text) == (not held)

@@ -441,6 +441,24 @@ def _summary_table(rows: dict, keys, labels) -> tuple[list[str], list[list[str]]
     return header, cells
 
 
+#: The per-seed columns of the report beyond Tables 4-5.
+PER_SEED_EXTRA = ("saturation_share", "reversals_per_s")
+
+
+def _per_seed_table(rows: dict) -> tuple[list[str], list[list[str]]]:
+    """Rows controller x seed: the status and every metric of Tables 4-5, the saturation
+    share and the sign reversals of u per second of that run."""
+    keys = TABLE4_KEYS + TABLE5_KEYS + PER_SEED_EXTRA
+    header = ["controller", "seed", "status"] + [KEY_LABELS.get(k, EXTRA_LABELS.get(k, k))
+                                                 for k in keys]
+    cells = []
+    for name, r in rows.items():
+        ps = r["per_seed"]
+        for i, sd in enumerate(r["seeds"]):
+            cells.append([name, str(sd), ps["status"][i]] + [fmt(ps[k][i], k) for k in keys])
+    return header, cells
+
+
 def _table(rows: dict, keys) -> tuple[list[str], list[list[str]]]:
     """Table 4 or 5 laid out like Tables 2-3 of the simulation report: one row per controller,
     one column per metric, each cell 'ours / paper (ours / paper)' with ours the median over
@@ -672,6 +690,10 @@ def _sections(rows, data, sens, duration, window, seeds) -> list:
                 "distribution-free confidence interval of the median (order statistics), the "
                 "paper's value and the share of seeds below it.",
                 _summary_table(rows, TABLE4_KEYS + TABLE5_KEYS, KEY_LABELS)))
+    sec.append(("Per-seed values",
+                "Every run the summaries above are taken over (results.json: per_seed): each "
+                "metric of Tables 4-5, the saturation share of u and its sign reversals per "
+                "second, per controller and noise seed.", _per_seed_table(rows)))
     sec.append(("Command saturation and chatter",
                 "Over the window: the share of control samples with |u| >= 0.999 u_max, and "
                 "the sign reversals of u per second (median and range over the seeds).",

@@ -322,6 +322,52 @@ def test_oil_mass_balance_over_a_cycle_with_cavitation():
     assert abs(moved).max() > 1e-5  # (a cycle that moves oil)
 
 
+def test_cavity_rates_conserve_oil_and_are_continuous_in_the_cavity_volume():
+    """Every branch of the floor moves the oil it is given: (V - vc) dp/beta - dvc = net; and
+    the rates are continuous in vc at vc = 0, where every chamber without a cavity sits (a
+    jump there gave a finite-difference Jacobian entries of 5.7e18 Pa/(s m^3))."""
+    beta, V, pf = HP.beta_e, V0, AIR.floor_gauge
+    band = rp.CAVITY_BAND_FRACTION * V0
+    for p in (pf, pf + 10.0, 4e6):
+        for vc in (0.0, 1e-14, 0.3 * band, band, 1e-6):
+            for net in (-2e-5, 3e-5):
+                dp, dvc = rp.cavity_rates(p, vc, net, beta, V, pf, band)
+                assert (V - vc) * dp / beta - dvc == pytest.approx(net, rel=1e-12)
+                if p > pf and vc < band:  # above the floor the pressure moves
+                    assert dp != 0.0
+    for net in (-2e-5, 3e-5):  # continuous at vc = 0 (above the floor)
+        a = np.array(rp.cavity_rates(4e6, 0.0, net, beta, V, pf, band))
+        b = np.array(rp.cavity_rates(4e6, 1e-15, net, beta, V, pf, band))
+        assert np.abs(a - b).max() <= 1e-5 * abs(a).max()
+    # at the floor a chamber that loses oil holds its pressure and grows the cavity; a cavity
+    # wider than the band holds it while it refills
+    assert rp.cavity_rates(pf, 0.0, -2e-5, beta, V, pf, band) == (0.0, 2e-5)
+    assert rp.cavity_rates(pf, 2 * band, 3e-5, beta, V, pf, band) == (0.0, -3e-5)
+
+
+def test_stiff_integrator_runs_the_two_chamber_plant_with_its_cavitation_floor():
+    """method='radau' on the two-chamber plant with a second-order spool (cavitation floor on,
+    the default) equals fixed-step RK4 at 1 us. Before the floor was continuous in the cavity
+    volume this run stopped at t = 1.5 ms (the step fell below its floor), and without a spool
+    it took 1416 steps against 201 with the floor off."""
+    from ehss import simulate
+    from ehss.signals import Sine
+
+    def run(method, dt):
+        return simulate(Scenario(
+            controller=BC.paper_experiment(feed="true"),
+            plant=Plant(model="two_chamber", input="valve",
+                        spool=SpoolDynamics(order=2, bandwidth_hz=1000.0)),
+            reference=Sine(0.01, 1.0),
+            sim=SimSettings(duration=0.05, dt=dt, method=method, rtol=1e-9)))
+
+    ra, rk = run("radau", 1e-5), run("rk4", 1e-6)
+    assert ra.status == "ok" and ra["V_cav1"].max() == 0.0
+    assert np.abs(ra["x1"] - rk["x1"]).max() < 1e-9 * np.abs(rk["x1"]).max()
+    assert np.abs(ra["p1"] - rk["p1"]).max() < 1e-6 * HP.p_s
+    assert ra.stats["accepted_steps"] < 2000
+
+
 # ----------------------------------------------------------------------------- model (5)
 def test_model_5_recovered_for_small_motions_at_mid_stroke():
     """The same voltage through the two-chamber plant (constant beta, no external leakage)

@@ -25,6 +25,7 @@ from ehss._jit import inline_law, law
 from ehss.plant import PLANT_I, PLANT_P, PLANT_TWO_CHAMBER
 from ehss.plant.model import DESIGN_P, PLANT_X, accel, pressure_rate
 from ehss.plant.realistic import (
+    CAVITY_BAND_FRACTION,
     PLANT_EXTRA_X,
     bulk_modulus,
     cavity_rates,
@@ -99,10 +100,11 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
             b2 = bulk_modulus(p2, P[PA.beta], P[PA.air], P[PA.patm], P[PA.pvap])
         d2 = sv[SV_DELTA2]  # a lumped pressure-rate disturbance, split over the chambers
         if I[IA.cavitation] == 1:
-            dp1, dX[XE.vc1] = cavity_rates(p1, X[XE.vc1], n1 + 0.5 * d2 * V1 / b1, b1 / V1,
-                                           P[PA.pvap])
-            dp2, dX[XE.vc2] = cavity_rates(p2, X[XE.vc2], n2 - 0.5 * d2 * V2 / b2, b2 / V2,
-                                           P[PA.pvap])
+            band = CAVITY_BAND_FRACTION * P[PA.v0]
+            dp1, dX[XE.vc1] = cavity_rates(p1, X[XE.vc1], n1 + 0.5 * d2 * V1 / b1, b1, V1,
+                                           P[PA.pvap], band)
+            dp2, dX[XE.vc2] = cavity_rates(p2, X[XE.vc2], n2 - 0.5 * d2 * V2 / b2, b2, V2,
+                                           P[PA.pvap], band)
             dX[XE.p1] = dp1
             dX[XE.p2] = dp2
         else:

@@ -57,6 +57,7 @@ __all__ = [
     "PLANT_EXTRA_X",
     "P_ATM",
     "V_MIN_FRACTION",
+    "CAVITY_BAND_FRACTION",
     "EndStops",
     "Fluid",
     "Friction",
@@ -81,6 +82,11 @@ _SQRT2 = math.sqrt(2.0)
 #: A chamber volume never falls below ``V_MIN_FRACTION * V0`` in :func:`two_chamber_deriv`
 #: (the rod would have to pass the cylinder head; end stops keep it away).
 V_MIN_FRACTION = 1e-3
+
+#: The cavity volume over which a collapsing vapour cavity hands over to pressure build-up in
+#: :func:`cavity_rates`, as a fraction of V0 [-] (1.9e-9 m^3 with Table 1: about 40 times the
+#: forward-difference increment a stiff integrator takes on a cavity volume of 0).
+CAVITY_BAND_FRACTION = 1e-5
 
 #: The states this module's models add to the joint state X (after the plant's x1, x2, x3).
 PLANT_EXTRA_X = declare("X", "plant.extra", "plant", (
@@ -245,22 +251,43 @@ def bulk_modulus(p, beta_l, alpha, p_atm, p_floor):
 
 
 @njit(cache=True)
-def cavity_rates(p, vc, net, gain, p_floor):
+def cavity_rates(p, vc, net, beta, V, p_floor, v_band):
     """Pressure rate [Pa/s] and cavity-volume rate [m^3/s] of a chamber with a cavitation floor.
 
-    ``net`` is the chamber's net inflow (:func:`chamber_net_flows`), ``gain = beta(p)/V``,
-    ``vc`` [m^3] the vapour cavity in the chamber, ``p_floor`` the vapour pressure (gauge).
-    While the chamber holds a cavity (``vc > 0``), or sits at the vapour pressure and loses
-    oil (``p <= p_floor``, ``net < 0``), its pressure stays at the vapour pressure and the
-    imbalance fills or empties the cavity (``d vc/dt = -net``); once the cavity has collapsed
-    the pressure builds again by ``gain * net``. This keeps every chamber at or above its
-    vapour pressure (up to one integration step's overshoot) and conserves the oil: the cavity
-    that a rebound opens has to be refilled before the pressure rises (a lumped vapour-cavity
-    model, as in column-separation models of water hammer).
+    ``net`` is the chamber's net inflow (:func:`chamber_net_flows`), ``beta`` its bulk modulus
+    (:func:`bulk_modulus`), ``V`` its volume [m^3], ``vc`` [m^3] the vapour cavity in it,
+    ``p_floor`` the vapour pressure (gauge), ``v_band`` [m^3] the cavity volume over which a
+    collapsing cavity hands over to pressure build-up (:data:`CAVITY_BAND_FRACTION` of V0).
+
+    * At or below the vapour pressure and losing oil (``p <= p_floor``, ``net < 0``), the
+      pressure is held and the imbalance opens the cavity: ``(0, -net)``.
+    * Without a cavity (``vc <= 0``) the pressure builds: ``(beta/V net, 0)``.
+    * With one, above the vapour pressure and losing oil, the oil that fills ``V - vc``
+      expands first and the cavity keeps its volume: ``(beta/(V - vc) net, 0)`` (a cavity
+      grows only at the vapour pressure).
+    * With one, gaining oil, the share ``w = min(vc/v_band, 1)`` of the inflow fills the
+      cavity and the rest compresses the oil: ``((1 - w) beta/(V - vc) net, -w net)``; a
+      cavity wider than ``v_band`` holds the pressure, as at the floor.
+
+    This keeps every chamber at or above its vapour pressure (up to one integration step's
+    overshoot), conserves the oil exactly (``(V - vc) dp/beta + dV/dt - dvc/dt`` is the port
+    flow in each case), and the cavity that a rebound opens has to be refilled before the
+    pressure rises (a lumped vapour-cavity model, as in column-separation models of water
+    hammer). The rates are continuous in ``vc`` (and in ``net``): a hard switch at ``vc = 0``
+    (pressure held for any cavity, however small) made them jump by ``beta/V net`` there, and
+    since a chamber without a cavity sits exactly on ``vc = 0``, a finite-difference Jacobian
+    (``method='radau'``) saw entries of 1e18 and the stiff integrator's step collapsed; a
+    cavity that grew above the vapour pressure would let a Newton iterate's stray
+    ``vc > 0`` open a cavity at supply pressure. The one switch left is the floor itself.
     """
-    if vc > 0.0 or (p <= p_floor and net < 0.0):
+    if p <= p_floor and net < 0.0:
         return 0.0, -net
-    return gain * net, 0.0
+    if vc <= 0.0:
+        return beta / V * net, 0.0
+    if net <= 0.0:
+        return beta / (V - vc) * net, 0.0
+    w = vc / v_band if vc < v_band else 1.0
+    return (1.0 - w) * beta / (V - vc) * net, -w * net
 
 
 # ----------------------------------------------------------------------------- spool

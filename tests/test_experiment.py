@@ -175,6 +175,7 @@ def test_sensitivity_variants_change_what_they_name():
     from ehss.studies.experiment import (
         PAPER_RANKING,
         SENSITIVITY_VARIANTS,
+        _pairs_holding,
         _ranking_holds,
         _sensitivity_text,
         sensitivity_study,
@@ -199,6 +200,14 @@ def test_sensitivity_variants_change_what_they_name():
         assert v[n]["ranking"] == sorted(CONTROLLERS, key=pe[n].get)
         assert v[n]["ranking_holds_on_medians"] == (v[n]["ranking"] == list(PAPER_RANKING))
         assert 0.0 <= v[n]["ranking_share_of_seeds"] <= 1.0
+        pairs = v[n]["paper_pairs_on_medians"]
+        assert len(pairs) == 6 and pairs["OCNCS < BC"] == (pe[n]["OCNCS"] < pe[n]["BC"])
+        assert all(pairs.values()) == v[n]["ranking_holds_on_medians"]
+    assert _pairs_holding({"ESMO-OCNCS": 1.0, "ESMO-RABC": 2.0, "OCNCS": 5.0, "BC": 4.0}) == {
+        "ESMO-OCNCS < ESMO-RABC": True, "ESMO-OCNCS < OCNCS": True, "ESMO-OCNCS < BC": True,
+        "ESMO-RABC < OCNCS": True, "ESMO-RABC < BC": True, "OCNCS < BC": False}
     text = _sensitivity_text(s)
     held = [n for n in names if v[n]["ranking_holds_on_medians"]]
     assert ("No variant restores" in text) == (not held)
+    never = [q for q in pairs if not any(v[n]["paper_pairs_on_medians"][q] for n in names)]
+    assert f"these in none: {', '.join(never) or 'none'}." in text

@@ -341,6 +341,18 @@ def _ranking_holds(pe: dict) -> bool | None:
     return all(pe[a] < pe[b] for a, b in zip(PAPER_RANKING, PAPER_RANKING[1:], strict=False))
 
 
+def _pairs_holding(pe: dict) -> dict:
+    """Each pair 'A < B' of the paper's PE ranking (A ranked better) -> whether ``pe`` has it
+    (None where a PE is missing); pairs of controllers not in ``pe`` are left out."""
+    out = {}
+    for i, a in enumerate(PAPER_RANKING):
+        for b in PAPER_RANKING[i + 1:]:
+            if a in pe and b in pe:
+                out[f"{a} < {b}"] = (None if pe[a] is None or pe[b] is None
+                                     else bool(pe[a] < pe[b]))
+    return out
+
+
 #: The unstated choices the sensitivity section varies, one at a time against the default:
 #: name -> (what it is, experiment_setup keywords).
 SENSITIVITY_VARIANTS = {
@@ -413,6 +425,7 @@ def sensitivity_study(*, controllers=CONTROLLERS, seeds=range(8), duration: floa
                                          if all(h is not None for h in holds) else None)
         row["ranking"] = (sorted(controllers, key=lambda n: med[n])
                           if all(med[n] is not None for n in controllers) else None)
+        row["paper_pairs_on_medians"] = _pairs_holding(med)
         out["variants"][v] = row
     out["wall_s"] = time.perf_counter() - t0
     return out
@@ -724,13 +737,15 @@ def _sections(rows, data, sens, duration, window, seeds) -> list:
     if sens is not None:
         names = list(rows)
         header = ["variant", "what"] + [f"{nm} PE median" for nm in names] + [
-            "paper ranking on medians", "share of seeds with it"]
+            "paper ranking on medians", "share of seeds with it", "paper's pairs held"]
         trows = []
         for v, row in sens["variants"].items():
+            pairs = row.get("paper_pairs_on_medians", {})
             trows.append([v, row["what"]] + [fmt(row["controllers"][nm]["pe_median"])
                                              for nm in names]
                          + [fmt(row["ranking_holds_on_medians"]),
-                            fmt(row["ranking_share_of_seeds"])])
+                            fmt(row["ranking_share_of_seeds"]),
+                            f"{sum(bool(h) for h in pairs.values())}/{len(pairs)}"])
         sec.append(("Sensitivity to the unstated choices",
                     f"Each row changes one choice against the default; {len(sens['seeds'])} "
                     f"seeds each, {sens['duration_s']:g} s runs, {sens['wall_s']:.1f} s in all. "
@@ -747,6 +762,13 @@ def _sensitivity_text(sens: dict) -> str:
     not_held = [v for v, r in sens["variants"].items() if r["ranking_holds_on_medians"] is False]
     txt = (f"It holds on the medians for: {', '.join(held) or 'none'}; "
            f"not for: {', '.join(not_held) or 'none'}. ")
+    rows = list(sens["variants"].values())
+    pairs = list(rows[0].get("paper_pairs_on_medians", {})) if rows else []
+    never = [q for q in pairs if not any(r["paper_pairs_on_medians"].get(q) for r in rows)]
+    always = [q for q in pairs if all(r["paper_pairs_on_medians"].get(q) for r in rows)]
+    if pairs:
+        txt += (f"Of the ranking's pairs (on the medians), these hold in every variant: "
+                f"{', '.join(always) or 'none'}; these in none: {', '.join(never) or 'none'}. ")
     if not held:
         txt += ("No variant restores the paper's ranking, so the default cannot be chosen by "
                 "agreement with the paper; it keeps the choices closest to the paper's text: "

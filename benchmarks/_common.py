@@ -98,14 +98,15 @@ def table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def start_bench(config, root) -> tuple[subprocess.Popen, int]:
+def start_bench(config, root, extra=()) -> tuple[subprocess.Popen, int]:
     """``ehss bench serve CONFIG`` in a second process (this tree's sources, a free loopback
-    port, 300 s idle timeout); returns the process and the port it answers on."""
+    port, 300 s idle timeout, then the options ``extra``); returns the process and the port
+    it answers on."""
     from pathlib import Path
 
     env = dict(os.environ, PYTHONPATH=str(Path(root) / "src") + os.pathsep
                + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-m", "ehss", "bench", "serve", str(config),
-                             "--port", "0", "--idle-timeout", "300"],
+                             "--port", "0", "--idle-timeout", "300", *extra],
                             stdout=subprocess.PIPE, text=True, env=env)
     return proc, int(proc.stdout.readline().rsplit(":", 1)[1])

@@ -2,6 +2,7 @@
 round trip to the simulated bench.
 
     python benchmarks/bench_rt.py [--seconds 60] [--config examples/bench_rt.toml]
+        [--cpu 0 --priority 50 --bench-cpu 1 --bench-spin] [--udp-only]
 
 Two runs of the scenario's controller (``examples/bench_rt.toml``: the BC on the two-chamber
 bench with noisy transmitters), paced at T_s = 1 ms with the safety layer counting but not
@@ -33,7 +34,8 @@ from _common import machine, start_bench
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(backend_name: str, seconds: float, config: Path) -> dict:
+def _run(backend_name: str, seconds: float, config: Path, bench_extra=(), cpu=None,
+         priority=None) -> dict:
     from ehss.cli.config import load_scenario
     from ehss.realtime.bench import BenchCore
     from ehss.realtime.links import MockBackend, UdpBackend
@@ -43,10 +45,10 @@ def _run(backend_name: str, seconds: float, config: Path) -> dict:
     st = RtSettings.from_table({"backend": backend_name}, sc)
     st = dataclasses.replace(st, limits=dataclasses.replace(
         st.limits, overrun_limit=1e12, link_error_limit=1e12, max_missed=2**62,
-        on_barrier="record"))
+        on_barrier="record"), cpu=cpu, priority=priority)
     proc = None
     if backend_name == "udp":
-        proc, port = start_bench(config, ROOT)
+        proc, port = start_bench(config, ROOT, bench_extra)
         backend = UdpBackend(port=port)
     else:
         backend = MockBackend(BenchCore(sc))
@@ -72,11 +74,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--config", type=Path, default=ROOT / "examples" / "bench_rt.toml")
+    ap.add_argument("--cpu", type=int, default=None, help="the target's CPU (rt.cpu)")
+    ap.add_argument("--priority", type=int, default=None,
+                    help="SCHED_FIFO priority of the target (rt.priority), when permitted")
+    ap.add_argument("--bench-cpu", type=int, default=None,
+                    help="the bench process's CPU (bench serve --cpu)")
+    ap.add_argument("--bench-spin", action="store_true",
+                    help="the bench polls without sleeping (bench serve --spin)")
+    ap.add_argument("--udp-only", action="store_true", help="skip the mock backend")
     args = ap.parse_args()
     print(machine())
+    extra = (["--spin"] if args.bench_spin else []) + (
+        ["--cpu", str(args.bench_cpu)] if args.bench_cpu is not None else [])
+    print(f"target cpu {args.cpu}, priority {args.priority}; bench {' '.join(extra) or '-'}")
     rows = {}
-    for name in ("udp", "mock"):
-        rows[name] = _run(name, args.seconds, args.config)
+    for name in ("udp",) if args.udp_only else ("udp", "mock"):
+        rows[name] = _run(name, args.seconds, args.config, extra, args.cpu, args.priority)
 
     def us(v):
         return f"{v * 1e6:9.1f}"
@@ -93,6 +106,7 @@ def main() -> None:
               f"{s['periods_skipped']:6d} | {s['missed']:6d} | {us(s['rtt_p50_s'])} | "
               f"{us(s['rtt_p99_s'])}")
     u = rows["udp"]
+    print(f"udp target scheduling: {u.get('realtime') or 'default'}")
     print(f"udp: compute p99 {u['compute_p99_s'] * 1e6:.1f} us (work {u['work_p99_s'] * 1e6:.1f}"
           f" us, io {u['io_p99_s'] * 1e6:.1f} us), lateness p99 "
           f"{u['lateness_p99_s'] * 1e6:.1f} us, overruns {u['overruns']} in {u['ticks']} ticks")

@@ -67,6 +67,26 @@ def test_unpaced_run_equals_simulate_sample_for_sample(bench, tmp_path, capsys):
     ehss.outputs.verify_output(out)
 
 
+def test_a_spinning_pinned_bench_answers_the_same(tmp_path, capsys):
+    """``bench serve --spin --cpu 0`` (polling, not sleeping, on a core of its own) serves the
+    same plant: the unpaced run still equals simulate sample for sample."""
+    proc, port = _bench("--spin", "--cpu", "0")
+    try:
+        out = tmp_path / "rt"
+        rc = main(["rt", "run", str(CONFIG), "--backend", "udp", "--port", str(port),
+                   "--unpaced", "--duration", "0.2", "--out", str(out), "-q"])
+        assert rc == 0, capsys.readouterr().err
+    finally:
+        proc.kill()
+        err = proc.communicate()[1]
+    assert "bench affinity: pinned to CPU 0" in err
+    sim = ehss.simulate(_scenario(0.2))
+    res = load_result(out / "result.npz")
+    assert len(res) == len(sim) == 201 and res.stats["target"]["missed_replies"] == 0
+    for name in ("t", "y", "y_measured", "p_L_measured", "u", "x2", "x3"):
+        np.testing.assert_array_equal(res[name], sim[name], err_msg=name)
+
+
 def test_paced_run_scores_within_five_percent(bench):
     """The issue's 10 s hardware-in-the-loop run: rt against bench serve, two processes,
     paced at 1 kHz (10 s of wall time, the longest test here)."""

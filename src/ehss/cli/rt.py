@@ -122,6 +122,11 @@ def register(sub) -> None:
                    help="UDP port (default: [rt] port, else 47010; 0: any free port)")
     s.add_argument("--idle-timeout", type=_seconds, default=None, metavar="S",
                    help="exit after S seconds without a request (default: never)")
+    s.add_argument("--spin", action="store_true",
+                   help="poll the socket without sleeping (keeps a core busy; the target's "
+                        "send then wakes no process: use with --cpu on a core of its own)")
+    s.add_argument("--cpu", type=int, default=None, metavar="N",
+                   help="run the bench on CPU N (affinity; refused CPUs are reported)")
     s.add_argument("--inject", action="append", default=[], metavar="KIND@TICK[:CH]",
                    help="inject a fault: wire_break, nan or stall from tick TICK (channel CH "
                         "0 displacement, 1 p1, 2 p2); repeatable")
@@ -291,7 +296,13 @@ def cmd_bench_serve(args) -> int:
     table = load_toml(args.config).get("rt") or {}
     port = args.port if args.port is not None else int(table.get("port", DEFAULT_PORT))
     core = BenchCore(cfg.scenario, injections)
-    server = BenchServer(core, args.host, port, idle_timeout=args.idle_timeout)
+    server = BenchServer(core, args.host, port, idle_timeout=args.idle_timeout,
+                         spin=args.spin)
+    if args.cpu is not None:
+        from ehss.realtime.runtime import request_realtime
+
+        for what, said in request_realtime(None, args.cpu).items():
+            print(f"bench {what}: {said}", file=sys.stderr)
     print(f"bench listening on {args.host}:{server.port}", flush=True)
     try:
         server.serve()

@@ -176,11 +176,17 @@ class BenchCore:
 
 class BenchServer:
     """Serve a :class:`BenchCore` over UDP on ``host:port`` (``port=0``: any free port, see
-    :attr:`port`) until :meth:`stop` or ``idle_timeout`` seconds without a request."""
+    :attr:`port`) until :meth:`stop` or ``idle_timeout`` seconds without a request.
+
+    ``spin=True`` polls the socket without blocking instead of sleeping in ``recv``: the bench
+    then keeps a core busy, as a hardware-in-the-loop simulator on a core of its own does, and
+    the target's ``send`` no longer has to wake a sleeping process (on the 2-core VM that wake-up
+    was most of the send's time and of its tail; ``benchmarks/README.md``)."""
 
     def __init__(self, core: BenchCore, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 idle_timeout: float | None = None):
+                 idle_timeout: float | None = None, spin: bool = False):
         self.core = core
+        self.spin = spin
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
         self.port = self.sock.getsockname()[1]
@@ -192,13 +198,23 @@ class BenchServer:
         rx = bytearray(pr.MAX_DATAGRAM)
         core = self.core
         sock = self.sock
-        sock.settimeout(0.05)
+        spin = self.spin
+        if spin:
+            sock.setblocking(False)
+        else:
+            sock.settimeout(0.05)
         last = time.monotonic()
+        idle = 0
         try:
             while not self._stop.is_set():
                 try:
                     n, addr = sock.recvfrom_into(rx)
-                except TimeoutError:
+                except (TimeoutError, BlockingIOError):
+                    if spin:  # check the clock and the stop request only now and then
+                        idle += 1
+                        if idle < 4096:
+                            continue
+                        idle = 0
                     if self.idle_timeout is not None and time.monotonic() - last > \
                             self.idle_timeout:
                         return

@@ -79,6 +79,17 @@ class _IdentityCopy:
         return x
 
 
+def _inliner_hash(worker) -> str | None:
+    """sha256[:16] of ``worker.inline_function`` + ``inline_ir`` sources (None: no source)."""
+    import inspect
+
+    try:
+        src = inspect.getsource(worker.inline_function) + inspect.getsource(worker.inline_ir)
+    except (OSError, TypeError):
+        return None
+    return hashlib.sha256(src.encode()).hexdigest()[:16]
+
+
 def _fast_inlining() -> bool:
     """Make numba's IR inliner skip its redundant deep copies (module docstring); returns
     whether it did. Numba compiles under one global lock, so the swapped ``copy`` name is
@@ -86,19 +97,13 @@ def _fast_inlining() -> bool:
     if os.environ.get("EHSS_FAST_INLINE", "1") == "0":
         return False
     import copy
-    import inspect
 
     from numba.core import inline_closurecall as ic
 
     worker = ic.InlineWorker
     if getattr(worker.inline_function, "_ehss", False):
         return True
-    try:
-        src = inspect.getsource(worker.inline_function) + inspect.getsource(worker.inline_ir)
-    except (OSError, TypeError):
-        return False
-    if hashlib.sha256(src.encode()).hexdigest()[:16] not in _AUDITED_INLINER \
-            or getattr(ic, "copy", None) is not copy:
+    if _inliner_hash(worker) not in _AUDITED_INLINER or getattr(ic, "copy", None) is not copy:
         return False
 
     def inline_function(self, caller_ir, block, i, function, arg_typs=None):

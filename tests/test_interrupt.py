@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import ehss
@@ -69,6 +70,65 @@ def test_cli_stops_within_half_a_second_and_writes_the_partial_result(tmp_path, 
     assert r.status == "interrupted" and 0.5 < r.t[-1] < 300.0
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["status"] == "interrupted" and doc["kb_held_whole_run"] is False
+    assert (out / ".ehss-incomplete.json").exists() and not (out / "manifest.json").exists()
     # the loop stopped within 0.5 s; writing the outputs and exiting take the rest
     assert r.stats["wall_time_s"] < 1.0 + 0.5 + 1.0, r.stats["wall_time_s"]
     assert stopped < 10.0
+
+
+COMPARE = ('[sim]\nduration = 0.01\ndt = 1e-5\n'
+           + "".join(f'[[controllers]]\nlabel = "{c}"\ncontroller = {{ type = "{c}" }}\n'
+                     for c in ("BC", "OCNCS", "PID")))
+
+
+def test_an_interrupted_compare_leaves_an_incomplete_folder_that_resume_completes(
+        tmp_path, capsys, monkeypatch):
+    """Ctrl-C in the second of three runs: before, the CLI wrote a manifest over the two runs
+    it had, so the folder verified as complete and --resume answered 'nothing to resume'.
+    Now the journal stays (incomplete), and --resume keeps the finished run, runs the
+    interrupted and the skipped ones, and equals an uninterrupted run."""
+    import ehss.simulation as sim_pkg
+    from ehss.cli.main import main
+    from ehss.errors import EhssError
+    from ehss.outputs import JOURNAL, MANIFEST, verify_output
+    from ehss.simulation.result import Result
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(COMPARE)
+    real = sim_pkg.simulate
+    calls = []
+
+    def interrupted_second(sc, **kw):  # what Ctrl-C during the second run gives
+        calls.append(sc)
+        r = real(sc, **kw)
+        if len(calls) != 2:
+            return r
+        part = r.window(r.t[0], r.t[len(r) // 2])
+        part = Result(signals=part.signals, units=part.units, config=part.config,
+                      seed=part.seed, version=part.version, status="interrupted",
+                      message="interrupted", stats=part.stats)
+        raise RunInterrupted("interrupted", time=float(part.t[-1]), result=part)
+
+    monkeypatch.setattr(sim_pkg, "simulate", interrupted_second)
+    out = tmp_path / "o"
+    argv = ["compare", str(cfg), "--out", str(out), "-q", "--no-figures"]
+    assert main(argv) == 130
+    assert "incomplete" in capsys.readouterr().err and len(calls) == 2
+    assert (out / JOURNAL).exists() and not (out / MANIFEST).exists()
+    assert load_result(out / "runs" / "OCNCS.npz").status == "interrupted"
+    with pytest.raises(EhssError, match="incomplete"):
+        verify_output(out)
+    monkeypatch.setattr(sim_pkg, "simulate", real)
+    assert main([*argv[:-2], "--no-figures", "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("kept from the unfinished run") == 1 and "BC: kept" in err, err
+    verify_output(out)
+    ref = tmp_path / "ref"
+    assert main(["compare", str(cfg), "--out", str(ref), "-q", "--no-figures"]) == 0
+    for name in ("table2.csv", "table3.csv"):
+        assert (out / name).read_bytes() == (ref / name).read_bytes(), name
+    for label in ("BC", "OCNCS", "PID"):
+        a, b = (load_result(d / "runs" / f"{label}.npz") for d in (out, ref))
+        assert a.status == b.status == "ok"
+        for k in b.signals:
+            np.testing.assert_array_equal(a[k], b[k])

@@ -580,13 +580,26 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return EXIT_OK
     runs = _run_all({label: sc}, say, txn, out, args.format)
     files = _write_outputs(runs, args.window or cfg.window, out, not args.no_figures, say)
-    txn.commit()
+    _finish(txn, out)
     print(f"wrote {len(files)} files into {out}")
     err = runs[label][2]
     if err is not None:
         _error(f"{label} did not finish: {err}")
         return _interrupted_code() or EXIT_RUN_FAILED
     return EXIT_OK
+
+
+def _finish(txn, out: Path) -> None:
+    """Commit the folder (its manifest), unless the last _run_all was interrupted: then its
+    outputs stay as written (the partial result, metrics.json) but the journal is kept, so the
+    folder is visibly incomplete (``verify_output`` refuses it) and ``--resume`` runs the
+    interrupted run and the skipped ones (a manifest would claim the whole run is there)."""
+    if not getattr(_run_all, "interrupted", 0):
+        txn.commit()
+        return
+    txn.close()
+    _warn(f"interrupted: {out} is incomplete (no manifest); --resume continues the run, "
+          "--overwrite replaces it")
 
 
 def _interrupted_code() -> int:
@@ -608,7 +621,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         return EXIT_OK
     runs = _run_all(cfg.scenarios, say, txn, out, args.format)
     files = _write_outputs(runs, args.window or cfg.window, out, not args.no_figures, say)
-    txn.commit()
+    _finish(txn, out)
     print(f"wrote {len(files)} files into {out}")
     failed = [label for label, (_, _, err, _, _) in runs.items() if err is not None]
     for label in failed:

@@ -267,3 +267,23 @@ def test_batch_files_are_checked_on_load(tmp_path):
     (out / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(EhssError, match="not a file in the batch folder"):
         load_metrics(out)
+
+
+def test_a_results_batch_manifest_must_name_files_inside_its_folder(tmp_path):
+    """load_batch (and a resume) refuse a manifest whose chunk names leave the folder, as
+    load_metrics and verify_output do: a file outside is never read as part of the batch."""
+    out = tmp_path / "b"
+    scenarios = [paper_setup(n, sim=SimSettings(duration=0.002, dt=1e-5)) for n in ("BC", "OCNCS")]
+    simulate_batch(scenarios, out=out, chunk_size=1)
+    assert len(load_batch(out)) == 2
+    good = json.loads((out / "manifest.json").read_text())
+    outside = tmp_path / "results-00000.npz"  # a whole chunk file, beside the folder
+    outside.write_bytes((out / "results-00000.npz").read_bytes())
+    for name in ("../results-00000.npz", str(outside), "sub/results-00000.npz", "..", ""):
+        m = json.loads(json.dumps(good))
+        m["files"][0]["name"] = name
+        (out / "manifest.json").write_text(json.dumps(m))
+        with pytest.raises(EhssError, match="not a file in the batch folder"):
+            load_batch(out)
+        with pytest.raises(EhssError, match="not a file in the batch folder"):
+            simulate_batch(scenarios, out=out, chunk_size=1, resume=True)

@@ -96,6 +96,12 @@ CASES = [
     ("reproduce --experiment refuses --dt", lambda d: ["reproduce", "--experiment", "--dt",
                                                        "1e-5", "--out", str(d / "o")], 2,
      "does not apply"),
+    ("reproduce --experiment refuses --method", lambda d: ["reproduce", "--experiment",
+                                                           "--method", "radau", "--out",
+                                                           str(d / "o")], 2, "--method does not"),
+    ("reproduce --experiment refuses --rtol", lambda d: ["reproduce", "--experiment", "--rtol",
+                                                         "1e-6", "--out", str(d / "o")], 2,
+     "--rtol does not"),
     ("reproduce --overwrite with --resume", lambda d: ["reproduce", "--overwrite", "--resume",
                                                        "--out", str(d / "o")], 2, "exclude"),
 ]

@@ -232,6 +232,8 @@ EXPERIMENT_REFUSES = {
     "initial": "the bench starts at rest on the reference",
     "log_rate": "the bench logs every 1 ms control sample",
     "format": "the experiment writes results.json and tables, not result files",
+    "method": "the bench is a sampled-data loop, whose plant runs by RK4 between samples",
+    "rtol": "the bench is a sampled-data loop, whose plant runs by RK4 between samples",
     "no_converged": "the converged rows are those of the continuous-time simulation study; "
                     "the bench is a sampled-data loop",
 }

@@ -183,6 +183,8 @@ def test_result_saved_before_scoring_and_failing_metrics_are_null(tmp_path, monk
                                                                    capsys):
     """A metric that cannot be computed no longer loses the run: the result is on disk first,
     the metrics are null, a warning says why."""
+    import ehss.studies.reproduce  # noqa: F401 - imported here, they would keep the broken
+    import ehss.studies.sensitivity.study  # noqa: F401 - score after the test (order-dependent)
     from ehss.cli.main import main
     from ehss.studies import runs
 
@@ -207,9 +209,30 @@ def test_a_run_too_short_to_score_does_not_claim_the_bound_held(tmp_path, capsys
     out = tmp_path / "o"
     rc = main(["simulate", str(EXAMPLE), "--out", str(out), "--duration", "2e-6", "--window",
                "0,2e-6", "--no-figures"])
-    printed = capsys.readouterr().out
+    cap = capsys.readouterr()
     assert rc == 0
+    assert "would hold 2 logged sample(s)" in cap.err and "will be blank" in cap.err
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["kb_held_whole_run"] is None
-    line = next(ln for ln in printed.splitlines() if ln.startswith("|z1| < k_b whole run"))
+    line = next(ln for ln in cap.out.splitlines() if ln.startswith("|z1| < k_b whole run"))
     assert "yes" not in line
+
+
+def test_a_window_outside_the_run_or_between_samples_is_refused(tmp_path, capsys):
+    """A metric window that holds fewer than 2 logged samples (before the run's start, or
+    between two samples) used to exit 0 with blank metrics and no word why: now refused up
+    front (exit 2, nothing written, the count and the log interval said)."""
+    from ehss.cli.main import main
+
+    base = ["simulate", str(EXAMPLE), "--no-figures", "-q", "--duration", "0.01"]  # 1 kHz log
+    for window, held in (("--window=-1,-0.5", 0), ("--window=0.0031,0.0039", 0),
+                         ("--window=0.0095,0.02", 1)):  # t = 0.01 (the end) only
+        out = tmp_path / "o"
+        assert main([*base, "--out", str(out), window]) == 2, window
+        err = capsys.readouterr().err
+        assert f"would hold {held} logged sample(s) (one every 0.001 s" in err, err
+        assert len(err.strip().splitlines()) == 1 and not out.exists()
+    out = tmp_path / "ok"
+    assert main([*base, "--out", str(out), "--window=0.0075,0.0095"]) == 0  # 8, 9 ms
+    assert json.loads((out / "metrics.json").read_text())["kb_held_whole_run"] is None
+    assert "would hold 2 logged sample(s)" in capsys.readouterr().err

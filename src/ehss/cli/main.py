@@ -355,10 +355,11 @@ def _already_complete(txn, out: Path) -> bool:
     return txn.complete
 
 
-def _precheck(scenarios: dict) -> None:
+def _precheck(scenarios: dict, window=None) -> None:
     """What can be refused before anything runs (exit 2, nothing written): a barrier law
     starting at |z1(0)| >= k_b, a log larger than the limit, a run estimated to take longer
-    than the limit (the output folder is checked by :func:`_open`)."""
+    than the limit, a metric window (``window``, else the whole run) that would hold fewer than
+    the 3 logged samples scoring needs (the output folder is checked by :func:`_open`)."""
     from ehss.simulation.simulator import (
         check_initial_constraint,
         check_log_size,
@@ -372,6 +373,32 @@ def _precheck(scenarios: dict) -> None:
             check_run_time(sc)
         except ParameterError as exc:
             raise ParameterError(f"{label}: {exc}", field=exc.field, value=exc.value) from None
+        _check_scored_samples(label, sc, window)
+
+
+def _check_scored_samples(label: str, sc, window) -> None:
+    """Refuse (exit 2) a run whose metric window, as :func:`_fit_window` makes it, holds fewer
+    than 2 of the planned log rows (t0 + i every dt, and the last step): a window outside the
+    run or between two samples, which exited 0 with every metric blank and no word why; warn
+    before running when it holds 2 (metrics need 3: they will be blank, "|z1| < k_b" unknown).
+    Counted half a step generously at both edges, so a window is never refused for less than
+    it holds."""
+    sim = sc.sim
+    w0, w1 = _fit_window(window, sc)
+    every, n, dt = sim.log_every, sim.steps, sim.dt
+    lo = max(0, math.ceil((w0 - sim.t0 - 0.5 * dt) / (every * dt)))
+    hi = min(n // every, math.floor((w1 - sim.t0 + 0.5 * dt) / (every * dt)))
+    count = max(0, hi - lo + 1)
+    t_end = sim.t0 + n * dt
+    if n % every and w0 - 0.5 * dt <= t_end <= w1 + 0.5 * dt:
+        count += 1  # the last step is always logged
+    what = (f"{label}: the metric window [{w0:g}, {w1:g}] s would hold {count} logged "
+            f"sample(s) (one every {every * dt:g} s from {sim.t0:g} s to {t_end:g} s)")
+    if count < 2:
+        raise ConfigError(f"{what}; scoring needs at least 2 (3 for the metrics): widen the "
+                          "window, lengthen the run or raise log_rate", path="metrics.window")
+    if count < 3:
+        _warn(f"{what}: too few for the metrics (3 needed), which will be blank")
 
 
 class _Terminated(KeyboardInterrupt):
@@ -576,7 +603,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sc = cfg.scenario
     label = sc.name or args.config.stem
     out = args.out or Path("out") / args.config.stem
-    _precheck({label: sc})
+    _precheck({label: sc}, args.window or cfg.window)
     txn = _open(args, out, {"scenario": sc.to_dict(), "format": args.format})
     if _already_complete(txn, out):
         return EXIT_OK
@@ -616,7 +643,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     cfg = load_compare(args.config, _overrides(args))
     say = _Progress(args.quiet)
     out = args.out or Path("out") / args.config.stem
-    _precheck(cfg.scenarios)
+    _precheck(cfg.scenarios, args.window or cfg.window)
     txn = _open(args, out, {"scenarios": {k: v.to_dict() for k, v in cfg.scenarios.items()},
                             "format": args.format})
     if _already_complete(txn, out):

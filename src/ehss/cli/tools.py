@@ -210,7 +210,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     else:
         kind, cfg = "simulate", load_scenario(args.config)
         scenarios = {cfg.scenario.name or args.config.stem: cfg.scenario}
-    _precheck(scenarios)
+    _precheck(scenarios, cfg.window)
     runs = {}
     for label, sc in scenarios.items():
         runs[label] = {

@@ -46,6 +46,31 @@ def test_api_interrupt_keeps_the_partial_result():
     assert r.stats["steps"] == round(r.t[-1] / 1e-6)
 
 
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+def test_a_sparse_log_does_not_delay_the_stop(mode):
+    """log_rate = 0.01 Hz: the only logged samples of a 30 s run are t = 0 and its end. The
+    loop looked for a stop request only at logged samples, so Ctrl-C went unseen until the run
+    finished (status 'ok'); now it also looks every STOP_POLL + 1 steps and logs the step it
+    stops at."""
+    import threading
+
+    from ehss.simulation.kernel import STOP_POLL
+
+    extra = {"Ts": 1e-4} if mode == "sampled" else {}
+    sim = ehss.SimSettings(duration=30.0, dt=1e-6, log_rate=0.01, mode=mode, **extra)
+    sc = ehss.paper_setup("OCNCS", sim=sim)
+    ehss.simulate(ehss.paper_setup("OCNCS", sim=ehss.SimSettings(
+        duration=1e-3, dt=1e-6, mode=mode, **extra)))  # compiled before the clock starts
+    timer = threading.Timer(0.2, lambda: signal.raise_signal(signal.SIGINT))
+    timer.start()
+    with pytest.raises(RunInterrupted) as info:
+        ehss.simulate(sc)
+    r = info.value.result
+    assert r.status == "interrupted" and len(r) == 2 and r.t[0] == 0.0 and 0.0 < r.t[-1] < 30.0
+    assert r.stats["steps"] == round(r.t[-1] / 1e-6)
+    assert r.stats["steps"] % (STOP_POLL + 1) == 0  # stopped at a poll, not a logged sample
+
+
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_cli_stops_within_half_a_second_and_writes_the_partial_result(tmp_path, sig, code):
     cfg = tmp_path / "long.toml"

@@ -14,7 +14,7 @@ file, a missing [sim] or [controller], a barrier law starting at |z1(0)| >= k_b,
 memory limit, a run estimated to take longer than the run-time limit, an --out that is not a
 writable folder or holds another run, an option that does not apply); 130 interrupted by
 Ctrl-C, 143 by
-SIGTERM (the run in progress stops within a logged sample, its partial result is written with
+SIGTERM (the run in progress stops within a few ms of work, its partial result is written with
 status 'interrupted', the remaining runs are skipped; ``--resume`` continues the run later).
 The table is tested for every command (``tests/test_exit_codes.py``).
 """

@@ -37,7 +37,8 @@ to the next step.
 
 Status codes (stats[S_STATUS]): ST_OK, ST_NONFINITE (NaN/Inf), ST_LIMIT (a state beyond its
 physical limit), ST_BARRIER (|z_1| >= k_b for a barrier law in 'raise' mode), ST_INTERRUPTED
-(a stop request in the workspace's control row, honoured at the next logged sample).
+(a stop request in the workspace's control row, honoured at the next logged sample or within
+STOP_POLL + 1 steps, whichever comes first, with a log row at the step it stops).
 """
 
 from __future__ import annotations
@@ -534,8 +535,11 @@ def init_command_filters(t0, X, S, P, I, W):
 #: start-up (:func:`init_command_filters`) and the real-time loop.
 WS = codes("workspace", ("sv0", "svh", "sv1", "tmp", "mem", "k1", "k2", "k3", "k4", "xt", "aux",
                          "svc", "inj", "io", "dxs", "ctl"))
-# ctl: W[WS.ctl, 0] != 0 asks a running loop to stop at its next logged sample (an interrupt:
-# ehss.simulation.simulator sets it from the main thread); the loop never clears this row.
+#: The loop also looks for a stop request every STOP_POLL + 1 steps (a few ms of work), so a
+#: sparse log (log_rate = 0.1 Hz: one sample per 1e7 steps at dt = 1 us) does not delay it.
+STOP_POLL = 4095
+# ctl: W[WS.ctl, 0] != 0 asks a running loop to stop at its next logged sample or poll (an
+# interrupt: ehss.simulation.simulator sets it from the main thread); the loop never clears it.
 NW = len(WS)
 WCOLS = max(L.NX, L.NSV, L.NM, L.NA, L.NO, L.NIO)  # the workspace's width
 
@@ -633,6 +637,8 @@ def run_template(t0, X, S, P, I, log, stats, W):
     stop = False  # a stop request seen (checked at each logged sample)
     while True:
         t = t0 + k * dt
+        if (k & STOP_POLL) == 0 and W[WS.ctl, 0] != 0.0:
+            next_log = k  # a stop request between two logged samples: log this step, stop
         if SAMPLED_MODE == 1:
             if j == m:
                 j = 0

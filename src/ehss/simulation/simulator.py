@@ -191,8 +191,8 @@ def check_run_time(scenario: Scenario, max_run_seconds: float | None = None) -> 
 def _run_interruptible(kernels, t0, X, S, P, I, log, stats) -> int:
     """Run the compiled loop in a worker thread (it releases the GIL) while this thread waits,
     so that Ctrl-C reaches Python: the first KeyboardInterrupt sets the workspace's stop
-    request, which the loop honours at its next logged sample, and the partial run comes back
-    with status ST_INTERRUPTED. Returns the signal number of the interrupt (0: none)."""
+    request, which the loop honours within kernel.STOP_POLL + 1 steps, and the partial run
+    comes back with status ST_INTERRUPTED. Returns the signal number of the interrupt (0: none)."""
     import threading
 
     from ehss.simulation.kernel import WS
@@ -242,7 +242,7 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
         :data:`MAX_RUN_SECONDS`; :func:`check_run_time`).
     RunInterrupted
         On Ctrl-C during the run (a KeyboardInterrupt carrying the partial ``result``, status
-        ``'interrupted'``); the loop stops at its next logged sample.
+        ``'interrupted'``); the loop stops within a few ms of work.
     DivergenceError, ConstraintViolationError
         When the run stops early (NaN/Inf, a state beyond its limit, or |z_1| >= k_b for a
         barrier law with ``on_violation='raise'``). The exception carries ``time``, ``state`` and

@@ -124,8 +124,9 @@ def figure_comparison(results: Mapping[str, Any], window: Sequence[float] | None
     if window is not None:
         ax.axvspan(window[0], window[1], color=_WINDOW_COLOR, alpha=0.08, linewidth=0,
                    label="metric window")
-    lo = min(float(np.percentile(np.abs(r["z1"][r.t > 0.2 * r.t[-1]]) * 1e3, 50))
-             for r in results.values() if len(r) > 10) if results else 1e-6
+    tails = [float(np.percentile(np.abs(r["z1"][r.t > 0.2 * r.t[-1]]) * 1e3, 50))
+             for r in results.values() if len(r) > 10]
+    lo = min(tails) if tails else 1e-6  # (runs of 10 samples or fewer: no tail to look at)
     ax.set_ylim(bottom=max(lo / 30, 1e-8))
     ax.set_xlabel("time t [s]")
     ax.set_ylabel(r"$|z_1|$ [mm] (log scale)")

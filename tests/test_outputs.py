@@ -102,3 +102,27 @@ def test_kill_9_leaves_a_visibly_incomplete_folder(tmp_path):
     r = subprocess.run([*short, "--overwrite"], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     verify_output(out)
+
+
+def test_compare_overwrite_leaves_nothing_of_the_other_run(tmp_path, capsys):
+    """The issue's defect: a compare (or reproduce) into a folder of another run left its
+    runs/*.npz, tables and figures beside the new ones. Refused without --overwrite; with it,
+    the folder holds exactly the new run (labels and figures of the old one gone)."""
+    def cfg(labels):
+        path = tmp_path / f"{'-'.join(labels)}.toml"
+        path.write_text('[sim]\nduration = 0.002\ndt = 1e-5\n' + "".join(
+            f'[[controllers]]\nlabel = "{lb}"\ncontroller = {{ type = "OCNCS" }}\n'
+            for lb in labels))
+        return str(path)
+
+    out = tmp_path / "o"
+    assert main(["compare", cfg(["a", "b"]), "--out", str(out), "-q"]) == 0  # with figures
+    old = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert {"runs/a.npz", "runs/b.npz", "tracking_a.png"} <= old
+    new = ["compare", cfg(["c"]), "--out", str(out), "-q", "--no-figures"]
+    assert main(new) == 2 and "holds a previous run" in capsys.readouterr().err
+    assert {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()} == old
+    assert main([*new, "--overwrite"]) == 0
+    doc = verify_output(out)
+    on_disk = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert on_disk == set(doc["files"]) | {MANIFEST} == {MANIFEST, "result.npz", "metrics.json"}

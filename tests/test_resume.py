@@ -143,6 +143,34 @@ def test_a_killed_folder_with_results_can_be_overwritten(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ kill -9, then resume
+def test_simulate_killed_then_resumed_equals_an_uninterrupted_run(tmp_path):
+    """``simulate --out`` killed mid-run (test_outputs kills one and overwrites it): the
+    folder is incomplete, --resume runs it again (a single run has nothing finished to
+    keep) and the result equals an uninterrupted run's row for row."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[sim]\nduration = 4.0\ndt = 1e-6\nlog_rate = 1000\n'
+                   '[controller]\ntype = "OCNCS"\n')  # 4e6 steps, about 0.5 s
+    args = ["simulate", str(cfg), "--no-figures"]
+    out = tmp_path / "killed"
+    _kill_after([*CLI, *args, "--out", str(out)], "simulating")
+    assert (out / JOURNAL).exists() and not (out / MANIFEST).exists()
+    with pytest.raises(EhssError, match="incomplete"):
+        verify_output(out)
+    r = _run([*CLI, *args, "--out", str(out), "--resume", "-q"])
+    assert "resuming the unfinished run" in r.stderr, r.stderr
+    verify_output(out)
+    ref = tmp_path / "ref"
+    assert main([*args, "--out", str(ref), "-q"]) == 0
+    from ehss.simulation.result import load_result
+
+    a, b = (load_result(d / "result.npz") for d in (out, ref))
+    assert a.status == b.status == "ok" and len(a) == len(b) == 4001
+    for k in b.signals:
+        np.testing.assert_array_equal(a[k], b[k])
+    assert (_without_walls(json.loads((out / "metrics.json").read_text()))
+            == _without_walls(json.loads((ref / "metrics.json").read_text())))
+
+
 def test_compare_killed_then_resumed_equals_an_uninterrupted_run(tmp_path):
     cfg = ROOT / "examples" / "paper_comparison.toml"
     args = ["compare", str(cfg), "--duration", "2", "--no-figures", "--format", "parquet"]

@@ -4,6 +4,7 @@ output folder are refused with one line and exit 2 before anything runs or is wr
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -63,6 +64,26 @@ def test_out_must_be_a_writable_folder(tmp_path, capsys):
     path.write_text(GOOD)
     rc = main(["simulate", str(path), "--out", str(tmp_path / "afile"), "-q", "--no-figures"])
     assert rc == 2 and "not a folder" in capsys.readouterr().err
+
+
+def test_a_read_only_out_is_refused_before_simulating(tmp_path, capsys, monkeypatch):
+    """The issue's defect: a read-only --out was found only after the whole simulation
+    (and exited 1, 'results written', with nothing written)."""
+    import ehss.simulation
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    if os.access(ro, os.W_OK):  # root: permissions do not stop it, a kernel folder does
+        ro = Path("/proc/ehss-read-only-out")
+    ran = []
+    monkeypatch.setattr(ehss.simulation, "simulate", lambda *a, **k: ran.append(a))
+    path = tmp_path / "c.toml"
+    path.write_text(GOOD.replace("0.001", "0.01"))
+    rc = main(["simulate", str(path), "--out", str(ro / "sub"), "-q", "--no-figures"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "cannot write there" in err and len(err.strip().splitlines()) == 1, err
+    assert not ran
 
 
 @pytest.mark.parametrize("label", [".", "..", ".hidden", "x" * 65])

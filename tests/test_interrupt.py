@@ -85,6 +85,7 @@ def test_cli_stops_within_half_a_second_and_writes_the_partial_result(tmp_path, 
     for line in p.stderr:  # the progress lines: wait until it is simulating
         if "simulating" in line:
             break
+    t_line = time.perf_counter()  # the loop starts after this line is written
     time.sleep(1.0)
     t_sig = time.perf_counter()
     p.send_signal(sig)
@@ -96,8 +97,10 @@ def test_cli_stops_within_half_a_second_and_writes_the_partial_result(tmp_path, 
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["status"] == "interrupted" and doc["kb_held_whole_run"] is False
     assert (out / ".ehss-incomplete.json").exists() and not (out / "manifest.json").exists()
-    # the loop stopped within 0.5 s; writing the outputs and exiting take the rest
-    assert r.stats["wall_time_s"] < 1.0 + 0.5 + 1.0, r.stats["wall_time_s"]
+    # the loop stopped within 0.5 s of the signal (its wall time counts from its start, after
+    # the line was written); writing the outputs and exiting take the rest
+    assert r.stats["wall_time_s"] < (t_sig - t_line) + 0.5, (r.stats["wall_time_s"],
+                                                              t_sig - t_line)
     assert stopped < 10.0
 
 

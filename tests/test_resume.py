@@ -315,3 +315,8 @@ def test_a_results_batch_manifest_must_name_files_inside_its_folder(tmp_path):
             load_batch(out)
         with pytest.raises(EhssError, match="not a file in the batch folder"):
             simulate_batch(scenarios, out=out, chunk_size=1, resume=True)
+    (out / "manifest.json").write_text(json.dumps(good))
+    (out / "results-00000.npz").unlink()
+    (out / "results-00000.npz").symlink_to(outside)  # the same bytes, outside the folder
+    with pytest.raises(EhssError, match="links outside the batch folder"):
+        load_batch(out)[0]

@@ -885,6 +885,9 @@ def _check_entry(path: Path, entry: dict) -> Path:
     p = path / entry["name"]
     if not p.is_file():
         raise EhssError(f"{str(path)!r}: chunk file {entry['name']} is missing")
+    if p.resolve().parent != path.resolve():  # a link out of the folder
+        raise EhssError(f"{str(path)!r}: chunk file {entry['name']} links outside the batch "
+                        "folder")
     if "sha256" in entry and (p.stat().st_size != entry["bytes"]
                               or _sha256(p) != entry["sha256"]):
         raise EhssError(f"{str(path)!r}: chunk file {entry['name']} changed since the batch "

@@ -143,6 +143,34 @@ def test_a_killed_folder_with_results_can_be_overwritten(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ kill -9, then resume
+def test_simulate_killed_then_resumed_equals_an_uninterrupted_run(tmp_path):
+    """``simulate --out`` killed mid-run (test_outputs kills one and overwrites it): the
+    folder is incomplete, --resume runs it again (a single run has nothing finished to
+    keep) and the result equals an uninterrupted run's row for row."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[sim]\nduration = 4.0\ndt = 1e-6\nlog_rate = 1000\n'
+                   '[controller]\ntype = "OCNCS"\n')  # 4e6 steps, about 0.5 s
+    args = ["simulate", str(cfg), "--no-figures"]
+    out = tmp_path / "killed"
+    _kill_after([*CLI, *args, "--out", str(out)], "simulating")
+    assert (out / JOURNAL).exists() and not (out / MANIFEST).exists()
+    with pytest.raises(EhssError, match="incomplete"):
+        verify_output(out)
+    r = _run([*CLI, *args, "--out", str(out), "--resume", "-q"])
+    assert "resuming the unfinished run" in r.stderr, r.stderr
+    verify_output(out)
+    ref = tmp_path / "ref"
+    assert main([*args, "--out", str(ref), "-q"]) == 0
+    from ehss.simulation.result import load_result
+
+    a, b = (load_result(d / "result.npz") for d in (out, ref))
+    assert a.status == b.status == "ok" and len(a) == len(b) == 4001
+    for k in b.signals:
+        np.testing.assert_array_equal(a[k], b[k])
+    assert (_without_walls(json.loads((out / "metrics.json").read_text()))
+            == _without_walls(json.loads((ref / "metrics.json").read_text())))
+
+
 def test_compare_killed_then_resumed_equals_an_uninterrupted_run(tmp_path):
     cfg = ROOT / "examples" / "paper_comparison.toml"
     args = ["compare", str(cfg), "--duration", "2", "--no-figures", "--format", "parquet"]
@@ -267,3 +295,28 @@ def test_batch_files_are_checked_on_load(tmp_path):
     (out / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(EhssError, match="not a file in the batch folder"):
         load_metrics(out)
+
+
+def test_a_results_batch_manifest_must_name_files_inside_its_folder(tmp_path):
+    """load_batch (and a resume) refuse a manifest whose chunk names leave the folder, as
+    load_metrics and verify_output do: a file outside is never read as part of the batch."""
+    out = tmp_path / "b"
+    scenarios = [paper_setup(n, sim=SimSettings(duration=0.002, dt=1e-5)) for n in ("BC", "OCNCS")]
+    simulate_batch(scenarios, out=out, chunk_size=1)
+    assert len(load_batch(out)) == 2
+    good = json.loads((out / "manifest.json").read_text())
+    outside = tmp_path / "results-00000.npz"  # a whole chunk file, beside the folder
+    outside.write_bytes((out / "results-00000.npz").read_bytes())
+    for name in ("../results-00000.npz", str(outside), "sub/results-00000.npz", "..", ""):
+        m = json.loads(json.dumps(good))
+        m["files"][0]["name"] = name
+        (out / "manifest.json").write_text(json.dumps(m))
+        with pytest.raises(EhssError, match="not a file in the batch folder"):
+            load_batch(out)
+        with pytest.raises(EhssError, match="not a file in the batch folder"):
+            simulate_batch(scenarios, out=out, chunk_size=1, resume=True)
+    (out / "manifest.json").write_text(json.dumps(good))
+    (out / "results-00000.npz").unlink()
+    (out / "results-00000.npz").symlink_to(outside)  # the same bytes, outside the folder
+    with pytest.raises(EhssError, match="links outside the batch folder"):
+        load_batch(out)[0]

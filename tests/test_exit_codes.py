@@ -102,6 +102,12 @@ CASES = [
     ("reproduce --experiment refuses --rtol", lambda d: ["reproduce", "--experiment", "--rtol",
                                                          "1e-6", "--out", str(d / "o")], 2,
      "--rtol does not"),
+    ("reproduce --experiment refuses --sensitivity full",
+     lambda d: ["reproduce", "--experiment", "--sensitivity", "full", "--out", str(d / "o")], 2,
+     "--sensitivity full does not apply"),
+    ("reproduce refuses --seeds without --experiment",
+     lambda d: ["reproduce", "--seeds", "4", "--out", str(d / "o")], 2,
+     "--seeds applies with --experiment only"),
     ("reproduce --overwrite with --resume", lambda d: ["reproduce", "--overwrite", "--resume",
                                                        "--out", str(d / "o")], 2, "exclude"),
 ]

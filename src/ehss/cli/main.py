@@ -166,7 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--sensitivity", nargs="?", const="full", default="quick",
                    choices=("none", "quick", "full"),
                    help="sensitivity study to run and report: none, quick (default) or full "
-                        "(adds dt = 1e-7 and a 10 kHz log); the bare flag means full")
+                        "(adds dt = 1e-7 and a 10 kHz log; not with --experiment, whose "
+                        "section has one level); the bare flag means full")
     r.add_argument("--experiment", action="store_true",
                    help="the experimental study instead (Tables 4-5 analogue on a simulated "
                         "bench: two-chamber plant, sensors, 1 ms sampled control)")
@@ -263,6 +264,10 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     for dest in sorted(_given(args) & set(EXPERIMENT_REFUSES)):
         raise ConfigError(f"--{dest.replace('_', '-')} does not apply with --experiment: "
                           f"{EXPERIMENT_REFUSES[dest]}", path=dest)
+    if args.sensitivity == "full":
+        raise ConfigError("--sensitivity full does not apply with --experiment: the bench "
+                          "study has one sensitivity section (quick, the default, or none)",
+                          path="sensitivity")
     say = _Progress(args.quiet)
     out = args.out if args.out != Path("results/paper") else Path("results/experiment")
     window = args.window if args.window is not None else (0.5, None)
@@ -297,6 +302,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     if args.experiment:
         return cmd_experiment(args)
+    if "seeds" in _given(args):
+        raise ConfigError("--seeds applies with --experiment only: the simulation study has "
+                          "no measurement noise (its disturbances are the paper's signals)",
+                          path="seeds")
 
     settings = ReproduceSettings(
         controllers=args.controllers, duration=args.duration, dt=args.dt, window=args.window,

@@ -89,18 +89,22 @@ def paired_comparison(df, a: str, b: str) -> dict:
     return out
 
 
+def _metric_by_draw(spec, df, label: str, metric: str) -> np.ndarray | None:
+    """``metric`` of controller ``label`` in draw order, what SALib's estimators take (None
+    unless every draw of the design was scored)."""
+    y = df[df["controller"] == label].sort_values("draw")[metric].to_numpy(float)
+    return y if y.size == spec.draws() and np.all(np.isfinite(y)) else None
+
+
 def sobol_indices(spec, df, label: str, metric: str = "pe") -> dict | None:
     """S1 and ST (with 95 % half-widths) of ``metric`` per parameter for controller
     ``label`` of a ``kind = "sobol"`` study (SALib's Saltelli/Jansen estimators); None when
     the study is of another kind or a run was not scored."""
-    if spec.kind != "sobol":
+    y = _metric_by_draw(spec, df, label, metric) if spec.kind == "sobol" else None
+    if y is None:
         return None
     from SALib.analyze import sobol
 
-    g = df[df["controller"] == label].sort_values("draw")
-    y = g[metric].to_numpy(float)
-    if y.size != spec.draws() or not np.all(np.isfinite(y)):
-        return None
     res = sobol.analyze(spec.salib_problem(), y, calc_second_order=False, seed=spec.seed)
     return {p.name: {"S1": float(res["S1"][i]), "S1_conf": float(res["S1_conf"][i]),
                      "ST": float(res["ST"][i]), "ST_conf": float(res["ST_conf"][i])}
@@ -113,14 +117,11 @@ def morris_indices(spec, df, label: str, metric: str = "pe") -> dict | None:
     mean absolute elementary effect, with its 95 % bootstrap half-width), mu and sigma, in the
     metric's unit per unit of the level coordinate (:mod:`ehss.study.spec`); None when the
     study is of another kind or a run was not scored."""
-    if spec.kind != "morris":
+    y = _metric_by_draw(spec, df, label, metric) if spec.kind == "morris" else None
+    if y is None:
         return None
     from SALib.analyze import morris
 
-    g = df[df["controller"] == label].sort_values("draw")
-    y = g[metric].to_numpy(float)
-    if y.size != spec.draws() or not np.all(np.isfinite(y)):
-        return None
     res = morris.analyze(spec.salib_problem(), spec.morris_grid(), y,
                          num_levels=spec.morris_levels, seed=spec.seed)
     return {p.name: {"mu_star": float(res["mu_star"][i]),

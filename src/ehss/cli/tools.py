@@ -25,11 +25,13 @@ from pathlib import Path
 
 __all__ = ["SuggestingParser", "register"]
 
-#: Rough compile time of the kernels a command needs on a quiet 2-core machine, read off the
-#: compile timeline of a cold ``ehss reproduce`` in benchmarks/README.md (the continuous loop
-#: about 20 s, which simulate and compare of continuous scenarios need; the sampled loop with
-#: the sensor chain about 15 s; all of the study about 45 s): what the first-run notice says.
-_COMPILE_S = {"reproduce": 45, "experiment": 15, "simulate": 20, "compare": 20}
+#: Rough compile time of the kernels a command needs on a quiet 2-core machine, from
+#: benchmarks/README.md ("Compile time: numba's inliner without its redundant copies": the
+#: continuous loop about 12 s, which simulate and compare of continuous scenarios need; the
+#: sampled loop with the sensor chain about 19 s in a fresh process; the whole study about
+#: 20 s more cold than warm, its two processes compiling side by side): what the first-run
+#: notice says.
+_COMPILE_S = {"reproduce": 20, "experiment": 20, "simulate": 12, "compare": 12}
 
 
 class SuggestingParser(argparse.ArgumentParser):

@@ -10,7 +10,7 @@ wall time), best of ``--repeat`` interleaved runs:
 * ``simulate_batch(metrics_only=True)`` end to end (packing, kernel, metrics) with its default
   (``lanes=None``: these scenarios share one structure, so they run in SIMD lane groups), on all
   threads and on 1 thread, and with ``lanes=False`` (each scenario through the single-run
-  kernel in a ``prange``);
+  kernel, one per thread);
 * the kernel part alone (the same stacked arrays, the parallel driver only), both ways;
 * a loop of ``ehss.simulate`` calls (what one would do without the batch runner);
 * the hand-written scalar OCNCS kernel of ``handloop.py`` in a ``prange`` (the scalar floor).

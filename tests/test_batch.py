@@ -36,8 +36,8 @@ from ehss.errors import ParameterError
 from ehss.simulation.batch import (
     METRIC_COLUMNS,
     BatchResults,
+    _Chunk,
     _padded_zeros,
-    _schedule,
     load_batch,
     load_metrics,
     simulate_batch,
@@ -296,14 +296,29 @@ def test_empty_batch():
     assert tuple(table) == METRIC_COLUMNS and all(len(v) == 0 for v in table.values())
 
 
-def test_longest_first_schedule_balances_and_covers_everything():
-    cost = np.array([9.0, 1.0, 1.0, 1.0, 5.0, 4.0, 3.0, 1.0, 1.0])
-    order, starts = _schedule(cost, 2)
-    assert sorted(order.tolist()) == list(range(cost.size))
-    loads = [cost[order[starts[w]:starts[w + 1]]].sum() for w in range(2)]
-    assert sorted(loads) == [13.0, 13.0]
-    order, starts = _schedule(cost[:1], 4)  # never more bins than items
-    assert starts.tolist() == [0, 1] and order.tolist() == [0]
+def test_single_runs_take_the_single_run_loop_itself_longest_first(scenarios, singles):
+    # the scenarios outside lane groups run through the very compiled loop ehss.simulate
+    # calls (no driver of their own to compile, no new specialisation of the loop), one
+    # per thread, longest first, each reported as it finishes
+    from ehss.simulation import kernel as K
+
+    before = {n: set(getattr(K, n).signatures)
+              for n in ("simulate_continuous", "simulate_sampled")}
+    chunk = _Chunk(scenarios, 0)
+    seen: list[int] = []
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)  # one thread: they finish in the order they start
+    try:
+        chunk.run(False, seen.extend)
+    finally:
+        numba.set_num_threads(previous)
+    assert sorted(seen) == list(range(len(scenarios)))
+    assert {n: set(getattr(K, n).signatures) for n in before} == before
+    for k, single in enumerate(singles):
+        _same_run(chunk.result(k), single)
+    for mode in ("continuous", "sampled"):  # each mode's loop in turn, longest first
+        steps = [scenarios[k].sim.steps for k in seen if scenarios[k].sim.mode == mode]
+        assert steps == sorted(steps, reverse=True)
 
 
 def test_per_thread_rows_start_on_their_own_cache_line():

@@ -10,7 +10,11 @@ both made of the very laws :func:`~ehss.simulation.simulate` runs:
   kernel's ``closed_loop_rhs`` on all of them in SIMD registers, the groups on a pool of
   threads;
 * the rest (sampled-data runs, structures with few scenarios) run once per scenario through
-  :func:`~ehss.simulation.kernel.simulate_into` in a numba ``prange`` over worker threads.
+  the single-run loop of :func:`~ehss.simulation.kernel.simulate_into` itself (the compiled
+  function :func:`ehss.simulate` calls, which releases the GIL) on a pool of threads. A
+  compiled ``prange`` driver around that loop would compute the same and cost a compilation
+  of its own per family and mode (about 2.5 s each, cold) for nothing: a scenario runs for
+  milliseconds at least, a call from Python costs microseconds.
 
 Each scenario's log becomes a :class:`~ehss.simulation.result.Result` (or only its metrics,
 :func:`ehss.compute_metrics`). There is no second copy of any law: a batch result equals the
@@ -48,19 +52,19 @@ Each frame is indexed by the scenario number (``index``) and carries its columns
 long frame: ``pandas.concat({k: r.to_pandas() for k, r in enumerate(results)},
 names=['index'])``. The default return types stay plain dicts and lists.
 
-Load balancing: lane groups go to the thread pool longest first; the single-run scenarios of a
-chunk are dealt to the threads longest-first by their step count (an LPT schedule), so
+Load balancing: lane groups and the single-run scenarios of a chunk go to the thread pool
+longest first (by their step count), each thread taking the next as it finishes one, so
 scenarios of different lengths keep both cores busy.
 """
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import math
 import os
 import re
+import threading
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -69,7 +73,6 @@ from typing import Any
 
 import numba
 import numpy as np
-from numba import njit, prange
 
 from ehss import _layout as L
 from ehss._version import __version__
@@ -78,9 +81,8 @@ from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.metrics import METRIC_UNITS, compute_metrics
 from ehss.outputs import _sha256, atomic_file, write_json_atomic
 from ehss.simulation import lanes as _lanes
-from ehss.simulation.family import kernels_for
+from ehss.simulation.family import by_tag, kernels_for
 from ehss.simulation.kernel import NW, WCOLS, workspace
-from ehss.simulation.kernel import simulate_continuous as run_one  # bound per family and mode
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import (
@@ -146,32 +148,6 @@ _METRIC_COLUMN_UNITS: dict[str, str] = {
 }
 
 
-# ----------------------------------------------------------------------------- compiled driver
-@njit(parallel=True, cache=True, nogil=True)
-def _run_chunk(t0, X, S, P, I, rows, offsets, stats, W, order, starts):  # pragma: no cover
-    """Run scenario ``order[starts[w]:starts[w + 1]]`` on worker ``w`` (one ``prange``
-    iteration per worker), each through ``run_one`` (the loop of one mode of one family, bound
-    by :func:`_run_chunk_of`) with its own log slice; ``W``
-    holds one kernel workspace per worker (the kernel clears it at the start of a run)."""
-    for w in prange(starts.shape[0] - 1):
-        for j in range(starts[w], starts[w + 1]):
-            i = order[j]
-            run_one(t0[i], X[i], S[i], P[i], I[i], rows[offsets[i]:offsets[i + 1]],
-                          stats[i], W[w])
-
-
-@functools.cache
-def _run_chunk_of(tag: str, sampled: bool):
-    """:func:`_run_chunk` over the loop of one mode of the compiled family ``tag``
-    (:mod:`ehss.simulation.family`)."""
-    from ehss._jit import rebind
-    from ehss.simulation.family import by_tag
-
-    fn = by_tag(tag).fns["simulate_sampled" if sampled else "simulate_continuous"]
-    return rebind(_run_chunk, {"run_one": fn},
-                  f"{tag}_{'sampled' if sampled else 'continuous'}")
-
-
 def _padded_zeros(shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
     """Zeros whose base address and rows (the last axis) start on a 64-byte cache line.
 
@@ -188,24 +164,6 @@ def _padded_zeros(shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
     buf = np.zeros(count + per_line, dtype=dtype)
     off = (-buf.ctypes.data % 64) // item
     return buf[off : off + count].reshape(full)
-
-
-def _schedule(cost: np.ndarray, workers: int) -> tuple[np.ndarray, np.ndarray]:
-    """Longest-processing-time-first assignment of items to ``workers`` bins.
-
-    Returns (order, starts): bin ``w`` runs items ``order[starts[w]:starts[w + 1]]``.
-    """
-    workers = max(1, min(workers, cost.size))
-    bins: list[list[int]] = [[] for _ in range(workers)]
-    load = np.zeros(workers)
-    for i in np.argsort(-cost, kind="stable"):
-        w = int(np.argmin(load))
-        bins[w].append(int(i))
-        load[w] += cost[i]
-    order = np.fromiter((i for b in bins for i in b), dtype=np.int64, count=cost.size)
-    starts = np.zeros(workers + 1, dtype=np.int64)
-    starts[1:] = np.cumsum([len(b) for b in bins])
-    return order, starts
 
 
 # ----------------------------------------------------------------------------- validation
@@ -374,11 +332,12 @@ class _Chunk:
             finished: Callable[[list[int]], None] | None = None,
             batch_steps: dict | None = None) -> None:
         """Run every scenario: the lane groups (:mod:`ehss.simulation.lanes`) on a pool of
-        ``numba.get_num_threads()`` threads, then the rest through :func:`simulate_into` in a
-        ``prange``. Either way each scenario's outputs are the single-run kernel's.
+        ``numba.get_num_threads()`` threads, then the rest through the loop of
+        :func:`simulate_into` on the same number of threads. Either way each scenario's outputs
+        are the single-run kernel's.
 
-        ``finished(ks)`` is called in this thread with the scenarios of each group as it
-        completes (and with the rest at the end), so their Python post-processing (metrics,
+        ``finished(ks)`` is called in this thread with the scenarios of each group or single
+        run as it completes, so their Python post-processing (metrics,
         Results) overlaps the groups still running instead of leaving a core idle after."""
         workers = numba.get_num_threads()
         groups, rest = self.lane_groups(mode, batch_steps)
@@ -412,14 +371,31 @@ class _Chunk:
             key = (kernels_for(self.scenarios[k]).tag, bool(self.I[k, L.I_SAMPLED] == 1))
             by_loop.setdefault(key, []).append(k)
         for (tag, sampled), ks in by_loop.items():
-            part = np.array(ks, dtype=np.int64)
-            cost = self.cost[part]
-            order, starts = _schedule(cost, workers)
-            W = _padded_zeros((starts.size - 1, NW, WCOLS))
-            _run_chunk_of(tag, sampled)(self.t0, self.X, self.S, self.P, self.I, self.rows,
-                                        self.offsets, self.stats, W, part[order], starts)
-            if finished is not None:
-                finished(ks)
+            loop = by_tag(tag).fns["simulate_sampled" if sampled else "simulate_continuous"]
+            self._run_single(loop, ks, workers, finished)
+
+    def _run_single(self, loop, ks: list[int], workers: int, finished) -> None:
+        """Scenarios ``ks`` through ``loop`` (one mode's single-run loop of their compiled
+        family, the function :func:`~ehss.simulation.kernel.simulate_into` calls) on a pool of
+        ``workers`` threads, longest first, each thread with a workspace of its own (whole
+        cache lines, :func:`_padded_zeros`; the loop clears it at the start of a run)."""
+        local = threading.local()
+
+        def work(k: int) -> int:
+            W = getattr(local, "W", None)
+            if W is None:
+                W = local.W = _padded_zeros((NW, WCOLS))
+            a, b = self.offsets[k], self.offsets[k + 1]
+            loop(self.t0[k], self.X[k], self.S[k], self.P[k], self.I[k], self.rows[a:b],
+                 self.stats[k], W)
+            return k
+
+        order = sorted(ks, key=lambda k: -self.cost[k])
+        with ThreadPoolExecutor(max_workers=max(1, min(workers, len(order)))) as pool:
+            for fut in as_completed([pool.submit(work, k) for k in order]):
+                k = fut.result()
+                if finished is not None:
+                    finished([k])
 
     def _run_stiff(self, workers: int, finished) -> None:
         """The scenarios of method 'radau', one per thread of a pool of ``workers`` (the
@@ -697,7 +673,7 @@ def simulate_batch(
         (:mod:`ehss.simulation.lanes`, about 4x the throughput). None (default): when a
         structure has at least LANES scenarios in a chunk and :data:`LANES_MIN_STEPS` steps in
         the batch (its group kernel compiles once per structure and machine). True: always. False:
-        never (every scenario through the single-run kernel in a ``prange``). Sampled-data
+        never (every scenario through the single-run kernel, one per thread). Sampled-data
         scenarios always take the single-run kernel, and scenarios of ``sim.method='radau'``
         the stiff integrator, one scenario per thread. Results do not depend on it.
     as_frame : bool

@@ -261,8 +261,9 @@ def test_cli_method_option(tmp_path, capsys):
 
 def test_a_tolerance_looser_than_the_sliding_layer_is_warned_about():
     """The ESMO's x_hat3 layer is delta3 = 0.05 Pa wide against |x3| ~ 1e7 Pa: at rtol 1e-6 a
-    step may leave it and the steps collapse (10 million to reach 0.5 s, measured), so the
-    run says so before it starts; the paper's rtol of 1e-8 holds the layer."""
+    step may leave it and the steps can collapse (the ESMO-RABC's, 5e-4 Pa wide: 309,000
+    steps for 5 s at 1e-6 against 3,467 at 1e-9, measured), so the run says so before it
+    starts; the paper's rtol of 1e-8 holds the layer."""
     from ehss.simulation.family import kernels_for
     from ehss.simulation.radau import RadauRun, ToleranceWarning
 

@@ -23,8 +23,11 @@ port in scipy's ``scipy/integrate/_ivp/radau.py``):
   step's collocation polynomial; the iteration stops when the contraction-rate estimate says
   the remaining error is below kappa = max(10 eps/rtol, min(0.03, sqrt rtol)) (IV.8.10);
 * the Jacobian J of the closed loop by forward differences of the compiled right-hand side with
-  RADAU5's increments sqrt(eps max(1e-5, |y_j|)); it is re-evaluated after a step whose Newton
-  iteration needed more than two iterations at a rate above 1e-3, or when the iteration fails;
+  adaptive increments (those of MATLAB's ``numjac`` and scipy's ``num_jac``, not RADAU5's
+  fixed sqrt(eps max(1e-5, |y_j|)), which measure the ESMO's thin boundary layer instead of the
+  slope Newton's iterates meet: :func:`fd_jacobian`); it is re-evaluated after a step whose
+  Newton iteration needed more than two iterations at a rate above 1e-3, or when the
+  iteration fails;
 * the embedded error estimate (IV.8.19)-(IV.8.20) err = (gamma/h I - J)^-1 (f(y_0) + (e_1 Z_1 +
   e_2 Z_2 + e_3 Z_3)/h), with the extra solve after a rejected step (IV.8.21), in the RMS norm
   of err_i/(atol_i + rtol max(|y_i|, |y_new,i|));
@@ -101,6 +104,14 @@ NEWTON_MAXITER = 6
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 EPS = 2.220446049250313e-16
+SQRT_EPS = math.sqrt(EPS)
+#: The numerical Jacobian's increments (:func:`fd_jacobian`; scipy's ``num_jac`` constants).
+JAC_DIFF_REJECT = EPS ** 0.875
+JAC_DIFF_SMALL = EPS ** 0.75
+JAC_DIFF_BIG = EPS ** 0.25
+JAC_MIN_FACTOR = 1e3 * EPS
+JAC_FACTOR_INCREASE = 10.0
+JAC_FACTOR_DECREASE = 0.1
 
 #: Options vector (``opts``): relative tolerance, first step (0: automatic), largest step,
 #: the most steps, and 1 for fixed steps of h0 without error control (convergence tests).
@@ -113,7 +124,7 @@ NRS = len(RS)
 #: Rows of the vector workspace (``V``, each of length 2 NX).
 RV = codes("radau_vectors", ("y", "ynew", "f", "z1", "z2", "z3", "w1", "w2", "w3", "f1", "f2",
                              "f3", "xs", "fx", "scale", "err", "ze", "q1", "q2", "q3", "yold",
-                             "b1", "b2", "b3"))
+                             "b1", "b2", "b3", "jf"))
 NRV = len(RV)
 NX2 = 2 * L.NX
 
@@ -217,21 +228,78 @@ def rms(v, scale, n):
 
 
 @law
-def fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs):
-    """J = df/dy by forward differences (RADAU5's increments sqrt(eps max(1e-5, |y_j|)))."""
+def _column_peak(fx, f, n):
+    """(largest |fx_i - f_i|, max(|f_k|, |fx_k|) at its first index k): a difference column's
+    size and the size of the values it was taken between."""
+    k = 0
+    big = -1.0
+    for i in range(n):
+        d = abs(fx[i] - f[i])
+        if d > big:
+            big = d
+            k = i
+    return big, max(abs(f[k]), abs(fx[k]))
+
+
+@law
+def fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, factor):
+    """J = df/dy by forward differences with adaptive increments (Salane's scheme as in MATLAB's
+    ``numjac`` and scipy's ``num_jac``, which scipy's Radau uses): column j steps y_j by
+    factor_j max(atol_j, |y_j|) in the direction of f_j; a column whose largest difference is
+    roundoff (below eps^(7/8) of the values) is tried again with a ten times larger factor and
+    kept if that is better; then the factor grows tenfold where the difference was below
+    eps^(3/4) of the values, shrinks tenfold where it was above eps^(1/4), and stays at least
+    1000 eps. ``factor`` (length n, sqrt(eps) at the start of a run) carries over from one
+    Jacobian to the next.
+
+    Why not RADAU5's fixed increments sqrt(eps max(1e-5, |y_j|)): the ESMO's saturation
+    injection has a boundary layer of delta_3 = 5e-4 Pa (ESMO-RABC gains) on pressures of
+    1e6 Pa, and those increments (1.5e-5 Pa there) measure the layer's slope, 1e14 1/s^2 in
+    the Delta_hat_2 row, which the Newton iterates, moving across the layer, do not see: the
+    ESMO-RABC's converged run took 121,000 steps and 383,000 Newton failures with a fresh
+    Jacobian (4.5 s). Scipy's Radau on the same compiled loop with the same increments took
+    152,000 steps; with its adaptive ones 1,600 (first 0.01 s)."""
     for i in range(L.NX):
         xs[i] = y[i]
     for j in range(n):
         yj = y[j]
-        xs[j] = yj + math.sqrt(EPS * max(1e-5, abs(yj)))
-        d = xs[j] - yj
+        ys = max(atol[j], abs(yj))
+        if f[j] < 0.0:  # step the way the solution moves
+            ys = -ys
+        hj = (yj + factor[j] * ys) - yj
+        while hj == 0.0:
+            factor[j] *= JAC_FACTOR_INCREASE
+            hj = (yj + factor[j] * ys) - yj
+        xs[j] = yj + hj
         loop_rhs(t, xs, S, P, I, Wk, fx)
-        inv = 1.0 / d
+        rs[RS.fev] += 1.0
+        big, size = _column_peak(fx, f, n)
         for i in range(n):
-            J[i, j] = (fx[i] - f[i]) * inv
+            J[i, j] = fx[i] - f[i]
+        if big < JAC_DIFF_REJECT * size:  # roundoff: try a larger increment
+            fac = JAC_FACTOR_INCREASE * factor[j]
+            hn = (yj + fac * ys) - yj
+            xs[j] = yj + hn
+            loop_rhs(t, xs, S, P, I, Wk, fx)
+            rs[RS.fev] += 1.0
+            big2, size2 = _column_peak(fx, f, n)
+            if big * size2 < big2 * size:
+                factor[j] = fac
+                hj = hn
+                big = big2
+                size = size2
+                for i in range(n):
+                    J[i, j] = fx[i] - f[i]
         xs[j] = yj
+        inv = 1.0 / hj
+        for i in range(n):
+            J[i, j] *= inv
+        if big < JAC_DIFF_SMALL * size:
+            factor[j] *= JAC_FACTOR_INCREASE
+        if big > JAC_DIFF_BIG * size:
+            factor[j] *= JAC_FACTOR_DECREASE
+        factor[j] = max(factor[j], JAC_MIN_FACTOR)
     rs[RS.jac] += 1.0
-    rs[RS.fev] += n
 
 
 @law
@@ -431,6 +499,9 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
     err = V[RV.err]
     ze = V[RV.ze]
     yold = V[RV.yold]
+    jf = V[RV.jf]  # the Jacobian's increment factors (fd_jacobian), carried step to step
+    for i in range(L.NX):
+        jf[i] = SQRT_EPS
     for i in range(L.NX):
         y[i] = X[i]
         ynew[i] = X[i]
@@ -482,7 +553,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             h1 = (0.01 / max(d1, d2)) ** 0.25
         h = min(100.0 * h0, h1)
     h = min(h, hmax, t_end - t0)
-    fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+    fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
     current_jac = True
     lu_ok = False
     lu_h = 0.0
@@ -536,7 +607,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                                                     tol, rs)
                 if converged or current_jac:
                     break
-                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
                 current_jac = True
                 lu_ok = False
                 if have_poly:  # fresh starting values for the new iteration
@@ -709,13 +780,13 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
         if fixed:
             h = opts[RO.h0]
             if recompute_jac:
-                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
                 current_jac = True
             else:
                 current_jac = False
             continue
         if recompute_jac:
-            fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs)
+            fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
             current_jac = True
             lu_ok = False
         else:
@@ -795,9 +866,11 @@ def boundary_layer_hint(scenario, rtol: float, atol) -> str | None:
     |y_1 - x_hat_1| < delta_1 and |p_L - x_hat_3| < delta_3 (0.01 m... 0.05 Pa in the paper's
     simulation gains, against |x_3| ~ 1e7 Pa). An error allowance wider than the layer lets a
     step leave it, where the injection saturates and the loop switches at the step size: the
-    steps then collapse (measured: ESMO-OCNCS at rtol 1e-6 took 10 million steps to reach
-    t = 0.5 s; at 3e-7 and tighter, about 1300 for 5 s). The allowance of x_hat_i is taken as
-    atol_i + rtol times the typical magnitude of its unit (:data:`UNIT_SCALE`)."""
+    steps can then collapse (measured over 5 s: the ESMO-RABC, delta_3 = 5e-4 Pa, took 309,000
+    steps at rtol 1e-6 against 3,467 at 1e-9; the ESMO-OCNCS, delta_3 = 0.05 Pa, 729 at 1e-6,
+    where the fixed Jacobian increments of RADAU5 had not reached t = 0.5 s in 600,000). The
+    allowance of x_hat_i is taken as atol_i + rtol times the typical magnitude of its unit
+    (:data:`UNIT_SCALE`)."""
     from ehss.observers.base import EST
 
     obs = scenario.observer
@@ -816,7 +889,7 @@ def boundary_layer_hint(scenario, rtol: float, atol) -> str | None:
                        f"the observer's boundary layer {field} = {width:g} {unit}")
     if not out:
         return None
-    return ("; ".join(out) + ": a step can leave the sliding layer, and the steps collapse. "
+    return ("; ".join(out) + ": a step can leave the sliding layer, and the steps can collapse. "
             "Tighten rtol (1e-8 holds the paper's layers) or widen the layer")
 
 

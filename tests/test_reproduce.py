@@ -289,6 +289,59 @@ def test_sensitivity_rows_cover_the_variants(coarse):
     assert st.get("default", "BC").stop_time is None
 
 
+def test_only_fixed_step_continuous_runs_without_filters_need_only_that_loop():
+    from ehss.studies.sensitivity.study import needs_only_the_continuous_loop as only
+
+    s = ReproduceSettings(duration=0.01, dt=1e-5)
+    assert only(s.scenario("ESMO-OCNCS"))
+    assert not only(apply_changes(s, {"mode": "sampled", "Ts": 1e-3}).scenario("BC"))
+    assert not only(apply_changes(s, {"derivative": "filter"}).scenario("OCNCS"))
+    assert not only(s.replace(method="radau", derivative="analytic").scenario("BC"))
+
+
+def test_a_cold_start_computes_what_a_warm_start_does(monkeypatch, tmp_path):
+    """Cold cache: the sensitivity study's rows that need only the continuous-time loop run in
+    a thread beside the figures, the others after the second process's ready line, the
+    converged rows after it exits; the tables and results are a warm start's."""
+    import subprocess
+    import sys
+
+    from ehss import _cache
+    from ehss.studies import warmup
+
+    s = ReproduceSettings(controllers=("BC", "ESMO-OCNCS"), duration=0.4, dt=1e-5,
+                          window=(0.2, 0.4))
+    warm = tmp_path / "warm"
+    reproduce(s, warm, sensitivity="quick", figures=False, report=False)
+    started = []
+
+    def second():  # says it is ready, then "compiles the integrator" a little longer
+        started.append(subprocess.Popen(
+            [sys.executable, "-c",
+             f"import time; print({warmup.READY!r}, flush=True); time.sleep(1.0)"],
+            stdout=subprocess.PIPE, text=True))
+        return started[-1]
+
+    monkeypatch.setattr(_cache, "is_cold", lambda: True)
+    monkeypatch.setattr(warmup, "start", second)
+    lines: list[str] = []
+    cold = tmp_path / "cold"
+    rep = reproduce(s, cold, sensitivity="quick", figures=True, report=False,
+                    progress=lines.append)
+    assert len(started) == 1 and started[0].poll() is not None  # waited for, exited
+    assert (cold / "fig3_bc.png").exists() and rep.converged.keys() == {"BC", "ESMO-OCNCS"}
+    for name in ("table2.csv", "table3.csv", "sensitivity.csv"):
+        assert (cold / name).read_bytes() == (warm / name).read_bytes(), name
+    strip = lambda d: {k: v for k, v in d.items()  # noqa: E731
+                       if k not in ("wall_time_s", "timings_s", "assumptions")}
+    a, b = (json.loads((d / "results.json").read_text()) for d in (cold, warm))
+    for name in ("BC", "ESMO-OCNCS"):
+        for part in ("metrics", "converged"):
+            assert strip(a[name][part]) == strip(b[name][part]), (name, part)
+    n = int(re.search(r"sensitivity: (\d+) runs", "\n".join(lines)).group(1))
+    assert f"[sensitivity {n}/{n} runs]" in lines
+
+
 # --------------------------------------------------------------------- failure handling
 
 def test_a_failed_run_is_reported_and_the_others_are_written(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from ehss import _cache
@@ -43,8 +44,36 @@ def test_second_process_runs_this_installations_warmup(monkeypatch, tmp_path):
     src = Path(warmup.__file__).resolve().parents[2]
     assert kw["env"]["PYTHONPATH"].split(":")[0] == str(src)
     assert kw["env"]["NUMBA_CACHE_DIR"] == str(tmp_path)  # the same cache
+    assert kw["stdout"] is subprocess.PIPE  # where it says it is ready
+    warmup.wait_ready(proc)  # (a process without that pipe: nothing to wait for)
     warmup.wait(proc)
 
 
+def _child(code: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+def test_wait_ready_returns_at_the_ready_line_or_the_exit():
+    busy = _child(f"import time; print({warmup.READY!r}, flush=True); time.sleep(60)")
+    t0 = time.monotonic()
+    warmup.wait_ready(busy)  # ready, still compiling the integrator
+    assert time.monotonic() - t0 < 30 and busy.poll() is None
+    busy.kill()
+    warmup.wait(busy)
+    assert busy.stdout.closed
+    silent = _child("print('something else')")  # exits without the line: go on
+    warmup.wait_ready(silent)
+    warmup.wait(silent)
+    slow = _child("import time; time.sleep(60)")
+    t0 = time.monotonic()
+    warmup.wait_ready(slow, timeout=0.5)  # a timeout: go on (and compile what is missing)
+    assert time.monotonic() - t0 < 30
+    slow.kill()
+    warmup.wait(slow)
+    warmup.wait_ready(None)
+
+
 def test_the_warmup_job_runs():
-    warmup.compile_later_kernels()  # tiny runs: quick once compiled
+    said = []
+    warmup.compile_later_kernels(lambda: said.append(1))  # tiny runs: quick once compiled
+    assert said == [1]

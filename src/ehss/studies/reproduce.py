@@ -634,35 +634,50 @@ def reproduce(
         raise
     rep.timings["simulation"] = time.perf_counter() - t_start
 
-    # The order keeps both cores busy. The converged rows (the stiff integrator releases the
-    # GIL) run in a thread beside the figures (matplotlib holds it) when the cache was warm;
-    # on a cold one, once the second process has compiled the integrator, beside the
-    # sensitivity study, and without a second process after it (two compilations in one
-    # process share its GIL: 92 s against 72 s cold with EHSS_WARMUP=0). The figures need
-    # only the main runs: they are drawn while the second process still compiles.
+    # The order keeps both cores busy. Warm cache: the converged rows (the stiff integrator
+    # releases the GIL) run in a thread beside the figures (matplotlib holds it), then the
+    # sensitivity study. Cold cache, with the second process compiling the other kernels: the
+    # sensitivity study's runs that need only the continuous-time loop (compiled by now) run
+    # in a thread beside the figures, the rest once the second process has compiled the
+    # sampled loop and the filters (its ready line), and the converged rows once it has
+    # compiled the integrator (its exit). Cold without a second process: figures,
+    # sensitivity, then the converged rows (two compilations in one process share its GIL:
+    # 92 s against 72 s cold with EHSS_WARMUP=0).
     pending = None
     converge = settings.converged and converged_settings(settings) is not None
 
-    def start_converged() -> _Background:
+    def converged_job() -> Any:
         say(f"converged continuous-time rows (Radau IIA, rtol {CONVERGED_RTOL:g}) ...")
-        return _Background(lambda: converged_runs(settings, window, say))
+        return converged_runs(settings, window, say)
 
-    if converge and not cold:
-        pending = start_converged()
-    if figures:
-        _draw_figures(rep, out, say)
-    if sensitivity != "none":
-        t0 = time.perf_counter()
-        warmup.wait(second)
-        if converge and pending is None and second is not None:
-            pending = start_converged()
-        rep.sensitivity = sens.run_sensitivity(
-            settings, level=sensitivity, main=rep, progress=say,
-            store=None if txn is None else RunStore(txn))
-        rep.timings["sensitivity"] = time.perf_counter() - t0
-        rep.files += rep.sensitivity.write(out)
+    def sensitivity_job(before_others=None) -> Callable[[], Any]:
+        def job():
+            t0 = time.perf_counter()
+            study = sens.run_sensitivity(
+                settings, level=sensitivity, main=rep, progress=say,
+                store=None if txn is None else RunStore(txn), before_others=before_others)
+            rep.timings["sensitivity"] = time.perf_counter() - t0
+            return study
+        return job
+
+    try:
+        if converge and (not cold or second is not None):
+            pending = _Background(converged_job,
+                                  None if second is None else lambda: warmup.wait(second))
+        early = None
+        if sensitivity != "none" and second is not None:
+            early = _Background(sensitivity_job(lambda: warmup.wait_ready(second)))
+        if figures:
+            _draw_figures(rep, out, say)
+        if sensitivity != "none":
+            rep.sensitivity = early.result() if early is not None else sensitivity_job()()
+            rep.files += rep.sensitivity.write(out)
+    except BaseException:
+        if second is not None:
+            second.kill()
+        raise
     if converge and pending is None:
-        pending = start_converged()
+        pending = _Background(converged_job)
     return _finish(rep, out, t_start, report=report, pending=pending)
 
 
@@ -675,10 +690,11 @@ def _draw_figures(rep: Reproduction, out: Path, say) -> None:
 
 
 class _Background:
-    """A call run in a daemon thread; :meth:`result` waits for it in short slices, so Ctrl-C
-    still reaches the main thread, and re-raises its error there."""
+    """A call run in a daemon thread (after ``wait_first()``, when given, which ``wall`` does
+    not count); :meth:`result` waits for it in short slices, so Ctrl-C still reaches the main
+    thread, and re-raises its error there."""
 
-    def __init__(self, fn: Callable[[], Any]):
+    def __init__(self, fn: Callable[[], Any], wait_first: Callable[[], Any] | None = None):
         import threading
 
         self.value: Any = None
@@ -689,6 +705,9 @@ class _Background:
         def work():
             t0 = time.perf_counter()
             try:
+                if wait_first is not None:
+                    wait_first()
+                    t0 = time.perf_counter()
                 self.value = fn()
             except BaseException as exc:  # handed to the caller's thread
                 self.error = exc

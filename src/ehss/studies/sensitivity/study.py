@@ -210,9 +210,20 @@ def _analyse(row: SensitivityRow, result, scenario) -> None:
         row.prediction = linear_prediction(scenario)
 
 
+def needs_only_the_continuous_loop(scenario) -> bool:
+    """Whether ``scenario`` runs on the built-in continuous-time loop alone (fixed-step RK4, no
+    command filters to start): once that loop is compiled, nothing else is."""
+    from ehss.simulation.family import family_key
+
+    return (scenario.sim.mode == "continuous" and scenario.sim.method == "rk4"
+            and getattr(scenario.controller, "derivative", None) != "filter"
+            and family_key(scenario) == (None, None))
+
+
 def run_sensitivity(settings, level: str = "quick", main=None,
                     progress: Callable[[str], None] | None = None,
-                    store=None) -> SensitivityStudy:
+                    store=None, before_others: Callable[[], None] | None = None
+                    ) -> SensitivityStudy:
     """Run every :data:`VARIANTS` entry of ``level`` ('quick' or 'full') for the controllers of
     ``settings`` (a :class:`~ehss.studies.reproduce.ReproduceSettings`).
 
@@ -221,6 +232,11 @@ def run_sensitivity(settings, level: str = "quick", main=None,
     ``store`` (a :class:`~ehss.studies.runs.RunStore`) keeps each run as it finishes and
     gives back the runs an interrupted study finished, so that a resumed study does not run
     them again.
+
+    ``before_others`` (a cold start, :mod:`ehss.studies.warmup`): the runs that need only the
+    continuous-time loop (:func:`needs_only_the_continuous_loop`) go first, then
+    ``before_others()`` is called (it waits until the other kernels are compiled) and the rest
+    run. The runs and rows are the same either way.
     """
     say = progress or (lambda _m: None)
     t_start = time.perf_counter()
@@ -261,11 +277,24 @@ def run_sensitivity(settings, level: str = "quick", main=None,
     keys = [k for k in need if k not in cache]
     kept = f" ({len(cache)} kept from the unfinished run)" if cache else ""
     say(f"sensitivity: {len(keys)} runs of {duration:g} s for {n_jobs} rows{kept} ...")
-    done_runs = run_many([need[k] for k in keys],
-                         progress=lambda d, n: say(f"[sensitivity {d}/{n} runs]"),
-                         finished=None if store is None else
-                         (lambda j, run: store.put(keys[j], run)))
-    cache.update(zip(keys, done_runs, strict=True))
+    parts = [keys]
+    if before_others is not None:
+        first = [k for k in keys if needs_only_the_continuous_loop(need[k][0].scenario(k[1]))]
+        parts = [first, [k for k in keys if k not in first]]
+    done = 0
+    for i, part in enumerate(parts):
+        if not part:
+            continue
+        if i > 0 and before_others is not None:
+            before_others()
+        base_done = done
+        runs = run_many([need[k] for k in part],
+                        progress=lambda d, _n, b=base_done: say(
+                            f"[sensitivity {b + d}/{len(keys)} runs]"),
+                        finished=None if store is None else
+                        (lambda j, run, part=part: store.put(part[j], run)))
+        cache.update(zip(part, runs, strict=True))
+        done += len(part)
     for v, name in jobs:
         if v.key in invalid:
             study.rows.append(SensitivityRow(v, name, None, "not_applicable", invalid[v.key]))

@@ -168,6 +168,15 @@ def test_confidence_interval_half_width_matches_scipy():
     assert lo < lo90 < hi90 < hi
 
 
+def test_the_t_quantile_is_scipy_stats_bit_for_bit():
+    # ehss evaluates it by scipy.special (importing scipy.stats costs half a second)
+    from ehss.metrics.core import _t_quantile
+
+    for dof in (1, 2, 3, 7, 30, 999, 1999, 2000, 10**5):
+        for p in (0.5, 0.9, 0.95, 0.975, 0.995, 0.9995):
+            assert _t_quantile(p, dof) == float(stats.t.ppf(p, dof)), (p, dof)
+
+
 def test_confidence_interval_coverage():
     rng = np.random.default_rng(99)
     reps, n, mu, level = 2000, 15, 0.3, 0.95

@@ -33,7 +33,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 __all__ = [
     "METRIC_KEYS",
@@ -251,8 +251,11 @@ def _cv(e: np.ndarray) -> float:
 @functools.lru_cache(maxsize=256)
 def _t_quantile(p: float, dof: int) -> float:
     """Student-t quantile (cached: a batch scores many runs of the same length, and one
-    scipy ppf call costs more than the rest of the metrics of a 1000-sample run)."""
-    return float(stats.t.ppf(p, dof))
+    scipy ppf call costs more than the rest of the metrics of a 1000-sample run): the inverse
+    of the t distribution function, ``scipy.special.stdtrit``, which ``scipy.stats.t.ppf``
+    evaluates (bit-identical, checked in tests/test_metrics.py); importing scipy.special
+    instead of scipy.stats saves half a second at every start of ehss."""
+    return float(special.stdtrit(dof, p))
 
 
 def _ci(e: np.ndarray, level: float) -> tuple[float, float]:

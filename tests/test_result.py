@@ -422,6 +422,26 @@ def test_save_figure_formats(result, tmp_path):
         save_figure(fig, tmp_path / "d.jpg")
 
 
+def test_save_figure_lays_out_once_and_gives_the_layout_engine_back(result, tmp_path):
+    # the formats after the first keep the layout the first computed; the figure keeps its
+    # engine (a later save lays it out again)
+    fig = plot_tracking(result)
+    engine = fig.get_layout_engine()
+    calls = []
+    execute = engine.execute
+    engine.execute = lambda f: (calls.append(1), execute(f))[1]
+    save_figure(fig, tmp_path / "one", ("png",))
+    once = len(calls)
+    save_figure(fig, tmp_path / "a", ("png", "svg", "pdf"))
+    assert len(calls) == 2 * once > 0  # three formats, one layout
+    assert fig.get_layout_engine() is engine
+    boxes = [ax.get_position().bounds for ax in fig.axes]
+    fig.set_layout_engine("none")
+    save_figure(fig, tmp_path / "b", ("svg",))  # no engine: nothing to lay out
+    assert [ax.get_position().bounds for ax in fig.axes] == boxes
+    assert all((tmp_path / f"a.{f}").stat().st_size > 0 for f in ("png", "svg", "pdf"))
+
+
 def test_headless_without_pyplot(tmp_path):
     code = (
         "import sys, numpy as np\n"

@@ -262,18 +262,28 @@ def save_figure(
     if isinstance(formats, str):
         formats = (formats,)
     stem = path.with_suffix("") if suffix else path
-    written = []
+    formats = [f.lower().lstrip(".") for f in formats]
     for fmt in formats:
-        fmt = fmt.lower().lstrip(".")
         if fmt not in _SAVE_FORMATS:
             raise ConfigError(
                 f"unsupported figure format {fmt!r}; use {', '.join(_SAVE_FORMATS)}",
                 path="formats",
             )
-        target = stem.with_name(f"{stem.name}.{fmt}")
-        with atomic_file(target, durable=False) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=dpi)
-        written.append(target)
+    written = []
+    engine = fig.get_layout_engine()
+    try:
+        for k, fmt in enumerate(formats):
+            if k == 1 and engine is not None:
+                # the layout the first format computed holds for the others (positions are
+                # fractions of the figure): computing it again is most of a save's time
+                fig.set_layout_engine("none")
+            target = stem.with_name(f"{stem.name}.{fmt}")
+            with atomic_file(target, durable=False) as tmp:
+                fig.savefig(tmp, format=fmt, dpi=dpi)
+            written.append(target)
+    finally:
+        if engine is not None and fig.get_layout_engine() is not engine:
+            fig.set_layout_engine(engine)
     return written
 
 

@@ -153,7 +153,11 @@ def test_run_many_equals_run_controller():
     s = ReproduceSettings(duration=0.2, dt=1e-5)
     stops = ReproduceSettings(controllers=("ESMO-OCNCS",), duration=1.0, dt=1e-3)
     jobs = [(s, "BC"), (s.replace(derivative="analytic"), "ESMO-OCNCS"), (stops, "ESMO-OCNCS")]
-    batch = run_many(jobs)
+    seen, said = [], []
+    batch = run_many(jobs, progress=lambda d, n: said.append((d, n)),
+                     finished=lambda k, run: seen.append(k))
+    assert sorted(seen) == [0, 1, 2] and said[-1] == (3, 3)  # each run as it completes
+    assert all(run.wall_s > 0.0 for run in batch)  # its own kernel's time
     for (settings, name), run in zip(jobs, batch, strict=True):
         single = run_controller(settings, name)
         assert np.array_equal(single.result["z1"], run.result["z1"])

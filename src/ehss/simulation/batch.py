@@ -65,6 +65,7 @@ import math
 import os
 import re
 import threading
+import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -273,6 +274,7 @@ class _Chunk:
         self.offsets[1:] = np.cumsum(sizes)
         self.rows = np.zeros((int(self.offsets[-1]), L.NL))
         self.stats = _padded_zeros((n, L.NS))
+        self.walls = np.zeros(n)  #: each scenario's kernel time [s] (a lane group's share)
         self.cost = self.I[:, L.I_NSTEPS].astype(np.float64)
         # method 'radau': the stiff integrator, one scenario per thread (see run())
         self.solvers: dict[int, Any] = {}
@@ -355,7 +357,10 @@ class _Chunk:
 
             def work(g: int) -> None:
                 key, idx = groups[g]
+                t0 = time.perf_counter()
                 kernels[key](*args(key, idx))
+                ks = np.unique(idx)
+                self.walls[ks] = (time.perf_counter() - t0) / len(ks)
 
             order = sorted(range(len(groups)), key=lambda g: -self.cost[groups[g][1][0]])
             with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -386,8 +391,10 @@ class _Chunk:
             if W is None:
                 W = local.W = _padded_zeros((NW, WCOLS))
             a, b = self.offsets[k], self.offsets[k + 1]
+            t0 = time.perf_counter()
             loop(self.t0[k], self.X[k], self.S[k], self.P[k], self.I[k], self.rows[a:b],
                  self.stats[k], W)
+            self.walls[k] = time.perf_counter() - t0
             return k
 
         order = sorted(ks, key=lambda k: -self.cost[k])
@@ -404,9 +411,11 @@ class _Chunk:
         :meth:`~ehss.simulation.radau.RadauRun.simulate_into` as :func:`ehss.simulate`."""
         def work(k: int) -> int:
             a, b = self.offsets[k], self.offsets[k + 1]
+            t0 = time.perf_counter()
             self.solvers[k].simulate_into(self.t0[k], self.X[k], self.S[k], self.P[k],
                                           self.I[k], self.rows[a:b], self.stats[k],
                                           workspace())
+            self.walls[k] = time.perf_counter() - t0
             return k
 
         order = sorted(self.solvers, key=lambda k: -self.cost[k])

@@ -634,13 +634,13 @@ def reproduce(
         raise
     rep.timings["simulation"] = time.perf_counter() - t_start
 
-    # The order keeps both cores busy. Warm cache: the converged rows (the stiff integrator
-    # releases the GIL) run in a thread beside the figures (matplotlib holds it), then the
-    # sensitivity study. Cold cache, with the second process compiling the other kernels: the
-    # sensitivity study's runs that need only the continuous-time loop (compiled by now) run
-    # in a thread beside the figures, the rest once the second process has compiled the
-    # sampled loop and the filters (its ready line), and the converged rows once it has
-    # compiled the integrator (its exit). Cold without a second process: figures,
+    # The order keeps both cores busy: the figures hold the GIL (matplotlib), the compiled
+    # runs release it. Warm cache: the sensitivity study and the converged rows run in
+    # threads beside the figures. Cold cache, with the second process compiling the other
+    # kernels: the sensitivity study's runs that need only the continuous-time loop (compiled
+    # by now) run in a thread beside the figures, the rest once the second process has
+    # compiled the sampled loop and the filters (its ready line), and the converged rows once
+    # it has compiled the integrator (its exit). Cold without a second process: figures,
     # sensitivity, then the converged rows (two compilations in one process share its GIL:
     # 92 s against 72 s cold with EHSS_WARMUP=0).
     pending = None
@@ -665,8 +665,9 @@ def reproduce(
             pending = _Background(converged_job,
                                   None if second is None else lambda: warmup.wait(second))
         early = None
-        if sensitivity != "none" and second is not None:
-            early = _Background(sensitivity_job(lambda: warmup.wait_ready(second)))
+        if sensitivity != "none" and (second is not None or not cold):
+            early = _Background(sensitivity_job(
+                None if second is None else lambda: warmup.wait_ready(second)))
         if figures:
             _draw_figures(rep, out, say)
         if sensitivity != "none":
@@ -715,7 +716,7 @@ class _Background:
                 self.wall = time.perf_counter() - t0
                 self._done.set()
 
-        threading.Thread(target=work, name="ehss-converged", daemon=True).start()
+        threading.Thread(target=work, name="ehss-background", daemon=True).start()
 
     def result(self) -> Any:
         while not self._done.wait(0.05):

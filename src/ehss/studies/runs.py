@@ -163,10 +163,11 @@ class RunStore:
 def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
              progress: Callable[[int, int], None] | None = None,
              finished: Callable[[int, Run], None] | None = None) -> list[Run]:
-    """Run several (settings, controller) pairs in parallel over scenarios
-    (:func:`ehss.simulation.batch.simulate_batch`: the same kernel, the same results as
-    :func:`run_controller`), a few at a time so that ``progress(done, total)`` keeps coming;
-    ``finished(k, run)`` is called as job k's run completes."""
+    """Run several (settings, controller) pairs in parallel over scenarios (the batch
+    runner's chunks, :class:`ehss.simulation.batch._Chunk`: the same kernel, the same results
+    as :func:`run_controller`), each thread taking the next run as it finishes one (no batch
+    waits for its slowest run); ``finished(k, run)`` is called as job k's run completes and
+    ``progress(done, total)`` every few runs. A run's ``wall_s`` is its own kernel's time."""
     from ehss.simulation import batch
     from ehss.simulation.simulator import check_initial_constraint
 
@@ -189,22 +190,32 @@ def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
         runs[k] = Run(jobs[k][1], scenarios[k], res, None if failure is None else str(failure),
                       time.perf_counter() - t0, failure)
         todo.remove(k)
-    step = 2 * max(1, batch.numba.get_num_threads())
+    workers = max(1, batch.numba.get_num_threads())
+    every = 2 * workers
     done = len(jobs) - len(todo)
-    for a in range(0, len(todo), step):
-        idx = todo[a:a + step]
-        t0 = time.perf_counter()
-        results = batch.simulate_batch([scenarios[k] for k in idx])
-        wall = (time.perf_counter() - t0) / max(1, len(idx))
-        for k, res in zip(idx, results, strict=True):
-            failure = None if res.status == "ok" else _batch_failure(scenarios[k], res)
-            runs[k] = Run(jobs[k][1], scenarios[k], res, None if failure is None else
-                          str(failure), wall, failure)
-            if finished is not None:
-                finished(k, runs[k])
-        done += len(idx)
-        if progress is not None:
-            progress(done, len(jobs))
+    items = [scenarios[k] for k in todo]
+    bounds = batch._chunks([batch._log_rows(sc) for sc in items], None, workers,
+                           [sc.sim.steps for sc in items])
+    for a, b in bounds:
+        chunk = batch._Chunk(items[a:b], a)
+
+        def completed(js: list[int], chunk=chunk, a=a) -> None:
+            nonlocal done
+            for j in js:
+                k = todo[a + j]
+                res = chunk.result(j)
+                failure = None if res.status == "ok" else _batch_failure(scenarios[k], res)
+                runs[k] = Run(jobs[k][1], scenarios[k], res,
+                              None if failure is None else str(failure), float(chunk.walls[j]),
+                              failure)
+                if finished is not None:
+                    finished(k, runs[k])
+                done += 1
+                if progress is not None and (done % every == 0 or done == len(jobs)):
+                    progress(done, len(jobs))
+
+        chunk.run(False, completed)  # (no lane groups: studies mix structures)
+        del chunk
     return [r for r in runs if r is not None]
 
 

@@ -29,9 +29,9 @@ __all__ = ["SuggestingParser", "register"]
 #: benchmarks/README.md ("Compile time: numba's inliner without its redundant copies": the
 #: continuous loop about 12 s, which simulate and compare of continuous scenarios need; the
 #: sampled loop with the sensor chain about 19 s in a fresh process; the whole study about
-#: 20 s more cold than warm, its two processes compiling side by side): what the first-run
-#: notice says.
-_COMPILE_S = {"reproduce": 20, "experiment": 20, "simulate": 12, "compare": 12}
+#: 15 s more cold than warm since "Cold start, third pass", its two processes compiling side
+#: by side): what the first-run notice says.
+_COMPILE_S = {"reproduce": 15, "experiment": 20, "simulate": 12, "compare": 12}
 
 
 class SuggestingParser(argparse.ArgumentParser):

@@ -458,3 +458,15 @@ def test_headless_without_pyplot(tmp_path):
                           env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "h.png").stat().st_size > 0
+
+
+def test_matplotlib_is_imported_only_where_figures_are_drawn():
+    # the cold start's second process imports the study without drawing (0.3 s saved)
+    code = ("import sys\n"
+            "import ehss.reports, ehss.reports.tables, ehss.studies.reproduce\n"
+            "assert 'matplotlib' not in sys.modules, 'matplotlib was imported'\n"
+            "ehss.reports.plot_tracking\n"
+            "assert 'matplotlib' in sys.modules\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr

@@ -11,28 +11,28 @@ generic pieces the studies and the ``ehss`` command build their outputs from.
 Nothing here knows a study: the paper's report is :mod:`ehss.studies.report`.
 """
 
-from ehss.reports.figures import figure_comparison, figure_estimates, figure_tracking
-from ehss.reports.plots import (
-    MAX_POINTS,
-    plot_comparison,
-    plot_error,
-    plot_estimates,
-    plot_overview,
-    plot_tracking,
-    plot_tracking_and_error,
-    save_figure,
-)
+import importlib
 
-__all__ = [
-    "MAX_POINTS",
-    "figure_comparison",
-    "figure_estimates",
-    "figure_tracking",
-    "plot_comparison",
-    "plot_error",
-    "plot_estimates",
-    "plot_overview",
-    "plot_tracking",
-    "plot_tracking_and_error",
-    "save_figure",
-]
+#: Where each name of the package lives; they are imported on first use (PEP 562), so that
+#: ``ehss.reports.tables`` and ``ehss.reports.document`` do not import matplotlib (0.3 s, and
+#: nothing a process that draws no figure needs).
+_WHERE = {
+    "figure_comparison": "figures", "figure_estimates": "figures", "figure_tracking": "figures",
+    "MAX_POINTS": "plots", "plot_comparison": "plots", "plot_error": "plots",
+    "plot_estimates": "plots", "plot_overview": "plots", "plot_tracking": "plots",
+    "plot_tracking_and_error": "plots", "save_figure": "plots",
+}
+
+__all__ = sorted(_WHERE, key=lambda n: (n != "MAX_POINTS", n))
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))

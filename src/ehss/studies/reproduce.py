@@ -52,8 +52,6 @@ from typing import Any
 from ehss._version import __version__
 from ehss.errors import ConfigError, ParameterError
 from ehss.metrics import METRIC_KEYS
-from ehss.reports.figures import figure_comparison, figure_estimates, figure_tracking
-from ehss.reports.plots import save_figure
 from ehss.reports.tables import fmt, json_num, text_table, write_csv, write_json
 from ehss.signals import Signal, Sine
 from ehss.simulation import InitialState, Scenario, SimSettings
@@ -815,6 +813,8 @@ def write_tables(rep: Reproduction, out: Path) -> list[Path]:
 def make_figures(rep: Reproduction, out: Path) -> dict[str, list[Path]]:
     """Figs 3-6 (tracking and error with +-k_b, plus a zoom of the error), Fig 7 (ESMO
     estimates of the ESMO-based OCNCS) and an overlay of the four tracking errors."""
+    from ehss.reports.figures import figure_comparison, figure_estimates, figure_tracking
+
     figs: dict[str, list[Path]] = {}
     results = {}
     for name, run in rep.runs.items():
@@ -839,6 +839,8 @@ def make_figures(rep: Reproduction, out: Path) -> dict[str, list[Path]]:
 
 
 def _save(fig, stem: Path) -> list[Path]:
+    from ehss.reports.plots import save_figure  # (matplotlib: only where figures are drawn)
+
     return save_figure(fig, stem, ("png", "svg"))
 
 

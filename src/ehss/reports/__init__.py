@@ -23,7 +23,7 @@ _WHERE = {
     "plot_tracking_and_error": "plots", "save_figure": "plots",
 }
 
-__all__ = sorted(_WHERE, key=lambda n: (n != "MAX_POINTS", n))
+__all__ = list(_WHERE)
 
 
 def __getattr__(name: str):

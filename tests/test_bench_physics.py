@@ -403,8 +403,8 @@ def test_model_5_recovered_for_small_motions_at_mid_stroke():
 # ----------------------------------------------------------------------------- signals
 def test_two_chamber_runs_log_chamber_pressures_and_spool():
     from ehss import simulate
+    from ehss.paper.bench_study import bench_signal_chain, experiment_setup
     from ehss.realtime import RealtimeLoop, SampledController
-    from ehss.studies.experiment import bench_signal_chain, experiment_setup
 
     # (no computation delay: the simulated bench applies a command for the whole sample)
     sc = experiment_setup("BC", duration=0.05, bench=bench_signal_chain(delay=0.0))
@@ -417,7 +417,7 @@ def test_two_chamber_runs_log_chamber_pressures_and_spool():
     assert rt.units["p1"] == "Pa" and rt.units["spool"] == "V"
     np.testing.assert_array_equal(rt["p1"], r["p1"][:: int(round(sc.sim.Ts * 1000))][: len(rt)])
     # the load-pressure model has no chamber states to log
-    from ehss.studies.paper import paper_setup
+    from ehss.paper.scenarios import paper_setup
 
     assert "p1" not in simulate(paper_setup("BC", sim=SimSettings(duration=0.01))).signals
 
@@ -426,7 +426,7 @@ def test_a_computation_delay_of_one_whole_period_applies_the_previous_command():
     """bench.delay = T_s is allowed; the command of instant n reaches the valve at instant
     n + 1 (before, j never reached m steps and the valve stayed at 0 V for the whole run)."""
     from ehss import simulate
-    from ehss.studies.experiment import TS, bench_signal_chain, experiment_setup
+    from ehss.paper.bench_study import TS, bench_signal_chain, experiment_setup
 
     def u(delay):
         return simulate(experiment_setup("BC", duration=0.03,

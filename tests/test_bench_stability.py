@@ -1,7 +1,7 @@
 """Every controller with its experimental gains stays stable on the simulated bench.
 
 Bounds (2 s at T_s = 1 ms, two-chamber plant through the valve, all bench uncertainties of
-ehss.studies.experiment): no divergence, every logged signal finite, |z1| < 5 mm over the
+ehss.paper.bench_study): no divergence, every logged signal finite, |z1| < 5 mm over the
 whole run (half the reference amplitude), |x2| < 0.2 m/s; the OCNCS additionally holds
 |z1| < k_b = 1 mm with no recorded violation. The ESMO-OCNCS does NOT hold k_b on this bench
 (about 1.8 mm peak in 2 s: the ESMO with its experimental gains lags the bench's uncertainties),
@@ -11,8 +11,8 @@ so it is held only to the common 5 mm bound.
 import numpy as np
 import pytest
 
+from ehss.paper.bench_study import CONTROLLERS, KB, experiment_setup
 from ehss.simulation import simulate
-from ehss.studies.experiment import CONTROLLERS, KB, experiment_setup
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)

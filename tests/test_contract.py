@@ -15,6 +15,7 @@ import pytest
 
 from ehss.controllers import BC, OCNCS, PID, RABC, Controller
 from ehss.observers import ESMO, ESO, ESMOSign, Observer
+from ehss.paper.scenarios import paper_uncertainty
 from ehss.plant import Limits, Mismatch, Plant, Uncertainty
 from ehss.signals import BandLimitedNoise, Chirp, Constant, Ramp, Sine, Step
 from ehss.simulation import (
@@ -25,7 +26,6 @@ from ehss.simulation import (
     SimSettings,
     simulate,
 )
-from ehss.studies.paper import paper_uncertainty
 
 # the plug-ins of the examples and the tests register on import, so they are checked too
 sys.path[:0] = [str(Path(__file__).parents[1] / "examples"), str(Path(__file__).parent / "plugins")]

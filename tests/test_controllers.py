@@ -34,11 +34,11 @@ from ehss.observers import ESMO
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
+from ehss.paper.scenarios import CONTROLLERS, paper_setup, paper_uncertainty
 from ehss.plant import HydraulicParameters, Uncertainty
 from ehss.signals import Constant, Sine, eval_signals
 from ehss.simulation import Scenario, SimSettings, simulate
 from ehss.simulation.kernel import control_law
-from ehss.studies.paper import CONTROLLERS, paper_setup, paper_uncertainty
 
 CI, CPA, TA, OI = COMMON_I.at, COMMON_P.at, TERMS.at, OBS_I.at
 EST, INJ, FX = EST_BLOCK.at, INJ_BLOCK.at, FILTER_X.at

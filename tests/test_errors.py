@@ -15,10 +15,10 @@ import ehss
 from ehss.controllers import BC, OCNCS, PID, RABC
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.observers import ESMO, ESO, ESMOSign
+from ehss.paper.scenarios import paper_setup
 from ehss.plant import HydraulicParameters, Limits, Mismatch, Plant
 from ehss.signals import Chirp, Sine, Step
 from ehss.simulation import InitialState, Scenario, SimSettings, simulate
-from ehss.studies.paper import paper_setup
 
 
 def test_hierarchy():

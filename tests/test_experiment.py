@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ehss
-from ehss.studies.experiment import (
+from ehss.paper.bench_study import (
     BENCH_UNCERTAINTIES,
     CONTROLLERS,
     PAPER_TABLES_EXPERIMENT,
@@ -16,7 +16,7 @@ from ehss.studies.experiment import (
     run_metrics,
     summarise,
 )
-from ehss.studies.paper import PAPER_TABLES
+from ehss.paper.scenarios import PAPER_TABLES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -161,7 +161,7 @@ def test_cli_reproduce_experiment_writes_the_study(tmp_path, capsys):
     assert "sensor" in data["assumptions"]["metrics_on"]
     assert (out / "table4.csv").exists() and (out / "table5.csv").exists()
     # the sensitivity section runs by default (every variant, half the seeds) and is reported
-    from ehss.studies.experiment import SENSITIVITY_VARIANTS
+    from ehss.paper.bench_study import SENSITIVITY_VARIANTS
 
     assert list(data["sensitivity"]["variants"]) == list(SENSITIVITY_VARIANTS)
     assert data["sensitivity"]["seeds"] == list(range(8))
@@ -172,7 +172,7 @@ def test_sensitivity_variants_change_what_they_name():
     """Each variant of the sensitivity section changes only its own choice: the feed of the
     ESMO-based laws (Remark 6) leaves the BC and the OCNCS bit for bit alone, the fluid moves
     every row; the ranking verdict is the paper's order on the medians."""
-    from ehss.studies.experiment import (
+    from ehss.paper.bench_study import (
         PAPER_RANKING,
         SENSITIVITY_VARIANTS,
         _pairs_holding,

@@ -183,10 +183,10 @@ def test_result_saved_before_scoring_and_failing_metrics_are_null(tmp_path, monk
                                                                    capsys):
     """A metric that cannot be computed no longer loses the run: the result is on disk first,
     the metrics are null, a warning says why."""
-    import ehss.studies.reproduce  # noqa: F401 - imported here, they would keep the broken
-    import ehss.studies.sensitivity.study  # noqa: F401 - score after the test (order-dependent)
+    import ehss.paper.reproduce  # noqa: F401 - imported here, they would keep the broken
+    import ehss.paper.unstated_choices.study  # noqa: F401 - score after the test (order-dependent)
     from ehss.cli.main import main
-    from ehss.studies import runs
+    from ehss.paper import runs
 
     def broken(*_a, **_k):
         raise OverflowError("(34, 'Numerical result out of range')")

@@ -35,7 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("interop",),
     ("reports",),
     ("realtime",),
-    ("studies",),
+    ("paper",),
     ("study",),
     ("cli",),
     ("__main__",),
@@ -202,21 +202,21 @@ def test_checker_catches_an_upward_import(tmp_path):
             "from typing import TYPE_CHECKING\n"
             "from ehss import errors\n"
             "if TYPE_CHECKING:\n"
-            "    from ehss.studies import paper\n"
+            "    from ehss.paper import scenarios\n"
         ),
-        "studies/__init__.py": "",
-        "studies/paper.py": "import ehss.plant\nfrom ehss import errors, simulate\n",
+        "paper/__init__.py": "",
+        "paper/scenarios.py": "import ehss.plant\nfrom ehss import errors, simulate\n",
         "cli/__init__.py": "",
     })
     graph = unit_graph(pkg, allowed={})
-    assert find_cycle(graph) == ["plant", "studies", "plant"]
+    assert find_cycle(graph) == ["paper", "plant", "paper"]
     bad = upward_imports(graph)
     assert len(bad) == 2, bad
-    studies = next(i for i, layer in enumerate(LAYERS) if "studies" in layer)
-    assert bad[0] == f"plant (layer 1) imports studies (layer {studies}) at ehss.plant:4"
+    paper = next(i for i, layer in enumerate(LAYERS) if "paper" in layer)
+    assert bad[1] == f"plant (layer 1) imports paper (layer {paper}) at ehss.plant:4"
     # 'from ehss import simulate' pulls in the top-level package: above every layer
-    assert bad[1] == (f"studies (layer {studies}) imports <top> (layer {len(LAYERS)}) at "
-                      "ehss.studies.paper:2")
+    assert bad[0] == (f"paper (layer {paper}) imports <top> (layer {len(LAYERS)}) at "
+                      "ehss.paper.scenarios:2")
     assert "errors" not in "".join(bad)  # a lower layer is fine
 
 

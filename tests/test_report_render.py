@@ -21,10 +21,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.legend import Legend
 from matplotlib.text import Annotation, Text
 
+from ehss.paper.reproduce import FIGURE_NUMBERS, ReproduceSettings, reproduce
+from ehss.paper.scenarios import CONTROLLERS, PAPER_TABLES
 from ehss.reports.figures import figure_comparison, figure_estimates, figure_tracking
 from ehss.reports.plots import plot_estimates, plot_tracking_and_error, si_text
-from ehss.studies.paper import CONTROLLERS, PAPER_TABLES
-from ehss.studies.reproduce import FIGURE_NUMBERS, ReproduceSettings, reproduce
 
 SMALL = ReproduceSettings(duration=1.0, dt=1e-5, window=(0.5, 1.0))
 

@@ -1,6 +1,6 @@
-"""The reproduction of Sect. 4 (ehss.studies.reproduce, ehss.studies.runs,
-ehss.studies.sensitivity, ehss.studies.report): analytic checks first, then a complete coarse
-run that must write every file, then the golden Table 2 at the default settings.
+"""The reproduction of Sect. 4 (ehss.paper.reproduce, ehss.paper.runs,
+ehss.paper.unstated_choices, ehss.paper.reproduction_report): analytic checks first, then a
+complete coarse run that must write every file, then the golden Table 2 at the default settings.
 
 Budget: the coarse run (dt = 1e-5 s, 2 s, quick sensitivity, figures) and the default-settings
 golden run (dt = 1e-6 s, 5 s, four runs) keep this file well under 90 s once numba has cached
@@ -20,8 +20,7 @@ import pytest
 import ehss
 from ehss.errors import ConfigError
 from ehss.metrics import METRIC_KEYS
-from ehss.studies.paper import CONTROLLERS, PAPER_TABLES
-from ehss.studies.reproduce import (
+from ehss.paper.reproduce import (
     FIGURE_NUMBERS,
     ReproduceSettings,
     format_tables,
@@ -29,8 +28,9 @@ from ehss.studies.reproduce import (
     reproduce,
     trajectory_initial_state,
 )
-from ehss.studies.runs import run_controller, run_many, score
-from ehss.studies.sensitivity import (
+from ehss.paper.runs import run_controller, run_many, score
+from ehss.paper.scenarios import CONTROLLERS, PAPER_TABLES
+from ehss.paper.unstated_choices import (
     VARIANTS,
     conclusions,
     fit_phasor,
@@ -38,7 +38,7 @@ from ehss.studies.sensitivity import (
     linear_prediction,
     paper_consistency,
 )
-from ehss.studies.sensitivity.variants import apply_changes
+from ehss.paper.unstated_choices.variants import apply_changes
 
 # ---------------------------------------------------------------------------- analytic checks
 
@@ -294,7 +294,7 @@ def test_sensitivity_rows_cover_the_variants(coarse):
 
 
 def test_only_fixed_step_continuous_runs_without_filters_need_only_that_loop():
-    from ehss.studies.sensitivity.study import needs_only_the_continuous_loop as only
+    from ehss.paper.unstated_choices.study import needs_only_the_continuous_loop as only
 
     s = ReproduceSettings(duration=0.01, dt=1e-5)
     assert only(s.scenario("ESMO-OCNCS"))
@@ -311,7 +311,7 @@ def test_a_cold_start_computes_what_a_warm_start_does(monkeypatch, tmp_path):
     import sys
 
     from ehss import _cache
-    from ehss.studies import warmup
+    from ehss.paper import warmup
 
     s = ReproduceSettings(controllers=("BC", "ESMO-OCNCS"), duration=0.4, dt=1e-5,
                           window=(0.2, 0.4))
@@ -404,7 +404,7 @@ def test_converged_rows_beside_the_rk4_rows(coarse):
     """Every row carries the converged continuous-time value (Radau IIA, exact derivatives
     for the 'simulink' rows) and the difference RK4 - converged, in results.json, the CSV
     tables, the console tables and the report."""
-    from ehss.studies.reproduce import CONVERGED_RTOL
+    from ehss.paper.reproduce import CONVERGED_RTOL
 
     rep, out, _ = coarse
     data = json.loads((out / "results.json").read_text())
@@ -438,7 +438,7 @@ def test_converged_difference_is_the_discretisation_error():
     OCNCS on the true states is smooth (RK4 at dt = 1e-5 s agrees to far below the PE); the
     ESMO's boundary layer makes ESMO-OCNCS first order in dt (issue 12): halving dt halves the
     difference."""
-    from ehss.studies.reproduce import ReproduceSettings, converged_runs
+    from ehss.paper.reproduce import ReproduceSettings, converged_runs
 
     def diff(name, dt, duration):
         st = ReproduceSettings(controllers=(name,), duration=duration, dt=dt,
@@ -454,7 +454,7 @@ def test_converged_difference_is_the_discretisation_error():
 
 
 def test_converged_rows_are_skipped_where_they_do_not_apply(tmp_path):
-    from ehss.studies.reproduce import ReproduceSettings, converged_settings, converged_text
+    from ehss.paper.reproduce import ReproduceSettings, converged_settings, converged_text
 
     st = ReproduceSettings(controllers=("OCNCS",), duration=0.02, dt=1e-5, window=(0.0, 0.02))
     assert converged_settings(st.replace(mode="sampled", Ts=1e-4)) is None

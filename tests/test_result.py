@@ -463,7 +463,7 @@ def test_headless_without_pyplot(tmp_path):
 def test_matplotlib_is_imported_only_where_figures_are_drawn():
     # the cold start's second process imports the study without drawing (0.3 s saved)
     code = ("import sys\n"
-            "import ehss.reports, ehss.reports.tables, ehss.studies.reproduce\n"
+            "import ehss.reports, ehss.reports.tables, ehss.paper.reproduce\n"
             "assert 'matplotlib' not in sys.modules, 'matplotlib was imported'\n"
             "ehss.reports.plot_tracking\n"
             "assert 'matplotlib' in sys.modules\n")

@@ -1,4 +1,4 @@
-"""The cold-start helper (ehss.studies.warmup): a second process is started only when the
+"""The cold-start helper (ehss.paper.warmup): a second process is started only when the
 cache is cold and not turned off, with this installation's sources; its job runs."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from ehss import _cache
-from ehss.studies import warmup
+from ehss.paper import warmup
 
 
 def test_no_second_process_when_warm_or_turned_off(monkeypatch):
@@ -40,7 +40,7 @@ def test_second_process_runs_this_installations_warmup(monkeypatch, tmp_path):
     proc = warmup.start()
     assert isinstance(proc, FakePopen)
     (argv, kw), = calls
-    assert argv == [sys.executable, "-m", "ehss.studies.warmup"]
+    assert argv == [sys.executable, "-m", "ehss.paper.warmup"]
     src = Path(warmup.__file__).resolve().parents[2]
     assert kw["env"]["PYTHONPATH"].split(":")[0] == str(src)
     assert kw["env"]["NUMBA_CACHE_DIR"] == str(tmp_path)  # the same cache

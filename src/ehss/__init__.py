@@ -23,6 +23,7 @@ from ehss.errors import (
 )
 from ehss.metrics import compute_metrics
 from ehss.observers import ESMO, ESO, ESMOSign
+from ehss.paper.scenarios import CONTROLLERS, PAPER_TABLES, paper_setup
 from ehss.plant import Friction, HydraulicParameters, Limits, Mismatch, Plant, Uncertainty
 from ehss.signals import BandLimitedNoise, Chirp, Constant, Ramp, Signal, Sine, Step
 from ehss.simulation import (
@@ -36,7 +37,6 @@ from ehss.simulation import (
     simulate,
     simulate_batch,
 )
-from ehss.studies.paper import CONTROLLERS, PAPER_TABLES, paper_setup
 from ehss.study import load_study
 
 __all__ = [

@@ -42,9 +42,9 @@ def cases() -> dict:
     import dataclasses
 
     from ehss import ESMO, ESO, OCNCS, PID, ESMOSign, SimSettings
-    from ehss.studies.experiment import CONTROLLERS as BENCH
-    from ehss.studies.experiment import experiment_setup
-    from ehss.studies.paper import CONTROLLERS, paper_setup
+    from ehss.paper.bench_study import CONTROLLERS as BENCH
+    from ehss.paper.bench_study import experiment_setup
+    from ehss.paper.scenarios import CONTROLLERS, paper_setup
 
     out = _example_cases()
     sim = SimSettings(duration=0.5, dt=1e-6, log_rate=2000.0)

@@ -86,7 +86,7 @@ def _window(text: str) -> tuple[float, float]:
 
 
 def _controllers(text: str) -> tuple[str, ...]:
-    from ehss.studies.paper import CONTROLLERS
+    from ehss.paper.scenarios import CONTROLLERS
 
     names = tuple(p.strip() for p in text.split(",") if p.strip())
     bad = [n for n in names if n not in CONTROLLERS]
@@ -98,7 +98,7 @@ def _controllers(text: str) -> tuple[str, ...]:
 
 
 def _derivative(text: str):
-    from ehss.studies.reproduce import parse_derivative
+    from ehss.paper.reproduce import parse_derivative
 
     try:
         return parse_derivative(text)
@@ -122,9 +122,9 @@ def _solver_options(p, default="rk4"):
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     from ehss.cli import tools
+    from ehss.paper.reproduce import DERIVATIVE_MODES, INITIAL_MODES
+    from ehss.paper.scenarios import CONTROLLERS
     from ehss.simulation.result import FORMATS
-    from ehss.studies.paper import CONTROLLERS
-    from ehss.studies.reproduce import DERIVATIVE_MODES, INITIAL_MODES
 
     p = tools.SuggestingParser(
         prog="ehss",
@@ -259,7 +259,7 @@ def _given(args: argparse.Namespace) -> set[str]:
 def cmd_experiment(args: argparse.Namespace) -> int:
     import time
 
-    from ehss.studies.experiment import run_experiment_study, table_text
+    from ehss.paper.bench_study import run_experiment_study, table_text
 
     for dest in sorted(_given(args) & set(EXPERIMENT_REFUSES)):
         raise ConfigError(f"--{dest.replace('_', '-')} does not apply with --experiment: "
@@ -298,7 +298,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from ehss.studies.reproduce import ReproduceSettings, format_tables, reproduce
+    from ehss.paper.reproduce import ReproduceSettings, format_tables, reproduce
 
     if args.experiment:
         return cmd_experiment(args)
@@ -324,7 +324,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     print(format_tables(rep), end="")
     st = rep.sensitivity
     if st is not None:
-        from ehss.studies.sensitivity import conclusions
+        from ehss.paper.unstated_choices import conclusions
 
         verdict = conclusions(st).get("verdict per row", [])
         if verdict:
@@ -488,8 +488,8 @@ def _fit_window(window, sc, say=None):
 
 def _metrics_entry(sc, res, err, wall, window) -> dict:
     from ehss.metrics import METRIC_KEYS
+    from ehss.paper.runs import score
     from ehss.reports.tables import json_num
-    from ehss.studies.runs import score
 
     w = _fit_window(window, sc)
     try:
@@ -514,8 +514,8 @@ def _metrics_entry(sc, res, err, wall, window) -> dict:
 
 
 def _print_metrics(entries: dict) -> None:
+    from ehss.paper.scenarios import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS
     from ehss.reports.tables import fmt, text_table
-    from ehss.studies.paper import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS
 
     keys = TABLE2_KEYS + TABLE3_KEYS + ("kb_violations",)
     rows = [["metric"] + list(entries)]
@@ -561,8 +561,8 @@ def _write_outputs(runs: dict, window, out: Path, figures: bool, say) -> list[Pa
 
 
 def _write_compare_tables(entries: dict, out: Path) -> list[Path]:
+    from ehss.paper.scenarios import TABLE2_KEYS, TABLE3_KEYS
     from ehss.reports.tables import write_csv
-    from ehss.studies.paper import TABLE2_KEYS, TABLE3_KEYS
 
     paths = []
     for fname, keys in (("table2.csv", TABLE2_KEYS + ("kb_violations",)),

@@ -7,7 +7,7 @@ Each class is a frozen, validated set of gains and options with its compiled law
 :mod:`~ehss.controllers.base`. Presets: ``BC.paper_simulation()``, ``BC.paper_experiment()``,
 ``OCNCS.paper_simulation()`` ... (gains of Sect. 4). The proposed ESMO-based OCNCS is
 ``OCNCS(use_estimates=True)`` fed by :class:`ehss.observers.ESMO`; see
-:func:`ehss.studies.paper.paper_setup` for the four configurations of the paper.
+:func:`ehss.paper.scenarios.paper_setup` for the four configurations of the paper.
 
 A controller of your own is one file (:mod:`ehss.plugins`); the built-ins register in the
 order imported here, which gives their dispatch codes.

@@ -8,7 +8,7 @@ generic pieces the studies and the ``ehss`` command build their outputs from.
   tables;
 * :mod:`~ehss.reports.document`: a document as blocks, rendered to Markdown and HTML.
 
-Nothing here knows a study: the paper's report is :mod:`ehss.studies.report`.
+Nothing here knows a study: the paper's report is :mod:`ehss.paper.reproduction_report`.
 """
 
 import importlib

@@ -1,7 +1,7 @@
 """A document as a list of blocks (heading, paragraph, list, table, figure), rendered to
 Markdown (figures linked) and to a self-contained HTML file (figures embedded as base64 PNG).
 
-It knows nothing of what the document says: :mod:`ehss.studies.report` builds the
+It knows nothing of what the document says: :mod:`ehss.paper.reproduction_report` builds the
 reproduction report with it.
 """
 

@@ -2,7 +2,7 @@
 with the start-up transient clipped, and the tracking errors of several runs on a log scale.
 
 Used by the ``ehss`` command for any scenario and by the reproduction of the paper's study
-(:mod:`ehss.studies.reproduce`, which passes the figure numbers and the published peak errors);
+(:mod:`ehss.paper.reproduce`, which passes the figure numbers and the published peak errors);
 nothing here knows a study.
 """
 

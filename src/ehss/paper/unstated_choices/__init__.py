@@ -6,29 +6,29 @@ how it differentiated the virtual controls. :func:`run_sensitivity` reruns the s
 choice changed at a time (the variants) and scores every run on the same steady-state window;
 the analyses explain what the numbers show and the conclusions put them into sentences:
 
-* :mod:`~ehss.studies.sensitivity.variants`: :data:`VARIANTS`, the alternatives to the
+* :mod:`~ehss.paper.unstated_choices.variants`: :data:`VARIANTS`, the alternatives to the
   default conditions, and how their changes apply to the settings;
-* :mod:`~ehss.studies.sensitivity.analysis`: :func:`paper_consistency` (the published rows read
+* :mod:`~ehss.paper.unstated_choices.analysis`: :func:`paper_consistency` (the published rows read
   against each other: PE/RMSE, kurtosis, the sample count n implied by the CI, the in-phase
   error implied by RSR - 1, the RMSE implied by the NSE), :func:`fit_phasor`,
   :func:`has_paper_shape` and :func:`linear_prediction` (the steady-state response of the
   linearised tracking-error dynamics at the reference frequency);
-* :mod:`~ehss.studies.sensitivity.study`: :func:`run_sensitivity` and its rows,
+* :mod:`~ehss.paper.unstated_choices.study`: :func:`run_sensitivity` and its rows,
   :class:`SensitivityStudy`;
-* :mod:`~ehss.studies.sensitivity.conclusions`: :func:`conclusions`, the report's sentences,
+* :mod:`~ehss.paper.unstated_choices.conclusions`: :func:`conclusions`, the report's sentences,
   generated from the computed numbers only.
 """
 
-from ehss.studies.sensitivity.analysis import (
+from ehss.paper.unstated_choices.analysis import (
     CLOSE_FACTOR,
     fit_phasor,
     has_paper_shape,
     linear_prediction,
     paper_consistency,
 )
-from ehss.studies.sensitivity.conclusions import conclusions
-from ehss.studies.sensitivity.study import SensitivityRow, SensitivityStudy, run_sensitivity
-from ehss.studies.sensitivity.variants import LEVELS, VARIANTS, Variant
+from ehss.paper.unstated_choices.conclusions import conclusions
+from ehss.paper.unstated_choices.study import SensitivityRow, SensitivityStudy, run_sensitivity
+from ehss.paper.unstated_choices.variants import LEVELS, VARIANTS, Variant
 
 __all__ = [
     "CLOSE_FACTOR",

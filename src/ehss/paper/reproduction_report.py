@@ -1,8 +1,8 @@
 """The reproduction report: a self-contained HTML / Markdown document built from a
-:class:`~ehss.studies.reproduce.Reproduction`.
+:class:`~ehss.paper.reproduce.Reproduction`.
 
 Every number and every sentence of explanation in the report comes from the reproduction
-object (the runs, their metrics and :func:`ehss.studies.sensitivity.conclusions`); nothing
+object (the runs, their metrics and :func:`ehss.paper.unstated_choices.conclusions`); nothing
 measured is typed into this module. The document is built as a list of blocks
 (:class:`~ehss.reports.document.Block`) and rendered twice, to Markdown (figures linked) and to
 HTML (figures embedded, so the file stands alone).
@@ -17,14 +17,14 @@ from typing import TYPE_CHECKING
 
 from ehss._version import __version__
 from ehss.outputs import write_text_atomic
+from ehss.paper.runs import stop_time_text
+from ehss.paper.scenarios import KEY_LABELS, PAPER_KB_HELD, TABLE2_KEYS, TABLE3_KEYS
+from ehss.paper.unstated_choices import CLOSE_FACTOR, SensitivityRow, conclusions
 from ehss.reports.document import Block, render_html, render_markdown
 from ehss.reports.tables import fmt, fmt_ratio
-from ehss.studies.paper import KEY_LABELS, PAPER_KB_HELD, TABLE2_KEYS, TABLE3_KEYS
-from ehss.studies.runs import stop_time_text
-from ehss.studies.sensitivity import CLOSE_FACTOR, SensitivityRow, conclusions
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ehss.studies.reproduce import Reproduction
+    from ehss.paper.reproduce import Reproduction
 
 __all__ = ["build_document", "write_report"]
 
@@ -106,7 +106,7 @@ def build_document(rep: Reproduction) -> list[Block]:
 
     # -- discretisation error ---------------------------------------------------------------
     if rep.converged:
-        from ehss.studies.reproduce import converged_text
+        from ehss.paper.reproduce import converged_text
 
         add(Block("h2", "Discretisation error: the converged continuous-time values"))
         add(Block("p", "The rows above are fixed-step RK4 runs (the paper's Simulink ode4 "

@@ -56,6 +56,8 @@ from ehss.controllers import BC, OCNCS, RABC
 from ehss.errors import ParameterError
 from ehss.observers import ESMO
 from ehss.outputs import write_text_atomic
+from ehss.paper.runs import ratio
+from ehss.paper.scenarios import CONTROLLERS, KEY_LABELS, check_fields
 from ehss.plant import (
     Bench,
     Fluid,
@@ -77,8 +79,6 @@ from ehss.reports.tables import (
 )
 from ehss.signals import Constant, Sine
 from ehss.simulation.scenario import Scenario, SimSettings
-from ehss.studies.paper import CONTROLLERS, KEY_LABELS, check_fields
-from ehss.studies.runs import ratio
 
 __all__ = [
     "BENCH_UNCERTAINTIES", "CONTROLLERS", "PAPER_TABLES_EXPERIMENT", "SENSITIVITY_VARIANTS",

@@ -14,10 +14,9 @@ from typing import Any
 import numpy as np
 
 from ehss.errors import ConfigError
-from ehss.reports.tables import json_num, write_csv
-from ehss.studies.paper import CONTROLLERS, PAPER_TABLES
-from ehss.studies.runs import run_many, score
-from ehss.studies.sensitivity.analysis import (
+from ehss.paper.runs import run_many, score
+from ehss.paper.scenarios import CONTROLLERS, PAPER_TABLES
+from ehss.paper.unstated_choices.analysis import (
     CLOSE_FACTOR,
     fit_phasor,
     has_paper_shape,
@@ -25,13 +24,14 @@ from ehss.studies.sensitivity.analysis import (
     paper_consistency,
     reference_frequency,
 )
-from ehss.studies.sensitivity.conclusions import conclusions
-from ehss.studies.sensitivity.variants import (
+from ehss.paper.unstated_choices.conclusions import conclusions
+from ehss.paper.unstated_choices.variants import (
     SENS_DURATION,
     VARIANTS,
     Variant,
     apply_changes,
 )
+from ehss.reports.tables import json_num, write_csv
 
 __all__ = ["SensitivityRow", "SensitivityStudy", "run_sensitivity"]
 
@@ -225,15 +225,15 @@ def run_sensitivity(settings, level: str = "quick", main=None,
                     store=None, before_others: Callable[[], None] | None = None
                     ) -> SensitivityStudy:
     """Run every :data:`VARIANTS` entry of ``level`` ('quick' or 'full') for the controllers of
-    ``settings`` (a :class:`~ehss.studies.reproduce.ReproduceSettings`).
+    ``settings`` (a :class:`~ehss.paper.reproduce.ReproduceSettings`).
 
-    ``main`` is the :class:`~ehss.studies.reproduce.Reproduction` of the default runs: rows that
+    ``main`` is the :class:`~ehss.paper.reproduce.Reproduction` of the default runs: rows that
     only score differently reuse its runs (the first 3 s of a 5 s run are the 3 s run).
-    ``store`` (a :class:`~ehss.studies.runs.RunStore`) keeps each run as it finishes and
+    ``store`` (a :class:`~ehss.paper.runs.RunStore`) keeps each run as it finishes and
     gives back the runs an interrupted study finished, so that a resumed study does not run
     them again.
 
-    ``before_others`` (a cold start, :mod:`ehss.studies.warmup`): the runs that need only the
+    ``before_others`` (a cold start, :mod:`ehss.paper.warmup`): the runs that need only the
     continuous-time loop (:func:`needs_only_the_continuous_loop`) go first, then
     ``before_others()`` is called (it waits until the other kernels are compiled) and the rest
     run. The runs and rows are the same either way.

@@ -2,10 +2,10 @@
 parallel (:func:`run_many`), the metrics on a window (:func:`score`) and ours / paper
 (:func:`ratio`).
 
-Shared by :mod:`ehss.studies.reproduce` and :mod:`ehss.studies.sensitivity`; it imports
+Shared by :mod:`ehss.paper.reproduce` and :mod:`ehss.paper.unstated_choices`; it imports
 neither. A "settings" object here is anything with a ``scenario(name)`` method returning the
 :class:`~ehss.simulation.scenario.Scenario` of controller ``name`` (e.g.
-:class:`~ehss.studies.reproduce.ReproduceSettings`).
+:class:`~ehss.paper.reproduce.ReproduceSettings`).
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ehss.studies.paper import check_fields
+from ehss.paper.scenarios import check_fields
 
 __all__ = [
     "ESMO_CONTROLLERS",
@@ -20,7 +20,7 @@ __all__ = [
     "apply_changes",
 ]
 
-#: How much of the study :func:`~ehss.studies.sensitivity.run_sensitivity` runs ('none': none).
+#: How much of the study :func:`~ehss.paper.unstated_choices.run_sensitivity` runs ('none': none).
 LEVELS = ("none", "quick", "full")
 #: Sensitivity runs are this long [s] and scored on their last 2 s (steady state, n = 2001 at
 #: 1 kHz); the first 3 s of a longer default run are the same run, so the default row is scored
@@ -33,7 +33,7 @@ ESMO_CONTROLLERS = ("ESMO-RABC", "ESMO-OCNCS")
 class Variant:
     """One alternative to the default conditions.
 
-    ``changes`` replaces fields of :class:`~ehss.studies.reproduce.ReproduceSettings` (``None``:
+    ``changes`` replaces fields of :class:`~ehss.paper.reproduce.ReproduceSettings` (``None``:
     no rerun, the default runs are scored differently); ``window`` is ``'sens'`` (the
     sensitivity window), ``'main'`` (the report's window), ``'whole'`` or ``(t0, t1)``;
     ``decimate`` keeps every k-th logged sample (a lower log rate, exactly); ``only`` limits the
@@ -96,7 +96,7 @@ VARIANTS: tuple[Variant, ...] = (
 
 
 def apply_changes(base, changes: Mapping[str, Any]):
-    """``base`` (a :class:`~ehss.studies.reproduce.ReproduceSettings`) with ``changes``
+    """``base`` (a :class:`~ehss.paper.reproduce.ReproduceSettings`) with ``changes``
     applied; the controller ``overrides`` of ``changes`` are merged into those of ``base``
     (per controller name, field by field) instead of replacing them.
 

@@ -7,14 +7,14 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from ehss.paper.runs import stop_time_text
+from ehss.paper.scenarios import PAPER_REFERENCE, PAPER_TABLES
+from ehss.paper.unstated_choices.analysis import CLOSE_FACTOR
+from ehss.paper.unstated_choices.variants import ESMO_CONTROLLERS
 from ehss.reports.tables import fmt_pct, fmt_sig
-from ehss.studies.paper import PAPER_REFERENCE, PAPER_TABLES
-from ehss.studies.runs import stop_time_text
-from ehss.studies.sensitivity.analysis import CLOSE_FACTOR
-from ehss.studies.sensitivity.variants import ESMO_CONTROLLERS
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ehss.studies.sensitivity.study import SensitivityRow, SensitivityStudy
+    from ehss.paper.unstated_choices.study import SensitivityRow, SensitivityStudy
 
 __all__ = ["conclusions"]
 

@@ -14,7 +14,7 @@ the stiff integrator (:func:`wait_ready`); the converged rows wait for it to exi
 continuous-time loop it has compiled itself.
 
 Started only when the cache is cold (:func:`ehss._cache.is_cold`); ``EHSS_WARMUP=0`` turns
-it off. Run as ``python -m ehss.studies.warmup``.
+it off. Run as ``python -m ehss.paper.warmup``.
 """
 
 from __future__ import annotations
@@ -35,10 +35,10 @@ def compile_later_kernels(ready=None) -> None:
     """Compile (and cache) the sampled-data loop, the command filters' start-up and the stiff
     integrator by running tiny scenarios of those kinds; nothing is written but the cache.
     ``ready()`` is called between the sensitivity study's kernels and the integrator."""
+    from ehss.paper.reproduce import ReproduceSettings, converged_settings
+    from ehss.paper.runs import run_controller
+    from ehss.paper.unstated_choices.variants import apply_changes
     from ehss.simulation import batch
-    from ehss.studies.reproduce import ReproduceSettings, converged_settings
-    from ehss.studies.runs import run_controller
-    from ehss.studies.sensitivity.variants import apply_changes
 
     tiny = ReproduceSettings(duration=0.004, dt=1e-5, window=(0.0, 0.004))
     sampled = apply_changes(tiny, {"mode": "sampled", "Ts": 1e-3})
@@ -62,7 +62,7 @@ def start() -> subprocess.Popen | None:
         env = dict(os.environ)  # the same NUMBA_CACHE_DIR / XDG_CACHE_HOME: the same cache
         src = str(Path(__file__).resolve().parents[2])  # and the same ehss sources
         env["PYTHONPATH"] = os.pathsep.join([src, *filter(None, [env.get("PYTHONPATH")])])
-        return subprocess.Popen([sys.executable, "-m", "ehss.studies.warmup"], env=env,
+        return subprocess.Popen([sys.executable, "-m", "ehss.paper.warmup"], env=env,
                                 stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                 stderr=subprocess.DEVNULL, text=True)
     except OSError:

@@ -4,13 +4,14 @@ conditions, Tables 2-3 next to the published values, Figs 3-7 and a report.
 Usage (the same as ``ehss reproduce --out results/paper``; ``tests/test_reproduce.py`` runs
 it)::
 
-    from ehss.studies.reproduce import ReproduceSettings, format_tables, reproduce
+    from ehss.paper.reproduce import ReproduceSettings, format_tables, reproduce
 
     rep = reproduce(ReproduceSettings(), "results/paper")   # sensitivity='quick' by default
     print(format_tables(rep))                               # Tables 2-3: ours, paper, ratio
 
-What the paper does not state, and what this module chooses by default (the sensitivity study,
-:mod:`ehss.studies.sensitivity`, measures the effect of each alternative and the report shows it):
+What the paper does not state, and what this module chooses by default (the study of the
+unstated choices, :mod:`ehss.paper.unstated_choices`, measures the effect of each alternative
+and the report shows it):
 
 ========================  ==================================================================
 integration               RK4 at ``dt = 1e-6`` s, the law at every stage (one continuous ODE,
@@ -36,7 +37,7 @@ converged rows            each row also by the stiff integrator at rtol 1e-9
 
 Why these: every published row has PE = sqrt(2) RMSE and kurtosis 1.5 (a pure sinusoid: no
 start-up transient in the scored record) and CI half-widths that imply n ~ 2000 samples for the
-published sample standard deviations (see :func:`ehss.studies.sensitivity.paper_consistency`).
+published sample standard deviations (see :func:`ehss.paper.unstated_choices.paper_consistency`).
 """
 
 from __future__ import annotations
@@ -52,13 +53,11 @@ from typing import Any
 from ehss._version import __version__
 from ehss.errors import ConfigError, ParameterError
 from ehss.metrics import METRIC_KEYS
-from ehss.reports.tables import fmt, json_num, text_table, write_csv, write_json
-from ehss.signals import Signal, Sine
-from ehss.simulation import InitialState, Scenario, SimSettings
-from ehss.simulation.result import FORMATS, csv_sidecar
-from ehss.studies import sensitivity as sens
-from ehss.studies import warmup
-from ehss.studies.paper import (
+from ehss.paper import unstated_choices as sens
+from ehss.paper import warmup
+from ehss.paper.reproduction_report import write_report
+from ehss.paper.runs import Run, RunStore, ratio, run_controller, run_from_file, score
+from ehss.paper.scenarios import (
     CONTROLLER_TYPES,
     CONTROLLERS,
     KEY_LABELS,
@@ -69,8 +68,10 @@ from ehss.studies.paper import (
     check_fields,
     paper_setup,
 )
-from ehss.studies.report import write_report
-from ehss.studies.runs import Run, RunStore, ratio, run_controller, run_from_file, score
+from ehss.reports.tables import fmt, json_num, text_table, write_csv, write_json
+from ehss.signals import Signal, Sine
+from ehss.simulation import InitialState, Scenario, SimSettings
+from ehss.simulation.result import FORMATS, csv_sidecar
 
 __all__ = [
     "DERIVATIVE_MODES",
@@ -151,7 +152,7 @@ class ReproduceSettings:
     Parameters
     ----------
     controllers : sequence of str
-        Subset of :data:`~ehss.studies.paper.CONTROLLERS`, run in this order.
+        Subset of :data:`~ehss.paper.scenarios.CONTROLLERS`, run in this order.
     duration : float
         Simulated time per run [s].
     dt : float
@@ -597,7 +598,7 @@ def reproduce(
     Parameters
     ----------
     sensitivity : {'none', 'quick', 'full'}
-        How much of :mod:`ehss.studies.sensitivity` to run and report.
+        How much of :mod:`ehss.paper.unstated_choices` to run and report.
     progress : callable, optional
         Called with one line of text per step (the CLI prints it to stderr).
     txn : ehss.outputs.OutputRun, optional

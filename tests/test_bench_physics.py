@@ -403,7 +403,7 @@ def test_model_5_recovered_for_small_motions_at_mid_stroke():
 # ----------------------------------------------------------------------------- signals
 def test_two_chamber_runs_log_chamber_pressures_and_spool():
     from ehss import simulate
-    from ehss.paper.bench_study import bench_signal_chain, experiment_setup
+    from ehss.paper.bench_setup import bench_signal_chain, experiment_setup
     from ehss.realtime import RealtimeLoop, SampledController
 
     # (no computation delay: the simulated bench applies a command for the whole sample)
@@ -426,7 +426,7 @@ def test_a_computation_delay_of_one_whole_period_applies_the_previous_command():
     """bench.delay = T_s is allowed; the command of instant n reaches the valve at instant
     n + 1 (before, j never reached m steps and the valve stayed at 0 V for the whole run)."""
     from ehss import simulate
-    from ehss.paper.bench_study import TS, bench_signal_chain, experiment_setup
+    from ehss.paper.bench_setup import TS, bench_signal_chain, experiment_setup
 
     def u(delay):
         return simulate(experiment_setup("BC", duration=0.03,

@@ -11,7 +11,8 @@ so it is held only to the common 5 mm bound.
 import numpy as np
 import pytest
 
-from ehss.paper.bench_study import CONTROLLERS, KB, experiment_setup
+from ehss.paper.bench_setup import KB, experiment_setup
+from ehss.paper.published import CONTROLLERS
 from ehss.simulation import simulate
 
 

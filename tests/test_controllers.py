@@ -34,7 +34,8 @@ from ehss.observers import ESMO
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
-from ehss.paper.scenarios import CONTROLLERS, paper_setup, paper_uncertainty
+from ehss.paper.published import CONTROLLERS
+from ehss.paper.scenarios import paper_setup, paper_uncertainty
 from ehss.plant import HydraulicParameters, Uncertainty
 from ehss.signals import Constant, Sine, eval_signals
 from ehss.simulation import Scenario, SimSettings, simulate

@@ -97,7 +97,7 @@ def test_the_first_instant_is_analytic_by_default_and_zero_when_selected():
 def test_every_mode_name_is_accepted_where_modes_are_parsed(tmp_path):
     from ehss.cli.config import load_scenario
     from ehss.cli.main import _derivative
-    from ehss.paper.reproduce import DERIVATIVE_MODES, ReproduceSettings, parse_derivative
+    from ehss.paper.settings import DERIVATIVE_MODES, ReproduceSettings, parse_derivative
 
     assert DERIVATIVE_MODES == ("analytic", "numeric", "filter", "simulink")
     assert ReproduceSettings().derivative == "simulink"  # the published numbers' mode

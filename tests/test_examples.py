@@ -12,7 +12,7 @@ import pytest
 
 from ehss.cli.config import FIELD_UNITS, load_scenario
 from ehss.cli.main import main
-from ehss.paper.reproduce import ReproduceSettings
+from ehss.paper.settings import ReproduceSettings
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
 FILES = sorted(EXAMPLES.glob("*.toml"))

@@ -6,17 +6,9 @@ import numpy as np
 import pytest
 
 import ehss
-from ehss.paper.bench_study import (
-    BENCH_UNCERTAINTIES,
-    CONTROLLERS,
-    PAPER_TABLES_EXPERIMENT,
-    experiment_setup,
-    median_ci,
-    run_experiment_study,
-    run_metrics,
-    summarise,
-)
-from ehss.paper.scenarios import PAPER_TABLES
+from ehss.paper.bench_setup import BENCH_UNCERTAINTIES, experiment_setup
+from ehss.paper.bench_study import median_ci, run_experiment_study, run_metrics, summarise
+from ehss.paper.published import CONTROLLERS, PAPER_TABLES, PAPER_TABLES_EXPERIMENT
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -172,14 +164,14 @@ def test_sensitivity_variants_change_what_they_name():
     """Each variant of the sensitivity section changes only its own choice: the feed of the
     ESMO-based laws (Remark 6) leaves the BC and the OCNCS bit for bit alone, the fluid moves
     every row; the ranking verdict is the paper's order on the medians."""
+    from ehss.paper.bench_report import _sensitivity_text
     from ehss.paper.bench_study import (
-        PAPER_RANKING,
         SENSITIVITY_VARIANTS,
         _pairs_holding,
         _ranking_holds,
-        _sensitivity_text,
         sensitivity_study,
     )
+    from ehss.paper.published import PAPER_RANKING
 
     assert _ranking_holds({"ESMO-OCNCS": 1.0, "ESMO-RABC": 2.0, "OCNCS": 3.0, "BC": 4.0})
     assert not _ranking_holds({"ESMO-OCNCS": 2.0, "ESMO-RABC": 1.0, "OCNCS": 3.0, "BC": 4.0})

@@ -21,8 +21,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.legend import Legend
 from matplotlib.text import Annotation, Text
 
-from ehss.paper.reproduce import FIGURE_NUMBERS, ReproduceSettings, reproduce
-from ehss.paper.scenarios import CONTROLLERS, PAPER_TABLES
+from ehss.paper.published import CONTROLLERS, PAPER_TABLES
+from ehss.paper.reproduce import reproduce
+from ehss.paper.reproduction_outputs import FIGURE_NUMBERS
+from ehss.paper.settings import ReproduceSettings
 from ehss.reports.figures import figure_comparison, figure_estimates, figure_tracking
 from ehss.reports.plots import plot_estimates, plot_tracking_and_error, si_text
 

@@ -20,16 +20,11 @@ import pytest
 import ehss
 from ehss.errors import ConfigError
 from ehss.metrics import METRIC_KEYS
-from ehss.paper.reproduce import (
-    FIGURE_NUMBERS,
-    ReproduceSettings,
-    format_tables,
-    parse_derivative,
-    reproduce,
-    trajectory_initial_state,
-)
+from ehss.paper.published import CONTROLLERS, PAPER_TABLES
+from ehss.paper.reproduce import reproduce
+from ehss.paper.reproduction_outputs import FIGURE_NUMBERS, format_tables
 from ehss.paper.runs import run_controller, run_many, score
-from ehss.paper.scenarios import CONTROLLERS, PAPER_TABLES
+from ehss.paper.settings import ReproduceSettings, parse_derivative, trajectory_initial_state
 from ehss.paper.unstated_choices import (
     VARIANTS,
     conclusions,
@@ -404,7 +399,7 @@ def test_converged_rows_beside_the_rk4_rows(coarse):
     """Every row carries the converged continuous-time value (Radau IIA, exact derivatives
     for the 'simulink' rows) and the difference RK4 - converged, in results.json, the CSV
     tables, the console tables and the report."""
-    from ehss.paper.reproduce import CONVERGED_RTOL
+    from ehss.paper.settings import CONVERGED_RTOL
 
     rep, out, _ = coarse
     data = json.loads((out / "results.json").read_text())
@@ -438,7 +433,8 @@ def test_converged_difference_is_the_discretisation_error():
     OCNCS on the true states is smooth (RK4 at dt = 1e-5 s agrees to far below the PE); the
     ESMO's boundary layer makes ESMO-OCNCS first order in dt (issue 12): halving dt halves the
     difference."""
-    from ehss.paper.reproduce import ReproduceSettings, converged_runs
+    from ehss.paper.reproduce import converged_runs
+    from ehss.paper.settings import ReproduceSettings
 
     def diff(name, dt, duration):
         st = ReproduceSettings(controllers=(name,), duration=duration, dt=dt,
@@ -454,7 +450,7 @@ def test_converged_difference_is_the_discretisation_error():
 
 
 def test_converged_rows_are_skipped_where_they_do_not_apply(tmp_path):
-    from ehss.paper.reproduce import ReproduceSettings, converged_settings, converged_text
+    from ehss.paper.settings import ReproduceSettings, converged_settings, converged_text
 
     st = ReproduceSettings(controllers=("OCNCS",), duration=0.02, dt=1e-5, window=(0.0, 0.02))
     assert converged_settings(st.replace(mode="sampled", Ts=1e-4)) is None

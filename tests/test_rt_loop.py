@@ -304,7 +304,7 @@ def test_a_plugin_law_runs_its_own_compiled_family():
 def test_the_default_stroke_fault_is_the_end_stop_of_the_cylinder():
     """With no [plant.limits] stroke, the target trips where the two-chamber cylinder's end
     stop is (half its stroke), and at the simulator's limit for the load-pressure model."""
-    from ehss.paper.bench_study import experiment_setup
+    from ehss.paper.bench_setup import experiment_setup
     from ehss.paper.scenarios import paper_setup
     from ehss.realtime.runtime import default_limits
 
@@ -318,7 +318,7 @@ def test_two_chamber_target_leaves_out_the_chamber_states_it_never_receives():
     (4 MPa) and spool (0 V) of its own copy of the state, which its Result must not report as
     the plant's (before, p1 and p2 stayed at 4 MPa while the simulated chambers moved by 0.9
     MPa). x1 and x3 = p1 - p2 still come from the bench and equal simulate's."""
-    from ehss.paper.bench_study import bench_signal_chain, experiment_setup
+    from ehss.paper.bench_setup import bench_signal_chain, experiment_setup
 
     sc = experiment_setup("BC", duration=0.05, bench=bench_signal_chain(delay=0.0))
     sim = ehss.simulate(sc)

@@ -23,7 +23,8 @@ from ehss.errors import (
 )
 from ehss.metrics import compute_metrics
 from ehss.observers import ESMO, ESO, ESMOSign
-from ehss.paper.scenarios import CONTROLLERS, PAPER_TABLES, paper_setup
+from ehss.paper.published import CONTROLLERS, PAPER_TABLES
+from ehss.paper.scenarios import paper_setup
 from ehss.plant import Friction, HydraulicParameters, Limits, Mismatch, Plant, Uncertainty
 from ehss.signals import BandLimitedNoise, Chirp, Constant, Ramp, Signal, Sine, Step
 from ehss.simulation import (

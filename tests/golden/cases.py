@@ -42,9 +42,10 @@ def cases() -> dict:
     import dataclasses
 
     from ehss import ESMO, ESO, OCNCS, PID, ESMOSign, SimSettings
-    from ehss.paper.bench_study import CONTROLLERS as BENCH
-    from ehss.paper.bench_study import experiment_setup
-    from ehss.paper.scenarios import CONTROLLERS, paper_setup
+    from ehss.paper.bench_setup import CONTROLLERS as BENCH
+    from ehss.paper.bench_setup import experiment_setup
+    from ehss.paper.published import CONTROLLERS
+    from ehss.paper.scenarios import paper_setup
 
     out = _example_cases()
     sim = SimSettings(duration=0.5, dt=1e-6, log_rate=2000.0)

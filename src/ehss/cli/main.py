@@ -86,7 +86,7 @@ def _window(text: str) -> tuple[float, float]:
 
 
 def _controllers(text: str) -> tuple[str, ...]:
-    from ehss.paper.scenarios import CONTROLLERS
+    from ehss.paper.published import CONTROLLERS
 
     names = tuple(p.strip() for p in text.split(",") if p.strip())
     bad = [n for n in names if n not in CONTROLLERS]
@@ -98,7 +98,7 @@ def _controllers(text: str) -> tuple[str, ...]:
 
 
 def _derivative(text: str):
-    from ehss.paper.reproduce import parse_derivative
+    from ehss.paper.settings import parse_derivative
 
     try:
         return parse_derivative(text)
@@ -122,8 +122,8 @@ def _solver_options(p, default="rk4"):
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     from ehss.cli import tools
-    from ehss.paper.reproduce import DERIVATIVE_MODES, INITIAL_MODES
-    from ehss.paper.scenarios import CONTROLLERS
+    from ehss.paper.published import CONTROLLERS
+    from ehss.paper.settings import DERIVATIVE_MODES, INITIAL_MODES
     from ehss.simulation.result import FORMATS
 
     p = tools.SuggestingParser(
@@ -259,7 +259,8 @@ def _given(args: argparse.Namespace) -> set[str]:
 def cmd_experiment(args: argparse.Namespace) -> int:
     import time
 
-    from ehss.paper.bench_study import run_experiment_study, table_text
+    from ehss.paper.bench_report import table_text
+    from ehss.paper.bench_study import run_experiment_study
 
     for dest in sorted(_given(args) & set(EXPERIMENT_REFUSES)):
         raise ConfigError(f"--{dest.replace('_', '-')} does not apply with --experiment: "
@@ -298,7 +299,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from ehss.paper.reproduce import ReproduceSettings, format_tables, reproduce
+    from ehss.paper.reproduce import reproduce
+    from ehss.paper.reproduction_outputs import format_tables
+    from ehss.paper.settings import ReproduceSettings
 
     if args.experiment:
         return cmd_experiment(args)
@@ -514,7 +517,7 @@ def _metrics_entry(sc, res, err, wall, window) -> dict:
 
 
 def _print_metrics(entries: dict) -> None:
-    from ehss.paper.scenarios import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS
+    from ehss.paper.published import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS
     from ehss.reports.tables import fmt, text_table
 
     keys = TABLE2_KEYS + TABLE3_KEYS + ("kb_violations",)
@@ -561,7 +564,7 @@ def _write_outputs(runs: dict, window, out: Path, figures: bool, say) -> list[Pa
 
 
 def _write_compare_tables(entries: dict, out: Path) -> list[Path]:
-    from ehss.paper.scenarios import TABLE2_KEYS, TABLE3_KEYS
+    from ehss.paper.published import TABLE2_KEYS, TABLE3_KEYS
     from ehss.reports.tables import write_csv
 
     paths = []

@@ -1,5 +1,5 @@
 """The reproduction report: a self-contained HTML / Markdown document built from a
-:class:`~ehss.paper.reproduce.Reproduction`.
+:class:`~ehss.paper.reproduction.Reproduction`.
 
 Every number and every sentence of explanation in the report comes from the reproduction
 object (the runs, their metrics and :func:`ehss.paper.unstated_choices.conclusions`); nothing
@@ -17,14 +17,17 @@ from typing import TYPE_CHECKING
 
 from ehss._version import __version__
 from ehss.outputs import write_text_atomic
+from ehss.paper.published import KEY_LABELS, PAPER_KB_HELD, TABLE2_KEYS, TABLE3_KEYS
 from ehss.paper.runs import stop_time_text
-from ehss.paper.scenarios import KEY_LABELS, PAPER_KB_HELD, TABLE2_KEYS, TABLE3_KEYS
-from ehss.paper.unstated_choices import CLOSE_FACTOR, SensitivityRow, conclusions
+from ehss.paper.settings import converged_text
+from ehss.paper.unstated_choices.analysis import CLOSE_FACTOR
+from ehss.paper.unstated_choices.conclusions import conclusions
+from ehss.paper.unstated_choices.rows import SensitivityRow
 from ehss.reports.document import Block, render_html, render_markdown
 from ehss.reports.tables import fmt, fmt_ratio
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ehss.paper.reproduce import Reproduction
+    from ehss.paper.reproduction import Reproduction
 
 __all__ = ["build_document", "write_report"]
 
@@ -106,8 +109,6 @@ def build_document(rep: Reproduction) -> list[Block]:
 
     # -- discretisation error ---------------------------------------------------------------
     if rep.converged:
-        from ehss.paper.reproduce import converged_text
-
         add(Block("h2", "Discretisation error: the converged continuous-time values"))
         add(Block("p", "The rows above are fixed-step RK4 runs (the paper's Simulink ode4 "
                        "study). Here the same closed loops are integrated to convergence: "

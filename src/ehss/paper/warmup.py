@@ -35,8 +35,8 @@ def compile_later_kernels(ready=None) -> None:
     """Compile (and cache) the sampled-data loop, the command filters' start-up and the stiff
     integrator by running tiny scenarios of those kinds; nothing is written but the cache.
     ``ready()`` is called between the sensitivity study's kernels and the integrator."""
-    from ehss.paper.reproduce import ReproduceSettings, converged_settings
     from ehss.paper.runs import run_controller
+    from ehss.paper.settings import ReproduceSettings, converged_settings
     from ehss.paper.unstated_choices.variants import apply_changes
     from ehss.simulation import batch
 

@@ -27,7 +27,8 @@ from ehss.paper.unstated_choices.analysis import (
     paper_consistency,
 )
 from ehss.paper.unstated_choices.conclusions import conclusions
-from ehss.paper.unstated_choices.study import SensitivityRow, SensitivityStudy, run_sensitivity
+from ehss.paper.unstated_choices.rows import SensitivityRow, SensitivityStudy
+from ehss.paper.unstated_choices.study import run_sensitivity
 from ehss.paper.unstated_choices.variants import LEVELS, VARIANTS, Variant
 
 __all__ = [

@@ -34,7 +34,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ehss.paper.scenarios import PAPER_REFERENCE, PAPER_TABLES
+from ehss.paper.published import PAPER_REFERENCE, PAPER_TABLES
 
 __all__ = [
     "CLOSE_FACTOR",

@@ -7,14 +7,14 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from ehss.paper.published import PAPER_REFERENCE, PAPER_TABLES
 from ehss.paper.runs import stop_time_text
-from ehss.paper.scenarios import PAPER_REFERENCE, PAPER_TABLES
 from ehss.paper.unstated_choices.analysis import CLOSE_FACTOR
 from ehss.paper.unstated_choices.variants import ESMO_CONTROLLERS
 from ehss.reports.tables import fmt_pct, fmt_sig
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ehss.paper.unstated_choices.study import SensitivityRow, SensitivityStudy
+    from ehss.paper.unstated_choices.rows import SensitivityRow, SensitivityStudy
 
 __all__ = ["conclusions"]
 

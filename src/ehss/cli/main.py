@@ -490,13 +490,13 @@ def _fit_window(window, sc, say=None):
 
 
 def _metrics_entry(sc, res, err, wall, window) -> dict:
-    from ehss.metrics import METRIC_KEYS
-    from ehss.paper.runs import score
+    from ehss.metrics import METRIC_KEYS, window_metrics
     from ehss.reports.tables import json_num
 
     w = _fit_window(window, sc)
     try:
-        m = score(res, w, sc.controller.kb)
+        m = None if res is None else window_metrics(res.t, res["y"], res["y_d"], w,
+                                                    kb=sc.controller.kb)
     except (ArithmeticError, ValueError) as exc:  # a metric that cannot be computed: null
         _warn(f"metrics of this run could not be computed ({type(exc).__name__}: {exc}); "
               "they are null, the result is saved")
@@ -517,13 +517,12 @@ def _metrics_entry(sc, res, err, wall, window) -> dict:
 
 
 def _print_metrics(entries: dict) -> None:
-    from ehss.paper.published import KEY_LABELS, TABLE2_KEYS, TABLE3_KEYS
+    from ehss.metrics import METRIC_KEYS, METRIC_LABELS
     from ehss.reports.tables import fmt, text_table
 
-    keys = TABLE2_KEYS + TABLE3_KEYS + ("kb_violations",)
     rows = [["metric"] + list(entries)]
-    for k in keys:
-        rows.append([KEY_LABELS[k]] + [fmt(e["metrics"][k], k) for e in entries.values()])
+    for k in METRIC_KEYS:
+        rows.append([METRIC_LABELS[k]] + [fmt(e["metrics"][k], k) for e in entries.values()])
     rows.append(["|z1| < k_b whole run"] + [fmt(e["kb_held_whole_run"])
                                             for e in entries.values()])
     rows.append(["status"] + [e["status"] for e in entries.values()])
@@ -564,12 +563,12 @@ def _write_outputs(runs: dict, window, out: Path, figures: bool, say) -> list[Pa
 
 
 def _write_compare_tables(entries: dict, out: Path) -> list[Path]:
-    from ehss.paper.published import TABLE2_KEYS, TABLE3_KEYS
+    from ehss.metrics import ERROR_STATISTICS_KEYS, FIT_KEYS
     from ehss.reports.tables import write_csv
 
     paths = []
-    for fname, keys in (("table2.csv", TABLE2_KEYS + ("kb_violations",)),
-                        ("table3.csv", TABLE3_KEYS)):
+    for fname, keys in (("table2.csv", FIT_KEYS + ("kb_violations",)),
+                        ("table3.csv", ERROR_STATISTICS_KEYS)):
         header = ["label", *keys, "n", "window_start_s", "window_end_s", "kb_held_whole_run",
                   "status"]
         rows = [[label, *(e["metrics"][k] for k in keys), e["extra_metrics"].get("n"),

@@ -1,5 +1,11 @@
 """Tracking-performance metrics of the paper (eq. (59), Tables 2-5)."""
 
+from ehss.metrics.columns import (
+    ERROR_STATISTICS_KEYS,
+    FIT_KEYS,
+    METRIC_LABELS,
+    window_metrics,
+)
 from ehss.metrics.core import (
     METRIC_KEYS,
     METRIC_UNITS,
@@ -20,7 +26,10 @@ from ehss.metrics.core import (
 )
 
 __all__ = [
+    "ERROR_STATISTICS_KEYS",
+    "FIT_KEYS",
     "METRIC_KEYS",
+    "METRIC_LABELS",
     "METRIC_UNITS",
     "bound_violations",
     "coefficient_of_variation",
@@ -36,4 +45,5 @@ __all__ = [
     "rsr_hydrology",
     "rsr_std_ratio",
     "skewness",
+    "window_metrics",
 ]

@@ -5,6 +5,8 @@ study) with their column keys and labels, and what the text states beside them (
 
 from __future__ import annotations
 
+from ehss.metrics import ERROR_STATISTICS_KEYS, FIT_KEYS, METRIC_LABELS
+
 __all__ = [
     "CONTROLLERS",
     "KEY_LABELS",
@@ -22,18 +24,14 @@ __all__ = [
 #: The paper's four controllers, in the order of its tables.
 CONTROLLERS = ("BC", "OCNCS", "ESMO-RABC", "ESMO-OCNCS")
 
-#: Table 2 columns (fit indicators) and Table 3 columns (error statistics), in the paper's order.
-TABLE2_KEYS: tuple[str, ...] = ("pe", "rmse", "r2", "nse", "rsr")
-TABLE3_KEYS: tuple[str, ...] = (
-    "mean", "median", "skewness", "kurtosis", "cv", "ci_low", "ci_high",
-)
-#: Column headers with units, as printed in the paper.
-KEY_LABELS: dict[str, str] = {
-    "pe": "PE of |z1| [m]", "rmse": "RMSE [m]", "r2": "R-squared", "nse": "NSE", "rsr": "RSR",
-    "mean": "mean [m]", "median": "median [m]", "skewness": "skewness", "kurtosis": "kurtosis",
-    "cv": "CV", "ci_low": "CI low [m]", "ci_high": "CI high [m]",
-    "kb_violations": "samples with |z1| >= k_b",
-}
+#: The columns of Tables 2 and 4 (the fit indicators) and of Tables 3 and 5 (the error
+#: statistics), in the paper's order, and their headers with units: those of
+#: :mod:`ehss.metrics`, which computes them.
+TABLE2_KEYS: tuple[str, ...] = FIT_KEYS
+TABLE3_KEYS: tuple[str, ...] = ERROR_STATISTICS_KEYS
+TABLE4_KEYS: tuple[str, ...] = FIT_KEYS
+TABLE5_KEYS: tuple[str, ...] = ERROR_STATISTICS_KEYS
+KEY_LABELS: dict[str, str] = METRIC_LABELS
 
 #: Table 2 and Table 3 as published (simulation study); CI as (low, high).
 PAPER_TABLES = {
@@ -79,8 +77,6 @@ PAPER_TABLES_EXPERIMENT = {
 for _row in PAPER_TABLES_EXPERIMENT.values():
     _row["kb_violations"] = None  # not reported (Fig. 9 shows the BC leaves k_b)
 
-TABLE4_KEYS = ("pe", "rmse", "r2", "nse", "rsr")
-TABLE5_KEYS = ("mean", "median", "skewness", "kurtosis", "cv", "ci_low", "ci_high")
 
 #: The paper's PE ranking, best first (Table 4).
 PAPER_RANKING = ("ESMO-OCNCS", "ESMO-RABC", "OCNCS", "BC")

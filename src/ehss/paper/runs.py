@@ -26,6 +26,7 @@ from ehss.errors import (
     ParameterError,
     SimulationError,
 )
+from ehss.metrics import window_metrics
 from ehss.simulation import Result, Scenario, simulate
 
 __all__ = [
@@ -221,13 +222,10 @@ def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
 
 def score(result: Result | None, window: tuple[float, float], kb: float) -> dict | None:
     """Tables 2-3 metrics of ``result`` on ``window`` (None when fewer than 3 samples lie in
-    the window, e.g. a run that stopped before it)."""
+    the window, e.g. a run that stopped before it): :func:`ehss.metrics.window_metrics`."""
     if result is None:
         return None
-    t = result.t
-    if np.count_nonzero((t >= window[0]) & (t <= window[1])) < 3:
-        return None
-    return result.metrics(window=window, kb=kb)
+    return window_metrics(result.t, result["y"], result["y_d"], window, kb=kb)
 
 
 def ratio(ours: Any, paper: Any) -> float | None:

@@ -43,7 +43,7 @@ def scenarios(duration: float) -> dict:
         "ESMO-OCNCS": ehss.paper_setup("ESMO-OCNCS", sim=sim, derivative="analytic"),
         "BC": ehss.paper_setup("BC", sim=sim, derivative="analytic"),
     }
-    from ehss.paper.bench_study import experiment_setup
+    from ehss.paper.bench_setup import experiment_setup
 
     ex = experiment_setup("BC", duration=duration)
     out["BC two-chamber + valve + spool"] = ex.replace(

@@ -15,7 +15,7 @@ import pytest
 import ehss
 from ehss.cli.main import main
 from ehss.metrics import METRIC_KEYS
-from ehss.simulation.result import FORMATS
+from ehss.simulation.result_io import FORMATS
 
 SHORT = """
 name = "short"

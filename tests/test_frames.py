@@ -17,7 +17,8 @@ import pytest
 import ehss
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.simulation.batch import METRIC_COLUMNS, results_frame
-from ehss.simulation.result import FORMATS, SIGNAL_UNITS, Result, csv_sidecar, load_result
+from ehss.simulation.result import SIGNAL_UNITS, Result, load_result
+from ehss.simulation.result_io import FORMATS, csv_sidecar
 
 pd = pytest.importorskip("pandas", reason="needs pandas (pip install ehss[frames])")
 xr = pytest.importorskip("xarray", reason="needs xarray (pip install ehss[frames])")

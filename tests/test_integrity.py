@@ -11,7 +11,8 @@ import pytest
 
 from ehss.errors import EhssError
 from ehss.metrics import kurtosis, skewness
-from ehss.simulation.result import FORMATS, Result, csv_sidecar, load_result
+from ehss.simulation.result import Result, load_result
+from ehss.simulation.result_io import FORMATS, csv_sidecar
 
 
 def _result() -> Result:
@@ -183,15 +184,14 @@ def test_result_saved_before_scoring_and_failing_metrics_are_null(tmp_path, monk
                                                                    capsys):
     """A metric that cannot be computed no longer loses the run: the result is on disk first,
     the metrics are null, a warning says why."""
-    import ehss.paper.reproduce  # noqa: F401 - imported here, they would keep the broken
-    import ehss.paper.unstated_choices.study  # noqa: F401 - score after the test (order-dependent)
+    import ehss.metrics
     from ehss.cli.main import main
-    from ehss.paper import runs
 
     def broken(*_a, **_k):
         raise OverflowError("(34, 'Numerical result out of range')")
 
-    monkeypatch.setattr(runs, "score", broken)
+    # the command scores through ehss.metrics.window_metrics, looked up when it scores
+    monkeypatch.setattr(ehss.metrics, "window_metrics", broken)
     out = tmp_path / "o"
     rc = main(["simulate", str(EXAMPLE), "--out", str(out), "--duration", "0.01", "--window",
                "0,0.01", "--no-figures", "-q"])

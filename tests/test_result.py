@@ -24,7 +24,8 @@ from ehss.reports import (
     plot_tracking_and_error,
     save_figure,
 )
-from ehss.simulation.result import FORMATS, SIGNAL_UNITS, Result, load_result
+from ehss.simulation.result import SIGNAL_UNITS, Result, load_result
+from ehss.simulation.result_io import FORMATS
 
 KB = 1e-3  # barrier bound k_b [m], as in the paper's simulation study
 FORMAT_LIST = list(FORMATS)

@@ -124,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ehss.cli import tools
     from ehss.paper.published import CONTROLLERS
     from ehss.paper.settings import DERIVATIVE_MODES, INITIAL_MODES
-    from ehss.simulation.result import FORMATS
+    from ehss.simulation.result_io import FORMATS
 
     p = tools.SuggestingParser(
         prog="ehss",
@@ -435,7 +435,8 @@ def _run_all(scenarios: dict, say, txn=None, out: Path | None = None, fmt: str =
     'interrupted') and skips the rest; ``_run_all.interrupted`` holds the signal number."""
     from ehss.errors import RunInterrupted, SimulationError
     from ehss.simulation import simulate
-    from ehss.simulation.result import csv_sidecar, load_result
+    from ehss.simulation.result import load_result
+    from ehss.simulation.result_io import csv_sidecar
 
     runs = {}
     _run_all.interrupted = 0
@@ -542,7 +543,7 @@ def _write_outputs(runs: dict, window, out: Path, figures: bool, say) -> list[Pa
         if saved is not None:  # saved by _run_all, before anything scores or plots it
             files.append(saved)
             if saved.suffix == ".csv":  # and its metadata sidecar
-                from ehss.simulation.result import csv_sidecar
+                from ehss.simulation.result_io import csv_sidecar
 
                 files.append(csv_sidecar(saved))
         _fit_window(window, sc, say)

@@ -32,7 +32,7 @@ from ehss.paper.reproduction_outputs import make_figures, write_results_json, wr
 from ehss.paper.reproduction_report import write_report
 from ehss.paper.runs import Run, RunStore, run_controller, run_from_file, score
 from ehss.paper.settings import CONVERGED_RTOL, ReproduceSettings, converged_settings
-from ehss.simulation.result import csv_sidecar
+from ehss.simulation.result_io import csv_sidecar
 
 __all__ = ["converged_runs", "reproduce"]
 

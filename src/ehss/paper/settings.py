@@ -46,7 +46,7 @@ from ehss.paper.published import CONTROLLERS
 from ehss.paper.scenarios import CONTROLLER_TYPES, check_fields, paper_setup
 from ehss.signals import Signal, Sine
 from ehss.simulation import InitialState, Scenario, SimSettings
-from ehss.simulation.result import FORMATS
+from ehss.simulation.result_io import FORMATS
 
 __all__ = [
     "CONVERGED_RTOL",

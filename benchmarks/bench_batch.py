@@ -42,7 +42,7 @@ import numpy as np
 
 import ehss
 from _common import RSS_SNIPPET, interleaved, machine, parse_tag, run_child
-from ehss.simulation.batch import _Chunk, simulate_batch
+from ehss.simulation.batch import Chunk, simulate_batch
 from ehss.simulation.lanes import LANES
 from handloop import run_hand_ocncs_many
 
@@ -108,7 +108,7 @@ def main(argv=None) -> float:
                for k in table)
     steps = int(table["steps"].sum())
     ok = int(np.sum(table["status"] == "ok"))
-    groups, rest = _Chunk(scs, 0).lane_groups(None)
+    groups, rest = Chunk(scs, 0).lane_groups(None)
     print(f"{args.n} OCNCS scenarios of {args.duration} s at dt = {args.dt} s, log 1 kHz: "
           f"{ok} ran to the end, {steps} scenario-steps in all; default path: {len(groups)} "
           f"lane groups of {LANES}, {rest.size} single runs; metrics of lane groups and single "
@@ -126,7 +126,7 @@ def main(argv=None) -> float:
             prev = numba.get_num_threads()
             numba.set_num_threads(threads)
             try:
-                chunk = _Chunk(scs, 0)
+                chunk = Chunk(scs, 0)
                 t0 = time.perf_counter()
                 chunk.run(lanes)
                 return time.perf_counter() - t0

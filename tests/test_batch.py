@@ -33,15 +33,8 @@ from ehss import (
     Uncertainty,
 )
 from ehss.errors import ParameterError
-from ehss.simulation.batch import (
-    METRIC_COLUMNS,
-    BatchResults,
-    _Chunk,
-    _padded_zeros,
-    load_batch,
-    load_metrics,
-    simulate_batch,
-)
+from ehss.simulation.batch import Chunk, _padded_zeros, simulate_batch
+from ehss.simulation.batch_store import METRIC_COLUMNS, BatchResults, load_batch, load_metrics
 
 WALL_KEYS = ("wall_time_s", "ns_per_step")
 
@@ -304,7 +297,7 @@ def test_single_runs_take_the_single_run_loop_itself_longest_first(scenarios, si
 
     before = {n: set(getattr(K, n).signatures)
               for n in ("simulate_continuous", "simulate_sampled")}
-    chunk = _Chunk(scenarios, 0)
+    chunk = Chunk(scenarios, 0)
     seen: list[int] = []
     previous = numba.get_num_threads()
     numba.set_num_threads(1)  # one thread: they finish in the order they start
@@ -341,15 +334,15 @@ def test_default_chunks_are_balanced_in_whole_lane_groups():
     budget = B.CHUNK_BYTES // B._ROW_BYTES
     for n in (256, 1000, 10_000):
         rows = [budget // 226] * n  # the 256-scenario benchmark's proportions
-        bounds = B._chunks(rows, None, 2, [10**5] * n)
+        bounds = B.chunk_bounds(rows, None, 2, [10**5] * n)
         assert bounds[0][0] == 0 and bounds[-1][1] == n
         assert all(b0 == a1 for (_, b0), (a1, _) in zip(bounds, bounds[1:], strict=False))
         sizes = [b - a for a, b in bounds]
         assert all(sum(rows[a:b]) <= budget for a, b in bounds)
         assert all(s % LANES == 0 for s in sizes[:-1])
         assert max(sizes) - min(sizes) <= LANES * len(sizes)  # rounding to lane groups only
-    assert B._chunks([budget // 226] * 256, None, 2, [10**5] * 256) == [(0, 128), (128, 256)]
-    assert B._chunks([10] * 10, 3, 2) == [(0, 3), (3, 6), (6, 9), (9, 10)]  # asked: as asked
+    assert B.chunk_bounds([budget // 226] * 256, None, 2, [10**5] * 256) == [(0, 128), (128, 256)]
+    assert B.chunk_bounds([10] * 10, 3, 2) == [(0, 3), (3, 6), (6, 9), (9, 10)]  # asked: as asked
 
 
 def test_lane_groups_worth_is_decided_over_the_batch():
@@ -360,7 +353,7 @@ def test_lane_groups_worth_is_decided_over_the_batch():
 
     sim = SimSettings(duration=0.01, dt=1e-5, log_rate=1e3)
     scs = [ehss.paper_setup("OCNCS", sim=sim)] * LANES
-    chunk = B._Chunk(scs, 0)
+    chunk = B.Chunk(scs, 0)
     assert chunk.lane_groups(None)[0] == []  # 16 x 1000 steps: not worth a compile
     groups, rest = chunk.lane_groups(None, {B._coarse_key(scs[0]): B.LANES_MIN_STEPS})
     assert len(groups) == 1 and rest.size == 0

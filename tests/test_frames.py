@@ -16,7 +16,7 @@ import pytest
 
 import ehss
 from ehss.errors import ConfigError, EhssError, ParameterError
-from ehss.simulation.batch import METRIC_COLUMNS, results_frame
+from ehss.simulation.batch_store import METRIC_COLUMNS, results_frame
 from ehss.simulation.result import SIGNAL_UNITS, Result, load_result
 from ehss.simulation.result_io import FORMATS, csv_sidecar
 

@@ -39,7 +39,7 @@ from ehss import _layout as L
 from ehss.errors import ParameterError
 from ehss.plant.realistic import EndStops, SpoolDynamics
 from ehss.simulation import lanes
-from ehss.simulation.batch import _Chunk, simulate_batch
+from ehss.simulation.batch import Chunk, simulate_batch
 
 WALL_KEYS = ("wall_time_s", "ns_per_step")
 SHORT = SimSettings(duration=0.004, dt=1e-5, log_rate=2e3)
@@ -155,7 +155,7 @@ def case(request):
 
 def test_scenarios_of_a_case_share_one_structure(case):
     _name, scs, _ = case
-    chunk = _Chunk(scs, 0)
+    chunk = Chunk(scs, 0)
     groups, rest = chunk.lane_groups(True)
     assert rest.size == 0
     assert len(groups) == 2
@@ -199,7 +199,7 @@ def test_mixed_batch_splits_into_groups_and_single_runs():
                                                   Ts=1e-4)),
         ehss.paper_setup("BC", sim=SHORT),
     ]
-    chunk = _Chunk(scs, 0)
+    chunk = Chunk(scs, 0)
     groups, rest = chunk.lane_groups(True)
     assert len(groups) == 2 and list(rest) == [lanes.LANES]  # the sampled one
     groups, rest = chunk.lane_groups(None)  # auto: too few steps for a group kernel
@@ -211,11 +211,11 @@ def test_mixed_batch_splits_into_groups_and_single_runs():
 
 def test_structure_key_ignores_values_and_table_padding():
     a, b = _ocncs(2)
-    ca = _Chunk([a, b], 0)
+    ca = Chunk([a, b], 0)
     assert lanes.structure_key(ca.I[0], ca.S[0]) == lanes.structure_key(ca.I[1], ca.S[1])
     padded = np.vstack([ca.S[0], np.zeros((3, L.SIG_COLS))])
     assert lanes.structure_key(ca.I[0], padded) == lanes.structure_key(ca.I[0], ca.S[0])
-    other = _Chunk([ehss.paper_setup("BC", sim=SHORT)], 0)
+    other = Chunk([ehss.paper_setup("BC", sim=SHORT)], 0)
     assert lanes.structure_key(other.I[0], other.S[0]) != lanes.structure_key(ca.I[0], ca.S[0])
 
 

@@ -21,12 +21,8 @@ from ehss import SimSettings, paper_setup
 from ehss.cli.main import main
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.outputs import JOURNAL, MANIFEST, SCRATCH, atomic_file, open_output, verify_output
-from ehss.simulation.batch import (
-    BatchIncompleteWarning,
-    load_batch,
-    load_metrics,
-    simulate_batch,
-)
+from ehss.simulation.batch import simulate_batch
+from ehss.simulation.batch_store import BatchIncompleteWarning, load_batch, load_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-u", "-c", "import sys; from ehss.cli.main import main; sys.exit(main())"]

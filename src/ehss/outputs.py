@@ -60,7 +60,8 @@ _lock = threading.RLock()
 _active: list[OutputRun] = []  # the open runs; atomic_file records into the one it is under
 
 
-def _sha256(path: Path) -> str:
+def sha256_file(path: Path) -> str:
+    """The SHA-256 of the file at ``path``, as hex (read in 1 MiB blocks)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -103,7 +104,7 @@ def atomic_file(path: str | os.PathLike, *, durable: bool = True) -> Iterator[Pa
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     if run is not None:
-        run._note(path, {"bytes": path.stat().st_size, "sha256": _sha256(path)})
+        run._note(path, {"bytes": path.stat().st_size, "sha256": sha256_file(path)})
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
@@ -208,7 +209,7 @@ class OutputRun:
         path = Path(path)
         with _lock:
             self.extra.update(extra)
-            self._note(path, {"bytes": path.stat().st_size, "sha256": _sha256(path)})
+            self._note(path, {"bytes": path.stat().st_size, "sha256": sha256_file(path)})
 
     def update_journal(self, **extra) -> None:
         """Set the command's own journal entries (kept across a resume)."""
@@ -248,7 +249,7 @@ class OutputRun:
         for f in files:
             p = Path(f)
             rel = p.resolve().relative_to(self.root).as_posix()
-            entries[rel] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+            entries[rel] = {"bytes": p.stat().st_size, "sha256": sha256_file(p)}
         doc = {"format": _FORMAT, "run_id": self.run_id, "command": self.command,
                "config_sha256": self.config_hash, "version": __version__,
                "started": self.started, "finished": time.time(), "files": entries}
@@ -342,7 +343,7 @@ def open_output(folder: str | os.PathLike, *, command: str, config: object = Non
             for rel, entry in previous["files"].items():
                 p = folder / rel
                 if (entry is not None and p.is_file() and p.stat().st_size == entry["bytes"]
-                        and _sha256(p) == entry["sha256"]):
+                        and sha256_file(p) == entry["sha256"]):
                     kept[rel] = entry
             _remove(folder, [p for p in listed if p.relative_to(folder.resolve()).as_posix()
                              not in kept])
@@ -378,6 +379,6 @@ def verify_output(folder: str | os.PathLike) -> dict:
         (p,) = _listed(folder, {"files": {rel: entry}})
         if not p.is_file():
             raise EhssError(f"{folder}: {rel} is missing")
-        if p.stat().st_size != entry["bytes"] or _sha256(p) != entry["sha256"]:
+        if p.stat().st_size != entry["bytes"] or sha256_file(p) != entry["sha256"]:
             raise EhssError(f"{folder}: {rel} changed since the run wrote it")
     return doc

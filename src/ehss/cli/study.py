@@ -228,7 +228,7 @@ def load_study_config(path: str | Path, *, n: int | None = None, duration: float
                      parameters=parameters, window=window,
                      heatmap=tuple(heat) if isinstance(heat, list) else heat, tune=tune,
                      **opts)
-    from ehss.simulation.batch import METRIC_COLUMNS
+    from ehss.simulation.batch_store import METRIC_COLUMNS
 
     if spec.worst_metric not in METRIC_COLUMNS:
         raise ConfigError(f"study.worst_metric: unknown {spec.worst_metric!r}; choose a "

@@ -19,11 +19,13 @@ two processes at once (:mod:`ehss.paper.warmup`).
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ehss import _cache
 from ehss.errors import ConfigError, ParameterError
 from ehss.paper import unstated_choices as sens
 from ehss.paper import warmup
@@ -107,8 +109,6 @@ def reproduce(
     metrics: dict[str, dict | None] = {}
     rep = Reproduction(settings, runs, metrics, window, command=command)
     # a cold cache: a second process compiles what only the sensitivity study runs
-    from ehss import _cache
-
     cold = _cache.is_cold()
     second = warmup.start() if sensitivity != "none" else None
     try:
@@ -181,8 +181,6 @@ class _Background:
     thread, and re-raises its error there."""
 
     def __init__(self, fn: Callable[[], Any], wait_first: Callable[[], Any] | None = None):
-        import threading
-
         self.value: Any = None
         self.error: BaseException | None = None
         self.wall = 0.0

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+import numba
 import numpy as np
 
 from ehss.errors import (
@@ -27,7 +28,8 @@ from ehss.errors import (
     SimulationError,
 )
 from ehss.metrics import window_metrics
-from ehss.simulation import Result, Scenario, simulate
+from ehss.simulation import Result, Scenario, batch, load_result, simulate
+from ehss.simulation.simulator import check_initial_constraint
 
 __all__ = [
     "Run",
@@ -128,8 +130,6 @@ def run_from_file(settings: ScenarioSource, name: str, path) -> Run | None:
     """The Run of controller ``name`` that an earlier, unfinished study saved at ``path``
     (what :func:`run_controller` returned then, but the wall time, which comes from the
     result's stats); None for a run that was interrupted (it is to be run again)."""
-    from ehss.simulation.result import load_result
-
     res = load_result(path)
     if res.status == "interrupted":
         return None
@@ -165,13 +165,10 @@ def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
              progress: Callable[[int, int], None] | None = None,
              finished: Callable[[int, Run], None] | None = None) -> list[Run]:
     """Run several (settings, controller) pairs in parallel over scenarios (the batch
-    runner's chunks, :class:`ehss.simulation.batch._Chunk`: the same kernel, the same results
+    runner's chunks, :class:`ehss.simulation.batch.Chunk`: the same kernel, the same results
     as :func:`run_controller`), each thread taking the next run as it finishes one (no batch
     waits for its slowest run); ``finished(k, run)`` is called as job k's run completes and
     ``progress(done, total)`` every few runs. A run's ``wall_s`` is its own kernel's time."""
-    from ehss.simulation import batch
-    from ehss.simulation.simulator import check_initial_constraint
-
     scenarios = [s.scenario(name) for s, name in jobs]
     runs: list[Run | None] = [None] * len(jobs)
     todo = []
@@ -183,22 +180,20 @@ def run_many(jobs: Sequence[tuple[ScenarioSource, str]],
             runs[k] = Run(jobs[k][1], sc, None, str(exc), failure=exc)
     for k in [k for k in todo if scenarios[k].sim.method != "rk4"]:
         # the stiff integrator (not in the batch runner's fixed-step kernels): one at a time
-        from ehss.simulation.simulator import simulate
-
         t0 = time.perf_counter()
         res = simulate(scenarios[k], raise_on_failure=False)
         failure = None if res.status == "ok" else _batch_failure(scenarios[k], res)
         runs[k] = Run(jobs[k][1], scenarios[k], res, None if failure is None else str(failure),
                       time.perf_counter() - t0, failure)
         todo.remove(k)
-    workers = max(1, batch.numba.get_num_threads())
+    workers = max(1, numba.get_num_threads())
     every = 2 * workers
     done = len(jobs) - len(todo)
     items = [scenarios[k] for k in todo]
-    bounds = batch._chunks([batch._log_rows(sc) for sc in items], None, workers,
-                           [sc.sim.steps for sc in items])
+    bounds = batch.chunk_bounds([batch.log_rows(sc) for sc in items], None, workers,
+                                [sc.sim.steps for sc in items])
     for a, b in bounds:
-        chunk = batch._Chunk(items[a:b], a)
+        chunk = batch.Chunk(items[a:b], a)
 
         def completed(js: list[int], chunk=chunk, a=a) -> None:
             nonlocal done

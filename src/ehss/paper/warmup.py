@@ -25,6 +25,12 @@ import sys
 import time
 from pathlib import Path
 
+from ehss import _cache
+from ehss.paper.runs import run_controller
+from ehss.paper.settings import ReproduceSettings, converged_settings
+from ehss.paper.unstated_choices.variants import apply_changes
+from ehss.simulation import batch
+
 __all__ = ["READY", "compile_later_kernels", "start", "wait", "wait_ready"]
 
 #: The line the second process writes once the sensitivity study's kernels are compiled.
@@ -35,16 +41,11 @@ def compile_later_kernels(ready=None) -> None:
     """Compile (and cache) the sampled-data loop, the command filters' start-up and the stiff
     integrator by running tiny scenarios of those kinds; nothing is written but the cache.
     ``ready()`` is called between the sensitivity study's kernels and the integrator."""
-    from ehss.paper.runs import run_controller
-    from ehss.paper.settings import ReproduceSettings, converged_settings
-    from ehss.paper.unstated_choices.variants import apply_changes
-    from ehss.simulation import batch
-
     tiny = ReproduceSettings(duration=0.004, dt=1e-5, window=(0.0, 0.004))
     sampled = apply_changes(tiny, {"mode": "sampled", "Ts": 1e-3})
     run_controller(sampled, "ESMO-OCNCS")  # the sampled loop
     filtered = apply_changes(tiny, {"derivative": "filter"})
-    batch._Chunk([filtered.scenario("OCNCS")], 0)  # starts the filters: their kernels
+    batch.Chunk([filtered.scenario("OCNCS")], 0)  # starts the filters: their kernels
     if ready is not None:
         ready()
     run_controller(converged_settings(tiny), "ESMO-OCNCS")  # the stiff integrator
@@ -52,8 +53,6 @@ def compile_later_kernels(ready=None) -> None:
 
 def start() -> subprocess.Popen | None:
     """The second process, when the cache is cold (else, or when it cannot start, None)."""
-    from ehss import _cache
-
     if os.environ.get("EHSS_WARMUP", "1") == "0":
         return None
     try:

@@ -1,6 +1,7 @@
 """Closed-loop simulation: scenarios, the compiled kernel, the single-run API, results."""
 
-from ehss.simulation.batch import load_batch, load_metrics, simulate_batch
+from ehss.simulation.batch import simulate_batch
+from ehss.simulation.batch_store import load_batch, load_metrics
 from ehss.simulation.result import SIGNAL_UNITS, Result, load_result
 from ehss.simulation.scenario import InitialState, Scenario, SimSettings
 from ehss.simulation.simulator import simulate

@@ -30,8 +30,13 @@ from typing import Any
 import numpy as np
 
 from ehss.errors import ConfigError, EhssError
-from ehss.simulation import result_io
-from ehss.simulation.result_io import FORMAT_TAG, FORMAT_VERSION, RESERVED_NAMES
+from ehss.simulation.result_io import (
+    FORMAT_TAG,
+    FORMAT_VERSION,
+    RESERVED_NAMES,
+    file_format,
+)
+from ehss.simulation.result_io import get as result_format
 
 __all__ = [
     "SIGNAL_UNITS",
@@ -444,7 +449,7 @@ class Result:
         derived frame may carry units of columns it no longer has; :meth:`from_pandas` uses
         those of the columns present. Needs pandas (``pip install ehss[frames]``).
         """
-        return result_io.get("pandas").write(self)
+        return result_format("pandas").write(self)
 
     @classmethod
     def from_pandas(
@@ -478,7 +483,7 @@ class Result:
             No time index or column, a column that is not numeric, a name that is not an
             identifier, a missing unit, or metadata that does not validate.
         """
-        return result_io.get("pandas").read(
+        return result_format("pandas").read(
             cls, df, units=units, config=config, seed=seed, version=version, status=status,
             message=message, stats=stats)
 
@@ -492,7 +497,7 @@ class Result:
         (``json.loads(ds.attrs['config'])``). :meth:`from_xarray` is the inverse (``t``
         first, then the data variables). Needs xarray (``pip install ehss[frames]``).
         """
-        return result_io.get("xarray").write(self)
+        return result_format("xarray").write(self)
 
     @classmethod
     def from_xarray(cls, ds) -> Result:
@@ -506,7 +511,7 @@ class Result:
             No coordinate ``t``, a data variable not 1-D along ``t``, a missing unit, or
             metadata that does not validate.
         """
-        return result_io.get("xarray").read(cls, ds)
+        return result_format("xarray").read(cls, ds)
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike, format: str | None = None) -> Path:
@@ -528,7 +533,7 @@ class Result:
             For an unknown or missing suffix/format.
         """
         path = Path(path)
-        result_io.file_format(format, path).write(self, path)
+        file_format(format, path).write(self, path)
         return path
 
     @classmethod
@@ -545,7 +550,7 @@ class Result:
             If there is no such file.
         """
         path = Path(path)
-        fmt = result_io.file_format(format, path)
+        fmt = file_format(format, path)
         if not path.is_file():
             raise FileNotFoundError(f"no result file {str(path)!r}")
         try:

@@ -54,9 +54,9 @@ from ehss.outputs import (
     JOURNAL,
     MANIFEST,
     OutputRun,
-    _sha256,
     atomic_file,
     open_output,
+    sha256_file,
     write_json_atomic,
 )
 from ehss.study.spec import StudySpec
@@ -85,7 +85,7 @@ def spec_hash(spec: StudySpec) -> str:
 
 
 def study_columns(spec: StudySpec) -> list[str]:
-    from ehss.simulation.batch import METRIC_COLUMNS
+    from ehss.simulation.batch_store import METRIC_COLUMNS
 
     return (["run", "draw", "controller", "seed"] + [p.name for p in spec.parameters]
             + [c for c in METRIC_COLUMNS if c not in _METRIC_SKIP] + ["kb_held"])
@@ -142,7 +142,7 @@ def _write_parquet_atomic(path: Path, table) -> str:
 
     with atomic_file(path) as tmp:  # named in the journal before it is written
         pq.write_table(table, tmp)
-    return _sha256(path)
+    return sha256_file(path)
 
 
 # ----------------------------------------------------------------------------- the journal
@@ -216,7 +216,7 @@ def _clean(j: _Journal) -> None:
     listed = {v["file"] for v in j.chunks.values()}
     for c, v in list(j.chunks.items()):
         p = j.folder / v["file"]
-        if not p.is_file() or _sha256(p) != v["sha256"]:
+        if not p.is_file() or sha256_file(p) != v["sha256"]:
             del j.chunks[c]
             listed.discard(v["file"])
     if folder.is_dir():

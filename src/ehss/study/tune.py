@@ -57,7 +57,7 @@ def tune_problem(spec: StudySpec) -> dict:
     """The checked tuning options of ``spec.tune``: label, gains, objective weights, trials,
     sampler (one-line ConfigErrors)."""
     from ehss.simulation import Scenario
-    from ehss.simulation.batch import METRIC_COLUMNS
+    from ehss.simulation.batch_store import METRIC_COLUMNS
 
     t = dict(spec.tune)
     unknown = sorted(set(t) - _TUNE_KEYS)

@@ -45,11 +45,12 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 #: of both checks.
 ALLOWED: dict[tuple[str, str], str] = {
     ("ehss.simulation.result", "reports"):
-        "Result.plot() is a convenience method that imports ehss.reports.plots when it is "
-        "called, as pandas' DataFrame.plot reaches pandas.plotting: the method lives with the "
-        "result users hold, the plotting code lives in reports (which imports simulation at "
-        "module level, the real direction), and importing ehss.simulation never imports "
-        "matplotlib. Checked below: it stays a call-time import.",
+        "Result.plot() looks its kind up in the plot registry ehss.reports.plot_kinds when "
+        "it is called, as pandas' DataFrame.plot reaches pandas.plotting: the method lives "
+        "with the result users hold, the plot kinds live in reports (which imports "
+        "simulation, the real direction), and importing ehss.simulation never imports "
+        "matplotlib. This is the registry's one lookup from below; checked below that it "
+        "stays a call-time import.",
 }
 
 

@@ -287,8 +287,25 @@ def test_result_plot_dispatch(result, tmp_path):
     fig = result.plot("tracking_and_error", path=tmp_path / "f.png")
     assert isinstance(fig, Figure) and (tmp_path / "f.png").stat().st_size > 0
     assert len(result.plot().axes) == 4
-    with pytest.raises(ConfigError, match="unknown plot kind 'bode'"):
+    with pytest.raises(ConfigError, match="unknown plot kind 'bode'; choose one of overview"):
         result.plot("bode")
+
+
+def test_result_plot_looks_its_kind_up_in_the_registry(result, monkeypatch):
+    """A kind registered in ehss.reports.plot_kinds is drawn by Result.plot, with its path and
+    options; the built-in kinds are there by name."""
+    from ehss.reports import plot_kinds
+
+    assert set(plot_kinds.kinds()) >= {"overview", "tracking", "error", "tracking_and_error",
+                                       "estimates"}
+    monkeypatch.setattr(plot_kinds, "_KINDS", dict(plot_kinds._KINDS))  # undone afterwards
+    calls = []
+    plot_kinds.register_plot_kind("bode", lambda r, *, path=None, **kw: calls.append(
+        (r, path, kw)) or "figure")
+    assert result.plot("bode", path="p.png", title="x") == "figure"
+    assert calls == [(result, "p.png", {"title": "x"})]
+    with pytest.raises(ConfigError, match="not callable"):
+        plot_kinds.register_plot_kind("nyquist", 3)
 
 
 # ---------------------------------------------------------------------------- plots
@@ -464,7 +481,8 @@ def test_headless_without_pyplot(tmp_path):
 def test_matplotlib_is_imported_only_where_figures_are_drawn():
     # the cold start's second process imports the study without drawing (0.3 s saved)
     code = ("import sys\n"
-            "import ehss.reports, ehss.reports.tables, ehss.paper.reproduce\n"
+            "import ehss.reports, ehss.reports.tables, ehss.reports.plot_kinds\n"
+            "import ehss.paper.reproduce, ehss.paper.bench_study\n"
             "assert 'matplotlib' not in sys.modules, 'matplotlib was imported'\n"
             "ehss.reports.plot_tracking\n"
             "assert 'matplotlib' in sys.modules\n")

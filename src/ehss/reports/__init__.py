@@ -2,6 +2,8 @@
 generic pieces the studies and the ``ehss`` command build their outputs from.
 
 * :mod:`~ehss.reports.plots`: one figure per view of a Result (tracking, error, estimates, ...);
+* :mod:`~ehss.reports.plot_kinds`: those views by name, the registry ``Result.plot(kind)``
+  looks its kind up in;
 * :mod:`~ehss.reports.figures`: composed figures (tracking with a magnified error, estimates
   with the start-up clipped, several runs' errors on a log scale);
 * :mod:`~ehss.reports.tables`: number formatting and CSV / JSON / Markdown / HTML / console
@@ -21,6 +23,7 @@ _WHERE = {
     "MAX_POINTS": "plots", "plot_comparison": "plots", "plot_error": "plots",
     "plot_estimates": "plots", "plot_overview": "plots", "plot_tracking": "plots",
     "plot_tracking_and_error": "plots", "save_figure": "plots",
+    "plot_kind": "plot_kinds", "register_plot_kind": "plot_kinds",
 }
 
 __all__ = list(_WHERE)

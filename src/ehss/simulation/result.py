@@ -577,26 +577,19 @@ class Result:
         return compute_metrics(self["t"], self["y"], self["y_d"], kb=kb, window=window)
 
     def plot(self, kind: str = "overview", path: str | os.PathLike | None = None, **kw: Any):
-        """Plot with :mod:`ehss.reports.plots`; returns a matplotlib Figure (headless).
+        """Draw plot kind ``kind`` of the registry :mod:`ehss.reports.plot_kinds`; returns a
+        matplotlib Figure (headless).
 
-        ``kind`` is one of ``'overview'``, ``'tracking'``, ``'error'``,
-        ``'tracking_and_error'``, ``'estimates'``. ``path`` saves the figure (``.png``,
-        ``.svg``, or no suffix for both).
+        The built-in kinds are ``'overview'``, ``'tracking'``, ``'error'``,
+        ``'tracking_and_error'`` and ``'estimates'`` (:mod:`ehss.reports.plots`);
+        :func:`ehss.reports.plot_kinds.register_plot_kind` adds others. ``path`` saves the
+        figure (``.png``, ``.svg``, or no suffix for both).
         """
-        from ehss.reports import plots
+        # the registry is looked up when a figure is drawn: ehss.simulation stays below
+        # ehss.reports and never imports matplotlib (tests/test_layering.py, ALLOWED)
+        from ehss.reports.plot_kinds import plot_kind
 
-        kinds = {
-            "overview": plots.plot_overview,
-            "tracking": plots.plot_tracking,
-            "error": plots.plot_error,
-            "tracking_and_error": plots.plot_tracking_and_error,
-            "estimates": plots.plot_estimates,
-        }
-        if kind not in kinds:
-            raise ConfigError(
-                f"unknown plot kind {kind!r}; choose one of {', '.join(kinds)}", path="kind"
-            )
-        return kinds[kind](self, path=path, **kw)
+        return plot_kind(kind)(self, path=path, **kw)
 
 
 def load_result(path: str | os.PathLike, format: str | None = None) -> Result:

@@ -17,7 +17,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
 
 #: The layers, lowest first. A unit may import the units of its own layer and of the layers
 #: below it, never one above (and the cycle check forbids two units importing each other).
-#: This is issue 9's order with three additions the code needs: ``_layout`` (the constants the
+#: Three placements the code needs: ``_layout`` (the constants the
 #: laws read every block at) sits right above ``plant``, whose files declare the plant's and the
 #: bench's blocks; ``metrics`` sits below
 #: ``simulation``, because the simulation computes the metrics (simulation/batch.py streams

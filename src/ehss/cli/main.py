@@ -215,8 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
         s.set_defaults(func=func)
     from ehss.cli import rt, study
 
-    study.register(sub)  # ehss study, ehss study merge (issue 11)
-    rt.register(sub)  # ehss rt run|check|monitor, ehss bench serve (issue 10)
+    study.register(sub)  # ehss study, ehss study merge
+    rt.register(sub)  # ehss rt run|check|monitor, ehss bench serve
     tools.register(sub)  # validate, cache; --json, --seed, --threads (ehss.cli.tools)
     return p
 

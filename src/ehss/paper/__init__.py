@@ -5,10 +5,12 @@ study of the choices it does not state, and its experimental study on a simulate
 Each module imports only those above it in this list:
 
 * :mod:`~ehss.paper.published`: the published values (Tables 2-5) and what the text states;
-* :mod:`~ehss.paper.scenarios`: the simulation study's scenarios (:func:`paper_setup`);
+* :mod:`~ehss.paper.scenarios`: the simulation study's scenarios
+  (:func:`~ehss.paper.scenarios.paper_setup`);
 * :mod:`~ehss.paper.runs`: running and scoring the controllers (one run, many in parallel,
   metrics on a window, ours / paper);
-* :mod:`~ehss.paper.settings`: the conditions of a reproduction (:class:`ReproduceSettings`);
+* :mod:`~ehss.paper.settings`: the conditions of a reproduction
+  (:class:`~ehss.paper.settings.ReproduceSettings`);
 * :mod:`~ehss.paper.unstated_choices`: the unstated choices, one at a time, and what they
   explain (``ehss reproduce --sensitivity``);
 * :mod:`~ehss.paper.reproduction`: what a reproduction produced, as ``results.json``;

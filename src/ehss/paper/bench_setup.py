@@ -155,7 +155,8 @@ def _controller(name: str, derivative: str, velocity_tau: float, esmo_feed: str 
 def experiment_setup(name: str, *, duration: float = 5.0, seed: int = 0,
                      derivative: str = "analytic", velocity_tau: float = 0.0,
                      esmo_feed: str = "measured", **overrides) -> Scenario:
-    """The simulated-bench scenario of controller ``name`` (one of :data:`CONTROLLERS`).
+    """The simulated-bench scenario of controller ``name`` (one of
+    :data:`~ehss.paper.published.CONTROLLERS`).
 
     ``esmo_feed`` is what the ESMO-based laws are fed (Remark 6): 'measured' (x1 and p_L from
     the sensors, x2 by differentiating x1, as the BC and the OCNCS) or 'observer' (the ESMO's

@@ -6,13 +6,13 @@ Metrics are computed, as (59) defines them, on the displacement sensor's reading
 over the window t >= 0.5 s; the peak and RMS error of the true x_1 are reported beside them.
 
 One noise seed is not an answer (the PE of a bang-bang law moves by a factor of several between
-seeds), so :func:`run_experiment_study` runs every controller over :data:`SEEDS` seeds and
-reports, per metric, the median, quartiles, range and a distribution-free 95 % confidence
-interval of the median, and where the paper's value falls in that distribution; with the share
-of saturated command samples and the sign reversals of u per second (chatter), and the
-numerical scatter of the first seed under 1e-9 m start perturbations. :func:`sensitivity_study`
-changes the unstated choices one at a time (:data:`SENSITIVITY_VARIANTS`) and says which keep
-the paper's PE ranking.
+seeds), so :func:`run_experiment_study` runs every controller over
+:data:`~ehss.paper.bench_setup.SEEDS` seeds and reports, per metric, the median, quartiles, range
+and a distribution-free 95 % confidence interval of the median, and where the paper's value falls in
+that distribution; with the share of saturated command samples and the sign reversals of u per
+second (chatter), and the numerical scatter of the first seed under 1e-9 m start perturbations.
+:func:`sensitivity_study` changes the unstated choices one at a time (:data:`SENSITIVITY_VARIANTS`)
+and says which keep the paper's PE ranking.
 """
 
 from __future__ import annotations
@@ -257,7 +257,7 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
     95 % distribution-free CI of the median, the paper's value and the share of seeds below
     it), ``metrics`` (the medians; the status is the worst over the seeds),
     ``saturation_share`` and ``numerical_scatter`` (the metrics of the first seed under the
-    x1 start perturbations :data:`PERTURBATIONS`). ``sensitivity=True`` adds
+    x1 start perturbations :data:`~ehss.paper.bench_setup.PERTURBATIONS`). ``sensitivity=True`` adds
     :func:`sensitivity_study` over ``sensitivity_seeds`` seeds."""
     import time
 

@@ -41,7 +41,8 @@ __all__ = ["converged_runs", "reproduce"]
 
 def converged_runs(settings: ReproduceSettings, window: tuple[float, float],
                    say: Callable[[str], None]) -> dict[str, Converged]:
-    """Run :func:`converged_settings` for every controller and score each on ``window``."""
+    """Run :func:`~ehss.paper.settings.converged_settings` for every controller and score each
+    on ``window``."""
     conv = converged_settings(settings)
     if conv is None or not settings.converged:
         return {}
@@ -79,9 +80,9 @@ def reproduce(
 
     Writes ``results.json``, ``table2.csv``, ``table3.csv``, ``runs/<controller>.<format>``,
     the figures ``fig3_bc`` ... ``fig6_esmo-ocncs``, ``fig7_esmo-estimates`` and
-    ``tracking-errors`` (PNG and SVG; :func:`figure_stem`), the sensitivity tables
-    (``sensitivity.csv``) and ``report.html`` / ``report.md``. Runs that stop early are kept
-    (partial results) and reported; use :attr:`Reproduction.failed` to see which.
+    ``tracking-errors`` (PNG and SVG; :func:`~ehss.paper.reproduction_outputs.figure_stem`), the
+    sensitivity tables (``sensitivity.csv``) and ``report.html`` / ``report.md``. Runs that stop
+    early are kept (partial results) and reported; use :attr:`Reproduction.failed` to see which.
 
     Parameters
     ----------

@@ -24,8 +24,8 @@ __all__ = ["Converged", "Reproduction", "run_file_stem"]
 
 @dataclass
 class Converged:
-    """One controller's converged continuous-time run: the :class:`Run` and its metrics, or
-    why there is none (``note``)."""
+    """One controller's converged continuous-time run: the :class:`~ehss.paper.runs.Run` and its
+    metrics, or why there is none (``note``)."""
 
     run: Run | None
     metrics: dict | None
@@ -79,7 +79,8 @@ class Reproduction:
     figures: dict[str, list[Path]] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     command: str = ""
-    #: per controller, the converged continuous-time run (:func:`converged_runs`)
+    #: per controller, the converged continuous-time run
+    #: (:func:`~ehss.paper.reproduce.converged_runs`)
     converged: dict[str, Converged] = field(default_factory=dict)
 
     @property

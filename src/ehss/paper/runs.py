@@ -5,7 +5,7 @@ parallel (:func:`run_many`), the metrics on a window (:func:`score`) and ours / 
 Shared by :mod:`ehss.paper.reproduce` and :mod:`ehss.paper.unstated_choices`; it imports
 neither. A "settings" object here is anything with a ``scenario(name)`` method returning the
 :class:`~ehss.simulation.scenario.Scenario` of controller ``name`` (e.g.
-:class:`~ehss.paper.reproduce.ReproduceSettings`).
+:class:`~ehss.paper.settings.ReproduceSettings`).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""The paper's simulation study (Sect. 4): its four controllers under one set of conditions,
-and the published values of Tables 2 and 3.
+"""The scenarios of the paper's simulation study (Sect. 4): its four controllers under one set
+of conditions (:func:`paper_setup`); the published values are :mod:`ehss.paper.published`.
 
 Conditions: y_d = 0.01 sin(2 pi t) m, Delta_1 = 2 sin(2 pi t) m/s^2, Delta_2 = 2e9 sin(2 pi t)
 Pa/s, the parameters of Table 1, k_b = 0.001 m, Q_L as the plant input, the controllers fed the
@@ -26,8 +26,8 @@ from ehss.simulation.scenario import Scenario, SimSettings
 
 __all__ = ["CONTROLLER_TYPES", "check_fields", "paper_setup", "paper_uncertainty"]
 
-#: The controller class of each of :data:`CONTROLLERS` (the ESMO-based OCNCS is an OCNCS fed
-#: the ESMO's estimates).
+#: The controller class of each of :data:`~ehss.paper.published.CONTROLLERS` (the ESMO-based OCNCS
+#: is an OCNCS fed the ESMO's estimates).
 CONTROLLER_TYPES = {"BC": BC, "OCNCS": OCNCS, "ESMO-RABC": RABC, "ESMO-OCNCS": OCNCS}
 
 
@@ -51,8 +51,8 @@ def check_fields(cls, keys: Iterable[str], path: str, *, settings: bool = True) 
 
 def paper_setup(name: str, *, sim: SimSettings | None = None, derivative: str = "analytic",
                 **controller_options) -> Scenario:
-    """The scenario of controller ``name`` (one of :data:`CONTROLLERS`) in the simulation
-    study; ``sim`` overrides the settings, ``derivative`` and ``controller_options`` the
+    """The scenario of controller ``name`` (one of :data:`~ehss.paper.published.CONTROLLERS`) in the
+    simulation study; ``sim`` overrides the settings, ``derivative`` and ``controller_options`` the
     controller's options (e.g. ``feed``; an unknown one raises
     :class:`~ehss.errors.ParameterError`)."""
     opts = {"derivative": derivative, "kb": 0.001, **controller_options}

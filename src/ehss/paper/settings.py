@@ -11,11 +11,10 @@ integration               RK4 at ``dt = 1e-6`` s, the law at every stage (one co
                           a Simulink ode4 model of continuous blocks)
 virtual-control rates     ``derivative='simulink'`` for every controller: the backward
                           difference of alpha_1, alpha_2 at every RK4 stage (chained Simulink
-                          Derivative blocks), ehss's 'numeric' mode before issue 12, kept so
-                          the published numbers do not change; its alpha_2-dot carries a
-                          bias alpha_1-ddot/(3 theta_1) that does not shrink with dt (use
-                          ``'numeric'``, O(dt), or ``'analytic'`` for the derivative the
-                          proof of (31), (49) differentiates)
+                          Derivative blocks), the mode of the reproduction's recorded numbers;
+                          its alpha_2-dot carries a bias alpha_1-ddot/(3 theta_1) that does
+                          not shrink with dt (use ``'numeric'``, O(dt), or ``'analytic'`` for
+                          the derivative the proof of (31), (49) differentiates)
 signals fed               the true states x_1, x_2, x_3 to every law; the ESMO-based laws also
                           get Delta_hat_1, Delta_hat_2 (Sect. 4 iii-iv)
 initial state             plant at rest on the reference, x = [y_d(0), 0, 0]; observer at
@@ -121,7 +120,7 @@ class ReproduceSettings:
     Parameters
     ----------
     controllers : sequence of str
-        Subset of :data:`~ehss.paper.scenarios.CONTROLLERS`, run in this order.
+        Subset of :data:`~ehss.paper.published.CONTROLLERS`, run in this order.
     duration : float
         Simulated time per run [s].
     dt : float
@@ -153,7 +152,7 @@ class ReproduceSettings:
     converged : bool
         Also run each controller's continuous-time closed loop to convergence
         (:func:`converged_settings`: Radau IIA at :data:`CONVERGED_RTOL`, exact derivatives)
-        and report its metrics beside the fixed-step RK4 rows, with the difference (issue 12).
+        and report its metrics beside the fixed-step RK4 rows, with the difference.
         Applies to the default study (mode 'continuous', method 'rk4').
     overrides : mapping of str to mapping
         Controller fields replaced per controller name (``{'BC': {'k1': 130.0}}``) or for all

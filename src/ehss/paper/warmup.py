@@ -4,8 +4,8 @@ needs later and that do not call the continuous kernel (the sampled-data loop, w
 batch runner runs too, and the command filters' start-up), and the stiff integrator of the
 converged rows, so that the two compile at the same time on two cores instead of one after
 the other. Numba's disk cache is the hand-over: what the second process writes, the first
-loads when it gets there (:func:`reproduce` waits for it first, so nothing is compiled
-twice). The compiled code is the same either way, so the results are too.
+loads when it gets there (:func:`~ehss.paper.reproduce.reproduce` waits for it first, so nothing is
+compiled twice). The compiled code is the same either way, so the results are too.
 
 It compiles the sensitivity study's kernels first and then says so on its standard output
 (one line, :data:`READY`), so that the study's runs that need them start while it compiles

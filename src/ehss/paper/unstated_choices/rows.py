@@ -110,8 +110,9 @@ class SensitivityStudy:
 
     def closest(self, controller: str) -> SensitivityRow | None:
         """The row of ``controller`` whose PE is closest to the paper's (in |log ratio|),
-        among rows whose error has the paper's shape (:func:`has_paper_shape`); the default
-        row wins ties within 1 %."""
+        among rows whose error has the paper's shape
+        (:func:`~ehss.paper.unstated_choices.analysis.has_paper_shape`); the default row wins ties
+        within 1 %."""
         best, best_d = None, math.inf
         default = self.get("default", controller)
         for r in self.rows:

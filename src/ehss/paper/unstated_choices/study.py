@@ -77,10 +77,11 @@ def run_sensitivity(settings, level: str = "quick", main=None,
                     progress: Callable[[str], None] | None = None,
                     store=None, before_others: Callable[[], None] | None = None
                     ) -> SensitivityStudy:
-    """Run every :data:`VARIANTS` entry of ``level`` ('quick' or 'full') for the controllers of
-    ``settings`` (a :class:`~ehss.paper.reproduce.ReproduceSettings`).
+    """Run every :data:`~ehss.paper.unstated_choices.variants.VARIANTS` entry of ``level`` ('quick'
+    or 'full') for the controllers of ``settings`` (a
+    :class:`~ehss.paper.settings.ReproduceSettings`).
 
-    ``main`` is the :class:`~ehss.paper.reproduce.Reproduction` of the default runs: rows that
+    ``main`` is the :class:`~ehss.paper.reproduction.Reproduction` of the default runs: rows that
     only score differently reuse its runs (the first 3 s of a 5 s run are the 3 s run).
     ``store`` (a :class:`~ehss.paper.runs.RunStore`) keeps each run as it finishes and
     gives back the runs an interrupted study finished, so that a resumed study does not run

@@ -33,7 +33,7 @@ ESMO_CONTROLLERS = ("ESMO-RABC", "ESMO-OCNCS")
 class Variant:
     """One alternative to the default conditions.
 
-    ``changes`` replaces fields of :class:`~ehss.paper.reproduce.ReproduceSettings` (``None``:
+    ``changes`` replaces fields of :class:`~ehss.paper.settings.ReproduceSettings` (``None``:
     no rerun, the default runs are scored differently); ``window`` is ``'sens'`` (the
     sensitivity window), ``'main'`` (the report's window), ``'whole'`` or ``(t0, t1)``;
     ``decimate`` keeps every k-th logged sample (a lower log rate, exactly); ``only`` limits the
@@ -96,7 +96,7 @@ VARIANTS: tuple[Variant, ...] = (
 
 
 def apply_changes(base, changes: Mapping[str, Any]):
-    """``base`` (a :class:`~ehss.paper.reproduce.ReproduceSettings`) with ``changes``
+    """``base`` (a :class:`~ehss.paper.settings.ReproduceSettings`) with ``changes``
     applied; the controller ``overrides`` of ``changes`` are merged into those of ``base``
     (per controller name, field by field) instead of replacing them.
 

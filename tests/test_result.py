@@ -212,6 +212,37 @@ def test_unknown_suffix(result, tmp_path):
         load_result(tmp_path / "run.h5")
 
 
+def test_save_and_load_go_through_the_format_registry(result, tmp_path, monkeypatch):
+    """One registry entry per format, picked by suffix or name; a registered file format is
+    what save() writes and load() reads."""
+    from pathlib import Path
+
+    from ehss.simulation import result_io
+
+    assert FORMATS == ("npz", "csv", "parquet", "mat")
+    for name in (*FORMATS, "pandas", "xarray"):
+        entry = result_io.get(name)
+        assert entry.name == name and callable(entry.write) and callable(entry.read)
+        assert entry.suffix == (f".{name}" if name in FORMATS else None)
+    assert result_io.file_format(None, Path("a/run.PARQUET")).name == "parquet"
+    assert result_io.file_format(".mat", Path("run.dat")).name == "mat"
+    monkeypatch.setattr(result_io, "_REGISTRY", dict(result_io._REGISTRY))  # undone afterwards
+    written = []
+
+    def write(r, path):
+        written.append(path)
+        path.write_text(result_io.meta_json(r))
+
+    result_io.register(result_io.ResultFormat(
+        "json", write, lambda cls, path: cls.from_dict({**json.loads(path.read_text()),
+                                                        "signals": result.signals}),
+        suffix=".json"))
+    path = result.save(tmp_path / "run.json")
+    assert written == [path] and load_result(path).equals(result)
+    with pytest.raises(ConfigError, match="no result format 'hdf5'"):
+        result_io.get("hdf5")
+
+
 def test_file_layouts_for_other_tools(result, tmp_path):
     import pyarrow.parquet as pq
     from scipy.io import loadmat

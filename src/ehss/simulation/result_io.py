@@ -299,16 +299,7 @@ def _run_attrs(result) -> dict:
 
 
 def _to_pandas(result):
-    """The signals as a :class:`pandas.DataFrame` indexed by time.
-
-    The index is ``t`` (float64, named ``'t'``, unit s); every other signal is a float64
-    column, in the Result's order, its values the Result's exactly (a copy). ``df.attrs``
-    holds the metadata: ``units`` (one unit per column and for ``t``, in signal order),
-    ``config``, ``seed``, ``version``, ``status``, ``message``, ``stats`` and
-    ``format`` (``'ehss-result'``). pandas keeps ``attrs`` through most operations, so a
-    derived frame may carry units of columns it no longer has; :meth:`from_pandas` uses
-    those of the columns present. Needs pandas (``pip install ehss[frames]``).
-    """
+    """The frame of :meth:`Result.to_pandas` (its docstring gives the layout)."""
     import pandas as pd
 
     index = pd.Index(result.t.copy(), name="t")
@@ -331,25 +322,7 @@ def _from_pandas(
     message: str | None = None,
     stats: dict | None = None,
 ) -> R:
-    """A Result from a DataFrame: the exact inverse of :meth:`to_pandas`.
-
-    Time comes from the index if it is named ``'t'``, else from a column ``'t'``; every
-    other column is a signal (converted to float64; nullable NA becomes NaN). The
-    metadata comes from the keyword arguments, else from ``df.attrs`` (as
-    :meth:`to_pandas` writes it), else from the defaults of :meth:`from_signals`: units
-    from :data:`SIGNAL_UNITS` (a signal without a unit is an error), the installed
-    version, status ``'ok'``. Signals keep the order of ``df.attrs['units']`` when it
-    names exactly the frame's signals, else ``t`` comes first, then the columns.
-
-    So ``Result.from_pandas(pd.read_csv('run.csv'))`` reads a plain table, and
-    ``Result.from_pandas(df).save('run.parquet')`` saves a frame in any format.
-
-    Raises
-    ------
-    ConfigError
-        No time index or column, a column that is not numeric, a name that is not an
-        identifier, a missing unit, or metadata that does not validate.
-    """
+    """The Result of :meth:`Result.from_pandas` (its docstring gives the rules)."""
     attrs = dict(getattr(df, "attrs", None) or {})
     columns = list(df.columns)
     if df.index.name == "t":
@@ -408,15 +381,7 @@ def _from_pandas(
 
 
 def _to_xarray(result):
-    """The signals as an :class:`xarray.Dataset` over the coordinate ``t``.
-
-    ``ds['t']`` is the time coordinate, every other signal a float64 data variable along
-    ``t``; each has ``attrs['units']``. ``ds.attrs`` holds the run metadata as netCDF
-    can store it: ``format`` (``'ehss-result'``), ``version``, ``status``, ``message``,
-    ``seed`` (left out when None), and ``config`` and ``stats`` as JSON strings
-    (``json.loads(ds.attrs['config'])``). :meth:`from_xarray` is the inverse (``t``
-    first, then the data variables). Needs xarray (``pip install ehss[frames]``).
-    """
+    """The dataset of :meth:`Result.to_xarray` (its docstring gives the layout)."""
     import xarray as xr
 
     data_vars = {
@@ -442,16 +407,7 @@ def _to_xarray(result):
 
 
 def _from_xarray(cls: type[R], ds) -> R:
-    """A Result from a Dataset written by :meth:`to_xarray` (or like it: a coordinate
-    ``t`` and 1-D data variables along it, units in each one's ``attrs['units']``, else
-    from :data:`SIGNAL_UNITS`).
-
-    Raises
-    ------
-    ConfigError
-        No coordinate ``t``, a data variable not 1-D along ``t``, a missing unit, or
-        metadata that does not validate.
-    """
+    """The Result of :meth:`Result.from_xarray` (its docstring gives the rules)."""
     if "t" not in ds.coords and "t" not in ds.data_vars:
         raise ConfigError("the dataset has no time coordinate 't' [s]", path="signals.t")
     signals: dict[str, np.ndarray] = {}

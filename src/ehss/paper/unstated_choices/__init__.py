@@ -13,10 +13,12 @@ the analyses explain what the numbers show and the conclusions put them into sen
   error implied by RSR - 1, the RMSE implied by the NSE), :func:`fit_phasor`,
   :func:`has_paper_shape` and :func:`linear_prediction` (the steady-state response of the
   linearised tracking-error dynamics at the reference frequency);
-* :mod:`~ehss.paper.unstated_choices.study`: :func:`run_sensitivity` and its rows,
-  :class:`SensitivityStudy`;
+* :mod:`~ehss.paper.unstated_choices.rows`: the rows, :class:`SensitivityRow` and all of them,
+  :class:`SensitivityStudy`, as results.json and sensitivity.csv record them;
 * :mod:`~ehss.paper.unstated_choices.conclusions`: :func:`conclusions`, the report's sentences,
-  generated from the computed numbers only.
+  generated from the computed rows only;
+* :mod:`~ehss.paper.unstated_choices.study`: :func:`run_sensitivity`, which runs the variants
+  and fills the rows.
 """
 
 from ehss.paper.unstated_choices.analysis import (

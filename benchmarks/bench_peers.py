@@ -38,7 +38,7 @@ import ehss
 from _common import machine, table
 from ehss import _layout as L
 from ehss.signals import eval_signals
-from ehss.simulation.kernel import closed_loop_rhs_call
+from ehss.simulation.kernel import Loop, closed_loop_rhs_call
 from handloop import make_bc_rhs, make_esmo_ocncs_rhs
 
 T_END = 5.0
@@ -66,7 +66,7 @@ def rhs_agreement(name: str, rhs, nx: int, seed: int = 0) -> float:
         eval_signals(S, t, sv, np.zeros(4))
         dX = np.zeros(L.NX)
         z = np.zeros(32)
-        closed_loop_rhs_call(t, X, sv, P, I, z.copy(), dX, z.copy(), z.copy(), z.copy())
+        closed_loop_rhs_call(t, X, sv, dX, Loop(P, I, z.copy(), z.copy(), z.copy(), z.copy()))
         d = np.asarray(rhs(t, X[:nx]))
         worst = max(worst, float(np.max(np.abs(d - dX[:nx]) / np.maximum(np.abs(dX[:nx]),
                                                                          1e-300))))

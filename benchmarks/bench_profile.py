@@ -27,7 +27,7 @@ from _common import interleaved, machine
 from ehss import _layout as L
 from ehss._jit import law
 from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS, Context, Estimates, Fed
 from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
@@ -77,7 +77,7 @@ def _loop_rhs(X, S, P, I, n, W):
     x0 = X[L.X_X1]
     for _k in range(4 * n):
         Xt[L.X_X1] = x0 + 1e-30 * dX[L.X_X3]
-        K.closed_loop_rhs(0.1, Xt, sv, P, I, mem, dX, aux, inj, io)
+        K.closed_loop_rhs(0.1, Xt, sv, dX, K.Loop(P, I, mem, aux, inj, io))
     return dX[L.X_X3]
 
 
@@ -110,8 +110,10 @@ def _loop_control(X, S, P, I, n, W):
     q = 0.0
     for _k in range(4 * n):
         x1 = X[L.X_X1] + 1e-30 * q
-        q = control_law(I[CI.kind], x1, X[L.X_X2], X[L.X_X3], X[EST.Delta_hat1],
-                        X[EST.Delta_hat2], 0.0, sv, X, mem, 0.0, False, P, I, aux, dX)
+        c = Context(Fed(x1, X[L.X_X2], X[L.X_X3]),
+                    Estimates(X[EST.Delta_hat1], X[EST.Delta_hat2], 0.0), sv, X, dX, P, I, mem,
+                    0.0, False, aux)
+        q = control_law(I[CI.kind], c)
     return q
 
 

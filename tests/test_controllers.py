@@ -27,7 +27,7 @@ import pytest
 from ehss import _layout as L
 from ehss.controllers import BC, OCNCS, PID, RABC
 from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS, Context, Estimates, Fed
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
 from ehss.observers import ESMO
@@ -64,10 +64,9 @@ class _Law:
         eval_signals(self.S, t, sv, np.zeros(4))
         aux = np.zeros(L.NA)
         dX = np.zeros(L.NX)
-        Q = control_law(
-            self.kind, x[0], x[1], x[2], self.d1h, self.d2h, 0.0, sv, self.X, np.zeros(L.NM),
-            0.0, False, self.P, self.I, aux, dX,
-        )
+        c = Context(Fed(x[0], x[1], x[2]), Estimates(self.d1h, self.d2h, 0.0), sv, self.X, dX,
+                    self.P, self.I, np.zeros(L.NM), 0.0, False, aux)
+        Q = control_law(self.kind, c)
         z = np.array([aux[TA.z1], aux[TA.z2], aux[TA.z3]])
         return Q, z, aux
 

@@ -124,8 +124,9 @@ def test_nonfinite_command_stroke_and_barrier(tmp_path):
     real = tg.controller._control_sample
     calls = []
 
-    def bad_law(t, X, sv, P, I, mem, *rest):
-        real(t, X, sv, P, I, mem, *rest)
+    def bad_law(t, X, sv, dX, lp):
+        real(t, X, sv, dX, lp)
+        mem = lp.mem
         if mem is tg.controller._mem:  # a tick's call, not the warm-up's on copies
             calls.append(t)
         if len(calls) > ONSET:
@@ -154,7 +155,7 @@ def test_garbage_never_reaches_the_law():
     real = tg.controller._control_sample
 
     def law(*a):
-        if a[5] is tg.controller._mem:  # a tick's call, not the warm-up's on copies
+        if a[4].mem is tg.controller._mem:  # a tick's call, not the warm-up's on copies
             calls.append(a[0])
         real(*a)
 
@@ -171,7 +172,7 @@ def test_overrun_fault_after_the_grace(tmp_path):
     n = [0]
 
     def slow(*a):
-        n[0] += a[5] is tg.controller._mem
+        n[0] += a[4].mem is tg.controller._mem
         if n[0] > 30:
             time.sleep(2.5e-3)
         real(*a)
@@ -190,7 +191,7 @@ def test_host_heartbeat_lost():
     n = [0]
 
     def law(*a):
-        n[0] += a[5] is tg.controller._mem
+        n[0] += a[4].mem is tg.controller._mem
         if n[0] == 10:  # a host attached at tick 9, then silent
             tg.safety.heartbeat(time.monotonic_ns())
         real(*a)
@@ -211,7 +212,7 @@ def test_parameter_change_takes_effect_at_one_tick():
     n = [0]
 
     def law(*a):
-        n[0] += a[5] is tg2.controller._mem
+        n[0] += a[4].mem is tg2.controller._mem
         if n[0] == 120:  # queued during tick 119: applied at the boundary of tick 120
             tg2.set_parameters({"controller.k1": 2 * sc.controller.k1})
         real(*a)
@@ -264,7 +265,7 @@ def test_no_allocation_retained_per_tick(tmp_path):
     measure = _loop_traces(range(first, first + len(lines)))
 
     def law(*a):
-        n[0] += a[5] is tg.controller._mem
+        n[0] += a[4].mem is tg.controller._mem
         if n[0] in (1000, 3000):
             seen[n[0]] = measure()
         real(*a)

@@ -13,8 +13,8 @@ that carries its parameters::
     G = GAINS.at
 
     @pl.law
-    def my_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
-        return P[G.k] * (sv[pl.REF.yd] - x1)
+    def my_law(c):
+        return c.P[G.k] * (c.ref[pl.REF.yd] - c.x.x1)
 
     @pl.register_controller
     @dataclass(frozen=True)
@@ -29,17 +29,19 @@ one per thread), :class:`ehss.realtime.SampledController` and a TOML file
 (``[controller] law = "my_module:MyLaw"``) run it through a copy of the kernel's loop compiled
 with your law inlined (:mod:`ehss.simulation.family`), cached on disk like the built-ins.
 
-The signatures (the arguments are those the built-in laws get):
+The contract (what the built-in laws get):
 
-controller ``law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX) -> Q_L``
-    x1 [m], x2 [m/s], x3 [Pa]: the signals the ``feed`` option selects; d1h, d2h, dd1h: the
-    observer's Delta_hat_1 [m/s^2], Delta_hat_2 [Pa/s] and Delta_hat_1-dot (zero unless
-    ``use_estimates``); ``sv[REF.yd]`` ... ``sv[REF.dddyd]``: the reference and its
-    derivatives; ``X``/``dX``: the joint state and its derivative (write the derivative of
-    each of your states, ``dX[S.name]``); ``mem``, ``h``, ``valid``: the last control instant
-    (for numeric derivatives); ``P``/``I``: parameters and switches (``P[G.name]``,
-    ``P[DESIGN.m_th1]`` ... the nominal theta of (5)); ``aux``: terms (write ``aux[TERMS.z1]``
-    ... where they mean something, and your own ``aux[T.name]``). Returns Q_L [m^3/s].
+controller ``law(c) -> Q_L [m^3/s]``, ``c`` a :class:`Context` (a numba named tuple)
+    ``c.x``: the signals the ``feed`` option selects, ``c.x.x1`` [m], ``c.x.x2`` [m/s],
+    ``c.x.x3`` [Pa] (``x1, x2, x3 = c.x`` unpacks them); ``c.est``: the observer's
+    Delta_hat_1 ``c.est.d1`` [m/s^2], Delta_hat_2 ``c.est.d2`` [Pa/s] and Delta_hat_1-dot
+    ``c.est.rate1`` [m/s^3] (zero unless ``use_estimates``); ``c.ref[REF.yd]`` ...
+    ``c.ref[REF.dddyd]``: the reference and its derivatives; ``c.X``/``c.dX``: the joint
+    state and its derivative (write the derivative of each of your states, ``c.dX[S.name]``);
+    ``c.P``/``c.I``: parameters and switches (``c.P[G.name]``, ``c.P[DESIGN.m_th1]`` ... the
+    nominal theta of (5); :func:`design_model` evaluates (5) with them); ``c.mem``, ``c.h``,
+    ``c.valid``: the last control instant (for numeric derivatives); ``c.aux``: terms (write
+    ``c.aux[TERMS.z1]`` ... where they mean something, and your own ``c.aux[T.name]``).
 optional ``project(X, P, I)``
     run after every integration step (e.g. to clamp adaptive estimates).
 observer ``injections(X, y1, y2, y3, P, I, inj)``
@@ -62,12 +64,13 @@ from ehss._config import load_class
 from ehss._jit import inline_law
 from ehss._slots import Slot, codes, declare
 from ehss.controllers.base import TERMS as _TERMS
-from ehss.controllers.base import Controller
+from ehss.controllers.base import Context, Controller, Estimates, Fed
 from ehss.controllers.base import register as _register_controller
 from ehss.observers.base import EST as _EST
 from ehss.observers.base import INJ as _INJ
 from ehss.observers.base import Observer
 from ehss.observers.base import register as _register_observer
+from ehss.plant.model import accel, pressure_rate
 
 #: Offsets in the signal vector ``sv``: the reference y_d [m] and its first three derivatives.
 REF = codes("reference", ("delta1", "delta2", "load_force", "mu", "yd", "dyd", "ddyd",
@@ -88,6 +91,18 @@ PLANT = L.PLANT_X.at
 
 law = inline_law
 """Decorator for a plug-in's compiled function (inlined into the loop, like the built-ins)."""
+
+
+@inline_law
+def design_model(c):
+    """The design model (5) at the fed signals ``c.x`` with the nominal theta and the
+    observer's estimates (:class:`Context` ``c``): (x_2-dot, x_3-dot less theta_5 Q_L) =
+    (theta_1 x3 - theta_2 x2 + Delta_hat_1, -theta_3 x2 - theta_4 x3 + Delta_hat_2)."""
+    P = c.P
+    x2 = c.x.x2
+    x3 = c.x.x3
+    return (accel(P[DESIGN.m_th1], P[DESIGN.m_th2], x2, x3) + c.est.d1,
+            pressure_rate(P[DESIGN.m_th3], P[DESIGN.m_th4], x2, x3) + c.est.d2)
 
 
 def controller_params(owner: str, slots):
@@ -136,6 +151,7 @@ def load(path: str):
     return cls
 
 
-__all__ = ["DESIGN", "EST", "INJ", "PLANT", "REF", "TERMS", "Controller", "Observer", "Slot",
-           "controller_params", "controller_states", "controller_terms", "law", "load",
-           "observer_params", "observer_states", "register_controller", "register_observer"]
+__all__ = ["DESIGN", "EST", "INJ", "PLANT", "REF", "TERMS", "Context", "Controller",
+           "Estimates", "Fed", "Observer", "Slot", "controller_params", "controller_states",
+           "controller_terms", "design_model", "law", "load", "observer_params",
+           "observer_states", "register_controller", "register_observer"]

@@ -17,12 +17,13 @@ G, S, D, R, T = GAINS.at, STATES.at, pl.DESIGN, pl.REF, pl.TERMS
 
 
 @pl.law
-def pid_plugin(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
-    e = sv[R.yd] - x1
-    de = sv[R.dyd] - x2
+def pid_plugin(c):
+    P, sv, aux = c.P, c.ref, c.aux
+    e = sv[R.yd] - c.x.x1
+    de = sv[R.dyd] - c.x.x2
     Ap = P[D.m_th3] / P[D.m_th5]
-    Q = P[G.kp] * e + P[G.ki] * X[S.integral] + P[G.kd] * de + P[G.kff] * Ap * sv[R.dyd]
-    dX[S.integral] = e
+    Q = P[G.kp] * e + P[G.ki] * c.X[S.integral] + P[G.kd] * de + P[G.kff] * Ap * sv[R.dyd]
+    c.dX[S.integral] = e
     aux[T.z1] = -e
     aux[T.z2] = -de
     for name_offset in (T.z3, T.alpha1, T.alpha2, T.dalpha1, T.dalpha2, T.barrier):

@@ -1,18 +1,19 @@
 """What every controller shares: the options of the base class, the slots of the controller
 interface, and the registry that gives each law its dispatch code.
 
-A controller is a frozen dataclass (its gains and options, validated) plus a compiled law with
-one signature (see :func:`ehss.plugins.controller` for writing one)::
+A controller is a frozen dataclass (its gains and options, validated) plus a compiled law of
+one record (see :mod:`ehss.plugins` for writing one)::
 
-    law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX) -> Q_L [m^3/s]
+    law(c: Context) -> Q_L [m^3/s]
 
-fed the signals (x1, x2, x3) its ``feed`` option selects, the observer's estimates Delta_hat_1,
-Delta_hat_2 and the rate of Delta_hat_1 (zero unless ``use_estimates``), the signal vector ``sv``
-(reference y_d and its derivatives at ``ehss._layout.SV_*``), the joint state ``X`` and its
-derivative ``dX`` (the law writes the derivatives of its own states), the memory of the last
-control instant ``mem`` with the time ``h`` since then and whether it is ``valid``, the
-parameters ``P`` and switches ``I``, and writes its terms into ``aux``. Each reads its slots by
-name: ``P[GAINS.k1]``, ``X[STATES.theta_hat2]``, ``aux[TERMS.z2]``.
+:class:`Context` holds what the loop gives every law: ``c.x`` the signals (x1, x2, x3) its
+``feed`` option selects; ``c.est`` the observer's estimates Delta_hat_1, Delta_hat_2 and the
+rate of Delta_hat_1 (zero unless ``use_estimates``); ``c.ref`` the signal vector (reference y_d
+and its derivatives at ``ehss.plugins.REF``); the joint state ``c.X`` and its derivative
+``c.dX`` (the law writes the derivatives of its own states); the parameters ``c.P`` and
+switches ``c.I``; the memory of the last control instant ``c.mem`` with the time ``c.h`` since
+then and whether it is ``c.valid``; and ``c.aux``, into which it writes its terms. Each reads
+its slots by name: ``c.P[GAINS.k1]``, ``c.X[STATES.theta_hat2]``, ``c.aux[TERMS.z2]``.
 
 Common options
 --------------
@@ -47,7 +48,7 @@ estimate_rate : bool
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 from ehss._slots import Block, Component, Registry, Slot, codes, declare
 from ehss._validate import choice, positive
@@ -103,6 +104,41 @@ P_KB = CPA.kb
 REGISTRY = Registry("controller", "law")
 
 
+class Fed(NamedTuple):
+    """The signals a law is fed (its ``feed`` option: the true states, the observer's
+    estimates, or the measurements)."""
+
+    x1: float  #: position [m]
+    x2: float  #: velocity [m/s]
+    x3: float  #: load pressure p_L [Pa]
+
+
+class Estimates(NamedTuple):
+    """The observer's estimates a law compensates with (all zero unless ``use_estimates``)."""
+
+    d1: float  #: Delta_hat_1 [m/s^2]
+    d2: float  #: Delta_hat_2 [Pa/s]
+    rate1: float  #: Delta_hat_1-dot [m/s^3] (zero unless ``estimate_rate``)
+
+
+class Context(NamedTuple):
+    """Everything the loop hands a controller's law at one evaluation (a numba named tuple:
+    passed to an inlined law it costs nothing). Arrays are the loop's own; a law writes only
+    ``dX`` (its own states' rows) and ``aux`` (its terms)."""
+
+    x: Fed  #: the fed signals
+    est: Estimates  #: Delta_hat_1, Delta_hat_2, Delta_hat_1-dot
+    ref: Any  #: signal vector: reference y_d and derivatives at ``REF.yd`` ... ``REF.dddyd``
+    X: Any  #: joint state (read ``X[STATES.name]``)
+    dX: Any  #: its derivative (write ``dX[STATES.name]`` for each of the law's states)
+    P: Any  #: parameters (``P[GAINS.name]``, the design model's ``P[DESIGN_P.at.m_th1]``)
+    I: Any  #: switches (``I[COMMON_I.at.derivative]`` ...)
+    mem: Any  #: memory of the last control instant (numeric derivatives, measured velocity)
+    h: float  #: time since the last control instant [s]
+    valid: bool  #: whether ``mem`` holds a control instant (and h > 0)
+    aux: Any  #: terms (write ``aux[TERMS.at.z1]`` ... and the law's own)
+
+
 @dataclass(frozen=True)
 class Controller(Component):
     """Options shared by every controller (see the module docstring).
@@ -110,8 +146,8 @@ class Controller(Component):
     A subclass declares, as class attributes, ``type_name``, ``params`` (a Block of its own
     gains in the controller region of P; its dataclass fields of the same names fill them),
     optionally ``states`` (its states in X, with their initial values from
-    :meth:`initial_states`) and ``terms`` (extra logged terms in A), ``law`` (compiled, the
-    signature in the module docstring) and optionally ``project`` (compiled
+    :meth:`initial_states`) and ``terms`` (extra logged terms in A), ``law`` (compiled, a
+    function of one :class:`Context`) and optionally ``project`` (compiled
     ``project(X, P, I)``, run after every integration step). :func:`register` gives it its
     dispatch code.
     """

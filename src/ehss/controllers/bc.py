@@ -14,8 +14,8 @@ from ehss.controllers.backstepping import (
     Q_PAPER_BC,
     Q_STANDARD,
     backstep,
+    design_theta,
     first_error,
-    inverse_step,
     quadratic_first_step,
 )
 from ehss.controllers.base import COMMON_I, TERMS, Controller, register
@@ -34,22 +34,17 @@ D = L.DESIGN_P.at
 
 
 @inline_law
-def bc_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def bc_law(c):
     """BC: alpha_1 = -k1 z1 + y_d-dot, alpha_2 and Q_L of (31) with the quadratic Lyapunov
     function (corrected signs), or Sect. 4 i as printed with ``signs='paper'``."""
-    th1 = P[D.m_th1]
-    th2 = P[D.m_th2]
-    inv_h = inverse_step(h, valid, I)
-    inv1 = 1.0 / th1
-    z1, z1d, x2d, z1dd = first_error(x1, x2, x3, d1h, sv, th1, th2)
-    alpha1, da1_an, dda1_an, bar, dbar = quadratic_first_step(P[G.k1], z1, z1d, z1dd, sv)
-    paper = I[CIA.signs] == 1
-    Q, _z2, _z3 = backstep(
-        x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
-        th1, th2, P[D.m_th3], P[D.m_th4], P[D.m_th5], inv1, P[G.k2], P[G.k3], d1h, d2h, dd1h,
-        0.0, paper, Q_PAPER_BC if paper else Q_STANDARD, X, mem, P, I, aux, dX)
-    aux[TA.z1] = z1
-    aux[TA.barrier] = 0.0
+    P = c.P
+    th = design_theta(P)
+    z1, z1d, x2d, z1dd = first_error(c, th.th1, th.th2)
+    s1 = quadratic_first_step(P[G.k1], z1, z1d, z1dd, c.ref)
+    form = Q_PAPER_BC if c.I[CIA.signs] == 1 else Q_STANDARD
+    Q, _z2, _z3 = backstep(c, th, s1, x2d, P[G.k2], P[G.k3], 0.0, form)
+    c.aux[TA.z1] = z1
+    c.aux[TA.barrier] = 0.0
     return Q
 
 

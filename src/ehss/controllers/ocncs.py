@@ -21,9 +21,10 @@ from ehss._validate import choice
 from ehss.controllers.backstepping import (
     FILTER_SLOTS,
     Q_STANDARD,
+    FirstStep,
     backstep,
+    design_theta,
     first_error,
-    inverse_step,
 )
 from ehss.controllers.base import COMMON_P, TERMS, Controller, register
 
@@ -45,7 +46,8 @@ D = L.DESIGN_P.at
 @inline_law
 def barrier_first_step(k1, kb, eps, z1, z1d, z1dd, sv):
     """Step 1 on the BLF (33): alpha_1 = -k1 z1 (k_b^2 - z1^2) + y_d-dot (31) with z1 clipped to
-    +-(1 - eps) k_b; returns (alpha1, its rates, the barrier z1/(k_b^2 - z1^2) and its rate)."""
+    +-(1 - eps) k_b; returns alpha_1, its rates, the barrier z1/(k_b^2 - z1^2) and its rate
+    (a :class:`~ehss.controllers.backstepping.FirstStep`)."""
     kb2 = kb * kb
     lim = kb * (1.0 - eps)
     zc = z1
@@ -61,25 +63,19 @@ def barrier_first_step(k1, kb, eps, z1, z1d, z1dd, sv):
     inv_den = 1.0 / den
     bar = zc * inv_den  # z1 / (k_b^2 - z1^2)
     dbar = z1d * (kb2 + zc * zc) * (inv_den * inv_den)
-    return alpha1, da1_an, dda1_an, bar, dbar
+    return FirstStep(alpha1, da1_an, dda1_an, bar, dbar)
 
 
 @inline_law
-def ocncs_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def ocncs_law(c):
     """The OCNCS (31)."""
-    th1 = P[D.m_th1]
-    th2 = P[D.m_th2]
-    inv_h = inverse_step(h, valid, I)
-    inv1 = 1.0 / th1
-    z1, z1d, x2d, z1dd = first_error(x1, x2, x3, d1h, sv, th1, th2)
-    alpha1, da1_an, dda1_an, bar, dbar = barrier_first_step(
-        P[G.k1], P[CPA.kb], P[G.barrier_eps], z1, z1d, z1dd, sv)
-    Q, _z2, _z3 = backstep(
-        x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
-        th1, th2, P[D.m_th3], P[D.m_th4], P[D.m_th5], inv1, P[G.k2], P[G.k3], d1h, d2h, dd1h,
-        0.0, False, Q_STANDARD, X, mem, P, I, aux, dX)
-    aux[TA.z1] = z1
-    aux[TA.barrier] = bar
+    P = c.P
+    th = design_theta(P)
+    z1, z1d, x2d, z1dd = first_error(c, th.th1, th.th2)
+    s1 = barrier_first_step(P[G.k1], P[CPA.kb], P[G.barrier_eps], z1, z1d, z1dd, c.ref)
+    Q, _z2, _z3 = backstep(c, th, s1, x2d, P[G.k2], P[G.k3], 0.0, Q_STANDARD)
+    c.aux[TA.z1] = z1
+    c.aux[TA.barrier] = s1.bar
     return Q
 
 

@@ -28,14 +28,17 @@ D = L.DESIGN_P.at
 
 
 @inline_law
-def pid_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def pid_law(c):
     """Q_L = k_p e + k_i int(e) + k_d e-dot + k_ff A_p y_d-dot, e = y_d - x1, e-dot = y_d-dot - x2
     (A_p = theta_3/theta_5 of the nominal model)."""
-    e = sv[L.SV_YD] - x1
-    de = sv[L.SV_DYD] - x2
+    P = c.P
+    sv = c.ref
+    e = sv[L.SV_YD] - c.x.x1
+    de = sv[L.SV_DYD] - c.x.x2
     Ap = P[D.m_th3] / P[D.m_th5]
-    Q = P[G.kp] * e + P[G.ki] * X[S.integral] + P[G.kd] * de + P[G.kff] * Ap * sv[L.SV_DYD]
-    dX[S.integral] = e
+    Q = P[G.kp] * e + P[G.ki] * c.X[S.integral] + P[G.kd] * de + P[G.kff] * Ap * sv[L.SV_DYD]
+    c.dX[S.integral] = e
+    aux = c.aux
     aux[TA.z1] = -e
     aux[TA.z2] = -de
     aux[TA.z3] = 0.0

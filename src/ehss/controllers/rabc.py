@@ -34,9 +34,9 @@ from ehss.controllers.backstepping import (
     FILTER_SLOTS,
     Q_PAPER_RABC,
     Q_STANDARD,
+    Theta,
     backstep,
     first_error,
-    inverse_step,
     quadratic_first_step,
 )
 from ehss.controllers.base import COMMON_I, TERMS, Controller, register
@@ -103,29 +103,25 @@ def rabc_project(X, P, I):
 
 
 @inline_law
-def rabc_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def rabc_law(c):
     """The RABC (58) with the adaptation laws theta_hat_i-dot = tau_i phi_i (projected)."""
-    th1 = P[D.m_th1]
-    th2 = X[S.theta_hat2]
-    th3 = X[S.theta_hat3]
-    th4 = X[S.theta_hat4]
-    inv_h = inverse_step(h, valid, I)
-    inv1 = 1.0 / th1
-    z1, z1d, x2d, z1dd = first_error(x1, x2, x3, d1h, sv, th1, th2)
-    alpha1, da1_an, dda1_an, bar, dbar = quadratic_first_step(P[G.k1], z1, z1d, z1dd, sv)
+    P = c.P
+    X = c.X
+    x2 = c.x.x2
+    x3 = c.x.x3
+    th = Theta(P[D.m_th1], X[S.theta_hat2], X[S.theta_hat3], X[S.theta_hat4], P[D.m_th5])
+    z1, z1d, x2d, z1dd = first_error(c, th.th1, th.th2)
+    s1 = quadratic_first_step(P[G.k1], z1, z1d, z1dd, c.ref)
     rel = P[G.projection]
     # (58): theta_hat_2-dot = tau_2 phi_2, phi_2 = -x2 z2
-    dth2 = _project(-P[G.tau2] * x2 * (x2 - alpha1), th2, P[D.m_th2], rel)
-    dX[S.theta_hat2] = dth2
-    paper = I[CIA.signs] == 1
-    Q, _z2, z3 = backstep(
-        x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
-        th1, th2, th3, th4, P[D.m_th5], inv1, P[G.k2], P[G.k3], d1h, d2h, dd1h,
-        dth2, False, Q_PAPER_RABC if paper else Q_STANDARD, X, mem, P, I, aux, dX)
-    dX[S.theta_hat3] = _project(-P[G.tau3] * x2 * z3, th3, P[D.m_th3], rel)
-    dX[S.theta_hat4] = _project(-P[G.tau4] * x3 * z3, th4, P[D.m_th4], rel)
-    aux[TA.z1] = z1
-    aux[TA.barrier] = 0.0
+    dth2 = _project(-P[G.tau2] * x2 * (x2 - s1.alpha1), th.th2, P[D.m_th2], rel)
+    c.dX[S.theta_hat2] = dth2
+    form = Q_PAPER_RABC if c.I[CIA.signs] == 1 else Q_STANDARD
+    Q, _z2, z3 = backstep(c, th, s1, x2d, P[G.k2], P[G.k3], dth2, form)
+    c.dX[S.theta_hat3] = _project(-P[G.tau3] * x2 * z3, th.th3, P[D.m_th3], rel)
+    c.dX[S.theta_hat4] = _project(-P[G.tau4] * x3 * z3, th.th4, P[D.m_th4], rel)
+    c.aux[TA.z1] = z1
+    c.aux[TA.barrier] = 0.0
     return Q
 
 

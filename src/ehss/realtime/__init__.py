@@ -31,7 +31,7 @@ from ehss.observers.base import EST
 from ehss.plant.dynamics import plant_deriv_call
 from ehss.signals import eval_signals
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import WS, advance_plant, sample_sensors, workspace
+from ehss.simulation.kernel import WS, Loop, advance_plant, sample_sensors, workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 
@@ -85,6 +85,7 @@ class SampledController:
         self._inj = self._W[WS.inj]
         self._io = self._W[WS.io]
         self._dX = self._W[WS.dxs]
+        self._loop = Loop(P, I, self._mem, self._aux, self._inj, self._io)
         self._X0 = X.copy()  # the law's initial states, for restart()
 
     def restart(self) -> None:
@@ -102,8 +103,7 @@ class SampledController:
         self._mem[L.M_Y1] = x1
         self._mem[L.M_Y3] = p_L
         eval_signals(self.S, t, self._sv, self._tmp)
-        self._control_sample(t, self.X, self._sv, self.P, self.I, self._mem, self._dX, self._aux,
-                       self._inj, self._io)
+        self._control_sample(t, self.X, self._sv, self._dX, self._loop)
         return float(self._mem[L.M_UP]), float(self._mem[L.M_QP])
 
     @property

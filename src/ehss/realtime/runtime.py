@@ -106,7 +106,7 @@ from ehss.realtime.tick import (
 )
 from ehss.signals import eval_signals
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import readings_from_codes, write_log
+from ehss.simulation.kernel import Loop, readings_from_codes, write_log
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import log_to_signals
@@ -513,8 +513,8 @@ class Target:
         if fused is None:
             mem = c._mem.copy()
             aux, inj, io = c._aux.copy(), c._inj.copy(), c._io.copy()
-            c._control_sample(self.scenario.sim.t0, c.X.copy(), sv, c.P, c.I.copy(), mem,
-                              c._dX.copy(), aux, inj, io)
+            c._control_sample(self.scenario.sim.t0, c.X.copy(), sv, c._dX.copy(),
+                              Loop(c.P, c.I.copy(), mem, aux, inj, io))
             row = np.zeros(NCOLS)
             write_log(row, 0.0, c.X.copy(), sv, aux, inj, io, 0.0, 0.0, mem, c.P, c.I)
 
@@ -565,7 +565,7 @@ class Target:
         self.realtime = request_realtime(st.priority, st.cpu)
         # ---- everything the loop touches, bound and allocated now
         P, I, S, X, W = c.P, c.I, c.S, c.X, c._W
-        mem, sv, aux, inj, io, dX = c._mem, c._sv, c._aux, c._inj, c._io, c._dX
+        sv, dX, lp = c._sv, c._dX, c._loop
         control_sample = c._control_sample
         fused = self._compiled_tick()
         self.fused = fused is not None
@@ -669,7 +669,7 @@ class Target:
                     check, go = tick_pre(run, got, flags, ideal, codes, status, truth, top,
                                          rd, P, S, W, vec, T, t)
                     if go:
-                        control_sample(t, X, sv, P, I, mem, dX, aux, inj, io)
+                        control_sample(t, X, sv, dX, lp)
                     check = tick_post(check, go == 1, run, t, k, tlog, X, Xlog, truth,
                                       truth_known, P, I, S, W, vec, T, dac_on, dac_lo,
                                       dac_hi, dac_bits, delay, row, log_it, missed, late_s,

@@ -43,7 +43,7 @@ from ehss.realtime.safety import (
     transmitter_fault,
 )
 from ehss.signals import eval_signals
-from ehss.simulation.kernel import WS, control_sample, readings_from_codes, write_log
+from ehss.simulation.kernel import WS, control_sample, loop_of, readings_from_codes, write_log
 
 #: the target's own columns, after the simulator's (:data:`ehss._layout.LOG_CORE` and the
 #: scenario's terms): (name, unit)
@@ -183,8 +183,7 @@ def rt_tick(run, got, flags, ideal, codes, status, truth, top, rd, t, k, tlog, X
     check, go = tick_pre(run, got, flags, ideal, codes, status, truth, top, rd, P, S, W, vec,
                          T, t)
     if go:
-        control_sample(t, X, W[WS.sv0], P, I, W[WS.mem], W[WS.dxs], W[WS.aux], W[WS.inj],
-                       W[WS.io])
+        control_sample(t, X, W[WS.sv0], W[WS.dxs], loop_of(P, I, W))
     return tick_post(check, go == 1, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
                      W, vec, T, dac_on, dac_lo, dac_hi, dac_bits, delay, row, log_it, missed,
                      late_s, rtt_s, epoch)

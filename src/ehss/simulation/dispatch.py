@@ -24,11 +24,11 @@ MAX_SLOTS = 6
 
 
 @inline_law
-def no_controller(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def no_controller(c):
     """No controller: Q_L = 0, terms zero but z_1."""
     for i in range(L.NA):
-        aux[i] = 0.0
-    aux[TA.z1] = x1 - sv[L.SV_YD]
+        c.aux[i] = 0.0
+    c.aux[TA.z1] = c.x.x1 - c.ref[L.SV_YD]
     return 0.0
 
 
@@ -55,7 +55,7 @@ def no_discrete_step(X, y1, y3, Q_L, T, P, inj):
 
 
 @inline_law
-def unused_controller(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def unused_controller(c):
     """A slot no registered controller fills (never reached: no scenario has its code)."""
     return 0.0
 
@@ -75,21 +75,21 @@ OWN_DERIV = (0, 0, 0, 0, 0, 0, 0)
 
 
 @inline_law
-def control_law(kind, x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def control_law(kind, c):
     """Q_L [m^3/s] of the controller with code ``kind``."""
     if kind == 1:
-        return c1(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+        return c1(c)
     if kind == 2:
-        return c2(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+        return c2(c)
     if kind == 3:
-        return c3(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+        return c3(c)
     if kind == 4:
-        return c4(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+        return c4(c)
     if kind == 5:
-        return c5(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+        return c5(c)
     if kind == 6:
-        return c6(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
-    return no_controller(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+        return c6(c)
+    return no_controller(c)
 
 
 @inline_law
@@ -228,9 +228,9 @@ def observer_dispatch(classes):
 
 
 @inline_law
-def control_law_of_one(kind, x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
+def control_law_of_one(kind, c):
     """A family with one controller (a plug-in): its law, whatever the code."""
-    return c1(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX)
+    return c1(c)
 
 
 @inline_law

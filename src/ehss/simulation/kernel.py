@@ -44,6 +44,7 @@ STOP_POLL + 1 steps, whichever comes first, with a log row at the step it stops)
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -52,7 +53,7 @@ from ehss._jit import as_tuple, inline_law, law, rebind
 from ehss._slots import codes, region
 from ehss.controllers import BUILTIN as _CONTROLLERS
 from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS, Context, Estimates, Fed
 from ehss.observers import BUILTIN as _OBSERVERS
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST, INJ
@@ -82,17 +83,41 @@ control_law, controller_project = controller_dispatch(_CONTROLLERS)
 observer_injections, observer_derivative, observer_discrete_step = observer_dispatch(_OBSERVERS)
 
 
-def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
-    """Evaluate the whole loop at (t, X): measurements, observer injections, control law, valve,
-    plant and observer derivatives.
+class Loop(NamedTuple):
+    """What one closed-loop evaluation reads and writes besides the time, the state, the
+    signals and the derivative: the loop's parameters and switches, its memory of the last
+    control instant and its outputs (a numba named tuple; the kernel builds it once per run
+    from its workspace, :func:`loop_of`)."""
 
-    Writes dX (all blocks), aux (controller terms), inj (observer injections) and
-    io = [Q_cmd, Q_applied, u, v_measured, Q_observer] and returns nothing. For 'flow' input the
-    valve voltage u is not needed by the loop and is left to :func:`write_log`.
+    P: Any  #: parameters (an array, or in the continuous loop a tuple, :func:`as_tuple`)
+    I: Any  #: switches
+    mem: Any  #: memory of the last control instant (``ehss._layout.MEM``)
+    aux: Any  #: controller terms (``TERMS``)
+    inj: Any  #: observer injections (``INJ``)
+    io: Any  #: loop outputs (``ehss._layout.IO``)
+
+
+IO = L.IO
+
+
+def _closed_loop_rhs(t, X, sv, dX, lp):
+    """Evaluate the whole loop at (t, X) with signals ``sv``: measurements, observer
+    injections, control law, valve, plant and observer derivatives, for the loop record ``lp``
+    (:class:`Loop`).
+
+    Writes dX (all blocks), lp.aux (controller terms), lp.inj (observer injections) and
+    lp.io (:data:`ehss._layout.IO`: q_cmd, q_applied, u, v_measured, q_observer) and returns
+    nothing. For 'flow' input the valve voltage u is not needed by the loop and is left to
+    :func:`write_log`.
 
     dX is not cleared: each configured block writes every entry it owns on every call, and the
     entries of absent blocks must be zero on entry (the kernel zeroes its workspace once).
     """
+    P = lp.P
+    I = lp.I
+    mem = lp.mem
+    inj = lp.inj
+    io = lp.io
     x1 = X[L.X_X1]
     x2 = X[L.X_X2]
     x3 = X[L.X_X3]
@@ -117,17 +142,11 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     obs = I[OI.kind]
     observer_injections(obs, X, y1, y2, y3, P, I, inj)
     if feed == FEED.true:
-        c1 = x1
-        c2 = x2
-        c3 = x3
+        fed = Fed(x1, x2, x3)
     elif feed == FEED.observer:
-        c1 = X[E.x_hat1]
-        c2 = X[E.x_hat2]
-        c3 = X[E.x_hat3]
+        fed = Fed(X[E.x_hat1], X[E.x_hat2], X[E.x_hat3])
     else:
-        c1 = y1
-        c2 = vm
-        c3 = y3
+        fed = Fed(y1, vm, y3)
     d1h = 0.0
     d2h = 0.0
     dd1h = 0.0
@@ -139,8 +158,8 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
             # its own discrete step (sampled mode), whose rate is the one it applied
             # (see control_sample)
             dd1h = mem[L.M_DD1H] if mem[L.M_STEPPED] > 0.5 else inj[INJR1]
-    Q = control_law(I[CI.kind], c1, c2, c3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux,
-                    dX)
+    ctx = Context(fed, Estimates(d1h, d2h, dd1h), sv, X, dX, P, I, mem, h, valid, lp.aux)
+    Q = control_law(I[CI.kind], ctx)
     ps = P[L.P_PS]
     qr = P[L.P_QR]
     umax = P[L.P_UMAX]
@@ -154,11 +173,17 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != 0:
         observer_derivative(obs, X, Qo, P, I, inj, dX)
-    io[0] = Q
-    io[1] = Qa
-    io[2] = u
-    io[3] = vm
-    io[4] = Qo
+    io[IO.q_cmd] = Q
+    io[IO.q_applied] = Qa
+    io[IO.u] = u
+    io[IO.v_measured] = vm
+    io[IO.q_observer] = Qo
+
+
+@inline_law
+def loop_of(P, I, W):
+    """The :class:`Loop` record over the kernel workspace ``W`` (:data:`WS`)."""
+    return Loop(P, I, W[WS.mem], W[WS.aux], W[WS.inj], W[WS.io])
 
 
 @law
@@ -302,11 +327,12 @@ def release(mem):
 
 
 @law
-def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
-    """One instant of the sampled-data controller: evaluate observer injections and the law on
-    the sampled measurements, remember what the numeric derivatives and the velocity difference
-    need, queue the command (through the D/A when configured) in mem[M_QP], mem[M_UP], and take
-    one step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
+def control_sample(t, X, sv, dXs, lp):
+    """One instant of the sampled-data controller (``lp``: the :class:`Loop` record, ``dXs`` a
+    scratch derivative): evaluate observer injections and the law on the sampled
+    measurements, remember what the numeric derivatives and the velocity difference need,
+    queue the command (through the D/A when configured) in mem[M_QP], mem[M_UP], and take one
+    step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
     :func:`ehss.observers.esmo.esmo_discrete_step` when I[I_OBS_DISC] = 1) and of the
     controller states (forward Euler; the command filters of mode 'filter' by backward Euler).
     After the observer's own discrete step, its applied Delta_hat_1 rate
@@ -316,14 +342,21 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     The kernel calls it every T_s in sampled mode and :mod:`ehss.realtime` calls it on a bench;
     with ``I[I_SENSORS] = 1`` the readings are mem[M_Y1] (x1 [m]) and mem[M_Y3] (p_L [Pa]).
     """
+    P = lp.P
+    I = lp.I
+    mem = lp.mem
+    aux = lp.aux
+    inj = lp.inj
+    io = lp.io
     release(mem)  # a control instant: mode 'numeric' differences afresh
-    closed_loop_rhs_call(t, X, sv, P, I, mem, dXs, aux, inj, io)
+    closed_loop_rhs_call(t, X, sv, dXs, lp)
     if I[L.I_VALVE] == 0:  # 'flow' input: record the voltage (4) of the held command
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
-        io[2] = voltage_from_flow(io[0], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
+        io[IO.u] = voltage_from_flow(io[IO.q_cmd], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX],
+                                     P[L.P_DPR])
     remember(mem, t, aux, mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1], io)
-    mem[L.M_QP] = io[0]
-    mem[L.M_UP] = apply_actuator(io[2], P, I)
+    mem[L.M_QP] = io[IO.q_cmd]
+    mem[L.M_UP] = apply_actuator(io[IO.u], P, I)
     ts = P[L.P_TS]
     first = X_OBS
     if I[L.I_OBS_DISC] == 1:
@@ -332,7 +365,7 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
         y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         d1_old = X[E.Delta_hat1]
-        if observer_discrete_step(I[OI.kind], X, y1, y3, io[4], ts, P, inj):
+        if observer_discrete_step(I[OI.kind], X, y1, y3, io[IO.q_observer], ts, P, inj):
             first = X_CTRL
             # the law's Delta_hat_1 rate from the next instant on: the one this step applied
             # (its backward difference; for the semi-implicit ESMO L_4 v_2 of the implicit
@@ -511,19 +544,15 @@ def init_command_filters(t0, X, S, P, I, W):
     if I[CI.derivative] != DERIV.filter:
         return
     sv = W[WS.sv0]
-    tmp = W[WS.tmp]
     mem = W[WS.mem]
-    dX = W[WS.dxs]
     aux = W[WS.aux]
-    inj = W[WS.inj]
-    io = W[WS.io]
     for i in range(W.shape[1]):
         mem[i] = 0.0
     mem[L.M_Y1] = X[L.X_X1]  # the readings a bench would give at t0
     mem[L.M_Y3] = X[L.X_X3]
-    _eval_signals_call(S, t0, sv, tmp)
+    _eval_signals_call(S, t0, sv, W[WS.tmp])
     I[CI.derivative] = DERIV.analytic
-    closed_loop_rhs_call(t0, X, sv, P, I, mem, dX, aux, inj, io)
+    closed_loop_rhs_call(t0, X, sv, W[WS.dxs], loop_of(P, I, W))
     I[CI.derivative] = DERIV.filter
     X[FX.alpha1_c] = aux[T.alpha1]
     X[FX.dalpha1_c] = aux[T.dalpha1]
@@ -624,8 +653,10 @@ def run_template(t0, X, S, P, I, log, stats, W):
     dXs = W[WS.dxs]
     _eval_signals_call(S, t0, sv0, tmp)
     if SAMPLED_MODE == 0:  # (the sampled loop passes the arrays to functions it calls)
-        Pt = as_tuple(P, NP)  # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
-        It = as_tuple(I, NI)
+        # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
+        lp = Loop(as_tuple(P, NP), as_tuple(I, NI), mem, aux, inj, io)
+    else:
+        lp = Loop(P, I, mem, aux, inj, io)
     nlog = 0
     Qh = 0.0
     uh = 0.0
@@ -652,7 +683,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
                 tc = t0 + n_sample * P[L.P_TS]
                 n_sample += 1
                 _eval_signals_call(S, tc, svc, tmp)
-                control_sample(tc, X, svc, P, I, mem, dXs, aux, inj, io)
+                control_sample(tc, X, svc, dXs, lp)
             if j == I[L.I_DELAY]:  # the new command reaches the valve after the computation delay
                 Qh = mem[L.M_QP]
                 uh = mem[L.M_UP]
@@ -695,7 +726,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
                     ti = t + rk4.stage_offset(3, dt)
                     svs = sv1
                     ks = k4
-                closed_loop_rhs(ti, Xs, svs, Pt, It, mem, ks, aux, inj, io)
+                closed_loop_rhs(ti, Xs, svs, ks, lp)
                 if s == 0:
                     if k == next_log or k == n:
                         next_log += every

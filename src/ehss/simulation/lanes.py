@@ -71,6 +71,7 @@ from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
 from ehss.simulation import rk4
 from ehss.simulation.kernel import (
+    Loop,
     at_barrier,
     beyond_limits,
     check,
@@ -313,13 +314,12 @@ def _build(key: tuple):
                 t,
                 lane_view(B, R_XS * LANES + j, L.NX),
                 lane_view(B, R_SV * LANES + j, L.NSV),
-                lane_view(B, R_P * LANES + j, L.NP),
-                SW,
-                lane_view(B, R_MEM * LANES + j, L.NM),
                 lane_view(B, R_K * LANES + j, L.NX),
-                lane_view(B, R_AUX * LANES + j, L.NA),
-                lane_view(B, R_INJ * LANES + j, L.NO),
-                lane_view(B, R_IO * LANES + j, L.NIO),
+                Loop(lane_view(B, R_P * LANES + j, L.NP), SW,
+                     lane_view(B, R_MEM * LANES + j, L.NM),
+                     lane_view(B, R_AUX * LANES + j, L.NA),
+                     lane_view(B, R_INJ * LANES + j, L.NO),
+                     lane_view(B, R_IO * LANES + j, L.NIO)),
             )
 
     @njit(**_JIT)

@@ -69,6 +69,7 @@ from ehss.simulation.kernel import (
     closed_loop_rhs_call,
     controller_project,
     init_command_filters,
+    loop_of,
     workspace,
     write_log,
 )
@@ -215,7 +216,7 @@ def loop_rhs(t, Xs, S, P, I, Wk, dX):
     :func:`~ehss.simulation.kernel.closed_loop_rhs_call` (the one definition of the loop)."""
     sv = Wk[WS.sv0]
     _eval_signals_call(S, t, sv, Wk[WS.tmp])
-    closed_loop_rhs_call(t, Xs, sv, P, I, Wk[WS.mem], dX, Wk[WS.aux], Wk[WS.inj], Wk[WS.io])
+    closed_loop_rhs_call(t, Xs, sv, dX, loop_of(P, I, Wk))
 
 
 @law

@@ -230,7 +230,13 @@ def test_rows_outside_live_rows_have_zero_derivative(name):
     derivative is exactly zero (X + h * 0 = X), which this checks on the closed loop of each
     structure at a perturbed state (where every live derivative moves)."""
     from ehss.signals import eval_signals
-    from ehss.simulation.kernel import WCOLS, closed_loop_rhs_call, init_command_filters, workspace
+    from ehss.simulation.kernel import (
+        WCOLS,
+        Loop,
+        closed_loop_rhs_call,
+        init_command_filters,
+        workspace,
+    )
 
     sc = STRUCTURES[name](1)[0]
     P, I, S, X0 = sc.pack()
@@ -240,8 +246,8 @@ def test_rows_outside_live_rows_have_zero_derivative(name):
     X[L.X_X2] += 1e-3
     sv = np.zeros(WCOLS)
     eval_signals(S, sc.sim.t0 + 1e-3, sv, np.zeros(WCOLS))
-    mem, dX, aux, inj, io = (np.zeros(WCOLS) for _ in range(5))  # noqa: F841 (views)
-    closed_loop_rhs_call(sc.sim.t0 + 1e-3, X, sv, P, I, mem, dX, aux, inj, io)
+    mem, dX, aux, inj, io = (np.zeros(WCOLS) for _ in range(5))
+    closed_loop_rhs_call(sc.sim.t0 + 1e-3, X, sv, dX, Loop(P, I, mem, aux, inj, io))
     live = lanes.live_rows(sc)
     dead = [r for r in range(L.NX) if r not in live]
     assert np.all(dX[dead] == 0.0), [r for r in dead if dX[r] != 0.0]

@@ -34,7 +34,7 @@ from ehss.controllers.rabc import STATES as RABC_STATES
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
-from ehss.observers.base import observer_deriv
+from ehss.observers.base import ObserverContext, Readings, observer_deriv
 from ehss.observers.esmo import GAINS as ESMO_GAINS
 from ehss.plant.dynamics import plant_deriv
 from ehss.signals import eval_signals, eval_signals_pair
@@ -94,8 +94,9 @@ def _loop_observer(X, S, P, I, n, W):
     x0 = X[L.X_X1]
     for _k in range(4 * n):
         y1 = x0 + 1e-30 * dX[EST.x_hat3]
-        observer_injections(I[OI.kind], Xt, y1, Xt[L.X_X2], Xt[L.X_X3], P, I, inj)
-        observer_deriv(Xt, 1e-5, P, I, inj, dX)
+        o = ObserverContext(Xt, Readings(y1, Xt[L.X_X2], Xt[L.X_X3]), P, I, inj)
+        observer_injections(I[OI.kind], o)
+        observer_deriv(o, 1e-5, dX)
     return dX[EST.x_hat3]
 
 

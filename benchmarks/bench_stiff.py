@@ -7,7 +7,7 @@ For each loop (ESMO-OCNCS of Sect. 4 iv, BC of Sect. 4 i, and the BC on the two-
 with the valve and a second-order spool, continuous mode, true states fed):
 
 * the converged reference: ``scipy.integrate.solve_ivp(method='Radau', rtol=1e-10)`` on the
-  scenario's compiled right-hand side (``ehss.simulation.radau.closed_loop_function``, the
+  scenario's compiled right-hand side (``ehss.simulation.family.closed_loop_function``, the
   function the ehss integrator integrates), evaluated on the log grid (1 kHz);
 * ehss Radau at the loosest rtol of 1e-8 ... 1e-12 whose largest |x1 error| on the grid is at
   most ``--target`` [m] (default 1e-10);
@@ -32,7 +32,8 @@ import scipy.integrate as si
 import ehss
 from _common import interleaved, machine, table, timed
 from ehss import SimSettings
-from ehss.simulation.radau import closed_loop_function, default_atol
+from ehss.simulation.family import closed_loop_function
+from ehss.simulation.radau import default_atol
 
 LADDER = (1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
 

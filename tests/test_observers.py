@@ -23,7 +23,7 @@ from ehss.observers import ESMO, ESO, ESMOSign
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
-from ehss.observers.base import observer_deriv
+from ehss.observers.base import ObserverContext, Readings, observer_deriv
 from ehss.plant import Uncertainty
 from ehss.signals import Constant
 from ehss.simulation import Scenario, SimSettings, simulate
@@ -43,7 +43,7 @@ def _inj(observer, e1, e2, e3, xhat=(0.0, 0.0, 0.0)):
     X[EST.x_hat1 : EST.x_hat3 + 1] = xhat
     inj = np.zeros(L.NO)
     y1, y2, y3 = xhat[0] + e1, xhat[1] + e2, xhat[2] + e3
-    observer_injections(int(I[OI.kind]), X, y1, y2, y3, P, I, inj)
+    observer_injections(int(I[OI.kind]), ObserverContext(X, Readings(y1, y2, y3), P, I, inj))
     return inj, (y1 - xhat[0], y2 - xhat[1], y3 - xhat[2])  # the errors as the law sees them
 
 
@@ -90,8 +90,9 @@ def _observer_jacobian(P, I):
             X[n0 + j] = s * h[j]
             inj = np.zeros(L.NO)
             dX = np.zeros(L.NX)
-            observer_injections(int(I[OI.kind]), X, 0.0, 0.0, 0.0, P, I, inj)
-            observer_deriv(X, 0.0, P, I, inj, dX)
+            o = ObserverContext(X, Readings(0.0, 0.0, 0.0), P, I, inj)
+            observer_injections(int(I[OI.kind]), o)
+            observer_deriv(o, 0.0, dX)
             cols.append(dX[n0 : n0 + n].copy())
         J[:, j] = (cols[0] - cols[1]) / (2 * h[j])
     return J

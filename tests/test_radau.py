@@ -25,6 +25,7 @@ from ehss.plant import Uncertainty
 from ehss.signals import Sine
 from ehss.simulation import InitialState, Scenario, SimSettings
 from ehss.simulation import radau as R
+from ehss.simulation.family import closed_loop_function
 from ehss.simulation.kernel import workspace
 from test_kernel import A1, A2, T_END, X0, F, _exact
 
@@ -91,7 +92,7 @@ def test_radau_adaptive_error_follows_the_tolerance_and_logs_on_the_grid():
 
 
 def _scipy_reference(sc, t_end, rtol, events=None, t_eval=None):
-    f, x0, n = R.closed_loop_function(sc)
+    f, x0, n = closed_loop_function(sc)
     return si.solve_ivp(f, (sc.sim.t0, t_end), x0, method="Radau", rtol=rtol,
                         atol=R.default_atol(sc, rtol)[:n], events=events, t_eval=t_eval,
                         dense_output=True)

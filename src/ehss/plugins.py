@@ -44,12 +44,13 @@ controller ``law(c) -> Q_L [m^3/s]``, ``c`` a :class:`Context` (a numba named tu
     ``c.aux[TERMS.z1]`` ... where they mean something, and your own ``c.aux[T.name]``).
 optional ``project(X, P, I)``
     run after every integration step (e.g. to clamp adaptive estimates).
-observer ``injections(X, y1, y2, y3, P, I, inj)``
-    writes v1, v2, v3, r1, r2 (``inj[INJ.inj1]`` ...) from the measured y1 [m], y2 [m/s], y3
-    [Pa]; the estimates ``X[EST.x_hat1]`` ... integrate the design model plus these unless the
-    observer brings ``deriv(X, Q_L, P, I, inj, dX)``; a sampled-mode ``discrete_step(X, y1, y3,
-    Q_L, T, P, inj)`` is optional (forward Euler otherwise); after it, the law's Delta_hat_1
-    rate is the one the step applied, (Delta_hat_1 after - before)/T.
+observer ``injections(o)``, ``o`` an :class:`ObserverContext`
+    writes v1, v2, v3, r1, r2 (``o.inj[INJ.inj1]`` ...) from the readings ``o.y.y1`` [m],
+    ``o.y.y2`` [m/s], ``o.y.y3`` [Pa] and the estimates ``o.X[EST.x_hat1]`` ... (parameters
+    ``o.P``, switches ``o.I``); the estimates integrate the design model plus these unless the
+    observer brings ``deriv(o, Q_L, dX)``; a sampled-mode ``discrete_step(o, Q_L, T)`` is
+    optional (forward Euler otherwise); after it, the law's Delta_hat_1 rate is the one the
+    step applied, (Delta_hat_1 after - before)/T.
 
 Limits: a controller has at most 12 parameters, 8 states and 7 terms of its own, an observer 10
 parameters and 4 extra states (:data:`ehss._slots.REGIONS`); a declaration past them raises.
@@ -68,7 +69,7 @@ from ehss.controllers.base import Context, Controller, Estimates, Fed
 from ehss.controllers.base import register as _register_controller
 from ehss.observers.base import EST as _EST
 from ehss.observers.base import INJ as _INJ
-from ehss.observers.base import Observer
+from ehss.observers.base import Observer, ObserverContext, Readings
 from ehss.observers.base import register as _register_observer
 from ehss.plant.model import accel, pressure_rate
 
@@ -152,6 +153,7 @@ def load(path: str):
 
 
 __all__ = ["DESIGN", "EST", "INJ", "PLANT", "REF", "TERMS", "Context", "Controller",
-           "Estimates", "Fed", "Observer", "Slot", "controller_params", "controller_states",
-           "controller_terms", "design_model", "law", "load", "observer_params",
-           "observer_states", "register_controller", "register_observer"]
+           "Estimates", "Fed", "Observer", "ObserverContext", "Readings", "Slot",
+           "controller_params", "controller_states", "controller_terms", "design_model", "law",
+           "load", "observer_params", "observer_states", "register_controller",
+           "register_observer"]

@@ -5,6 +5,7 @@
     ehss reproduce --out results/paper        # Sect. 4: Tables 2-3, Figs 3-7, report
     ehss simulate examples/paper_esmo_ocncs.toml --out out/esmo_ocncs
     ehss compare examples/paper_comparison.toml --out out/compare
+    ehss explain examples/custom_controller.toml  # the compiled dispatch it runs
     ehss --version
 
 Exit codes: 0 success; 1 a simulation stopped early (everything else is still written); 2 a
@@ -213,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
                             "keeping the runs it finished")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
         s.set_defaults(func=func)
+    e = sub.add_parser("explain", help="print the compiled dispatch a scenario file runs",
+                       description="Print the Python source of the dispatch from the compiled "
+                       "loop to the laws the scenario (or each [[controllers]] entry) runs, as "
+                       "ehss.simulation.explain gives it.")
+    e.add_argument("config", type=Path, metavar="CONFIG.toml", help="scenario file")
+    e.set_defaults(func=cmd_explain)
     from ehss.cli import rt, study
 
     study.register(sub)  # ehss study, ehss study merge (issue 11)
@@ -624,6 +631,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if err is not None:
         _error(f"{label} did not finish: {err}")
         return _interrupted_code() or EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    from ehss.cli.config import load_compare, load_scenario, load_toml
+    from ehss.simulation import explain
+
+    if "controllers" in load_toml(args.config):
+        scenarios = load_compare(args.config).scenarios
+    else:
+        cfg = load_scenario(args.config)
+        scenarios = {cfg.scenario.name or args.config.stem: cfg.scenario}
+    for i, (label, sc) in enumerate(scenarios.items()):
+        print(("\n" if i else "") + f"# --- {label}")
+        print(explain(sc), end="")
     return EXIT_OK
 
 

@@ -14,16 +14,17 @@ Every observer integrates the design model (5) plus output injections:
 so one derivative function (:func:`observer_deriv`) serves every built-in observer and only the
 injections differ (one file each: :mod:`~ehss.observers.esmo`,
 :mod:`~ehss.observers.esmo_sign`, :mod:`~ehss.observers.eso`). An observer's compiled
-``injections(X, y1, y2, y3, P, I, inj)`` gets the measured y1 = x1 [m], y2 = x2 [m/s] (the
-velocity signal the loop has) and y3 = p_L [Pa] and writes v1, v2, v3, r1, r2 into ``inj``
-(:data:`INJ`); it may bring its own ``deriv(X, Q_L, P, I, inj, dX)`` and a sampled-mode
-``discrete_step(X, y1, y3, Q_L, T, P, inj)``.
+``injections(o)`` gets one :class:`ObserverContext` ``o``: the joint state ``o.X``, the
+readings ``o.y`` (:class:`Readings`: y1 = x1 [m], y2 = x2 [m/s], the velocity signal the loop
+has, y3 = p_L [Pa]), the parameters ``o.P`` and switches ``o.I``, and writes v1, v2, v3, r1, r2
+into ``o.inj`` (:data:`INJ`); it may bring its own ``deriv(o, Q_L, dX)`` and a sampled-mode
+``discrete_step(o, Q_L, T)``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 from ehss import _layout as L
 from ehss._jit import inline_law
@@ -57,10 +58,31 @@ CIA = COMMON_I.at
 REGISTRY = Registry("observer", "injections")
 
 
+class Readings(NamedTuple):
+    """What an observer is given to correct its estimates with."""
+
+    y1: float  #: measured position x_1 [m]
+    y2: float  #: velocity signal [m/s] (the true x_2, or differentiated x_1 on a bench)
+    y3: float  #: measured load pressure p_L [Pa]
+
+
+class ObserverContext(NamedTuple):
+    """Everything the loop hands an observer's laws (a numba named tuple: free when inlined)."""
+
+    X: Any  #: joint state (the estimates at ``EST``, the observer's own states)
+    y: Readings  #: the readings
+    P: Any  #: parameters (``P[GAINS.name]``, the design model's ``P[DESIGN_P.at.m_th1]``)
+    I: Any  #: switches
+    inj: Any  #: output injections (:data:`INJ`): written by ``injections``, read by ``deriv``
+
+
 @inline_law
-def observer_deriv(X, Q_L, P, I, inj, dX):
-    """Time derivative of the estimates given the injections and the load flow Q_L the observer
-    believes was applied (the design model (5) with the nominal theta)."""
+def observer_deriv(o, Q_L, dX):
+    """Time derivative of the estimates given the injections ``o.inj`` and the load flow Q_L the
+    observer believes was applied (the design model (5) with the nominal theta)."""
+    X = o.X
+    P = o.P
+    inj = o.inj
     xh2 = X[E.x_hat2]
     xh3 = X[E.x_hat3]
     dX[E.x_hat1] = xh2 + inj[J.inj1]

@@ -47,9 +47,9 @@ def sat_injections(e1, e3, P, inj):
 
 
 @inline_law
-def esmo_injections(X, y1, y2, y3, P, I, inj):
+def esmo_injections(o):
     """(29) on the measured position y1 and load pressure y3."""
-    sat_injections(y1 - X[E.x_hat1], y3 - X[E.x_hat3], P, inj)
+    sat_injections(o.y.y1 - o.X[E.x_hat1], o.y.y3 - o.X[E.x_hat3], o.P, o.inj)
 
 
 @law
@@ -64,8 +64,9 @@ def implicit_sat(r, c, d):
 
 
 @law
-def esmo_discrete_step(X, y1, y3, Q_L, T, P, inj):
-    """One sample of the ESMO (29) at period T, semi-implicit: the design model by one RK4 step
+def esmo_discrete_step(o, Q_L, T):
+    """One sample of the ESMO (29) at period T for the observer record ``o`` (its readings
+    y1, y3), semi-implicit: the design model by one RK4 step
     with the inputs held, the saturation injections by backward (implicit) Euler.
 
     Why. On a 1 ms target the experimental gains make the injections stiff far beyond T:
@@ -105,6 +106,11 @@ def esmo_discrete_step(X, y1, y3, Q_L, T, P, inj):
     backward difference of Delta_hat_1, so both modes now treat Delta_hat_1 alike
     (tests/test_sampled_consistency.py).
     """
+    X = o.X
+    P = o.P
+    inj = o.inj
+    y1 = o.y.y1
+    y3 = o.y.y3
     th1 = P[D.m_th1]
     th2 = P[D.m_th2]
     th3 = P[D.m_th3]

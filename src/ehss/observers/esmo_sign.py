@@ -45,12 +45,15 @@ def _sign(v):
 
 
 @inline_law
-def esmo_sign_injections(X, y1, y2, y3, P, I, inj):
+def esmo_sign_injections(o):
     """Injections of (8) (corrected signs unless paper_signs)."""
-    e1 = y1 - X[E.x_hat1]
-    e3 = y3 - X[E.x_hat3]
-    e2 = y2 - X[E.x_hat2]
-    s = -1.0 if I[SWA.paper_signs] == 1 else 1.0
+    X = o.X
+    P = o.P
+    inj = o.inj
+    e1 = o.y.y1 - X[E.x_hat1]
+    e3 = o.y.y3 - X[E.x_hat3]
+    e2 = o.y.y2 - X[E.x_hat2]
+    s = -1.0 if o.I[SWA.paper_signs] == 1 else 1.0
     inj[J.inj1] = s * P[G.L1] * _sign(e1)
     inj[J.inj2] = s * P[G.L2] * _sign(e2)
     inj[J.inj3] = s * P[G.L3] * _sign(e3)

@@ -26,10 +26,12 @@ J = INJ.at
 
 
 @inline_law
-def eso_injections(X, y1, y2, y3, P, I, inj):
+def eso_injections(o):
     """Injections of the linear ESO with bandwidths omega (position) and omega_p (pressure)."""
-    e1 = y1 - X[E.x_hat1]
-    e3 = y3 - X[E.x_hat3]
+    P = o.P
+    inj = o.inj
+    e1 = o.y.y1 - o.X[E.x_hat1]
+    e3 = o.y.y3 - o.X[E.x_hat3]
     w = P[G.omega]
     wp = P[G.omega_p]
     inj[J.inj1] = 3.0 * w * e1

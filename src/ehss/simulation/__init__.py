@@ -1,11 +1,12 @@
 """Closed-loop simulation: scenarios, the compiled kernel, the single-run API, results."""
 
 from ehss.simulation.batch import load_batch, load_metrics, simulate_batch
+from ehss.simulation.family import explain
 from ehss.simulation.result import SIGNAL_UNITS, Result, load_result
 from ehss.simulation.scenario import InitialState, Scenario, SimSettings
 from ehss.simulation.simulator import simulate
 
 __all__ = [
-    "SIGNAL_UNITS", "InitialState", "Result", "Scenario", "SimSettings", "load_batch",
+    "SIGNAL_UNITS", "InitialState", "Result", "Scenario", "SimSettings", "explain", "load_batch",
     "load_metrics", "load_result", "simulate", "simulate_batch",
 ]

@@ -1,26 +1,46 @@
-"""Dispatch from a scenario's controller and observer codes to their compiled laws, derived
-from the registries (:func:`ehss.controllers.registered`, :func:`ehss.observers.registered`).
+"""The call from the loop to a scenario's laws, generated as Python source from the registries
+(:func:`ehss.controllers.registered`, :func:`ehss.observers.registered`) and compiled from it.
 
-The templates below call slots ``c1`` ... ``c6`` (controllers), ``o1`` ... ``o6`` (observers);
-:func:`controller_dispatch` and :func:`observer_dispatch` bind them to the registered laws by
-compiling a copy of the template whose globals name those laws (:func:`ehss._jit.rebind`), so
-the dispatch is ordinary compiled code, cached on disk like every other law. A scenario's code
-is its class's registration order; an unused slot is the no-op law.
+The kernel (:mod:`ehss.simulation.kernel`) calls five functions: ``control_law(kind, c)``
+(``c`` the controller's record, :class:`ehss.controllers.base.Context`),
+``controller_project(kind, X, P, I)``, ``observer_injections(kind, o)``,
+``observer_derivative(kind, o, Q_L, dX)`` and ``observer_discrete_step(kind, o, Q_L, T)``
+(``o`` the observer's record, :class:`ehss.observers.base.ObserverContext`). :func:`generate`
+writes them as plain Python, one ``if kind == <code>:`` branch per registered law calling it
+by its real name, with the imports that bring those names in; :func:`build` executes that
+source into a namespace of its own and compiles each function with
+:data:`ehss._jit.inline_law` (numba inlines it, and the laws it calls, into the loop).
+``ehss.simulation.explain(scenario)`` and ``ehss explain CONFIG`` print the source a scenario
+runs.
+
+Two kinds of dispatch: the built-in family's (every built-in law, chosen by its code, the
+registration order; 0 is none), and a plug-in family's (:mod:`ehss.simulation.family`), where a
+user's controller or observer is the only one of its role and is called whatever the code.
+
+Caching: numba keys its disk cache on a function's file, qualified name and argument types, not
+on its globals. The generated functions are therefore compiled under this file's name with the
+qualified name ``<name>__<tag>``, ``tag`` a hash of the generated source and of the files that
+define the laws it calls (:func:`source_tag`): an edited plug-in gets a fresh entry, an
+unchanged one reuses its compiled code.
 """
 
 from __future__ import annotations
 
 import hashlib
 import inspect
+import sys
+from dataclasses import dataclass
+from functools import cache
 
 from ehss import _layout as L
-from ehss._jit import inline_law, rebind
+from ehss._jit import inline_law
 from ehss.controllers.base import TERMS
-from ehss.observers.base import observer_deriv
 
 TA = TERMS.at
 
-MAX_SLOTS = 6
+#: The five functions of a dispatch, in the order :func:`generate` writes them.
+FUNCTIONS = ("control_law", "controller_project", "observer_injections", "observer_derivative",
+             "observer_discrete_step")
 
 
 @inline_law
@@ -33,140 +53,10 @@ def no_controller(c):
 
 
 @inline_law
-def no_project(X, P, I):
-    return
-
-
-@inline_law
-def no_injections(X, y1, y2, y3, P, I, inj):
+def no_injections(o):
+    """No observer: injections zero."""
     for i in range(L.NO):
-        inj[i] = 0.0
-
-
-@inline_law
-def no_deriv(X, Q_L, P, I, inj, dX):
-    return
-
-
-@inline_law
-def no_discrete_step(X, y1, y3, Q_L, T, P, inj):
-    """Marks an observer without a discrete step of its own (forward Euler is used)."""
-    return
-
-
-@inline_law
-def unused_controller(c):
-    """A slot no registered controller fills (never reached: no scenario has its code)."""
-    return 0.0
-
-
-@inline_law
-def unused_injections(X, y1, y2, y3, P, I, inj):
-    return
-
-
-c1 = c2 = c3 = c4 = c5 = c6 = unused_controller
-p1 = p2 = p3 = p4 = p5 = p6 = no_project
-o1 = o2 = o3 = o4 = o5 = o6 = unused_injections
-d1 = d2 = d3 = d4 = d5 = d6 = no_deriv
-s1 = s2 = s3 = s4 = s5 = s6 = no_discrete_step
-HAS_STEP = (0, 0, 0, 0, 0, 0, 0)
-OWN_DERIV = (0, 0, 0, 0, 0, 0, 0)
-
-
-@inline_law
-def control_law(kind, c):
-    """Q_L [m^3/s] of the controller with code ``kind``."""
-    if kind == 1:
-        return c1(c)
-    if kind == 2:
-        return c2(c)
-    if kind == 3:
-        return c3(c)
-    if kind == 4:
-        return c4(c)
-    if kind == 5:
-        return c5(c)
-    if kind == 6:
-        return c6(c)
-    return no_controller(c)
-
-
-@inline_law
-def controller_project(kind, X, P, I):
-    """The controller's post-step projection (e.g. the RABC's bounds on theta_hat)."""
-    if kind == 1:
-        p1(X, P, I)
-    elif kind == 2:
-        p2(X, P, I)
-    elif kind == 3:
-        p3(X, P, I)
-    elif kind == 4:
-        p4(X, P, I)
-    elif kind == 5:
-        p5(X, P, I)
-    elif kind == 6:
-        p6(X, P, I)
-
-
-@inline_law
-def observer_injections(kind, X, y1, y2, y3, P, I, inj):
-    """Output injections of the observer with code ``kind`` (none: zeros)."""
-    if kind == 1:
-        o1(X, y1, y2, y3, P, I, inj)
-    elif kind == 2:
-        o2(X, y1, y2, y3, P, I, inj)
-    elif kind == 3:
-        o3(X, y1, y2, y3, P, I, inj)
-    elif kind == 4:
-        o4(X, y1, y2, y3, P, I, inj)
-    elif kind == 5:
-        o5(X, y1, y2, y3, P, I, inj)
-    elif kind == 6:
-        o6(X, y1, y2, y3, P, I, inj)
-    else:
-        no_injections(X, y1, y2, y3, P, I, inj)
-
-
-@inline_law
-def observer_derivative(kind, X, Q_L, P, I, inj, dX):
-    """Derivative of the observer's states (an observer without a ``deriv`` of its own
-    integrates the design model of :func:`ehss.observers.base.observer_deriv`, inlined once
-    for all of them)."""
-    if OWN_DERIV[kind] == 0:
-        observer_deriv(X, Q_L, P, I, inj, dX)
-    elif kind == 1:
-        d1(X, Q_L, P, I, inj, dX)
-    elif kind == 2:
-        d2(X, Q_L, P, I, inj, dX)
-    elif kind == 3:
-        d3(X, Q_L, P, I, inj, dX)
-    elif kind == 4:
-        d4(X, Q_L, P, I, inj, dX)
-    elif kind == 5:
-        d5(X, Q_L, P, I, inj, dX)
-    elif kind == 6:
-        d6(X, Q_L, P, I, inj, dX)
-
-
-@inline_law
-def observer_discrete_step(kind, X, y1, y3, Q_L, T, P, inj):
-    """The observer's own sampled-mode step; False when it has none (then forward Euler)."""
-    if HAS_STEP[kind] == 0:
-        return False
-    if kind == 1:
-        s1(X, y1, y3, Q_L, T, P, inj)
-    elif kind == 2:
-        s2(X, y1, y3, Q_L, T, P, inj)
-    elif kind == 3:
-        s3(X, y1, y3, Q_L, T, P, inj)
-    elif kind == 4:
-        s4(X, y1, y3, Q_L, T, P, inj)
-    elif kind == 5:
-        s5(X, y1, y3, Q_L, T, P, inj)
-    elif kind == 6:
-        s6(X, y1, y3, Q_L, T, P, inj)
-    return True
+        o.inj[i] = 0.0
 
 
 def source_tag(*objs) -> str:
@@ -187,95 +77,196 @@ def source_tag(*objs) -> str:
     return h.hexdigest()[:12]
 
 
-def _slots_of(classes, attr, default, unused=None):
-    """Slot k -> the function of class k (``default`` where the class has none, ``unused``
-    where no class has code k)."""
-    out = {}
-    for k in range(1, MAX_SLOTS + 1):
-        cls = classes[k] if k < len(classes) else None
-        fn = getattr(cls, attr, None) if cls is not None else None
-        out[k] = fn if fn is not None else (default if cls is not None or unused is None
-                                            else unused)
-    return out
+# ----------------------------------------------------------------------------- generation
+_SIGNATURES = {
+    "control_law": "kind, c",
+    "controller_project": "kind, X, P, I",
+    "observer_injections": "kind, o",
+    "observer_derivative": "kind, o, Q_L, dX",
+    "observer_discrete_step": "kind, o, Q_L, T",
+}
+_DOCS = {
+    "control_law": "Q_L [m^3/s] of the controller with code ``kind`` (loop record ``c``).",
+    "controller_project": "The controller's post-step projection (the RABC's bounds).",
+    "observer_injections": "Output injections of the observer with code ``kind``.",
+    "observer_derivative": "Derivative of the observer's states.",
+    "observer_discrete_step": "The observer's own sampled-mode step; False: forward Euler.",
+}
 
 
-def controller_dispatch(classes):
-    """(control_law, controller_project) over controller classes by code (index 0 unused)."""
-    if len(classes) > MAX_SLOTS + 1:
-        raise ValueError(f"at most {MAX_SLOTS} controllers per compiled family")
-    laws = _slots_of(classes, "law", no_controller, unused_controller)
-    projs = _slots_of(classes, "project", no_project)
-    tag = source_tag(*laws.values(), *projs.values())
-    g = {f"c{k}": v for k, v in laws.items()} | {f"p{k}": v for k, v in projs.items()}
-    return (rebind(control_law, g, tag), rebind(controller_project, g, tag))
+class _Names:
+    """The names the generated source calls: an import line for each law reachable by its
+    module and name, else a binding in the namespace (a law defined inside a function)."""
+
+    def __init__(self):
+        self.alias: dict[int, str] = {}
+        self.bound: dict[str, object] = {}
+        self.imports: dict[str, list[str]] = {}
+        self.comments: list[str] = []
+
+    def __call__(self, fn) -> str:
+        if id(fn) in self.alias:
+            return self.alias[id(fn)]
+        py = getattr(fn, "py_func", fn)
+        mod, name = py.__module__, py.__name__
+        alias = name
+        n = 2
+        while alias in self.bound:
+            alias = f"{name}_{n}"
+            n += 1
+        self.bound[alias] = fn
+        self.alias[id(fn)] = alias
+        if getattr(sys.modules.get(mod), name, None) is fn:
+            self.imports.setdefault(mod, []).append(name if alias == name
+                                                    else f"{name} as {alias}")
+        else:
+            self.comments.append(f"# {alias}: {mod}.{py.__qualname__} (not importable by name: "
+                                 "bound in the namespace)")
+        return alias
 
 
-def observer_dispatch(classes):
-    """(injections, derivative, discrete step) over observer classes by code."""
-    if len(classes) > MAX_SLOTS + 1:
-        raise ValueError(f"at most {MAX_SLOTS} observers per compiled family")
-    inj = _slots_of(classes, "injections", no_injections, unused_injections)
-    der = _slots_of(classes, "deriv", no_deriv)
-    steps = _slots_of(classes, "discrete_step", no_discrete_step)
-    has = tuple([0] + [int(steps[k] is not no_discrete_step) for k in range(1, MAX_SLOTS + 1)])
-    own = tuple([0] + [int(der[k] is not no_deriv) for k in range(1, MAX_SLOTS + 1)])
-    tag = source_tag(*inj.values(), *der.values(), *steps.values())
-    g = ({f"o{k}": v for k, v in inj.items()} | {f"d{k}": v for k, v in der.items()}
-         | {f"s{k}": v for k, v in steps.items()} | {"HAS_STEP": has, "OWN_DERIV": own})
-    return (rebind(observer_injections, g, tag), rebind(observer_derivative, g, tag),
-            rebind(observer_discrete_step, g, tag))
+def _label(cls) -> str:
+    return f"{cls.type_name} ({cls.__module__}.{cls.__qualname__})"
 
 
-
-@inline_law
-def control_law_of_one(kind, c):
-    """A family with one controller (a plug-in): its law, whatever the code."""
-    return c1(c)
+def _by_code(classes) -> list[tuple[int, type]]:
+    return [(k, c) for k, c in enumerate(classes) if k > 0 and c is not None]
 
 
-@inline_law
-def controller_project_of_one(kind, X, P, I):
-    p1(X, P, I)
+def _controller_part(controllers, name) -> dict[str, list[str]]:
+    """Bodies of control_law and controller_project (lists of lines)."""
+    if isinstance(controllers, type):  # a family of one: its law whatever the code
+        cls = controllers
+        law = [f"return {name(cls.law)}(c)  # {cls.type_name}: this family's only controller"]
+        proj = ([f"{name(cls.project)}(X, P, I)  # {cls.type_name}"] if cls.project is not None
+                else ["return  # (no projection)"])
+        return {"control_law": law, "controller_project": proj}
+    law, proj = [], []
+    for k, cls in _by_code(controllers):
+        law += [f"if kind == {k}:  # {cls.type_name}", f"    return {name(cls.law)}(c)"]
+        if cls.project is not None:
+            proj += [f"{'if' if not proj else 'elif'} kind == {k}:  # {cls.type_name}",
+                     f"    {name(cls.project)}(X, P, I)"]
+    law.append(f"return {name(no_controller)}(c)  # kind 0: no controller")
+    return {"control_law": law, "controller_project": proj or ["return  # (no projection)"]}
 
 
-@inline_law
-def observer_injections_of_one(kind, X, y1, y2, y3, P, I, inj):
-    o1(X, y1, y2, y3, P, I, inj)
+def _observer_part(observers, name) -> dict[str, list[str]]:
+    """Bodies of the three observer functions."""
+    from ehss.observers.base import observer_deriv
 
-
-@inline_law
-def observer_derivative_of_one(kind, X, Q_L, P, I, inj, dX):
-    if OWN_DERIV[1] == 0:
-        observer_deriv(X, Q_L, P, I, inj, dX)
+    design = name(observer_deriv)
+    inj_args = "o"
+    der_args = "o, Q_L, dX"
+    step_args = "o, Q_L, T"
+    if isinstance(observers, type):  # a family of one: its laws whatever the code
+        cls = observers
+        inj = [f"{name(cls.injections)}({inj_args})  # {cls.type_name}: this family's only "
+               "observer"]
+        der = ([f"{name(cls.deriv)}({der_args})  # {cls.type_name}'s own"]
+               if cls.deriv is not None
+               else [f"{design}({der_args})  # {cls.type_name}: the design model (5)"])
+        step = ([f"{name(cls.discrete_step)}({step_args})  # {cls.type_name}", "return True"]
+                if cls.discrete_step is not None else ["return False  # (forward Euler)"])
+        return {"observer_injections": inj, "observer_derivative": der,
+                "observer_discrete_step": step}
+    inj, der, step, plain = [], [], [], []
+    for k, cls in _by_code(observers):
+        inj += [f"{'if' if not inj else 'elif'} kind == {k}:  # {cls.type_name}",
+                f"    {name(cls.injections)}({inj_args})"]
+        if cls.deriv is not None:
+            der += [f"{'if' if not der else 'elif'} kind == {k}:  # {cls.type_name}",
+                    f"    {name(cls.deriv)}({der_args})"]
+        else:
+            plain.append(f"{cls.type_name} ({k})")
+        if cls.discrete_step is not None:
+            step += [f"if kind == {k}:  # {cls.type_name}",
+                     f"    {name(cls.discrete_step)}({step_args})", "    return True"]
+    inj += (["else:", f"    {name(no_injections)}({inj_args})  # kind 0: no observer"] if inj
+            else [f"{name(no_injections)}({inj_args})  # no observer"])
+    design_line = f"{design}({der_args})"
+    if der:
+        der += ["else:  # " + ", ".join(plain) + ": the design model (5)", "    " + design_line]
     else:
-        d1(X, Q_L, P, I, inj, dX)
+        der = [design_line + "  # " + ", ".join(plain or ["every observer"])
+               + ": the design model (5)"]
+    step.append("return False  # (forward Euler)")
+    return {"observer_injections": inj, "observer_derivative": der,
+            "observer_discrete_step": step}
 
 
-@inline_law
-def observer_discrete_step_of_one(kind, X, y1, y3, Q_L, T, P, inj):
-    if HAS_STEP[1] == 0:
-        return False
-    s1(X, y1, y3, Q_L, T, P, inj)
-    return True
+def generate(controllers, observers) -> str:
+    """The dispatch's Python source: ``controllers`` (``observers``) is either the classes by
+    code (index 0 unused, e.g. the built-ins) or one class (a plug-in family's)."""
+    name = _Names()
+    bodies = _controller_part(controllers, name) | _observer_part(observers, name)
+
+    def what(x, role):
+        if isinstance(x, type):
+            return f"the {role} {_label(x)} alone"
+        return f"the {role}s " + ", ".join(f"{c.type_name} ({k})" for k, c in _by_code(x))
+
+    out = [
+        "# The dispatch of ehss's compiled loop, generated by ehss.simulation.dispatch from the",
+        f"# registries: {what(controllers, 'controller')};",
+        f"# {what(observers, 'observer')} (code in parentheses; 0: none).",
+        "# Each function is compiled with ehss._jit.inline_law: numba inlines it, and the laws",
+        "# it calls, into the loop (ehss.simulation.kernel._closed_loop_rhs, control_sample).",
+        "",
+    ]
+    for mod in sorted(name.imports):
+        out.append(f"from {mod} import {', '.join(name.imports[mod])}")
+    out += name.comments
+    for fn in FUNCTIONS:
+        out += ["", "", f"def {fn}({_SIGNATURES[fn]}):", f'    """{_DOCS[fn]}"""']
+        out += ["    " + line for line in bodies[fn]]
+    return "\n".join(out) + "\n"
 
 
-def single_controller(cls):
-    """(control_law, controller_project) of a family whose only controller is ``cls``."""
-    law = cls.law
-    proj = cls.project if cls.project is not None else no_project
-    tag = source_tag(law, proj)
-    g = {"c1": law, "p1": proj}
-    return (rebind(control_law_of_one, g, tag), rebind(controller_project_of_one, g, tag))
+# ----------------------------------------------------------------------------- compilation
+@dataclass(frozen=True)
+class Dispatch:
+    """A compiled dispatch: its ``source`` (what :func:`generate` wrote), its ``tag`` and the
+    compiled ``functions`` by name (:data:`FUNCTIONS`)."""
+
+    source: str
+    tag: str
+    functions: dict
+
+    def __getattr__(self, name):
+        try:
+            return self.functions[name]
+        except KeyError:
+            raise AttributeError(name) from None
 
 
-def single_observer(cls):
-    """(injections, derivative, discrete step) of a family whose only observer is ``cls``."""
-    inj = cls.injections
-    der = cls.deriv if cls.deriv is not None else no_deriv
-    step = cls.discrete_step if cls.discrete_step is not None else no_discrete_step
-    tag = source_tag(inj, der, step)
-    g = {"o1": inj, "d1": der, "s1": step,
-         "HAS_STEP": (0, int(cls.discrete_step is not None)),
-         "OWN_DERIV": (0, int(cls.deriv is not None))}
-    return (rebind(observer_injections_of_one, g, tag), rebind(observer_derivative_of_one, g, tag),
-            rebind(observer_discrete_step_of_one, g, tag))
+def _laws(part, attrs) -> list:
+    classes = [part] if isinstance(part, type) else [c for _, c in _by_code(part)]
+    return [getattr(c, a) for c in classes for a in attrs]
+
+
+@cache
+def build(controllers, observers) -> Dispatch:
+    """Generate (:func:`generate`), execute and compile the dispatch of ``controllers`` and
+    ``observers`` (each a tuple of classes by code, or one class)."""
+    source = generate(controllers, observers)
+    laws = (_laws(controllers, ("law", "project"))
+            + _laws(observers, ("injections", "deriv", "discrete_step")))
+    tag = hashlib.sha256((source + source_tag(*laws)).encode()).hexdigest()[:12]
+    name = _Names()  # the bindings of laws not importable by name (as generate made them)
+    _controller_part(controllers, name)
+    _observer_part(observers, name)
+    namespace = {"__name__": __name__, **name.bound}
+    # compiled under this file's name: numba's disk cache needs a real file (its index is
+    # stamped with the file's mtime and size); the tag in the qualified name keys the entry
+    exec(compile(source, __file__, "exec"), namespace)  # noqa: S102 - ehss's generated source
+    fns = {}
+    for fn_name in FUNCTIONS:
+        fn = namespace[fn_name]
+        fn.__qualname__ = f"{fn_name}__{tag}"
+        fns[fn_name] = inline_law(fn)
+    return Dispatch(source, tag, fns)
+
+
+__all__ = ["FUNCTIONS", "Dispatch", "build", "generate", "no_controller", "no_injections",
+           "source_tag"]

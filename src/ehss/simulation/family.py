@@ -2,10 +2,13 @@
 dispatched by code) or a plug-in family (a user's controller and/or observer compiled into a
 copy of the same loop).
 
-A copy is :func:`ehss._jit.rebind_all` of the kernel's functions with the dispatch replaced by
-the plug-in's law, named by a hash of the plug-in's source (:func:`source_tag`), so it is cached
+A plug-in family's dispatch is generated for its laws (:func:`ehss.simulation.dispatch.build`:
+the plug-in's law called whatever the code, the built-ins for the other role), and the kernel's
+functions that reach the dispatch are compiled again with it (:func:`ehss._jit.rebind_all`),
+named by the dispatch's tag (a hash of its source and of the laws' files), so the copy is cached
 on disk like the built-in loop and an edited plug-in compiles afresh. Nothing of the loop is
-written twice: the copy has the kernel's code.
+written twice: the copy has the kernel's code. :func:`explain` prints the dispatch a scenario
+runs.
 """
 
 from __future__ import annotations
@@ -13,12 +16,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cache
 
+import numpy as np
+
+from ehss import _layout as L
 from ehss._jit import rebind_all
 from ehss.controllers import BUILTIN as BUILTIN_CONTROLLERS
 from ehss.observers import BUILTIN as BUILTIN_OBSERVERS
 from ehss.simulation import kernel as _k
 from ehss.simulation import radau as _r
-from ehss.simulation.dispatch import single_controller, single_observer, source_tag
+from ehss.simulation.dispatch import FUNCTIONS, Dispatch, build
 
 #: The kernel functions a family provides (those that reach a law).
 KERNEL_FUNCTIONS = (
@@ -31,11 +37,13 @@ KERNEL_FUNCTIONS = (
 class Family:
     """One compiled loop: ``tag`` names it ('builtin' or a hash), ``fns`` maps the names of
     :data:`KERNEL_FUNCTIONS` to compiled functions, ``overrides`` the dispatch it was built
-    with (for the lane kernel and the batch runner, which rebind their own functions)."""
+    with (for the lane kernel and the batch runner, which rebind their own functions) and
+    ``dispatch`` the generated dispatch itself (its ``source``)."""
 
     tag: str
     fns: dict
     overrides: dict
+    dispatch: Dispatch
 
     def __getattr__(self, name):
         try:
@@ -58,7 +66,7 @@ def _own_laws(module) -> list[str]:
 
 
 BUILTIN = Family("builtin", {n: getattr(_k, n) for n in KERNEL_FUNCTIONS}
-                 | {n: getattr(_r, n) for n in RADAU_FUNCTIONS}, {})
+                 | {n: getattr(_r, n) for n in RADAU_FUNCTIONS}, {}, _k.DISPATCH)
 _BY_TAG: dict[str, Family] = {"builtin": BUILTIN}
 
 
@@ -88,28 +96,59 @@ def family(key: tuple) -> Family:
     ctrl, obs = key
     if ctrl is None and obs is None:
         return BUILTIN
-    overrides = {}
-    parts = []
-    if ctrl is not None:
-        law, proj = single_controller(ctrl)
-        overrides |= {"control_law": law, "controller_project": proj}
-        parts += [ctrl.law, ctrl.project]
-    if obs is not None:
-        inj, der, step = single_observer(obs)
-        overrides |= {"observer_injections": inj, "observer_derivative": der,
-                      "observer_discrete_step": step}
-        parts += [obs.injections, obs.deriv, obs.discrete_step]
-    tag = source_tag(*parts)
+    d = build(ctrl if ctrl is not None else BUILTIN_CONTROLLERS,
+              obs if obs is not None else BUILTIN_OBSERVERS)
+    overrides = {n: d.functions[n] for n in FUNCTIONS}
+    tag = d.tag
     names = [n for n, v in vars(_k).items() if hasattr(v, "py_func")]
     fns = rebind_all(vars(_k), names, overrides, tag)
     # the stiff integrator calls the loop through the kernel's callable closed loop
     rover = {n: fns[n] for n in ("closed_loop_rhs_call", "controller_project") if n in fns}
     rfns = rebind_all(vars(_r), _own_laws(_r), rover, tag)
     fam = Family(tag, {n: fns.get(n, getattr(_k, n)) for n in KERNEL_FUNCTIONS}
-                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns)
+                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d)
     _BY_TAG[tag] = fam
     return fam
 
 
 def kernels_for(scenario) -> Family:
     return family(family_key(scenario))
+
+
+def explain(scenario) -> str:
+    """The generated dispatch a scenario runs (Python source, :mod:`ehss.simulation.dispatch`),
+    headed by which of its functions the scenario's controller and observer take."""
+    fam = kernels_for(scenario)
+    c = scenario.controller
+    o = scenario.observer
+    head = [f"# scenario: controller {type(c).type_name} (code {type(c).kind}), observer "
+            + (f"{type(o).type_name} (code {type(o).kind})" if o is not None else "none (code 0)")
+            + f"; compiled family {fam.tag!r}", ""]
+    return "\n".join(head) + fam.dispatch.source
+
+
+def closed_loop_function(scenario):
+    """(f, x0, n): the scenario's compiled closed loop as a Python function f(t, x) of its n
+    integrated states (``loop_rhs`` of its compiled family, the function
+    :func:`ehss.simulation.radau.radau_run` integrates), for a reference solver such as
+    ``scipy.integrate.solve_ivp``; x0 the initial state (command filters started as the loop
+    starts them)."""
+    from ehss.controllers.base import DERIV
+
+    fam = kernels_for(scenario)
+    P, I, S, X = scenario.pack()
+    W = _k.workspace()
+    if I[_k.CI.derivative] == DERIV.filter:
+        fam.fns["init_command_filters"](scenario.sim.t0, X, S, P, I, W)
+    W[:_k.WS.ctl] = 0.0
+    n = int(I[L.I_NXA])
+    rhs = fam.fns["loop_rhs"]
+    full = X.copy()
+    dX = np.zeros(L.NX)
+
+    def f(t, x):
+        full[:n] = x
+        rhs(t, full, S, P, I, W, dX)
+        return dX[:n].copy()
+
+    return f, X[:n].copy(), n

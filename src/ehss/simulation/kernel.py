@@ -1,13 +1,14 @@
 """The compiled closed-loop simulation kernel.
 
 One fixed-step loop (:func:`run_template`, compiled once per mode) composes the compiled laws
-(plant (5), the observer and the controller of the scenario, reached through the registries'
-dispatch of :mod:`ehss.simulation.dispatch`) over the joint state X = [plant | observer |
-controller | plant extras], whose layout the blocks declare (:mod:`ehss._slots`). The same
-:func:`simulate_into` is called by the single-run API and by the batch runner (in a ``prange``
-over scenarios); its sample-instant step :func:`control_sample` is what the real-time loop
-(:mod:`ehss.realtime`) runs on a bench; a plug-in law runs through a copy of these very functions
-(:mod:`ehss.simulation.family`). There is no other copy of the maths.
+(plant (5), the observer and the controller of the scenario, reached through the dispatch
+:mod:`ehss.simulation.dispatch` generates from the registries) over the joint state
+X = [plant | observer | controller | plant extras], whose layout the blocks declare
+(:mod:`ehss._slots`). The same :func:`simulate_into` is called by the single-run API and by
+the batch runner (in a ``prange`` over scenarios); its sample-instant step
+:func:`control_sample` is what the real-time loop (:mod:`ehss.realtime`) runs on a bench; a
+plug-in law runs through a copy of these very functions (:mod:`ehss.simulation.family`).
+There is no other copy of the maths.
 
 Two modes
 ---------
@@ -56,7 +57,7 @@ from ehss.controllers.backstepping import FILTER_X
 from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS, Context, Estimates, Fed
 from ehss.observers import BUILTIN as _OBSERVERS
 from ehss.observers.base import COMMON_I as OBS_I
-from ehss.observers.base import EST, INJ
+from ehss.observers.base import EST, INJ, ObserverContext, Readings
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv, plant_deriv_call
 from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, code_to_current, code_to_physical, sense, transmit
@@ -64,7 +65,7 @@ from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
 from ehss.simulation import rk4
-from ehss.simulation.dispatch import controller_dispatch, observer_dispatch
+from ehss.simulation.dispatch import build as _build_dispatch
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -78,9 +79,15 @@ NP, NI = L.NP, L.NI  # (module globals: numba passes them to as_tuple as literal
 X_OBS = E.x_hat1  # first row of the observer's estimates
 X_CTRL = region("X", "controller")[0]  # the plain RK4 loop integrates the rows before this
 
-# the registered laws, dispatched by code (the same functions a plug-in family rebinds)
-control_law, controller_project = controller_dispatch(_CONTROLLERS)
-observer_injections, observer_derivative, observer_discrete_step = observer_dispatch(_OBSERVERS)
+#: The built-in laws, dispatched by code: generated source (``DISPATCH.source``, printed by
+#: ``ehss.simulation.explain``) compiled into the five functions the loop calls, which a
+#: plug-in family replaces by its own (:mod:`ehss.simulation.family`).
+DISPATCH = _build_dispatch(_CONTROLLERS, _OBSERVERS)
+control_law = DISPATCH.control_law
+controller_project = DISPATCH.controller_project
+observer_injections = DISPATCH.observer_injections
+observer_derivative = DISPATCH.observer_derivative
+observer_discrete_step = DISPATCH.observer_discrete_step
 
 
 class Loop(NamedTuple):
@@ -140,7 +147,8 @@ def _closed_loop_rhs(t, X, sv, dX, lp):
             vm = vraw
     y2 = x2 if feed == FEED.true else vm
     obs = I[OI.kind]
-    observer_injections(obs, X, y1, y2, y3, P, I, inj)
+    o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
+    observer_injections(obs, o)
     if feed == FEED.true:
         fed = Fed(x1, x2, x3)
     elif feed == FEED.observer:
@@ -172,7 +180,7 @@ def _closed_loop_rhs(t, X, sv, dX, lp):
         u = 0.0  # not used by a 'flow' plant; write_log computes (4) for the record
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != 0:
-        observer_derivative(obs, X, Qo, P, I, inj, dX)
+        observer_derivative(obs, o, Qo, dX)
     io[IO.q_cmd] = Q
     io[IO.q_applied] = Qa
     io[IO.u] = u
@@ -363,9 +371,11 @@ def control_sample(t, X, sv, dXs, lp):
         # the observer's own discrete step on the same readings (the semi-implicit ESMO (29));
         # the controller states by forward Euler
         y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
+        y2 = X[L.X_X2] if I[CI.feed] == FEED.true else io[IO.v_measured]
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         d1_old = X[E.Delta_hat1]
-        if observer_discrete_step(I[OI.kind], X, y1, y3, io[IO.q_observer], ts, P, inj):
+        o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
+        if observer_discrete_step(I[OI.kind], o, io[IO.q_observer], ts):
             first = X_CTRL
             # the law's Delta_hat_1 rate from the next instant on: the one this step applied
             # (its backward difference; for the semi-implicit ESMO L_4 v_2 of the implicit

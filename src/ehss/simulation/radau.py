@@ -943,33 +943,6 @@ class RadauRun:
         }
 
 
-def closed_loop_function(scenario):
-    """(f, x0, n): the scenario's compiled closed loop as a Python function f(t, x) of its n
-    integrated states (``loop_rhs`` of its compiled family, the function :func:`radau_run`
-    integrates), for a reference solver such as ``scipy.integrate.solve_ivp``; x0 the initial
-    state (command filters started as the loop starts them)."""
-    from ehss.controllers.base import DERIV
-    from ehss.simulation.family import kernels_for
-
-    fam = kernels_for(scenario)
-    P, I, S, X = scenario.pack()
-    W = workspace()
-    if I[CI.derivative] == DERIV.filter:
-        fam.fns["init_command_filters"](scenario.sim.t0, X, S, P, I, W)
-    W[:WS.ctl] = 0.0
-    n = int(I[L.I_NXA])
-    rhs = fam.fns["loop_rhs"]
-    full = X.copy()
-    dX = np.zeros(L.NX)
-
-    def f(t, x):
-        full[:n] = x
-        rhs(t, full, S, P, I, W, dX)
-        return dX[:n].copy()
-
-    return f, X[:n].copy(), n
-
-
 # exported so the family mechanism rebinds them (a plug-in's loop gets its own copy)
 __all__ = ["radau_run", "loop_rhs", "RadauRun", "ToleranceWarning", "boundary_layer_hint",
            "refusal", "workspace", "init_command_filters"]

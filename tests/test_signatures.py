@@ -1,0 +1,125 @@
+"""No compiled function in ehss takes more than 8 arguments (issue 22): the laws, the loop and
+their helpers read their inputs from a few named records (``Context``, ``ObserverContext``,
+``Loop``, ...). Found by reading the sources (ast), so a function is counted whether or not any
+test compiles it."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
+MAX_ARGS = 8
+
+#: decorators (and wrapping calls ``name = law(fn)``) that compile a function
+COMPILERS = {"law", "inline_law", "njit", "jit", "intrinsic", "generated_jit", "vectorize",
+             "cfunc", "overload", "register_jitable"}
+
+# Compiled functions still over the limit (path in src/ehss :: qualified name -> arguments).
+# The coordinator removes this list once the rest of issue 22 is merged; until then each entry
+# must still exist and still be over the limit (test_the_allowlist_does_not_rot).
+ALLOWED = {
+    # helper "step" reworks these (the plant-only step, the log row, radau, lanes, the tick):
+    "simulation/kernel.py::advance_plant": 15,
+    "simulation/kernel.py::plant_step": 13,
+    "simulation/kernel.py::bench_advance": 13,
+    "simulation/kernel.py::write_log": 12,
+    "simulation/lanes.py::_build.run": 11,
+    "simulation/radau.py::radau_run": 17,
+    "simulation/radau.py::fd_jacobian": 14,
+    "simulation/radau.py::newton": 14,
+    "simulation/radau.py::starting_values": 11,
+    "simulation/radau.py::locate_crossing": 10,
+    "simulation/radau.py::log_row": 9,
+    "realtime/tick.py::rt_tick": 32,
+    "realtime/tick.py::tick_post": 27,
+    "realtime/tick.py::tick_pre": 15,
+    # scalar leaf functions of the bench physics and the wire protocol, not yet on records:
+    "plant/realistic.py::two_chamber_deriv": 11,
+    "plant/realistic.py::valve_flows": 9,
+    "plant/signal_chain.py::sense": 10,
+    "plant/signal_chain.py::transmit": 10,
+    "realtime/protocol.py::request_into": 9,
+}
+
+
+def _name(node) -> str | None:
+    """The compiler a decorator or call names: ``law``, ``pl.law``, ``njit(...)``, ..."""
+    if isinstance(node, ast.Call):
+        return _name(node.func)
+    if isinstance(node, ast.Attribute):
+        return node.attr
+    if isinstance(node, ast.Name):
+        return node.id
+    return None
+
+
+def _count(fn: ast.FunctionDef, intrinsic: bool) -> int:
+    a = fn.args
+    n = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs)
+    n += (a.vararg is not None) + (a.kwarg is not None)
+    return n - 1 if intrinsic else n  # an intrinsic's first argument is numba's typing context
+
+
+def _visit(node, prefix, rel, out, defs, wrapped) -> None:
+    """Collect the compiled functions below ``node`` into ``out``, every def into ``defs`` (name
+    -> (node, qualified name)) and the names wrapped by a compiling call into ``wrapped``."""
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+            qual = prefix + child.name
+            defs[child.name] = (child, qual)
+            kinds = {_name(d) for d in child.decorator_list}
+            if kinds & COMPILERS:
+                out[f"{rel}::{qual}"] = _count(child, "intrinsic" in kinds)
+            _visit(child, qual + ".", rel, out, defs, wrapped)
+        elif isinstance(child, ast.ClassDef):
+            _visit(child, prefix + child.name + ".", rel, out, defs, wrapped)
+        else:
+            if isinstance(child, ast.Call) and _name(child) in COMPILERS:
+                for arg in child.args:  # law(fn) or law(fn.py_func)
+                    target = arg.value if isinstance(arg, ast.Attribute) else arg
+                    if isinstance(target, ast.Name):
+                        wrapped.add(target.id)
+            _visit(child, prefix, rel, out, defs, wrapped)
+
+
+def compiled_functions() -> dict[str, int]:
+    """'path::qualname' -> number of arguments, for every compiled function in src/ehss."""
+    out: dict[str, int] = {}
+    for path in sorted(SRC.rglob("*.py")):
+        rel = path.relative_to(SRC).as_posix()
+        defs: dict = {}
+        wrapped: set[str] = set()
+        _visit(ast.parse(path.read_text(), str(path)), "", rel, out, defs, wrapped)
+        for name in wrapped:
+            if name in defs and f"{rel}::{defs[name][1]}" not in out:
+                fn, qual = defs[name]
+                out[f"{rel}::{qual}"] = _count(fn, False)
+    return out
+
+
+def test_the_scan_finds_the_compiled_functions():
+    """(A scan that found nothing would pass the next test vacuously.)"""
+    found = compiled_functions()
+    for key in ("controllers/ocncs.py::ocncs_law", "controllers/backstepping.py::backstep",
+                "simulation/kernel.py::_closed_loop_rhs", "simulation/kernel.py::control_sample",
+                "observers/esmo.py::esmo_discrete_step", "simulation/dispatch.py::no_controller",
+                "plant/dynamics.py::plant_deriv", "_jit.py::as_tuple"):
+        assert key in found, key
+    assert found["controllers/ocncs.py::ocncs_law"] == 1
+    assert found["_jit.py::as_tuple"] == 2  # (arr, n): the typing context is not counted
+
+
+def test_no_compiled_function_takes_more_than_8_arguments():
+    found = compiled_functions()
+    over = {k: n for k, n in found.items() if n > MAX_ARGS and k not in ALLOWED}
+    assert not over, f"compiled functions over {MAX_ARGS} arguments: {over}"
+
+
+def test_the_allowlist_does_not_rot():
+    found = compiled_functions()
+    for key, n in ALLOWED.items():
+        assert key in found, f"{key} is gone: remove it from ALLOWED"
+        assert found[key] > MAX_ARGS, f"{key} takes {found[key]} arguments now: remove it " \
+                                      "from ALLOWED"
+        assert found[key] <= n, f"{key} grew from {n} to {found[key]} arguments"

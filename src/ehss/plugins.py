@@ -27,7 +27,9 @@ that carries its parameters::
 Then ``simulate(Scenario(controller=MyLaw()))``, ``simulate_batch`` (lane groups and
 one per thread), :class:`ehss.realtime.SampledController` and a TOML file
 (``[controller] law = "my_module:MyLaw"``) run it through a copy of the kernel's loop compiled
-with your law inlined (:mod:`ehss.simulation.family`), cached on disk like the built-ins.
+with your law inlined (:mod:`ehss.simulation.family`), cached on disk like the built-ins;
+``ehss.simulation.explain(scenario)`` (``ehss explain CONFIG``) prints the dispatch that calls
+it.
 
 The contract (what the built-in laws get):
 

@@ -119,18 +119,17 @@ def test_orifice_root_is_c1_and_exact_outside_the_transition():
 def test_underlap_leaks_at_null_and_zero_lap_does_not():
     ps, p = HP.p_s, HP.p_s / 2
     args = (ps, 0.0, HP.valve_gain, HP.u_max, 1e4)
-    assert rp.valve_flows(0.0, p, p, *args, 0.0) == (0.0, 0.0)
-    Q1, Q2 = rp.valve_flows(0.0, p, p, *args, 0.2)
+    assert rp.valve_flows(0.0, p, p, rp.Valve(*args, 0.0)) == (0.0, 0.0)
+    Q1, Q2 = rp.valve_flows(0.0, p, p, rp.Valve(*args, 0.2))
     assert Q1 == 0.0 and Q2 == 0.0  # balanced: supply in = tank out for each chamber
     # a blocked chamber 1 at 3 MPa: leakage from supply in, to tank out, net by the drops
-    Q1, _ = rp.valve_flows(0.0, 3e6, p, *args, 0.2)
+    Q1, _ = rp.valve_flows(0.0, 3e6, p, rp.Valve(*args, 0.2))
     assert Q1 == pytest.approx(K * 0.2 * (math.sqrt(ps - 3e6) - math.sqrt(3e6)), rel=1e-12)
     # flow gain about null doubles with underlap (both lands of a path meter)
     d = 1e-4
-    g0 = (rp.valve_flows(0.01 + d, p, p, *args, 0.0)[0] - rp.valve_flows(0.01, p, p, *args,
-                                                                          0.0)[0]) / d
-    g1 = (rp.valve_flows(d, p, p, *args, 0.2)[0]
-          - rp.valve_flows(-d, p, p, *args, 0.2)[0]) / (2 * d)
+    zero, under = rp.Valve(*args, 0.0), rp.Valve(*args, 0.2)
+    g0 = (rp.valve_flows(0.01 + d, p, p, zero)[0] - rp.valve_flows(0.01, p, p, zero)[0]) / d
+    g1 = (rp.valve_flows(d, p, p, under)[0] - rp.valve_flows(-d, p, p, under)[0]) / (2 * d)
     assert g1 == pytest.approx(2.0 * g0, rel=1e-9)
 
 
@@ -290,8 +289,8 @@ def test_oil_mass_balance_over_a_cycle_with_cavitation():
 
     def port(X, u):
         p1, p2 = X[L.X_P1], X[L.X_P2]
-        Q1, Q2 = rp.valve_flows(u, p1, p2, P[L.P_PS], P[L.P_PR], P[L.P_KQ], P[L.P_UMAX],
-                                P[L.P_PTR], P[L.P_ULAP])
+        Q1, Q2 = rp.valve_flows(u, p1, p2, rp.Valve(P[L.P_PS], P[L.P_PR], P[L.P_KQ],
+                                                     P[L.P_UMAX], P[L.P_PTR], P[L.P_ULAP]))
         leak = P[L.P_CIL] * (p1 - p2)
         return np.array([math.exp(p1 / beta) * (Q1 - leak - P[L.P_CEL] * p1),
                          math.exp(p2 / beta) * (-Q2 + leak - P[L.P_CEL] * p2)])

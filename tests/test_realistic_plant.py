@@ -24,7 +24,7 @@ P_TR = rp.TwoChamberParameters().transition_pressure
 
 def _vf(u, p1, p2, ps, pr, u_lap=0.0):
     """valve_flows of Table 1's valve (u_max 10 V, the default transition pressure)."""
-    return rp.valve_flows(u, p1, p2, ps, pr, HP.valve_gain, HP.u_max, P_TR, u_lap)
+    return rp.valve_flows(u, p1, p2, rp.Valve(ps, pr, HP.valve_gain, HP.u_max, P_TR, u_lap))
 
 
 def test_table1_numbers():
@@ -91,7 +91,7 @@ def test_two_chamber_reduces_to_load_pressure_model_2():
         u = rng.uniform(-10.0, 10.0)
         Q1, Q2 = _vf(u, p1, p2, HP.p_s, 0.0)
         dp1, dp2 = rp.two_chamber_deriv(
-            0.0, x2, p1, p2, Q1, Q2, HP.A_p, HP.beta_e, V0, HP.C_il, 0.0
+            0.0, x2, p1, p2, Q1, Q2, rp.Chambers(HP.A_p, HP.beta_e, V0, HP.C_il, 0.0)
         )
         p_L = p1 - p2
         Q_L = 0.5 * (Q1 + Q2)
@@ -109,12 +109,14 @@ def test_chamber_volumes_and_guard():
     assert V2 == pytest.approx(V0 - HP.A_p * 0.02)
     V1, V2 = rp.chamber_volumes(1.0, HP.A_p, V0)  # rod far beyond the head
     assert V2 == rp.V_MIN_FRACTION * V0 and V1 > V0
-    dp1, dp2 = rp.two_chamber_deriv(1.0, 0.1, 4e6, 4e6, 0.0, 0.0, HP.A_p, HP.beta_e, V0, 0.0, 0.0)
+    dp1, dp2 = rp.two_chamber_deriv(1.0, 0.1, 4e6, 4e6, 0.0, 0.0,
+                                    rp.Chambers(HP.A_p, HP.beta_e, V0, 0.0, 0.0))
     assert math.isfinite(dp1) and math.isfinite(dp2)
 
 
 def test_external_leakage_drains_both_chambers():
-    dp1, dp2 = rp.two_chamber_deriv(0.0, 0.0, 4e6, 4e6, 0.0, 0.0, HP.A_p, HP.beta_e, V0, 0.0, 1e-12)
+    dp1, dp2 = rp.two_chamber_deriv(0.0, 0.0, 4e6, 4e6, 0.0, 0.0,
+                                    rp.Chambers(HP.A_p, HP.beta_e, V0, 0.0, 1e-12))
     assert dp1 == pytest.approx(-HP.beta_e / V0 * 1e-12 * 4e6)
     assert dp2 == pytest.approx(dp1)
 
@@ -124,7 +126,8 @@ def _two_chamber_rhs(x, u):
     """Mass + two chambers, x = [x1, x2, p1, p2], no friction, no load (test-only assembly)."""
     x1, x2, p1, p2 = x
     Q1, Q2 = _vf(u, p1, p2, HP.p_s, 0.0)
-    dp1, dp2 = rp.two_chamber_deriv(x1, x2, p1, p2, Q1, Q2, HP.A_p, HP.beta_e, V0, HP.C_il, 0.0)
+    dp1, dp2 = rp.two_chamber_deriv(x1, x2, p1, p2, Q1, Q2,
+                                    rp.Chambers(HP.A_p, HP.beta_e, V0, HP.C_il, 0.0))
     dx2 = (HP.A_p * (p1 - p2) - HP.B_p * x2) / HP.m  # (1) with F_L = F_F = 0
     return np.array([x2, dx2, dp1, dp2])
 

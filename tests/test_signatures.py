@@ -34,9 +34,7 @@ ALLOWED = {
     "realtime/tick.py::rt_tick": 32,
     "realtime/tick.py::tick_post": 27,
     "realtime/tick.py::tick_pre": 15,
-    # scalar leaf functions of the bench physics and the wire protocol, not yet on records:
-    "plant/realistic.py::two_chamber_deriv": 11,
-    "plant/realistic.py::valve_flows": 9,
+    # scalar leaf functions of the sensor chain and the wire protocol, not yet on records:
     "plant/signal_chain.py::sense": 10,
     "plant/signal_chain.py::transmit": 10,
     "realtime/protocol.py::request_into": 9,

@@ -27,6 +27,7 @@ from ehss.plant.model import DESIGN_P, PLANT_X, accel, pressure_rate
 from ehss.plant.realistic import (
     CAVITY_BAND_FRACTION,
     PLANT_EXTRA_X,
+    Valve,
     bulk_modulus,
     cavity_rates,
     chamber_net_flows,
@@ -89,8 +90,8 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     if I[IA.plant] == PLANT_TWO_CHAMBER:
         p1 = X[XE.p1]
         p2 = X[XE.p2]
-        Q1, Q2 = valve_flows(u_eff, p1, p2, P[PA.ps], P[PA.pr], P[PA.kq], P[PA.umax],
-                             P[PA.ptr], P[PA.ulap])
+        Q1, Q2 = valve_flows(u_eff, p1, p2, Valve(P[PA.ps], P[PA.pr], P[PA.kq], P[PA.umax],
+                                                  P[PA.ptr], P[PA.ulap]))
         V1, V2 = chamber_volumes(x1, P[PA.ap], P[PA.v0])
         n1, n2 = chamber_net_flows(x2, p1, p2, Q1, Q2, P[PA.ap], P[PA.cil], P[PA.cel])
         b1 = P[PA.beta]

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from numba import njit
 
@@ -58,11 +59,13 @@ __all__ = [
     "P_ATM",
     "V_MIN_FRACTION",
     "CAVITY_BAND_FRACTION",
+    "Chambers",
     "EndStops",
     "Fluid",
     "Friction",
     "SpoolDynamics",
     "TwoChamberParameters",
+    "Valve",
     "bulk_modulus",
     "cavity_rates",
     "chamber_net_flows",
@@ -126,9 +129,21 @@ def orifice_root(dp, p_tr):
     return math.sqrt(p_tr) * x * (1.25 - 0.25 * x * x)
 
 
+class Valve(NamedTuple):
+    """The metering parameters of the 4-way valve (:func:`valve_flows`)."""
+
+    ps: float  #: supply pressure [Pa]
+    pr: float  #: return pressure [Pa]
+    Kq: float  #: load-flow gain Q_r/(u_max sqrt(dp_r)) [m^3/(s V sqrt(Pa))]
+    u_max: float  #: the valve's range of opening [V]
+    p_tr: float  #: transition pressure of :func:`orifice_root` [Pa]
+    u_lap: float  #: underlap of each land [V] (0: critically centred)
+
+
 @njit(cache=True)
-def valve_flows(u_eff, p1, p2, ps, pr, Kq, u_max, p_tr, u_lap):
-    """Chamber flows of a symmetric 4-way valve, consistent with (3)/(4); every land is a
+def valve_flows(u_eff, p1, p2, valve):
+    """Chamber flows of a symmetric 4-way valve (:class:`Valve` ``valve``: ``ps``, ``pr``,
+    ``Kq``, ``u_max``, ``p_tr``, ``u_lap``), consistent with (3)/(4); every land is a
     bidirectional orifice.
 
     The opening ``u_eff`` [V] is clamped to the valve's range ``[-u_max, u_max]`` here, the one
@@ -161,6 +176,7 @@ def valve_flows(u_eff, p1, p2, ps, pr, Kq, u_max, p_tr, u_lap):
     pushes oil back into the supply line; a chamber below tank pressure draws oil from the
     return line), as in a real valve; it is never a check valve.
     """
+    ps, pr, Kq, u_max, p_tr, u_lap = valve
     u = spool_opening(u_eff, u_max)
     ap = u + u_lap
     am = u_lap - u
@@ -181,9 +197,20 @@ def chamber_volumes(x1, Ap, V0):
     return max(V0 + Ap * x1, vmin), max(V0 - Ap * x1, vmin)
 
 
+class Chambers(NamedTuple):
+    """The cylinder's two chambers (:func:`two_chamber_deriv`)."""
+
+    Ap: float  #: piston area [m^2]
+    beta_e: float  #: bulk modulus [Pa]
+    V0: float  #: volume of each chamber with the rod centred [m^3]
+    Cil: float  #: internal leakage coefficient [m^3/(s Pa)]
+    Cel: float  #: external leakage coefficient [m^3/(s Pa)]
+
+
 @njit(cache=True)
-def two_chamber_deriv(x1, x2, p1, p2, Q1, Q2, Ap, beta_e, V0, Cil, Cel):
-    """Pressure rates ``(dp1, dp2)`` [Pa/s] of the two chambers (flow continuity, cf. (2)).
+def two_chamber_deriv(x1, x2, p1, p2, Q1, Q2, cyl):
+    """Pressure rates ``(dp1, dp2)`` [Pa/s] of the two chambers (flow continuity, cf. (2)) of
+    the :class:`Chambers` ``cyl`` (``Ap``, ``beta_e``, ``V0``, ``Cil``, ``Cel``).
 
     .. math::
 
@@ -208,6 +235,7 @@ def two_chamber_deriv(x1, x2, p1, p2, Q1, Q2, Ap, beta_e, V0, Cil, Cel):
 
     which is (2) solved for :math:`\\dot p_L`, i.e. the :math:`x_3` row of (5).
     """
+    Ap, beta_e, V0, Cil, Cel = cyl
     V1, V2 = chamber_volumes(x1, Ap, V0)
     n1, n2 = chamber_net_flows(x2, p1, p2, Q1, Q2, Ap, Cil, Cel)
     return beta_e / V1 * n1, beta_e / V2 * n2

@@ -27,14 +27,14 @@ from _common import interleaved, machine
 from ehss import _layout as L
 from ehss._jit import law
 from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, TERMS, Context, Estimates, Fed
 from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
-from ehss.observers.base import observer_deriv
+from ehss.observers.base import ObserverContext, Readings, observer_deriv
 from ehss.observers.esmo import GAINS as ESMO_GAINS
 from ehss.plant.dynamics import plant_deriv
 from ehss.signals import eval_signals, eval_signals_pair
@@ -77,7 +77,7 @@ def _loop_rhs(X, S, P, I, n, W):
     x0 = X[L.X_X1]
     for _k in range(4 * n):
         Xt[L.X_X1] = x0 + 1e-30 * dX[L.X_X3]
-        K.closed_loop_rhs(0.1, Xt, sv, P, I, mem, dX, aux, inj, io)
+        K.closed_loop_rhs(0.1, Xt, sv, dX, K.Loop(P, I, mem, aux, inj, io))
     return dX[L.X_X3]
 
 
@@ -94,8 +94,9 @@ def _loop_observer(X, S, P, I, n, W):
     x0 = X[L.X_X1]
     for _k in range(4 * n):
         y1 = x0 + 1e-30 * dX[EST.x_hat3]
-        observer_injections(I[OI.kind], Xt, y1, Xt[L.X_X2], Xt[L.X_X3], P, I, inj)
-        observer_deriv(Xt, 1e-5, P, I, inj, dX)
+        o = ObserverContext(Xt, Readings(y1, Xt[L.X_X2], Xt[L.X_X3]), P, I, inj)
+        observer_injections(I[OI.kind], o)
+        observer_deriv(o, 1e-5, dX)
     return dX[EST.x_hat3]
 
 
@@ -110,8 +111,10 @@ def _loop_control(X, S, P, I, n, W):
     q = 0.0
     for _k in range(4 * n):
         x1 = X[L.X_X1] + 1e-30 * q
-        q = control_law(I[CI.kind], x1, X[L.X_X2], X[L.X_X3], X[EST.Delta_hat1],
-                        X[EST.Delta_hat2], 0.0, sv, X, mem, 0.0, False, P, I, aux, dX)
+        c = Context(Fed(x1, X[L.X_X2], X[L.X_X3]),
+                    Estimates(X[EST.Delta_hat1], X[EST.Delta_hat2], 0.0), sv, X, dX, P, I, mem,
+                    0.0, False, aux)
+        q = control_law(I[CI.kind], c)
     return q
 
 

@@ -1,13 +1,14 @@
 """The compiled closed-loop simulation kernel.
 
 One fixed-step loop (:func:`run_template`, compiled once per mode) composes the compiled laws
-(plant (5), the observer and the controller of the scenario, reached through the registries'
-dispatch of :mod:`ehss.simulation.dispatch`) over the joint state X = [plant | observer |
-controller | plant extras], whose layout the blocks declare (:mod:`ehss._slots`). The same
-:func:`simulate_into` is called by the single-run API and by the batch runner (in a ``prange``
-over scenarios); its sample-instant step :func:`control_sample` is what the real-time loop
-(:mod:`ehss.realtime`) runs on a bench; a plug-in law runs through a copy of these very functions
-(:mod:`ehss.simulation.family`). There is no other copy of the maths.
+(plant (5), the observer and the controller of the scenario, reached through the dispatch
+:mod:`ehss.simulation.dispatch` generates from the registries) over the joint state
+X = [plant | observer | controller | plant extras], whose layout the blocks declare
+(:mod:`ehss._slots`). The same :func:`simulate_into` is called by the single-run API and by
+the batch runner (in a ``prange`` over scenarios); its sample-instant step
+:func:`control_sample` is what the real-time loop (:mod:`ehss.realtime`) runs on a bench; a
+plug-in law runs through a copy of these very functions (:mod:`ehss.simulation.family`).
+There is no other copy of the maths.
 
 Two modes
 ---------
@@ -44,6 +45,7 @@ STOP_POLL + 1 steps, whichever comes first, with a log row at the step it stops)
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -52,10 +54,10 @@ from ehss._jit import as_tuple, inline_law, law, rebind
 from ehss._slots import codes, region
 from ehss.controllers import BUILTIN as _CONTROLLERS
 from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS, Context, Estimates, Fed
 from ehss.observers import BUILTIN as _OBSERVERS
 from ehss.observers.base import COMMON_I as OBS_I
-from ehss.observers.base import EST, INJ
+from ehss.observers.base import EST, INJ, ObserverContext, Readings
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv, plant_deriv_call
 from ehss.plant.rng import rng_normal_at
 from ehss.plant.signal_chain import actuate, code_to_current, code_to_physical, sense, transmit
@@ -63,7 +65,7 @@ from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
 from ehss.simulation import rk4
-from ehss.simulation.dispatch import controller_dispatch, observer_dispatch
+from ehss.simulation.dispatch import build as _build_dispatch
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -77,22 +79,52 @@ NP, NI = L.NP, L.NI  # (module globals: numba passes them to as_tuple as literal
 X_OBS = E.x_hat1  # first row of the observer's estimates
 X_CTRL = region("X", "controller")[0]  # the plain RK4 loop integrates the rows before this
 
-# the registered laws, dispatched by code (the same functions a plug-in family rebinds)
-control_law, controller_project = controller_dispatch(_CONTROLLERS)
-observer_injections, observer_derivative, observer_discrete_step = observer_dispatch(_OBSERVERS)
+#: The built-in laws, dispatched by code: generated source (``DISPATCH.source``, printed by
+#: ``ehss.simulation.explain``) compiled into the five functions the loop calls, which a
+#: plug-in family replaces by its own (:mod:`ehss.simulation.family`).
+DISPATCH = _build_dispatch(_CONTROLLERS, _OBSERVERS)
+control_law = DISPATCH.control_law
+controller_project = DISPATCH.controller_project
+observer_injections = DISPATCH.observer_injections
+observer_derivative = DISPATCH.observer_derivative
+observer_discrete_step = DISPATCH.observer_discrete_step
 
 
-def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
-    """Evaluate the whole loop at (t, X): measurements, observer injections, control law, valve,
-    plant and observer derivatives.
+class Loop(NamedTuple):
+    """What one closed-loop evaluation reads and writes besides the time, the state, the
+    signals and the derivative: the loop's parameters and switches, its memory of the last
+    control instant and its outputs (a numba named tuple; the kernel builds it once per run
+    from its workspace, :func:`loop_of`)."""
 
-    Writes dX (all blocks), aux (controller terms), inj (observer injections) and
-    io = [Q_cmd, Q_applied, u, v_measured, Q_observer] and returns nothing. For 'flow' input the
-    valve voltage u is not needed by the loop and is left to :func:`write_log`.
+    P: Any  #: parameters (an array, or in the continuous loop a tuple, :func:`as_tuple`)
+    I: Any  #: switches
+    mem: Any  #: memory of the last control instant (``ehss._layout.MEM``)
+    aux: Any  #: controller terms (``TERMS``)
+    inj: Any  #: observer injections (``INJ``)
+    io: Any  #: loop outputs (``ehss._layout.IO``)
+
+
+IO = L.IO
+
+
+def _closed_loop_rhs(t, X, sv, dX, lp):
+    """Evaluate the whole loop at (t, X) with signals ``sv``: measurements, observer
+    injections, control law, valve, plant and observer derivatives, for the loop record ``lp``
+    (:class:`Loop`).
+
+    Writes dX (all blocks), lp.aux (controller terms), lp.inj (observer injections) and
+    lp.io (:data:`ehss._layout.IO`: q_cmd, q_applied, u, v_measured, q_observer) and returns
+    nothing. For 'flow' input the valve voltage u is not needed by the loop and is left to
+    :func:`write_log`.
 
     dX is not cleared: each configured block writes every entry it owns on every call, and the
     entries of absent blocks must be zero on entry (the kernel zeroes its workspace once).
     """
+    P = lp.P
+    I = lp.I
+    mem = lp.mem
+    inj = lp.inj
+    io = lp.io
     x1 = X[L.X_X1]
     x2 = X[L.X_X2]
     x3 = X[L.X_X3]
@@ -115,19 +147,14 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
             vm = vraw
     y2 = x2 if feed == FEED.true else vm
     obs = I[OI.kind]
-    observer_injections(obs, X, y1, y2, y3, P, I, inj)
+    o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
+    observer_injections(obs, o)
     if feed == FEED.true:
-        c1 = x1
-        c2 = x2
-        c3 = x3
+        fed = Fed(x1, x2, x3)
     elif feed == FEED.observer:
-        c1 = X[E.x_hat1]
-        c2 = X[E.x_hat2]
-        c3 = X[E.x_hat3]
+        fed = Fed(X[E.x_hat1], X[E.x_hat2], X[E.x_hat3])
     else:
-        c1 = y1
-        c2 = vm
-        c3 = y3
+        fed = Fed(y1, vm, y3)
     d1h = 0.0
     d2h = 0.0
     dd1h = 0.0
@@ -139,8 +166,8 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
             # its own discrete step (sampled mode), whose rate is the one it applied
             # (see control_sample)
             dd1h = mem[L.M_DD1H] if mem[L.M_STEPPED] > 0.5 else inj[INJR1]
-    Q = control_law(I[CI.kind], c1, c2, c3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux,
-                    dX)
+    ctx = Context(fed, Estimates(d1h, d2h, dd1h), sv, X, dX, P, I, mem, h, valid, lp.aux)
+    Q = control_law(I[CI.kind], ctx)
     ps = P[L.P_PS]
     qr = P[L.P_QR]
     umax = P[L.P_UMAX]
@@ -153,12 +180,18 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
         u = 0.0  # not used by a 'flow' plant; write_log computes (4) for the record
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != 0:
-        observer_derivative(obs, X, Qo, P, I, inj, dX)
-    io[0] = Q
-    io[1] = Qa
-    io[2] = u
-    io[3] = vm
-    io[4] = Qo
+        observer_derivative(obs, o, Qo, dX)
+    io[IO.q_cmd] = Q
+    io[IO.q_applied] = Qa
+    io[IO.u] = u
+    io[IO.v_measured] = vm
+    io[IO.q_observer] = Qo
+
+
+@inline_law
+def loop_of(P, I, W):
+    """The :class:`Loop` record over the kernel workspace ``W`` (:data:`WS`)."""
+    return Loop(P, I, W[WS.mem], W[WS.aux], W[WS.inj], W[WS.io])
 
 
 @law
@@ -302,11 +335,12 @@ def release(mem):
 
 
 @law
-def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
-    """One instant of the sampled-data controller: evaluate observer injections and the law on
-    the sampled measurements, remember what the numeric derivatives and the velocity difference
-    need, queue the command (through the D/A when configured) in mem[M_QP], mem[M_UP], and take
-    one step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
+def control_sample(t, X, sv, dXs, lp):
+    """One instant of the sampled-data controller (``lp``: the :class:`Loop` record, ``dXs`` a
+    scratch derivative): evaluate observer injections and the law on the sampled
+    measurements, remember what the numeric derivatives and the velocity difference need,
+    queue the command (through the D/A when configured) in mem[M_QP], mem[M_UP], and take one
+    step of length T_s of the observer (forward Euler, or the semi-implicit ESMO step of
     :func:`ehss.observers.esmo.esmo_discrete_step` when I[I_OBS_DISC] = 1) and of the
     controller states (forward Euler; the command filters of mode 'filter' by backward Euler).
     After the observer's own discrete step, its applied Delta_hat_1 rate
@@ -316,23 +350,32 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     The kernel calls it every T_s in sampled mode and :mod:`ehss.realtime` calls it on a bench;
     with ``I[I_SENSORS] = 1`` the readings are mem[M_Y1] (x1 [m]) and mem[M_Y3] (p_L [Pa]).
     """
+    P = lp.P
+    I = lp.I
+    mem = lp.mem
+    aux = lp.aux
+    inj = lp.inj
+    io = lp.io
     release(mem)  # a control instant: mode 'numeric' differences afresh
-    closed_loop_rhs_call(t, X, sv, P, I, mem, dXs, aux, inj, io)
+    closed_loop_rhs_call(t, X, sv, dXs, lp)
     if I[L.I_VALVE] == 0:  # 'flow' input: record the voltage (4) of the held command
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
-        io[2] = voltage_from_flow(io[0], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
+        io[IO.u] = voltage_from_flow(io[IO.q_cmd], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX],
+                                     P[L.P_DPR])
     remember(mem, t, aux, mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1], io)
-    mem[L.M_QP] = io[0]
-    mem[L.M_UP] = apply_actuator(io[2], P, I)
+    mem[L.M_QP] = io[IO.q_cmd]
+    mem[L.M_UP] = apply_actuator(io[IO.u], P, I)
     ts = P[L.P_TS]
     first = X_OBS
     if I[L.I_OBS_DISC] == 1:
         # the observer's own discrete step on the same readings (the semi-implicit ESMO (29));
         # the controller states by forward Euler
         y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
+        y2 = X[L.X_X2] if I[CI.feed] == FEED.true else io[IO.v_measured]
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         d1_old = X[E.Delta_hat1]
-        if observer_discrete_step(I[OI.kind], X, y1, y3, io[4], ts, P, inj):
+        o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
+        if observer_discrete_step(I[OI.kind], o, io[IO.q_observer], ts):
             first = X_CTRL
             # the law's Delta_hat_1 rate from the next instant on: the one this step applied
             # (its backward difference; for the semi-implicit ESMO L_4 v_2 of the implicit
@@ -511,19 +554,15 @@ def init_command_filters(t0, X, S, P, I, W):
     if I[CI.derivative] != DERIV.filter:
         return
     sv = W[WS.sv0]
-    tmp = W[WS.tmp]
     mem = W[WS.mem]
-    dX = W[WS.dxs]
     aux = W[WS.aux]
-    inj = W[WS.inj]
-    io = W[WS.io]
     for i in range(W.shape[1]):
         mem[i] = 0.0
     mem[L.M_Y1] = X[L.X_X1]  # the readings a bench would give at t0
     mem[L.M_Y3] = X[L.X_X3]
-    _eval_signals_call(S, t0, sv, tmp)
+    _eval_signals_call(S, t0, sv, W[WS.tmp])
     I[CI.derivative] = DERIV.analytic
-    closed_loop_rhs_call(t0, X, sv, P, I, mem, dX, aux, inj, io)
+    closed_loop_rhs_call(t0, X, sv, W[WS.dxs], loop_of(P, I, W))
     I[CI.derivative] = DERIV.filter
     X[FX.alpha1_c] = aux[T.alpha1]
     X[FX.dalpha1_c] = aux[T.dalpha1]
@@ -624,8 +663,10 @@ def run_template(t0, X, S, P, I, log, stats, W):
     dXs = W[WS.dxs]
     _eval_signals_call(S, t0, sv0, tmp)
     if SAMPLED_MODE == 0:  # (the sampled loop passes the arrays to functions it calls)
-        Pt = as_tuple(P, NP)  # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
-        It = as_tuple(I, NI)
+        # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
+        lp = Loop(as_tuple(P, NP), as_tuple(I, NI), mem, aux, inj, io)
+    else:
+        lp = Loop(P, I, mem, aux, inj, io)
     nlog = 0
     Qh = 0.0
     uh = 0.0
@@ -652,7 +693,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
                 tc = t0 + n_sample * P[L.P_TS]
                 n_sample += 1
                 _eval_signals_call(S, tc, svc, tmp)
-                control_sample(tc, X, svc, P, I, mem, dXs, aux, inj, io)
+                control_sample(tc, X, svc, dXs, lp)
             if j == I[L.I_DELAY]:  # the new command reaches the valve after the computation delay
                 Qh = mem[L.M_QP]
                 uh = mem[L.M_UP]
@@ -695,7 +736,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
                     ti = t + rk4.stage_offset(3, dt)
                     svs = sv1
                     ks = k4
-                closed_loop_rhs(ti, Xs, svs, Pt, It, mem, ks, aux, inj, io)
+                closed_loop_rhs(ti, Xs, svs, ks, lp)
                 if s == 0:
                     if k == next_log or k == n:
                         next_log += every

@@ -69,6 +69,7 @@ from ehss.simulation.kernel import (
     closed_loop_rhs_call,
     controller_project,
     init_command_filters,
+    loop_of,
     workspace,
     write_log,
 )
@@ -215,7 +216,7 @@ def loop_rhs(t, Xs, S, P, I, Wk, dX):
     :func:`~ehss.simulation.kernel.closed_loop_rhs_call` (the one definition of the loop)."""
     sv = Wk[WS.sv0]
     _eval_signals_call(S, t, sv, Wk[WS.tmp])
-    closed_loop_rhs_call(t, Xs, sv, P, I, Wk[WS.mem], dX, Wk[WS.aux], Wk[WS.inj], Wk[WS.io])
+    closed_loop_rhs_call(t, Xs, sv, dX, loop_of(P, I, Wk))
 
 
 @law
@@ -940,33 +941,6 @@ class RadauRun:
             "newton_iterations": int(r[RS.newton]),
             "barrier_event_time": None if r[RS.event] < 0 else float(r[RS.event]),
         }
-
-
-def closed_loop_function(scenario):
-    """(f, x0, n): the scenario's compiled closed loop as a Python function f(t, x) of its n
-    integrated states (``loop_rhs`` of its compiled family, the function :func:`radau_run`
-    integrates), for a reference solver such as ``scipy.integrate.solve_ivp``; x0 the initial
-    state (command filters started as the loop starts them)."""
-    from ehss.controllers.base import DERIV
-    from ehss.simulation.family import kernels_for
-
-    fam = kernels_for(scenario)
-    P, I, S, X = scenario.pack()
-    W = workspace()
-    if I[CI.derivative] == DERIV.filter:
-        fam.fns["init_command_filters"](scenario.sim.t0, X, S, P, I, W)
-    W[:WS.ctl] = 0.0
-    n = int(I[L.I_NXA])
-    rhs = fam.fns["loop_rhs"]
-    full = X.copy()
-    dX = np.zeros(L.NX)
-
-    def f(t, x):
-        full[:n] = x
-        rhs(t, full, S, P, I, W, dX)
-        return dX[:n].copy()
-
-    return f, X[:n].copy(), n
 
 
 # exported so the family mechanism rebinds them (a plug-in's loop gets its own copy)

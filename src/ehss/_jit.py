@@ -1,72 +1,80 @@
-"""The one decorator every compiled law uses, and where compiled code is cached.
+"""The decorators every compiled function of ehss uses, and the compiler they run in.
 
 Laws are compiled with numba's ``njit(cache=True)`` and without its reference-counting runtime
-(``_nrt=False``): they never allocate, and the closed-loop kernel calls them at every RK4 stage
-with a dozen array arguments, where the atomic reference counts numba would otherwise emit cost
-many times the arithmetic (``benchmarks/README.md``).
+(``_nrt=False``, :data:`NO_NRT`): they never allocate, and the closed-loop kernel calls them at
+every RK4 stage with a dozen array arguments, where the atomic reference counts numba would
+otherwise emit cost many times the arithmetic (``benchmarks/README.md``).
 
-Compiled code is cached on disk, so a second process does not compile again. Numba keys its cache
-on the defining file only, so a kernel that inlines a law from another file would keep a stale
-copy after that file changed. Unless ``NUMBA_CACHE_DIR`` is set, ehss therefore caches under
-``$XDG_CACHE_HOME/ehss/numba/<hash of the compiled sources>``: any change to a file holding
-compiled code gives a fresh cache, and an unchanged installation reuses its compiled code.
+Every compiled function of ehss is made by :func:`njit` (``law`` and ``inline_law`` are two of
+its settings): a numba dispatcher (:class:`Dispatcher`) that differs from numba's own in two
+things only, both confined to ehss's functions, so that importing ehss changes nothing for the
+rest of the process:
 
-Compiling faster without changing what is compiled (:func:`_fast_inlining`): numba inlines an
-``inline="always"`` function at IR level by building the callee's IR afresh
-(``InlineWorker.run_untyped_passes``) and then deep-copying it twice, block by block, each block
-with its own copy of the whole variable scope (numba issue #8989; NVIDIA/numba-cuda#688 and
-#689 measured and removed the same copies). The fresh IR belongs to nobody else, and the second
-("unmutated original") copy is discarded by the one caller, so the copies change nothing but the
-compile time, which they dominate here (``benchmarks/README.md``). ehss therefore lets
-``inline_ir`` copy by identity while it inlines a fresh callee, and only on the numba sources
-it was checked against (their hash, :data:`_AUDITED_INLINER`); the golden outputs are
-bit-identical either way. ``EHSS_FAST_INLINE=0`` keeps numba's own copies.
+* its disk cache sits in ehss's folder (:func:`ehss._cache.function_cache`: a locator set per
+  function, after the user's ``NUMBA_CACHE_DIR``; ``numba.config`` is left alone);
+* it compiles with a faster IR inliner (below), installed on numba's ``InlineWorker`` only for
+  the duration of its own compilation, under numba's compiler lock, and taken only for ehss's
+  own callees; numba's method is back as soon as that compile returns.
+
+Compiling faster without changing what is compiled: numba inlines an ``inline="always"``
+function at IR level by building the callee's IR afresh (``InlineWorker.run_untyped_passes``)
+and then deep-copying it twice, block by block, each block with its own copy of the whole
+variable scope (numba issue #8989; NVIDIA/numba-cuda#688 and #689 measured and removed the same
+copies). The fresh IR belongs to nobody else, and the second ("unmutated original") copy is
+discarded by the one caller, so the copies change nothing but the compile time, which they
+dominate here (``benchmarks/README.md``). While ehss compiles, ``inline_ir`` therefore copies by
+identity when it inlines a fresh callee of ehss, and only on the numba sources it was checked
+against (their hash, :data:`_AUDITED_INLINER`); the golden outputs are bit-identical either way.
+``EHSS_FAST_INLINE=0`` keeps numba's own copies.
+
+numba's private names used here (``numba.core.inline_closurecall``, ``numba.core.compiler_lock``,
+``numba.np.arrayobj.make_array``, the ``_nrt`` option; ``numba.core.caching`` in
+:mod:`ehss._cache`) are each imported behind a guard with a slower but equal fallback (no fast
+inliner, :func:`as_tuple` returning the array, numba's runtime on, numba's cache location);
+``tests/test_jit.py`` hides each one and runs the fallback.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import os
 import types
-from pathlib import Path
+import weakref
 
 import numba
-from numba import njit
 from numba import types as types_nb
 from numba.extending import intrinsic
-from numba.np.arrayobj import make_array
+
+from ehss import _cache
+
+try:  # private numba API: the array structure of an argument, for as_tuple
+    from numba.np.arrayobj import make_array
+except ImportError:  # fallback: as_tuple returns the array itself
+    make_array = None
+
+try:  # private numba API: the IR inliner and the lock every compilation holds
+    from numba.core import inline_closurecall as _ic
+    from numba.core.compiler_lock import global_compiler_lock as _compiler_lock
+except ImportError:  # fallback: numba's own inliner
+    _ic = _compiler_lock = None
 
 
-def _source_hash() -> str:
-    root = Path(__file__).resolve().parent
-    h = hashlib.sha256(numba.__version__.encode())
-    for p in sorted(root.rglob("*.py")):
-        text = p.read_bytes()
-        # only the files that hold compiled code or declare the slots and codes it is
-        # compiled against (their offsets are constants of the compiled code)
-        marks = (b"@law", b"@inline_law", b"@njit", b"declare(", b"codes(")
-        if any(m in text for m in marks) or p.name in ("_layout.py", "_slots.py"):
-            h.update(str(p.relative_to(root)).encode())
-            h.update(text)
-    return h.hexdigest()[:16]
-
-
-def _configure_cache() -> None:
-    if numba.config.CACHE_DIR:  # the user chose a cache directory
-        return
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    target = base / "ehss" / "numba" / _source_hash()
+def _nrt_off() -> dict:
+    """``{"_nrt": False}`` where numba takes the (private) option, else ``{}``: numba's
+    default, its reference-counting runtime on (slower, the same results)."""
     try:
-        target.mkdir(parents=True, exist_ok=True)
-    except OSError:  # not writable: keep numba's default (next to the sources)
-        return
-    numba.config.CACHE_DIR = str(target)
+        from numba.core.cpu import CPUTargetOptions
+    except ImportError:
+        return {}
+    return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
 
 
-_configure_cache()
+#: the option that compiles without numba's runtime, or nothing where numba no longer takes it
+NO_NRT = _nrt_off()
 
-#: sha256[:16] of ``InlineWorker.inline_function`` + ``inline_ir`` sources that
-#: :func:`_fast_inlining` was checked against (numba 0.68.1)
+#: sha256[:16] of ``InlineWorker.inline_function`` + ``inline_ir`` sources that the fast
+#: inliner was checked against (numba 0.68.1)
 _AUDITED_INLINER = frozenset({"1052507e1b16a791"})
 
 
@@ -91,43 +99,102 @@ def _inliner_hash(worker) -> str | None:
 
 
 def _fast_inlining() -> bool:
-    """Make numba's IR inliner skip its redundant deep copies (module docstring); returns
-    whether it did. Numba compiles under one global lock, so the swapped ``copy`` name is
-    seen only by the inlining of that one fresh callee."""
-    if os.environ.get("EHSS_FAST_INLINE", "1") == "0":
+    """Whether ehss's compiles may take the fast inliner: not turned off by
+    ``EHSS_FAST_INLINE=0``, numba's inliner there and its sources the audited ones."""
+    if os.environ.get("EHSS_FAST_INLINE", "1") == "0" or _ic is None:
         return False
-    import copy
-
-    from numba.core import inline_closurecall as ic
-
-    worker = ic.InlineWorker
-    if getattr(worker.inline_function, "_ehss", False):
-        return True
-    if _inliner_hash(worker) not in _AUDITED_INLINER or getattr(ic, "copy", None) is not copy:
-        return False
-
-    def inline_function(self, caller_ir, block, i, function, arg_typs=None):
-        callee_ir = self.run_untyped_passes(function)  # fresh: nobody else holds it
-        ic.copy = _IdentityCopy
-        try:
-            return self.inline_ir(caller_ir, block, i, callee_ir,
-                                  function.__code__.co_freevars, arg_typs=arg_typs)
-        finally:
-            ic.copy = copy
-
-    inline_function._ehss = True
-    inline_function.__doc__ = worker.inline_function.__doc__
-    worker.inline_function = inline_function
-    return True
+    return (_inliner_hash(_ic.InlineWorker) in _AUDITED_INLINER
+            and getattr(_ic, "copy", None) is copy)
 
 
 FAST_INLINING = _fast_inlining()
 
-law = njit(cache=True, _nrt=False, nogil=True)
+#: numba's own ``InlineWorker.inline_function`` (what is installed outside ehss's compiles)
+_NUMBA_INLINE = _ic.InlineWorker.inline_function if _ic is not None else None
+
+#: the Python functions of ehss's dispatchers: the callees the fast inliner takes
+_OWN: weakref.WeakSet = weakref.WeakSet()
+
+_depth = 0  # ehss compiles in progress (nested ones included), under the compiler lock
+
+
+def _fast_inline_function(self, caller_ir, block, i, function, arg_typs=None):
+    """``InlineWorker.inline_function`` while ehss compiles: a callee of ehss's is inlined
+    from its fresh IR without the two deep copies; any other goes through numba's method."""
+    if function not in _OWN:
+        return _NUMBA_INLINE(self, caller_ir, block, i, function, arg_typs=arg_typs)
+    callee_ir = self.run_untyped_passes(function)  # fresh: nobody else holds it
+    _ic.copy = _IdentityCopy
+    try:
+        return self.inline_ir(caller_ir, block, i, callee_ir,
+                              function.__code__.co_freevars, arg_typs=arg_typs)
+    finally:
+        _ic.copy = copy
+
+
+_fast_inline_function._ehss = True
+
+
+def _numba_dispatcher_class() -> type:
+    """numba's CPU dispatcher class, as ``numba.njit`` makes it (no private import)."""
+
+    def probe():  # pragma: no cover - never called
+        return None
+
+    return type(numba.njit(probe))
+
+
+class Dispatcher(_numba_dispatcher_class()):
+    """numba's dispatcher for ehss's compiled functions: its disk cache in ehss's folder
+    (:func:`ehss._cache.function_cache`) and its compilations with the fast inliner (module
+    docstring), which it installs on numba's ``InlineWorker`` only while it compiles."""
+
+    def enable_caching(self):
+        cache = _cache.function_cache(self.py_func)
+        if cache is None:  # numba lacks the locator machinery: its own location
+            super().enable_caching()
+        else:
+            self._cache = cache
+
+    def compile(self, sig):
+        if not FAST_INLINING:
+            return super().compile(sig)
+        global _depth
+        with _compiler_lock:
+            _depth += 1
+            if _depth == 1:
+                _ic.InlineWorker.inline_function = _fast_inline_function
+            try:
+                return super().compile(sig)
+            finally:
+                _depth -= 1
+                if _depth == 0:
+                    _ic.InlineWorker.inline_function = _NUMBA_INLINE
+
+
+def njit(function=None, *, cache: bool = False, **options):
+    """``numba.njit`` for ehss's own functions (same options): the function becomes an
+    ehss :class:`Dispatcher`. ``njit(f)``, ``njit(**options)(f)``."""
+
+    def wrap(fn):
+        if numba.config.DISABLE_JIT:
+            return fn
+        # what numba.jit adds to the options of every nopython function
+        targetoptions = {**options, "nopython": True, "boundscheck": options.get("boundscheck")}
+        disp = Dispatcher(py_func=fn, locals={}, targetoptions=targetoptions)
+        _OWN.add(fn)
+        if cache:
+            disp.enable_caching()
+        return disp
+
+    return wrap if function is None else wrap(function)
+
+
+law = njit(cache=True, nogil=True, **NO_NRT)
 """Decorator for a compiled, non-allocating law (it releases the GIL: the simulator runs the
 loop in a worker thread so that the main thread can take Ctrl-C and ask it to stop)."""
 
-inline_law = njit(cache=True, _nrt=False, inline="always")
+inline_law = njit(cache=True, inline="always", **NO_NRT)
 """Decorator for a tiny helper that is inlined into its callers at numba IR level."""
 
 
@@ -177,22 +244,35 @@ def rebind_all(namespace: dict, names, overrides: dict, tag: str) -> dict:
     return out
 
 
-@intrinsic(prefer_literal=True)
-def as_tuple(typingctx, arr, n):
-    """``(arr[0], ..., arr[n - 1])`` for a literal ``n``: the kernel hands P and I to the laws
-    as tuples, values that the stores into the workspace cannot alias, so LLVM keeps them in
-    registers and hoists every parameter read out of the time loop (with arrays each read is
-    repeated after every store). The caller guarantees ``n <= len(arr)`` (the vectors' sizes
-    are :data:`ehss._slots.SIZE`)."""
-    if not isinstance(n, types_nb.IntegerLiteral) or getattr(arr, "layout", "") != "C":
-        return None
-    N = n.literal_value
-    ret = types_nb.UniTuple(arr.dtype, N)
+def _as_tuple_intrinsic():
+    @intrinsic(prefer_literal=True)
+    def as_tuple(typingctx, arr, n):
+        """``(arr[0], ..., arr[n - 1])`` for a literal ``n``: the kernel hands P and I to the
+        laws as tuples, values that the stores into the workspace cannot alias, so LLVM keeps
+        them in registers and hoists every parameter read out of the time loop (with arrays each
+        read is repeated after every store). The caller guarantees ``n <= len(arr)`` (the
+        vectors' sizes are :data:`ehss._slots.SIZE`)."""
+        if not isinstance(n, types_nb.IntegerLiteral) or getattr(arr, "layout", "") != "C":
+            return None
+        N = n.literal_value
+        ret = types_nb.UniTuple(arr.dtype, N)
 
-    def codegen(context, builder, sig, args):
-        ary = make_array(sig.args[0])(context, builder, args[0])
-        vals = [builder.load(builder.gep(ary.data, [context.get_constant(types_nb.intp, i)]))
-                for i in range(N)]
-        return context.make_tuple(builder, ret, vals)
+        def codegen(context, builder, sig, args):
+            ary = make_array(sig.args[0])(context, builder, args[0])
+            vals = [builder.load(builder.gep(ary.data, [context.get_constant(types_nb.intp, i)]))
+                    for i in range(N)]
+            return context.make_tuple(builder, ret, vals)
 
-    return ret(arr, n), codegen
+        return ret(arr, n), codegen
+
+    return as_tuple
+
+
+@inline_law
+def _as_array(arr, n):
+    """:func:`as_tuple`'s fallback where numba lacks ``make_array``: the array itself (the
+    same values at the same indices; the parameter reads stay in the loop)."""
+    return arr
+
+
+as_tuple = _as_array if make_array is None else _as_tuple_intrinsic()

@@ -158,10 +158,10 @@ def _read(path: Path) -> dict | None:
 def config_hash(config: object) -> str:
     """What a resume must match: the configuration, the ehss version and the compiled
     sources (a changed law gives a different run)."""
-    from ehss._jit import _source_hash
+    from ehss._cache import source_hash
 
     text = json.dumps(config, sort_keys=True, default=str)
-    return hashlib.sha256(f"{text}\n{__version__}\n{_source_hash()}".encode()).hexdigest()
+    return hashlib.sha256(f"{text}\n{__version__}\n{source_hash()}".encode()).hexdigest()
 
 
 @dataclass

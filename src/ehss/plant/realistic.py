@@ -47,8 +47,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from numba import njit
-
+from ehss._jit import njit
 from ehss._slots import Slot, declare
 from ehss._validate import choice, finite, nonnegative, positive
 from ehss.errors import ParameterError

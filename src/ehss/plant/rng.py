@@ -38,8 +38,8 @@ import math
 import operator
 
 import numpy as np
-from numba import njit
 
+from ehss._jit import njit
 from ehss.errors import ParameterError
 
 __all__ = [

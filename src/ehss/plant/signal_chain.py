@@ -56,8 +56,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ehss._jit import njit
 from ehss._slots import Slot
 from ehss._validate import finite, nonnegative
 from ehss.errors import ParameterError

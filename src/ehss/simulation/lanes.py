@@ -59,13 +59,17 @@ import types as _pytypes
 from functools import cache
 
 import numpy as np
-from numba import njit, types
-from numba.core import cgutils
+from numba import types
 from numba.extending import intrinsic
-from numba.np.arrayobj import make_array, populate_array
 
 from ehss import _layout as L
-from ehss._jit import inline_law
+from ehss._jit import NO_NRT, inline_law, njit
+
+try:  # private numba API: building an array structure, for lane_view
+    from numba.core import cgutils
+    from numba.np.arrayobj import make_array, populate_array
+except ImportError:  # fallback: lane_view slices (the same view, with the slice's clamping)
+    cgutils = make_array = populate_array = None
 from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
 from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
@@ -135,7 +139,7 @@ def buffer(n_signal_rows: int) -> np.ndarray:
 
 
 @intrinsic
-def lane_view(typingctx, base, start, n):
+def _lane_view(typingctx, base, start, n):
     """``base[start : start + n * LANES : LANES]`` as a 1-D array view, built without the
     bounds clamping of a slice (which would hide from LLVM that consecutive lanes are
     consecutive addresses). The caller guarantees the range lies inside ``base``."""
@@ -156,6 +160,17 @@ def lane_view(typingctx, base, start, n):
         return out._getvalue()
 
     return sig, codegen
+
+
+@inline_law
+def _lane_slice(base, start, n):
+    """:func:`lane_view`'s fallback where numba lacks ``make_array``: the same elements, as a
+    slice (whose bounds clamping LLVM cannot see through, so slower)."""
+    return base[start : start + n * LANES : LANES]
+
+
+lane_view = _lane_slice if make_array is None else _lane_view
+"""``base[start : start + n * LANES : LANES]`` as a 1-D array view (see :func:`_lane_view`)."""
 
 
 @inline_law
@@ -188,7 +203,7 @@ def live_rows(scenario) -> tuple:
     return tuple(sorted(live))
 
 
-_JIT = {"cache": True, "_nrt": False, "error_model": "numpy", "nogil": True}
+_JIT = {"cache": True, "error_model": "numpy", "nogil": True, **NO_NRT}
 # For the functions that call other generated functions: numba keys a closure's cache entry on
 # its captured values, and a captured dispatcher pickles differently in every process, so such
 # an entry would never be found again and each process would add one more to the disk. These are

@@ -24,8 +24,7 @@ from numba import njit, prange
 import ehss
 from _common import interleaved, machine
 from ehss import _layout as L
-from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS
 from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES

@@ -26,8 +26,7 @@ import ehss
 from _common import interleaved, machine
 from ehss import _layout as L
 from ehss._jit import law
-from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS
 from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES

@@ -16,8 +16,7 @@ import scipy.linalg
 
 from ehss import _layout as L
 from ehss.controllers import OCNCS, PID
-from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
 from ehss.observers.base import COMMON_I as OBS_I

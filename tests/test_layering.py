@@ -1,5 +1,5 @@
-"""The package's layering: no import cycle between the subpackages of ``ehss`` and no import
-against the layer order below.
+"""The package's layering: no import cycle between the subpackages of ``ehss``, none between its
+modules, and no import against the layer order below.
 
 Every module under src/ehss is parsed with :mod:`ast`; every import counts, at any depth (inside
 functions, ``if TYPE_CHECKING:`` blocks, relative ones). A "unit" is a subpackage
@@ -50,6 +50,22 @@ ALLOWED: dict[tuple[str, str], str] = {
         "result users hold, the plotting code lives in reports (which imports simulation at "
         "module level, the real direction), and importing ehss.simulation never imports "
         "matplotlib. Checked below: it stays a call-time import.",
+}
+
+
+#: Import cycles between modules that other branches of issue 22 remove (the coordinator deletes
+#: each entry once that branch is merged): the modules of each cycle -> who removes it. Every
+#: entry must still be a cycle (:func:`test_each_known_module_cycle_still_exists`), so the list
+#: cannot outlive the cycles it names; every other cycle fails the test.
+KNOWN_MODULE_CYCLES: dict[tuple[str, ...], str] = {
+    ("ehss.studies.report", "ehss.studies.reproduce", "ehss.studies.warmup"):
+        "helper 'paper' (the paper's reproduction moves to ehss.paper, split by concern)",
+    ("ehss.studies.sensitivity.conclusions", "ehss.studies.sensitivity.study"):
+        "helper 'paper'",
+    ("ehss.reports.plots", "ehss.simulation.result"):
+        "helper 'paper' (Result.plot dispatches through a registry in reports)",
+    ("ehss.simulation.family", "ehss.simulation.radau"):
+        "helper 'records' (dispatch a reader can follow)",
 }
 
 
@@ -153,6 +169,86 @@ def upward_imports(graph: Mapping[str, Mapping[str, Sequence[str]]],
     return bad
 
 
+def modules_of(root: Path) -> dict[str, Path]:
+    """Dotted name -> file of every module of the package at ``root``."""
+    return {module_name(p, root): p for p in sorted(root.rglob("*.py"))}
+
+
+def module_graph(root: Path) -> dict[str, dict[str, list[int]]]:
+    """module -> {imported module of the package: [lines]}, every import at any depth
+    (:func:`imported_modules`). ``from P import m`` with ``P.m`` a module is an import of
+    ``P.m`` (a subpackage's own ``__init__`` runs first whatever imports it, so an import from
+    inside ``P`` of its submodule adds no order); of ``P`` itself when a name imported is not a
+    module. The top-level ``__init__.py`` (the public re-exports) is exempt, as above."""
+    mods = modules_of(root)
+    graph: dict[str, dict[str, list[int]]] = {m: {} for m in mods}
+    for mod, path in mods.items():
+        if path == root / "__init__.py":
+            continue
+        names: dict[int, list[str]] = {}
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                names.setdefault(node.lineno, []).extend(a.name for a in node.names)
+        for target, line in imported_modules(path, root):
+            imported = names.get(line, [])
+            subs = [f"{target}.{n}" for n in imported if f"{target}.{n}" in mods]
+            whole = [target] if len(subs) < len(imported) or not imported else []
+            for dest in subs + whole:
+                if dest in mods and dest != mod:
+                    graph[mod].setdefault(dest, []).append(line)
+    return graph
+
+
+def strongly_connected(graph: Mapping[str, Mapping[str, object]]) -> list[list[str]]:
+    """The strongly connected components of ``graph`` with more than one node (each sorted):
+    the import cycles (Tarjan's algorithm)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(u: str) -> None:
+        index[u] = low[u] = len(index)
+        stack.append(u)
+        on_stack.add(u)
+        for v in graph.get(u, {}):
+            if v not in index:
+                visit(v)
+                low[u] = min(low[u], low[v])
+            elif v in on_stack:
+                low[u] = min(low[u], index[v])
+        if low[u] == index[u]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == u:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for u in sorted(graph):
+        if u not in index:
+            visit(u)
+    return sorted(out)
+
+
+def without_known(graph: Mapping[str, Mapping[str, list[int]]],
+                  known: Mapping[tuple[str, ...], str] = KNOWN_MODULE_CYCLES,
+                  ) -> dict[str, dict[str, list[int]]]:
+    """``graph`` less the imports between the modules of each known cycle."""
+    groups = [set(c) for c in known]
+    return {u: {v: w for v, w in targets.items() if not any({u, v} <= g for g in groups)}
+            for u, targets in graph.items()}
+
+
+def describe(graph: Mapping[str, Mapping[str, list[int]]], comp: Sequence[str]) -> str:
+    return "; ".join(f"{u} -> {v} (line {', '.join(map(str, graph[u][v]))})"
+                     for u in comp for v in comp if v in graph[u])
+
+
 # ------------------------------------------------------------------- the package itself
 def test_every_unit_has_a_layer():
     missing = units_of(SRC) - {u for layer in LAYERS for u in layer}
@@ -167,6 +263,24 @@ def test_no_import_cycle_between_subpackages():
 def test_no_upward_import():
     bad = upward_imports(unit_graph(SRC))
     assert not bad, "imports against the layer order:\n" + "\n".join(bad)
+
+
+def test_no_import_cycle_between_modules():
+    """Zero cycles among the modules of src/ehss, counting imports inside functions too (less
+    the known ones other branches remove, :data:`KNOWN_MODULE_CYCLES`)."""
+    graph = module_graph(SRC)
+    cycles = strongly_connected(without_known(graph))
+    assert not cycles, "import cycles between modules:\n" + "\n".join(
+        describe(graph, c) for c in cycles)
+
+
+def test_each_known_module_cycle_still_exists():
+    """A known cycle that is gone must leave the list (delete its entry)."""
+    graph = module_graph(SRC)
+    for members in KNOWN_MODULE_CYCLES:
+        sub = {u: {v: w for v, w in graph.get(u, {}).items() if v in members} for u in members}
+        assert strongly_connected(sub) == [sorted(members)], (
+            f"{members} is no longer an import cycle: remove it from KNOWN_MODULE_CYCLES")
 
 
 # -------------------------------------------------------------- the checker can fail
@@ -231,3 +345,21 @@ def test_allowed_upward_imports_are_call_time_only():
                 assert not node.module.startswith(f"ehss.{unit}"), (module, node.lineno)
             if isinstance(node, ast.Import):
                 assert not any(a.name.startswith(f"ehss.{unit}") for a in node.names)
+
+
+def test_module_checker_catches_a_cycle_through_a_function_level_import(tmp_path):
+    pkg = _fake_package(tmp_path, {
+        "cli/__init__.py": "",
+        "cli/main.py": "def run():\n    from ehss.cli import tools\n",
+        "cli/tools.py": "from ehss.cli.main import run\n",
+        "cli/rt.py": "from ehss.cli import tools\n",
+        "plant/__init__.py": "from ehss.plant import model\n",
+        "plant/model.py": "from ehss.plant import dynamics\n",  # a submodule: no cycle
+        "plant/dynamics.py": "",
+    })
+    graph = module_graph(pkg)
+    assert graph["ehss.cli.main"] == {"ehss.cli.tools": [2]}
+    assert graph["ehss.plant.model"] == {"ehss.plant.dynamics": [1]}
+    assert strongly_connected(graph) == [["ehss.cli.main", "ehss.cli.tools"]]
+    known = {("ehss.cli.main", "ehss.cli.tools"): "removed elsewhere"}
+    assert strongly_connected(without_known(graph, known)) == []

@@ -15,8 +15,7 @@ import pytest
 
 from ehss import _layout as L
 from ehss.controllers import BC
-from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
 from ehss.observers import ESMO, ESO, ESMOSign

@@ -14,11 +14,11 @@ from ehss.errors import ConfigError, ParameterError, did_you_mean
 
 def to_dict(obj) -> Any:
     """A JSON-able mapping of a (nested) config dataclass; signals become lists of terms."""
-    from ehss.signals import Signal, _Term
+    from ehss.signals import Signal, Term
 
     if isinstance(obj, Signal):
         return obj.to_list()
-    if isinstance(obj, _Term):
+    if isinstance(obj, Term):
         return [obj.to_dict()]
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         out = {}

@@ -212,7 +212,11 @@ def eval_signals_pair(S, ta, tb, sva, svb):
 
 
 # ----------------------------------------------------------------------------- Python terms
-class _Term:
+class Term:
+    """What every term of a :class:`Signal` shares (:class:`Constant`, :class:`Sine`,
+    :class:`Step`, :class:`Ramp`, :class:`Chirp`, :class:`BandLimitedNoise`): a term is a
+    one-term signal (it adds, evaluates and tabulates as one)."""
+
     smooth = True  # has bounded derivatives up to third order everywhere
 
     def rows(self) -> list[list[float]]:  # pragma: no cover - abstract
@@ -242,7 +246,7 @@ class _Term:
 
 
 @dataclass(frozen=True)
-class Constant(_Term):
+class Constant(Term):
     """A constant value."""
 
     value: float
@@ -255,7 +259,7 @@ class Constant(_Term):
 
 
 @dataclass(frozen=True)
-class Sine(_Term):
+class Sine(Term):
     """amplitude * sin(2 pi frequency t + phase); frequency in Hz, phase in rad.
 
     The paper's study uses ``Sine(0.01, 1.0)`` as y_d [m], ``Sine(2.0, 1.0)`` as Delta_1 [m/s^2]
@@ -276,7 +280,7 @@ class Sine(_Term):
 
 
 @dataclass(frozen=True)
-class Step(_Term):
+class Step(Term):
     """amplitude for t >= time, else 0."""
 
     amplitude: float
@@ -292,7 +296,7 @@ class Step(_Term):
 
 
 @dataclass(frozen=True)
-class Ramp(_Term):
+class Ramp(Term):
     """slope * (t - start) for t >= start, else 0."""
 
     slope: float
@@ -308,7 +312,7 @@ class Ramp(_Term):
 
 
 @dataclass(frozen=True)
-class Chirp(_Term):
+class Chirp(Term):
     """Linear chirp amplitude * sin(2 pi (f0 tau + (f1 - f0) tau^2 / (2 T))), tau = t - start,
     active for 0 <= tau <= duration and zero outside."""
 
@@ -331,7 +335,7 @@ class Chirp(_Term):
 
 
 @dataclass(frozen=True)
-class BandLimitedNoise(_Term):
+class BandLimitedNoise(Term):
     """Seeded band-limited noise: a sum of ``components`` sines with frequencies evenly spread
     over (0, bandwidth] Hz and random phases drawn from ``seed``, scaled to the requested RMS.
 
@@ -376,7 +380,7 @@ class Signal:
     terms: tuple = ()
 
     def __add__(self, other) -> Signal:
-        if isinstance(other, _Term):
+        if isinstance(other, Term):
             return Signal(self.terms + (other,))
         if isinstance(other, Signal):
             return Signal(self.terms + other.terms)
@@ -424,7 +428,7 @@ class Signal:
     def from_list(cls, items) -> Signal:
         terms = []
         for i, d in enumerate(items):
-            if isinstance(d, _Term):
+            if isinstance(d, Term):
                 terms.append(d)
                 continue
             if not isinstance(d, dict):
@@ -452,7 +456,7 @@ def as_signal(x) -> Signal:
         return Signal(())
     if isinstance(x, Signal):
         return x
-    if isinstance(x, _Term):
+    if isinstance(x, Term):
         return Signal((x,))
     if isinstance(x, int | float):
         return Signal((Constant(float(x)),)) if x != 0 else Signal(())

@@ -77,7 +77,7 @@ _DIM_NAMES: dict[_Dim, str] = {
 }
 
 #: SI unit of each field that accepts a quantity string, by dotted path (signal terms are
-#: handled by channel, see :func:`_signal_unit`).
+#: handled by channel, see :func:`signal_unit`).
 FIELD_UNITS: dict[str, str] = {
     "sim.duration": "s", "sim.dt": "s", "sim.Ts": "s", "sim.log_rate": "Hz", "sim.t0": "s",
     "controller.kb": "m", "controller.filter_omega": "rad/s", "controller.velocity_tau": "s",
@@ -209,7 +209,7 @@ def to_si(value: Any, unit: str, path: str) -> Any:
     return number * f / want_f
 
 
-def _signal_unit(channel: str, key: str) -> str | None:
+def signal_unit(channel: str, key: str) -> str | None:
     base = _CHANNEL_UNITS.get(channel)
     if base is None:
         return None
@@ -250,7 +250,7 @@ def _convert_term(term: Any, channel: str, i: int, shown: str) -> Any:
         return term
     out = {}
     for k, v in term.items():
-        unit = _signal_unit(channel, k)
+        unit = signal_unit(channel, k)
         out[k] = to_si(v, unit, f"{shown}.{channel}[{i}].{k}") if unit else v
     return out
 

@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ehss._version import __version__
+from ehss.cli.common import fit_window, one_line, open_run, precheck, warn
 from ehss.errors import ConfigError, EhssError, ParameterError
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
@@ -49,16 +50,8 @@ class _Progress:
                   flush=True)
 
 
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def _error(message: str) -> None:
-    print(f"ehss: error: {_one_line(message)}", file=sys.stderr)
-
-
-def _warn(message: str) -> None:
-    print(f"ehss: warning: {_one_line(message)}", file=sys.stderr)
+    print(f"ehss: error: {one_line(message)}", file=sys.stderr)
 
 
 def _positive_float(name: str):
@@ -274,7 +267,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         _error(f"--seeds must be at least 1, got {args.seeds}")
         return EXIT_USAGE
-    txn = _open(args, out, {"controllers": list(args.controllers), "duration": args.duration,
+    txn = open_run(args, out, {"controllers": list(args.controllers), "duration": args.duration,
                             "window": list(window), "seeds": args.seeds,
                             "seed": getattr(args, "seed", None) or 0,
                             "sensitivity": args.sensitivity != "none"})
@@ -315,7 +308,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
     say = _Progress(args.quiet)
     command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
-    txn = _open(args, args.out, {"settings": repr(settings), "sensitivity": args.sensitivity})
+    txn = open_run(args, args.out, {"settings": repr(settings), "sensitivity": args.sensitivity})
     if _already_complete(txn, args.out):
         return EXIT_OK
     rep = reproduce(settings, args.out, sensitivity=args.sensitivity,
@@ -341,73 +334,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _open(args: argparse.Namespace, out: Path, config=None):
-    """Open ``out`` as one run's folder (:mod:`ehss.outputs`): refused when it holds another
-    run (unless --overwrite) or files ehss did not write; journal until the manifest."""
-    from ehss.outputs import open_output
-
-    command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
-    txn = open_output(out, command=command, config=config,
-                      overwrite=getattr(args, "overwrite", False),
-                      resume=getattr(args, "resume", False))
-    if txn.resumed and not txn.complete:
-        _warn(f"resuming the unfinished run in {out}: keeping {len(txn.kept)} finished "
-              "file(s)")
-    return txn
-
-
 def _already_complete(txn, out: Path) -> bool:
     """--resume of a folder that holds the complete run of these options: say so."""
     if txn.complete:
         print(f"nothing to resume: {out} holds the complete run of these options "
               "(manifest verified)")
     return txn.complete
-
-
-def _precheck(scenarios: dict, window=None) -> None:
-    """What can be refused before anything runs (exit 2, nothing written): a barrier law
-    starting at |z1(0)| >= k_b, a log larger than the limit, a run estimated to take longer
-    than the limit, a metric window (``window``, else the whole run) that would hold fewer than
-    the 3 logged samples scoring needs (the output folder is checked by :func:`_open`)."""
-    from ehss.simulation.simulator import (
-        check_initial_constraint,
-        check_log_size,
-        check_run_time,
-    )
-
-    for label, sc in scenarios.items():
-        try:
-            check_initial_constraint(sc, sc.initial_state())
-            check_log_size(sc)
-            check_run_time(sc)
-        except ParameterError as exc:
-            raise ParameterError(f"{label}: {exc}", field=exc.field, value=exc.value) from None
-        _check_scored_samples(label, sc, window)
-
-
-def _check_scored_samples(label: str, sc, window) -> None:
-    """Refuse (exit 2) a run whose metric window, as :func:`_fit_window` makes it, holds fewer
-    than 2 of the planned log rows (t0 + i every dt, and the last step): a window outside the
-    run or between two samples, which exited 0 with every metric blank and no word why; warn
-    before running when it holds 2 (metrics need 3: they will be blank, "|z1| < k_b" unknown).
-    Counted half a step generously at both edges, so a window is never refused for less than
-    it holds."""
-    sim = sc.sim
-    w0, w1 = _fit_window(window, sc)
-    every, n, dt = sim.log_every, sim.steps, sim.dt
-    lo = max(0, math.ceil((w0 - sim.t0 - 0.5 * dt) / (every * dt)))
-    hi = min(n // every, math.floor((w1 - sim.t0 + 0.5 * dt) / (every * dt)))
-    count = max(0, hi - lo + 1)
-    t_end = sim.t0 + n * dt
-    if n % every and w0 - 0.5 * dt <= t_end <= w1 + 0.5 * dt:
-        count += 1  # the last step is always logged
-    what = (f"{label}: the metric window [{w0:g}, {w1:g}] s would hold {count} logged "
-            f"sample(s) (one every {every * dt:g} s from {sim.t0:g} s to {t_end:g} s)")
-    if count < 2:
-        raise ConfigError(f"{what}; scoring needs at least 2 (3 for the metrics): widen the "
-                          "window, lengthen the run or raise log_rate", path="metrics.window")
-    if count < 3:
-        _warn(f"{what}: too few for the metrics (3 needed), which will be blank")
 
 
 class _Terminated(KeyboardInterrupt):
@@ -441,7 +373,7 @@ def _run_all(scenarios: dict, say, txn=None, out: Path | None = None, fmt: str =
         if _run_all.interrupted:
             break
         for what, (want, got) in sc.sim.adjustments().items():
-            _warn(f"{label}: {what.replace('_', ' ')} {want:.9g} s is not a whole number of "
+            warn(f"{label}: {what.replace('_', ' ')} {want:.9g} s is not a whole number of "
                   f"steps dt = {sc.sim.dt:g} s; simulating {got:.9g} s (stored in the result)")
         path = None if out is None else _result_path(out, label, fmt, n == 1)
         if path is not None and txn is not None and txn.finished(path) and (
@@ -472,30 +404,16 @@ def _run_all(scenarios: dict, say, txn=None, out: Path | None = None, fmt: str =
     return runs
 
 
-def _fit_window(window, sc, say=None):
-    """The metric window for a run of ``sc``: the whole run when none is given; one that
-    starts after the run ends (a shortened --duration) falls back to the whole run."""
-    t0, t1 = sc.sim.t0, sc.sim.t0 + sc.sim.duration
-    if window is None:
-        return (t0, t1)
-    if window[0] >= t1:
-        if say is not None:
-            say(f"metric window {window[0]:g}-{window[1]:g} s lies after the run's end "
-                f"({t1:g} s): scoring the whole run")
-        return (t0, t1)
-    return (window[0], min(window[1], t1))
-
-
 def _metrics_entry(sc, res, err, wall, window) -> dict:
     from ehss.metrics import METRIC_KEYS
     from ehss.reports.tables import json_num
     from ehss.studies.runs import score
 
-    w = _fit_window(window, sc)
+    w = fit_window(window, sc)
     try:
         m = score(res, w, sc.controller.kb)
     except (ArithmeticError, ValueError) as exc:  # a metric that cannot be computed: null
-        _warn(f"metrics of this run could not be computed ({type(exc).__name__}: {exc}); "
+        warn(f"metrics of this run could not be computed ({type(exc).__name__}: {exc}); "
               "they are null, the result is saved")
         m = None
     steps = res.stats.get("kb_violation_steps") if res is not None else None
@@ -543,7 +461,7 @@ def _write_outputs(runs: dict, window, out: Path, figures: bool, say) -> list[Pa
                 from ehss.simulation.result import csv_sidecar
 
                 files.append(csv_sidecar(saved))
-        _fit_window(window, sc, say)
+        fit_window(window, sc, say)
         entries[label] = _metrics_entry(sc, res, err, wall, window)
         entries[label]["scenario"] = sc.to_dict()
         if saved is not None:
@@ -586,7 +504,7 @@ def _figures(runs: dict, window, out: Path, single: bool) -> list[Path]:
     for label, res in ok.items():
         sc = runs[label][0]
         stem = "tracking" if single else f"tracking_{label}"
-        w = _fit_window(window, sc)
+        w = fit_window(window, sc)
         files += save_figure(figure_tracking(res, label or "run", w), out / stem,
                              ("png", "svg"))
         if sc.observer is not None:
@@ -612,8 +530,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sc = cfg.scenario
     label = sc.name or args.config.stem
     out = args.out or Path("out") / args.config.stem
-    _precheck({label: sc}, args.window or cfg.window)
-    txn = _open(args, out, {"scenario": sc.to_dict(), "format": args.format})
+    precheck({label: sc}, args.window or cfg.window)
+    txn = open_run(args, out, {"scenario": sc.to_dict(), "format": args.format})
     if _already_complete(txn, out):
         return EXIT_OK
     runs = _run_all({label: sc}, say, txn, out, args.format)
@@ -636,7 +554,7 @@ def _finish(txn, out: Path) -> None:
         txn.commit()
         return
     txn.close()
-    _warn(f"interrupted: {out} is incomplete (no manifest); --resume continues the run, "
+    warn(f"interrupted: {out} is incomplete (no manifest); --resume continues the run, "
           "--overwrite replaces it")
 
 
@@ -652,8 +570,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     cfg = load_compare(args.config, _overrides(args))
     say = _Progress(args.quiet)
     out = args.out or Path("out") / args.config.stem
-    _precheck(cfg.scenarios, args.window or cfg.window)
-    txn = _open(args, out, {"scenarios": {k: v.to_dict() for k, v in cfg.scenarios.items()},
+    precheck(cfg.scenarios, args.window or cfg.window)
+    txn = open_run(args, out, {"scenarios": {k: v.to_dict() for k, v in cfg.scenarios.items()},
                             "format": args.format})
     if _already_complete(txn, out):
         return EXIT_OK

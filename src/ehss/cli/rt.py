@@ -206,7 +206,7 @@ def _report(target, res) -> list[str]:
 
 
 def cmd_rt_run(args) -> int:
-    from ehss.cli.main import _open
+    from ehss.cli.common import open_run
     from ehss.realtime.runtime import Target
 
     cfg, settings = _load(args)
@@ -214,7 +214,7 @@ def cmd_rt_run(args) -> int:
     out = args.out or Path("out") / f"rt_{args.config.stem}"
     backend = make_backend(sc, settings)
     target = Target(sc, settings, backend)  # refuses a continuous or true-state scenario
-    txn = _open(args, out, {"scenario": sc.to_dict(), "rt": str(settings)})
+    txn = open_run(args, out, {"scenario": sc.to_dict(), "rt": str(settings)})
     target.folder = out
     link = None
     if args.host_link is not None:

@@ -63,11 +63,11 @@ _PARAM_KEYS = {"path", "name", "dist", "mean", "sd", "low", "high", "values", "w
 
 
 def _unit_of(path: str) -> str | None:
-    from ehss.cli.config import FIELD_UNITS, _signal_unit
+    from ehss.cli.config import FIELD_UNITS, signal_unit
 
     m = re.match(r"^(reference|uncertainty\.\w+)\[\d+\]\.(\w+)$", path)
     if m:
-        return _signal_unit(m.group(1), m.group(2))
+        return signal_unit(m.group(1), m.group(2))
     return FIELD_UNITS.get(path)
 
 

@@ -202,8 +202,8 @@ def first_run_notice(kind: str) -> bool:
 
 # ----------------------------------------------------------------------------- commands
 def cmd_validate(args: argparse.Namespace) -> int:
+    from ehss.cli.common import precheck
     from ehss.cli.config import load_compare, load_scenario, load_toml
-    from ehss.cli.main import _precheck
 
     raw = load_toml(args.config)
     if isinstance(raw.get("controllers"), list):
@@ -212,7 +212,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     else:
         kind, cfg = "simulate", load_scenario(args.config)
         scenarios = {cfg.scenario.name or args.config.stem: cfg.scenario}
-    _precheck(scenarios, cfg.window)
+    precheck(scenarios, cfg.window)
     runs = {}
     for label, sc in scenarios.items():
         runs[label] = {

@@ -38,7 +38,8 @@ Virtual-control derivatives (``I[COMMON_I.derivative]``)
     A second-order command filter alpha_c'' = w_f^2 (alpha - alpha_c) - 2 zeta_f w_f alpha_c'
     whose output rate alpha_c' replaces alpha-dot (command-filtered backstepping). The tracking
     errors z_2, z_3 still use the unfiltered alpha_1, alpha_2. Its four states
-    (:data:`FILTER_X`) come first in the state block of every backstepping law.
+    (:data:`ehss.controllers.base.FILTER_X`) come first in the state block of every
+    backstepping law.
 
 Sign corrections (``signs='corrected'``, the default)
 ----------------------------------------------------
@@ -60,22 +61,13 @@ from __future__ import annotations
 
 from ehss import _layout as L
 from ehss._jit import inline_law
-from ehss._slots import Slot, declare
-from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FILTER_X, TERMS
 from ehss.plant.model import accel
 
 TA = TERMS.at
 CPA = COMMON_P.at
 CIA = COMMON_I.at
 
-#: The command filter's states (mode 'filter'); each backstepping law declares them first.
-FILTER_SLOTS = (
-    Slot("alpha1_c", "m/s", "command-filtered alpha_1"),
-    Slot("dalpha1_c", "m/s^2", "its rate, used as alpha_1-dot"),
-    Slot("alpha2_c", "Pa", "command-filtered alpha_2"),
-    Slot("dalpha2_c", "Pa/s", "its rate, used as alpha_2-dot"),
-)
-FILTER_X = declare("X", "controller", "backstepping", FILTER_SLOTS)
 F = FILTER_X.at
 D = L.DESIGN_P.at
 

@@ -96,6 +96,15 @@ TERMS = declare("A", "controller.common", "controller", (
          logged=True),
     Slot("Q_cmd", "m^3/s", "commanded load flow"),
 ))
+#: The command filter's states (mode 'filter'); each backstepping law declares them first
+#: (declared here, with the mode that needs them: :meth:`Controller.state_rows` adds them).
+FILTER_SLOTS = (
+    Slot("alpha1_c", "m/s", "command-filtered alpha_1"),
+    Slot("dalpha1_c", "m/s^2", "its rate, used as alpha_1-dot"),
+    Slot("alpha2_c", "Pa", "command-filtered alpha_2"),
+    Slot("dalpha2_c", "Pa/s", "its rate, used as alpha_2-dot"),
+)
+FILTER_X = declare("X", "controller", "backstepping", FILTER_SLOTS)
 CPA = COMMON_P.at
 CIA = COMMON_I.at
 P_KB = CPA.kb
@@ -177,8 +186,6 @@ class Controller(Component):
         """Rows of X this controller integrates (its own states)."""
         rows = tuple(self.states.offsets) if self.states is not None else ()
         if self.derivative == "filter" and self.uses_command_filter:
-            from ehss.controllers.backstepping import FILTER_X
-
             rows = tuple(sorted(set(rows) | set(FILTER_X.offsets)))
         return rows
 

@@ -10,7 +10,6 @@ from ehss import _layout as L
 from ehss._jit import inline_law
 from ehss._slots import Slot, declare
 from ehss.controllers.backstepping import (
-    FILTER_SLOTS,
     Q_PAPER_BC,
     Q_STANDARD,
     backstep,
@@ -18,7 +17,7 @@ from ehss.controllers.backstepping import (
     inverse_step,
     quadratic_first_step,
 )
-from ehss.controllers.base import COMMON_I, TERMS, Controller, register
+from ehss.controllers.base import COMMON_I, FILTER_SLOTS, TERMS, Controller, register
 
 TA = TERMS.at
 CIA = COMMON_I.at

@@ -19,13 +19,12 @@ from ehss._jit import inline_law
 from ehss._slots import Slot, declare
 from ehss._validate import choice
 from ehss.controllers.backstepping import (
-    FILTER_SLOTS,
     Q_STANDARD,
     backstep,
     first_error,
     inverse_step,
 )
-from ehss.controllers.base import COMMON_P, TERMS, Controller, register
+from ehss.controllers.base import COMMON_P, FILTER_SLOTS, TERMS, Controller, register
 
 TA = TERMS.at
 CPA = COMMON_P.at

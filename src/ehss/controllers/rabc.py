@@ -31,7 +31,6 @@ from ehss import _layout as L
 from ehss._jit import inline_law, law
 from ehss._slots import Slot, declare
 from ehss.controllers.backstepping import (
-    FILTER_SLOTS,
     Q_PAPER_RABC,
     Q_STANDARD,
     backstep,
@@ -39,7 +38,7 @@ from ehss.controllers.backstepping import (
     inverse_step,
     quadratic_first_step,
 )
-from ehss.controllers.base import COMMON_I, TERMS, Controller, register
+from ehss.controllers.base import COMMON_I, FILTER_SLOTS, TERMS, Controller, register
 
 TA = TERMS.at
 CIA = COMMON_I.at

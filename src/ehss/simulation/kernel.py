@@ -51,8 +51,7 @@ from ehss import _layout as L
 from ehss._jit import as_tuple, inline_law, law, rebind
 from ehss._slots import codes, region
 from ehss.controllers import BUILTIN as _CONTROLLERS
-from ehss.controllers.backstepping import FILTER_X
-from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS
+from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, FILTER_X, TERMS
 from ehss.observers import BUILTIN as _OBSERVERS
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST, INJ

@@ -829,7 +829,7 @@ UNIT_SCALE = {"m": 1e-2, "m/s": 1e-1, "Pa": 1e6, "m/s^2": 1.0, "Pa/s": 1e9}
 
 def state_units(scenario) -> list[str]:
     """The unit of each row of X this scenario integrates ('' where no block declares one)."""
-    from ehss.controllers.backstepping import FILTER_X
+    from ehss.controllers.base import FILTER_X
     from ehss.observers.base import EST
     from ehss.plant.model import PLANT_X
     from ehss.plant.realistic import PLANT_EXTRA_X

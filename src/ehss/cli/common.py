@@ -1,0 +1,97 @@
+"""What the commands of ``ehss`` share: one-line messages on stderr, the run folder a command
+writes into (:func:`open_run`), and what is refused before anything runs (:func:`precheck`)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+from pathlib import Path
+
+from ehss.errors import ConfigError, ParameterError
+
+__all__ = ["fit_window", "one_line", "open_run", "precheck", "warn"]
+
+
+def one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def warn(message: str) -> None:
+    print(f"ehss: warning: {one_line(message)}", file=sys.stderr)
+
+
+def open_run(args: argparse.Namespace, out: Path, config=None):
+    """Open ``out`` as one run's folder (:mod:`ehss.outputs`): refused when it holds another
+    run (unless --overwrite) or files ehss did not write; journal until the manifest."""
+    from ehss.outputs import open_output
+
+    command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
+    txn = open_output(out, command=command, config=config,
+                      overwrite=getattr(args, "overwrite", False),
+                      resume=getattr(args, "resume", False))
+    if txn.resumed and not txn.complete:
+        warn(f"resuming the unfinished run in {out}: keeping {len(txn.kept)} finished "
+             "file(s)")
+    return txn
+
+
+def precheck(scenarios: dict, window=None) -> None:
+    """What can be refused before anything runs (exit 2, nothing written): a barrier law
+    starting at |z1(0)| >= k_b, a log larger than the limit, a run estimated to take longer
+    than the limit, a metric window (``window``, else the whole run) that would hold fewer than
+    the 3 logged samples scoring needs (the output folder is checked by :func:`open_run`)."""
+    from ehss.simulation.simulator import (
+        check_initial_constraint,
+        check_log_size,
+        check_run_time,
+    )
+
+    for label, sc in scenarios.items():
+        try:
+            check_initial_constraint(sc, sc.initial_state())
+            check_log_size(sc)
+            check_run_time(sc)
+        except ParameterError as exc:
+            raise ParameterError(f"{label}: {exc}", field=exc.field, value=exc.value) from None
+        _check_scored_samples(label, sc, window)
+
+
+def _check_scored_samples(label: str, sc, window) -> None:
+    """Refuse (exit 2) a run whose metric window, as :func:`fit_window` makes it, holds fewer
+    than 2 of the planned log rows (t0 + i every dt, and the last step): a window outside the
+    run or between two samples, which exited 0 with every metric blank and no word why; warn
+    before running when it holds 2 (metrics need 3: they will be blank, "|z1| < k_b" unknown).
+    Counted half a step generously at both edges, so a window is never refused for less than
+    it holds."""
+    sim = sc.sim
+    w0, w1 = fit_window(window, sc)
+    every, n, dt = sim.log_every, sim.steps, sim.dt
+    lo = max(0, math.ceil((w0 - sim.t0 - 0.5 * dt) / (every * dt)))
+    hi = min(n // every, math.floor((w1 - sim.t0 + 0.5 * dt) / (every * dt)))
+    count = max(0, hi - lo + 1)
+    t_end = sim.t0 + n * dt
+    if n % every and w0 - 0.5 * dt <= t_end <= w1 + 0.5 * dt:
+        count += 1  # the last step is always logged
+    what = (f"{label}: the metric window [{w0:g}, {w1:g}] s would hold {count} logged "
+            f"sample(s) (one every {every * dt:g} s from {sim.t0:g} s to {t_end:g} s)")
+    if count < 2:
+        raise ConfigError(f"{what}; scoring needs at least 2 (3 for the metrics): widen the "
+                          "window, lengthen the run or raise log_rate", path="metrics.window")
+    if count < 3:
+        warn(f"{what}: too few for the metrics (3 needed), which will be blank")
+
+
+def fit_window(window, sc, say=None):
+    """The metric window for a run of ``sc``: the whole run when none is given; one that
+    starts after the run ends (a shortened --duration) falls back to the whole run."""
+    t0, t1 = sc.sim.t0, sc.sim.t0 + sc.sim.duration
+    if window is None:
+        return (t0, t1)
+    if window[0] >= t1:
+        if say is not None:
+            say(f"metric window {window[0]:g}-{window[1]:g} s lies after the run's end "
+                f"({t1:g} s): scoring the whole run")
+        return (t0, t1)
+    return (window[0], min(window[1], t1))

@@ -14,9 +14,11 @@ from typing import ClassVar
 import ehss.plugins as pl
 
 GAINS = pl.controller_params("SlidingMode", [
-    pl.Slot("lam", "1/s", "pole of the sliding surface (s + lam)^2", check="positive"),
-    pl.Slot("K", "m/s^3", "switching gain", check="positive"),
-    pl.Slot("phi", "m/s^2", "boundary-layer width", check="positive"),
+    pl.Slot("lam", "1/s", "pole of the sliding surface (s + lam)^2", default=300.0,
+            check="positive"),
+    # K above theta_1 |Delta_2| = 7.5e3 m/s^3, the paper's matched disturbance
+    pl.Slot("K", "m/s^3", "switching gain", default=1.0e5, check="positive"),
+    pl.Slot("phi", "m/s^2", "boundary-layer width", default=200.0, check="positive"),
 ])
 TERMS = pl.controller_terms("SlidingMode", [pl.Slot("s", "m/s^2", "sliding variable")])
 G, T, D, R = GAINS.at, TERMS.at, pl.DESIGN, pl.REF
@@ -44,9 +46,9 @@ def sliding_mode(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX
 class SlidingMode(pl.Controller):
     """Sliding-mode position control with a boundary layer (see the module docstring)."""
 
-    lam: float = 300.0  # poles of e at -300 rad/s
-    K: float = 1.0e5  # above theta_1 |Delta_2| = 7.5e3 m/s^3, the paper's matched disturbance
-    phi: float = 200.0
+    lam: float = GAINS.field("lam")
+    K: float = GAINS.field("K")
+    phi: float = GAINS.field("phi")
 
     type_name: ClassVar[str] = "SlidingMode"
     params: ClassVar = GAINS

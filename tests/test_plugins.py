@@ -100,3 +100,54 @@ def test_a_second_class_with_a_taken_name_is_refused():
     with pytest.raises(ParameterError, match="already registered"):
         ehss.plugins.register_controller(
             type("SlidingMode", (SlidingMode,), {"__module__": "elsewhere"}))
+
+
+def test_every_gain_is_declared_once_in_its_slot():
+    """Each parameter field of every registered controller and observer (built-ins and
+    plug-ins) is made from its slot: the field's default is the slot's, the slot rides in the
+    field's metadata, and the validation reads the slot's check."""
+    from ehss.controllers.base import Controller
+    from ehss.observers.base import Observer
+
+    classes = [*Controller.registry().values(), *Observer.registry().values()]
+    assert {"OCNCS", "BC", "RABC", "PID", "ESMO", "ESO", "ESMOSign", "PIDPlugin",
+            "SlidingMode"} <= {c.type_name for c in classes}
+    for cls in classes:
+        if cls.params is None:
+            continue
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for s in cls.params.slots:
+            assert fields[s.name].metadata["slot"] is s, (cls.type_name, s.name)
+            assert fields[s.name].default == s.default, (cls.type_name, s.name)
+            assert getattr(cls(), s.name) == s.default
+    with pytest.raises(ParameterError, match="k1 must be > 0"):
+        ehss.OCNCS(k1=-1.0)
+
+
+def test_a_field_written_apart_from_its_slot_is_refused():
+    from typing import ClassVar
+
+    gains = ehss.plugins.controller_params("Twice", [
+        ehss.plugins.Slot("k", "1/s", "gain", default=2.0, check="positive")])
+
+    @dataclasses.dataclass(frozen=True)
+    class Twice(ehss.plugins.Controller):
+        k: float = 2.0  # the default written a second time, not from the slot
+        type_name: ClassVar[str] = "Twice"
+        params: ClassVar = gains
+        law: ClassVar = PIDPlugin.law
+
+    with pytest.raises(ParameterError, match=r"Twice\.k: make the field from its slot"):
+        ehss.plugins.register_controller(Twice)
+    assert "Twice" not in ehss.plugins.Controller.registry()
+
+    @dataclasses.dataclass(frozen=True)
+    class Once(ehss.plugins.Controller):
+        k: float = gains.field("k")
+        type_name: ClassVar[str] = "Once"
+        params: ClassVar = gains
+        law: ClassVar = PIDPlugin.law
+
+    assert Once().k == 2.0 and dataclasses.fields(Once)[-1].metadata["slot"].check == "positive"
+    with pytest.raises(ParameterError, match="no slot 'kk'"):
+        gains.field("kk")

@@ -36,6 +36,7 @@ naming the region and its capacity.
 
 from __future__ import annotations
 
+import dataclasses
 import types
 from collections import namedtuple
 from dataclasses import dataclass, field
@@ -47,8 +48,9 @@ from ehss.errors import ParameterError
 class Slot:
     """One named entry: ``name``, ``unit`` (SI, '-' for dimensionless, '' for codes) and
     ``doc`` (what it means, with the paper's equation where there is one). For parameters,
-    ``default`` is the value a plug-in's dataclass field takes and ``check`` one of
-    'finite', 'positive', 'nonnegative' (validated when the component is built)."""
+    ``default`` is the value the component's dataclass field takes (the field is made from
+    the slot, :meth:`Block.field`: a gain is declared once) and ``check`` one of 'finite',
+    'positive', 'nonnegative' (validated when the component is built)."""
 
     name: str
     unit: str = "-"
@@ -167,6 +169,29 @@ class Block:
 
     def unit(self, name: str) -> str:
         return self.slots[self.names.index(name)].unit
+
+    def slot(self, name: str) -> Slot:
+        """The declaration of slot ``name``."""
+        if name not in self.names:
+            raise ParameterError(f"{self.owner}: no slot {name!r} in {self.vector}:"
+                                 f"{self.region}; declared: {', '.join(self.names)}", field=name)
+        return self.slots[self.names.index(name)]
+
+    def field(self, name: str):
+        """The dataclass field of parameter slot ``name``, made from its declaration: the
+        slot's default (none: a required field), and the slot itself in the field's metadata
+        (``metadata["slot"]``), which registering the class checks. A gain is declared once::
+
+            GAINS = declare("P", "controller", "BC", (Slot("k1", "1/s", "gain", default=319.0,
+                                                            check="positive"),))
+
+            class BC(Controller):
+                k1: float = GAINS.field("k1")
+        """
+        s = self.slot(name)
+        if s.default is None:
+            return dataclasses.field(metadata={"slot": s})
+        return dataclasses.field(default=s.default, metadata={"slot": s})
 
     def pack(self, vec, values) -> None:
         """Write ``values`` (a mapping name -> value, every slot named) into ``vec``."""
@@ -299,11 +324,16 @@ class Registry:
             raise ParameterError(f"{cls.__name__}: no compiled {self.law_attr} "
                                  "(class attribute)")
         if cls.params is not None:
-            have = {f.name for f in fields(cls)}
-            missing = [n for n in cls.params.names if n not in have]
-            if missing:
-                raise ParameterError(f"{cls.__name__}: parameter slot {missing[0]!r} has no "
-                                     "dataclass field of that name")
+            have = {f.name: f for f in fields(cls)}
+            for s in cls.params.slots:
+                if s.name not in have:
+                    raise ParameterError(f"{cls.__name__}: parameter slot {s.name!r} has no "
+                                         "dataclass field of that name")
+                if have[s.name].metadata.get("slot") is not s:
+                    raise ParameterError(
+                        f"{cls.__name__}.{s.name}: make the field from its slot, "
+                        f"'{s.name}: float = <params>.field({s.name!r})', so that its default "
+                        "and check are declared once (in the Slot)", field=s.name)
         if old is not None:  # the same plug-in imported again (a reloaded module)
             cls.kind = old.kind
             self.by_code[old.kind] = cls

@@ -1,15 +1,17 @@
 """Your own controller or observer, compiled into the same loop as the built-in laws.
 
-A plug-in is one file of your code, no edit to ehss. It declares its slots by name, writes its
-law as a compiled function with the documented signature, and registers a frozen dataclass
-that carries its parameters::
+A plug-in is one file of your code, no edit to ehss. It declares its slots by name (a
+parameter's slot with its default and check), writes its law as a compiled function with the
+documented signature, and registers a frozen dataclass whose parameter fields are made from
+those slots (``GAINS.field("k")``: the default and the check are written once)::
 
     from dataclasses import dataclass
     from typing import ClassVar
 
     import ehss.plugins as pl
 
-    GAINS = pl.controller_params("MyLaw", [pl.Slot("k", "m^2/s", "gain", check="positive")])
+    GAINS = pl.controller_params("MyLaw", [pl.Slot("k", "m^2/s", "gain", default=0.02,
+                                                   check="positive")])
     G = GAINS.at
 
     @pl.law
@@ -19,7 +21,7 @@ that carries its parameters::
     @pl.register_controller
     @dataclass(frozen=True)
     class MyLaw(pl.Controller):
-        k: float = 0.02
+        k: float = GAINS.field("k")
         type_name: ClassVar[str] = "MyLaw"
         params: ClassVar = GAINS
         law: ClassVar = my_law

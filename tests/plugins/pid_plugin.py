@@ -7,10 +7,10 @@ from typing import ClassVar
 import ehss.plugins as pl
 
 GAINS = pl.controller_params("PIDPlugin", [
-    pl.Slot("kp", "m^2/s", "proportional gain", check="nonnegative"),
-    pl.Slot("ki", "m^2/s^2", "integral gain", check="nonnegative"),
-    pl.Slot("kd", "m^2", "derivative gain", check="nonnegative"),
-    pl.Slot("kff", "-", "velocity feed-forward", check="nonnegative"),
+    pl.Slot("kp", "m^2/s", "proportional gain", default=0.0188, check="nonnegative"),
+    pl.Slot("ki", "m^2/s^2", "integral gain", default=1.0, check="nonnegative"),
+    pl.Slot("kd", "m^2", "derivative gain", default=0.0, check="nonnegative"),
+    pl.Slot("kff", "-", "velocity feed-forward", default=1.0, check="nonnegative"),
 ])
 STATES = pl.controller_states("PIDPlugin", [pl.Slot("integral", "m s", "integral of e")])
 G, S, D, R, T = GAINS.at, STATES.at, pl.DESIGN, pl.REF, pl.TERMS
@@ -34,10 +34,10 @@ def pid_plugin(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
 @pl.register_controller
 @dataclass(frozen=True)
 class PIDPlugin(pl.Controller):
-    kp: float = 0.0188
-    ki: float = 1.0
-    kd: float = 0.0
-    kff: float = 1.0
+    kp: float = GAINS.field("kp")
+    ki: float = GAINS.field("ki")
+    kd: float = GAINS.field("kd")
+    kff: float = GAINS.field("kff")
 
     type_name: ClassVar[str] = "PIDPlugin"
     params: ClassVar = GAINS

@@ -23,9 +23,9 @@ TA = TERMS.at
 CIA = COMMON_I.at
 
 GAINS = declare("P", "controller", "BC", (
-    Slot("k1", "1/s", "step-1 gain", check="positive"),
-    Slot("k2", "1/s", "step-2 gain", check="positive"),
-    Slot("k3", "1/s", "step-3 gain", check="positive"),
+    Slot("k1", "1/s", "step-1 gain", default=319.0, check="positive"),
+    Slot("k2", "1/s", "step-2 gain", default=300.0, check="positive"),
+    Slot("k3", "1/s", "step-3 gain", default=300.0, check="positive"),
 ))
 STATES = declare("X", "controller", "BC", FILTER_SLOTS)
 G = GAINS.at
@@ -58,9 +58,9 @@ class BC(Controller):
     """Backstepping controller (Sect. 4 i), with the signs corrected (see
     :mod:`ehss.controllers.backstepping`). Simulation gains k1 = 319, k2 = 300, k3 = 300."""
 
-    k1: float = 319.0
-    k2: float = 300.0
-    k3: float = 300.0
+    k1: float = GAINS.field("k1")
+    k2: float = GAINS.field("k2")
+    k3: float = GAINS.field("k3")
 
     type_name: ClassVar[str] = "BC"
     params: ClassVar = GAINS

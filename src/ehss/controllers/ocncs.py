@@ -30,11 +30,11 @@ TA = TERMS.at
 CPA = COMMON_P.at
 
 GAINS = declare("P", "controller", "OCNCS", (
-    Slot("k1", "1/(m^2 s)", "step-1 gain of (31)", check="positive"),
-    Slot("k2", "1/s", "step-2 gain", check="positive"),
-    Slot("k3", "1/s", "step-3 gain", check="positive"),
+    Slot("k1", "1/(m^2 s)", "step-1 gain of (31)", default=200.0, check="positive"),
+    Slot("k2", "1/s", "step-2 gain", default=2000.0, check="positive"),
+    Slot("k3", "1/s", "step-3 gain", default=200.0, check="positive"),
     Slot("barrier_eps", "-", "record mode: |z1| is clipped to (1 - eps) k_b inside the law",
-         check="positive"),
+         default=1e-6, check="positive"),
 ))
 STATES = declare("X", "controller", "OCNCS", FILTER_SLOTS)
 G = GAINS.at
@@ -93,11 +93,11 @@ class OCNCS(Controller):
     'record' (continue with the barrier saturated and count the violation).
     """
 
-    k1: float = 200.0
-    k2: float = 2000.0
-    k3: float = 200.0
+    k1: float = GAINS.field("k1")
+    k2: float = GAINS.field("k2")
+    k3: float = GAINS.field("k3")
     on_violation: str = "raise"
-    barrier_eps: float = 1e-6
+    barrier_eps: float = GAINS.field("barrier_eps")
 
     type_name: ClassVar[str] = "OCNCS"
     barrier: ClassVar[bool] = True

@@ -14,10 +14,10 @@ from ehss.controllers.base import TERMS, Controller, register
 TA = TERMS.at
 
 GAINS = declare("P", "controller", "PID", (
-    Slot("kp", "m^2/s", "proportional gain on e = y_d - x1", check="nonnegative"),
-    Slot("ki", "m^2/s^2", "integral gain", check="nonnegative"),
-    Slot("kd", "m^2", "derivative gain on e-dot = y_d-dot - x2", check="nonnegative"),
-    Slot("kff", "-", "velocity feed-forward k_ff A_p y_d-dot", check="nonnegative"),
+    Slot("kp", "m^2/s", "proportional gain on e = y_d - x1", default=0.0188, check="nonnegative"),
+    Slot("ki", "m^2/s^2", "integral gain", default=1.0, check="nonnegative"),
+    Slot("kd", "m^2", "derivative gain on e-dot = y_d-dot - x2", default=0.0, check="nonnegative"),
+    Slot("kff", "-", "velocity feed-forward k_ff A_p y_d-dot", default=1.0, check="nonnegative"),
 ))
 STATES = declare("X", "controller", "PID", (
     Slot("integral", "m s", "integral of the position error e"),
@@ -62,10 +62,10 @@ class PID(Controller):
     (``kd`` acts on the velocity error).
     """
 
-    kp: float = 0.0188
-    ki: float = 1.0
-    kd: float = 0.0
-    kff: float = 1.0
+    kp: float = GAINS.field("kp")
+    ki: float = GAINS.field("ki")
+    kd: float = GAINS.field("kd")
+    kff: float = GAINS.field("kff")
 
     type_name: ClassVar[str] = "PID"
     params: ClassVar = GAINS

@@ -44,14 +44,14 @@ TA = TERMS.at
 CIA = COMMON_I.at
 
 GAINS = declare("P", "controller", "RABC", (
-    Slot("k1", "1/s", "step-1 gain", check="positive"),
-    Slot("k2", "1/s", "step-2 gain", check="positive"),
-    Slot("k3", "1/s", "step-3 gain", check="positive"),
-    Slot("tau2", "-", "adaptation rate of theta_hat_2 (58)", check="nonnegative"),
-    Slot("tau3", "-", "adaptation rate of theta_hat_3 (58)", check="nonnegative"),
-    Slot("tau4", "-", "adaptation rate of theta_hat_4 (58)", check="nonnegative"),
+    Slot("k1", "1/s", "step-1 gain", default=130.0, check="positive"),
+    Slot("k2", "1/s", "step-2 gain", default=125.0, check="positive"),
+    Slot("k3", "1/s", "step-3 gain", default=120.0, check="positive"),
+    Slot("tau2", "-", "adaptation rate of theta_hat_2 (58)", default=1e-15, check="nonnegative"),
+    Slot("tau3", "-", "adaptation rate of theta_hat_3 (58)", default=1e-15, check="nonnegative"),
+    Slot("tau4", "-", "adaptation rate of theta_hat_4 (58)", default=1e-15, check="nonnegative"),
     Slot("projection", "-", "theta_hat_i stays within nominal (1 +- projection)",
-         check="nonnegative"),
+         default=0.5, check="nonnegative"),
 ))
 STATES = declare("X", "controller", "RABC", FILTER_SLOTS + (
     Slot("theta_hat2", "1/s", "adaptive estimate of theta_2 (58)", logged=True),
@@ -136,13 +136,13 @@ class RABC(Controller):
     tau_2 = tau_3 = tau_4 = 1e-15; ``projection`` bounds theta_hat_i to nominal (1 +- projection).
     """
 
-    k1: float = 130.0
-    k2: float = 125.0
-    k3: float = 120.0
-    tau2: float = 1e-15
-    tau3: float = 1e-15
-    tau4: float = 1e-15
-    projection: float = 0.5
+    k1: float = GAINS.field("k1")
+    k2: float = GAINS.field("k2")
+    k3: float = GAINS.field("k3")
+    tau2: float = GAINS.field("tau2")
+    tau3: float = GAINS.field("tau3")
+    tau4: float = GAINS.field("tau4")
+    projection: float = GAINS.field("projection")
     use_estimates: bool = True
 
     type_name: ClassVar[str] = "RABC"

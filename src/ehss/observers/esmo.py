@@ -21,11 +21,12 @@ from ehss.observers.base import EST, INJ, Observer, register
 from ehss.plant.model import accel, pressure_rate
 
 GAINS = declare("P", "observer", "ESMO", tuple(
-    Slot(f"L{i}", u, f"gain L_{i} of (29)", check="positive")
-    for i, u in enumerate(("m/s", "m/s^2", "Pa/s", "1/s", "1/s"), start=1)
+    Slot(f"L{i}", u, f"gain L_{i} of (29)", default=d, check="positive")
+    for i, (u, d) in enumerate((("m/s", 70.0), ("m/s^2", 5.0e3), ("Pa/s", 9.0e9),
+                                ("1/s", 400.0), ("1/s", 200.0)), start=1)
 ) + tuple(
-    Slot(f"delta{i}", u, f"saturation width delta_{i} of (29)", check="positive")
-    for i, u in enumerate(("m", "m/s", "Pa"), start=1)
+    Slot(f"delta{i}", u, f"saturation width delta_{i} of (29)", default=d, check="positive")
+    for i, (u, d) in enumerate((("m", 0.01), ("m/s", 0.01), ("Pa", 0.05)), start=1)
 ))
 G = GAINS.at
 E = EST.at
@@ -147,14 +148,14 @@ def esmo_discrete_step(X, y1, y3, Q_L, T, P, inj):
 class ESMO(Observer):
     """Extended sliding mode observer with saturation functions, (29); also (57)."""
 
-    L1: float = 70.0
-    L2: float = 5.0e3
-    L3: float = 9.0e9
-    L4: float = 400.0
-    L5: float = 200.0
-    delta1: float = 0.01
-    delta2: float = 0.01
-    delta3: float = 0.05
+    L1: float = GAINS.field("L1")
+    L2: float = GAINS.field("L2")
+    L3: float = GAINS.field("L3")
+    L4: float = GAINS.field("L4")
+    L5: float = GAINS.field("L5")
+    delta1: float = GAINS.field("delta1")
+    delta2: float = GAINS.field("delta2")
+    delta3: float = GAINS.field("delta3")
 
     type_name: ClassVar[str] = "ESMO"
     params: ClassVar = GAINS

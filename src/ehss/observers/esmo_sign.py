@@ -23,8 +23,9 @@ from ehss._validate import choice
 from ehss.observers.base import EST, INJ, Observer, register
 
 GAINS = declare("P", "observer", "ESMOSign", tuple(
-    Slot(f"L{i}", u, f"gain L_{i} of (8)", check="positive")
-    for i, u in enumerate(("m/s", "m/s^2", "Pa/s", "1/s", "1/s"), start=1)
+    Slot(f"L{i}", u, f"gain L_{i} of (8)", default=d, check="positive")
+    for i, (u, d) in enumerate((("m/s", 70.0), ("m/s^2", 5.0e3), ("Pa/s", 9.0e9),
+                                ("1/s", 400.0), ("1/s", 200.0)), start=1)
 ))
 SWITCHES = declare("I", "observer", "ESMOSign", (
     Slot("paper_signs", "", "1: the printed -L_i sign(.) of (8)"),
@@ -64,11 +65,11 @@ class ESMOSign(Observer):
     """ESMO with sign functions (8), signs corrected to agree with (9) unless
     ``signs='paper'``; needs a velocity signal (the true x_2 or differentiated x_1)."""
 
-    L1: float = 70.0
-    L2: float = 5.0e3
-    L3: float = 9.0e9
-    L4: float = 400.0
-    L5: float = 200.0
+    L1: float = GAINS.field("L1")
+    L2: float = GAINS.field("L2")
+    L3: float = GAINS.field("L3")
+    L4: float = GAINS.field("L4")
+    L5: float = GAINS.field("L5")
     signs: str = "corrected"
 
     type_name: ClassVar[str] = "ESMOSign"

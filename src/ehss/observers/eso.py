@@ -17,8 +17,8 @@ from ehss._validate import positive
 from ehss.observers.base import EST, INJ, Observer, register
 
 GAINS = declare("P", "observer", "ESO", (
-    Slot("omega", "rad/s", "bandwidth of the position chain"),
-    Slot("omega_p", "rad/s", "bandwidth of the pressure chain"),
+    Slot("omega", "rad/s", "bandwidth of the position chain", default=1000.0),
+    Slot("omega_p", "rad/s", "bandwidth of the pressure chain", default=2000.0),
 ))
 G = GAINS.at
 E = EST.at
@@ -45,8 +45,8 @@ class ESO(Observer):
     """Linear extended state observer (bandwidth parameterisation): position chain
     (s + omega)^3, pressure chain (s + omega_p)^2."""
 
-    omega: float = 1000.0
-    omega_p: float = 2000.0
+    omega: float = GAINS.field("omega")
+    omega_p: float = GAINS.field("omega_p")
 
     type_name: ClassVar[str] = "ESO"
     params: ClassVar = GAINS

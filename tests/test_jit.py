@@ -210,10 +210,17 @@ _MODULES = {
 
 _CACHE_CHILD = """
     import json, numba
-    before = numba.config.CACHE_DIR
-    import ehss, usermod, ehssmod
+    from numba.core import inline_closurecall as ic
+
+    def state():
+        return ({k: repr(v) for k, v in vars(numba.config).items() if k.isupper()},
+                ic.InlineWorker.inline_function)
+
+    before, seen = numba.config.CACHE_DIR, state()
+    import ehss, ehss.simulation, ehss.realtime, ehss.study, ehss.cli, usermod, ehssmod
     from ehss import _cache
     assert usermod.f(1) == 2 and ehssmod.g(1) == 3
+    assert state() == seen  # all of numba's configuration, and numba's inliner
     print(json.dumps({"before": before, "after": numba.config.CACHE_DIR,
                       "user": usermod.f.stats.cache_path, "ehss": ehssmod.g.stats.cache_path,
                       "expected": str(_cache.current_dir())}))

@@ -37,3 +37,22 @@ def test_readme_names_the_extras_the_makefile_installs():
     extra = re.search(r"pip install --quiet -e '\.\[(\w+)\]'", make).group(1)
     assert f"`{extra}` extras" in readme
     assert "test extras" not in readme
+
+
+def _version(text: str) -> tuple[int, ...]:
+    return tuple(int(p) for p in re.match(r"[\d.]+", text).group(0).rstrip(".").split("."))
+
+
+def test_numba_is_pinned_to_the_range_tested():
+    """numba with a lower and an upper bound (ehss builds on private numba names, each behind
+    a guard with a fallback: a newer numba than the range is not taken on trust), and the
+    installed numba inside it."""
+    import numba
+
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    spec = next(d for d in deps if re.match(r"numba\b", d))
+    m = re.fullmatch(r"numba>=([\d.]+),<([\d.]+)", spec.replace(" ", ""))
+    assert m, spec
+    low, high = _version(m.group(1)), _version(m.group(2))
+    assert low < high
+    assert low <= _version(numba.__version__) < high, (numba.__version__, spec)

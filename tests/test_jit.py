@@ -358,3 +358,27 @@ def test_nrt_option_falls_back_to_numbas_default(monkeypatch):
     monkeypatch.setattr(cpu, "CPUTargetOptions", type("NoNrt", (), {}))
     assert _jit._nrt_off() == {}
     assert _jit.njit(cache=False, **_jit._nrt_off())(lambda x: x * 3.0)(2.0) == 6.0
+
+
+def test_every_compiled_function_of_ehss_is_made_by_ehss_njit():
+    """numba's own jit decorators appear nowhere in src/ehss but in ehss._jit (a function made
+    by them would cache beside the sources and compile with numba's inliner)."""
+    import ast
+
+    src = ROOT / "src" / "ehss"
+    found = []
+    for path in sorted(src.rglob("*.py")):
+        if path.name == "_jit.py" and path.parent == src:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("numba"):
+                found += [f"{path.name}:{node.lineno}" for a in node.names
+                          if a.name in ("jit", "njit", "generated_jit", "vectorize")]
+            if (isinstance(node, ast.Attribute) and node.attr in ("jit", "njit")
+                    and isinstance(node.value, ast.Name) and node.value.id == "numba"):
+                found.append(f"{path.name}:{node.lineno}")
+    assert not found, found
+    from ehss.plant.rng import mix64
+    from ehss.simulation import lanes
+
+    assert isinstance(mix64, _jit.Dispatcher) and isinstance(lanes._sine_row, _jit.Dispatcher)

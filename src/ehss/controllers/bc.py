@@ -10,7 +10,6 @@ from ehss import _layout as L
 from ehss._jit import inline_law
 from ehss._slots import Slot, declare
 from ehss.controllers.backstepping import (
-    FILTER_SLOTS,
     Q_PAPER_BC,
     Q_STANDARD,
     backstep,
@@ -18,15 +17,15 @@ from ehss.controllers.backstepping import (
     first_error,
     quadratic_first_step,
 )
-from ehss.controllers.base import COMMON_I, TERMS, Controller, register
+from ehss.controllers.base import COMMON_I, FILTER_SLOTS, TERMS, Controller, register
 
 TA = TERMS.at
 CIA = COMMON_I.at
 
 GAINS = declare("P", "controller", "BC", (
-    Slot("k1", "1/s", "step-1 gain", check="positive"),
-    Slot("k2", "1/s", "step-2 gain", check="positive"),
-    Slot("k3", "1/s", "step-3 gain", check="positive"),
+    Slot("k1", "1/s", "step-1 gain", default=319.0, check="positive"),
+    Slot("k2", "1/s", "step-2 gain", default=300.0, check="positive"),
+    Slot("k3", "1/s", "step-3 gain", default=300.0, check="positive"),
 ))
 STATES = declare("X", "controller", "BC", FILTER_SLOTS)
 G = GAINS.at
@@ -54,9 +53,9 @@ class BC(Controller):
     """Backstepping controller (Sect. 4 i), with the signs corrected (see
     :mod:`ehss.controllers.backstepping`). Simulation gains k1 = 319, k2 = 300, k3 = 300."""
 
-    k1: float = 319.0
-    k2: float = 300.0
-    k3: float = 300.0
+    k1: float = GAINS.field("k1")
+    k2: float = GAINS.field("k2")
+    k3: float = GAINS.field("k3")
 
     type_name: ClassVar[str] = "BC"
     params: ClassVar = GAINS

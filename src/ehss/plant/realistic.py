@@ -48,8 +48,7 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from numba import njit
-
+from ehss._jit import njit
 from ehss._slots import Slot, declare
 from ehss._validate import choice, finite, nonnegative, positive
 from ehss.errors import ParameterError

@@ -88,6 +88,13 @@ def register(sub) -> None:
                            help="address of the control port (default: the loopback; any "
                                 "other needs --token)")
             r.add_argument("--token", default=None, help="shared token of the control port")
+            r.add_argument("--inject", action="append", default=[], metavar="KIND@TICK[:CH]",
+                           help="--backend mock: the in-process bench injects a fault "
+                                "(wire_break, nan or stall, as ehss bench serve --inject); "
+                                "repeatable")
+            r.add_argument("--allow-inject", action="store_true",
+                           help="--backend mock: accept the host link's inject request (a "
+                                "fault from the bench's next tick; rehearsals and tests)")
             r.set_defaults(func=cmd_rt_run)
         else:
             r.add_argument("--seconds", type=_seconds, default=10.0, metavar="S",
@@ -106,6 +113,10 @@ def register(sub) -> None:
                    help="stop after N lines (default: until the target goes away)")
     m.set_defaults(func=cmd_rt_monitor)
     rt.set_defaults(func=lambda args: _usage(rt))
+
+    from ehss.cli import host
+
+    host.register(sub)  # ehss host: the page for a target's host link
 
     b = sub.add_parser("bench", help="the simulated bench: a scenario's plant over UDP",
                        description="Serve the scenario's plant, sensor chain and D/A as a "
@@ -155,13 +166,13 @@ def _load(args):
     return cfg, settings
 
 
-def make_backend(scenario, settings):
+def make_backend(scenario, settings, injections=()):
     from ehss.errors import ConfigError
     from ehss.realtime.bench import BenchCore
     from ehss.realtime.links import MockBackend, UdpBackend
 
     if settings.backend == "mock":
-        return MockBackend(BenchCore(scenario))
+        return MockBackend(BenchCore(scenario, tuple(injections)))
     if settings.backend == "udp":
         return UdpBackend(settings.host, settings.port)
     try:
@@ -207,13 +218,23 @@ def _report(target, res) -> list[str]:
 
 def cmd_rt_run(args) -> int:
     from ehss.cli.common import open_run
+    from ehss.errors import ConfigError
+    from ehss.realtime.bench import Injection
     from ehss.realtime.runtime import Target
 
     cfg, settings = _load(args)
     sc = cfg.scenario
     out = args.out or Path("out") / f"rt_{args.config.stem}"
-    backend = make_backend(sc, settings)
+    if (args.inject or args.allow_inject) and settings.backend != "mock":
+        raise ConfigError("--inject and --allow-inject are for --backend mock (ehss bench "
+                          "serve --inject for the udp bench)", path="inject")
+    try:
+        injections = tuple(Injection.parse(t) for t in args.inject)
+    except ValueError as exc:
+        raise ConfigError(str(exc), path="inject") from None
+    backend = make_backend(sc, settings, injections)
     target = Target(sc, settings, backend)  # refuses a continuous or true-state scenario
+    target.allow_inject = bool(args.allow_inject)
     txn = open_run(args, out, {"scenario": sc.to_dict(), "rt": str(settings)})
     target.folder = out
     link = None

@@ -11,24 +11,43 @@ One JSON object per line each way. Requests (``"cmd"``):
                       tick boundary
 ``telemetry``         the latest logged tick: t, y_d, y, z1, u, state, lateness, compute time
                       (the host polls at the rate it wants: decimation is the host's)
+``scope``             ``{"cmd": "scope", "since": ROW, "bin": N}``: the logged ticks from row
+                      ``since`` on, decimated into bins of N ticks, the minimum and the maximum
+                      of each scope signal per bin (:data:`SCOPE_SIGNALS`; a spike is never
+                      hidden), with the state, the latched cause, the faults, the parameter
+                      epoch and its changes (:func:`scope`). Computed in the link's thread
+                      from the log ring when the host asks: the tick never pushes anything
+``params``            the law's parameters: value, unit, valid range, tunable or read-only
+                      with the reason (:func:`parameter_table`), the epoch and its changes
+``inject``            ``{"cmd": "inject", "kind": "nan"}`` (``wire_break`` with ``channel``,
+                      ``stall``; ``clear`` ends them): the in-process mock bench injects that
+                      fault from its next tick, as ``ehss bench serve --inject`` does;
+                      only when the target was started with ``allow_inject`` (``ehss rt
+                      run --backend mock --allow-inject``), refused otherwise
 ``quit``              end the run at the next tick boundary (0 V is written)
 
-Every request is a heartbeat: once a host has spoken, a silence longer than
-``heartbeat_timeout`` trips FAULT ``heartbeat``. The port binds the loopback by default; any
+Every request is a heartbeat, except one that carries ``"heartbeat": false`` (a read-only
+viewer's poll): once a host has spoken, a silence longer than ``heartbeat_timeout`` trips FAULT
+``heartbeat``. The port binds the loopback by default; any
 other address needs a shared token, which every request then carries (``"token"``).
 Replies: ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import socket
 import threading
 import time
+from pathlib import Path
+
+import numpy as np
 
 from ehss import _layout as L
 from ehss.errors import EhssError, ParameterError
-from ehss.realtime.safety import STATE_NAMES
+from ehss.realtime.safety import CAUSES, STATE_NAMES
 
 DEFAULT_PORT = 47011
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
@@ -104,7 +123,8 @@ class HostLink:
         if self.token and req.get("token") != self.token:
             return {"ok": False, "error": "bad or missing token"}
         tg = self.target
-        tg.safety.heartbeat(time.monotonic_ns())
+        if req.get("heartbeat", True) is not False:
+            tg.safety.heartbeat(time.monotonic_ns())
         cmd = req.get("cmd")
         try:
             if cmd in ("arm", "start", "stop", "reset", "quit"):
@@ -119,10 +139,20 @@ class HostLink:
                 return {"ok": True, "queued": tg.set_parameters(params)}
             if cmd == "telemetry":
                 return {"ok": True, **telemetry(tg)}
+            if cmd == "scope":
+                since, nbin = req.get("since", 0), req.get("bin", 1)
+                for name, v in (("since", since), ("bin", nbin)):
+                    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                        return {"ok": False, "error": f"scope: {name} must be an integer >= 0"}
+                return {"ok": True, **scope(tg, since, max(1, nbin))}
+            if cmd == "params":
+                return {"ok": True, **parameter_table(tg)}
+            if cmd == "inject":
+                return inject(tg, req.get("kind"), req.get("channel", 0))
         except (ParameterError, EhssError) as exc:
             return {"ok": False, "error": str(exc)}
         return {"ok": False, "error": f"unknown cmd {cmd!r}; one of arm, start, stop, reset, "
-                                      "quit, status, set, telemetry"}
+                                      "quit, status, set, telemetry, scope, params, inject"}
 
 
 def telemetry(target) -> dict:
@@ -140,6 +170,165 @@ def telemetry(target) -> dict:
             "u": float(row[L.L_U]), "lateness_s": float(row[x + E_LATE]),
             "compute_s": float(row[x + E_COMPUTE]),
             "faults": [f"{f['cause']}@{f['tick']}" for f in target.safety.faults]}
+
+
+#: the scope signals of :func:`scope`: (name, unit, source) with source a log column (the
+#: simulator's ``L_*`` or the target's ``E_*`` after them) or ``'z1'``, the tracking error the
+#: safety layer checks against k_b (the measured position minus y_d)
+def _scope_signals():
+    from ehss.realtime import tick as tk
+
+    x = L.NL
+    return (("y_d", "m", L.L_YD), ("x1", "m", L.L_X1), ("y_measured", "m", L.L_Y1M),
+            ("z1", "m", "z1"), ("u", "V", x + tk.E_UCMD), ("p_L", "Pa", L.L_X3),
+            ("p_L_measured", "Pa", L.L_Y3M), ("Delta_hat1", "m/s^2", L.L_DH1),
+            ("Delta_hat2", "Pa/s", L.L_DH2), ("lateness", "s", x + tk.E_LATE),
+            ("compute_time", "s", x + tk.E_COMPUTE), ("state", "", x + tk.E_STATE),
+            ("param_epoch", "", x + tk.E_EPOCH))
+
+
+SCOPE_SIGNALS = _scope_signals()
+#: at most this many bins in one scope reply (a host that lagged gets the newest ones)
+MAX_BINS = 2000
+
+
+def _finite(a: np.ndarray) -> list:
+    return [v if math.isfinite(v) else None for v in a.tolist()]
+
+
+def scope(target, since: int, nbin: int) -> dict:
+    """The ticks logged from ring row ``since`` on in whole bins of ``nbin`` ticks: per bin its
+    first tick and time, and the min and max of each of :data:`SCOPE_SIGNALS` (NaN as null).
+    ``next`` is the row to ask from next time (the first row of the bin not yet complete).
+    Rows the ring no longer holds safely are skipped (``skipped``), and at most
+    :data:`MAX_BINS` bins are returned (the newest). Runs in the caller's thread on a copy of
+    the ring's committed rows: the loop only ever commits rows, never waits for this."""
+    from ehss.realtime import tick as tk
+
+    tg = target
+    sf = tg.safety
+    out = {"state": STATE_NAMES[sf.state], "cause": CAUSES[sf.cause],
+           "fault_tick": int(sf.fault_tick), "faults": list(sf.faults),
+           "epoch": int(tg.epoch), "param_log": list(tg.param_log[-50:]),
+           "Ts": float(tg.Ts), "bin": int(nbin), "running": tg.ring is not None}
+    lim = sf.limits
+    out["limits"] = {"kb": float(lim.kb), "u_min": float(lim.u_min),
+                     "u_max": float(lim.u_max), "on_barrier": lim.on_barrier}
+    ring = tg.ring
+    empty = {name: [] for name, _, _ in SCOPE_SIGNALS}
+    if ring is None:
+        return {**out, "next": 0, "skipped": 0, "tick": None, "t": None, "bins": {
+            "tick": [], "t": []}, "min": empty, "max": dict(empty)}
+    count = ring.count
+    # rows below count - rows/2 may be reused by the loop once the writer has flushed them
+    oldest = max(0, count - ring.rows // 2)
+    start = since if since >= oldest else oldest
+    skipped = start - since if start > since else 0
+    if start > count:  # a host that asks past the end (a new run): from the oldest row
+        start = oldest
+    nb = (count - start) // nbin
+    if nb > MAX_BINS:
+        skipped += (nb - MAX_BINS) * nbin
+        start += (nb - MAX_BINS) * nbin
+        nb = MAX_BINS
+    stop = start + nb * nbin
+    idx = np.arange(start, stop) % ring.rows
+    rows = ring.buf[idx]  # a copy (fancy indexing)
+    x = L.NL
+    last = ring.buf[(count - 1) % ring.rows] if count else None
+    out.update(next=int(stop), skipped=int(skipped),
+               tick=None if last is None else int(last[x + tk.E_TICK]),
+               t=None if last is None else float(last[L.L_T]))
+    b = rows.reshape(nb, nbin, rows.shape[1]) if nb else rows.reshape(0, nbin, rows.shape[1])
+    mins, maxs = {}, {}
+    with np.errstate(invalid="ignore"):
+        for name, _unit, src in SCOPE_SIGNALS:
+            v = b[:, :, L.L_Y1M] - b[:, :, L.L_YD] if src == "z1" else b[:, :, src]
+            # NaN-aware: a bin with one NaN keeps the finite extremes; all-NaN gives null
+            finite = np.isfinite(v)
+            lo = np.where(finite, v, np.inf).min(axis=1) if nb else np.zeros(0)
+            hi = np.where(finite, v, -np.inf).max(axis=1) if nb else np.zeros(0)
+            mins[name] = _finite(lo)
+            maxs[name] = _finite(hi)
+    out["bins"] = {"tick": [int(v) for v in b[:, 0, x + tk.E_TICK]],
+                   "t": _finite(b[:, 0, L.L_T])}
+    out["min"], out["max"] = mins, maxs
+    return out
+
+
+def _probe(comp, name: str, value):
+    """Whether ``comp`` accepts ``name = value`` (its dataclass validation)."""
+    try:
+        return dataclasses.replace(comp, **{name: value})
+    except (ParameterError, EhssError, ValueError, TypeError):
+        return None
+
+
+def parameter_table(target) -> dict:
+    """The law's parameters as a host shows them: per field of the controller and the observer
+    its value, unit and description (from the component's declared slots), the valid range
+    the component's own validation gives (probed: ``> 0``, ``>= 0`` or any finite value), and
+    whether ``set`` may change it while running; a read-only one says why (not a number: it
+    selects the law; a number that changes the law's switches)."""
+    sc = target.scenario
+    _, I0, _, _ = sc.pack()
+    rows = []
+    for where, comp in (("controller", sc.controller), ("observer", sc.observer)):
+        if comp is None:
+            continue
+        slots = {}
+        blocks = [getattr(comp, "params", None)]
+        if where == "controller":
+            from ehss.controllers.base import COMMON_P
+
+            blocks.append(COMMON_P)
+        for blk in blocks:
+            for s_ in (blk.slots if blk is not None else ()):
+                slots[s_.name] = s_
+        for f in dataclasses.fields(comp):
+            v = getattr(comp, f.name)
+            sl = slots.get(f.name)
+            row = {"name": f"{where}.{f.name}", "value": v if not isinstance(v, float) or
+                   math.isfinite(v) else repr(v), "unit": sl.unit if sl else "",
+                   "doc": sl.doc if sl else "", "tunable": False, "range": "", "reason": ""}
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                row["reason"] = "not a number: it selects the law's structure"
+            else:
+                trial = _probe(comp, f.name, v * 1.01 + 1e-9 if v else 1e-3)
+                new = None if trial is None else sc.replace(**{where: trial})
+                if new is not None and not np.array_equal(new.pack()[1], I0):
+                    row["reason"] = "changes the law's switches (its structure)"
+                else:
+                    row["tunable"] = True
+                    neg, zero = _probe(comp, f.name, -1.0), _probe(comp, f.name, 0.0)
+                    row["range"] = ("> 0" if neg is None and zero is None else ">= 0"
+                                    if neg is None else "finite")
+            rows.append(row)
+    folder = getattr(target, "folder", None)
+    return {"params": rows, "epoch": int(target.epoch),
+            "param_log": list(target.param_log[-50:]),
+            "folder": None if folder is None else str(Path(folder).resolve())}
+
+
+def inject(target, kind, channel=0) -> dict:
+    """Have the in-process mock bench inject ``kind`` from its next tick (see the module
+    docstring); refused unless the target allows it and its backend is the mock."""
+    from ehss.realtime.bench import Injection
+
+    core = getattr(target.backend, "core", None)
+    if not getattr(target, "allow_inject", False) or core is None:
+        return {"ok": False, "error": "inject needs the mock backend started with "
+                                      "--allow-inject"}
+    if kind == "clear":  # the bench's faults cleared (before a reset and a new start)
+        core.injections = ()
+        return {"ok": True, "injected": "clear"}
+    if kind not in ("nan", "wire_break", "stall") or isinstance(channel, bool) or \
+            channel not in (0, 1, 2):
+        return {"ok": False, "error": "inject: kind is nan, wire_break, stall or clear, "
+                                      "channel 0-2"}
+    inj = Injection(kind, int(core.tick) + 1, int(channel))
+    core.injections = (*core.injections, inj)  # one reference store: the loop sees it whole
+    return {"ok": True, "injected": kind, "from_bench_tick": inj.tick}
 
 
 def request(port: int, cmd: str, address: str = "127.0.0.1", token: str | None = None,
@@ -160,4 +349,5 @@ def request(port: int, cmd: str, address: str = "127.0.0.1", token: str | None =
     return json.loads(buf.split(b"\n", 1)[0])
 
 
-__all__ = ["DEFAULT_PORT", "HostLink", "request", "telemetry"]
+__all__ = ["DEFAULT_PORT", "MAX_BINS", "SCOPE_SIGNALS", "HostLink", "inject", "parameter_table",
+           "request", "scope", "telemetry"]

@@ -48,22 +48,23 @@
               comp: "#bcbd22" };
   // each scope: title, series [label, signal | const fn, scale factor, color, min/max pair]
   const SCOPES = [
-    { id: "pos", title: "position [mm]: y_d and x1", y: [
+    { id: "pos", title: "position: y_d and x1", unit: "mm", y: [
       ["y_d", "y_d", 1e3, C.yd, true], ["x1", "x1", 1e3, C.x1, true]] },
-    { id: "z1", title: "z1 = y - y_d [um] against +-k_b", y: [
+    { id: "z1", title: "z1 = y - y_d against +-k_b", unit: "um", y: [
       ["z1", "z1", 1e6, C.z1, true],
       ["+k_b", () => H.limits.kb, 1e6, C.band, false],
       ["-k_b", () => -H.limits.kb, 1e6, C.band, false]] },
-    { id: "u", title: "u [V] against the output limit", y: [
+    { id: "u", title: "valve command u against the output limit", unit: "V", y: [
       ["u", "u", 1, C.u, true],
       ["u_max", () => H.limits.u_max, 1, C.band, false],
       ["u_min", () => H.limits.u_min, 1, C.band, false]] },
-    { id: "p", title: "load pressure p_L [MPa]", y: [
+    { id: "p", title: "load pressure p_L", unit: "MPa", y: [
       ["p_L", "p_L", 1e-6, C.p, true], ["p_L measured", "p_L_measured", 1e-6, C.ym, true]] },
-    { id: "d", title: "ESMO: Delta_hat_1 [m/s^2] (left), Delta_hat_2 [GPa/s] (right)", y: [
+    { id: "d", title: "ESMO estimates: Delta_hat_1 (left), Delta_hat_2 (right)", unit: "m/s^2",
+      unit2: "GPa/s", y: [
       ["Delta_hat1", "Delta_hat1", 1, C.d1, true],
       ["Delta_hat2", "Delta_hat2", 1e-9, C.d2, true, "r"]] },
-    { id: "tm", title: "tick lateness and compute time [us]", y: [
+    { id: "tm", title: "tick lateness and compute time", unit: "us", y: [
       ["lateness", "lateness", 1e6, C.late, true],
       ["compute", "compute_time", 1e6, C.comp, true]] },
   ];
@@ -78,12 +79,12 @@
     const bands = [];
     const cols = [];
     const scales = { x: { time: false } };
-    const axes = [{ label: "t [s]" }, { scale: "l", label: sc.title.split(":")[0] }];
+    const axes = [{ size: 30 }, { scale: "l", label: sc.unit, size: 60 }];
     for (const [label, src, f, color, pair, side] of sc.y) {
       const scale = side === "r" ? "r" : "l";
       if (side === "r" && !scales.r) {
         scales.r = { auto: true };
-        axes.push({ scale: "r", side: 1, grid: { show: false } });
+        axes.push({ scale: "r", side: 1, label: sc.unit2, size: 60, grid: { show: false } });
       }
       if (pair) {
         series.push({ label: label + " max", stroke: color, width: 1, scale,
@@ -100,7 +101,7 @@
     }
     scales.l = { auto: true };
     const width = Math.max(400, $("scopes").clientWidth - 10);
-    const opts = { title: sc.title, width, height: 170, series, bands, scales, axes,
+    const opts = { title: sc.title, width, height: 150, series, bands, scales, axes,
                    cursor: { drag: { x: true, y: false }, sync: { key: "ehss" } },
                    legend: { live: true } };
     const data = [[]].concat(cols.map(() => []));
@@ -315,7 +316,7 @@
   function setButtons() {
     const ctl = H.role === "control" && H.link && ws && ws.readyState === 1;
     const s = H.state;
-    $("btn-arm").disabled = !(ctl && (s === "INIT" || s === "STOPPED"));
+    $("btn-arm").disabled = !(ctl && s === "INIT");  // (a stop ends the target's run)
     $("btn-start").disabled = !(ctl && s === "ARMED");
     $("btn-stop").disabled = !(ctl && (s === "RUN" || s === "ARMED" || s === "INIT"));
     $("btn-reset").disabled = !(ctl && s === "FAULT");
@@ -356,7 +357,7 @@
   }
   window.addEventListener("resize", () => {
     const w = Math.max(400, $("scopes").clientWidth - 10);
-    for (const p of plots) p.u.setSize({ width: w, height: 170 });
+    for (const p of plots) p.u.setSize({ width: w, height: 150 });
   });
 
   for (const sc of SCOPES) makePlot(sc);

@@ -36,10 +36,11 @@ class CdpError(RuntimeError):
 
 
 class Browser:
-    """A headless Chromium with one page (``with Browser() as b: b.open(url)``)."""
+    """A headless Chromium with one page (``with Browser() as b: b.open(url)``); ``cpus``:
+    the CPUs it and every process it starts may run on (an affinity)."""
 
     def __init__(self, executable: str | None = None, width: int = 1500, height: int = 1250,
-                 timeout: float = 30.0):
+                 timeout: float = 30.0, cpus: set[int] | None = None):
         from websockets.sync.client import connect
 
         exe = executable or find_chromium()
@@ -49,7 +50,8 @@ class Browser:
         self.proc = subprocess.Popen(
             [exe, *FLAGS, f"--user-data-dir={self._profile}", "--remote-debugging-port=0",
              f"--window-size={width},{height}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            preexec_fn=None if cpus is None else lambda: os.sched_setaffinity(0, cpus))
         url = None
         t0 = time.monotonic()
         while url is None:

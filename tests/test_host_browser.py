@@ -41,13 +41,17 @@ WAIT = 60.0  # a bound on each wait: only a hang reaches it
 
 
 def _scenario(tmp_path) -> Path:
-    """examples/bench.toml (OCNCS with the ESMO at T_s = 1 ms) read ideally (no sensor chain:
+    """examples/bench.toml (its plant and ESMO at T_s = 1 ms) read ideally (no sensor chain:
     the mock's NaN injection then reaches the readings), for 10 minutes, on the mock."""
     import tomllib
 
     tomli_w = pytest.importorskip("tomli_w")
     d = tomllib.loads((ROOT / "examples" / "bench.toml").read_text())
     d.pop("bench", None)
+    # the paper's BC (experiment gains) with the ESMO's estimates: it tracks from whatever
+    # instant the page starts it (the OCNCS needs |z1| < k_b at its start)
+    d["controller"] = {"type": "BC", "k1": 130.0, "k2": 125.0, "k3": 110.0, "kb": 0.001,
+                       "feed": "measured", "use_estimates": True}
     d["sim"]["duration"] = 600.0
     # the shared 2-core VM stalls: overruns and lost replies are counted, not faults here
     d["rt"] = {"backend": "mock", "overrun_limit": 1e9, "link_error_limit": 1e9,
@@ -98,7 +102,7 @@ def test_the_page_drives_a_paced_mock_target(tmp_path):
         host, m = _spawn(["host", "--link-port", str(link), "--port", "0"],
                          r"ehss host on (http://127\.0\.0\.1:\d+/)", tmp_path / "host.log")
         url = m.group(1)
-        with Browser() as b:
+        with Browser(height=1400) as b:
             b.open(url)
             b.wait_for("window.ehssHost && ehssHost.role === 'control' && "
                        "ehssHost.state === 'ARMED' && ehssHost.bins > 0", WAIT, "the page")

@@ -7,7 +7,15 @@ import numpy as np
 
 import ehss
 from ehss.realtime.bench import BenchCore
-from ehss.realtime.host import MAX_BINS, HostLink, inject, parameter_table, request, scope
+from ehss.realtime.host import (
+    FIRST_TICKS,
+    MAX_BINS,
+    HostLink,
+    inject,
+    parameter_table,
+    request,
+    scope,
+)
 from ehss.realtime.links import MockBackend
 from ehss.realtime.runtime import RtSettings, Target
 
@@ -44,10 +52,14 @@ def test_scope_bins_are_the_logs_min_and_max():
 
     row[L.NL + E_LATE] = 0.123
     assert max(scope(tg, 0, 100)["max"]["lateness"]) == 0.123
-    # bins of one tick are the log itself (up to MAX_BINS of them in one reply)
+    # bins of one tick are the log itself; a host that lagged gets the newest MAX_BINS bins
+    # and is told what it skipped
     s3 = scope(tg, 0, 1)
-    assert len(s3["bins"]["t"]) == 1234 < MAX_BINS and s3["skipped"] == 0
-    np.testing.assert_array_equal(s3["max"]["u"], res["u_cmd"])
+    assert len(s3["bins"]["t"]) == MAX_BINS and s3["skipped"] == 1234 - MAX_BINS
+    np.testing.assert_array_equal(s3["max"]["u"], res["u_cmd"][-MAX_BINS:])
+    # a new host (since past the end) starts FIRST_TICKS back
+    s4 = scope(tg, 2**62, 10)
+    assert s4["bins"]["tick"][0] == 1234 - FIRST_TICKS and s4["next"] == 1234
 
 
 def test_parameter_table_and_inject_rules():

@@ -188,70 +188,88 @@ def _scope_signals():
 
 
 SCOPE_SIGNALS = _scope_signals()
-#: at most this many bins in one scope reply (a host that lagged gets the newest ones)
-MAX_BINS = 2000
+#: at most this many bins in one scope reply (a host that lagged gets the newest ones), and
+#: the ticks a host that asks from past the end (a new one) gets first: the reply's cost in
+#: the link's thread stays small, since that thread shares the interpreter with the loop
+MAX_BINS = 500
+FIRST_TICKS = 1000
 
 
-def _finite(a: np.ndarray) -> list:
-    return [v if math.isfinite(v) else None for v in a.tolist()]
+def _scope_columns():
+    from ehss.realtime import tick as tk
+
+    cols = [src for _, _, src in SCOPE_SIGNALS if src != "z1"]
+    return np.array(cols + [L.L_T, L.NL + tk.E_TICK]), [n for n, _, s in SCOPE_SIGNALS
+                                                        if s != "z1"]
+
+
+_COLS, _NAMES = _scope_columns()
+_IY, _IYD = _NAMES.index("y_measured"), _NAMES.index("y_d")
+
+
+def _listed(a: np.ndarray) -> list:
+    out = a.tolist()
+    if not np.isfinite(a).all():  # JSON has no NaN: null
+        out = [v if math.isfinite(v) else None for v in out]
+    return out
+
+
+def _listed2(a: np.ndarray) -> list:
+    if np.isfinite(a).all():
+        return a.tolist()
+    return [[v if math.isfinite(v) else None for v in row] for row in a.tolist()]
 
 
 def scope(target, since: int, nbin: int) -> dict:
     """The ticks logged from ring row ``since`` on in whole bins of ``nbin`` ticks: per bin its
-    first tick and time, and the min and max of each of :data:`SCOPE_SIGNALS` (NaN as null).
-    ``next`` is the row to ask from next time (the first row of the bin not yet complete).
-    Rows the ring no longer holds safely are skipped (``skipped``), and at most
-    :data:`MAX_BINS` bins are returned (the newest). Runs in the caller's thread on a copy of
-    the ring's committed rows: the loop only ever commits rows, never waits for this."""
-    from ehss.realtime import tick as tk
-
+    first tick and time, and the min and max of each of :data:`SCOPE_SIGNALS` (NaN ignored
+    within a bin, null when the whole bin is NaN). ``next`` is the row to ask from next time
+    (the first row of the bin not yet complete). Rows the ring no longer holds safely are
+    skipped (``skipped``); at most :data:`MAX_BINS` bins are returned (the newest); a ``since``
+    past the end (a new host) starts :data:`FIRST_TICKS` before it. Runs in the caller's
+    thread on a copy of the ring's committed rows: the loop only ever commits rows, never
+    waits for this."""
     tg = target
     sf = tg.safety
+    lim = sf.limits
     out = {"state": STATE_NAMES[sf.state], "cause": CAUSES[sf.cause],
            "fault_tick": int(sf.fault_tick), "faults": list(sf.faults),
            "epoch": int(tg.epoch), "param_log": list(tg.param_log[-50:]),
-           "Ts": float(tg.Ts), "bin": int(nbin), "running": tg.ring is not None}
-    lim = sf.limits
-    out["limits"] = {"kb": float(lim.kb), "u_min": float(lim.u_min),
-                     "u_max": float(lim.u_max), "on_barrier": lim.on_barrier}
+           "Ts": float(tg.Ts), "bin": int(nbin), "running": tg.ring is not None,
+           "limits": {"kb": float(lim.kb), "u_min": float(lim.u_min),
+                      "u_max": float(lim.u_max), "on_barrier": lim.on_barrier}}
     ring = tg.ring
-    empty = {name: [] for name, _, _ in SCOPE_SIGNALS}
-    if ring is None:
-        return {**out, "next": 0, "skipped": 0, "tick": None, "t": None, "bins": {
-            "tick": [], "t": []}, "min": empty, "max": dict(empty)}
-    count = ring.count
+    count = 0 if ring is None else ring.count
+    if count == 0:
+        empty = {name: [] for name, _, _ in SCOPE_SIGNALS}
+        return {**out, "next": 0, "skipped": 0, "tick": None, "t": None,
+                "bins": {"tick": [], "t": []}, "min": empty, "max": dict(empty)}
     # rows below count - rows/2 may be reused by the loop once the writer has flushed them
     oldest = max(0, count - ring.rows // 2)
-    start = since if since >= oldest else oldest
-    skipped = start - since if start > since else 0
-    if start > count:  # a host that asks past the end (a new run): from the oldest row
-        start = oldest
+    if since > count:  # a new host (or a new run): the last FIRST_TICKS
+        since = max(oldest, count - FIRST_TICKS)
+    start = max(since, oldest)
     nb = (count - start) // nbin
     if nb > MAX_BINS:
-        skipped += (nb - MAX_BINS) * nbin
         start += (nb - MAX_BINS) * nbin
         nb = MAX_BINS
     stop = start + nb * nbin
     idx = np.arange(start, stop) % ring.rows
-    rows = ring.buf[idx]  # a copy (fancy indexing)
-    x = L.NL
-    last = ring.buf[(count - 1) % ring.rows] if count else None
-    out.update(next=int(stop), skipped=int(skipped),
-               tick=None if last is None else int(last[x + tk.E_TICK]),
-               t=None if last is None else float(last[L.L_T]))
-    b = rows.reshape(nb, nbin, rows.shape[1]) if nb else rows.reshape(0, nbin, rows.shape[1])
-    mins, maxs = {}, {}
+    v = ring.buf[idx[:, None], _COLS]  # a copy of the columns of those rows
+    last = ring.buf[(count - 1) % ring.rows, _COLS[-2:]]
+    out.update(next=int(stop), skipped=int(start - since), tick=int(last[1]),
+               t=float(last[0]))
+    v = v.reshape(nb, nbin, len(_COLS))
+    z1 = v[:, :, _IY] - v[:, :, _IYD]
     with np.errstate(invalid="ignore"):
-        for name, _unit, src in SCOPE_SIGNALS:
-            v = b[:, :, L.L_Y1M] - b[:, :, L.L_YD] if src == "z1" else b[:, :, src]
-            # NaN-aware: a bin with one NaN keeps the finite extremes; all-NaN gives null
-            finite = np.isfinite(v)
-            lo = np.where(finite, v, np.inf).min(axis=1) if nb else np.zeros(0)
-            hi = np.where(finite, v, -np.inf).max(axis=1) if nb else np.zeros(0)
-            mins[name] = _finite(lo)
-            maxs[name] = _finite(hi)
-    out["bins"] = {"tick": [int(v) for v in b[:, 0, x + tk.E_TICK]],
-                   "t": _finite(b[:, 0, L.L_T])}
+        lo = np.fmin.reduce(v, axis=1).T  # fmin/fmax: NaN only where the whole bin is NaN
+        hi = np.fmax.reduce(v, axis=1).T
+        zlo, zhi = np.fmin.reduce(z1, axis=1), np.fmax.reduce(z1, axis=1)
+    n = len(_NAMES)
+    los, his = _listed2(lo[:n]), _listed2(hi[:n])  # one list per signal
+    mins, maxs = dict(zip(_NAMES, los, strict=True)), dict(zip(_NAMES, his, strict=True))
+    mins["z1"], maxs["z1"] = _listed(zlo), _listed(zhi)
+    out["bins"] = {"tick": v[:, 0, -1].astype(np.int64).tolist(), "t": _listed(v[:, 0, -2])}
     out["min"], out["max"] = mins, maxs
     return out
 
@@ -349,5 +367,5 @@ def request(port: int, cmd: str, address: str = "127.0.0.1", token: str | None =
     return json.loads(buf.split(b"\n", 1)[0])
 
 
-__all__ = ["DEFAULT_PORT", "MAX_BINS", "SCOPE_SIGNALS", "HostLink", "inject", "parameter_table",
-           "request", "scope", "telemetry"]
+__all__ = ["DEFAULT_PORT", "FIRST_TICKS", "MAX_BINS", "SCOPE_SIGNALS", "HostLink", "inject",
+           "parameter_table", "request", "scope", "telemetry"]

@@ -16,7 +16,8 @@ One JSON object per line each way. Requests (``"cmd"``):
                       of each scope signal per bin (:data:`SCOPE_SIGNALS`; a spike is never
                       hidden), with the state, the latched cause, the faults, the parameter
                       epoch and its changes (:func:`scope`). Computed in the link's thread
-                      from the log ring when the host asks: the tick never pushes anything
+                      from the log ring when the host asks, just after a tick's row is
+                      committed (:func:`after_commit`): the tick never pushes anything
 ``params``            the law's parameters: value, unit, valid range, tunable or read-only
                       with the reason (:func:`parameter_table`), the epoch and its changes
 ``inject``            ``{"cmd": "inject", "kind": "nan"}`` (``wire_break`` with ``channel``,
@@ -144,6 +145,7 @@ class HostLink:
                 for name, v in (("since", since), ("bin", nbin)):
                     if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                         return {"ok": False, "error": f"scope: {name} must be an integer >= 0"}
+                after_commit(tg)
                 return {"ok": True, **scope(tg, since, max(1, nbin))}
             if cmd == "params":
                 return {"ok": True, **parameter_table(tg)}
@@ -218,6 +220,20 @@ def _listed2(a: np.ndarray) -> list:
     if np.isfinite(a).all():
         return a.tolist()
     return [[v if math.isfinite(v) else None for v in row] for row in a.tolist()]
+
+
+def after_commit(target, poll_s: float = 1e-4) -> None:
+    """Wait (at most two periods) until the loop commits its next row: its tick's work is then
+    done and it sleeps until the next deadline, so the link's work that follows (a scope, its
+    JSON) falls into the loop's idle part of the period instead of on a tick. The loop is
+    not told anything; this thread only reads the ring's row count."""
+    ring = getattr(target, "ring", None)
+    if ring is None or not target.settings.paced:
+        return
+    c0 = ring.count
+    end = time.monotonic() + 2.0 * target.Ts
+    while ring.count == c0 and time.monotonic() < end:
+        time.sleep(poll_s)
 
 
 def scope(target, since: int, nbin: int) -> dict:

@@ -74,6 +74,23 @@ def _spawn(args, pattern, log: Path, cpus=None):
         time.sleep(0.1)
 
 
+def _cpu_s(match: str) -> float:
+    """CPU seconds (user + system) of the processes whose command line contains ``match``."""
+    tck = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if match not in (d / "cmdline").read_bytes().decode(errors="replace"):
+                continue
+            f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(f[11]) + int(f[12])) / tck
+        except (OSError, IndexError, ValueError):
+            continue
+    return total
+
+
 class PythonPage:
     """A WebSocket client in the page's place (reads every message, as the page does)."""
 
@@ -149,6 +166,9 @@ def main() -> None:
         os.sched_setaffinity(0, hc)  # this process runs the Python client
     page = Browser(cpus=hc) if client == "chromium" else PythonPage(url)
     marks = []  # (condition, first tick, last tick)
+    cpu = {"page": [0.0, 0.0, 0.0], "none": [0.0, 0.0, 0.0]}  # browser s, host s, wall s
+    browser_tag = getattr(page, "_profile", "\0none")
+    host_tag = f"--link-port\0{link}"
     try:
         request(link, "start", heartbeat=False)
         while request(link, "status", heartbeat=False)["state"] != "RUN":
@@ -161,10 +181,17 @@ def main() -> None:
             else:
                 page.open("about:blank") if client == "chromium" else page.blank()
             t0 = request(link, "telemetry", heartbeat=False).get("tick", 0)
+            c0 = (_cpu_s(browser_tag), _cpu_s(host_tag))
             time.sleep(args.segment)
             t1 = request(link, "telemetry", heartbeat=False).get("tick", 0)
+            c1 = (_cpu_s(browser_tag), _cpu_s(host_tag))
             marks.append((cond, t0, t1))
-            print(f"segment {i}: {cond:4} ticks {t0}..{t1}", flush=True)
+            cpu[cond][0] += c1[0] - c0[0]
+            cpu[cond][1] += c1[1] - c0[1]
+            cpu[cond][2] += args.segment
+            print(f"segment {i}: {cond:4} ticks {t0}..{t1}; CPU of the browser "
+                  f"{(c1[0] - c0[0]) / args.segment:.0%}, of ehss host "
+                  f"{(c1[1] - c0[1]) / args.segment:.0%}", flush=True)
         if client == "chromium":
             page.open("about:blank")
         request(link, "quit", heartbeat=False)
@@ -195,6 +222,10 @@ def main() -> None:
                          for q in (50, 99, 99.9)},
                       "lateness_max_us": float(l_.max()) * 1e6,
                       "overruns": int((l_ >= 1e-3).sum())}
+    for cond in ("page", "none"):
+        b_, h_, w_ = cpu[cond]
+        figs[cond]["browser_cpu_pct"] = 100.0 * b_ / w_ if client == "chromium" else 0.0
+        figs[cond]["host_app_cpu_pct"] = 100.0 * h_ / w_
     rows = [[k] + [f"{figs[c][k]:.1f}" if isinstance(figs[c][k], float) else
                    str(figs[c][k]) for c in ("none", "page")] for k in figs["page"]]
     print(table(["figure", "no page", "page at 20 Hz"], rows))

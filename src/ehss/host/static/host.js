@@ -206,17 +206,30 @@
   }
 
   // ---------------------------------------------------------------- state, faults, params
+  // write to the DOM only what changed (each write is a repaint in a software renderer)
+  function setText(id, text) {
+    const el = $(id);
+    if (el.textContent !== String(text)) el.textContent = text;
+  }
+  function setClass(id, cls) {
+    const el = $(id);
+    if (el.className !== cls) el.className = cls;
+  }
+  function setDisabled(id, off) {
+    const el = $(id);
+    if (el.disabled !== off) el.disabled = off;
+  }
+
   function showStatus(m) {
     H.state = m.state; H.cause = m.cause; H.limits = m.limits || H.limits;
     if (m.tick != null) H.tick = m.tick;
     if (m.t != null) H.t = m.t;
-    const st = $("state");
-    st.textContent = m.state;
-    st.className = "state s-" + m.state;
-    $("cause").textContent = m.state === "FAULT" ? "latched: " + m.cause + " at tick " +
-      m.fault_tick : "";
-    $("tick").textContent = H.tick == null ? "-" : H.tick;
-    $("time").textContent = H.t == null ? "-" : H.t.toFixed(3);
+    setText("state", m.state);
+    setClass("state", "state s-" + m.state);
+    setText("cause", m.state === "FAULT" ? "latched: " + m.cause + " at tick " +
+            m.fault_tick : "");
+    setText("tick", H.tick == null ? "-" : H.tick);
+    setText("time", H.t == null ? "-" : H.t.toFixed(3));
     if ((m.faults || []).length !== H.faults.length) showFaults(m.faults || []);
     if (m.epoch !== H.epoch || (m.param_log || []).length !== H.paramLog.length) {
       H.epoch = m.epoch;
@@ -316,11 +329,13 @@
   function setButtons() {
     const ctl = H.role === "control" && H.link && ws && ws.readyState === 1;
     const s = H.state;
-    $("btn-arm").disabled = !(ctl && s === "INIT");  // (a stop ends the target's run)
-    $("btn-start").disabled = !(ctl && s === "ARMED");
-    $("btn-stop").disabled = !(ctl && (s === "RUN" || s === "ARMED" || s === "INIT"));
-    $("btn-reset").disabled = !(ctl && s === "FAULT");
-    for (const b of document.querySelectorAll("button.set")) b.disabled = !ctl;
+    setDisabled("btn-arm", !(ctl && s === "INIT"));  // (a stop ends the target's run)
+    setDisabled("btn-start", !(ctl && s === "ARMED"));
+    setDisabled("btn-stop", !(ctl && (s === "RUN" || s === "ARMED" || s === "INIT")));
+    setDisabled("btn-reset", !(ctl && s === "FAULT"));
+    for (const b of document.querySelectorAll("button.set")) {
+      if (b.disabled !== !ctl) b.disabled = !ctl;
+    }
   }
 
   // ---------------------------------------------------------------- the buttons

@@ -133,6 +133,11 @@ def test_the_page_drives_a_paced_mock_target(tmp_path):
             b.wait_for("ehssHost.params.epoch === 1 && ehssHost.params.params.find("
                        f"r => r.name === 'controller.k1').value === {new_k1}", WAIT,
                        "the table's new value")
+            # the run's log folder and the summary of what it holds so far (a loaded Result)
+            b.click("btn-summary")
+            summ = b.wait_for("ehssHost.summary", WAIT, "the run summary")
+            assert Path(summ["folder"]) == out.resolve() and summ["rows"] > 1000
+            assert np.isfinite(summ["metrics"]["rmse"]) and "pe" in summ["metrics"]
             b.screenshot(IMG / "host_run.png")
             # a NaN reading from the mock bench's next tick: FAULT, its cause, 0 V
             rep = request(link, "inject", kind="nan", heartbeat=False)

@@ -275,3 +275,16 @@ def test_a_lost_target_link_is_reported_to_the_page():
         assert m["ok"] is False and "target link" in m["error"]
         ws.send_text(json.dumps({"id": 1, "cmd": "start"}))
         assert "target link" in _reply(ws, 1)["error"]
+
+
+def test_ehss_host_serves_the_loopback_unless_told_otherwise(capsys):
+    from ehss.cli.main import main
+
+    assert main(["host", "--address", "0.0.0.0", "--port", "0"]) == 2
+    assert main(["host", "--address", "0.0.0.0", "--allow-remote", "--port", "0"]) == 2
+    assert "--allow-remote and --token" in capsys.readouterr().err
+    from pathlib import Path
+
+    cfg = str(Path(__file__).resolve().parents[1] / "examples" / "bench_rt.toml")
+    assert main(["rt", "run", cfg, "--backend", "udp",
+                 "--allow-inject"]) == 2  # inject is the mock's

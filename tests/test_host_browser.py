@@ -6,8 +6,8 @@ The page opens, arms and starts the loop, sees the scope data advance, changes
 ``controller.k1`` (the saved log has the new epoch from the tick the page reported on, and
 the run's summary the new value for that epoch), a NaN reading injected into the mock bench
 latches FAULT with its cause and 0 V, the page resets it (after its confirmation), and closing
-the page trips the target's heartbeat FAULT. Screenshots of the page in RUN and in FAULT go to
-``docs/img/``.
+the page trips the target's heartbeat FAULT. Screenshots of the page in RUN and in FAULT are
+taken (``EHSS_HOST_SCREENSHOTS=docs/img`` refreshes the docs' images).
 
 Skipped when chromium or the host extra is missing. No timed assertion: every wait is for a
 condition, with a generous bound that only turns a hang into a failure.
@@ -36,7 +36,9 @@ pytestmark = pytest.mark.skipif(
     reason="no chromium on this machine (Debian: apt-get install chromium)")
 
 ROOT = Path(__file__).resolve().parents[1]
-IMG = ROOT / "docs" / "img"
+#: where the RUN and FAULT screenshots go: the test's folder, or (to refresh the docs' images)
+#: the folder this names, e.g. EHSS_HOST_SCREENSHOTS=docs/img
+SHOTS = os.environ.get("EHSS_HOST_SCREENSHOTS")
 WAIT = 60.0  # a bound on each wait: only a hang reaches it
 
 
@@ -92,7 +94,10 @@ def _stop(proc) -> None:
 def test_the_page_drives_a_paced_mock_target(tmp_path):
     cfg = _scenario(tmp_path)
     out = tmp_path / "run"
-    IMG.mkdir(parents=True, exist_ok=True)
+    img = Path(SHOTS) if SHOTS else tmp_path
+    if not img.is_absolute():
+        img = ROOT / img
+    img.mkdir(parents=True, exist_ok=True)
     target, m = _spawn(["rt", "run", str(cfg), "--backend", "mock", "--host-link", "0",
                         "--out", str(out), "--allow-inject", "-q"],
                        r"host link on 127\.0\.0\.1:(\d+)", tmp_path / "target.log")
@@ -138,7 +143,7 @@ def test_the_page_drives_a_paced_mock_target(tmp_path):
             summ = b.wait_for("ehssHost.summary", WAIT, "the run summary")
             assert Path(summ["folder"]) == out.resolve() and summ["rows"] > 1000
             assert np.isfinite(summ["metrics"]["rmse"]) and "pe" in summ["metrics"]
-            b.screenshot(IMG / "host_run.png")
+            b.screenshot(img / "host_run.png")
             # a NaN reading from the mock bench's next tick: FAULT, its cause, 0 V
             rep = request(link, "inject", kind="nan", heartbeat=False)
             assert rep["ok"], rep
@@ -149,7 +154,7 @@ def test_the_page_drives_a_paced_mock_target(tmp_path):
             assert "bad_reading" in b.evaluate("document.getElementById('cause').textContent")
             b.wait_for(f"ehssHost.lastBinTick > {fault['tick']} + 300", WAIT,
                        "bins after the fault")
-            b.screenshot(IMG / "host_fault.png")
+            b.screenshot(img / "host_fault.png")
             # reset asks first; the target stays in FAULT until the confirmation
             b.click("btn-reset")
             assert b.evaluate("!document.getElementById('confirm').hidden")

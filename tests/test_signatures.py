@@ -105,7 +105,8 @@ def test_the_scan_finds_the_compiled_functions():
                 "plant/dynamics.py::plant_deriv", "_jit.py::_as_tuple_intrinsic.as_tuple"):
         assert key in found, key
     assert found["controllers/ocncs.py::ocncs_law"] == 1
-    assert found["_jit.py::_as_tuple_intrinsic.as_tuple"] == 2  # (arr, n): the typing context is not counted
+    # (arr, n): the typing context is not counted
+    assert found["_jit.py::_as_tuple_intrinsic.as_tuple"] == 2
 
 
 def test_no_compiled_function_takes_more_than_8_arguments():

@@ -36,7 +36,7 @@ import numpy as np
 
 import ehss
 from _common import machine, table
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.signals import eval_signals
 from ehss.simulation.kernel import Loop, closed_loop_rhs_call
 from handloop import make_bc_rhs, make_esmo_ocncs_rhs

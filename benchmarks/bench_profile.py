@@ -24,12 +24,12 @@ import numpy as np
 
 import ehss
 from _common import interleaved, machine
-from ehss import _layout as L
-from ehss._jit import law
 from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS, Context, Estimates, Fed
 from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.core import layout as L
+from ehss.core.jit import law
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK

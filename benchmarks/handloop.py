@@ -27,11 +27,11 @@ import numpy as np
 from numba import njit, prange
 
 import ehss
-from ehss import _layout as L
 from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS
 from ehss.controllers.ocncs import GAINS as OCNCS_GAINS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.core import layout as L
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK

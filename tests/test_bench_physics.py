@@ -17,7 +17,7 @@ import pytest
 from scipy.optimize import fsolve
 
 from ehss import BC
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.errors import ParameterError
 from ehss.plant import Fluid, Limits, Plant, SpoolDynamics, TwoChamberParameters
 from ehss.plant import realistic as rp

@@ -1,4 +1,4 @@
-"""The command's habits (ehss.cli.tools, ehss._cache): "did you mean" on mistyped commands,
+"""The command's habits (ehss.cli.tools, ehss.core.cache): "did you mean" on mistyped commands,
 options and config fields, ``ehss validate``, ``--json``, ``--seed``, ``--threads``,
 ``ehss cache info|clear`` and the notice before the first compile."""
 
@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from ehss import _cache
 from ehss.cli import tools
 from ehss.cli.main import main
+from ehss.core import cache as _cache
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -47,7 +47,7 @@ def test_scope_bins_are_the_logs_min_and_max():
     assert s2["bins"]["tick"] == [1200, 1207, 1214, 1221] and s2["next"] == 1228
     # a one-tick spike is never hidden by the decimation
     row = tg.ring.buf[505]
-    from ehss import _layout as L
+    from ehss.core import layout as L
     from ehss.realtime.tick import E_LATE
 
     row[L.NL + E_LATE] = 0.123

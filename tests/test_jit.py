@@ -1,4 +1,4 @@
-"""ehss._jit: ehss's compiled functions and what they leave of numba alone.
+"""ehss.core.jit: ehss's compiled functions and what they leave of numba alone.
 
 The faster IR inliner (numba's inliner without the two redundant deep copies of a callee IR it
 has just built) is taken while ehss compiles its own functions, for its own callees, and
@@ -28,7 +28,8 @@ import pytest
 from numba import njit
 from numba.core import inline_closurecall as ic
 
-from ehss import _cache, _jit
+from ehss.core import cache as _cache
+from ehss.core import jit as _jit
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -204,7 +205,7 @@ def _child(code: str, tmp_path: Path, env: dict | None = None, prelude: str = ""
 
 _MODULES = {
     "usermod.py": "from numba import njit\n\n@njit(cache=True)\ndef f(x):\n    return x + 1\n",
-    "ehssmod.py": "from ehss._jit import njit\n\n@njit(cache=True)\ndef g(x):\n"
+    "ehssmod.py": "from ehss.core.jit import njit\n\n@njit(cache=True)\ndef g(x):\n"
                   "    return x + 2\n",
 }
 
@@ -218,7 +219,7 @@ _CACHE_CHILD = """
 
     before, seen = numba.config.CACHE_DIR, state()
     import ehss, ehss.simulation, ehss.realtime, ehss.study, ehss.cli, usermod, ehssmod
-    from ehss import _cache
+    from ehss.core import cache as _cache
     assert usermod.f(1) == 2 and ehssmod.g(1) == 3
     assert state() == seen  # all of numba's configuration, and numba's inliner
     print(json.dumps({"before": before, "after": numba.config.CACHE_DIR,
@@ -259,7 +260,7 @@ def test_cache_report_without_ehss_locator(monkeypatch, tmp_path):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setattr(_cache, "_function_cache_class", lambda: None)
     assert _cache.function_cache(_leaf) is None and not _cache.own_location()
-    assert _cache.current_dir() == Path(_cache.__file__).resolve().parent
+    assert _cache.current_dir() == Path(_cache.__file__).resolve().parents[1]
     subdirs = _cache._package_subdirs(_cache.current_dir())
     assert subdirs and all(d.name == "__pycache__" for d in subdirs)
     info = _cache.cache_info()
@@ -300,7 +301,7 @@ def test_every_private_numba_name_hidden_the_fallbacks_run_bit_identical(tmp_pat
     golden case is still bit-identical (compiled cold, in its own cache)."""
     code = """
         import json
-        from ehss import _cache, _jit
+        from ehss.core import cache as _cache, jit as _jit
         from ehss.simulation import lanes
         from numba.core import inline_closurecall as ic
         taken = {"as_tuple": _jit.as_tuple is _jit._as_array,
@@ -361,14 +362,14 @@ def test_nrt_option_falls_back_to_numbas_default(monkeypatch):
 
 
 def test_every_compiled_function_of_ehss_is_made_by_ehss_njit():
-    """numba's own jit decorators appear nowhere in src/ehss but in ehss._jit (a function made
+    """numba's own jit decorators appear nowhere in src/ehss but in ehss.core.jit (a function made
     by them would cache beside the sources and compile with numba's inliner)."""
     import ast
 
     src = ROOT / "src" / "ehss"
     found = []
     for path in sorted(src.rglob("*.py")):
-        if path.name == "_jit.py" and path.parent == src:
+        if path.relative_to(src).as_posix() == "core/jit.py":
             continue
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("numba"):

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ehss import _layout as L
 from ehss.controllers import OCNCS, PID
 from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.core import layout as L
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK
 from ehss.observers.base import INJ as INJ_BLOCK
@@ -271,11 +271,11 @@ def test_chirp_derivatives_are_consistent():
 
 
 def test_as_tuple_gives_every_entry_in_order():
-    """ehss._jit.as_tuple (how the kernel hoists P and I) returns exactly the vector."""
+    """ehss.core.jit.as_tuple (how the kernel hoists P and I) returns exactly the vector."""
     from numba import njit
 
-    from ehss import _layout as Lay
-    from ehss._jit import as_tuple
+    from ehss.core import layout as Lay
+    from ehss.core.jit import as_tuple
 
     NP, NI = Lay.NP, Lay.NI
 

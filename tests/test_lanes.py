@@ -35,7 +35,7 @@ from ehss import (
     Step,
     Uncertainty,
 )
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.errors import ParameterError
 from ehss.plant.realistic import EndStops, SpoolDynamics
 from ehss.simulation import lanes

@@ -3,8 +3,9 @@ modules, and no import against the layer order below.
 
 Every module under src/ehss is parsed with :mod:`ast`; every import counts, at any depth (inside
 functions, ``if TYPE_CHECKING:`` blocks, relative ones). A "unit" is a subpackage
-(``ehss.simulation``) or a top-level module (``ehss.errors``); a module may import its own unit
-freely. The top-level ``ehss/__init__.py`` (the public re-exports) is exempt.
+(``ehss.simulation``) or a top-level module (``ehss.errors``), except in the packages of
+:data:`SPLIT`, whose modules are units of their own; a module may import its own unit freely.
+The top-level ``ehss/__init__.py`` (the public re-exports) is exempt.
 """
 
 from __future__ import annotations
@@ -17,17 +18,17 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
 
 #: The layers, lowest first. A unit may import the units of its own layer and of the layers
 #: below it, never one above (and the cycle check forbids two units importing each other).
-#: Three placements the code needs: ``_layout`` (the constants the
+#: Three placements the code needs: ``core.layout`` (the constants the
 #: laws read every block at) sits right above ``plant``, whose files declare the plant's and the
 #: bench's blocks; ``metrics`` sits below
 #: ``simulation``, because the simulation computes the metrics (simulation/batch.py streams
 #: them, Result.metrics() delegates to them) while the metrics import nothing of ehss; and the
 #: plug-in API ``plugins`` (built on the controller and observer bases) sits right above them.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_jit", "_validate", "_version", "errors", "signals", "_slots", "_config", "outputs",
-     "_cache"),
+    ("core", "core.jit", "core.validate", "_version", "errors", "signals", "core.slots",
+     "core.config", "outputs", "core.cache"),
     ("plant",),
-    ("_layout",),
+    ("core.layout",),
     ("observers", "controllers"),
     ("plugins",),
     ("metrics",),
@@ -35,11 +36,17 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("interop",),
     ("reports",),
     ("realtime",),
+    ("host",),
     ("paper",),
     ("study",),
     ("cli",),
     ("__main__",),
 )
+
+#: Packages whose modules are units of their own: ``ehss.core`` gathers the compiled core's
+#: interface, whose ``slots`` the plant's files declare their blocks with and whose ``layout``
+#: stands on those blocks (the package's ``__init__`` imports nothing).
+SPLIT = frozenset({"core"})
 
 #: Upward imports tolerated for now, (importing module, imported unit) -> why. Each is left out
 #: of both checks.
@@ -91,7 +98,16 @@ def units_of(root: Path) -> set[str]:
     """The subpackages and top-level modules of the package at ``root``."""
     units = {p.name for p in root.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
     units |= {p.stem for p in root.glob("*.py") if p.name != "__init__.py"}
+    for pkg in SPLIT & units:
+        units |= {f"{pkg}.{p.stem}" for p in (root / pkg).glob("*.py") if p.name != "__init__.py"}
     return units
+
+
+def unit_of(parts: Sequence[str], units: set[str]) -> str:
+    """The unit of the module ``parts`` (``['ehss', 'core', 'slots']`` -> ``'core.slots'``)."""
+    if len(parts) > 2 and parts[1] in SPLIT and f"{parts[1]}.{parts[2]}" in units:
+        return f"{parts[1]}.{parts[2]}"
+    return parts[1]
 
 
 def unit_graph(root: Path, allowed: Mapping[tuple[str, str], str] = ALLOWED,
@@ -106,12 +122,12 @@ def unit_graph(root: Path, allowed: Mapping[tuple[str, str], str] = ALLOWED,
         if path == root / "__init__.py":
             continue
         mod = module_name(path, root)
-        unit = mod.split(".")[1]
+        unit = unit_of(mod.split("."), units)
         for target, line in imported_modules(path, root):
             parts = target.split(".")
             if parts[0] != root.name:
                 continue
-            dest = parts[1] if len(parts) > 1 and parts[1] in units else "<top>"
+            dest = unit_of(parts, units) if len(parts) > 1 and parts[1] in units else "<top>"
             if dest != unit and (mod, dest) not in allowed:
                 graph[unit].setdefault(dest, []).append(f"{mod}:{line}")
     return graph

@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from ehss import _layout as L
 from ehss.controllers import BC
 from ehss.controllers.base import COMMON_I, COMMON_P, FILTER_X, TERMS
 from ehss.controllers.pid import STATES as PID_STATES
 from ehss.controllers.rabc import STATES as RABC_STATES
+from ehss.core import layout as L
 from ehss.observers import ESMO, ESO, ESMOSign
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST as EST_BLOCK

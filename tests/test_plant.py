@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.plant import HydraulicParameters, Mismatch, Plant, Uncertainty
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv
 from ehss.plant.valve import flow_from_voltage, valve_flow, valve_voltage, voltage_from_flow

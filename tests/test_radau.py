@@ -17,9 +17,9 @@ import pytest
 import scipy.integrate as si
 
 import ehss
-from ehss import _layout as L
 from ehss.controllers import PID
 from ehss.controllers.base import COMMON_I
+from ehss.core import layout as L
 from ehss.errors import ParameterError
 from ehss.plant import Uncertainty
 from ehss.signals import Sine

@@ -293,7 +293,7 @@ def test_end_stop_force():
 # ----------------------------------------------------------------------------- parameters
 def test_parameter_packing():
     """Plant.pack writes the two-chamber, spool and friction parameters at their slots."""
-    from ehss import _layout as L
+    from ehss.core import layout as L
 
     plant = Plant(input="valve", model="two_chamber", friction=FR,
                   spool=rp.SpoolDynamics(order=2, bandwidth_hz=100.0, zeta=0.5))

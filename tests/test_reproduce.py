@@ -305,7 +305,7 @@ def test_a_cold_start_computes_what_a_warm_start_does(monkeypatch, tmp_path):
     import subprocess
     import sys
 
-    from ehss import _cache
+    from ehss.core import cache as _cache
     from ehss.paper import warmup
 
     s = ReproduceSettings(controllers=("BC", "ESMO-OCNCS"), duration=0.4, dt=1e-5,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import ehss
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.plant import Bench
 from ehss.realtime import protocol as pr
 from ehss.realtime.bench import BenchCore, Injection

@@ -102,11 +102,11 @@ def test_the_scan_finds_the_compiled_functions():
     for key in ("controllers/ocncs.py::ocncs_law", "controllers/backstepping.py::backstep",
                 "simulation/kernel.py::_closed_loop_rhs", "simulation/kernel.py::control_sample",
                 "observers/esmo.py::esmo_discrete_step", "simulation/dispatch.py::no_controller",
-                "plant/dynamics.py::plant_deriv", "_jit.py::_as_tuple_intrinsic.as_tuple"):
+                "plant/dynamics.py::plant_deriv", "core/jit.py::_as_tuple_intrinsic.as_tuple"):
         assert key in found, key
     assert found["controllers/ocncs.py::ocncs_law"] == 1
     # (arr, n): the typing context is not counted
-    assert found["_jit.py::_as_tuple_intrinsic.as_tuple"] == 2
+    assert found["core/jit.py::_as_tuple_intrinsic.as_tuple"] == 2
 
 
 def test_no_compiled_function_takes_more_than_8_arguments():

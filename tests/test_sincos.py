@@ -89,7 +89,7 @@ def test_one_pass_for_two_times_equals_two_evaluations():
     """The kernel's eval_signals_pair gives eval_signals' bits at both times, for every kind
     (shared and unshared sines included) on every channel."""
     from ehss import BandLimitedNoise, Constant, Ramp, Step, Uncertainty
-    from ehss import _layout as L
+    from ehss.core import layout as L
     from ehss.signals import eval_signals, eval_signals_pair
 
     unc = Uncertainty(delta1=Sine(2.0, 1.0) + Step(0.5, 0.3),

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from ehss import _cache
+from ehss.core import cache as _cache
 from ehss.paper import warmup
 
 

@@ -10,7 +10,7 @@ Model the actuator (Table 1, (3)-(5)), estimate its states and lumped uncertaint
 'ok'
 """
 
-import ehss._jit  # noqa: F401  (first: sets the compiled-code cache before any law is defined)
+import ehss.core.jit  # noqa: F401  (first: sets the compiled-code cache before any law is defined)
 from ehss._version import __version__
 from ehss.controllers import BC, OCNCS, PID, RABC
 from ehss.errors import (

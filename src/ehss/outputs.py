@@ -159,7 +159,7 @@ def _read(path: Path) -> dict | None:
 def config_hash(config: object) -> str:
     """What a resume must match: the configuration, the ehss version and the compiled
     sources (a changed law gives a different run)."""
-    from ehss._cache import source_hash
+    from ehss.core.cache import source_hash
 
     text = json.dumps(config, sort_keys=True, default=str)
     return hashlib.sha256(f"{text}\n{__version__}\n{source_hash()}".encode()).hexdigest()

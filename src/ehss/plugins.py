@@ -57,20 +57,20 @@ observer ``injections(o)``, ``o`` an :class:`ObserverContext`
     step applied, (Delta_hat_1 after - before)/T.
 
 Limits: a controller has at most 12 parameters, 8 states and 7 terms of its own, an observer 10
-parameters and 4 extra states (:data:`ehss._slots.REGIONS`); a declaration past them raises.
+parameters and 4 extra states (:data:`ehss.core.slots.REGIONS`); a declaration past them raises.
 The compiled copy is keyed on the file that defines the law: a helper it calls from another
 file of yours is not tracked (edit the law's file, or clear the cache, when you change it).
 """
 
 from __future__ import annotations
 
-from ehss import _layout as L
-from ehss._config import load_class
-from ehss._jit import inline_law
-from ehss._slots import Slot, codes, declare
 from ehss.controllers.base import TERMS as _TERMS
 from ehss.controllers.base import Context, Controller, Estimates, Fed
 from ehss.controllers.base import register as _register_controller
+from ehss.core import layout as L
+from ehss.core.config import load_class
+from ehss.core.jit import inline_law
+from ehss.core.slots import Slot, codes, declare
 from ehss.observers.base import EST as _EST
 from ehss.observers.base import INJ as _INJ
 from ehss.observers.base import Observer, ObserverContext, Readings

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehss._jit import inline_law, law
-from ehss._slots import codes
-from ehss._validate import finite, nonnegative, positive
+from ehss.core.jit import inline_law, law
+from ehss.core.slots import codes
+from ehss.core.validate import finite, nonnegative, positive
 from ehss.errors import ParameterError
 
 TWO_PI = 2.0 * math.pi

@@ -95,3 +95,25 @@ def fit_window(window, sc, say=None):
                 f"({t1:g} s): scoring the whole run")
         return (t0, t1)
     return (window[0], min(window[1], t1))
+
+
+def port_number(text: str) -> int:
+    """argparse type: a TCP/UDP port number (0..65535)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"port must be an integer, got {text!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {v}")
+    return v
+
+
+def positive_seconds(text: str) -> float:
+    """argparse type: a finite number > 0 (seconds, or a rate in Hz)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, got {text!r}")
+    return v

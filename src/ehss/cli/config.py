@@ -322,7 +322,7 @@ def load_toml(path: str | Path) -> dict:
 def _check_tables(raw: dict) -> None:
     """Every table-valued field given as a table (``sim = 5`` is refused here, naming the
     field, not deep inside the loader)."""
-    from ehss._config import table_fields
+    from ehss.core.config import table_fields
 
     tables = set(table_fields(Scenario)) | set(_CLI_SECTIONS)
     for key, value in raw.items():

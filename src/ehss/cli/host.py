@@ -13,22 +13,22 @@ from __future__ import annotations
 
 import sys
 
+from ehss.cli.common import port_number, positive_seconds
+
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def register(sub) -> None:
-    from ehss.cli.rt import _port, _seconds
-
     h = sub.add_parser("host", help="the bench host in a browser: live scopes, arm/start/"
                        "stop/reset, gain tuning and the fault log of a running target",
                        description="Serve a page for the target's host link (ehss rt run "
                        "--host-link PORT) on the loopback (see ehss.host.app).")
-    h.add_argument("--link-port", type=_port, default=47011,
+    h.add_argument("--link-port", type=port_number, default=47011,
                    help="the target's host-link port (default 47011)")
     h.add_argument("--link-address", default="127.0.0.1",
                    help="the target's address (default: the loopback)")
     h.add_argument("--link-token", default=None, help="the target link's shared token")
-    h.add_argument("--port", type=_port, default=8765,
+    h.add_argument("--port", type=port_number, default=8765,
                    help="the page's HTTP port (default 8765; 0: any free port)")
     h.add_argument("--address", default="127.0.0.1",
                    help="address to serve on (default: the loopback; any other needs "
@@ -39,7 +39,7 @@ def register(sub) -> None:
                    help="token a client not on the loopback must give (?token=...)")
     h.add_argument("--bin", type=int, default=10, metavar="TICKS",
                    help="ticks per scope bin, min and max kept (default 10)")
-    h.add_argument("--rate", type=_seconds, default=20.0, metavar="HZ",
+    h.add_argument("--rate", type=positive_seconds, default=20.0, metavar="HZ",
                    help="polls of the target per second while a page is open (default 20)")
     h.set_defaults(func=cmd_host)
 

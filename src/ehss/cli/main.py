@@ -213,10 +213,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "ehss.simulation.explain gives it.")
     e.add_argument("config", type=Path, metavar="CONFIG.toml", help="scenario file")
     e.set_defaults(func=cmd_explain)
-    from ehss.cli import rt, study
+    from ehss.cli import host, rt, study
 
     study.register(sub)  # ehss study, ehss study merge
     rt.register(sub)  # ehss rt run|check|monitor, ehss bench serve
+    host.register(sub)  # ehss host: the page for a target's host link
     tools.register(sub)  # validate, cache; --json, --seed, --threads (ehss.cli.tools)
     return p
 

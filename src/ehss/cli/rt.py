@@ -18,33 +18,13 @@ faults and the result are still written); 2 a bad command line or configuration.
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
+from ehss.cli.common import port_number, positive_seconds
+
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
-
-
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port must be an integer, got {text!r}") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {v}")
-    return v
-
-
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected seconds > 0, got {text!r}")
-    return v
 
 
 def register(sub) -> None:
@@ -65,7 +45,7 @@ def register(sub) -> None:
                             "else mock)")
         r.add_argument("--host", default=None, help="bench address for udp (default "
                        "127.0.0.1)")
-        r.add_argument("--port", type=_port, default=None, help="bench UDP port (default "
+        r.add_argument("--port", type=port_number, default=None, help="bench UDP port (default "
                        "[rt] port, else 47010)")
         r.add_argument("--unpaced", action="store_true",
                        help="do not wait for the clock (rehearsals, tests)")
@@ -75,13 +55,13 @@ def register(sub) -> None:
                        help="request affinity to CPU N (reported when refused)")
         r.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
         if name == "run":
-            r.add_argument("--duration", type=_seconds, default=None, metavar="S",
+            r.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
                            help="run time [s] (default: sim.duration)")
             r.add_argument("--out", type=Path, default=None, metavar="DIR",
                            help="output folder (default: out/rt_<config name>)")
             r.add_argument("--overwrite", action="store_true",
                            help="replace the previous ehss run in --out")
-            r.add_argument("--host-link", type=_port, default=None, metavar="PORT",
+            r.add_argument("--host-link", type=port_number, default=None, metavar="PORT",
                            help="open the TCP control port (0: any free port); the target "
                                 "then waits in ARMED for the host's start")
             r.add_argument("--link-address", default="127.0.0.1",
@@ -97,26 +77,22 @@ def register(sub) -> None:
                                 "fault from the bench's next tick; rehearsals and tests)")
             r.set_defaults(func=cmd_rt_run)
         else:
-            r.add_argument("--seconds", type=_seconds, default=10.0, metavar="S",
+            r.add_argument("--seconds", type=positive_seconds, default=10.0, metavar="S",
                            help="how long to measure [s] (default: 10)")
             r.add_argument("--json", action="store_true", help="print the figures as JSON")
             r.set_defaults(func=cmd_rt_check)
     m = rsub.add_parser("monitor", help="watch a target's state, tracking error, command, "
                         "faults and timing live over its control port",
                         description="Poll the target's host link and print one line per poll")
-    m.add_argument("--port", type=_port, default=47011, help="control port (default 47011)")
+    m.add_argument("--port", type=port_number, default=47011, help="control port (default 47011)")
     m.add_argument("--address", default="127.0.0.1", help="target address (default loopback)")
     m.add_argument("--token", default=None, help="shared token")
-    m.add_argument("--rate", type=_seconds, default=5.0, metavar="HZ",
+    m.add_argument("--rate", type=positive_seconds, default=5.0, metavar="HZ",
                    help="polls per second (default 5)")
     m.add_argument("--count", type=int, default=0, metavar="N",
                    help="stop after N lines (default: until the target goes away)")
     m.set_defaults(func=cmd_rt_monitor)
     rt.set_defaults(func=lambda args: _usage(rt))
-
-    from ehss.cli import host
-
-    host.register(sub)  # ehss host: the page for a target's host link
 
     b = sub.add_parser("bench", help="the simulated bench: a scenario's plant over UDP",
                        description="Serve the scenario's plant, sensor chain and D/A as a "
@@ -129,9 +105,9 @@ def register(sub) -> None:
                    help="address to bind (default: 127.0.0.1, the loopback)")
     s.add_argument("--allow-remote", action="store_true",
                    help="required to bind an address other than the loopback")
-    s.add_argument("--port", type=_port, default=None,
+    s.add_argument("--port", type=port_number, default=None,
                    help="UDP port (default: [rt] port, else 47010; 0: any free port)")
-    s.add_argument("--idle-timeout", type=_seconds, default=None, metavar="S",
+    s.add_argument("--idle-timeout", type=positive_seconds, default=None, metavar="S",
                    help="exit after S seconds without a request (default: never)")
     s.add_argument("--spin", action="store_true",
                    help="poll the socket without sleeping (keeps a core busy; the target's "

@@ -187,7 +187,7 @@ def _running(func, name: str):
 def first_run_notice(kind: str) -> bool:
     """One line on stderr before the kernels compile for the first time (an empty cache);
     returns whether it was printed."""
-    from ehss import _cache
+    from ehss.core import cache as _cache
 
     try:
         cold = _cache.is_cold()
@@ -243,7 +243,7 @@ def _size(n: int) -> str:
 
 
 def cmd_cache(args: argparse.Namespace) -> int:
-    from ehss import _cache
+    from ehss.core import cache as _cache
 
     if args.action == "clear":
         files, size = _cache.clear_cache()

@@ -61,9 +61,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from ehss import _layout as L
-from ehss._jit import inline_law
 from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FILTER_X, TERMS
+from ehss.core import layout as L
+from ehss.core.jit import inline_law
 from ehss.plant.model import accel
 
 TA = TERMS.at

@@ -50,8 +50,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
 
-from ehss._slots import Block, Component, Registry, Slot, codes, declare
-from ehss._validate import choice, positive
+from ehss.core.slots import Block, Component, Registry, Slot, codes, declare
+from ehss.core.validate import choice, positive
 from ehss.errors import ParameterError
 
 #: (codes 0-2 keep their values; 'simulink' is the old 'numeric', now a mode of its own)
@@ -191,7 +191,7 @@ class Controller(Component):
         positive("kb", self.kb, "m")
         positive("filter_omega", self.filter_omega, "rad/s")
         positive("filter_zeta", self.filter_zeta)
-        from ehss._validate import nonnegative
+        from ehss.core.validate import nonnegative
 
         nonnegative("velocity_tau", self.velocity_tau, "s")
         for name in ("use_estimates", "estimate_rate"):

@@ -6,9 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss import _layout as L
-from ehss._jit import inline_law
-from ehss._slots import Slot, declare
 from ehss.controllers.backstepping import (
     Q_PAPER_BC,
     Q_STANDARD,
@@ -18,6 +15,9 @@ from ehss.controllers.backstepping import (
     quadratic_first_step,
 )
 from ehss.controllers.base import COMMON_I, FILTER_SLOTS, TERMS, Controller, register
+from ehss.core import layout as L
+from ehss.core.jit import inline_law
+from ehss.core.slots import Slot, declare
 
 TA = TERMS.at
 CIA = COMMON_I.at

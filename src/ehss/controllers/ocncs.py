@@ -14,10 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss import _layout as L
-from ehss._jit import inline_law
-from ehss._slots import Slot, declare
-from ehss._validate import choice
 from ehss.controllers.backstepping import (
     Q_STANDARD,
     FirstStep,
@@ -26,6 +22,10 @@ from ehss.controllers.backstepping import (
     first_error,
 )
 from ehss.controllers.base import COMMON_P, FILTER_SLOTS, TERMS, Controller, register
+from ehss.core import layout as L
+from ehss.core.jit import inline_law
+from ehss.core.slots import Slot, declare
+from ehss.core.validate import choice
 
 TA = TERMS.at
 CPA = COMMON_P.at

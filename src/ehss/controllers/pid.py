@@ -5,11 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss import _layout as L
-from ehss._jit import inline_law
-from ehss._slots import Slot, declare
-from ehss._validate import finite
 from ehss.controllers.base import TERMS, Controller, register
+from ehss.core import layout as L
+from ehss.core.jit import inline_law
+from ehss.core.slots import Slot, declare
+from ehss.core.validate import finite
 
 TA = TERMS.at
 

@@ -46,7 +46,7 @@ except ImportError as exc:  # pragma: no cover - exercised in a subprocess by th
     ) from exc
 import numpy as np
 
-from ehss._validate import choice, finite, nonnegative
+from ehss.core.validate import choice, finite, nonnegative
 from ehss.errors import ParameterError
 from ehss.plant.model import accel, pressure_rate
 from ehss.plant.parameters import HydraulicParameters

@@ -26,9 +26,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
 
-from ehss import _layout as L
-from ehss._jit import inline_law
-from ehss._slots import Block, Component, Registry, Slot, declare
+from ehss.core import layout as L
+from ehss.core.jit import inline_law
+from ehss.core.slots import Block, Component, Registry, Slot, declare
 from ehss.plant.model import accel, pressure_rate
 
 #: The estimates every observer provides (what feed='observer' and use_estimates read).

@@ -14,9 +14,9 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss import _layout as L
-from ehss._jit import inline_law, law
-from ehss._slots import Slot, declare
+from ehss.core import layout as L
+from ehss.core.jit import inline_law, law
+from ehss.core.slots import Slot, declare
 from ehss.observers.base import EST, INJ, Observer, register
 from ehss.plant.model import accel, pressure_rate
 

@@ -17,9 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss._jit import inline_law, law
-from ehss._slots import Slot, declare
-from ehss._validate import choice
+from ehss.core.jit import inline_law, law
+from ehss.core.slots import Slot, declare
+from ehss.core.validate import choice
 from ehss.observers.base import EST, INJ, Observer, register
 
 GAINS = declare("P", "observer", "ESMOSign", tuple(

@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ehss._jit import inline_law
-from ehss._slots import Slot, declare
-from ehss._validate import positive
+from ehss.core.jit import inline_law
+from ehss.core.slots import Slot, declare
+from ehss.core.validate import positive
 from ehss.observers.base import EST, INJ, Observer, register
 
 GAINS = declare("P", "observer", "ESO", (

@@ -25,7 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ehss import _cache
+from ehss.core import cache as _cache
 from ehss.errors import ConfigError, ParameterError
 from ehss.paper import unstated_choices as sens
 from ehss.paper import warmup

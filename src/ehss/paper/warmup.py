@@ -13,7 +13,7 @@ the stiff integrator (:func:`wait_ready`); the converged rows wait for it to exi
 (:func:`wait`). Meanwhile the first process runs the study's runs that need only the
 continuous-time loop it has compiled itself.
 
-Started only when the cache is cold (:func:`ehss._cache.is_cold`); ``EHSS_WARMUP=0`` turns
+Started only when the cache is cold (:func:`ehss.core.cache.is_cold`); ``EHSS_WARMUP=0`` turns
 it off. Run as ``python -m ehss.paper.warmup``.
 """
 
@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from ehss import _cache
+from ehss.core import cache as _cache
 from ehss.paper.runs import run_controller
 from ehss.paper.settings import ReproduceSettings, converged_settings
 from ehss.paper.unstated_choices.variants import apply_changes

@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ehss._slots import Slot, codes, declare
-from ehss._validate import choice, nonnegative, positive
+from ehss.core.slots import Slot, codes, declare
+from ehss.core.validate import choice, nonnegative, positive
 from ehss.errors import ParameterError
 from ehss.plant.model import DESIGN_P
 from ehss.plant.parameters import HydraulicParameters
@@ -35,7 +35,7 @@ from ehss.signals import SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, Signal, as_sign
 
 # ----------------------------------------------------------------------------- slots
 #: The true plant's parameters, as :meth:`Plant.pack` writes them (the laws read them at the
-#: ``ehss._layout.P_*`` constants generated from these names).
+#: ``ehss.core.layout.P_*`` constants generated from these names).
 PLANT_P = declare("P", "plant", "plant", (
     Slot("th1", "m/(s^2 Pa)", "theta_1 = A_p/m of (5), true plant"),
     Slot("th2", "1/s", "theta_2 = B_p/m of (5), true plant"),

@@ -21,7 +21,7 @@ they are what the simulator logs as the truth ``Delta1``, ``Delta2``.
 
 from __future__ import annotations
 
-from ehss._jit import inline_law, law
+from ehss.core.jit import inline_law, law
 from ehss.plant import PLANT_I, PLANT_P, PLANT_TWO_CHAMBER
 from ehss.plant.model import DESIGN_P, PLANT_X, accel, pressure_rate
 from ehss.plant.realistic import (

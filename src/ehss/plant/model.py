@@ -16,8 +16,8 @@ its own terms after them, in its own order.
 
 from __future__ import annotations
 
-from ehss._jit import law
-from ehss._slots import Slot, declare
+from ehss.core.jit import law
+from ehss.core.slots import Slot, declare
 
 #: The states of (5), the first rows of the joint state X.
 PLANT_X = declare("X", "plant", "plant", (

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
-from ehss._validate import positive
+from ehss.core.validate import positive
 from ehss.errors import ParameterError
 
 _UNITS = {
@@ -78,7 +78,7 @@ class HydraulicParameters:
             v = getattr(self, f.name)
             if f.name == "C_il":
                 # leakage may be zero (ideal cylinder) but not negative
-                from ehss._validate import nonnegative
+                from ehss.core.validate import nonnegative
 
                 object.__setattr__(self, f.name, nonnegative(f.name, v, _UNITS[f.name]))
             else:

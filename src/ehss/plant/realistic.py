@@ -48,9 +48,9 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from ehss._jit import njit
-from ehss._slots import Slot, declare
-from ehss._validate import choice, finite, nonnegative, positive
+from ehss.core.jit import njit
+from ehss.core.slots import Slot, declare
+from ehss.core.validate import choice, finite, nonnegative, positive
 from ehss.errors import ParameterError
 
 __all__ = [

@@ -39,7 +39,7 @@ import operator
 
 import numpy as np
 
-from ehss._jit import njit
+from ehss.core.jit import njit
 from ehss.errors import ParameterError
 
 __all__ = [

@@ -57,9 +57,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehss._jit import njit
-from ehss._slots import Slot
-from ehss._validate import finite, nonnegative
+from ehss.core.jit import njit
+from ehss.core.slots import Slot
+from ehss.core.validate import finite, nonnegative
 from ehss.errors import ParameterError
 
 __all__ = [

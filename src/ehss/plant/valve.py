@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from ehss._jit import inline_law, law
+from ehss.core.jit import inline_law, law
 
 
 @inline_law

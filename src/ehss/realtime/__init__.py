@@ -23,9 +23,9 @@ from typing import Protocol
 
 import numpy as np
 
-from ehss import _layout as L
 from ehss._version import __version__
 from ehss.controllers.base import TERMS
+from ehss.core import layout as L
 from ehss.errors import ParameterError
 from ehss.observers.base import EST
 from ehss.plant.dynamics import plant_deriv_call

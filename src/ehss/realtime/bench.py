@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.plant.signal_chain import dac_voltage
 from ehss.realtime import protocol as pr
 from ehss.signals import eval_signals

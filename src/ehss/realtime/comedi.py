@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.errors import ConfigError
 from ehss.realtime.links import GOT, MISSED
 

@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ehss import _layout as L
+from ehss.core import layout as L
 from ehss.errors import EhssError, ParameterError
 from ehss.realtime.safety import CAUSES, STATE_NAMES
 

@@ -73,7 +73,7 @@ import zlib
 
 import numpy as np
 
-from ehss._jit import inline_law, law
+from ehss.core.jit import inline_law, law
 
 VERSION = 1
 MAGIC_REQUEST = b"EHSq"

@@ -63,8 +63,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ehss import _layout as L
 from ehss._version import __version__
+from ehss.core import layout as L
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.plant.signal_chain import dac_code
 from ehss.realtime import SampledController

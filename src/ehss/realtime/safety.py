@@ -45,8 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ehss._jit import inline_law
-from ehss._validate import positive
+from ehss.core.jit import inline_law
+from ehss.core.validate import positive
 from ehss.errors import ParameterError
 from ehss.plant.signal_chain import I_OVER_RANGE_MA, I_WIRE_BREAK_MA, STATUS_OK
 

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import math
 
-from ehss import _layout as L
-from ehss._jit import law, rebind
+from ehss.core import layout as L
+from ehss.core.jit import law, rebind
 from ehss.plant.signal_chain import dac_code
 from ehss.realtime import protocol as pr
 from ehss.realtime.safety import (
@@ -45,7 +45,7 @@ from ehss.realtime.safety import (
 from ehss.signals import eval_signals
 from ehss.simulation.kernel import WS, control_sample, loop_of, readings_from_codes, write_log
 
-#: the target's own columns, after the simulator's (:data:`ehss._layout.LOG_CORE` and the
+#: the target's own columns, after the simulator's (:data:`ehss.core.layout.LOG_CORE` and the
 #: scenario's terms): (name, unit)
 EXTRA_COLUMNS = (
     ("tick", ""), ("state", ""), ("fault_cause", ""), ("reply_missed", ""),

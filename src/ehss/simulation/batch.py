@@ -52,8 +52,8 @@ import numba
 import numpy as np
 
 import ehss.simulation.lanes as _lanes
-from ehss import _layout as L
 from ehss.controllers.base import COMMON_I, DERIV
+from ehss.core import layout as L
 from ehss.errors import ParameterError
 from ehss.metrics import compute_metrics
 from ehss.simulation.batch_store import (

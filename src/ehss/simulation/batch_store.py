@@ -40,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from ehss import _layout as L
 from ehss._version import __version__
+from ehss.core import layout as L
 from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.metrics import METRIC_UNITS
 from ehss.outputs import atomic_file, sha256_file, write_json_atomic

@@ -4,7 +4,7 @@ copy of the same loop).
 
 A plug-in family's dispatch is generated for its laws (:func:`ehss.simulation.dispatch.build`:
 the plug-in's law called whatever the code, the built-ins for the other role), and the kernel's
-functions that reach the dispatch are compiled again with it (:func:`ehss._jit.rebind_all`),
+functions that reach the dispatch are compiled again with it (:func:`ehss.core.jit.rebind_all`),
 named by the dispatch's tag (a hash of its source and of the laws' files), so the copy is cached
 on disk like the built-in loop and an edited plug-in compiles afresh. Nothing of the loop is
 written twice: the copy has the kernel's code. :func:`explain` prints the dispatch a scenario
@@ -18,9 +18,9 @@ from functools import cache
 
 import numpy as np
 
-from ehss import _layout as L
-from ehss._jit import rebind_all
 from ehss.controllers import BUILTIN as BUILTIN_CONTROLLERS
+from ehss.core import layout as L
+from ehss.core.jit import rebind_all
 from ehss.observers import BUILTIN as BUILTIN_OBSERVERS
 from ehss.simulation import kernel as _k
 from ehss.simulation import radau as _r

@@ -4,7 +4,7 @@ One fixed-step loop (:func:`run_template`, compiled once per mode) composes the 
 (plant (5), the observer and the controller of the scenario, reached through the dispatch
 :mod:`ehss.simulation.dispatch` generates from the registries) over the joint state
 X = [plant | observer | controller | plant extras], whose layout the blocks declare
-(:mod:`ehss._slots`). The same :func:`simulate_into` is called by the single-run API and by
+(:mod:`ehss.core.slots`). The same :func:`simulate_into` is called by the single-run API and by
 the batch runner (in a ``prange`` over scenarios); its sample-instant step
 :func:`control_sample` is what the real-time loop (:mod:`ehss.realtime`) runs on a bench; a
 plug-in law runs through a copy of these very functions (:mod:`ehss.simulation.family`).
@@ -49,9 +49,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ehss import _layout as L
-from ehss._jit import as_tuple, inline_law, law, rebind
-from ehss._slots import codes, region
 from ehss.controllers import BUILTIN as _CONTROLLERS
 from ehss.controllers.base import (
     COMMON_I,
@@ -64,6 +61,9 @@ from ehss.controllers.base import (
     Estimates,
     Fed,
 )
+from ehss.core import layout as L
+from ehss.core.jit import as_tuple, inline_law, law, rebind
+from ehss.core.slots import codes, region
 from ehss.observers import BUILTIN as _OBSERVERS
 from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST, INJ, ObserverContext, Readings
@@ -107,10 +107,10 @@ class Loop(NamedTuple):
 
     P: Any  #: parameters (an array, or in the continuous loop a tuple, :func:`as_tuple`)
     I: Any  #: switches
-    mem: Any  #: memory of the last control instant (``ehss._layout.MEM``)
+    mem: Any  #: memory of the last control instant (``ehss.core.layout.MEM``)
     aux: Any  #: controller terms (``TERMS``)
     inj: Any  #: observer injections (``INJ``)
-    io: Any  #: loop outputs (``ehss._layout.IO``)
+    io: Any  #: loop outputs (``ehss.core.layout.IO``)
 
 
 IO = L.IO
@@ -122,7 +122,7 @@ def _closed_loop_rhs(t, X, sv, dX, lp):
     (:class:`Loop`).
 
     Writes dX (all blocks), lp.aux (controller terms), lp.inj (observer injections) and
-    lp.io (:data:`ehss._layout.IO`: q_cmd, q_applied, u, v_measured, q_observer) and returns
+    lp.io (:data:`ehss.core.layout.IO`: q_cmd, q_applied, u, v_measured, q_observer) and returns
     nothing. For 'flow' input the valve voltage u is not needed by the loop and is left to
     :func:`write_log`.
 
@@ -475,7 +475,7 @@ def bench_advance(S, t0, k0, m, delay, X, Qold, uold, Qnew, unew, P, I, W):
 
 @law
 def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
-    """One log row: the simulator's columns (:data:`ehss._layout.LOG_CORE`), then the
+    """One log row: the simulator's columns (:data:`ehss.core.layout.LOG_CORE`), then the
     controller's and observer's logged terms and states from the sources the scenario chose
     (``I[I_LOGMAP + i]``, see :func:`ehss.simulation.logtable.sources`).
 
@@ -672,7 +672,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
     dXs = W[WS.dxs]
     _eval_signals_call(S, t0, sv0, tmp)
     if SAMPLED_MODE == 0:  # (the sampled loop passes the arrays to functions it calls)
-        # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
+        # see ehss.core.jit.as_tuple: parameter reads hoisted out of the loop
         lp = Loop(as_tuple(P, NP), as_tuple(I, NI), mem, aux, inj, io)
     else:
         lp = Loop(P, I, mem, aux, inj, io)

@@ -62,8 +62,8 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-from ehss import _layout as L
-from ehss._jit import NO_NRT, inline_law, njit
+from ehss.core import layout as L
+from ehss.core.jit import NO_NRT, inline_law, njit
 
 try:  # private numba API: building an array structure, for lane_view
     from numba.core import cgutils

@@ -1,5 +1,5 @@
 """The logged signals of a scenario, derived from what its blocks declare: the simulator's own
-columns (:data:`ehss._layout.LOG_CORE`), the controller's logged terms, the observer's logged
+columns (:data:`ehss.core.layout.LOG_CORE`), the controller's logged terms, the observer's logged
 injections and the logged states of both (the kernel writes every candidate column; this says
 which are signals, with their names and units)."""
 
@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import functools
 
-from ehss import _layout as L
 from ehss.controllers.base import TERMS
+from ehss.core import layout as L
 from ehss.observers.base import INJ
 
 
@@ -54,7 +54,7 @@ def columns(controller, observer, plant=None) -> list[tuple[str, str, int]]:
 @functools.cache
 def _sources(controller, observer, plant=()) -> list[tuple[str, str, int]]:
     """(name, unit, source code) of every logged term, injection and state of the two blocks,
-    in log order; the code is ``LOG_SRC * vector + offset`` (:data:`ehss._layout.LOG_A` ...)."""
+    in log order; the code is ``LOG_SRC * vector + offset`` (:data:`ehss.core.layout.LOG_A` ...)."""
     out = []
     for vec, block in _blocks(controller, observer):
         code = L.LOG_A if vec == "A" else L.LOG_O

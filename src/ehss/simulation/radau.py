@@ -57,10 +57,10 @@ import math
 
 import numpy as np
 
-from ehss import _layout as L
-from ehss._jit import law
-from ehss._slots import codes
 from ehss.controllers.base import COMMON_I, COMMON_P
+from ehss.core import layout as L
+from ehss.core.jit import law
+from ehss.core.slots import codes
 from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.simulation.kernel import (

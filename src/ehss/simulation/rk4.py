@@ -18,7 +18,7 @@ makes a lane's result the single run's bit for bit.
 
 from __future__ import annotations
 
-from ehss._jit import inline_law
+from ehss.core.jit import inline_law
 
 #: stages of one step
 STAGES = 4

@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ehss import _layout as L
-from ehss._config import from_dict, to_dict
-from ehss._validate import choice, finite, positive
 from ehss.controllers import OCNCS, Controller
+from ehss.core import layout as L
+from ehss.core.config import from_dict, to_dict
+from ehss.core.validate import choice, finite, positive
 from ehss.errors import ParameterError
 from ehss.observers import Observer
 from ehss.observers.base import EST

@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 
-from ehss import _layout as L
 from ehss._version import __version__
+from ehss.core import layout as L
 from ehss.errors import (
     ConstraintViolationError,
     DivergenceError,

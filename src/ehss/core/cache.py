@@ -1,7 +1,7 @@
 """Where ehss's compiled code is cached on disk, what is there, and how to clear it.
 
-ehss's compiled functions (:func:`ehss._jit.njit`) cache under ``$XDG_CACHE_HOME/ehss/numba/<hash
-of the compiled sources>`` (``~/.cache/ehss/numba/...``), unless the user chose
+ehss's compiled functions (:func:`ehss.core.jit.njit`) cache under ``$XDG_CACHE_HOME/ehss/numba/
+<hash of the compiled sources>`` (``~/.cache/ehss/numba/...``), unless the user chose
 ``NUMBA_CACHE_DIR``, which keeps priority. The location is set per function, by the cache locator
 of ehss's dispatchers (:func:`function_cache`), not through ``numba.config``: importing ehss
 leaves where a user's own ``cache=True`` functions go as numba decides. Numba keys its cache on
@@ -32,7 +32,7 @@ from pathlib import Path
 __all__ = ["CacheInfo", "cache_info", "clear_cache", "function_cache", "is_cold",
            "own_location", "source_hash"]
 
-_PACKAGE = Path(__file__).resolve().parent
+_PACKAGE = Path(__file__).resolve().parents[1]  # the ehss package
 
 
 @functools.cache
@@ -46,7 +46,8 @@ def source_hash() -> str:
     for p in sorted(_PACKAGE.rglob("*.py")):
         text = p.read_bytes()
         marks = (b"@law", b"@inline_law", b"@njit", b"declare(", b"codes(")
-        if any(m in text for m in marks) or p.name in ("_layout.py", "_slots.py"):
+        rel = p.relative_to(_PACKAGE).as_posix()
+        if any(m in text for m in marks) or rel in ("core/layout.py", "core/slots.py"):
             h.update(str(p.relative_to(_PACKAGE)).encode())
             h.update(text)
     return h.hexdigest()[:16]

@@ -10,7 +10,7 @@ its settings): a numba dispatcher (:class:`Dispatcher`) that differs from numba'
 things only, both confined to ehss's functions, so that importing ehss changes nothing for the
 rest of the process:
 
-* its disk cache sits in ehss's folder (:func:`ehss._cache.function_cache`: a locator set per
+* its disk cache sits in ehss's folder (:func:`ehss.core.cache.function_cache`: a locator set per
   function, after the user's ``NUMBA_CACHE_DIR``; ``numba.config`` is left alone);
 * it compiles with a faster IR inliner (below), installed on numba's ``InlineWorker`` only for
   the duration of its own compilation, under numba's compiler lock, and taken only for ehss's
@@ -29,7 +29,7 @@ against (their hash, :data:`_AUDITED_INLINER`); the golden outputs are bit-ident
 
 numba's private names used here (``numba.core.inline_closurecall``, ``numba.core.compiler_lock``,
 ``numba.np.arrayobj.make_array``, the ``_nrt`` option; ``numba.core.caching`` in
-:mod:`ehss._cache`) are each imported behind a guard with a slower but equal fallback (no fast
+:mod:`ehss.core.cache`) are each imported behind a guard with a slower but equal fallback (no fast
 inliner, :func:`as_tuple` returning the array, numba's runtime on, numba's cache location);
 ``tests/test_jit.py`` hides each one and runs the fallback.
 """
@@ -46,7 +46,7 @@ import numba
 from numba import types as types_nb
 from numba.extending import intrinsic
 
-from ehss import _cache
+from ehss.core import cache as _cache
 
 try:  # private numba API: the array structure of an argument, for as_tuple
     from numba.np.arrayobj import make_array
@@ -146,7 +146,7 @@ def _numba_dispatcher_class() -> type:
 
 class Dispatcher(_numba_dispatcher_class()):
     """numba's dispatcher for ehss's compiled functions: its disk cache in ehss's folder
-    (:func:`ehss._cache.function_cache`) and its compilations with the fast inliner (module
+    (:func:`ehss.core.cache.function_cache`) and its compilations with the fast inliner (module
     docstring), which it installs on numba's ``InlineWorker`` only while it compiles."""
 
     def enable_caching(self):
@@ -251,7 +251,7 @@ def _as_tuple_intrinsic():
         laws as tuples, values that the stores into the workspace cannot alias, so LLVM keeps
         them in registers and hoists every parameter read out of the time loop (with arrays each
         read is repeated after every store). The caller guarantees ``n <= len(arr)`` (the
-        vectors' sizes are :data:`ehss._slots.SIZE`)."""
+        vectors' sizes are :data:`ehss.core.slots.SIZE`)."""
         if not isinstance(n, types_nb.IntegerLiteral) or getattr(arr, "layout", "") != "C":
             return None
         N = n.literal_value

@@ -1,6 +1,6 @@
 """The simulator's own slots (the simulation settings) and the kernel's private vectors,
 declared by name, and the constants the laws read every block at; every offset is derived
-(:mod:`ehss._slots`).
+(:mod:`ehss.core.slots`).
 
 Each block is declared in the file that defines what it holds: the true plant's parameters and
 switches and the bench's signal chain in :mod:`ehss.plant` (next to :class:`~ehss.plant.Plant`
@@ -17,7 +17,7 @@ the same name (upper-cased, with the block's prefix); nothing here is an offset 
 
 from __future__ import annotations
 
-from ehss._slots import SIZE, Slot, codes, declare
+from ehss.core.slots import SIZE, Slot, codes, declare
 
 # the blocks declared where they are defined, and their codes, re-exported for the laws
 from ehss.plant import (  # noqa: F401

@@ -241,7 +241,7 @@ def declare(vector: str, region_name: str, owner: str, slots) -> Block:
 
 def _offsets(owner: str, vector: str, names, offsets):
     """The offsets as attributes of a module object: numba resolves ``m.name`` of a global
-    module to its integer at compile time (as for ``ehss._layout.P_TH1``), so ``P[G.k1]``
+    module to its integer at compile time (as for ``ehss.core.layout.P_TH1``), so ``P[G.k1]``
     becomes a constant index, which it does not prove for a namedtuple's field (a tuple read
     at a run-time index, which costs compile time on the kernel's parameter tuple)."""
     at = types.ModuleType(f"ehss.slots.{owner}.{vector}")
@@ -272,7 +272,7 @@ def table(vector: str) -> list[tuple[int, str, str, Slot]]:
 
 def validate(owner: str, block: Block, values) -> None:
     """Check a component's parameter values against their declarations (ParameterError)."""
-    from ehss._validate import finite, nonnegative, positive
+    from ehss.core.validate import finite, nonnegative, positive
 
     checks = {"finite": finite, "positive": positive, "nonnegative": nonnegative}
     for s in block.slots:

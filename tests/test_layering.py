@@ -25,7 +25,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
 #: plug-in API ``plugins`` (built on the controller and observer bases) sits right above them.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("_jit", "_validate", "_version", "errors", "signals", "_slots", "_config", "outputs",
-     "_cache"),
+     "_cache", "constraint"),
     ("plant",),
     ("_layout",),
     ("observers", "controllers"),

@@ -60,6 +60,12 @@ _G = globals()
 
 
 def _export(prefix: str, block) -> None:
+    """Module constants ``prefix + NAME`` for each slot of a declared block, or each field of a
+    :func:`~ehss._slots.codes` declaration (the kernel's own vectors below)."""
+    if hasattr(block, "_fields"):
+        for name, o in zip(block._fields, block, strict=True):
+            _G[prefix + name.upper()] = o
+        return
     for s, o in zip(block.slots, block.offsets, strict=True):
         _G[prefix + s.name.upper()] = o
 
@@ -117,13 +123,38 @@ MEM = codes("mem", (
     # the last period, (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s (what the law's rate is then)
     "stepped",  # 1 once the observer's own discrete step has run (dd1h is set)
 ))
-(M_T, M_A1, M_A2, M_X1, M_V, M_N, M_QL, M_U, M_Y1, M_Y3, M_QP, M_UP, M_DA1, M_DA2,
- M_HOLD, M_DD1H, M_STEPPED) = MEM
-NM = 17
+_export("M_", MEM)
+NM = len(MEM)
 
 # ----------------------------------------------------------------------------- loop outputs
-IO = codes("io", ("q_cmd", "q_applied", "u", "v_measured", "q_observer"))
+IO = codes("io", (
+    "q_cmd",  # Q_L the law commands [m^3/s]
+    "q_applied",  # Q_L the valve delivers to the plant (3) [m^3/s]
+    "u",  # valve voltage [V]
+    "v_measured",  # measured velocity (differenced x1) [m/s]
+    "q_observer",  # Q_L the observer believes, (3) on the measured p_L [m^3/s]
+))
+_export("IO_", IO)
 NIO = len(IO)
+
+# ----------------------------------------------------------------------------- readings
+#: the real-time side's readings of the three transmitters (codes in the order of
+#: :data:`CH`), :func:`ehss.simulation.kernel.readings_from_codes`
+CH = codes("channel", ("x", "p1", "p2"))  # displacement, pressure 1, pressure 2
+_export("CH_", CH)
+NCH = len(CH)
+RD = codes("readings", (
+    "x1",  # rod position [m]
+    "p_l",  # load pressure p1 - p2 [Pa]
+    "i_x", "i_p1", "i_p2",  # each transmitter's loop current [mA], in the order of CH
+))
+_export("RD_", RD)
+NRD = len(RD)
+#: a bench's own plant state in its reply (what the readings stand for; the real-time log's
+#: truth columns)
+TRUTH = codes("truth", ("x1", "x2", "x3"))
+_export("TRUTH_", TRUTH)
+NTRUTH = len(TRUTH)
 
 # ----------------------------------------------------------------------------- log columns
 #: (name, unit) of the simulator's own logged columns, in order; then NLC columns whose source
@@ -153,6 +184,14 @@ ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER, ST_INTERRUPTED, ST_STEPSIZE = codes(
     "status", ("ok", "nonfinite", "limit", "barrier", "interrupted", "stepsize"))
 # (ST_STEPSIZE: the stiff integrator's step fell below its floor or hit its step limit)
 # stats vector returned by the kernel
-STATS = codes("stats", ("status", "step", "nviol", "firstviol", "maxz1", "nlog", "nfault"))
-S_STATUS, S_STEP, S_NVIOL, S_FIRSTVIOL, S_MAXZ1, S_NLOG, S_NFAULT = STATS
-NS = 8
+STATS = codes("stats", (
+    "status",  # ST_* code
+    "step",  # the step the run ended at (radau: accepted steps)
+    "nviol",  # steps ending at the barrier (|z1| >= k_b, :func:`ehss.simulation.step.at_barrier`)
+    "firstviol",  # time of the first of them (-1: none)
+    "maxz1",  # largest |z1| [m]
+    "nlog",  # log rows written
+    "nfault",  # flagged sensor readings
+))
+_export("S_", STATS)
+NS = len(STATS)

@@ -235,6 +235,21 @@ def codes(owner: str, names) -> tuple:
         *range(len(names)))
 
 
+def packed(owner: str, blocks) -> tuple[tuple, int]:
+    """Consecutive blocks of a flat buffer, declared by name and length: ``blocks`` is
+    ((name, length), ...) in order; returns (a namedtuple of each block's first offset, the
+    total length). How a private work buffer (the lane kernel's rows) is laid out without an
+    offset written by hand."""
+    names = tuple(n for n, _ in blocks)
+    starts = []
+    at = 0
+    for _, n in blocks:
+        starts.append(at)
+        at += int(n)
+    nt = namedtuple("".join(ch if ch.isalnum() else "_" for ch in owner), names)(*starts)
+    return nt, at
+
+
 def table(vector: str) -> list[tuple[int, str, str, Slot]]:
     """Every declared slot of ``vector``: (offset, region, owner, slot), by offset (components
     of one region share offsets)."""

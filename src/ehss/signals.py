@@ -25,9 +25,9 @@ TWO_PI = 2.0 * math.pi
 # ----------------------------------------------------------------------------- the signal table
 # Each row of the signal table S is one term added to a channel:
 #   [channel, kind, a, b, c, d, e, f]   (what a, ..., f mean depends on the kind)
-SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, SIG_REF = codes(
-    "channel", ("delta1", "delta2", "load_force", "mu", "reference"))
-N_CHANNELS = 5
+CHANNEL = codes("channel", ("delta1", "delta2", "load_force", "mu", "reference"))
+SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, SIG_REF = CHANNEL
+N_CHANNELS = len(CHANNEL)
 SK_NONE, SK_CONST, SK_SINE, SK_STEP, SK_CHIRP, SK_RAMP = codes(
     "signal_kind", ("none", "const", "sine", "step", "chirp", "ramp"))
 SIG_COLS = 8

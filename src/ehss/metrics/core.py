@@ -35,6 +35,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import special
 
+from ehss.constraint import at_barrier_array
+
 __all__ = [
     "METRIC_KEYS",
     "METRIC_UNITS",
@@ -270,7 +272,7 @@ def _ci(e: np.ndarray, level: float) -> tuple[float, float]:
 
 def _violations(t: np.ndarray, z1: np.ndarray, kb: float) -> tuple[int, int, float, float | None]:
     """(samples, episodes, duration, first_time) of ``|z1| >= kb``."""
-    viol = np.abs(z1) >= kb
+    viol = at_barrier_array(z1, kb)
     n_samples = int(np.count_nonzero(viol))
     if n_samples == 0:
         return 0, 0, 0.0, None

@@ -33,10 +33,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ehss import _layout as L
-from ehss.plant.signal_chain import dac_voltage
+from ehss.plant.signal_chain import (
+    ACTUATOR_DAC_BITS,
+    ACTUATOR_DAC_VMAX,
+    ACTUATOR_DAC_VMIN,
+    dac_voltage,
+)
 from ehss.realtime import protocol as pr
 from ehss.signals import eval_signals
-from ehss.simulation.kernel import WS, bench_advance, transmit_sensors, workspace
+from ehss.simulation.kernel import NWIRE, WIRE, WS, bench_advance, transmit_sensors, workspace
 from ehss.simulation.scenario import Scenario
 
 DEFAULT_PORT = 47010
@@ -81,10 +86,11 @@ class BenchCore:
         self.sensors = int(I[L.I_SENSORS]) == 1
         self.actuator = int(I[L.I_ACTUATOR]) == 1
         o = L.P_ACT
-        self._dac = (float(P[o]), float(P[o + 1]), float(P[o + 2]))
+        self._dac = (float(P[o + ACTUATOR_DAC_VMIN]), float(P[o + ACTUATOR_DAC_VMAX]),
+                     float(P[o + ACTUATOR_DAC_BITS]))
         self.injections = tuple(injections)
         self.W = workspace()
-        self.raw = np.zeros(9)
+        self.raw = np.zeros(L.NCH * NWIRE)
         self.tx = bytearray(pr.MAX_DATAGRAM)
         self.ignored = 0
         self.resyncs = 0
@@ -155,8 +161,8 @@ class BenchCore:
         r = self.raw
         if self.sensors:
             transmit_sensors(X, self.P, self.I, self.tick, r)
-            c = [int(r[0]), int(r[3]), int(r[6])]
-            s = [int(r[1]), int(r[4]), int(r[7])]
+            c = [int(r[NWIRE * ch + WIRE.code]) for ch in L.CH]
+            s = [int(r[NWIRE * ch + WIRE.status]) for ch in L.CH]
         else:
             flags |= pr.R_IDEAL
             c = [0, 0, 0]

@@ -39,6 +39,14 @@ import numpy as np
 
 from ehss import _layout as L
 from ehss.errors import ConfigError
+from ehss.plant.signal_chain import (
+    ACTUATOR_DAC_BITS,
+    ACTUATOR_DAC_VMAX,
+    ACTUATOR_DAC_VMIN,
+    SENSOR_ADC_BITS,
+    SENSOR_ADC_VMAX,
+    SENSOR_ADC_VMIN,
+)
 from ehss.realtime.links import GOT, MISSED
 
 AREF = {"ground": 0, "common": 1, "diff": 2}
@@ -113,10 +121,12 @@ class ComediBackend:
                          AREF[cfg["ao_aref"]])
         for (sub, ch, rng, _), o in zip(self._ai_args, (L.P_SENS_X, L.P_SENS_P1, L.P_SENS_P2),
                                         strict=True):
-            self._check(self.ai, sub, ch, rng, P[o + 5], P[o + 6], P[o + 7], "A/D")
+            self._check(self.ai, sub, ch, rng, P[o + SENSOR_ADC_VMIN], P[o + SENSOR_ADC_VMAX],
+                        P[o + SENSOR_ADC_BITS], "A/D")
         a = L.P_ACT
         sub, ch, rng, _ = self._ao_args
-        self._check(self.ao, sub, ch, rng, P[a], P[a + 1], P[a + 2], "D/A")
+        self._check(self.ao, sub, ch, rng, P[a + ACTUATOR_DAC_VMIN], P[a + ACTUATOR_DAC_VMAX],
+                    P[a + ACTUATOR_DAC_BITS], "D/A")
         self._data = ctypes.c_uint(0)
         self._ptr = ctypes.pointer(self._data)
         self.codes = np.zeros(3)

@@ -74,6 +74,7 @@ import zlib
 import numpy as np
 
 from ehss._jit import inline_law, law
+from ehss._slots import codes
 
 VERSION = 1
 MAGIC_REQUEST = b"EHSq"
@@ -84,8 +85,8 @@ R_SIMULATED, R_IDEAL, R_PLANT_LIMIT, R_PLANT_NONFINITE, R_RESYNC = 1, 2, 4, 8, 1
 _Q_KNOWN = Q_ADVANCE | Q_RESET | Q_SAFE
 _R_KNOWN = R_SIMULATED | R_IDEAL | R_PLANT_LIMIT | R_PLANT_NONFINITE | R_RESYNC
 
-E_OK, E_SIZE, E_MAGIC, E_VERSION, E_CRC, E_FIELD, E_STALE, E_FUTURE = range(8)
 ERROR_NAMES = ("ok", "size", "magic", "version", "crc", "field", "stale", "future")
+E_OK, E_SIZE, E_MAGIC, E_VERSION, E_CRC, E_FIELD, E_STALE, E_FUTURE = codes("error", ERROR_NAMES)
 
 _REQ_BODY = struct.Struct("<4sHHIqIdd")
 _REP_BODY = struct.Struct("<4sHHIqq3I3BBddd")

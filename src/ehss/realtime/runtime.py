@@ -66,7 +66,13 @@ import numpy as np
 from ehss import _layout as L
 from ehss._version import __version__
 from ehss.errors import ConfigError, EhssError, ParameterError
-from ehss.plant.signal_chain import dac_code
+from ehss.plant.signal_chain import (
+    ACTUATOR_DAC_BITS,
+    ACTUATOR_DAC_VMAX,
+    ACTUATOR_DAC_VMIN,
+    SENSOR_ADC_BITS,
+    dac_code,
+)
 from ehss.realtime import SampledController
 from ehss.realtime import protocol as pr
 from ehss.realtime.links import GOT
@@ -373,11 +379,12 @@ class Target:
         P, I = c.P, c.I
         self.actuator = int(I[L.I_ACTUATOR]) == 1
         o = L.P_ACT
-        self._dac = (float(P[o]), float(P[o + 1]), float(P[o + 2]))
+        self._dac = (float(P[o + ACTUATOR_DAC_VMIN]), float(P[o + ACTUATOR_DAC_VMAX]),
+                     float(P[o + ACTUATOR_DAC_BITS]))
         self.delay = int(I[L.I_DELAY])
         self.ideal = int(scenario.pack()[1][L.I_SENSORS]) == 0
-        self._top = [int(2 ** P[oo + 7]) - 1 for oo in (L.P_SENS_X, L.P_SENS_P1,
-                                                       L.P_SENS_P2)]
+        self._top = [int(2 ** P[oo + SENSOR_ADC_BITS]) - 1
+                     for oo in (L.P_SENS_X, L.P_SENS_P1, L.P_SENS_P2)]
         self._top_a = np.array(self._top, dtype=float)
         self._pending_params = None
         self._pending_state: list[str] = []
@@ -499,7 +506,8 @@ class Target:
         # the safety layer's predicates as the fault records call them from Python
         sf = Safety(self.safety.limits, self.Ts)
         sf.state = RUN
-        sf.check_transmitters(0, cp["rd"][2], cp["rd"][3], cp["rd"][4], 0, 0, 0)
+        rd = cp["rd"]
+        sf.check_transmitters(0, rd[L.RD_I_X], rd[L.RD_I_P1], rd[L.RD_I_P2], 0, 0, 0)
         sf.check_reading(0, cp["T"][T_Y1], cp["T"][T_Y3])
         sf.check_command(0, c._mem[L.M_UP], c._mem[L.M_QP])
         sf.check_barrier(0, cp["T"][T_Z1])
@@ -530,7 +538,8 @@ class Target:
         elif check == K_BENCH_FLAGS:
             sf.trip(k, C_BAD_READING, bench_flags=flags)
         elif check == K_TRANSMITTER:
-            sf.check_transmitters(k, rd[2], rd[3], rd[4], int(st[0]), int(st[1]), int(st[2]))
+            sf.check_transmitters(k, rd[L.RD_I_X], rd[L.RD_I_P1], rd[L.RD_I_P2],
+                                  *(int(st[c]) for c in L.CH))
         elif check == K_READING:
             sf.check_reading(k, T[T_Y1], T[T_Y3])
         elif check == K_COMMAND:
@@ -570,7 +579,7 @@ class Target:
         fused = self._compiled_tick()
         self.fused = fused is not None
         Xlog = X.copy()
-        rd = np.zeros(5)
+        rd = np.zeros(L.NRD)
         T = np.zeros(NT)
         scratch_row = np.zeros(NCOLS)  # written when the ring is full (the row is dropped)
         a = self._tick_args(c, be, rd, Xlog, T, scratch_row)

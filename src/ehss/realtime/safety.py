@@ -46,26 +46,35 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ehss._jit import inline_law
+from ehss._slots import codes
 from ehss._validate import positive
+from ehss.constraint import at_barrier
 from ehss.errors import ParameterError
 from ehss.plant.signal_chain import I_OVER_RANGE_MA, I_WIRE_BREAK_MA, STATUS_OK
 
-INIT, ARMED, RUN, FAULT, STOPPED = range(5)
 STATE_NAMES = ("INIT", "ARMED", "RUN", "FAULT", "STOPPED")
+INIT, ARMED, RUN, FAULT, STOPPED = codes("state", STATE_NAMES)
 
 CAUSES = ("none", "wire_break", "over_range", "bad_reading", "bad_command", "stroke", "barrier",
           "link_timeout", "link_errors", "overrun", "heartbeat")
 (C_NONE, C_WIRE_BREAK, C_OVER_RANGE, C_BAD_READING, C_BAD_COMMAND, C_STROKE, C_BARRIER,
- C_LINK_TIMEOUT, C_LINK_ERRORS, C_OVERRUN, C_HEARTBEAT) = range(len(CAUSES))
+ C_LINK_TIMEOUT, C_LINK_ERRORS, C_OVERRUN, C_HEARTBEAT) = codes("cause", CAUSES)
 CHANNELS = ("displacement", "pressure_1", "pressure_2")
 
 #: Slots of :attr:`Safety.vec`, the limits and the limiter's memory as the compiled tick
-#: (:mod:`ehss.realtime.tick`) reads them: the output range, the slew step per tick, the
-#: stroke, k_b and whether reaching it is a fault, the loop-current window, the last
-#: limited command
+#: (:mod:`ehss.realtime.tick`) reads them (constants ``V_<NAME>``)
+SAFETY_V = codes("safety_vector", (
+    "u_min", "u_max",  # the output range [V]
+    "du",  # the slew step per tick [V]
+    "stroke",  # [m]
+    "kb",  # k_b [m] (0: no barrier check)
+    "barrier_fault",  # 1: reaching k_b is a fault ('fault'), 0: it is counted ('record')
+    "wire_break", "over_range",  # the loop-current window [mA]
+    "u_prev",  # the last limited command [V]
+))
 (V_U_MIN, V_U_MAX, V_DU, V_STROKE, V_KB, V_BARRIER_FAULT, V_WIRE_BREAK, V_OVER_RANGE,
- V_U_PREV) = range(9)
-NV = 9
+ V_U_PREV) = SAFETY_V
+NV = len(SAFETY_V)
 
 
 # ----------------------------------------------------------------------------- the checks
@@ -101,12 +110,6 @@ def command_fault(u, q):
     if not (math.isfinite(u) and math.isfinite(q)):
         return C_BAD_COMMAND
     return C_NONE
-
-
-@inline_law
-def barrier_reached(z1, kb):
-    """|z1| >= k_b with a barrier configured (k_b > 0)."""
-    return kb > 0.0 and abs(z1) >= kb
 
 
 @inline_law
@@ -297,7 +300,7 @@ class Safety:
 
     def check_barrier(self, tick, z1) -> bool:
         kb = self.limits.kb
-        if barrier_reached(z1, kb):
+        if at_barrier(z1, kb):
             self.barrier_hits += 1
             if self.limits.on_barrier == "fault":
                 return self.trip(tick, C_BARRIER, z1=z1, kb=kb)

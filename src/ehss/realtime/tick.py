@@ -27,6 +27,8 @@ import math
 
 from ehss import _layout as L
 from ehss._jit import law, rebind
+from ehss._slots import codes
+from ehss.constraint import at_barrier
 from ehss.plant.signal_chain import dac_code
 from ehss.realtime import protocol as pr
 from ehss.realtime.safety import (
@@ -36,7 +38,6 @@ from ehss.realtime.safety import (
     V_OVER_RANGE,
     V_STROKE,
     V_WIRE_BREAK,
-    barrier_reached,
     command_fault,
     limit_command,
     reading_fault,
@@ -59,14 +60,23 @@ NCOLS = L.NL + len(EXTRA_COLUMNS)
 #: what :func:`rt_tick` returns: the check that tripped (the loop records it), or
 #: K_BARRIER_HIT for |z1| >= k_b under ``on_barrier = 'record'`` (counted, no fault)
 (K_NONE, K_CODES, K_BENCH_FLAGS, K_TRANSMITTER, K_READING, K_COMMAND, K_BARRIER,
- K_BARRIER_HIT) = range(8)
+ K_BARRIER_HIT) = codes("tick_check", ("none", "codes", "bench_flags", "transmitter", "reading",
+                                       "command", "barrier", "barrier_hit"))
 
 #: slots of the tick's float vector T (the loop's own state across ticks and this tick's
-#: outputs): the command written [V], its load flow [m^3/s], the command of the previous
-#: tick [V] (logged under a computation delay), the D/A code written, whether the law ran,
-#: the readings x1 [m] and p_L [Pa] of this tick, z1 [m], the transmitter that tripped
-(T_U_OUT, T_Q_OUT, T_U_PREV, T_CODE, T_RAN, T_Y1, T_Y3, T_Z1, T_CHANNEL) = range(9)
-NT = 9
+#: outputs; constants ``T_<NAME>``)
+TICK_T = codes("tick_vector", (
+    "u_out",  # the command written [V]
+    "q_out",  # its load flow [m^3/s]
+    "u_prev",  # the command of the previous tick [V] (logged under a computation delay)
+    "code",  # the D/A code written
+    "ran",  # whether the law ran
+    "y1", "y3",  # the readings x1 [m] and p_L [Pa] of this tick
+    "z1",  # z1 [m]
+    "channel",  # the transmitter that tripped
+))
+(T_U_OUT, T_Q_OUT, T_U_PREV, T_CODE, T_RAN, T_Y1, T_Y3, T_Z1, T_CHANNEL) = TICK_T
+NT = len(TICK_T)
 
 
 @law
@@ -77,24 +87,23 @@ def tick_pre(run, got, flags, ideal, codes, status, truth, top, rd, P, S, W, vec
     if not (run and got):
         return K_NONE, 0
     if ideal or (flags & pr.R_IDEAL) != 0:
-        y1 = truth[0]
-        y3 = truth[2]
-        rd[2] = 12.0
-        rd[3] = 12.0
-        rd[4] = 12.0
+        y1 = truth[L.TRUTH_X1]
+        y3 = truth[L.TRUTH_X3]
+        for c in range(L.NCH):  # mid-range loop currents: nothing for the checks to flag
+            rd[L.RD_I_X + c] = 12.0
     else:
-        if not (0.0 <= codes[0] <= top[0] and 0.0 <= codes[1] <= top[1]
-                and 0.0 <= codes[2] <= top[2]):
-            return K_CODES, 0
+        for c in range(L.NCH):
+            if not (0.0 <= codes[c] <= top[c]):
+                return K_CODES, 0
         readings_from_codes(codes, P, rd)
-        y1 = rd[0]
-        y3 = rd[1]
+        y1 = rd[L.RD_X1]
+        y3 = rd[L.RD_P_L]
     T[T_Y1] = y1
     T[T_Y3] = y3
     if (flags & (pr.R_PLANT_LIMIT | pr.R_PLANT_NONFINITE)) != 0:
         return K_BENCH_FLAGS, 0
-    for c in range(3):
-        if transmitter_fault(rd[2 + c], status[c], vec[V_WIRE_BREAK],
+    for c in range(L.NCH):
+        if transmitter_fault(rd[L.RD_I_X + c], status[c], vec[V_WIRE_BREAK],
                              vec[V_OVER_RANGE]) != C_NONE:
             T[T_CHANNEL] = c
             return K_TRANSMITTER, 0
@@ -126,7 +135,7 @@ def tick_post(check, ran, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
         else:
             z1 = T[T_Y1] - sv[L.SV_YD]
             T[T_Z1] = z1
-            if barrier_reached(z1, vec[V_KB]):
+            if at_barrier(z1, vec[V_KB]):
                 check = K_BARRIER if vec[V_BARRIER_FAULT] != 0.0 else K_BARRIER_HIT
     run_now = run and (check == K_NONE or check == K_BARRIER_HIT)
     if run_now:
@@ -149,15 +158,15 @@ def tick_post(check, ran, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
         # as the measured columns hold the last readings)
         io = W[WS.io]
         if truth_known:
-            Xlog[L.X_X1] = truth[0]
-            Xlog[L.X_X2] = truth[1]
-            Xlog[L.X_X3] = truth[2]
+            Xlog[L.X_X1] = truth[L.TRUTH_X1]
+            Xlog[L.X_X2] = truth[L.TRUTH_X2]
+            Xlog[L.X_X3] = truth[L.TRUTH_X3]
         else:  # a real bench: the measured state stands for the truth
             Xlog[L.X_X1] = mem[L.M_Y1]
-            Xlog[L.X_X2] = io[3]
+            Xlog[L.X_X2] = io[L.IO_V_MEASURED]
             Xlog[L.X_X3] = mem[L.M_Y3]
-        io[1] = T[T_Q_OUT]
-        io[2] = u_out if delay == 0 else T[T_U_PREV]
+        io[L.IO_Q_APPLIED] = T[T_Q_OUT]
+        io[L.IO_U] = u_out if delay == 0 else T[T_U_PREV]
         # logged at the plant's time of the sample, t0 + (k m) dt, as the simulator logs it
         # (the law's t0 + k T_s differs by round-off)
         write_log(row, tlog, Xlog, sv, W[WS.aux], W[WS.inj], io, math.nan, math.nan, mem, P,

@@ -50,6 +50,7 @@ import numpy as np
 from ehss import _layout as L
 from ehss._jit import as_tuple, inline_law, law, rebind
 from ehss._slots import codes, region
+from ehss.constraint import at_barrier
 from ehss.controllers import BUILTIN as _CONTROLLERS
 from ehss.controllers.backstepping import FILTER_X
 from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS
@@ -58,7 +59,25 @@ from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST, INJ
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv, plant_deriv_call
 from ehss.plant.rng import rng_normal_at
-from ehss.plant.signal_chain import actuate, code_to_current, code_to_physical, sense, transmit
+from ehss.plant.signal_chain import (
+    ACTUATOR_DAC_BITS,
+    ACTUATOR_DAC_VMAX,
+    ACTUATOR_DAC_VMIN,
+    ACTUATOR_MA_PER_V,
+    SENSOR_ADC_BITS,
+    SENSOR_ADC_VMAX,
+    SENSOR_ADC_VMIN,
+    SENSOR_GAIN_ERROR,
+    SENSOR_HI,
+    SENSOR_LO,
+    SENSOR_NOISE_STD,
+    SENSOR_OFFSET_ERROR,
+    actuate,
+    code_to_current,
+    code_to_physical,
+    sense,
+    transmit,
+)
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
@@ -154,11 +173,11 @@ def _closed_loop_rhs(t, X, sv, P, I, mem, dX, aux, inj, io):
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != 0:
         observer_derivative(obs, X, Qo, P, I, inj, dX)
-    io[0] = Q
-    io[1] = Qa
-    io[2] = u
-    io[3] = vm
-    io[4] = Qo
+    io[L.IO_Q_CMD] = Q
+    io[L.IO_Q_APPLIED] = Qa
+    io[L.IO_U] = u
+    io[L.IO_V_MEASURED] = vm
+    io[L.IO_Q_OBSERVER] = Qo
 
 
 @law
@@ -207,43 +226,62 @@ def sensor_inputs(X, P, I, n_sample):
 @law
 def transmit_sensors(X, P, I, n_sample, out):
     """The raw side of :func:`sample_sensors` (what a bench puts on the wire): for the
-    displacement, p1 and p2 transmitters in turn, out[3 c] = A/D code, out[3 c + 1] = loop
-    status, out[3 c + 2] = loop current [mA] (:func:`ehss.plant.signal_chain.transmit`), the
-    same inputs and noise samples as :func:`sample_sensors` at sample ``n_sample``."""
+    displacement, p1 and p2 transmitters in turn (channel c of :data:`ehss._layout.CH`),
+    out[NWIRE c + WIRE.code] = A/D code, out[NWIRE c + WIRE.status] = loop status,
+    out[NWIRE c + WIRE.current] = loop current [mA] (:func:`ehss.plant.signal_chain.transmit`),
+    the same inputs and noise samples as :func:`sample_sensors` at sample ``n_sample``."""
     x1, p1, p2, n1, n2, n3 = sensor_inputs(X, P, I, n_sample)
-    for c in range(3):
-        v = x1 if c == 0 else (p1 if c == 1 else p2)
-        n = n1 if c == 0 else (n2 if c == 1 else n3)
-        o = L.P_SENS_X if c == 0 else (L.P_SENS_P1 if c == 1 else L.P_SENS_P2)
-        code, st, cur = transmit(v, P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], n, P[o + 5],
-                                 P[o + 6], P[o + 7])
-        out[3 * c] = code
-        out[3 * c + 1] = st
-        out[3 * c + 2] = cur
+    for c in range(L.NCH):
+        v = x1 if c == L.CH_X else (p1 if c == L.CH_P1 else p2)
+        n = n1 if c == L.CH_X else (n2 if c == L.CH_P1 else n3)
+        o = _sensor_slots(c)
+        code, st, cur = transmit(v, P[o + SENSOR_LO], P[o + SENSOR_HI], P[o + SENSOR_GAIN_ERROR],
+                                 P[o + SENSOR_OFFSET_ERROR], P[o + SENSOR_NOISE_STD], n,
+                                 P[o + SENSOR_ADC_VMIN], P[o + SENSOR_ADC_VMAX],
+                                 P[o + SENSOR_ADC_BITS])
+        out[NWIRE * c + WIRE.code] = code
+        out[NWIRE * c + WIRE.status] = st
+        out[NWIRE * c + WIRE.current] = cur
+
+
+#: One transmitter's entries in the output of :func:`transmit_sensors` (NWIRE per channel).
+WIRE = codes("wire", ("code", "status", "current"))
+NWIRE = len(WIRE)
+
+
+@inline_law
+def _sensor_slots(c):
+    """The first P slot of channel c's sensor (:data:`ehss.plant.signal_chain.SENSOR_SLOTS`)."""
+    return L.P_SENS_X if c == L.CH_X else (L.P_SENS_P1 if c == L.CH_P1 else L.P_SENS_P2)
+
+
+@inline_law
+def _code_to_physical(code, P, o):
+    return code_to_physical(code, P[o + SENSOR_LO], P[o + SENSOR_HI], P[o + SENSOR_ADC_VMIN],
+                            P[o + SENSOR_ADC_VMAX], P[o + SENSOR_ADC_BITS])
 
 
 @law
 def readings_from_codes(codes, P, out):
-    """The real-time side: A/D codes of the displacement, p1 and p2 transmitters (codes[0..2])
-    -> out[0] = x1 [m], out[1] = p_L = p1 - p2 [Pa] with the nominal scaling
-    (:func:`ehss.plant.signal_chain.code_to_physical`), out[2..4] = the loop currents [mA] the
-    codes stand for. Bit-identical to the readings :func:`sample_sensors` takes."""
-    for c in range(3):
-        o = L.P_SENS_X if c == 0 else (L.P_SENS_P1 if c == 1 else L.P_SENS_P2)
-        out[2 + c] = code_to_current(codes[c], P[o + 5], P[o + 6], P[o + 7])
-    ox = L.P_SENS_X
-    out[0] = code_to_physical(codes[0], P[ox], P[ox + 1], P[ox + 5], P[ox + 6], P[ox + 7])
-    o1 = L.P_SENS_P1
-    o2 = L.P_SENS_P2
-    out[1] = (code_to_physical(codes[1], P[o1], P[o1 + 1], P[o1 + 5], P[o1 + 6], P[o1 + 7])
-              - code_to_physical(codes[2], P[o2], P[o2 + 1], P[o2 + 5], P[o2 + 6], P[o2 + 7]))
+    """The real-time side: A/D codes of the displacement, p1 and p2 transmitters (codes[c] for
+    the channels c of :data:`ehss._layout.CH`) -> the readings vector (:data:`ehss._layout.RD`):
+    out[RD_X1] = x1 [m], out[RD_P_L] = p_L = p1 - p2 [Pa] with the nominal scaling
+    (:func:`ehss.plant.signal_chain.code_to_physical`), out[RD_I_X + c] = the loop currents
+    [mA] the codes stand for. Bit-identical to the readings :func:`sample_sensors` takes."""
+    for c in range(L.NCH):
+        o = _sensor_slots(c)
+        out[L.RD_I_X + c] = code_to_current(codes[c], P[o + SENSOR_ADC_VMIN],
+                                            P[o + SENSOR_ADC_VMAX], P[o + SENSOR_ADC_BITS])
+    out[L.RD_X1] = _code_to_physical(codes[L.CH_X], P, L.P_SENS_X)
+    out[L.RD_P_L] = (_code_to_physical(codes[L.CH_P1], P, L.P_SENS_P1)
+                     - _code_to_physical(codes[L.CH_P2], P, L.P_SENS_P2))
 
 
 @inline_law
 def _sense(value, P, o, noise):
-    return sense(
-        value, P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], noise, P[o + 5], P[o + 6], P[o + 7]
-    )
+    return sense(value, P[o + SENSOR_LO], P[o + SENSOR_HI], P[o + SENSOR_GAIN_ERROR],
+                 P[o + SENSOR_OFFSET_ERROR], P[o + SENSOR_NOISE_STD], noise,
+                 P[o + SENSOR_ADC_VMIN], P[o + SENSOR_ADC_VMAX], P[o + SENSOR_ADC_BITS])
 
 
 @inline_law
@@ -251,7 +289,8 @@ def apply_actuator(u, P, I):
     """The commanded voltage as the D/A delivers it (clamp and 12-bit quantisation)."""
     if I[L.I_ACTUATOR] == 1:
         o = L.P_ACT
-        ua, _ = actuate(u, P[o], P[o + 1], P[o + 2], P[o + 3])
+        ua, _ = actuate(u, P[o + ACTUATOR_DAC_VMIN], P[o + ACTUATOR_DAC_VMAX],
+                        P[o + ACTUATOR_DAC_BITS], P[o + ACTUATOR_MA_PER_V])
         return ua
     return u
 
@@ -268,14 +307,15 @@ closed_loop_rhs_call = law(_closed_loop_rhs)
 
 
 @inline_law
-def command_filter_backward_euler(X, xf, alpha, T, P):
-    """One backward-Euler step of alpha_c'' = w^2 (alpha - alpha_c) - 2 zeta w alpha_c'."""
+def command_filter_backward_euler(X, xf, dxf, alpha, T, P):
+    """One backward-Euler step of alpha_c'' = w^2 (alpha - alpha_c) - 2 zeta w alpha_c' (the
+    filter's value in row xf of X, its rate in row dxf)."""
     w = P[CP.filter_omega]
     z = P[CP.filter_zeta]
     a = X[xf]
-    d = (X[xf + 1] + T * w * w * (alpha - a)) / (1.0 + 2.0 * z * w * T + w * w * T * T)
+    d = (X[dxf] + T * w * w * (alpha - a)) / (1.0 + 2.0 * z * w * T + w * w * T * T)
     X[xf] = a + T * d
-    X[xf + 1] = d
+    X[dxf] = d
 
 
 @inline_law
@@ -291,7 +331,7 @@ def remember(mem, t, aux, x1, io):
     mem[L.M_DA2] = aux[T.dalpha2]
     mem[L.M_HOLD] = 1.0
     mem[L.M_X1] = x1
-    mem[L.M_V] = io[3]
+    mem[L.M_V] = io[L.IO_V_MEASURED]
     mem[L.M_N] += 1.0
 
 
@@ -320,10 +360,11 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     closed_loop_rhs_call(t, X, sv, P, I, mem, dXs, aux, inj, io)
     if I[L.I_VALVE] == 0:  # 'flow' input: record the voltage (4) of the held command
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
-        io[2] = voltage_from_flow(io[0], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR])
+        io[L.IO_U] = voltage_from_flow(io[L.IO_Q_CMD], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX],
+                                       P[L.P_DPR])
     remember(mem, t, aux, mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1], io)
-    mem[L.M_QP] = io[0]
-    mem[L.M_UP] = apply_actuator(io[2], P, I)
+    mem[L.M_QP] = io[L.IO_Q_CMD]
+    mem[L.M_UP] = apply_actuator(io[L.IO_U], P, I)
     ts = P[L.P_TS]
     first = X_OBS
     if I[L.I_OBS_DISC] == 1:
@@ -332,7 +373,7 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
         y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         d1_old = X[E.Delta_hat1]
-        if observer_discrete_step(I[OI.kind], X, y1, y3, io[4], ts, P, inj):
+        if observer_discrete_step(I[OI.kind], X, y1, y3, io[L.IO_Q_OBSERVER], ts, P, inj):
             first = X_CTRL
             # the law's Delta_hat_1 rate from the next instant on: the one this step applied
             # (its backward difference; for the semi-implicit ESMO L_4 v_2 of the implicit
@@ -347,8 +388,8 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
     if filt:
         # the command filters by backward Euler: stable for any omega_f T_s (forward Euler is
         # unstable once omega_f T_s > 2 zeta_f, e.g. the default 1e4 rad/s at 1 ms)
-        command_filter_backward_euler(X, FX.alpha1_c, aux[T.alpha1], ts, P)
-        command_filter_backward_euler(X, FX.alpha2_c, aux[T.alpha2], ts, P)
+        command_filter_backward_euler(X, FX.alpha1_c, FX.dalpha1_c, aux[T.alpha1], ts, P)
+        command_filter_backward_euler(X, FX.alpha2_c, FX.dalpha2_c, aux[T.alpha2], ts, P)
 
 
 @law
@@ -442,12 +483,12 @@ def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
     row[L.L_DH2] = X[E.Delta_hat2]
     row[L.L_D1] = d1
     row[L.L_D2] = d2
-    row[L.L_QL] = io[1]
+    row[L.L_QL] = io[L.IO_Q_APPLIED]
     if I[L.I_VALVE] == 1 or I[L.I_SAMPLED] == 1:
-        row[L.L_U] = io[2]
+        row[L.L_U] = io[L.IO_U]
     else:  # continuous 'flow' input: the voltage (4) that would demand this flow
         row[L.L_U] = voltage_from_flow(
-            io[1], X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
+            io[L.IO_Q_APPLIED], X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
         )
     if I[L.I_SENSORS] == 1:  # the last sampled readings (what the paper's metrics use)
         row[L.L_Y1M] = mem[L.M_Y1]
@@ -475,12 +516,6 @@ def beyond_limits(x1, x2, x3, x1lim, x2lim, x3lim):
     """Whether a plant state is past its physical limit (the post-step check's ST_LIMIT).
     ``|`` rather than ``or``: no branches, so the lane kernel's screen vectorises it."""
     return (abs(x1) > x1lim) | (abs(x2) > x2lim) | (abs(x3) > x3lim)
-
-
-@inline_law
-def at_barrier(z1, kb):
-    """Whether |z_1| has reached the barrier k_b (k_b > 0: a barrier is configured)."""
-    return (kb > 0.0) & (z1 >= kb)
 
 
 @inline_law
@@ -661,8 +696,8 @@ def run_template(t0, X, S, P, I, log, stats, W):
             if k == next_log or k == n:
                 next_log += every
                 if nlog < nlog_max:
-                    io[1] = Qa
-                    io[2] = uh
+                    io[L.IO_Q_APPLIED] = Qa
+                    io[L.IO_U] = uh
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
                     write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                     nlog += 1
@@ -700,7 +735,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
                     if k == next_log or k == n:
                         next_log += every
                         if nlog < nlog_max:
-                            d1, d2 = lumped_uncertainty(X, k1, io[1], P)
+                            d1, d2 = lumped_uncertainty(X, k1, io[L.IO_Q_APPLIED], P)
                             write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
                             nlog += 1
                         stop = W[WS.ctl, 0] != 0.0

@@ -66,12 +66,13 @@ from numba.np.arrayobj import make_array, populate_array
 
 from ehss import _layout as L
 from ehss._jit import inline_law
+from ehss._slots import packed
+from ehss.constraint import at_barrier
 from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
 from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
 from ehss.simulation import rk4
 from ehss.simulation.kernel import (
-    at_barrier,
     beyond_limits,
     check,
     closed_loop_rhs,
@@ -90,26 +91,29 @@ LANES = 16
 latency of one RK4 stage's chain of divisions and multiplications)."""
 
 # ----------------------------------------------------------------------------- buffer layout
-# rows of the group buffer B (each row holds LANES values, one per scenario)
-R_X = 0  # state X
-R_XS = R_X + L.NX  # stage input state (X at stage 0, X + h k afterwards)
-R_K = R_XS + L.NX  # stage output dX (never cleared: absent blocks stay zero, as in the kernel)
-R_K1 = R_K + L.NX  # the four stage derivatives
-R_K2 = R_K1 + L.NX
-R_K3 = R_K2 + L.NX
-R_K4 = R_K3 + L.NX
-R_SV = R_K4 + L.NX  # signals at the stage time
-R_MEM = R_SV + L.NSV
-R_AUX = R_MEM + L.NM
-R_INJ = R_AUX + L.NA
-R_IO = R_INJ + L.NO
-R_MAXZ1 = R_IO + L.NIO  # running max |z1| (the kernel's stats[S_MAXZ1])
-R_FLAG = R_MAXZ1 + 1  # 1.0: the post-step check needs a closer look at this lane
-R_SC = R_FLAG + 1  # sin and cos of the last sine row evaluated
-R_P = R_SC + 2  # parameters
-R_S = R_P + L.NP  # signal table: row r, column c at R_S + r * SIG_COLS + c; then, at
-# R_S + NROW * SIG_COLS + r, 1.0 when sine row r has the frequency and phase of the sine row
-# before it in every lane (it reuses R_SC, as eval_signals does)
+#: Rows of the group buffer B (each row holds LANES values, one per scenario), by name and
+#: count; the constants ``R_<NAME>`` are their first rows.
+ROWS, R_S = packed("lane_rows", (
+    ("x", L.NX),  # state X
+    ("xs", L.NX),  # stage input state (X at stage 0, X + h k afterwards)
+    ("k", L.NX),  # stage output dX (never cleared: absent blocks stay zero, as in the kernel)
+    ("k1", L.NX), ("k2", L.NX), ("k3", L.NX), ("k4", L.NX),  # the four stage derivatives
+    ("sv", L.NSV),  # signals at the stage time
+    ("mem", L.NM),
+    ("aux", L.NA),
+    ("inj", L.NO),
+    ("io", L.NIO),
+    ("maxz1", 1),  # running max |z1| (the kernel's stats[S_MAXZ1])
+    ("flag", 1),  # 1.0: the post-step check needs a closer look at this lane
+    ("sc", 2),  # sin and cos of the last sine row evaluated
+    ("p", L.NP),  # parameters
+))
+(R_X, R_XS, R_K, R_K1, R_K2, R_K3, R_K4, R_SV, R_MEM, R_AUX, R_INJ, R_IO, R_MAXZ1, R_FLAG, R_SC,
+ R_P) = ROWS
+# R_S, after them, the signal table (its length is the structure's, :func:`buffer_rows`): row
+# r, column c at R_S + r * SIG_COLS + c; then, at R_S + NROW * SIG_COLS + r, 1.0 when sine row
+# r has the frequency and phase of the sine row before it in every lane (it reuses R_SC, as
+# eval_signals does)
 
 
 def workspace() -> np.ndarray:
@@ -534,7 +538,7 @@ def _build(key: tuple):
                         Pj = lane_view(B, R_P * LANES + j, L.NP)
                         io = lane_view(B, R_IO * LANES + j, L.NIO)
                         d1, d2 = lumped_uncertainty(Xj, lane_view(B, R_K * LANES + j, L.NX),
-                                                    io[1], Pj)
+                                                    io[L.IO_Q_APPLIED], Pj)
                         write_log(rows[offsets[i] + nlog], t, Xj,
                                    lane_view(B, R_SV * LANES + j, L.NSV),
                                    lane_view(B, R_AUX * LANES + j, L.NA),

@@ -60,6 +60,7 @@ import numpy as np
 from ehss import _layout as L
 from ehss._jit import law
 from ehss._slots import codes
+from ehss.constraint import at_barrier
 from ehss.controllers.base import COMMON_I, COMMON_P
 from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import eval_signals as _eval_signals_call
@@ -417,29 +418,27 @@ def newton(t, h, S, P, I, Wk, V, LR, LC, pr, pc, n, tol, rs):
 
 
 @law
-def barrier_gap(t, X, S, P, Wk):
-    """g = k_b - |x_1 - y_d(t)| (the signals at t into Wk[WS.svh]) and |z_1|."""
+def barrier_z1(t, X, S, Wk):
+    """|z_1| = |x_1 - y_d(t)| (the signals at t into Wk[WS.svh])."""
     sv = Wk[WS.svh]
     _eval_signals_call(S, t, sv, Wk[WS.tmp])
-    z = abs(X[L.X_X1] - sv[L.SV_YD])
-    return P[CP.kb] - z, z
+    return abs(X[L.X_X1] - sv[L.SV_YD])
 
 
 @law
-def locate_crossing(a, b, ga, S, P, Wk, V, t_old, hs, n):
-    """The time in [a, b] where g changes sign (g(a) = ga, g(b) of the other sign), on the
+def locate_crossing(a, b, at_a, S, P, Wk, V, t_old, hs, n):
+    """The time in [a, b] where the state changes between below the barrier and at it
+    (:func:`ehss.constraint.at_barrier`; at_a: its value at a, b on the other side), on the
     step's collocation polynomial, by bisection to a few ulps of t."""
     xs = V[RV.xs]
     for i in range(L.NX):
         xs[i] = V[RV.y][i]
-    sa = ga > 0.0
     for _ in range(200):
         if b - a <= 4.0 * EPS * max(abs(a), abs(b)) + 1e-300:
             break
         m = 0.5 * (a + b)
         dense_at(V, m, t_old, hs, n, xs)
-        gm, _z = barrier_gap(m, xs, S, P, Wk)
-        if (gm > 0.0) == sa:
+        if at_barrier(barrier_z1(m, xs, S, Wk), P[CP.kb]) == at_a:
             a = m
         else:
             b = m
@@ -451,7 +450,7 @@ def log_row(log, nlog, t, Xl, S, P, I, Wk, fx):
     """One log row at (t, Xl): the loop evaluated there, then the kernel's write_log."""
     loop_rhs(t, Xl, S, P, I, Wk, fx)
     io = Wk[WS.io]
-    d1, d2 = lumped_uncertainty(Xl, fx, io[1], P)
+    d1, d2 = lumped_uncertainty(Xl, fx, io[L.IO_Q_APPLIED], P)
     write_log(log[nlog], t, Xl, Wk[WS.sv0], Wk[WS.aux], Wk[WS.inj], io, d1, d2, Wk[WS.mem],
               P, I)
 
@@ -519,9 +518,10 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
     log_row(log, nlog, t, y, S, P, I, Wk, fx)
     nlog += 1
     klog = every if every < nsteps else nsteps
-    g_prev, zabs = barrier_gap(t, y, S, P, Wk)
+    zabs = barrier_z1(t, y, S, Wk)
     stats[L.S_MAXZ1] = zabs
-    inside = kb_on and g_prev <= 0.0
+    at_prev = at_barrier(zabs, P[CP.kb])
+    inside = at_prev
     t_in = t0
     if inside:
         stats[L.S_FIRSTVIOL] = t0
@@ -716,12 +716,13 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                 tb = t_old + (C1 if s == 0 else (C2 if s == 1 else 1.0)) * hs
                 if s < 2:
                     dense_at(V, tb, t_old, hs, n, xs)
-                    gb, zb = barrier_gap(tb, xs, S, P, Wk)
+                    zb = barrier_z1(tb, xs, S, Wk)
                 else:
-                    gb, zb = barrier_gap(tb, y, S, P, Wk)
-                if (gb > 0.0) != (g_prev > 0.0):
-                    tc = locate_crossing(ta, tb, g_prev, S, P, Wk, V, t_old, hs, n)
-                    if g_prev > 0.0:  # entering |z1| >= k_b
+                    zb = barrier_z1(tb, y, S, Wk)
+                at_b = at_barrier(zb, P[CP.kb])
+                if at_b != at_prev:
+                    tc = locate_crossing(ta, tb, at_prev, S, P, Wk, V, t_old, hs, n)
+                    if not at_prev:  # entering |z1| >= k_b
                         inside = True
                         t_in = tc
                         rs[RS.viol_entries] += 1.0
@@ -733,14 +734,14 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                             status = L.ST_BARRIER
                             if P[CP.kb] > stats[L.S_MAXZ1]:
                                 stats[L.S_MAXZ1] = P[CP.kb]
-                            g_prev = gb
+                            at_prev = at_b
                             break
                     else:
                         inside = False
                         rs[RS.viol_time] += tc - t_in
                 if zb > stats[L.S_MAXZ1]:  # (after the stop: not past the crossing)
                     stats[L.S_MAXZ1] = zb
-                g_prev = gb
+                at_prev = at_b
                 ta = tb
             if inside:
                 stats[L.S_NVIOL] += 1.0

@@ -9,6 +9,7 @@ import numpy as np
 
 from ehss import _layout as L
 from ehss._version import __version__
+from ehss.constraint import at_barrier_array
 from ehss.errors import (
     ConstraintViolationError,
     DivergenceError,
@@ -32,7 +33,7 @@ def check_initial_constraint(scenario: Scenario, X0: np.ndarray) -> None:
     yd0 = float(scenario.reference(scenario.sim.t0))
     x10 = float(X0[L.X_X1])
     z10 = x10 - yd0
-    if abs(z10) >= c.kb:
+    if at_barrier_array(z10, c.kb):
         raise ParameterError(
             f"|z1(0)| = |x1(0) - y_d(0)| = |{x10!r} - {yd0!r}| = {abs(z10)!r} m is not "
             f"below k_b = {c.kb!r} m: the barrier law (31) is undefined there. Start closer to "

@@ -16,7 +16,7 @@ from ehss import _layout as L
 from ehss.controllers.base import COMMON_I, COMMON_P
 from ehss.metrics import bound_violations
 from ehss.realtime import safety, tick
-from ehss.simulation import kernel, lanes, radau, simulator
+from ehss.simulation import kernel, lanes, radau, simulator, step
 
 KB = 1.0e-3
 P_KB = COMMON_P.at.kb
@@ -30,9 +30,12 @@ CASES = [(0.0, False), (BELOW, False), (KB, True), (ABOVE, True), (-BELOW, False
 
 def test_one_definition_everywhere():
     """Every compiled caller imports the one compiled predicate (no local copy)."""
-    for mod in (kernel, lanes, radau, safety, tick):
+    for mod in (step, lanes, radau, safety, tick):
         assert mod.at_barrier is C.at_barrier, mod.__name__
     assert simulator.at_barrier_array is C.at_barrier_array
+    # and one post-step check around it (ehss.simulation.step)
+    assert kernel.check is step.check and lanes.check is step.check
+    assert kernel.state_fault is step.state_fault and radau.state_fault is step.state_fault
 
 
 @pytest.mark.parametrize(("z1", "want"), CASES)
@@ -50,7 +53,7 @@ def test_array_form_is_the_scalar_form():
 
 @njit(cache=False)
 def _kernel_check(x1, yd, kb, barrier):
-    """The kernel's post-step check on a state at x1 against y_d = yd."""
+    """The post-step check (every loop's) on a state at x1 against y_d = yd."""
     X = np.zeros(L.NX)
     X[L.X_X1] = x1
     sv = np.zeros(L.NSV)
@@ -63,7 +66,7 @@ def _kernel_check(x1, yd, kb, barrier):
     Iv = np.zeros(L.NI, dtype=np.int64)
     Iv[I_BARRIER] = barrier
     stats = np.zeros(L.NS)
-    status = kernel.check(X, 0.5, sv, P, Iv, stats, 3)
+    status = step.check(X, 0.5, sv, P, Iv, stats, 3)
     return status, stats[L.S_NVIOL]
 
 

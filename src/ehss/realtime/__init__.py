@@ -156,8 +156,7 @@ class SimulatedBench:
     def advance(self, duration: float) -> None:
         """Integrate the plant for ``duration`` [s] under the held command."""
         W = self._W
-        sv0, svh, sv1, tmp = W[WS.sv0], W[WS.svh], W[WS.sv1], W[WS.tmp]
-        k1, k2, k3, k4, Xt = W[WS.k1], W[WS.k2], W[WS.k3], W[WS.k4], W[WS.xt]
+        sv0, sv1, tmp, k1 = W[WS.sv0], W[WS.sv1], W[WS.tmp], W[WS.k1]
         n = int(round(duration / self.dt))
         dt = self.dt
         for _ in range(n):
@@ -167,8 +166,7 @@ class SimulatedBench:
             else:  # carried over from the previous step, as the simulator does
                 sv0[:] = sv1
             plant_deriv_call(self.X, self._Q, self._u, sv0, self.P, self.I, k1)
-            advance_plant(self.S, t, dt, self.X, self._Q, self._u, svh, sv1, self.P, self.I,
-                               k1, k2, k3, k4, Xt)
+            advance_plant(self.S, t, self.X, self._Q, self._u, self.P, self.I, W)
             self._k += 1
 
     @property

@@ -41,7 +41,15 @@ from ehss.plant.signal_chain import (
 )
 from ehss.realtime import protocol as pr
 from ehss.signals import eval_signals
-from ehss.simulation.kernel import NWIRE, WIRE, WS, bench_advance, transmit_sensors, workspace
+from ehss.simulation.kernel import (
+    NWIRE,
+    WIRE,
+    WS,
+    BenchSpan,
+    bench_advance,
+    transmit_sensors,
+    workspace,
+)
 from ehss.simulation.scenario import Scenario
 
 DEFAULT_PORT = 47010
@@ -102,8 +110,8 @@ class BenchCore:
         loads cached code on the first call, which must not be a tick's)."""
         X = self.X.copy()
         W = self.W.copy()
-        bench_advance(self.S, self.t0, 0, self.m, self.delay, X, 0.0, 0.0, 0.0, 0.0, self.P,
-                      self.I, W)
+        bench_advance(self.S, X, self.P, self.I, W,
+                      BenchSpan(self.t0, 0, self.m, self.delay, 0.0, 0.0, 0.0, 0.0))
         if self.sensors:
             transmit_sensors(X, self.P, self.I, 0, self.raw.copy())
         if self.actuator:
@@ -119,8 +127,9 @@ class BenchCore:
         eval_signals(self.S, self.t0, self.W[WS.sv0], self.W[WS.tmp])
 
     def _advance(self, q: float, u: float) -> None:
-        st = bench_advance(self.S, self.t0, self.tick * self.m, self.m, self.delay, self.X,
-                           self.Qh, self.uh, q, u, self.P, self.I, self.W)
+        span = BenchSpan(self.t0, self.tick * self.m, self.m, self.delay, float(self.Qh),
+                         float(self.uh), float(q), float(u))
+        st = bench_advance(self.S, self.X, self.P, self.I, self.W, span)
         if st != L.ST_OK:
             self.status = st
         self.Qh, self.uh = q, u

@@ -112,7 +112,7 @@ from ehss.realtime.tick import (
 )
 from ehss.signals import eval_signals
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import readings_from_codes, write_log
+from ehss.simulation.kernel import LoopVectors, readings_from_codes, write_log
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import log_to_signals
@@ -524,7 +524,8 @@ class Target:
             c._control_sample(self.scenario.sim.t0, c.X.copy(), sv, c.P, c.I.copy(), mem,
                               c._dX.copy(), aux, inj, io)
             row = np.zeros(NCOLS)
-            write_log(row, 0.0, c.X.copy(), sv, aux, inj, io, 0.0, 0.0, mem, c.P, c.I)
+            write_log(row, 0.0, c.X.copy(), LoopVectors(sv, mem, aux, inj, io), 0.0, 0.0, c.P,
+                      c.I)
 
     def _record(self, check: int, k: int, a: dict, flags: int) -> None:
         """Record the fault the compiled tick found through the Python method of the same

@@ -44,7 +44,13 @@ from ehss.realtime.safety import (
     transmitter_fault,
 )
 from ehss.signals import eval_signals
-from ehss.simulation.kernel import WS, control_sample, readings_from_codes, write_log
+from ehss.simulation.kernel import (
+    WS,
+    LoopVectors,
+    control_sample,
+    readings_from_codes,
+    write_log,
+)
 
 #: the target's own columns, after the simulator's (:data:`ehss._layout.LOG_CORE` and the
 #: scenario's terms): (name, unit)
@@ -169,8 +175,8 @@ def tick_post(check, ran, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
         io[L.IO_U] = u_out if delay == 0 else T[T_U_PREV]
         # logged at the plant's time of the sample, t0 + (k m) dt, as the simulator logs it
         # (the law's t0 + k T_s differs by round-off)
-        write_log(row, tlog, Xlog, sv, W[WS.aux], W[WS.inj], io, math.nan, math.nan, mem, P,
-                  I)
+        write_log(row, tlog, Xlog, LoopVectors(sv, mem, W[WS.aux], W[WS.inj], io), math.nan,
+                  math.nan, P, I)
         x = L.NL
         row[x + E_TICK] = k
         row[x + E_MISSED] = missed

@@ -43,14 +43,13 @@ STOP_POLL + 1 steps, whichever comes first, with a log row at the step it stops)
 
 from __future__ import annotations
 
-import math
+from collections import namedtuple
 
 import numpy as np
 
 from ehss import _layout as L
 from ehss._jit import as_tuple, inline_law, law, rebind
 from ehss._slots import codes, region
-from ehss.constraint import at_barrier
 from ehss.controllers import BUILTIN as _CONTROLLERS
 from ehss.controllers.backstepping import FILTER_X
 from ehss.controllers.base import COMMON_I, COMMON_P, DERIV, FEED, TERMS
@@ -83,6 +82,7 @@ from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
 from ehss.simulation import rk4
 from ehss.simulation.dispatch import controller_dispatch, observer_dispatch
+from ehss.simulation.step import check, state_fault
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -392,84 +392,109 @@ def control_sample(t, X, sv, P, I, mem, dXs, aux, inj, io):
         command_filter_backward_euler(X, FX.alpha2_c, FX.dalpha2_c, aux[T.alpha2], ts, P)
 
 
-@law
-def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
-    """One RK4 step (:mod:`ehss.simulation.rk4`) of the plant states alone under the held
-    command (Qh [m^3/s], uh [V]); ``k1`` must hold the plant derivative at the start of the
-    step, svh/sv1 the signals at t + dt/2 and t + dt. Observer and controller states are left
-    as they are."""
-    for i in range(L.NX):
-        Xt[i] = X[i]
-    for s in range(1, rk4.STAGES):
-        kp = k1 if s == 1 else (k2 if s == 2 else k3)
-        ks = k2 if s == 1 else (k3 if s == 2 else k4)
-        h = rk4.stage_offset(s, dt)
-        for i in range(X_OBS):
-            Xt[i] = rk4.stage_input(X[i], h, kp[i])
-        for i in range(L.X_PLANT_EXTRA, L.NX):
-            Xt[i] = rk4.stage_input(X[i], h, kp[i])
-        plant_deriv(Xt, Qh, uh, svh if s < 3 else sv1, P, I, ks)
+#: The plant-only step's storage (:func:`plant_step`): the joint state X, the stage input Xt,
+#: the stage derivatives k1..k4, the held command (Qh [m^3/s], uh [V]), the signals at
+#: t + dt/2 (svh) and t + dt (sv1), P and I.
+PlantStep = namedtuple("PlantStep", ("X", "Xt", "k1", "k2", "k3", "k4", "Qh", "uh", "svh",
+                                     "sv1", "P", "I"))
+
+#: What a simulated bench integrates between two sample instants (:func:`bench_advance`): from
+#: global step k0 (time t0 + k0 dt), m steps, the held command (q_old [m^3/s], u_old [V]) for
+#: the first ``delay`` of them and (q_new, u_new) after them.
+BenchSpan = namedtuple("BenchSpan", ("t0", "k0", "m", "delay", "q_old", "u_old", "q_new",
+                                     "u_new"))
+
+
+@inline_law
+def _plant_stage(c, s, t, dt):
+    """Stage s of :func:`plant_step` (:func:`ehss.simulation.rk4.step`): the plant rows of
+    X + h k_s, then the plant derivative under the held command into k_{s+1}."""
+    kp = c.k1 if s == 1 else (c.k2 if s == 2 else c.k3)
+    ks = c.k2 if s == 1 else (c.k3 if s == 2 else c.k4)
+    h = rk4.stage_offset(s, dt)
     for i in range(X_OBS):
-        X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
+        c.Xt[i] = rk4.stage_input(c.X[i], h, kp[i])
     for i in range(L.X_PLANT_EXTRA, L.NX):
-        X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
+        c.Xt[i] = rk4.stage_input(c.X[i], h, kp[i])
+    plant_deriv(c.Xt, c.Qh, c.uh, c.svh if s < 3 else c.sv1, c.P, c.I, ks)
+
+
+@inline_law
+def _plant_update(c, dt):
+    for i in range(X_OBS):
+        c.X[i] += rk4.increment(dt, c.k1[i], c.k2[i], c.k3[i], c.k4[i])
+    for i in range(L.X_PLANT_EXTRA, L.NX):
+        c.X[i] += rk4.increment(dt, c.k1[i], c.k2[i], c.k3[i], c.k4[i])
 
 
 @law
-def advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
+def plant_step(c, dt):
+    """One RK4 step (:func:`ehss.simulation.rk4.step`) of the plant states alone under the
+    held command of ``c`` (a :data:`PlantStep`); c.k1 must hold the plant derivative at the
+    start of the step, c.svh/c.sv1 the signals at t + dt/2 and t + dt. Observer and controller
+    states are left as they are."""
+    for i in range(L.NX):
+        c.Xt[i] = c.X[i]
+    rk4.step(_plant_stage, rk4.no_major, _plant_update, c, 0.0, dt, 1, (False,))
+
+
+@law
+def advance_plant(S, t, X, Qh, uh, P, I, W):
     """The plant-only step of sampled mode and of :class:`ehss.realtime.SimulatedBench` (one
-    compiled function both call): the signals at t + dt/2 and t + dt, then :func:`plant_step`
-    under the held command; ``k1`` holds the plant derivative at t."""
-    _eval_signals_pair_call(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh,
-                            sv1)
-    plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
-
-
-@law
-def bench_advance(S, t0, k0, m, delay, X, Qold, uold, Qnew, unew, P, I, W):
-    """A simulated bench's plant between two sample instants, as the sampled loop of
-    :func:`run_template` integrates it: ``m`` RK4 steps of P[P_DT] from global step ``k0``
-    (time t0 + k0 dt), the held command (Qold [m^3/s], uold [V]) for the first ``delay``
-    steps and (Qnew, unew) after them; the signals carried over in W[WS.sv0] (at step 0 the
-    caller evaluates them at t0). Returns 0, or ST_NONFINITE / ST_LIMIT when the plant state
-    became non-finite or left its limits (the bench keeps integrating; it reports it)."""
+    compiled function both call): the signals at t + dt/2 and t + dt (into W[WS.svh],
+    W[WS.sv1]), then :func:`plant_step` of P[P_DT] under the held command (Qh [m^3/s],
+    uh [V]); W[WS.k1] holds the plant derivative at t."""
     dt = P[L.P_DT]
-    sv0 = W[WS.sv0]
     svh = W[WS.svh]
     sv1 = W[WS.sv1]
-    k1 = W[WS.k1]
-    k2 = W[WS.k2]
-    k3 = W[WS.k3]
-    k4 = W[WS.k4]
-    Xt = W[WS.xt]
-    Qh = Qold
-    uh = uold
-    for j in range(m):
-        if j == delay:
-            Qh = Qnew
-            uh = unew
-        t = t0 + (k0 + j) * dt
-        plant_deriv_call(X, Qh, uh, sv0, P, I, k1)
-        advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
-        for i in range(L.NSV):
-            sv0[i] = sv1[i]
-    for i in range(X_OBS):
-        if not math.isfinite(X[i]):
-            return L.ST_NONFINITE
-    if beyond_limits(X[L.X_X1], X[L.X_X2], X[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
-                     P[L.P_X3LIM]):
-        return L.ST_LIMIT
-    return L.ST_OK
+    _eval_signals_pair_call(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh,
+                            sv1)
+    plant_step(PlantStep(X, W[WS.xt], W[WS.k1], W[WS.k2], W[WS.k3], W[WS.k4], Qh, uh, svh, sv1,
+                         P, I), dt)
 
 
 @law
-def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
-    """One log row: the simulator's columns (:data:`ehss._layout.LOG_CORE`), then the
-    controller's and observer's logged terms and states from the sources the scenario chose
-    (``I[I_LOGMAP + i]``, see :func:`ehss.simulation.logtable.sources`).
+def bench_advance(S, X, P, I, W, span):
+    """A simulated bench's plant between two sample instants, as the sampled loop of
+    :func:`run_template` integrates it: ``span`` (a :data:`BenchSpan`) RK4 steps of P[P_DT];
+    the signals carried over in W[WS.sv0] (at step 0 the caller evaluates them at t0). Returns
+    0, or ST_NONFINITE / ST_LIMIT when the plant state became non-finite or left its limits
+    (:func:`ehss.simulation.step.state_fault`; the bench keeps integrating, it reports it)."""
+    dt = P[L.P_DT]
+    sv0 = W[WS.sv0]
+    sv1 = W[WS.sv1]
+    k1 = W[WS.k1]
+    Qh = span.q_old
+    uh = span.u_old
+    for j in range(span.m):
+        if j == span.delay:
+            Qh = span.q_new
+            uh = span.u_new
+        t = span.t0 + (span.k0 + j) * dt
+        plant_deriv_call(X, Qh, uh, sv0, P, I, k1)
+        advance_plant(S, t, X, Qh, uh, P, I, W)
+        for i in range(L.NSV):
+            sv0[i] = sv1[i]
+    return state_fault(X, X_OBS, P)
+
+
+#: The loop's vectors besides X, P and I that a log row reads (:func:`write_log`): the signals
+#: at the row's time, the memory, the controller's terms, the observer's injections and the
+#: I/O block.
+LoopVectors = namedtuple("LoopVectors", ("sv", "mem", "aux", "inj", "io"))
+
+
+@law
+def write_log(row, t, X, v, d1, d2, P, I):
+    """One log row at t: the simulator's columns (:data:`ehss._layout.LOG_CORE`; d1, d2 the
+    lumped uncertainties), then the controller's and observer's logged terms and states from the
+    sources the scenario chose (``I[I_LOGMAP + i]``, see
+    :func:`ehss.simulation.logtable.sources`); ``v`` the :data:`LoopVectors` it reads.
 
     A function of its own (not inlined): it runs at the log rate only, and every loop (the two
     modes, the lane kernel) calls this one compiled copy instead of compiling its own."""
+    sv = v.sv
+    io = v.io
     row[L.L_T] = t
     row[L.L_YD] = sv[L.SV_YD]
     row[L.L_DYD] = sv[L.SV_DYD]
@@ -491,8 +516,8 @@ def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
             io[L.IO_Q_APPLIED], X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
         )
     if I[L.I_SENSORS] == 1:  # the last sampled readings (what the paper's metrics use)
-        row[L.L_Y1M] = mem[L.M_Y1]
-        row[L.L_Y3M] = mem[L.M_Y3]
+        row[L.L_Y1M] = v.mem[L.M_Y1]
+        row[L.L_Y3M] = v.mem[L.M_Y3]
     else:
         row[L.L_Y1M] = X[L.X_X1]
         row[L.L_Y3M] = X[L.X_X3]
@@ -504,40 +529,11 @@ def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
         o = code % L.LOG_SRC
         vec = code // L.LOG_SRC
         if vec == L.LOG_A:
-            row[L.NL_CORE + i] = aux[o]
+            row[L.NL_CORE + i] = v.aux[o]
         elif vec == L.LOG_O:
-            row[L.NL_CORE + i] = inj[o]
+            row[L.NL_CORE + i] = v.inj[o]
         else:
             row[L.NL_CORE + i] = X[o]
-
-
-@inline_law
-def beyond_limits(x1, x2, x3, x1lim, x2lim, x3lim):
-    """Whether a plant state is past its physical limit (the post-step check's ST_LIMIT).
-    ``|`` rather than ``or``: no branches, so the lane kernel's screen vectorises it."""
-    return (abs(x1) > x1lim) | (abs(x2) > x2lim) | (abs(x3) > x3lim)
-
-
-@inline_law
-def check(X, t, sv, P, I, stats, nxa):
-    """Post-step checks on the first ``nxa`` (active) states; returns a status code and updates
-    the violation counters."""
-    for i in range(nxa):
-        if not math.isfinite(X[i]):
-            return L.ST_NONFINITE
-    if beyond_limits(X[L.X_X1], X[L.X_X2], X[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
-                     P[L.P_X3LIM]):
-        return L.ST_LIMIT
-    z1 = abs(X[L.X_X1] - sv[L.SV_YD])
-    if z1 > stats[L.S_MAXZ1]:
-        stats[L.S_MAXZ1] = z1
-    if at_barrier(z1, P[CP.kb]):
-        if stats[L.S_NVIOL] == 0.0:
-            stats[L.S_FIRSTVIOL] = t
-        stats[L.S_NVIOL] += 1.0
-        if I[CI.barrier] == 1 and I[CI.on_violation] == 0:
-            return L.ST_BARRIER
-    return L.ST_OK
 
 
 @law
@@ -607,6 +603,71 @@ def _rk4_update(X, dt, k1, k2, k3, k4, full):
             X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
 
 
+#: The continuous loop's storage and settings, as :func:`ehss.simulation.rk4.step` hands them
+#: to its stage functions (:func:`_loop_stage`, :func:`_loop_major`, :func:`_loop_update`):
+#: the signal table S, the state X, the stage input Xt, the stage derivatives k1..k4, the
+#: signals at t, t + dt/2, t + dt, the parameter and switch vectors (P, I) and their tuples (Pt,
+#: It, what the inlined loop reads), the memory, terms, injections and I/O block, whether all
+#: of X is integrated (``full``), the log, the workspace (its stop request), the step count,
+#: the log interval.
+ContinuousLoop = namedtuple("ContinuousLoop", (
+    "S", "X", "Xt", "k1", "k2", "k3", "k4", "sv0", "svh", "sv1", "P", "I", "Pt", "It", "mem",
+    "aux", "inj", "io", "full", "log", "W", "n", "every"))
+
+
+@inline_law
+def _loop_stage(c, s, t, dt):
+    """Stage s of the continuous loop: its input (X at stage 0, X + h k_s after it, the signals
+    at t + dt/2 and t + dt evaluated before stage 1) and the closed loop (one call site, so it
+    is inlined once) into k_{s+1}."""
+    Xs = c.Xt
+    svs = c.svh
+    ks = c.k2
+    if s == 0:
+        Xs = c.X
+        svs = c.sv0
+        ks = c.k1
+    elif s == 1:
+        eval_signals_pair(c.S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), c.svh,
+                          c.sv1)
+        _stage_input(c.Xt, c.X, rk4.stage_offset(1, dt), c.k1, c.full)
+    elif s == 2:
+        _stage_input(c.Xt, c.X, rk4.stage_offset(2, dt), c.k2, c.full)
+        ks = c.k3
+    else:
+        _stage_input(c.Xt, c.X, rk4.stage_offset(3, dt), c.k3, c.full)
+        svs = c.sv1
+        ks = c.k4
+    closed_loop_rhs(rk4.stage_time(s, t, dt), Xs, svs, c.Pt, c.It, c.mem, ks, c.aux, c.inj,
+                    c.io)
+
+
+@inline_law
+def _loop_major(c, t, m):
+    """After the first stage of step k: the log row (every I[I_LOG_EVERY] steps and at the
+    last), the stop request, then what numeric derivatives and the measured velocity need from
+    this major step (:func:`remember`). ``m`` = (end the run, stop requested, k, step of the
+    next log row, rows logged)."""
+    _end, stop, k, next_log, nlog = m
+    if k == next_log or k == c.n:
+        next_log += c.every
+        if nlog < c.log.shape[0]:
+            d1, d2 = lumped_uncertainty(c.X, c.k1, c.io[L.IO_Q_APPLIED], c.P)
+            write_log(c.log[nlog], t, c.X, LoopVectors(c.sv0, c.mem, c.aux, c.inj, c.io), d1,
+                      d2, c.P, c.I)
+            nlog += 1
+        stop = c.W[WS.ctl, 0] != 0.0
+    end = k == c.n or stop
+    if not end:
+        remember(c.mem, t, c.aux, c.X[L.X_X1], c.io)
+    return end, stop, k, next_log, nlog
+
+
+@inline_law
+def _loop_update(c, dt):
+    _rk4_update(c.X, dt, c.k1, c.k2, c.k3, c.k4, c.full)
+
+
 #: What a compiled copy of :func:`run_template` runs: SAMPLED_MODE = 0 the continuous loop,
 #: 1 the sampled-data loop (a constant of each copy, so numba prunes the other branch and a
 #: continuous run does not compile the sample-instant machinery, nor a sampled one the inlined
@@ -659,8 +720,9 @@ def run_template(t0, X, S, P, I, log, stats, W):
     dXs = W[WS.dxs]
     _eval_signals_call(S, t0, sv0, tmp)
     if SAMPLED_MODE == 0:  # (the sampled loop passes the arrays to functions it calls)
-        Pt = as_tuple(P, NP)  # see ehss._jit.as_tuple: parameter reads hoisted out of the loop
-        It = as_tuple(I, NI)
+        # Pt, It: see ehss._jit.as_tuple (parameter reads hoisted out of the loop)
+        c = ContinuousLoop(S, X, Xt, k1, k2, k3, k4, sv0, svh, sv1, P, I, as_tuple(P, NP),
+                           as_tuple(I, NI), mem, aux, inj, io, full, log, W, n, every)
     nlog = 0
     Qh = 0.0
     uh = 0.0
@@ -699,54 +761,20 @@ def run_template(t0, X, S, P, I, log, stats, W):
                     io[L.IO_Q_APPLIED] = Qa
                     io[L.IO_U] = uh
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
-                    write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
+                    write_log(log[nlog], t, X, LoopVectors(sv0, mem, aux, inj, io), d1, d2, P,
+                              I)
                     nlog += 1
                 stop = W[WS.ctl, 0] != 0.0
             if k == n or stop:
                 break
-            advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
+            advance_plant(S, t, X, Qh, uh, P, I, W)
         else:
-            # classical RK4 (ehss.simulation.rk4); one call site for the four stages keeps the
-            # inlined kernel small
-            for s in range(rk4.STAGES):
-                Xs = Xt
-                if s == 0:
-                    Xs = X
-                    ti = t
-                    svs = sv0
-                    ks = k1
-                elif s == 1:
-                    eval_signals_pair(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt),
-                                      svh, sv1)
-                    _stage_input(Xt, X, rk4.stage_offset(1, dt), k1, full)
-                    ti = t + rk4.stage_offset(1, dt)
-                    svs = svh
-                    ks = k2
-                elif s == 2:
-                    _stage_input(Xt, X, rk4.stage_offset(2, dt), k2, full)
-                    ks = k3
-                else:
-                    _stage_input(Xt, X, rk4.stage_offset(3, dt), k3, full)
-                    ti = t + rk4.stage_offset(3, dt)
-                    svs = sv1
-                    ks = k4
-                closed_loop_rhs(ti, Xs, svs, Pt, It, mem, ks, aux, inj, io)
-                if s == 0:
-                    if k == next_log or k == n:
-                        next_log += every
-                        if nlog < nlog_max:
-                            d1, d2 = lumped_uncertainty(X, k1, io[L.IO_Q_APPLIED], P)
-                            write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
-                            nlog += 1
-                        stop = W[WS.ctl, 0] != 0.0
-                    if k == n or stop:
-                        break
-                    # memory of numeric derivatives / measured velocity: updated at major steps
-                    remember(mem, t, aux, X[L.X_X1], io)
-            if k == n or stop:
+            # classical RK4, the stage sequence of ehss.simulation.rk4.step
+            end, stop, _k, next_log, nlog = rk4.step(_loop_stage, _loop_major, _loop_update, c,
+                                                     t, dt, 0, (False, stop, k, next_log, nlog))
+            if end:
                 break
             release(mem)  # the next stage 0 is a major step
-            _rk4_update(X, dt, k1, k2, k3, k4, full)
             controller_project(I[CI.kind], X, P, I)
         for i in range(L.NSV):
             sv0[i] = sv1[i]

@@ -56,6 +56,7 @@ registers, FMA contraction, LLVM's SLP vectoriser) measured is in ``benchmarks/R
 from __future__ import annotations
 
 import types as _pytypes
+from collections import namedtuple
 from functools import cache
 
 import numpy as np
@@ -73,14 +74,14 @@ from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
 from ehss.simulation import rk4
 from ehss.simulation.kernel import (
-    beyond_limits,
-    check,
+    LoopVectors,
     closed_loop_rhs,
     controller_project,
     release,
     remember,
     write_log,
 )
+from ehss.simulation.step import beyond_limits, check
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -114,6 +115,12 @@ ROWS, R_S = packed("lane_rows", (
 # r, column c at R_S + r * SIG_COLS + c; then, at R_S + NROW * SIG_COLS + r, 1.0 when sine row
 # r has the frequency and phase of the sine row before it in every lane (it reuses R_SC, as
 # eval_signals does)
+
+
+#: What the lanes' stage functions (:func:`ehss.simulation.rk4.step`) read besides the time:
+#: the group buffer, the group's scenario indices, the chunk's log rows and their offsets, the
+#: lane flags (Wk), the step count, the log interval and the rows each scenario may log.
+LaneRun = namedtuple("LaneRun", ("B", "idx", "rows", "offsets", "Wk", "n", "every", "nlog_max"))
 
 
 def workspace() -> np.ndarray:
@@ -453,6 +460,64 @@ def _build(key: tuple):
             controller_project(SW[CI.kind], lane_view(B, R_X * LANES + j, L.NX),
                                lane_view(B, R_P * LANES + j, L.NP), SW)
 
+    @inline_law
+    def lane_stage(c, s, t, dt):
+        """Stage s (:func:`ehss.simulation.rk4.step`) of every lane: its input (XS = X over
+        the live rows at stage 0, X + h K afterwards, keeping K as k_s; the signals at t + dt/2
+        before stage 1 and at t + dt before stage 3), then the closed loop."""
+        B = c.B
+        if s == 0:
+            for r in LIVE:
+                for j in range(nlanes(B, BROWS)):
+                    B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
+        elif s == 1:
+            signals(rk4.stage_time(1, t, dt), B)
+            keep_advance(B, R_K1, rk4.stage_offset(1, dt))
+        elif s == 2:
+            keep_advance(B, R_K2, rk4.stage_offset(2, dt))
+        else:
+            keep_advance(B, R_K3, rk4.stage_offset(3, dt))
+            signals(rk4.stage_time(3, t, dt), B)
+        stage(rk4.stage_time(s, t, dt), B)
+
+    @inline_law
+    def lane_major(c, t, m):
+        """After the first stage: the log rows of the running lanes (at the kernel's log
+        steps), then :func:`remember_lanes`. ``m`` = (end the run, k, step of the next log row,
+        rows logged)."""
+        _end, k, next_log, nlog = m
+        B = c.B
+        Wk = c.Wk
+        F = Wk.shape[0] - 1
+        if k == next_log or k == c.n:
+            next_log += c.every
+            for j in range(LANES):
+                if Wk[F, j] != 1.0:
+                    continue
+                i = c.idx[j]
+                if nlog < c.nlog_max:
+                    Xj = lane_view(B, R_X * LANES + j, L.NX)
+                    Pj = lane_view(B, R_P * LANES + j, L.NP)
+                    io = lane_view(B, R_IO * LANES + j, L.NIO)
+                    d1, d2 = lumped_uncertainty(Xj, lane_view(B, R_K * LANES + j, L.NX),
+                                                io[L.IO_Q_APPLIED], Pj)
+                    v = LoopVectors(lane_view(B, R_SV * LANES + j, L.NSV),
+                                    lane_view(B, R_MEM * LANES + j, L.NM),
+                                    lane_view(B, R_AUX * LANES + j, L.NA),
+                                    lane_view(B, R_INJ * LANES + j, L.NO), io)
+                    write_log(c.rows[c.offsets[i] + nlog], t, Xj, v, d1, d2, Pj, SW)
+            if nlog < c.nlog_max:
+                nlog += 1
+        end = k == c.n
+        if not end:
+            remember_lanes(t, B)
+        return end, k, next_log, nlog
+
+    @inline_law
+    def lane_update(c, dt):
+        keep(c.B, R_K4)
+        update(c.B, dt)
+
     @njit(**_JIT)
     def finish(i, j, B, X, stats, status, k, nlog):
         """Hand lane j's outcome back to scenario i (as :func:`simulate_into` leaves it)."""
@@ -521,46 +586,15 @@ def _build(key: tuple):
         for r in range(L.NX):
             for j in range(LANES):
                 B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
+        c = LaneRun(B, idx, rows, offsets, Wk, n, every, nlog_max)
         while True:
             t = t0 + k * dt
-            for r in LIVE:
-                for j in range(nlanes(B, BROWS)):
-                    B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
-            stage(t, B)
-            if k == next_log or k == n:
-                next_log += every
-                for j in range(LANES):
-                    if Wk[F, j] != 1.0:
-                        continue
-                    i = idx[j]
-                    if nlog < nlog_max:
-                        Xj = lane_view(B, R_X * LANES + j, L.NX)
-                        Pj = lane_view(B, R_P * LANES + j, L.NP)
-                        io = lane_view(B, R_IO * LANES + j, L.NIO)
-                        d1, d2 = lumped_uncertainty(Xj, lane_view(B, R_K * LANES + j, L.NX),
-                                                    io[L.IO_Q_APPLIED], Pj)
-                        write_log(rows[offsets[i] + nlog], t, Xj,
-                                   lane_view(B, R_SV * LANES + j, L.NSV),
-                                   lane_view(B, R_AUX * LANES + j, L.NA),
-                                   lane_view(B, R_INJ * LANES + j, L.NO), io, d1, d2,
-                                   lane_view(B, R_MEM * LANES + j, L.NM), Pj, SW)
-                if nlog < nlog_max:
-                    nlog += 1
-            if k == n:
+            # the stages of ehss.simulation.rk4.step, as the kernel's continuous loop takes them
+            end, _k, next_log, nlog = rk4.step(lane_stage, lane_major, lane_update, c, t, dt, 0,
+                                                (False, k, next_log, nlog))
+            if end:
                 break
-            remember_lanes(t, B)
-            # the stages of ehss.simulation.rk4, as the kernel's continuous loop takes them
-            signals(t + rk4.stage_offset(1, dt), B)
-            keep_advance(B, R_K1, rk4.stage_offset(1, dt))
-            stage(t + rk4.stage_offset(1, dt), B)
-            keep_advance(B, R_K2, rk4.stage_offset(2, dt))
-            stage(t + rk4.stage_offset(2, dt), B)
-            keep_advance(B, R_K3, rk4.stage_offset(3, dt))
-            signals(t + rk4.stage_offset(3, dt), B)
-            stage(t + rk4.stage_offset(3, dt), B)
-            keep(B, R_K4)
             release_lanes(B)
-            update(B, dt)
             clamp(B)
             k += 1
             if screen(B) > 0:

@@ -66,13 +66,14 @@ from ehss.plant.dynamics import lumped_uncertainty
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.simulation.kernel import (
     WS,
-    beyond_limits,
+    LoopVectors,
     closed_loop_rhs_call,
     controller_project,
     init_command_filters,
     workspace,
     write_log,
 )
+from ehss.simulation.step import state_fault
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -451,8 +452,8 @@ def log_row(log, nlog, t, Xl, S, P, I, Wk, fx):
     loop_rhs(t, Xl, S, P, I, Wk, fx)
     io = Wk[WS.io]
     d1, d2 = lumped_uncertainty(Xl, fx, io[L.IO_Q_APPLIED], P)
-    write_log(log[nlog], t, Xl, Wk[WS.sv0], Wk[WS.aux], Wk[WS.inj], io, d1, d2, Wk[WS.mem],
-              P, I)
+    write_log(log[nlog], t, Xl, LoopVectors(Wk[WS.sv0], Wk[WS.mem], Wk[WS.aux], Wk[WS.inj], io),
+              d1, d2, P, I)
 
 
 @law
@@ -696,17 +697,10 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             y[i] = ynew[i]
         t = tn
         controller_project(I[CI.kind], y, P, I)
-        # post-step checks (the RK4 loop's: finite, physical limits)
-        bad = False
-        for i in range(n):
-            if not math.isfinite(y[i]):
-                bad = True
-        if bad:
-            status = L.ST_NONFINITE
-            break
-        if beyond_limits(y[L.X_X1], y[L.X_X2], y[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
-                         P[L.P_X3LIM]):
-            status = L.ST_LIMIT
+        # the post-step check's first part (ehss.simulation.step: finite, physical limits);
+        # the constraint is the event below
+        status = state_fault(y, n, P)
+        if status != L.ST_OK:
             break
         # the barrier as an event: g at the interior nodes and the end of the step
         t_cut = t  # the run ends here (a located crossing in 'raise' mode)

@@ -1,6 +1,7 @@
 """The bench datagrams (ehss.realtime.protocol): round trips, and a decoder that never raises
 and never accepts garbage."""
 
+import dataclasses
 import math
 import struct
 import zlib
@@ -99,10 +100,10 @@ def test_wrong_lengths_never_raise(data, n):
 
 def test_transmit_then_code_to_physical_is_sense():
     s = BENCH_DISPLACEMENT_SENSOR
-    args = (s.lo, s.hi, 0.01, 1e-5, 2e-6)
+    a = dataclasses.replace(s, gain_error=0.01, offset_error=1e-5, noise_std=2e-6).to_array()
     for value, noise in ((0.0123, 0.3), (-0.04, -1.2), (0.049, 2.0)):
-        code, status, cur = transmit(value, *args, noise, *s.adc_range, s.adc_bits)
-        r, st_ = sense(value, *args, noise, *s.adc_range, s.adc_bits)
+        code, status, cur = transmit(value, a, noise)
+        r, st_ = sense(value, a, noise)
         assert status == st_ == 0
         assert code_to_physical(code, s.lo, s.hi, *s.adc_range, s.adc_bits) == r
         i = physical_to_current(value * 1.01 + 1e-5, s.lo, s.hi) + 16 / (s.hi - s.lo) * 2e-6 \
@@ -110,11 +111,10 @@ def test_transmit_then_code_to_physical_is_sense():
         assert cur == i
         assert code == adc_code(current_to_voltage(i), *s.adc_range, s.adc_bits)
     # a broken wire: the status says so and sense gives NaN
-    code, status, cur = transmit(-0.06, s.lo, s.hi, 0.0, 0.0, 0.0, 0.0, *s.adc_range,
-                                 s.adc_bits)
+    ideal = dataclasses.replace(s, gain_error=0.0, offset_error=0.0, noise_std=0.0).to_array()
+    code, status, cur = transmit(-0.06, ideal, 0.0)
     assert status == 1 and cur < 3.6
-    assert np.isnan(sense(-0.06, s.lo, s.hi, 0.0, 0.0, 0.0, 0.0, *s.adc_range,
-                          s.adc_bits)[0])
+    assert np.isnan(sense(-0.06, ideal, 0.0)[0])
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)

@@ -238,7 +238,8 @@ def test_flagged_readings_are_nan_not_scaled(sensor):
 def test_noise_pushes_reading_into_flag():
     # a reading at lo with a -3 sigma noise sample of 0.2 mA-equivalent breaks the 3.6 mA limit
     sigma = 0.2 * (DISP.hi - DISP.lo) / 16.0
-    r, s = sc.sense(DISP.lo, DISP.lo, DISP.hi, 0.0, 0.0, sigma, -3.0, 0.0, 10.0, 16)
+    r, s = sc.sense(DISP.lo, sc.Sensor(DISP.lo, DISP.hi, "m", noise_std=sigma,
+                                       adc_range=(0.0, 10.0), adc_bits=16).to_array(), -3.0)
     assert s == sc.STATUS_WIRE_BREAK and math.isnan(r)
 
 
@@ -278,28 +279,32 @@ def test_noise_reproducible_by_seed():
 
     def run(seed):
         state = seed_state(seed, 1)
-        return np.array([sc.sense_packed(4e6, packed, rng_normal(state))[0] for _ in range(200)])
+        return np.array([sc.sense(4e6, packed, rng_normal(state))[0] for _ in range(200)])
 
     a, b, c = run(11), run(11), run(12)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
     # the noise has the stated input-referred standard deviation (quantisation adds q^2/12)
     state = seed_state(5, 1)
-    x = np.array([sc.sense_packed(4e6, packed, rng_normal(state))[0] for _ in range(20000)])
+    x = np.array([sc.sense(4e6, packed, rng_normal(state))[0] for _ in range(20000)])
     assert x.std() == pytest.approx(2e4, rel=0.05)
     assert x.mean() == pytest.approx(4e6, abs=5 * 2e4 / math.sqrt(20000) + sensor.resolution)
 
 
-def test_sense_packed_matches_wrapper():
+def test_sense_is_transmit_then_code_to_physical():
     a = DISP.to_array()
     assert a.shape == (sc.SENSOR_SIZE,)
     assert a[sc.SENSOR_LO] == DISP.lo and a[sc.SENSOR_HI] == DISP.hi
     assert a[sc.SENSOR_ADC_BITS] == 16 and a[sc.SENSOR_ADC_VMAX] == 10.0
     for x in np.linspace(-0.06, 0.06, 41):
-        r1, s1 = sc.sense_packed(x, a, 0.0)
-        r2, s2 = DISP.read(x)
+        r1, s1 = sc.sense(x, a, 0.0)
+        code, s2, _ = sc.transmit(x, a, 0.0)
         assert s1 == s2
-        assert (math.isnan(r1) and math.isnan(r2)) or r1 == r2
+        if s2 == sc.STATUS_OK:
+            assert r1 == sc.code_to_physical(code, DISP.lo, DISP.hi, *DISP.adc_range,
+                                             DISP.adc_bits)
+        else:
+            assert math.isnan(r1)
 
 
 def test_load_pressure_from_two_sensors():

@@ -113,7 +113,6 @@ __all__ = [
     "load_pressure",
     "physical_to_current",
     "sense",
-    "sense_packed",
     "transmit",
     "valve_current_to_voltage",
     "voltage_to_current",
@@ -295,25 +294,29 @@ def current_status(i_mA):
 
 # ----------------------------------------------------------------------------- full paths
 @njit(cache=True)
-def transmit(
-    value, lo, hi, gain_err, offset_err, noise_std, noise_sample, adc_vmin, adc_vmax, adc_bits
-):
+def transmit(value, sensor, noise_sample):
     """The bench side of one sample: physical value [SI] -> (A/D code, status, loop current
     [mA]), the raw reading a driver or the bench datagram (:mod:`ehss.realtime.protocol`)
-    carries. :func:`sense` is this followed by :func:`code_to_physical`.
+    carries; ``sensor`` the sensor's parameters in the layout ``SENSOR_*`` (a
+    :meth:`Sensor.to_array` vector, or the sensor's slots of P), ``noise_sample`` the standard
+    normal sample n. :func:`sense` is this followed by :func:`code_to_physical`.
 
     The current is computed as in :func:`sense`; a non-finite current gives code 0, status
     ``STATUS_INVALID`` and a NaN current; a flagged current (wire break, over-range) still has
     the code the A/D would show (a conditioner flags it, the A/D saturates).
     """
+    lo = sensor[SENSOR_LO]
+    hi = sensor[SENSOR_HI]
     span = hi - lo
-    i = physical_to_current(value * (1.0 + gain_err) + offset_err, lo, hi)
-    i += (I_SPAN_MA / span) * noise_std * noise_sample
+    i = physical_to_current(value * (1.0 + sensor[SENSOR_GAIN_ERROR])
+                            + sensor[SENSOR_OFFSET_ERROR], lo, hi)
+    i += (I_SPAN_MA / span) * sensor[SENSOR_NOISE_STD] * noise_sample
     if not math.isfinite(i):
         return 0, STATUS_INVALID, math.nan
     i = min(max(i, I_LOOP_MIN_MA), I_LOOP_MAX_MA)
     status = current_status(i)
-    return _code(current_to_voltage(i), adc_vmin, adc_vmax, adc_bits), status, i
+    return (_code(current_to_voltage(i), sensor[SENSOR_ADC_VMIN], sensor[SENSOR_ADC_VMAX],
+                  sensor[SENSOR_ADC_BITS]), status, i)
 
 
 @njit(cache=True)
@@ -330,18 +333,18 @@ def code_to_physical(code, lo, hi, adc_vmin, adc_vmax, adc_bits):
 
 
 @njit(cache=True)
-def sense(
-    value, lo, hi, gain_err, offset_err, noise_std, noise_sample, adc_vmin, adc_vmax, adc_bits
-):
-    """One sample of a bench sensor: physical value [SI] -> (reading [SI], status).
+def sense(value, sensor, noise_sample):
+    """One sample of a bench sensor with parameters ``sensor`` (layout ``SENSOR_*``, as for
+    :func:`transmit`): physical value [SI] -> (reading [SI], status).
 
     .. math::
 
         i = 4 + 16\\,\\frac{value (1 + e_g) + e_o - lo}{hi - lo}
             + \\frac{16}{hi - lo}\\,\\sigma\\,n, \\qquad i \\leftarrow \\mathrm{clip}(i, 0, 24)
 
-    with the gain error ``e_g`` [-], the offset error ``e_o`` [SI], the input-referred noise
-    standard deviation ``sigma`` [SI] and the standard normal sample ``n``. The current is
+    with the range ``lo``, ``hi``, the gain error ``e_g`` [-], the offset error ``e_o`` [SI],
+    the input-referred noise standard deviation ``sigma`` [SI] of ``sensor`` and the standard
+    normal sample ``n``. The current is
     flagged by :func:`current_status`; if flagged the reading is NaN (not scaled) and the
     status is returned for the caller to act on. Otherwise the current is conditioned to volts
     (:func:`current_to_voltage`), quantised by the A/D and converted back with the nominal
@@ -355,28 +358,11 @@ def sense(
     status : int
         ``STATUS_OK``, ``STATUS_WIRE_BREAK``, ``STATUS_OVER_RANGE`` or ``STATUS_INVALID``.
     """
-    code, status, _ = transmit(value, lo, hi, gain_err, offset_err, noise_std, noise_sample,
-                               adc_vmin, adc_vmax, adc_bits)
+    code, status, _ = transmit(value, sensor, noise_sample)
     if status != STATUS_OK:
         return math.nan, status
-    return code_to_physical(code, lo, hi, adc_vmin, adc_vmax, adc_bits), status
-
-
-@njit(cache=True)
-def sense_packed(value, sensor, noise_sample):
-    """:func:`sense` with the parameters read from a ``Sensor.to_array()`` vector."""
-    return sense(
-        value,
-        sensor[SENSOR_LO],
-        sensor[SENSOR_HI],
-        sensor[SENSOR_GAIN_ERROR],
-        sensor[SENSOR_OFFSET_ERROR],
-        sensor[SENSOR_NOISE_STD],
-        noise_sample,
-        sensor[SENSOR_ADC_VMIN],
-        sensor[SENSOR_ADC_VMAX],
-        int(sensor[SENSOR_ADC_BITS]),
-    )
+    return code_to_physical(code, sensor[SENSOR_LO], sensor[SENSOR_HI], sensor[SENSOR_ADC_VMIN],
+                            sensor[SENSOR_ADC_VMAX], sensor[SENSOR_ADC_BITS]), status
 
 
 @njit(cache=True)
@@ -551,18 +537,7 @@ class Sensor:
 
     def read(self, value: float, noise_sample: float = 0.0) -> tuple[float, int]:
         """One reading of ``value`` [SI]: ``(reading [SI] or NaN, status)``; see :func:`sense`."""
-        r, s = sense(
-            float(value),
-            self.lo,
-            self.hi,
-            self.gain_error,
-            self.offset_error,
-            self.noise_std,
-            float(noise_sample),
-            self.adc_range[0],
-            self.adc_range[1],
-            self.adc_bits,
-        )
+        r, s = sense(float(value), self.to_array(), float(noise_sample))
         return float(r), int(s)
 
 

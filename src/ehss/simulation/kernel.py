@@ -66,11 +66,9 @@ from ehss.plant.signal_chain import (
     SENSOR_ADC_BITS,
     SENSOR_ADC_VMAX,
     SENSOR_ADC_VMIN,
-    SENSOR_GAIN_ERROR,
     SENSOR_HI,
     SENSOR_LO,
-    SENSOR_NOISE_STD,
-    SENSOR_OFFSET_ERROR,
+    SENSOR_SIZE,
     actuate,
     code_to_current,
     code_to_physical,
@@ -235,10 +233,7 @@ def transmit_sensors(X, P, I, n_sample, out):
         v = x1 if c == L.CH_X else (p1 if c == L.CH_P1 else p2)
         n = n1 if c == L.CH_X else (n2 if c == L.CH_P1 else n3)
         o = _sensor_slots(c)
-        code, st, cur = transmit(v, P[o + SENSOR_LO], P[o + SENSOR_HI], P[o + SENSOR_GAIN_ERROR],
-                                 P[o + SENSOR_OFFSET_ERROR], P[o + SENSOR_NOISE_STD], n,
-                                 P[o + SENSOR_ADC_VMIN], P[o + SENSOR_ADC_VMAX],
-                                 P[o + SENSOR_ADC_BITS])
+        code, st, cur = transmit(v, P[o : o + SENSOR_SIZE], n)
         out[NWIRE * c + WIRE.code] = code
         out[NWIRE * c + WIRE.status] = st
         out[NWIRE * c + WIRE.current] = cur
@@ -279,9 +274,7 @@ def readings_from_codes(codes, P, out):
 
 @inline_law
 def _sense(value, P, o, noise):
-    return sense(value, P[o + SENSOR_LO], P[o + SENSOR_HI], P[o + SENSOR_GAIN_ERROR],
-                 P[o + SENSOR_OFFSET_ERROR], P[o + SENSOR_NOISE_STD], noise,
-                 P[o + SENSOR_ADC_VMIN], P[o + SENSOR_ADC_VMAX], P[o + SENSOR_ADC_BITS])
+    return sense(value, P[o : o + SENSOR_SIZE], noise)
 
 
 @inline_law

@@ -54,6 +54,7 @@ solver, a memory that does not exist between adaptive steps (:func:`refusal`).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -131,11 +132,23 @@ NRV = len(RV)
 NX2 = 2 * L.NX
 
 
-def work_arrays():
-    """(V, J, LR, LC, pr, pc): the integrator's scratch memory (it never allocates); the rows
-    of V are 2 NX long (the complex system's right-hand side in its real form)."""
-    return (np.zeros((NRV, NX2)), np.zeros((L.NX, L.NX)), np.zeros((L.NX, L.NX)),
-            np.zeros((NX2, NX2)), np.zeros(L.NX, dtype=np.int64), np.zeros(NX2, dtype=np.int64))
+#: The closed loop the integrator integrates: the signal table, the parameter and switch
+#: vectors and the kernel workspace (:func:`loop_rhs`).
+RadauLoop = namedtuple("RadauLoop", ("S", "P", "I", "Wk"))
+#: The integrator's scratch memory (:func:`work_arrays`): the vectors V (rows :data:`RV`), the
+#: Jacobian J, the LU factors of the real (LR) and complex (LC) systems and their pivots.
+RadauWork = namedtuple("RadauWork", ("V", "J", "LR", "LC", "pr", "pc"))
+#: What a run is told and reports: the options (:data:`RO`), the absolute tolerance per row
+#: of X, the statistics (:data:`RS`).
+RadauControl = namedtuple("RadauControl", ("opts", "atol", "rs"))
+
+
+def work_arrays() -> RadauWork:
+    """The integrator's scratch memory (it never allocates); the rows of V are 2 NX long (the
+    complex system's right-hand side in its real form)."""
+    return RadauWork(np.zeros((NRV, NX2)), np.zeros((L.NX, L.NX)), np.zeros((L.NX, L.NX)),
+                     np.zeros((NX2, NX2)), np.zeros(L.NX, dtype=np.int64),
+                     np.zeros(NX2, dtype=np.int64))
 
 
 # ----------------------------------------------------------------------------- linear algebra
@@ -212,12 +225,15 @@ def factor_pair(J, LR, LC, pr, pc, h, n):
 
 # ----------------------------------------------------------------------------- the loop's RHS
 @law
-def loop_rhs(t, Xs, S, P, I, Wk, dX):
-    """The closed loop at (t, Xs): the signals at t (into Wk[WS.sv0]), then the kernel's
-    :func:`~ehss.simulation.kernel.closed_loop_rhs_call` (the one definition of the loop)."""
+def loop_rhs(t, Xs, lp, dX):
+    """The closed loop ``lp`` (a :data:`RadauLoop`) at (t, Xs) into dX: the signals at t (into
+    Wk[WS.sv0]), then the kernel's :func:`~ehss.simulation.kernel.closed_loop_rhs_call` (the
+    one definition of the loop)."""
+    Wk = lp.Wk
     sv = Wk[WS.sv0]
-    _eval_signals_call(S, t, sv, Wk[WS.tmp])
-    closed_loop_rhs_call(t, Xs, sv, P, I, Wk[WS.mem], dX, Wk[WS.aux], Wk[WS.inj], Wk[WS.io])
+    _eval_signals_call(lp.S, t, sv, Wk[WS.tmp])
+    closed_loop_rhs_call(t, Xs, sv, lp.P, lp.I, Wk[WS.mem], dX, Wk[WS.aux], Wk[WS.inj],
+                         Wk[WS.io])
 
 
 @law
@@ -244,15 +260,16 @@ def _column_peak(fx, f, n):
 
 
 @law
-def fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, factor):
+def fd_jacobian(t, y, f, lp, w, n, ctl):
     """J = df/dy by forward differences with adaptive increments (Salane's scheme as in MATLAB's
-    ``numjac`` and scipy's ``num_jac``, which scipy's Radau uses): column j steps y_j by
+    ``numjac`` and scipy's ``num_jac``, which scipy's Radau uses) of the loop ``lp`` at (t, y)
+    with f = f(t, y), into w.J (scratch rows xs, fx of w.V): column j steps y_j by
     factor_j max(atol_j, |y_j|) in the direction of f_j; a column whose largest difference is
     roundoff (below eps^(7/8) of the values) is tried again with a ten times larger factor and
     kept if that is better; then the factor grows tenfold where the difference was below
     eps^(3/4) of the values, shrinks tenfold where it was above eps^(1/4), and stays at least
-    1000 eps. ``factor`` (length n, sqrt(eps) at the start of a run) carries over from one
-    Jacobian to the next.
+    1000 eps. The factors (w.V[RV.jf], sqrt(eps) at the start of a run) carry over from one
+    Jacobian to the next; ``ctl`` gives atol and counts the evaluations.
 
     Why not RADAU5's fixed increments sqrt(eps max(1e-5, |y_j|)): the ESMO's saturation
     injection has a boundary layer of delta_3 = 5e-4 Pa (ESMO-RABC gains) on pressures of
@@ -261,6 +278,12 @@ def fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, factor):
     ESMO-RABC's converged run took 121,000 steps and 383,000 Newton failures with a fresh
     Jacobian (4.5 s). Scipy's Radau on the same compiled loop with the same increments took
     152,000 steps; with its adaptive ones 1,600 (first 0.01 s)."""
+    J = w.J
+    xs = w.V[RV.xs]
+    fx = w.V[RV.fx]
+    factor = w.V[RV.jf]
+    atol = ctl.atol
+    rs = ctl.rs
     for i in range(L.NX):
         xs[i] = y[i]
     for j in range(n):
@@ -273,7 +296,7 @@ def fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, factor):
             factor[j] *= JAC_FACTOR_INCREASE
             hj = (yj + factor[j] * ys) - yj
         xs[j] = yj + hj
-        loop_rhs(t, xs, S, P, I, Wk, fx)
+        loop_rhs(t, xs, lp, fx)
         rs[RS.fev] += 1.0
         big, size = _column_peak(fx, f, n)
         for i in range(n):
@@ -282,7 +305,7 @@ def fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, factor):
             fac = JAC_FACTOR_INCREASE * factor[j]
             hn = (yj + fac * ys) - yj
             xs[j] = yj + hn
-            loop_rhs(t, xs, S, P, I, Wk, fx)
+            loop_rhs(t, xs, lp, fx)
             rs[RS.fev] += 1.0
             big2, size2 = _column_peak(fx, f, n)
             if big * size2 < big2 * size:
@@ -317,9 +340,13 @@ def dense_at(V, t, t_old, hs, n, out):
 
 
 @law
-def starting_values(V, t, hh, tn, t_old, hs, n, y, z1, z2, z3):
-    """Newton's starting values for the step [t, tn] of length hh: the last accepted step's
-    collocation polynomial, extrapolated to the three nodes, minus y."""
+def starting_values(V, t, hh, tn, t_old, hs, n):
+    """Newton's starting values (rows z1..z3 of V) for the step [t, tn] of length hh: the last
+    accepted step's collocation polynomial, extrapolated to the three nodes, minus y (V[RV.y])."""
+    y = V[RV.y]
+    z1 = V[RV.z1]
+    z2 = V[RV.z2]
+    z3 = V[RV.z3]
     dense_at(V, t + C1 * hh, t_old, hs, n, z1)
     dense_at(V, t + C2 * hh, t_old, hs, n, z2)
     dense_at(V, tn, t_old, hs, n, z3)
@@ -330,10 +357,15 @@ def starting_values(V, t, hh, tn, t_old, hs, n, y, z1, z2, z3):
 
 
 @law
-def newton(t, h, S, P, I, Wk, V, LR, LC, pr, pc, n, tol, rs):
-    """Simplified Newton iterations on the transformed collocation system (IV.8.17): returns
-    (converged, iterations, rate). Z (rows z1..z3 of V) holds the starting values on entry and
-    the solution on exit."""
+def newton(t, h, lp, w, n, tol, rs):
+    """Simplified Newton iterations on the transformed collocation system (IV.8.17) of the loop
+    ``lp`` with the factors of ``w``: returns (converged, iterations, rate). Z (rows z1..z3 of
+    w.V) holds the starting values on entry and the solution on exit."""
+    V = w.V
+    LR = w.LR
+    LC = w.LC
+    pr = w.pr
+    pc = w.pc
     y = V[RV.y]
     z1 = V[RV.z1]
     z2 = V[RV.z2]
@@ -365,13 +397,13 @@ def newton(t, h, S, P, I, Wk, V, LR, LC, pr, pc, n, tol, rs):
     for k in range(NEWTON_MAXITER):
         for i in range(n):
             xs[i] = y[i] + z1[i]
-        loop_rhs(t + C1 * h, xs, S, P, I, Wk, f1)
+        loop_rhs(t + C1 * h, xs, lp, f1)
         for i in range(n):
             xs[i] = y[i] + z2[i]
-        loop_rhs(t + C2 * h, xs, S, P, I, Wk, f2)
+        loop_rhs(t + C2 * h, xs, lp, f2)
         for i in range(n):
             xs[i] = y[i] + z3[i]
-        loop_rhs(t + h, xs, S, P, I, Wk, f3)
+        loop_rhs(t + h, xs, lp, f3)
         rs[RS.fev] += 3.0
         rs[RS.newton] += 1.0
         finite = True
@@ -427,7 +459,7 @@ def barrier_z1(t, X, S, Wk):
 
 
 @law
-def locate_crossing(a, b, at_a, S, P, Wk, V, t_old, hs, n):
+def locate_crossing(a, b, at_a, lp, V, t_old, hs, n):
     """The time in [a, b] where the state changes between below the barrier and at it
     (:func:`ehss.constraint.at_barrier`; at_a: its value at a, b on the other side), on the
     step's collocation polynomial, by bisection to a few ulps of t."""
@@ -439,7 +471,7 @@ def locate_crossing(a, b, at_a, S, P, Wk, V, t_old, hs, n):
             break
         m = 0.5 * (a + b)
         dense_at(V, m, t_old, hs, n, xs)
-        if at_barrier(barrier_z1(m, xs, S, Wk), P[CP.kb]) == at_a:
+        if at_barrier(barrier_z1(m, xs, lp.S, lp.Wk), lp.P[CP.kb]) == at_a:
             a = m
         else:
             b = m
@@ -447,24 +479,35 @@ def locate_crossing(a, b, at_a, S, P, Wk, V, t_old, hs, n):
 
 
 @law
-def log_row(log, nlog, t, Xl, S, P, I, Wk, fx):
-    """One log row at (t, Xl): the loop evaluated there, then the kernel's write_log."""
-    loop_rhs(t, Xl, S, P, I, Wk, fx)
+def log_row(row, t, Xl, lp, fx):
+    """One log row at (t, Xl): the loop evaluated there (its derivative into fx), then the
+    kernel's write_log."""
+    loop_rhs(t, Xl, lp, fx)
+    Wk = lp.Wk
     io = Wk[WS.io]
-    d1, d2 = lumped_uncertainty(Xl, fx, io[L.IO_Q_APPLIED], P)
-    write_log(log[nlog], t, Xl, LoopVectors(Wk[WS.sv0], Wk[WS.mem], Wk[WS.aux], Wk[WS.inj], io),
-              d1, d2, P, I)
+    d1, d2 = lumped_uncertainty(Xl, fx, io[L.IO_Q_APPLIED], lp.P)
+    write_log(row, t, Xl, LoopVectors(Wk[WS.sv0], Wk[WS.mem], Wk[WS.aux], Wk[WS.inj], io),
+              d1, d2, lp.P, lp.I)
 
 
 @law
-def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, rs):
+def radau_run(t0, X, log, stats, lp, w, ctl):
     """Integrate the closed loop from (t0, X) to t0 + I[I_NSTEPS] P[P_DT] with Radau IIA (5)
     (see the module docstring); log rows at the fixed grid of the RK4 loop (every
     I[I_LOG_EVERY] steps of P[P_DT], the last at the final time) from the dense output.
 
-    ``opts`` (:data:`RO`), ``atol`` (per row of X), ``rs`` the statistics (:data:`RS`); ``X``
-    holds the final (or failing) state on exit; ``stats`` as for the RK4 loop, with
-    stats[S_STEP] the accepted steps."""
+    ``lp`` the closed loop (:data:`RadauLoop`), ``w`` the scratch memory
+    (:func:`work_arrays`), ``ctl`` the options (:data:`RO`), atol (per row of X) and the
+    statistics (:data:`RS`) (:data:`RadauControl`); ``X`` holds the final (or failing) state on
+    exit; ``stats`` as for the RK4 loop, with stats[S_STEP] the accepted steps."""
+    P = lp.P
+    I = lp.I  # noqa: E741 (the switch vector's name throughout ehss)
+    Wk = lp.Wk
+    V = w.V
+    J = w.J
+    opts = ctl.opts
+    atol = ctl.atol
+    rs = ctl.rs
     dt = P[L.P_DT]
     nsteps = I[L.I_NSTEPS]
     every = I[L.I_LOG_EVERY]
@@ -511,15 +554,15 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
     stop_at_barrier = I[CI.barrier] == 1 and I[CI.on_violation] == 0
 
     t = t0
-    loop_rhs(t, y, S, P, I, Wk, f)
+    loop_rhs(t, y, lp, f)
     rs[RS.fev] += 1.0
     # the first log row, and the barrier function at the start
     nlog = 0
     klog = 0  # grid index of the next log row
-    log_row(log, nlog, t, y, S, P, I, Wk, fx)
+    log_row(log[nlog], t, y, lp, fx)
     nlog += 1
     klog = every if every < nsteps else nsteps
-    zabs = barrier_z1(t, y, S, Wk)
+    zabs = barrier_z1(t, y, lp.S, Wk)
     stats[L.S_MAXZ1] = zabs
     at_prev = at_barrier(zabs, P[CP.kb])
     inside = at_prev
@@ -543,7 +586,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             xs[i] = y[i]
         for i in range(n):
             xs[i] = y[i] + h0 * f[i]
-        loop_rhs(t + h0, xs, S, P, I, Wk, fx)
+        loop_rhs(t + h0, xs, lp, fx)
         rs[RS.fev] += 1.0
         for i in range(n):
             err[i] = fx[i] - f[i]
@@ -554,7 +597,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             h1 = (0.01 / max(d1, d2)) ** 0.25
         h = min(100.0 * h0, h1)
     h = min(h, hmax, t_end - t0)
-    fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
+    fd_jacobian(t, y, f, lp, w, n, ctl)
     current_jac = True
     lu_ok = False
     lu_h = 0.0
@@ -589,7 +632,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             hh = tn - t
             # starting values: the last step's collocation polynomial, extrapolated
             if have_poly:
-                starting_values(V, t, hh, tn, t_old, hs, n, y, z1, z2, z3)
+                starting_values(V, t, hh, tn, t_old, hs, n)
             else:
                 for i in range(n):
                     z1[i] = 0.0
@@ -600,19 +643,18 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             converged = False
             while True:
                 if not lu_ok or lu_h != hh:
-                    lu_ok = factor_pair(J, LR, LC, pr, pc, hh, n)
+                    lu_ok = factor_pair(J, w.LR, w.LC, w.pr, w.pc, hh, n)
                     lu_h = hh
                     rs[RS.lu] += 1.0
                 if lu_ok:
-                    converged, niter, rate = newton(t, hh, S, P, I, Wk, V, LR, LC, pr, pc, n,
-                                                    tol, rs)
+                    converged, niter, rate = newton(t, hh, lp, w, n, tol, rs)
                 if converged or current_jac:
                     break
-                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
+                fd_jacobian(t, y, f, lp, w, n, ctl)
                 current_jac = True
                 lu_ok = False
                 if have_poly:  # fresh starting values for the new iteration
-                    starting_values(V, t, hh, tn, t_old, hs, n, y, z1, z2, z3)
+                    starting_values(V, t, hh, tn, t_old, hs, n)
             if not converged:
                 if fixed:
                     status = L.ST_STEPSIZE
@@ -632,7 +674,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
             for i in range(n):
                 ze[i] = (E1 * z1[i] + E2 * z2[i] + E3 * z3[i]) * inv
                 err[i] = f[i] + ze[i]
-            lu_solve(LR, pr, err, n)
+            lu_solve(w.LR, w.pr, err, n)
             for i in range(n):
                 scale[i] = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
             en = rms(err, scale, n)
@@ -642,11 +684,11 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                     xs[i] = y[i]
                 for i in range(n):
                     xs[i] = y[i] + err[i]
-                loop_rhs(t, xs, S, P, I, Wk, fx)
+                loop_rhs(t, xs, lp, fx)
                 rs[RS.fev] += 1.0
                 for i in range(n):
                     err[i] = fx[i] + ze[i]
-                lu_solve(LR, pr, err, n)
+                lu_solve(w.LR, w.pr, err, n)
                 en = rms(err, scale, n)
             if not math.isfinite(en):
                 en = 1e10
@@ -710,12 +752,12 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                 tb = t_old + (C1 if s == 0 else (C2 if s == 1 else 1.0)) * hs
                 if s < 2:
                     dense_at(V, tb, t_old, hs, n, xs)
-                    zb = barrier_z1(tb, xs, S, Wk)
+                    zb = barrier_z1(tb, xs, lp.S, Wk)
                 else:
-                    zb = barrier_z1(tb, y, S, Wk)
+                    zb = barrier_z1(tb, y, lp.S, Wk)
                 at_b = at_barrier(zb, P[CP.kb])
                 if at_b != at_prev:
-                    tc = locate_crossing(ta, tb, at_prev, S, P, Wk, V, t_old, hs, n)
+                    tc = locate_crossing(ta, tb, at_prev, lp, V, t_old, hs, n)
                     if not at_prev:  # entering |z1| >= k_b
                         inside = True
                         t_in = tc
@@ -753,7 +795,7 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
                 for i in range(L.NX):
                     xs[i] = y[i]
                 dense_at(V, tl, t_old, hs, n, xs)
-            log_row(log, nlog, tl, xs, S, P, I, Wk, fx)
+            log_row(log[nlog], tl, xs, lp, fx)
             rs[RS.fev] += 1.0
             gl = P[CP.kb] - abs(xs[L.X_X1] - Wk[WS.sv0][L.SV_YD])
             if P[CP.kb] - gl > stats[L.S_MAXZ1]:
@@ -770,18 +812,18 @@ def radau_run(t0, X, S, P, I, log, stats, Wk, V, J, LR, LC, pr, pc, opts, atol, 
         # the next step
         if t >= t_end:
             break
-        loop_rhs(t, y, S, P, I, Wk, f)
+        loop_rhs(t, y, lp, f)
         rs[RS.fev] += 1.0
         if fixed:
             h = opts[RO.h0]
             if recompute_jac:
-                fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
+                fd_jacobian(t, y, f, lp, w, n, ctl)
                 current_jac = True
             else:
                 current_jac = False
             continue
         if recompute_jac:
-            fd_jacobian(t, y, f, S, P, I, Wk, J, xs, fx, n, rs, atol, jf)
+            fd_jacobian(t, y, f, lp, w, n, ctl)
             current_jac = True
             lu_ok = False
         else:
@@ -918,8 +960,8 @@ class RadauRun:
         fns = self.family.fns
         if I[CI.derivative] == DERIV.filter:
             fns["init_command_filters"](t0, X, S, P, I, W)
-        fns["radau_run"](t0, X, S, P, I, log, stats, W, *work_arrays(), self.opts, self.atol,
-                         self.rstats)
+        fns["radau_run"](t0, X, log, stats, RadauLoop(S, P, I, W), work_arrays(),
+                         RadauControl(self.opts, self.atol, self.rstats))
 
     def stats(self) -> dict:
         r = self.rstats
@@ -953,12 +995,13 @@ def closed_loop_function(scenario):
     W[:WS.ctl] = 0.0
     n = int(I[L.I_NXA])
     rhs = fam.fns["loop_rhs"]
+    lp = RadauLoop(S, P, I, W)
     full = X.copy()
     dX = np.zeros(L.NX)
 
     def f(t, x):
         full[:n] = x
-        rhs(t, full, S, P, I, W, dX)
+        rhs(t, full, lp, dX)
         return dX[:n].copy()
 
     return f, X[:n].copy(), n

@@ -99,6 +99,7 @@ from ehss.realtime.tick import (
     K_READING,
     K_TRANSMITTER,
     NCOLS,
+    NIN,
     NT,
     T_CODE,
     T_Q_OUT,
@@ -106,7 +107,9 @@ from ehss.realtime.tick import (
     T_Y1,
     T_Y3,
     T_Z1,
+    TickSetup,
     tick_for,
+    tick_inputs,
     tick_post,
     tick_pre,
 )
@@ -476,44 +479,41 @@ class Target:
             return tick_for(fam)
         return None
 
-    def _tick_args(self, c, be, rd, Xlog, T, scratch_row):
+    def _tick_args(self, c, be, rd, Xlog, T) -> TickSetup:
         """The tick's arrays and constants, bound once before RUN (warm-up and loop share
         them, so the warm-up compiles or loads exactly the loop's signature)."""
-        return dict(codes=be.codes, status=be.status, truth=be.truth, top=self._top_a, rd=rd,
-                    X=c.X, Xlog=Xlog, truth_known=bool(be.simulated or self.ideal), P=c.P,
-                    I=c.I, S=c.S, W=c._W, vec=self.safety.vec, T=T,
-                    dac_on=bool(self.actuator), dac=self._dac, delay=int(self.delay),
-                    row=scratch_row)
+        lo, hi, bits = self._dac
+        return TickSetup(codes=be.codes, status=be.status, truth=be.truth, top=self._top_a,
+                         rd=rd, X=c.X, Xlog=Xlog, P=c.P, I=c.I, S=c.S, W=c._W,
+                         vec=self.safety.vec, T=T, ideal=bool(self.ideal),
+                         truth_known=bool(be.simulated or self.ideal),
+                         dac_on=bool(self.actuator), dac_lo=lo, dac_hi=hi, dac_bits=bits,
+                         delay=int(self.delay))
 
-    def _warm_up(self, a: dict, fused) -> None:
+    def _warm_up(self, a: TickSetup, fused) -> None:
         """Call every compiled function of the tick once on scratch copies: numba loads
         cached code on the first call, which must not be a tick's."""
         c = self.controller
-        cp = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in a.items()}
+        cp = TickSetup(*(v.copy() if isinstance(v, np.ndarray) else v for v in a))
         t0 = float(self.scenario.sim.t0)
-        lo, hi, bits = cp["dac"]
-        pre = (True, True, 0, self.ideal, cp["codes"], cp["status"], cp["truth"], cp["top"],
-               cp["rd"], cp["P"], cp["S"], cp["W"], cp["vec"], cp["T"], t0)
-        post = (cp["X"], cp["Xlog"], cp["truth"], cp["truth_known"], cp["P"], cp["I"], cp["S"],
-                cp["W"], cp["vec"], cp["T"], cp["dac_on"], lo, hi, bits, cp["delay"],
-                cp["row"], True, 0.0, 0.0, 0.0, 0)
+        inp = tick_inputs(np.zeros(NIN), True, True, 0, t0, 0, t0, True, 0.0, 0.0, 0.0, 0)
+        row = np.zeros(NCOLS)
         if fused is not None:
-            fused(*pre[:9], t0, 0, t0, cp["X"], cp["Xlog"], cp["truth_known"], cp["P"],
-                  cp["I"], cp["S"], cp["W"], cp["vec"], cp["T"], *post[10:])
+            fused(cp, inp, row)
         else:
-            tick_pre(*pre)
-            tick_post(0, False, True, t0, 0, t0, *post)
+            tick_pre(cp, inp)
+            tick_post(0, False, cp, inp, row)
         # the safety layer's predicates as the fault records call them from Python
         sf = Safety(self.safety.limits, self.Ts)
         sf.state = RUN
-        rd = cp["rd"]
+        rd = cp.rd
         sf.check_transmitters(0, rd[L.RD_I_X], rd[L.RD_I_P1], rd[L.RD_I_P2], 0, 0, 0)
-        sf.check_reading(0, cp["T"][T_Y1], cp["T"][T_Y3])
+        sf.check_reading(0, cp.T[T_Y1], cp.T[T_Y3])
         sf.check_command(0, c._mem[L.M_UP], c._mem[L.M_QP])
-        sf.check_barrier(0, cp["T"][T_Z1])
+        sf.check_barrier(0, cp.T[T_Z1])
         sf.limit(0.0)
         if not self.ideal:
-            readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, cp["rd"])
+            readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, cp.rd)
         if self.actuator:
             dac_code(0.0, *self._dac)
         sv = c._sv.copy()
@@ -527,15 +527,15 @@ class Target:
             write_log(row, 0.0, c.X.copy(), LoopVectors(sv, mem, aux, inj, io), 0.0, 0.0, c.P,
                       c.I)
 
-    def _record(self, check: int, k: int, a: dict, flags: int) -> None:
+    def _record(self, check: int, k: int, a: TickSetup, flags: int) -> None:
         """Record the fault the compiled tick found through the Python method of the same
         check (:class:`~ehss.realtime.safety.Safety`: the same compiled predicate), so the
         record (tick, cause, values) has one definition."""
         sf = self.safety
-        T, rd, st = a["T"], a["rd"], a["status"]
+        T, rd, st = a.T, a.rd, a.status
         mem = self.controller._mem
         if check == K_CODES:
-            sf.trip(k, C_BAD_READING, codes=str(a["codes"].tolist()))
+            sf.trip(k, C_BAD_READING, codes=str(a.codes.tolist()))
         elif check == K_BENCH_FLAGS:
             sf.trip(k, C_BAD_READING, bench_flags=flags)
         elif check == K_TRANSMITTER:
@@ -574,7 +574,7 @@ class Target:
             (self.folder / "rt_meta.json").write_text(json.dumps(meta, indent=1))
         self.realtime = request_realtime(st.priority, st.cpu)
         # ---- everything the loop touches, bound and allocated now
-        P, I, S, X, W = c.P, c.I, c.S, c.X, c._W
+        P, I, X = c.P, c.I, c.X
         mem, sv, aux, inj, io, dX = c._mem, c._sv, c._aux, c._inj, c._io, c._dX
         control_sample = c._control_sample
         fused = self._compiled_tick()
@@ -583,10 +583,10 @@ class Target:
         rd = np.zeros(L.NRD)
         T = np.zeros(NT)
         scratch_row = np.zeros(NCOLS)  # written when the ring is full (the row is dropped)
-        a = self._tick_args(c, be, rd, Xlog, T, scratch_row)
-        codes, status, truth, top = a["codes"], a["status"], a["truth"], a["top"]
-        truth_known, vec, dac_on, delay = a["truth_known"], a["vec"], a["dac_on"], a["delay"]
-        dac_lo, dac_hi, dac_bits = a["dac"]
+        a = self._tick_args(c, be, rd, Xlog, T)
+        inp = np.zeros(NIN)
+        dac_on = a.dac_on
+        dac_lo, dac_hi, dac_bits = self._dac
         Ts, Ts_ns = self.Ts, self.Ts_ns
         t0 = self.scenario.sim.t0
         paced = st.paced
@@ -595,7 +595,6 @@ class Target:
             else int(st.reply_timeout * 1e9)
         m_steps = int(I[L.I_M])
         dt = float(P[L.P_DT])
-        ideal = self.ideal
         nan = math.nan
         monotonic_ns = time.monotonic_ns
         sleep = time.sleep
@@ -670,20 +669,15 @@ class Target:
                 missed = 0.0 if got else 1.0
                 tlog = t0 + (k * m_steps) * dt
                 flags = be.flags
+                tick_inputs(inp, run, got, flags, t, k, tlog, log_it, missed, late_s, rtt_s,
+                            self.epoch)
                 if fused is not None:
-                    check = fused(run, got, flags, ideal, codes, status, truth, top, rd, t, k,
-                                  tlog, X, Xlog, truth_known, P, I, S, W, vec, T, dac_on,
-                                  dac_lo, dac_hi, dac_bits, delay, row, log_it, missed,
-                                  late_s, rtt_s, self.epoch)
+                    check = fused(a, inp, row)
                 else:
-                    check, go = tick_pre(run, got, flags, ideal, codes, status, truth, top,
-                                         rd, P, S, W, vec, T, t)
+                    check, go = tick_pre(a, inp)
                     if go:
                         control_sample(t, X, sv, P, I, mem, dX, aux, inj, io)
-                    check = tick_post(check, go == 1, run, t, k, tlog, X, Xlog, truth,
-                                      truth_known, P, I, S, W, vec, T, dac_on, dac_lo,
-                                      dac_hi, dac_bits, delay, row, log_it, missed, late_s,
-                                      rtt_s, self.epoch)
+                    check = tick_post(check, go == 1, a, inp, row)
                 if check and check != K_BARRIER_HIT:
                     run = False  # a fault found in this tick: its command is already 0 V
                 sending = monotonic_ns()

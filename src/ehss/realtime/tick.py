@@ -24,6 +24,7 @@ halves with the law called between them from Python (:meth:`Target.run` picks th
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 from ehss import _layout as L
 from ehss._jit import law, rebind
@@ -85,51 +86,100 @@ TICK_T = codes("tick_vector", (
 NT = len(TICK_T)
 
 
+#: What a tick reads and writes that is bound once before RUN
+#: (:meth:`ehss.realtime.runtime.Target.run`): the backend's A/D codes, transmitter statuses
+#: and bench truth, the A/D full scale per channel (``top``), the readings vector (``rd``,
+#: :data:`ehss._layout.RD`), the controller's state X and the logged copy Xlog, P, I, S, the
+#: kernel workspace W, the safety vector (``vec``, :data:`ehss.realtime.safety.SAFETY_V`), the
+#: tick vector T (:data:`TICK_T`); and the run's constants: ideal sensors, whether the bench
+#: reports its truth, whether the D/A is modelled and its range and bits, the computation
+#: delay in steps.
+TickSetup = namedtuple("TickSetup", (
+    "codes", "status", "truth", "top", "rd", "X", "Xlog", "P", "I", "S", "W", "vec", "T",
+    "ideal", "truth_known", "dac_on", "dac_lo", "dac_hi", "dac_bits", "delay"))
+
+#: The tick's inputs of this tick, slots of a float vector (``inp``, :func:`tick_inputs`; one
+#: vector, written in place, costs the Python side of a tick less than a record of scalars):
+#: in RUN, a reply received, the reply's flags, the sample time t [s], the tick k, the plant's
+#: time of the sample tlog [s], whether a log row is kept, whether the reply was missed, the
+#: lateness [s], the round trip [s], the parameter epoch.
+TICK_IN = codes("tick_input", ("run", "got", "flags", "t", "k", "tlog", "log_it", "missed",
+                               "late_s", "rtt_s", "epoch"))
+(IN_RUN, IN_GOT, IN_FLAGS, IN_T, IN_K, IN_TLOG, IN_LOG_IT, IN_MISSED, IN_LATE_S, IN_RTT_S,
+ IN_EPOCH) = TICK_IN
+NIN = len(TICK_IN)
+
+
+def tick_inputs(inp, run, got, flags, t, k, tlog, log_it, missed, late_s, rtt_s, epoch):
+    """Write one tick's inputs into ``inp`` (:data:`TICK_IN`; Python side, not compiled)."""
+    inp[IN_RUN] = 1.0 if run else 0.0
+    inp[IN_GOT] = 1.0 if got else 0.0
+    inp[IN_FLAGS] = flags
+    inp[IN_T] = t
+    inp[IN_K] = k
+    inp[IN_TLOG] = tlog
+    inp[IN_LOG_IT] = 1.0 if log_it else 0.0
+    inp[IN_MISSED] = missed
+    inp[IN_LATE_S] = late_s
+    inp[IN_RTT_S] = rtt_s
+    inp[IN_EPOCH] = epoch
+    return inp
+
+
 @law
-def tick_pre(run, got, flags, ideal, codes, status, truth, top, rd, P, S, W, vec, T, t):
-    """The readings and their checks; returns 1 when the law is to run (RUN, a reply, no
-    fault), and sets T and the law's inputs mem[M_Y1], mem[M_Y3] and the signals at t."""
+def tick_pre(a, inp):
+    """The readings and their checks (``a`` a :data:`TickSetup`, ``inp`` this tick's
+    :data:`TICK_IN`); returns (check, 1) when the law is to run (RUN, a reply, no fault), and
+    sets T and the law's inputs mem[M_Y1], mem[M_Y3] and the signals at t."""
+    T = a.T
+    rd = a.rd
     T[T_RAN] = 0.0
-    if not (run and got):
+    if not (inp[IN_RUN] != 0.0 and inp[IN_GOT] != 0.0):
         return K_NONE, 0
-    if ideal or (flags & pr.R_IDEAL) != 0:
-        y1 = truth[L.TRUTH_X1]
-        y3 = truth[L.TRUTH_X3]
+    flags = int(inp[IN_FLAGS])
+    if a.ideal or (flags & pr.R_IDEAL) != 0:
+        y1 = a.truth[L.TRUTH_X1]
+        y3 = a.truth[L.TRUTH_X3]
         for c in range(L.NCH):  # mid-range loop currents: nothing for the checks to flag
             rd[L.RD_I_X + c] = 12.0
     else:
         for c in range(L.NCH):
-            if not (0.0 <= codes[c] <= top[c]):
+            if not (0.0 <= a.codes[c] <= a.top[c]):
                 return K_CODES, 0
-        readings_from_codes(codes, P, rd)
+        readings_from_codes(a.codes, a.P, rd)
         y1 = rd[L.RD_X1]
         y3 = rd[L.RD_P_L]
     T[T_Y1] = y1
     T[T_Y3] = y3
     if (flags & (pr.R_PLANT_LIMIT | pr.R_PLANT_NONFINITE)) != 0:
         return K_BENCH_FLAGS, 0
+    vec = a.vec
     for c in range(L.NCH):
-        if transmitter_fault(rd[L.RD_I_X + c], status[c], vec[V_WIRE_BREAK],
+        if transmitter_fault(rd[L.RD_I_X + c], a.status[c], vec[V_WIRE_BREAK],
                              vec[V_OVER_RANGE]) != C_NONE:
             T[T_CHANNEL] = c
             return K_TRANSMITTER, 0
     if reading_fault(y1, y3, vec[V_STROKE]) != C_NONE:
         return K_READING, 0
+    W = a.W
     mem = W[WS.mem]
     mem[L.M_Y1] = y1
     mem[L.M_Y3] = y3
-    eval_signals(S, t, W[WS.sv0], W[WS.tmp])
+    eval_signals(a.S, inp[IN_T], W[WS.sv0], W[WS.tmp])
     return K_NONE, 1
 
 
 @law
-def tick_post(check, ran, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S, W, vec, T,
-              dac_on, dac_lo, dac_hi, dac_bits, delay, row, log_it, missed, late_s, rtt_s,
-              epoch):
-    """The command's checks, the command to write (T[T_U_OUT], T[T_CODE]) and the log row;
-    returns the check that tripped (or ``check``, a reading's, from :func:`tick_pre`)."""
+def tick_post(check, ran, a, inp, row):
+    """The command's checks, the command to write (T[T_U_OUT], T[T_CODE]) and the log row (into
+    ``row`` when inp[IN_LOG_IT]); returns the check that tripped (or ``check``, a reading's,
+    from :func:`tick_pre`); ``ran``: the law ran this tick."""
+    T = a.T
+    W = a.W
+    vec = a.vec
     mem = W[WS.mem]
     sv = W[WS.sv0]
+    t = inp[IN_T]
     u = 0.0
     q = 0.0
     if ran:
@@ -143,6 +193,7 @@ def tick_post(check, ran, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
             T[T_Z1] = z1
             if at_barrier(z1, vec[V_KB]):
                 check = K_BARRIER if vec[V_BARRIER_FAULT] != 0.0 else K_BARRIER_HIT
+    run = inp[IN_RUN] != 0.0
     run_now = run and (check == K_NONE or check == K_BARRIER_HIT)
     if run_now:
         if ran:
@@ -154,55 +205,52 @@ def tick_post(check, ran, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
         u_out = limit_command(False, 0.0, vec)
         T[T_Q_OUT] = 0.0
     T[T_U_OUT] = u_out
-    T[T_CODE] = dac_code(u_out, dac_lo, dac_hi, dac_bits) if dac_on else 0.0
-    if log_it:
+    T[T_CODE] = dac_code(u_out, a.dac_lo, a.dac_hi, a.dac_bits) if a.dac_on else 0.0
+    if inp[IN_LOG_IT] != 0.0:
         if not ran:  # the reference of this tick even when the law did not run
-            eval_signals(S, t, sv, W[WS.tmp])
+            eval_signals(a.S, t, sv, W[WS.tmp])
+        Xlog = a.Xlog
         for i in range(L.NX):
-            Xlog[i] = X[i]
+            Xlog[i] = a.X[i]
         # the plant's state of the last reply received (on a missed tick: the previous one,
         # as the measured columns hold the last readings)
         io = W[WS.io]
-        if truth_known:
-            Xlog[L.X_X1] = truth[L.TRUTH_X1]
-            Xlog[L.X_X2] = truth[L.TRUTH_X2]
-            Xlog[L.X_X3] = truth[L.TRUTH_X3]
+        if a.truth_known:
+            Xlog[L.X_X1] = a.truth[L.TRUTH_X1]
+            Xlog[L.X_X2] = a.truth[L.TRUTH_X2]
+            Xlog[L.X_X3] = a.truth[L.TRUTH_X3]
         else:  # a real bench: the measured state stands for the truth
             Xlog[L.X_X1] = mem[L.M_Y1]
             Xlog[L.X_X2] = io[L.IO_V_MEASURED]
             Xlog[L.X_X3] = mem[L.M_Y3]
         io[L.IO_Q_APPLIED] = T[T_Q_OUT]
-        io[L.IO_U] = u_out if delay == 0 else T[T_U_PREV]
+        io[L.IO_U] = u_out if a.delay == 0 else T[T_U_PREV]
         # logged at the plant's time of the sample, t0 + (k m) dt, as the simulator logs it
         # (the law's t0 + k T_s differs by round-off)
-        write_log(row, tlog, Xlog, LoopVectors(sv, mem, W[WS.aux], W[WS.inj], io), math.nan,
-                  math.nan, P, I)
+        write_log(row, inp[IN_TLOG], Xlog, LoopVectors(sv, mem, W[WS.aux], W[WS.inj], io),
+                  math.nan, math.nan, a.P, a.I)
         x = L.NL
-        row[x + E_TICK] = k
-        row[x + E_MISSED] = missed
-        row[x + E_LATE] = late_s
-        row[x + E_RTT] = rtt_s
+        row[x + E_TICK] = inp[IN_K]
+        row[x + E_MISSED] = inp[IN_MISSED]
+        row[x + E_LATE] = inp[IN_LATE_S]
+        row[x + E_RTT] = inp[IN_RTT_S]
         row[x + E_UCMD] = u_out
-        row[x + E_EPOCH] = epoch
+        row[x + E_EPOCH] = inp[IN_EPOCH]
     T[T_U_PREV] = u_out
     return check
 
 
 @law
-def rt_tick(run, got, flags, ideal, codes, status, truth, top, rd, t, k, tlog, X, Xlog,
-            truth_known, P, I, S, W, vec, T, dac_on, dac_lo, dac_hi, dac_bits, delay, row,
-            log_it, missed, late_s, rtt_s, epoch):
+def rt_tick(a, inp, row):
     """One tick's arithmetic (the module docstring): :func:`tick_pre`, the scenario's
     :func:`~ehss.simulation.kernel.control_sample`, :func:`tick_post`; returns the check
     that tripped (``K_*``)."""
-    check, go = tick_pre(run, got, flags, ideal, codes, status, truth, top, rd, P, S, W, vec,
-                         T, t)
+    check, go = tick_pre(a, inp)
     if go:
-        control_sample(t, X, W[WS.sv0], P, I, W[WS.mem], W[WS.dxs], W[WS.aux], W[WS.inj],
-                       W[WS.io])
-    return tick_post(check, go == 1, run, t, k, tlog, X, Xlog, truth, truth_known, P, I, S,
-                     W, vec, T, dac_on, dac_lo, dac_hi, dac_bits, delay, row, log_it, missed,
-                     late_s, rtt_s, epoch)
+        W = a.W
+        control_sample(inp[IN_T], a.X, W[WS.sv0], a.P, a.I, W[WS.mem], W[WS.dxs], W[WS.aux],
+                       W[WS.inj], W[WS.io])
+    return tick_post(check, go == 1, a, inp, row)
 
 
 _TICKS: dict = {}
@@ -220,4 +268,5 @@ def tick_for(family):
     return fn
 
 
-__all__ = ["EXTRA_COLUMNS", "NCOLS", "NT", "rt_tick", "tick_for", "tick_post", "tick_pre"]
+__all__ = ["EXTRA_COLUMNS", "NCOLS", "NIN", "NT", "TICK_IN", "TickSetup", "rt_tick", "tick_for",
+           "tick_inputs", "tick_post", "tick_pre"]

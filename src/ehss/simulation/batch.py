@@ -347,8 +347,9 @@ class _Chunk:
             kernels = {key: _lanes.lane_kernel(key) for key, _ in groups}
 
             def args(key, idx):
-                return (self.t0[idx[0]], self.X, self.S, self.P, self.I, self.rows,
-                        self.offsets, self.stats, idx, _lanes.buffer(len(key[1])),
+                chunk = _lanes.LaneChunk(self.X, self.S, self.P, self.I, self.rows,
+                                         self.offsets, self.stats)
+                return (self.t0[idx[0]], chunk, idx, _lanes.buffer(len(key[1])),
                         _lanes.workspace())
 
             one = dict(groups)  # a group of each structure: its arguments type the kernel

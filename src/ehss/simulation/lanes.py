@@ -117,6 +117,11 @@ ROWS, R_S = packed("lane_rows", (
 # eval_signals does)
 
 
+#: A chunk of stacked scenarios as the group kernel reads them (one row per scenario): states,
+#: signal tables, parameters, switches, the log rows of all scenarios and each one's first
+#: row (``offsets``, one more than scenarios), the stats.
+LaneChunk = namedtuple("LaneChunk", ("X", "S", "P", "I", "rows", "offsets", "stats"))
+
 #: What the lanes' stage functions (:func:`ehss.simulation.rk4.step`) read besides the time:
 #: the group buffer, the group's scenario indices, the chunk's log rows and their offsets, the
 #: lane flags (Wk), the step count, the log interval and the rows each scenario may log.
@@ -531,10 +536,19 @@ def _build(key: tuple):
         stats[i, L.S_NLOG] = nlog
 
     @njit(**_JIT_CALLER)
-    def run(t0, X, S, P, I, rows, offsets, stats, idx, B, Wk):
-        """Run scenarios ``idx`` (LANES indices into the stacked chunk arrays; an index may
-        repeat to fill the group, only its first lane reports) from t0 for I[i, I_NSTEPS]
-        steps, writing logs, stats and the final state as :func:`simulate_into` does."""
+    def run(t0, ch, idx, B, Wk):
+        """Run scenarios ``idx`` (LANES indices into the stacked arrays of the chunk ``ch``, a
+        :data:`LaneChunk`; an index may repeat to fill the group, only its first lane reports)
+        from t0 for I[i, I_NSTEPS] steps, writing logs, stats and the final state as
+        :func:`simulate_into` does; B the group buffer (:func:`buffer`), Wk the workspace
+        (:func:`workspace`)."""
+        X = ch.X
+        S = ch.S
+        P = ch.P
+        I = ch.I  # noqa: E741 (the switch vector's name throughout ehss)
+        rows = ch.rows
+        offsets = ch.offsets
+        stats = ch.stats
         dt = P[idx[0], L.P_DT]
         n = I[idx[0], L.I_NSTEPS]
         every = I[idx[0], L.I_LOG_EVERY]

@@ -42,7 +42,7 @@ OG, EG = OCNCS_GAINS.at, ESMO_GAINS.at
 
 W = 8  # scenarios per loop iteration
 _ROWS = (L.P_TH1, L.P_TH2, L.P_TH3, L.P_TH4, L.P_TH5, L.P_M_TH1, L.P_M_TH2, L.P_M_TH3,
-         L.P_M_TH4, L.P_M_TH5, OG.k1, OG.k2, OG.k3, CPA.kb, OG.barrier_eps)
+         L.P_M_TH4, L.P_M_TH5, OG.k1, OG.k2, OG.k3, OG.kb, OG.barrier_eps)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -153,7 +153,7 @@ def _hand_rhs(P, X0, n):
             X0[EST.Delta_hat1], X0[EST.Delta_hat2], 1e-3, 1e-2, 0.1, 1.0, 1.0, 1e9,
             P[L.P_TH1], P[L.P_TH2], P[L.P_TH3], P[L.P_TH4], P[L.P_TH5],
             P[L.P_M_TH1], P[L.P_M_TH2], P[L.P_M_TH3], P[L.P_M_TH4], P[L.P_M_TH5],
-            P[OG.k1], P[OG.k2], P[OG.k3], P[CPA.kb], P[OG.barrier_eps],
+            P[OG.k1], P[OG.k2], P[OG.k3], P[OG.kb], P[OG.barrier_eps],
             P[EG.L1], P[EG.L2], P[EG.L3], P[EG.L4], P[EG.L5], P[EG.delta1], P[EG.delta2],
             P[EG.delta3])
         q = r[8]

@@ -136,7 +136,7 @@ def _loop(P, X0, n, dt, every, log, out, checked):
     th1, th2, th3, th4, th5 = P[L.P_TH1], P[L.P_TH2], P[L.P_TH3], P[L.P_TH4], P[L.P_TH5]
     n1, n2, n3 = P[L.P_M_TH1], P[L.P_M_TH2], P[L.P_M_TH3]
     n4, n5 = P[L.P_M_TH4], P[L.P_M_TH5]
-    k1, k2, k3, kb, eps = P[OG.k1], P[OG.k2], P[OG.k3], P[CPA.kb], P[OG.barrier_eps]
+    k1, k2, k3, kb, eps = P[OG.k1], P[OG.k2], P[OG.k3], P[OG.kb], P[OG.barrier_eps]
     L1, L2, L3, L4, L5 = P[EG.L1], P[EG.L2], P[EG.L3], P[EG.L4], P[EG.L5]
     de1, de2, de3 = P[EG.delta1], P[EG.delta2], P[EG.delta3]
     ps, qr, umax, dpr = P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
@@ -277,7 +277,7 @@ def _ocncs_loop(P, X0, n, dt, every, log, out):
     th1, th2, th3, th4, th5 = P[L.P_TH1], P[L.P_TH2], P[L.P_TH3], P[L.P_TH4], P[L.P_TH5]
     n1, n2, n3 = P[L.P_M_TH1], P[L.P_M_TH2], P[L.P_M_TH3]
     n4, n5 = P[L.P_M_TH4], P[L.P_M_TH5]
-    k1, k2, k3, kb, eps = P[OG.k1], P[OG.k2], P[OG.k3], P[CPA.kb], P[OG.barrier_eps]
+    k1, k2, k3, kb, eps = P[OG.k1], P[OG.k2], P[OG.k3], P[OG.kb], P[OG.barrier_eps]
     ps, qr, umax, dpr = P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
     x1, x2, x3 = X0[L.X_X1], X0[L.X_X2], X0[L.X_X3]
     yd0, dyd0, ddyd0, dddyd0, D10, D20 = _sources(0.0)

@@ -14,12 +14,13 @@ from numba import njit
 import ehss.constraint as C
 from ehss import _layout as L
 from ehss.controllers.base import COMMON_I, COMMON_P
+from ehss.errors import ParameterError
 from ehss.metrics import bound_violations
 from ehss.realtime import safety, tick
 from ehss.simulation import kernel, lanes, radau, simulator, step
 
 KB = 1.0e-3
-P_KB = COMMON_P.at.kb
+P_KB = COMMON_P.at.count_bound
 I_BARRIER = COMMON_I.at.barrier
 BELOW = math.nextafter(KB, 0.0)
 ABOVE = math.nextafter(KB, 1.0)
@@ -93,3 +94,24 @@ def test_radau_event_uses_it():
     (on |z1| from :func:`ehss.simulation.radau.barrier_z1`), not by a gap of their own."""
     assert "at_barrier" in radau.locate_crossing.py_func.__code__.co_names
     assert "at_barrier" in radau.radau_run.py_func.__code__.co_names
+
+
+def test_barrier_and_counting_bound_are_two_slots():
+    """Every controller has the counting bound (COMMON_P.count_bound); the barrier law
+    declares the barrier k_b of (33) as a gain of its own; a config's ``kb`` fills both for the
+    OCNCS (as the paper's k_b is both) and the counting bound alone for the others."""
+    from ehss.controllers.bc import BC
+    from ehss.controllers.ocncs import GAINS, OCNCS
+
+    P = np.zeros(L.NP)
+    Iv = np.zeros(L.NI, dtype=np.int64)
+    OCNCS(kb=2e-3).pack(P, Iv)
+    assert P[GAINS.at.kb] == P[P_KB] == 2e-3 and Iv[I_BARRIER] == 1
+    P[:] = 0.0
+    BC(kb=3e-3).pack(P, Iv)
+    assert P[P_KB] == 3e-3 and Iv[I_BARRIER] == 0
+    assert "kb" not in BC.params.names
+    with pytest.raises(ParameterError, match="kb must be a finite number > 0 m"):
+        C.checked_bound(-1.0)
+    assert C.bound_of({"controller": {"kb": 1e-3}}) == 1e-3
+    assert C.bound_of({"controller": {}}) is None and C.bound_of({}) is None

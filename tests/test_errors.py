@@ -57,7 +57,7 @@ def test_non_numeric_parameter():
 @pytest.mark.parametrize("kb", [0.0, -1e-3])
 @pytest.mark.parametrize("cls", [OCNCS, BC, RABC, PID])
 def test_kb_must_be_positive(cls, kb):
-    with pytest.raises(ParameterError, match=rf"kb must be > 0 m, got {kb!r}"):
+    with pytest.raises(ParameterError, match=rf"kb must be a finite number > 0 m, got {kb!r}"):
         cls(kb=kb)
 
 

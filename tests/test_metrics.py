@@ -395,9 +395,9 @@ def test_empty_and_shape():
 @pytest.mark.parametrize("kb", [0.0, -1e-3, float("nan"), float("inf")])
 def test_bad_kb(kb):
     t = np.arange(5.0)
-    with pytest.raises(ValueError, match=r"kb must be a finite positive"):
+    with pytest.raises(ValueError, match=r"kb must be a finite number > 0"):
         compute_metrics(t, t, t, kb=kb)
-    with pytest.raises(ValueError, match=r"kb must be a finite positive"):
+    with pytest.raises(ValueError, match=r"kb must be a finite number > 0"):
         bound_violations(t, t, kb=kb)
 
 

@@ -351,7 +351,7 @@ def test_plot_error_bound_lines_and_violation():
 
     ax = plot_error(make_result(kb=None)).axes[0]  # no bound known: none drawn
     assert not bound_lines(ax)
-    with pytest.raises(ConfigError, match="kb must be a positive"):
+    with pytest.raises(ConfigError, match="kb must be a finite number > 0"):
         plot_error(ok, kb=-1.0)
 
 

@@ -21,9 +21,13 @@ has always counted). The comparison is taken on |z_1|, so a caller may pass z_1 
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
+
 import numpy as np
 
 from ehss._jit import inline_law
+from ehss.errors import ParameterError
 
 
 def _at_barrier(z1, kb):
@@ -43,4 +47,29 @@ def at_barrier_array(z1, kb) -> np.ndarray:
     return np.asarray(_at_barrier(np.asarray(z1, dtype=float), kb), dtype=bool)
 
 
-__all__ = ["at_barrier", "at_barrier_array"]
+def checked_bound(value, field: str = "kb") -> float:
+    """The bound k_b [m] as a float, finite and > 0: the one validation of a configured bound
+    (a controller's ``kb``, the metrics' ``kb``, a stored configuration's). Raises
+    :class:`~ehss.errors.ParameterError` naming ``field``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{field} must be a finite number > 0 m, got {value!r}",
+                             field=field, value=value) from exc
+    if not (math.isfinite(v) and v > 0.0):
+        raise ParameterError(f"{field} must be a finite number > 0 m, got {value!r}",
+                             field=field, value=value)
+    return v
+
+
+def bound_of(config) -> float | None:
+    """The counting bound of a stored scenario configuration (a result's ``config``, read back
+    from JSON): its controller's ``kb``, validated (:func:`checked_bound`), or None when the
+    configuration names none. The one place a stored bound is read."""
+    ctrl = config.get("controller") if isinstance(config, Mapping) else None
+    if not isinstance(ctrl, Mapping) or ctrl.get("kb") is None:
+        return None
+    return checked_bound(ctrl["kb"], "controller.kb")
+
+
+__all__ = ["at_barrier", "at_barrier_array", "bound_of", "checked_bound"]

@@ -33,8 +33,11 @@ signs : {'corrected', 'paper'}
     whose +theta_1 z2 leaves an uncancelled 2 theta_1 z2 z3 in V-dot (harmless in practice since
     theta_1^2 << k2 k3, but not what the Lyapunov argument needs).
 kb : float
-    Output-constraint bound k_b [m]. For the OCNCS it is the barrier of (33); for the others it
-    is only the bound against which violations are counted.
+    Output-constraint bound k_b [m]: the bound |z_1| < k_b against which every controller's
+    violations are counted (the ``count_bound`` slot every controller has). A barrier law also
+    declares the barrier of (33) as a gain of its own (``GAINS.kb`` of
+    :mod:`ehss.controllers.ocncs`), filled from the same field: for the OCNCS ``kb`` sets both,
+    as the paper's k_b is both.
 use_estimates : bool
     Compensate with Delta_hat_1, Delta_hat_2 from the observer.
 estimate_rate : bool
@@ -51,6 +54,7 @@ from typing import ClassVar
 
 from ehss._slots import Block, Component, Registry, Slot, codes, declare
 from ehss._validate import choice, positive
+from ehss.constraint import checked_bound
 from ehss.errors import ParameterError
 
 #: (codes 0-2 keep their values; 'simulink' is the old 'numeric', now a mode of its own)
@@ -63,8 +67,8 @@ NUMERIC_STARTS = {"analytic": 0, "zero": 1}
 
 #: Parameters every controller has.
 COMMON_P = declare("P", "controller.common", "controller", (
-    Slot("kb", "m", "output-constraint bound k_b: the barrier of (33), or the bound violations "
-         "are counted against"),
+    Slot("count_bound", "m", "the bound |z1| < k_b violations are counted against (every "
+         "controller; a barrier law in 'raise' mode stops there)"),
     Slot("filter_omega", "rad/s", "command-filter natural frequency omega_f (mode 'filter')"),
     Slot("filter_zeta", "-", "command-filter damping zeta_f (mode 'filter')"),
     Slot("velocity_tau", "s", "time constant of the measured-velocity low-pass (0: raw "
@@ -98,7 +102,7 @@ TERMS = declare("A", "controller.common", "controller", (
 ))
 CPA = COMMON_P.at
 CIA = COMMON_I.at
-P_KB = CPA.kb
+P_COUNT_BOUND = CPA.count_bound
 
 REGISTRY = Registry("controller", "law")
 
@@ -143,7 +147,7 @@ class Controller(Component):
         choice("feed", self.feed, tuple(FEEDS))
         choice("signs", self.signs, tuple(SIGNS))
         choice("numeric_start", self.numeric_start, tuple(NUMERIC_STARTS))
-        positive("kb", self.kb, "m")
+        checked_bound(self.kb, "kb")
         positive("filter_omega", self.filter_omega, "rad/s")
         positive("filter_zeta", self.filter_zeta)
         from ehss._validate import nonnegative
@@ -168,7 +172,7 @@ class Controller(Component):
         I[CIA.barrier] = int(self.barrier)
         I[CIA.numeric_start] = NUMERIC_STARTS[self.numeric_start]
         I[CIA.on_violation] = 0 if getattr(self, "on_violation", "raise") == "raise" else 1
-        COMMON_P.pack(P, {"kb": self.kb, "filter_omega": self.filter_omega,
+        COMMON_P.pack(P, {"count_bound": self.kb, "filter_omega": self.filter_omega,
                           "filter_zeta": self.filter_zeta, "velocity_tau": self.velocity_tau})
         if self.params is not None:
             self.params.pack(P, self.gains())

@@ -36,6 +36,8 @@ GAINS = declare("P", "controller", "OCNCS", (
     Slot("k3", "1/s", "step-3 gain", check="positive"),
     Slot("barrier_eps", "-", "record mode: |z1| is clipped to (1 - eps) k_b inside the law",
          check="positive"),
+    Slot("kb", "m", "the barrier k_b of (33) (the controller's kb, also its counting bound)",
+         check="positive"),
 ))
 STATES = declare("X", "controller", "OCNCS", FILTER_SLOTS)
 G = GAINS.at
@@ -73,7 +75,7 @@ def ocncs_law(x1, x2, x3, d1h, d2h, dd1h, sv, X, mem, h, valid, P, I, aux, dX):
     inv1 = 1.0 / th1
     z1, z1d, x2d, z1dd = first_error(x1, x2, x3, d1h, sv, th1, th2)
     alpha1, da1_an, dda1_an, bar, dbar = barrier_first_step(
-        P[G.k1], P[CPA.kb], P[G.barrier_eps], z1, z1d, z1dd, sv)
+        P[G.k1], P[G.kb], P[G.barrier_eps], z1, z1d, z1dd, sv)
     Q, _z2, _z3 = backstep(
         x2, x3, alpha1, da1_an, dda1_an, bar, dbar, x2d, inv_h, valid,
         th1, th2, P[D.m_th3], P[D.m_th4], P[D.m_th5], inv1, P[G.k2], P[G.k3], d1h, d2h, dd1h,

@@ -35,7 +35,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import special
 
-from ehss.constraint import at_barrier_array
+from ehss.constraint import at_barrier_array, checked_bound
 
 __all__ = [
     "METRIC_KEYS",
@@ -151,13 +151,7 @@ def _check_time(t: np.ndarray) -> None:
 
 
 def _check_kb(kb: float) -> float:
-    try:
-        kbf = float(kb)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"kb must be a positive number, got {kb!r}") from exc
-    if not math.isfinite(kbf) or kbf <= 0.0:
-        raise ValueError(f"kb must be a finite positive number, got {kbf}")
-    return kbf
+    return checked_bound(kb, "kb")
 
 
 def _check_level(level: float) -> float:

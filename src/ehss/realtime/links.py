@@ -44,7 +44,6 @@ class DatagramBackend:
         self._rx_u8 = np.frombuffer(self.rx, dtype=np.uint8)  # the same bytes
         self._tx_u8 = np.frombuffer(self.tx, dtype=np.uint8)
         self._f2 = np.zeros(2)
-        self._f2_u8 = self._f2.view(np.uint8)
         self._meta = np.zeros(4, dtype=np.int64)
         self.codes = np.zeros(3)
         self.status = np.zeros(3, dtype=np.int64)
@@ -59,7 +58,7 @@ class DatagramBackend:
     # subclasses: _transmit(n) sends tx[:n]; _receive(timeout_s) -> n or None
     def send(self, seq: int, flags: int, u_code: int, u: float, q: float) -> None:
         n = pr.request_into(self._tx_u8, seq, flags, time.monotonic_ns(), u_code, u, q,
-                            self._f2, self._f2_u8)
+                            self._f2)
         self.sent += 1
         self._transmit(n)
 

@@ -109,9 +109,10 @@ def _put(u8, o, size, v):
 
 
 @law
-def request_into(u8, seq, flags, host_ns, u_code, u, q, f2, f2_u8):
+def request_into(u8, seq, flags, host_ns, u_code, u, q, f2):
     """Pack a request into ``u8`` (uint8, at least :data:`REQUEST_SIZE`); ``f2`` is a scratch
-    float64[2] and ``f2_u8`` its bytes (the floats' IEEE 754 bytes). Returns its size."""
+    float64[2] whose bytes give the floats' IEEE 754 bytes. Returns its size."""
+    f2_u8 = f2.view(np.uint8)
     for j in range(4):
         u8[j] = _MAGIC_REQUEST_U8[j]
     _put(u8, 4, 2, VERSION)
@@ -133,7 +134,7 @@ def encode_request(buf: bytearray, seq: int, flags: int, host_ns: int, u_code: i
     (:func:`request_into`, which the target's backend calls on its own buffers)."""
     f2 = np.zeros(2)
     return request_into(np.frombuffer(buf, dtype=np.uint8), int(seq), int(flags),
-                        int(host_ns), int(u_code), float(u), float(q), f2, f2.view(np.uint8))
+                        int(host_ns), int(u_code), float(u), float(q), f2)
 
 
 def encode_reply(buf: bytearray, seq: int, flags: int, echo_ns: int, bench_ns: int,

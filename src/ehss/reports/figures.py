@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ehss.constraint import bound_of
 from ehss.reports.plots import (
     LEGEND_BESIDE,
     _envelope,
@@ -109,9 +110,7 @@ def figure_comparison(results: Mapping[str, Any], window: Sequence[float] | None
         z = np.abs(res["z1"]) * 1e3
         t, zz = _envelope(res.t, z)
         ax.semilogy(t, np.maximum(zz, 1e-9), linewidth=1.1, label=name)
-        ctrl = res.config.get("controller", {})
-        if isinstance(ctrl, Mapping) and ctrl.get("kb"):
-            kb = float(ctrl["kb"])
+        kb = bound_of(res.config) or kb
     if kb is not None:
         ax.axhline(kb * 1e3, color="black", linestyle="--", linewidth=1.4,
                    label=f"$k_b$ = {si_text(kb, 'm')}")

@@ -25,7 +25,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from ehss.errors import ConfigError, EhssError
+from ehss.constraint import bound_of, checked_bound
+from ehss.errors import ConfigError, EhssError, ParameterError
 from ehss.outputs import atomic_file
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -180,22 +181,17 @@ def _with_status(title: str, result: Result) -> str:
 
 
 def _default_kb(result: Result) -> float | None:
-    ctrl = result.config.get("controller")
-    if isinstance(ctrl, Mapping):
-        kb = ctrl.get("kb")
-        if kb is not None:
-            return _checked_kb(kb)
-    return None
+    try:
+        return bound_of(result.config)
+    except ParameterError as exc:
+        raise ConfigError(str(exc), path="kb") from exc
 
 
 def _checked_kb(kb: Any) -> float:
     try:
-        value = float(kb)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"kb must be a positive number [m], got {kb!r}", path="kb") from exc
-    if not np.isfinite(value) or value <= 0:
-        raise ConfigError(f"kb must be a positive finite number [m], got {kb!r}", path="kb")
-    return value
+        return checked_bound(kb, "kb")
+    except ParameterError as exc:
+        raise ConfigError(str(exc), path="kb") from exc
 
 
 def _error_signal(result: Result) -> tuple[np.ndarray, str]:

@@ -442,7 +442,7 @@ def _build(key: tuple):
                 nan += B[(R_X + i) * LANES + j] * 0.0  # NaN if any state is inf or NaN
             x1 = B[(R_X + L.X_X1) * LANES + j]
             z1 = abs(x1 - B[(R_SV + L.SV_YD) * LANES + j])
-            kb = B[(R_P + CP.kb) * LANES + j]
+            kb = B[(R_P + CP.count_bound) * LANES + j]
             # | not 'or': no short-circuit branches, so the loop vectorises
             broken = (nan != 0.0) | beyond_limits(
                 x1, B[(R_X + L.X_X2) * LANES + j], B[(R_X + L.X_X3) * LANES + j],

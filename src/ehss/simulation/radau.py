@@ -471,7 +471,7 @@ def locate_crossing(a, b, at_a, lp, V, t_old, hs, n):
             break
         m = 0.5 * (a + b)
         dense_at(V, m, t_old, hs, n, xs)
-        if at_barrier(barrier_z1(m, xs, lp.S, lp.Wk), lp.P[CP.kb]) == at_a:
+        if at_barrier(barrier_z1(m, xs, lp.S, lp.Wk), lp.P[CP.count_bound]) == at_a:
             a = m
         else:
             b = m
@@ -550,7 +550,7 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
         ynew[i] = X[i]
         yold[i] = X[i]
     tol = max(10.0 * EPS / rtol, min(0.03, math.sqrt(rtol)))
-    kb_on = P[CP.kb] > 0.0
+    kb_on = P[CP.count_bound] > 0.0
     stop_at_barrier = I[CI.barrier] == 1 and I[CI.on_violation] == 0
 
     t = t0
@@ -564,7 +564,7 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
     klog = every if every < nsteps else nsteps
     zabs = barrier_z1(t, y, lp.S, Wk)
     stats[L.S_MAXZ1] = zabs
-    at_prev = at_barrier(zabs, P[CP.kb])
+    at_prev = at_barrier(zabs, P[CP.count_bound])
     inside = at_prev
     t_in = t0
     if inside:
@@ -755,7 +755,7 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
                     zb = barrier_z1(tb, xs, lp.S, Wk)
                 else:
                     zb = barrier_z1(tb, y, lp.S, Wk)
-                at_b = at_barrier(zb, P[CP.kb])
+                at_b = at_barrier(zb, P[CP.count_bound])
                 if at_b != at_prev:
                     tc = locate_crossing(ta, tb, at_prev, lp, V, t_old, hs, n)
                     if not at_prev:  # entering |z1| >= k_b
@@ -768,8 +768,8 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
                         if stop_at_barrier:  # the run ends on the crossing: |z1| = k_b
                             t_cut = tc
                             status = L.ST_BARRIER
-                            if P[CP.kb] > stats[L.S_MAXZ1]:
-                                stats[L.S_MAXZ1] = P[CP.kb]
+                            if P[CP.count_bound] > stats[L.S_MAXZ1]:
+                                stats[L.S_MAXZ1] = P[CP.count_bound]
                             at_prev = at_b
                             break
                     else:
@@ -797,9 +797,9 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
                 dense_at(V, tl, t_old, hs, n, xs)
             log_row(log[nlog], tl, xs, lp, fx)
             rs[RS.fev] += 1.0
-            gl = P[CP.kb] - abs(xs[L.X_X1] - Wk[WS.sv0][L.SV_YD])
-            if P[CP.kb] - gl > stats[L.S_MAXZ1]:
-                stats[L.S_MAXZ1] = P[CP.kb] - gl
+            gl = P[CP.count_bound] - abs(xs[L.X_X1] - Wk[WS.sv0][L.SV_YD])
+            if P[CP.count_bound] - gl > stats[L.S_MAXZ1]:
+                stats[L.S_MAXZ1] = P[CP.count_bound] - gl
             nlog += 1
             if klog == nsteps:
                 klog = nsteps + 1

@@ -91,6 +91,7 @@ from typing import Any
 
 import numpy as np
 
+from ehss.constraint import bound_of
 from ehss.errors import ConfigError, EhssError
 from ehss.outputs import atomic_file
 
@@ -1063,8 +1064,7 @@ class Result:
         from ehss.metrics import compute_metrics
 
         if kb is None:
-            controller = self.config.get("controller", {})
-            kb = controller.get("kb") if isinstance(controller, Mapping) else None
+            kb = bound_of(self.config)
         return compute_metrics(self["t"], self["y"], self["y_d"], kb=kb, window=window)
 
     def plot(self, kind: str = "overview", path: str | os.PathLike | None = None, **kw: Any):

@@ -59,7 +59,7 @@ def check(X, t, sv, P, I, stats, nxa):
     z1 = abs(X[L.X_X1] - sv[L.SV_YD])
     if z1 > stats[L.S_MAXZ1]:
         stats[L.S_MAXZ1] = z1
-    if at_barrier(z1, P[CP.kb]):
+    if at_barrier(z1, P[CP.count_bound]):
         if stats[L.S_NVIOL] == 0.0:
             stats[L.S_FIRSTVIOL] = t
         stats[L.S_NVIOL] += 1.0

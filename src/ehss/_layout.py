@@ -187,7 +187,7 @@ ST_OK, ST_NONFINITE, ST_LIMIT, ST_BARRIER, ST_INTERRUPTED, ST_STEPSIZE = codes(
 STATS = codes("stats", (
     "status",  # ST_* code
     "step",  # the step the run ended at (radau: accepted steps)
-    "nviol",  # steps ending at the barrier (|z1| >= k_b, :func:`ehss.simulation.step.at_barrier`)
+    "nviol",  # steps ending at the barrier (|z1| >= k_b, :func:`ehss.constraint.at_barrier`)
     "firstviol",  # time of the first of them (-1: none)
     "maxz1",  # largest |z1| [m]
     "nlog",  # log rows written

@@ -111,7 +111,7 @@ class BenchCore:
         X = self.X.copy()
         W = self.W.copy()
         bench_advance(self.S, X, self.P, self.I, W,
-                      BenchSpan(self.t0, 0, self.m, self.delay, 0.0, 0.0, 0.0, 0.0))
+                      tuple(BenchSpan(self.t0, 0, self.m, self.delay, 0.0, 0.0, 0.0, 0.0)))
         if self.sensors:
             transmit_sensors(X, self.P, self.I, 0, self.raw.copy())
         if self.actuator:
@@ -129,7 +129,7 @@ class BenchCore:
     def _advance(self, q: float, u: float) -> None:
         span = BenchSpan(self.t0, self.tick * self.m, self.m, self.delay, float(self.Qh),
                          float(self.uh), float(q), float(u))
-        st = bench_advance(self.S, self.X, self.P, self.I, self.W, span)
+        st = bench_advance(self.S, self.X, self.P, self.I, self.W, tuple(span))
         if st != L.ST_OK:
             self.status = st
         self.Qh, self.uh = q, u

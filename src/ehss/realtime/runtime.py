@@ -112,6 +112,7 @@ from ehss.realtime.tick import (
     tick_inputs,
     tick_post,
     tick_pre,
+    tick_setup,
 )
 from ehss.signals import eval_signals
 from ehss.simulation.family import kernels_for
@@ -479,30 +480,31 @@ class Target:
             return tick_for(fam)
         return None
 
-    def _tick_args(self, c, be, rd, Xlog, T) -> TickSetup:
-        """The tick's arrays and constants, bound once before RUN (warm-up and loop share
-        them, so the warm-up compiles or loads exactly the loop's signature)."""
+    def _tick_args(self, c, be, rd, Xlog, T) -> tuple:
+        """The tick's arrays and constants (a :data:`TickSetup`, as :func:`tick_setup` gives it),
+        bound once before RUN (warm-up and loop share them, so the warm-up compiles or loads
+        exactly the loop's signature)."""
         lo, hi, bits = self._dac
-        return TickSetup(codes=be.codes, status=be.status, truth=be.truth, top=self._top_a,
-                         rd=rd, X=c.X, Xlog=Xlog, P=c.P, I=c.I, S=c.S, W=c._W,
-                         vec=self.safety.vec, T=T, ideal=bool(self.ideal),
-                         truth_known=bool(be.simulated or self.ideal),
-                         dac_on=bool(self.actuator), dac_lo=lo, dac_hi=hi, dac_bits=bits,
-                         delay=int(self.delay))
+        return tick_setup(codes=be.codes, status=be.status, truth=be.truth, top=self._top_a,
+                          rd=rd, X=c.X, Xlog=Xlog, P=c.P, I=c.I, S=c.S, W=c._W,
+                          vec=self.safety.vec, T=T, ideal=bool(self.ideal),
+                          truth_known=bool(be.simulated or self.ideal),
+                          dac_on=bool(self.actuator), dac_lo=lo, dac_hi=hi, dac_bits=bits,
+                          delay=int(self.delay))
 
-    def _warm_up(self, a: TickSetup, fused) -> None:
+    def _warm_up(self, setup: tuple, fused) -> None:
         """Call every compiled function of the tick once on scratch copies: numba loads
         cached code on the first call, which must not be a tick's."""
         c = self.controller
-        cp = TickSetup(*(v.copy() if isinstance(v, np.ndarray) else v for v in a))
+        cp = TickSetup(*(v.copy() if isinstance(v, np.ndarray) else v for v in setup))
         t0 = float(self.scenario.sim.t0)
         inp = tick_inputs(np.zeros(NIN), True, True, 0, t0, 0, t0, True, 0.0, 0.0, 0.0, 0)
         row = np.zeros(NCOLS)
         if fused is not None:
-            fused(cp, inp, row)
+            fused(tuple(cp), inp, row)
         else:
-            tick_pre(cp, inp)
-            tick_post(0, False, cp, inp, row)
+            tick_pre(tuple(cp), inp)
+            tick_post(0, False, tuple(cp), inp, row)
         # the safety layer's predicates as the fault records call them from Python
         sf = Safety(self.safety.limits, self.Ts)
         sf.state = RUN
@@ -527,11 +529,12 @@ class Target:
             write_log(row, 0.0, c.X.copy(), LoopVectors(sv, mem, aux, inj, io), 0.0, 0.0, c.P,
                       c.I)
 
-    def _record(self, check: int, k: int, a: TickSetup, flags: int) -> None:
+    def _record(self, check: int, k: int, setup: tuple, flags: int) -> None:
         """Record the fault the compiled tick found through the Python method of the same
         check (:class:`~ehss.realtime.safety.Safety`: the same compiled predicate), so the
         record (tick, cause, values) has one definition."""
         sf = self.safety
+        a = TickSetup(*setup)
         T, rd, st = a.T, a.rd, a.status
         mem = self.controller._mem
         if check == K_CODES:
@@ -585,7 +588,7 @@ class Target:
         scratch_row = np.zeros(NCOLS)  # written when the ring is full (the row is dropped)
         a = self._tick_args(c, be, rd, Xlog, T)
         inp = np.zeros(NIN)
-        dac_on = a.dac_on
+        dac_on = bool(self.actuator)
         dac_lo, dac_hi, dac_bits = self._dac
         Ts, Ts_ns = self.Ts, self.Ts_ns
         t0 = self.scenario.sim.t0

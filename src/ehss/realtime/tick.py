@@ -110,6 +110,14 @@ TICK_IN = codes("tick_input", ("run", "got", "flags", "t", "k", "tlog", "log_it"
 NIN = len(TICK_IN)
 
 
+def tick_setup(**fields) -> tuple:
+    """A :data:`TickSetup` as the plain tuple the compiled tick takes from Python (the compiled
+    functions name its fields again, ``TickSetup(*setup)``, at no cost): numba types a plain
+    tuple argument at C speed, while a named tuple costs a Python-level typing on every call
+    (about 6 us) and leaves a little memory behind each time, in a loop that must not grow."""
+    return tuple(TickSetup(**fields))
+
+
 def tick_inputs(inp, run, got, flags, t, k, tlog, log_it, missed, late_s, rtt_s, epoch):
     """Write one tick's inputs into ``inp`` (:data:`TICK_IN`; Python side, not compiled)."""
     inp[IN_RUN] = 1.0 if run else 0.0
@@ -127,10 +135,12 @@ def tick_inputs(inp, run, got, flags, t, k, tlog, log_it, missed, late_s, rtt_s,
 
 
 @law
-def tick_pre(a, inp):
-    """The readings and their checks (``a`` a :data:`TickSetup`, ``inp`` this tick's
-    :data:`TICK_IN`); returns (check, 1) when the law is to run (RUN, a reply, no fault), and
-    sets T and the law's inputs mem[M_Y1], mem[M_Y3] and the signals at t."""
+def tick_pre(setup, inp):
+    """The readings and their checks (``setup`` a :data:`TickSetup` as a plain tuple, see
+    :func:`tick_setup`; ``inp`` this tick's :data:`TICK_IN`); returns (check, 1) when the law is
+    to run (RUN, a reply, no fault), and sets T and the law's inputs mem[M_Y1], mem[M_Y3] and
+    the signals at t."""
+    a = TickSetup(*setup)
     T = a.T
     rd = a.rd
     T[T_RAN] = 0.0
@@ -170,10 +180,11 @@ def tick_pre(a, inp):
 
 
 @law
-def tick_post(check, ran, a, inp, row):
+def tick_post(check, ran, setup, inp, row):
     """The command's checks, the command to write (T[T_U_OUT], T[T_CODE]) and the log row (into
     ``row`` when inp[IN_LOG_IT]); returns the check that tripped (or ``check``, a reading's,
     from :func:`tick_pre`); ``ran``: the law ran this tick."""
+    a = TickSetup(*setup)
     T = a.T
     W = a.W
     vec = a.vec
@@ -241,16 +252,17 @@ def tick_post(check, ran, a, inp, row):
 
 
 @law
-def rt_tick(a, inp, row):
+def rt_tick(setup, inp, row):
     """One tick's arithmetic (the module docstring): :func:`tick_pre`, the scenario's
     :func:`~ehss.simulation.kernel.control_sample`, :func:`tick_post`; returns the check
     that tripped (``K_*``)."""
-    check, go = tick_pre(a, inp)
+    check, go = tick_pre(setup, inp)
     if go:
+        a = TickSetup(*setup)
         W = a.W
         control_sample(inp[IN_T], a.X, W[WS.sv0], a.P, a.I, W[WS.mem], W[WS.dxs], W[WS.aux],
                        W[WS.inj], W[WS.io])
-    return tick_post(check, go == 1, a, inp, row)
+    return tick_post(check, go == 1, setup, inp, row)
 
 
 _TICKS: dict = {}
@@ -269,4 +281,4 @@ def tick_for(family):
 
 
 __all__ = ["EXTRA_COLUMNS", "NCOLS", "NIN", "NT", "TICK_IN", "TickSetup", "rt_tick", "tick_for",
-           "tick_inputs", "tick_post", "tick_pre"]
+           "tick_inputs", "tick_setup", "tick_post", "tick_pre"]

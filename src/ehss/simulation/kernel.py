@@ -449,10 +449,13 @@ def advance_plant(S, t, X, Qh, uh, P, I, W):
 @law
 def bench_advance(S, X, P, I, W, span):
     """A simulated bench's plant between two sample instants, as the sampled loop of
-    :func:`run_template` integrates it: ``span`` (a :data:`BenchSpan`) RK4 steps of P[P_DT];
+    :func:`run_template` integrates it: ``span`` (a :data:`BenchSpan`, passed from Python as
+    a plain tuple in its field order: see :func:`ehss.realtime.tick.tick_setup` for why) RK4
+    steps of P[P_DT];
     the signals carried over in W[WS.sv0] (at step 0 the caller evaluates them at t0). Returns
     0, or ST_NONFINITE / ST_LIMIT when the plant state became non-finite or left its limits
     (:func:`ehss.simulation.step.state_fault`; the bench keeps integrating, it reports it)."""
+    span = BenchSpan(*span)
     dt = P[L.P_DT]
     sv0 = W[WS.sv0]
     sv1 = W[WS.sv1]

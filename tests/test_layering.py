@@ -26,7 +26,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
 #: plug-in API ``plugins`` (built on the controller and observer bases) sits right above them.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("core", "core.jit", "core.validate", "_version", "errors", "signals", "core.slots",
-     "core.config", "outputs", "core.cache"),
+     "core.config", "outputs", "core.cache", "constraint"),
     ("plant",),
     ("core.layout",),
     ("observers", "controllers"),

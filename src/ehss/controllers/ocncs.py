@@ -36,6 +36,8 @@ GAINS = declare("P", "controller", "OCNCS", (
     Slot("k3", "1/s", "step-3 gain", default=200.0, check="positive"),
     Slot("barrier_eps", "-", "record mode: |z1| is clipped to (1 - eps) k_b inside the law",
          default=1e-6, check="positive"),
+    Slot("kb", "m", "the barrier k_b of (33) (the controller's kb, also its counting bound)",
+         default=0.001, check="positive"),
 ))
 STATES = declare("X", "controller", "OCNCS", FILTER_SLOTS)
 G = GAINS.at
@@ -71,7 +73,7 @@ def ocncs_law(c):
     P = c.P
     th = design_theta(P)
     z1, z1d, x2d, z1dd = first_error(c, th.th1, th.th2)
-    s1 = barrier_first_step(P[G.k1], P[CPA.kb], P[G.barrier_eps], z1, z1d, z1dd, c.ref)
+    s1 = barrier_first_step(P[G.k1], P[G.kb], P[G.barrier_eps], z1, z1d, z1dd, c.ref)
     Q, _z2, _z3 = backstep(c, th, s1, x2d, P[G.k2], P[G.k3], 0.0, Q_STANDARD)
     c.aux[TA.z1] = z1
     c.aux[TA.barrier] = s1.bar
@@ -94,6 +96,7 @@ class OCNCS(Controller):
     k3: float = GAINS.field("k3")
     on_violation: str = "raise"
     barrier_eps: float = GAINS.field("barrier_eps")
+    kb: float = GAINS.field("kb")  # the barrier of (33); also the counting bound (Controller)
 
     type_name: ClassVar[str] = "OCNCS"
     barrier: ClassVar[bool] = True

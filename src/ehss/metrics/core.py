@@ -35,6 +35,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import special
 
+from ehss.constraint import at_barrier_array, checked_bound
+
 __all__ = [
     "METRIC_KEYS",
     "METRIC_UNITS",
@@ -149,13 +151,7 @@ def _check_time(t: np.ndarray) -> None:
 
 
 def _check_kb(kb: float) -> float:
-    try:
-        kbf = float(kb)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"kb must be a positive number, got {kb!r}") from exc
-    if not math.isfinite(kbf) or kbf <= 0.0:
-        raise ValueError(f"kb must be a finite positive number, got {kbf}")
-    return kbf
+    return checked_bound(kb, "kb")
 
 
 def _check_level(level: float) -> float:
@@ -270,7 +266,7 @@ def _ci(e: np.ndarray, level: float) -> tuple[float, float]:
 
 def _violations(t: np.ndarray, z1: np.ndarray, kb: float) -> tuple[int, int, float, float | None]:
     """(samples, episodes, duration, first_time) of ``|z1| >= kb``."""
-    viol = np.abs(z1) >= kb
+    viol = at_barrier_array(z1, kb)
     n_samples = int(np.count_nonzero(viol))
     if n_samples == 0:
         return 0, 0, 0.0, None

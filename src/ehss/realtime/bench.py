@@ -33,10 +33,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from ehss.core import layout as L
-from ehss.plant.signal_chain import dac_voltage
+from ehss.plant.signal_chain import (
+    ACTUATOR_DAC_BITS,
+    ACTUATOR_DAC_VMAX,
+    ACTUATOR_DAC_VMIN,
+    dac_voltage,
+)
 from ehss.realtime import protocol as pr
 from ehss.signals import eval_signals
-from ehss.simulation.kernel import WS, bench_advance, transmit_sensors, workspace
+from ehss.simulation.kernel import (
+    NWIRE,
+    WIRE,
+    WS,
+    BenchSpan,
+    bench_advance,
+    transmit_sensors,
+    workspace,
+)
 from ehss.simulation.scenario import Scenario
 
 DEFAULT_PORT = 47010
@@ -81,10 +94,11 @@ class BenchCore:
         self.sensors = int(I[L.I_SENSORS]) == 1
         self.actuator = int(I[L.I_ACTUATOR]) == 1
         o = L.P_ACT
-        self._dac = (float(P[o]), float(P[o + 1]), float(P[o + 2]))
+        self._dac = (float(P[o + ACTUATOR_DAC_VMIN]), float(P[o + ACTUATOR_DAC_VMAX]),
+                     float(P[o + ACTUATOR_DAC_BITS]))
         self.injections = tuple(injections)
         self.W = workspace()
-        self.raw = np.zeros(9)
+        self.raw = np.zeros(L.NCH * NWIRE)
         self.tx = bytearray(pr.MAX_DATAGRAM)
         self.ignored = 0
         self.resyncs = 0
@@ -96,8 +110,8 @@ class BenchCore:
         loads cached code on the first call, which must not be a tick's)."""
         X = self.X.copy()
         W = self.W.copy()
-        bench_advance(self.S, self.t0, 0, self.m, self.delay, X, 0.0, 0.0, 0.0, 0.0, self.P,
-                      self.I, W)
+        bench_advance(self.S, X, self.P, self.I, W,
+                      tuple(BenchSpan(self.t0, 0, self.m, self.delay, 0.0, 0.0, 0.0, 0.0)))
         if self.sensors:
             transmit_sensors(X, self.P, self.I, 0, self.raw.copy())
         if self.actuator:
@@ -113,8 +127,9 @@ class BenchCore:
         eval_signals(self.S, self.t0, self.W[WS.sv0], self.W[WS.tmp])
 
     def _advance(self, q: float, u: float) -> None:
-        st = bench_advance(self.S, self.t0, self.tick * self.m, self.m, self.delay, self.X,
-                           self.Qh, self.uh, q, u, self.P, self.I, self.W)
+        span = BenchSpan(self.t0, self.tick * self.m, self.m, self.delay, float(self.Qh),
+                         float(self.uh), float(q), float(u))
+        st = bench_advance(self.S, self.X, self.P, self.I, self.W, tuple(span))
         if st != L.ST_OK:
             self.status = st
         self.Qh, self.uh = q, u
@@ -155,8 +170,8 @@ class BenchCore:
         r = self.raw
         if self.sensors:
             transmit_sensors(X, self.P, self.I, self.tick, r)
-            c = [int(r[0]), int(r[3]), int(r[6])]
-            s = [int(r[1]), int(r[4]), int(r[7])]
+            c = [int(r[NWIRE * ch + WIRE.code]) for ch in L.CH]
+            s = [int(r[NWIRE * ch + WIRE.status]) for ch in L.CH]
         else:
             flags |= pr.R_IDEAL
             c = [0, 0, 0]

@@ -66,7 +66,13 @@ import numpy as np
 from ehss._version import __version__
 from ehss.core import layout as L
 from ehss.errors import ConfigError, EhssError, ParameterError
-from ehss.plant.signal_chain import dac_code
+from ehss.plant.signal_chain import (
+    ACTUATOR_DAC_BITS,
+    ACTUATOR_DAC_VMAX,
+    ACTUATOR_DAC_VMIN,
+    SENSOR_ADC_BITS,
+    dac_code,
+)
 from ehss.realtime import SampledController
 from ehss.realtime import protocol as pr
 from ehss.realtime.links import GOT
@@ -93,6 +99,7 @@ from ehss.realtime.tick import (
     K_READING,
     K_TRANSMITTER,
     NCOLS,
+    NIN,
     NT,
     T_CODE,
     T_Q_OUT,
@@ -100,13 +107,16 @@ from ehss.realtime.tick import (
     T_Y1,
     T_Y3,
     T_Z1,
+    TickSetup,
     tick_for,
+    tick_inputs,
     tick_post,
     tick_pre,
+    tick_setup,
 )
 from ehss.signals import eval_signals
 from ehss.simulation.family import kernels_for
-from ehss.simulation.kernel import Loop, readings_from_codes, write_log
+from ehss.simulation.kernel import Loop, LoopVectors, readings_from_codes, write_log
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 from ehss.simulation.simulator import log_to_signals
@@ -373,11 +383,12 @@ class Target:
         P, I = c.P, c.I
         self.actuator = int(I[L.I_ACTUATOR]) == 1
         o = L.P_ACT
-        self._dac = (float(P[o]), float(P[o + 1]), float(P[o + 2]))
+        self._dac = (float(P[o + ACTUATOR_DAC_VMIN]), float(P[o + ACTUATOR_DAC_VMAX]),
+                     float(P[o + ACTUATOR_DAC_BITS]))
         self.delay = int(I[L.I_DELAY])
         self.ideal = int(scenario.pack()[1][L.I_SENSORS]) == 0
-        self._top = [int(2 ** P[oo + 7]) - 1 for oo in (L.P_SENS_X, L.P_SENS_P1,
-                                                       L.P_SENS_P2)]
+        self._top = [int(2 ** P[oo + SENSOR_ADC_BITS]) - 1
+                     for oo in (L.P_SENS_X, L.P_SENS_P1, L.P_SENS_P2)]
         self._top_a = np.array(self._top, dtype=float)
         self._pending_params = None
         self._pending_state: list[str] = []
@@ -469,43 +480,42 @@ class Target:
             return tick_for(fam)
         return None
 
-    def _tick_args(self, c, be, rd, Xlog, T, scratch_row):
-        """The tick's arrays and constants, bound once before RUN (warm-up and loop share
-        them, so the warm-up compiles or loads exactly the loop's signature)."""
-        return dict(codes=be.codes, status=be.status, truth=be.truth, top=self._top_a, rd=rd,
-                    X=c.X, Xlog=Xlog, truth_known=bool(be.simulated or self.ideal), P=c.P,
-                    I=c.I, S=c.S, W=c._W, vec=self.safety.vec, T=T,
-                    dac_on=bool(self.actuator), dac=self._dac, delay=int(self.delay),
-                    row=scratch_row)
+    def _tick_args(self, c, be, rd, Xlog, T) -> tuple:
+        """The tick's arrays and constants (a :data:`TickSetup`, as :func:`tick_setup` gives it),
+        bound once before RUN (warm-up and loop share them, so the warm-up compiles or loads
+        exactly the loop's signature)."""
+        lo, hi, bits = self._dac
+        return tick_setup(codes=be.codes, status=be.status, truth=be.truth, top=self._top_a,
+                          rd=rd, X=c.X, Xlog=Xlog, P=c.P, I=c.I, S=c.S, W=c._W,
+                          vec=self.safety.vec, T=T, ideal=bool(self.ideal),
+                          truth_known=bool(be.simulated or self.ideal),
+                          dac_on=bool(self.actuator), dac_lo=lo, dac_hi=hi, dac_bits=bits,
+                          delay=int(self.delay))
 
-    def _warm_up(self, a: dict, fused) -> None:
+    def _warm_up(self, setup: tuple, fused) -> None:
         """Call every compiled function of the tick once on scratch copies: numba loads
         cached code on the first call, which must not be a tick's."""
         c = self.controller
-        cp = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in a.items()}
+        cp = TickSetup(*(v.copy() if isinstance(v, np.ndarray) else v for v in setup))
         t0 = float(self.scenario.sim.t0)
-        lo, hi, bits = cp["dac"]
-        pre = (True, True, 0, self.ideal, cp["codes"], cp["status"], cp["truth"], cp["top"],
-               cp["rd"], cp["P"], cp["S"], cp["W"], cp["vec"], cp["T"], t0)
-        post = (cp["X"], cp["Xlog"], cp["truth"], cp["truth_known"], cp["P"], cp["I"], cp["S"],
-                cp["W"], cp["vec"], cp["T"], cp["dac_on"], lo, hi, bits, cp["delay"],
-                cp["row"], True, 0.0, 0.0, 0.0, 0)
+        inp = tick_inputs(np.zeros(NIN), True, True, 0, t0, 0, t0, True, 0.0, 0.0, 0.0, 0)
+        row = np.zeros(NCOLS)
         if fused is not None:
-            fused(*pre[:9], t0, 0, t0, cp["X"], cp["Xlog"], cp["truth_known"], cp["P"],
-                  cp["I"], cp["S"], cp["W"], cp["vec"], cp["T"], *post[10:])
+            fused(tuple(cp), inp, row)
         else:
-            tick_pre(*pre)
-            tick_post(0, False, True, t0, 0, t0, *post)
+            tick_pre(tuple(cp), inp)
+            tick_post(0, False, tuple(cp), inp, row)
         # the safety layer's predicates as the fault records call them from Python
         sf = Safety(self.safety.limits, self.Ts)
         sf.state = RUN
-        sf.check_transmitters(0, cp["rd"][2], cp["rd"][3], cp["rd"][4], 0, 0, 0)
-        sf.check_reading(0, cp["T"][T_Y1], cp["T"][T_Y3])
+        rd = cp.rd
+        sf.check_transmitters(0, rd[L.RD_I_X], rd[L.RD_I_P1], rd[L.RD_I_P2], 0, 0, 0)
+        sf.check_reading(0, cp.T[T_Y1], cp.T[T_Y3])
         sf.check_command(0, c._mem[L.M_UP], c._mem[L.M_QP])
-        sf.check_barrier(0, cp["T"][T_Z1])
+        sf.check_barrier(0, cp.T[T_Z1])
         sf.limit(0.0)
         if not self.ideal:
-            readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, cp["rd"])
+            readings_from_codes(np.array([32768.0, 20000.0, 20000.0]), c.P, cp.rd)
         if self.actuator:
             dac_code(0.0, *self._dac)
         sv = c._sv.copy()
@@ -516,21 +526,24 @@ class Target:
             c._control_sample(self.scenario.sim.t0, c.X.copy(), sv, c._dX.copy(),
                               Loop(c.P, c.I.copy(), mem, aux, inj, io))
             row = np.zeros(NCOLS)
-            write_log(row, 0.0, c.X.copy(), sv, aux, inj, io, 0.0, 0.0, mem, c.P, c.I)
+            write_log(row, 0.0, c.X.copy(), LoopVectors(sv, mem, aux, inj, io), 0.0, 0.0, c.P,
+                      c.I)
 
-    def _record(self, check: int, k: int, a: dict, flags: int) -> None:
+    def _record(self, check: int, k: int, setup: tuple, flags: int) -> None:
         """Record the fault the compiled tick found through the Python method of the same
         check (:class:`~ehss.realtime.safety.Safety`: the same compiled predicate), so the
         record (tick, cause, values) has one definition."""
         sf = self.safety
-        T, rd, st = a["T"], a["rd"], a["status"]
+        a = TickSetup(*setup)
+        T, rd, st = a.T, a.rd, a.status
         mem = self.controller._mem
         if check == K_CODES:
-            sf.trip(k, C_BAD_READING, codes=str(a["codes"].tolist()))
+            sf.trip(k, C_BAD_READING, codes=str(a.codes.tolist()))
         elif check == K_BENCH_FLAGS:
             sf.trip(k, C_BAD_READING, bench_flags=flags)
         elif check == K_TRANSMITTER:
-            sf.check_transmitters(k, rd[2], rd[3], rd[4], int(st[0]), int(st[1]), int(st[2]))
+            sf.check_transmitters(k, rd[L.RD_I_X], rd[L.RD_I_P1], rd[L.RD_I_P2],
+                                  *(int(st[c]) for c in L.CH))
         elif check == K_READING:
             sf.check_reading(k, T[T_Y1], T[T_Y3])
         elif check == K_COMMAND:
@@ -564,19 +577,19 @@ class Target:
             (self.folder / "rt_meta.json").write_text(json.dumps(meta, indent=1))
         self.realtime = request_realtime(st.priority, st.cpu)
         # ---- everything the loop touches, bound and allocated now
-        P, I, S, X, W = c.P, c.I, c.S, c.X, c._W
+        P, I, X = c.P, c.I, c.X
         sv, dX, lp = c._sv, c._dX, c._loop
         control_sample = c._control_sample
         fused = self._compiled_tick()
         self.fused = fused is not None
         Xlog = X.copy()
-        rd = np.zeros(5)
+        rd = np.zeros(L.NRD)
         T = np.zeros(NT)
         scratch_row = np.zeros(NCOLS)  # written when the ring is full (the row is dropped)
-        a = self._tick_args(c, be, rd, Xlog, T, scratch_row)
-        codes, status, truth, top = a["codes"], a["status"], a["truth"], a["top"]
-        truth_known, vec, dac_on, delay = a["truth_known"], a["vec"], a["dac_on"], a["delay"]
-        dac_lo, dac_hi, dac_bits = a["dac"]
+        a = self._tick_args(c, be, rd, Xlog, T)
+        inp = np.zeros(NIN)
+        dac_on = bool(self.actuator)
+        dac_lo, dac_hi, dac_bits = self._dac
         Ts, Ts_ns = self.Ts, self.Ts_ns
         t0 = self.scenario.sim.t0
         paced = st.paced
@@ -585,7 +598,6 @@ class Target:
             else int(st.reply_timeout * 1e9)
         m_steps = int(I[L.I_M])
         dt = float(P[L.P_DT])
-        ideal = self.ideal
         nan = math.nan
         monotonic_ns = time.monotonic_ns
         sleep = time.sleep
@@ -660,20 +672,15 @@ class Target:
                 missed = 0.0 if got else 1.0
                 tlog = t0 + (k * m_steps) * dt
                 flags = be.flags
+                tick_inputs(inp, run, got, flags, t, k, tlog, log_it, missed, late_s, rtt_s,
+                            self.epoch)
                 if fused is not None:
-                    check = fused(run, got, flags, ideal, codes, status, truth, top, rd, t, k,
-                                  tlog, X, Xlog, truth_known, P, I, S, W, vec, T, dac_on,
-                                  dac_lo, dac_hi, dac_bits, delay, row, log_it, missed,
-                                  late_s, rtt_s, self.epoch)
+                    check = fused(a, inp, row)
                 else:
-                    check, go = tick_pre(run, got, flags, ideal, codes, status, truth, top,
-                                         rd, P, S, W, vec, T, t)
+                    check, go = tick_pre(a, inp)
                     if go:
                         control_sample(t, X, sv, dX, lp)
-                    check = tick_post(check, go == 1, run, t, k, tlog, X, Xlog, truth,
-                                      truth_known, P, I, S, W, vec, T, dac_on, dac_lo,
-                                      dac_hi, dac_bits, delay, row, log_it, missed, late_s,
-                                      rtt_s, self.epoch)
+                    check = tick_post(check, go == 1, a, inp, row)
                 if check and check != K_BARRIER_HIT:
                     run = False  # a fault found in this tick: its command is already 0 V
                 sending = monotonic_ns()

@@ -143,12 +143,13 @@ def closed_loop_function(scenario):
     W[:_k.WS.ctl] = 0.0
     n = int(I[L.I_NXA])
     rhs = fam.fns["loop_rhs"]
+    lp = _r.RadauLoop(S, P, I, W)
     full = X.copy()
     dX = np.zeros(L.NX)
 
     def f(t, x):
         full[:n] = x
-        rhs(t, full, S, P, I, W, dX)
+        rhs(t, full, lp, dX)
         return dX[:n].copy()
 
     return f, X[:n].copy(), n

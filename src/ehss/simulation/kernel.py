@@ -44,7 +44,7 @@ STOP_POLL + 1 steps, whichever comes first, with a log row at the step it stops)
 
 from __future__ import annotations
 
-import math
+from collections import namedtuple
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -69,12 +69,29 @@ from ehss.observers.base import COMMON_I as OBS_I
 from ehss.observers.base import EST, INJ, ObserverContext, Readings
 from ehss.plant.dynamics import lumped_uncertainty, plant_deriv, plant_deriv_call
 from ehss.plant.rng import rng_normal_at
-from ehss.plant.signal_chain import actuate, code_to_current, code_to_physical, sense, transmit
+from ehss.plant.signal_chain import (
+    ACTUATOR_DAC_BITS,
+    ACTUATOR_DAC_VMAX,
+    ACTUATOR_DAC_VMIN,
+    ACTUATOR_MA_PER_V,
+    SENSOR_ADC_BITS,
+    SENSOR_ADC_VMAX,
+    SENSOR_ADC_VMIN,
+    SENSOR_HI,
+    SENSOR_LO,
+    SENSOR_SIZE,
+    actuate,
+    code_to_current,
+    code_to_physical,
+    sense,
+    transmit,
+)
 from ehss.plant.valve import flow_from_voltage, voltage_from_flow
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.signals import eval_signals_pair as _eval_signals_pair_call
 from ehss.simulation import rk4
 from ehss.simulation.dispatch import build as _build_dispatch
+from ehss.simulation.step import check, state_fault
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -113,7 +130,6 @@ class Loop(NamedTuple):
     io: Any  #: loop outputs (``ehss.core.layout.IO``)
 
 
-IO = L.IO
 
 
 def _closed_loop_rhs(t, X, sv, dX, lp):
@@ -190,11 +206,11 @@ def _closed_loop_rhs(t, X, sv, dX, lp):
     Qa = plant_deriv(X, Q, u, sv, P, I, dX)  # (3) on the true pressures
     if obs != 0:
         observer_derivative(obs, o, Qo, dX)
-    io[IO.q_cmd] = Q
-    io[IO.q_applied] = Qa
-    io[IO.u] = u
-    io[IO.v_measured] = vm
-    io[IO.q_observer] = Qo
+    io[L.IO_Q_CMD] = Q
+    io[L.IO_Q_APPLIED] = Qa
+    io[L.IO_U] = u
+    io[L.IO_V_MEASURED] = vm
+    io[L.IO_Q_OBSERVER] = Qo
 
 
 @inline_law
@@ -249,43 +265,58 @@ def sensor_inputs(X, P, I, n_sample):
 @law
 def transmit_sensors(X, P, I, n_sample, out):
     """The raw side of :func:`sample_sensors` (what a bench puts on the wire): for the
-    displacement, p1 and p2 transmitters in turn, out[3 c] = A/D code, out[3 c + 1] = loop
-    status, out[3 c + 2] = loop current [mA] (:func:`ehss.plant.signal_chain.transmit`), the
-    same inputs and noise samples as :func:`sample_sensors` at sample ``n_sample``."""
+    displacement, p1 and p2 transmitters in turn (channel c of :data:`ehss.core.layout.CH`),
+    out[NWIRE c + WIRE.code] = A/D code, out[NWIRE c + WIRE.status] = loop status,
+    out[NWIRE c + WIRE.current] = loop current [mA] (:func:`ehss.plant.signal_chain.transmit`),
+    the same inputs and noise samples as :func:`sample_sensors` at sample ``n_sample``."""
     x1, p1, p2, n1, n2, n3 = sensor_inputs(X, P, I, n_sample)
-    for c in range(3):
-        v = x1 if c == 0 else (p1 if c == 1 else p2)
-        n = n1 if c == 0 else (n2 if c == 1 else n3)
-        o = L.P_SENS_X if c == 0 else (L.P_SENS_P1 if c == 1 else L.P_SENS_P2)
-        code, st, cur = transmit(v, P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], n, P[o + 5],
-                                 P[o + 6], P[o + 7])
-        out[3 * c] = code
-        out[3 * c + 1] = st
-        out[3 * c + 2] = cur
+    for c in range(L.NCH):
+        v = x1 if c == L.CH_X else (p1 if c == L.CH_P1 else p2)
+        n = n1 if c == L.CH_X else (n2 if c == L.CH_P1 else n3)
+        o = _sensor_slots(c)
+        code, st, cur = transmit(v, P[o : o + SENSOR_SIZE], n)
+        out[NWIRE * c + WIRE.code] = code
+        out[NWIRE * c + WIRE.status] = st
+        out[NWIRE * c + WIRE.current] = cur
+
+
+#: One transmitter's entries in the output of :func:`transmit_sensors` (NWIRE per channel).
+WIRE = codes("wire", ("code", "status", "current"))
+NWIRE = len(WIRE)
+
+
+@inline_law
+def _sensor_slots(c):
+    """The first P slot of channel c's sensor (:data:`ehss.plant.signal_chain.SENSOR_SLOTS`)."""
+    return L.P_SENS_X if c == L.CH_X else (L.P_SENS_P1 if c == L.CH_P1 else L.P_SENS_P2)
+
+
+@inline_law
+def _code_to_physical(code, P, o):
+    return code_to_physical(code, P[o + SENSOR_LO], P[o + SENSOR_HI], P[o + SENSOR_ADC_VMIN],
+                            P[o + SENSOR_ADC_VMAX], P[o + SENSOR_ADC_BITS])
 
 
 @law
 def readings_from_codes(codes, P, out):
-    """The real-time side: A/D codes of the displacement, p1 and p2 transmitters (codes[0..2])
-    -> out[0] = x1 [m], out[1] = p_L = p1 - p2 [Pa] with the nominal scaling
-    (:func:`ehss.plant.signal_chain.code_to_physical`), out[2..4] = the loop currents [mA] the
-    codes stand for. Bit-identical to the readings :func:`sample_sensors` takes."""
-    for c in range(3):
-        o = L.P_SENS_X if c == 0 else (L.P_SENS_P1 if c == 1 else L.P_SENS_P2)
-        out[2 + c] = code_to_current(codes[c], P[o + 5], P[o + 6], P[o + 7])
-    ox = L.P_SENS_X
-    out[0] = code_to_physical(codes[0], P[ox], P[ox + 1], P[ox + 5], P[ox + 6], P[ox + 7])
-    o1 = L.P_SENS_P1
-    o2 = L.P_SENS_P2
-    out[1] = (code_to_physical(codes[1], P[o1], P[o1 + 1], P[o1 + 5], P[o1 + 6], P[o1 + 7])
-              - code_to_physical(codes[2], P[o2], P[o2 + 1], P[o2 + 5], P[o2 + 6], P[o2 + 7]))
+    """The real-time side: A/D codes of the displacement, p1 and p2 transmitters (codes[c] for
+    the channels c of :data:`ehss.core.layout.CH`) -> the readings vector
+    (:data:`ehss.core.layout.RD`):
+    out[RD_X1] = x1 [m], out[RD_P_L] = p_L = p1 - p2 [Pa] with the nominal scaling
+    (:func:`ehss.plant.signal_chain.code_to_physical`), out[RD_I_X + c] = the loop currents
+    [mA] the codes stand for. Bit-identical to the readings :func:`sample_sensors` takes."""
+    for c in range(L.NCH):
+        o = _sensor_slots(c)
+        out[L.RD_I_X + c] = code_to_current(codes[c], P[o + SENSOR_ADC_VMIN],
+                                            P[o + SENSOR_ADC_VMAX], P[o + SENSOR_ADC_BITS])
+    out[L.RD_X1] = _code_to_physical(codes[L.CH_X], P, L.P_SENS_X)
+    out[L.RD_P_L] = (_code_to_physical(codes[L.CH_P1], P, L.P_SENS_P1)
+                     - _code_to_physical(codes[L.CH_P2], P, L.P_SENS_P2))
 
 
 @inline_law
 def _sense(value, P, o, noise):
-    return sense(
-        value, P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], noise, P[o + 5], P[o + 6], P[o + 7]
-    )
+    return sense(value, P[o : o + SENSOR_SIZE], noise)
 
 
 @inline_law
@@ -293,7 +324,8 @@ def apply_actuator(u, P, I):
     """The commanded voltage as the D/A delivers it (clamp and 12-bit quantisation)."""
     if I[L.I_ACTUATOR] == 1:
         o = L.P_ACT
-        ua, _ = actuate(u, P[o], P[o + 1], P[o + 2], P[o + 3])
+        ua, _ = actuate(u, P[o + ACTUATOR_DAC_VMIN], P[o + ACTUATOR_DAC_VMAX],
+                        P[o + ACTUATOR_DAC_BITS], P[o + ACTUATOR_MA_PER_V])
         return ua
     return u
 
@@ -310,14 +342,15 @@ closed_loop_rhs_call = law(_closed_loop_rhs)
 
 
 @inline_law
-def command_filter_backward_euler(X, xf, alpha, T, P):
-    """One backward-Euler step of alpha_c'' = w^2 (alpha - alpha_c) - 2 zeta w alpha_c'."""
+def command_filter_backward_euler(X, xf, dxf, alpha, T, P):
+    """One backward-Euler step of alpha_c'' = w^2 (alpha - alpha_c) - 2 zeta w alpha_c' (the
+    filter's value in row xf of X, its rate in row dxf)."""
     w = P[CP.filter_omega]
     z = P[CP.filter_zeta]
     a = X[xf]
-    d = (X[xf + 1] + T * w * w * (alpha - a)) / (1.0 + 2.0 * z * w * T + w * w * T * T)
+    d = (X[dxf] + T * w * w * (alpha - a)) / (1.0 + 2.0 * z * w * T + w * w * T * T)
     X[xf] = a + T * d
-    X[xf + 1] = d
+    X[dxf] = d
 
 
 @inline_law
@@ -333,7 +366,7 @@ def remember(mem, t, aux, x1, io):
     mem[L.M_DA2] = aux[T.dalpha2]
     mem[L.M_HOLD] = 1.0
     mem[L.M_X1] = x1
-    mem[L.M_V] = io[3]
+    mem[L.M_V] = io[L.IO_V_MEASURED]
     mem[L.M_N] += 1.0
 
 
@@ -369,22 +402,22 @@ def control_sample(t, X, sv, dXs, lp):
     closed_loop_rhs_call(t, X, sv, dXs, lp)
     if I[L.I_VALVE] == 0:  # 'flow' input: record the voltage (4) of the held command
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
-        io[IO.u] = voltage_from_flow(io[IO.q_cmd], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX],
+        io[L.IO_U] = voltage_from_flow(io[L.IO_Q_CMD], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX],
                                      P[L.P_DPR])
     remember(mem, t, aux, mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1], io)
-    mem[L.M_QP] = io[IO.q_cmd]
-    mem[L.M_UP] = apply_actuator(io[IO.u], P, I)
+    mem[L.M_QP] = io[L.IO_Q_CMD]
+    mem[L.M_UP] = apply_actuator(io[L.IO_U], P, I)
     ts = P[L.P_TS]
     first = X_OBS
     if I[L.I_OBS_DISC] == 1:
         # the observer's own discrete step on the same readings (the semi-implicit ESMO (29));
         # the controller states by forward Euler
         y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
-        y2 = X[L.X_X2] if I[CI.feed] == FEED.true else io[IO.v_measured]
+        y2 = X[L.X_X2] if I[CI.feed] == FEED.true else io[L.IO_V_MEASURED]
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         d1_old = X[E.Delta_hat1]
         o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
-        if observer_discrete_step(I[OI.kind], o, io[IO.q_observer], ts):
+        if observer_discrete_step(I[OI.kind], o, io[L.IO_Q_OBSERVER], ts):
             first = X_CTRL
             # the law's Delta_hat_1 rate from the next instant on: the one this step applied
             # (its backward difference; for the semi-implicit ESMO L_4 v_2 of the implicit
@@ -399,88 +432,116 @@ def control_sample(t, X, sv, dXs, lp):
     if filt:
         # the command filters by backward Euler: stable for any omega_f T_s (forward Euler is
         # unstable once omega_f T_s > 2 zeta_f, e.g. the default 1e4 rad/s at 1 ms)
-        command_filter_backward_euler(X, FX.alpha1_c, aux[T.alpha1], ts, P)
-        command_filter_backward_euler(X, FX.alpha2_c, aux[T.alpha2], ts, P)
+        command_filter_backward_euler(X, FX.alpha1_c, FX.dalpha1_c, aux[T.alpha1], ts, P)
+        command_filter_backward_euler(X, FX.alpha2_c, FX.dalpha2_c, aux[T.alpha2], ts, P)
 
 
-@law
-def plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
-    """One RK4 step (:mod:`ehss.simulation.rk4`) of the plant states alone under the held
-    command (Qh [m^3/s], uh [V]); ``k1`` must hold the plant derivative at the start of the
-    step, svh/sv1 the signals at t + dt/2 and t + dt. Observer and controller states are left
-    as they are."""
-    for i in range(L.NX):
-        Xt[i] = X[i]
-    for s in range(1, rk4.STAGES):
-        kp = k1 if s == 1 else (k2 if s == 2 else k3)
-        ks = k2 if s == 1 else (k3 if s == 2 else k4)
-        h = rk4.stage_offset(s, dt)
-        for i in range(X_OBS):
-            Xt[i] = rk4.stage_input(X[i], h, kp[i])
-        for i in range(L.X_PLANT_EXTRA, L.NX):
-            Xt[i] = rk4.stage_input(X[i], h, kp[i])
-        plant_deriv(Xt, Qh, uh, svh if s < 3 else sv1, P, I, ks)
+#: The plant-only step's storage (:func:`plant_step`): the joint state X, the stage input Xt,
+#: the stage derivatives k1..k4, the held command (Qh [m^3/s], uh [V]), the signals at
+#: t + dt/2 (svh) and t + dt (sv1), P and I.
+PlantStep = namedtuple("PlantStep", ("X", "Xt", "k1", "k2", "k3", "k4", "Qh", "uh", "svh",
+                                     "sv1", "P", "I"))
+
+#: What a simulated bench integrates between two sample instants (:func:`bench_advance`): from
+#: global step k0 (time t0 + k0 dt), m steps, the held command (q_old [m^3/s], u_old [V]) for
+#: the first ``delay`` of them and (q_new, u_new) after them.
+BenchSpan = namedtuple("BenchSpan", ("t0", "k0", "m", "delay", "q_old", "u_old", "q_new",
+                                     "u_new"))
+
+
+@inline_law
+def _plant_stage(c, s, t, dt):
+    """Stage s of :func:`plant_step` (:func:`ehss.simulation.rk4.step`): the plant rows of
+    X + h k_s, then the plant derivative under the held command into k_{s+1}."""
+    kp = c.k1 if s == 1 else (c.k2 if s == 2 else c.k3)
+    ks = c.k2 if s == 1 else (c.k3 if s == 2 else c.k4)
+    h = rk4.stage_offset(s, dt)
     for i in range(X_OBS):
-        X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
+        c.Xt[i] = rk4.stage_input(c.X[i], h, kp[i])
     for i in range(L.X_PLANT_EXTRA, L.NX):
-        X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
+        c.Xt[i] = rk4.stage_input(c.X[i], h, kp[i])
+    plant_deriv(c.Xt, c.Qh, c.uh, c.svh if s < 3 else c.sv1, c.P, c.I, ks)
+
+
+@inline_law
+def _plant_update(c, dt):
+    for i in range(X_OBS):
+        c.X[i] += rk4.increment(dt, c.k1[i], c.k2[i], c.k3[i], c.k4[i])
+    for i in range(L.X_PLANT_EXTRA, L.NX):
+        c.X[i] += rk4.increment(dt, c.k1[i], c.k2[i], c.k3[i], c.k4[i])
 
 
 @law
-def advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt):
+def plant_step(c, dt):
+    """One RK4 step (:func:`ehss.simulation.rk4.step`) of the plant states alone under the
+    held command of ``c`` (a :data:`PlantStep`); c.k1 must hold the plant derivative at the
+    start of the step, c.svh/c.sv1 the signals at t + dt/2 and t + dt. Observer and controller
+    states are left as they are."""
+    for i in range(L.NX):
+        c.Xt[i] = c.X[i]
+    rk4.step(_plant_stage, rk4.no_major, _plant_update, c, 0.0, dt, 1, (False,))
+
+
+@law
+def advance_plant(S, t, X, Qh, uh, P, I, W):
     """The plant-only step of sampled mode and of :class:`ehss.realtime.SimulatedBench` (one
-    compiled function both call): the signals at t + dt/2 and t + dt, then :func:`plant_step`
-    under the held command; ``k1`` holds the plant derivative at t."""
-    _eval_signals_pair_call(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh,
-                            sv1)
-    plant_step(dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
-
-
-@law
-def bench_advance(S, t0, k0, m, delay, X, Qold, uold, Qnew, unew, P, I, W):
-    """A simulated bench's plant between two sample instants, as the sampled loop of
-    :func:`run_template` integrates it: ``m`` RK4 steps of P[P_DT] from global step ``k0``
-    (time t0 + k0 dt), the held command (Qold [m^3/s], uold [V]) for the first ``delay``
-    steps and (Qnew, unew) after them; the signals carried over in W[WS.sv0] (at step 0 the
-    caller evaluates them at t0). Returns 0, or ST_NONFINITE / ST_LIMIT when the plant state
-    became non-finite or left its limits (the bench keeps integrating; it reports it)."""
+    compiled function both call): the signals at t + dt/2 and t + dt (into W[WS.svh],
+    W[WS.sv1]), then :func:`plant_step` of P[P_DT] under the held command (Qh [m^3/s],
+    uh [V]); W[WS.k1] holds the plant derivative at t."""
     dt = P[L.P_DT]
-    sv0 = W[WS.sv0]
     svh = W[WS.svh]
     sv1 = W[WS.sv1]
-    k1 = W[WS.k1]
-    k2 = W[WS.k2]
-    k3 = W[WS.k3]
-    k4 = W[WS.k4]
-    Xt = W[WS.xt]
-    Qh = Qold
-    uh = uold
-    for j in range(m):
-        if j == delay:
-            Qh = Qnew
-            uh = unew
-        t = t0 + (k0 + j) * dt
-        plant_deriv_call(X, Qh, uh, sv0, P, I, k1)
-        advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
-        for i in range(L.NSV):
-            sv0[i] = sv1[i]
-    for i in range(X_OBS):
-        if not math.isfinite(X[i]):
-            return L.ST_NONFINITE
-    if beyond_limits(X[L.X_X1], X[L.X_X2], X[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
-                     P[L.P_X3LIM]):
-        return L.ST_LIMIT
-    return L.ST_OK
+    _eval_signals_pair_call(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), svh,
+                            sv1)
+    plant_step(PlantStep(X, W[WS.xt], W[WS.k1], W[WS.k2], W[WS.k3], W[WS.k4], Qh, uh, svh, sv1,
+                         P, I), dt)
 
 
 @law
-def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
-    """One log row: the simulator's columns (:data:`ehss.core.layout.LOG_CORE`), then the
-    controller's and observer's logged terms and states from the sources the scenario chose
-    (``I[I_LOGMAP + i]``, see :func:`ehss.simulation.logtable.sources`).
+def bench_advance(S, X, P, I, W, span):
+    """A simulated bench's plant between two sample instants, as the sampled loop of
+    :func:`run_template` integrates it: ``span`` (a :data:`BenchSpan`, passed from Python as
+    a plain tuple in its field order: see :func:`ehss.realtime.tick.tick_setup` for why) RK4
+    steps of P[P_DT];
+    the signals carried over in W[WS.sv0] (at step 0 the caller evaluates them at t0). Returns
+    0, or ST_NONFINITE / ST_LIMIT when the plant state became non-finite or left its limits
+    (:func:`ehss.simulation.step.state_fault`; the bench keeps integrating, it reports it)."""
+    span = BenchSpan(*span)
+    dt = P[L.P_DT]
+    sv0 = W[WS.sv0]
+    sv1 = W[WS.sv1]
+    k1 = W[WS.k1]
+    Qh = span.q_old
+    uh = span.u_old
+    for j in range(span.m):
+        if j == span.delay:
+            Qh = span.q_new
+            uh = span.u_new
+        t = span.t0 + (span.k0 + j) * dt
+        plant_deriv_call(X, Qh, uh, sv0, P, I, k1)
+        advance_plant(S, t, X, Qh, uh, P, I, W)
+        for i in range(L.NSV):
+            sv0[i] = sv1[i]
+    return state_fault(X, X_OBS, P)
+
+
+#: The loop's vectors besides X, P and I that a log row reads (:func:`write_log`): the signals
+#: at the row's time, the memory, the controller's terms, the observer's injections and the
+#: I/O block.
+LoopVectors = namedtuple("LoopVectors", ("sv", "mem", "aux", "inj", "io"))
+
+
+@law
+def write_log(row, t, X, v, d1, d2, P, I):
+    """One log row at t: the simulator's columns (:data:`ehss.core.layout.LOG_CORE`; d1, d2 the
+    lumped uncertainties), then the controller's and observer's logged terms and states from the
+    sources the scenario chose (``I[I_LOGMAP + i]``, see
+    :func:`ehss.simulation.logtable.sources`); ``v`` the :data:`LoopVectors` it reads.
 
     A function of its own (not inlined): it runs at the log rate only, and every loop (the two
     modes, the lane kernel) calls this one compiled copy instead of compiling its own."""
+    sv = v.sv
+    io = v.io
     row[L.L_T] = t
     row[L.L_YD] = sv[L.SV_YD]
     row[L.L_DYD] = sv[L.SV_DYD]
@@ -494,16 +555,16 @@ def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
     row[L.L_DH2] = X[E.Delta_hat2]
     row[L.L_D1] = d1
     row[L.L_D2] = d2
-    row[L.L_QL] = io[1]
+    row[L.L_QL] = io[L.IO_Q_APPLIED]
     if I[L.I_VALVE] == 1 or I[L.I_SAMPLED] == 1:
-        row[L.L_U] = io[2]
+        row[L.L_U] = io[L.IO_U]
     else:  # continuous 'flow' input: the voltage (4) that would demand this flow
         row[L.L_U] = voltage_from_flow(
-            io[1], X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
+            io[L.IO_Q_APPLIED], X[L.X_X3], P[L.P_PS], P[L.P_QR], P[L.P_UMAX], P[L.P_DPR]
         )
     if I[L.I_SENSORS] == 1:  # the last sampled readings (what the paper's metrics use)
-        row[L.L_Y1M] = mem[L.M_Y1]
-        row[L.L_Y3M] = mem[L.M_Y3]
+        row[L.L_Y1M] = v.mem[L.M_Y1]
+        row[L.L_Y3M] = v.mem[L.M_Y3]
     else:
         row[L.L_Y1M] = X[L.X_X1]
         row[L.L_Y3M] = X[L.X_X3]
@@ -515,46 +576,11 @@ def write_log(row, t, X, sv, aux, inj, io, d1, d2, mem, P, I):
         o = code % L.LOG_SRC
         vec = code // L.LOG_SRC
         if vec == L.LOG_A:
-            row[L.NL_CORE + i] = aux[o]
+            row[L.NL_CORE + i] = v.aux[o]
         elif vec == L.LOG_O:
-            row[L.NL_CORE + i] = inj[o]
+            row[L.NL_CORE + i] = v.inj[o]
         else:
             row[L.NL_CORE + i] = X[o]
-
-
-@inline_law
-def beyond_limits(x1, x2, x3, x1lim, x2lim, x3lim):
-    """Whether a plant state is past its physical limit (the post-step check's ST_LIMIT).
-    ``|`` rather than ``or``: no branches, so the lane kernel's screen vectorises it."""
-    return (abs(x1) > x1lim) | (abs(x2) > x2lim) | (abs(x3) > x3lim)
-
-
-@inline_law
-def at_barrier(z1, kb):
-    """Whether |z_1| has reached the barrier k_b (k_b > 0: a barrier is configured)."""
-    return (kb > 0.0) & (z1 >= kb)
-
-
-@inline_law
-def check(X, t, sv, P, I, stats, nxa):
-    """Post-step checks on the first ``nxa`` (active) states; returns a status code and updates
-    the violation counters."""
-    for i in range(nxa):
-        if not math.isfinite(X[i]):
-            return L.ST_NONFINITE
-    if beyond_limits(X[L.X_X1], X[L.X_X2], X[L.X_X3], P[L.P_X1LIM], P[L.P_X2LIM],
-                     P[L.P_X3LIM]):
-        return L.ST_LIMIT
-    z1 = abs(X[L.X_X1] - sv[L.SV_YD])
-    if z1 > stats[L.S_MAXZ1]:
-        stats[L.S_MAXZ1] = z1
-    if at_barrier(z1, P[CP.kb]):
-        if stats[L.S_NVIOL] == 0.0:
-            stats[L.S_FIRSTVIOL] = t
-        stats[L.S_NVIOL] += 1.0
-        if I[CI.barrier] == 1 and I[CI.on_violation] == 0:
-            return L.ST_BARRIER
-    return L.ST_OK
 
 
 @law
@@ -620,6 +646,72 @@ def _rk4_update(X, dt, k1, k2, k3, k4, full):
             X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
 
 
+#: The continuous loop's storage and settings, as :func:`ehss.simulation.rk4.step` hands them
+#: to its stage functions (:func:`_loop_stage`, :func:`_loop_major`, :func:`_loop_update`):
+#: the signal table S, the state X, the stage input Xt, the stage derivatives k1..k4, the
+#: signals at t, t + dt/2, t + dt, the parameter and switch vectors (P, I), the closed loop's
+#: :class:`Loop` record (over the tuples of P and I, what the inlined loop reads: see
+#: :func:`ehss.core.jit.as_tuple`; the memory, terms, injections and I/O block), whether all of
+#: X is integrated (``full``), the log, the workspace (its stop request), the step count, the
+#: log interval.
+ContinuousLoop = namedtuple("ContinuousLoop", (
+    "S", "X", "Xt", "k1", "k2", "k3", "k4", "sv0", "svh", "sv1", "P", "I", "lp", "full", "log",
+    "W", "n", "every"))
+
+
+@inline_law
+def _loop_stage(c, s, t, dt):
+    """Stage s of the continuous loop: its input (X at stage 0, X + h k_s after it, the signals
+    at t + dt/2 and t + dt evaluated before stage 1) and the closed loop (one call site, so it
+    is inlined once) into k_{s+1}."""
+    Xs = c.Xt
+    svs = c.svh
+    ks = c.k2
+    if s == 0:
+        Xs = c.X
+        svs = c.sv0
+        ks = c.k1
+    elif s == 1:
+        eval_signals_pair(c.S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), c.svh,
+                          c.sv1)
+        _stage_input(c.Xt, c.X, rk4.stage_offset(1, dt), c.k1, c.full)
+    elif s == 2:
+        _stage_input(c.Xt, c.X, rk4.stage_offset(2, dt), c.k2, c.full)
+        ks = c.k3
+    else:
+        _stage_input(c.Xt, c.X, rk4.stage_offset(3, dt), c.k3, c.full)
+        svs = c.sv1
+        ks = c.k4
+    closed_loop_rhs(rk4.stage_time(s, t, dt), Xs, svs, ks, c.lp)
+
+
+@inline_law
+def _loop_major(c, t, m):
+    """After the first stage of step k: the log row (every I[I_LOG_EVERY] steps and at the
+    last), the stop request, then what numeric derivatives and the measured velocity need from
+    this major step (:func:`remember`). ``m`` = (end the run, stop requested, k, step of the
+    next log row, rows logged)."""
+    _end, stop, k, next_log, nlog = m
+    if k == next_log or k == c.n:
+        next_log += c.every
+        if nlog < c.log.shape[0]:
+            lp = c.lp
+            d1, d2 = lumped_uncertainty(c.X, c.k1, lp.io[L.IO_Q_APPLIED], c.P)
+            write_log(c.log[nlog], t, c.X, LoopVectors(c.sv0, lp.mem, lp.aux, lp.inj, lp.io), d1,
+                      d2, c.P, c.I)
+            nlog += 1
+        stop = c.W[WS.ctl, 0] != 0.0
+    end = k == c.n or stop
+    if not end:
+        remember(c.lp.mem, t, c.lp.aux, c.X[L.X_X1], c.lp.io)
+    return end, stop, k, next_log, nlog
+
+
+@inline_law
+def _loop_update(c, dt):
+    _rk4_update(c.X, dt, c.k1, c.k2, c.k3, c.k4, c.full)
+
+
 #: What a compiled copy of :func:`run_template` runs: SAMPLED_MODE = 0 the continuous loop,
 #: 1 the sampled-data loop (a constant of each copy, so numba prunes the other branch and a
 #: continuous run does not compile the sample-instant machinery, nor a sampled one the inlined
@@ -674,6 +766,8 @@ def run_template(t0, X, S, P, I, log, stats, W):
     if SAMPLED_MODE == 0:  # (the sampled loop passes the arrays to functions it calls)
         # see ehss.core.jit.as_tuple: parameter reads hoisted out of the loop
         lp = Loop(as_tuple(P, NP), as_tuple(I, NI), mem, aux, inj, io)
+        c = ContinuousLoop(S, X, Xt, k1, k2, k3, k4, sv0, svh, sv1, P, I, lp, full, log, W, n,
+                           every)
     else:
         lp = Loop(P, I, mem, aux, inj, io)
     nlog = 0
@@ -711,57 +805,23 @@ def run_template(t0, X, S, P, I, log, stats, W):
             if k == next_log or k == n:
                 next_log += every
                 if nlog < nlog_max:
-                    io[1] = Qa
-                    io[2] = uh
+                    io[L.IO_Q_APPLIED] = Qa
+                    io[L.IO_U] = uh
                     d1, d2 = lumped_uncertainty(X, k1, Qa, P)
-                    write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
+                    write_log(log[nlog], t, X, LoopVectors(sv0, mem, aux, inj, io), d1, d2, P,
+                              I)
                     nlog += 1
                 stop = W[WS.ctl, 0] != 0.0
             if k == n or stop:
                 break
-            advance_plant(S, t, dt, X, Qh, uh, svh, sv1, P, I, k1, k2, k3, k4, Xt)
+            advance_plant(S, t, X, Qh, uh, P, I, W)
         else:
-            # classical RK4 (ehss.simulation.rk4); one call site for the four stages keeps the
-            # inlined kernel small
-            for s in range(rk4.STAGES):
-                Xs = Xt
-                if s == 0:
-                    Xs = X
-                    ti = t
-                    svs = sv0
-                    ks = k1
-                elif s == 1:
-                    eval_signals_pair(S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt),
-                                      svh, sv1)
-                    _stage_input(Xt, X, rk4.stage_offset(1, dt), k1, full)
-                    ti = t + rk4.stage_offset(1, dt)
-                    svs = svh
-                    ks = k2
-                elif s == 2:
-                    _stage_input(Xt, X, rk4.stage_offset(2, dt), k2, full)
-                    ks = k3
-                else:
-                    _stage_input(Xt, X, rk4.stage_offset(3, dt), k3, full)
-                    ti = t + rk4.stage_offset(3, dt)
-                    svs = sv1
-                    ks = k4
-                closed_loop_rhs(ti, Xs, svs, ks, lp)
-                if s == 0:
-                    if k == next_log or k == n:
-                        next_log += every
-                        if nlog < nlog_max:
-                            d1, d2 = lumped_uncertainty(X, k1, io[1], P)
-                            write_log(log[nlog], t, X, sv0, aux, inj, io, d1, d2, mem, P, I)
-                            nlog += 1
-                        stop = W[WS.ctl, 0] != 0.0
-                    if k == n or stop:
-                        break
-                    # memory of numeric derivatives / measured velocity: updated at major steps
-                    remember(mem, t, aux, X[L.X_X1], io)
-            if k == n or stop:
+            # classical RK4, the stage sequence of ehss.simulation.rk4.step
+            end, stop, _k, next_log, nlog = rk4.step(_loop_stage, _loop_major, _loop_update, c,
+                                                     t, dt, 0, (False, stop, k, next_log, nlog))
+            if end:
                 break
             release(mem)  # the next stage 0 is a major step
-            _rk4_update(X, dt, k1, k2, k3, k4, full)
             controller_project(I[CI.kind], X, P, I)
         for i in range(L.NSV):
             sv0[i] = sv1[i]

@@ -56,14 +56,17 @@ registers, FMA contraction, LLVM's SLP vectoriser) measured is in ``benchmarks/R
 from __future__ import annotations
 
 import types as _pytypes
+from collections import namedtuple
 from functools import cache
 
 import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
+from ehss.constraint import at_barrier
 from ehss.core import layout as L
 from ehss.core.jit import NO_NRT, inline_law, njit
+from ehss.core.slots import packed
 
 try:  # private numba API: building an array structure, for lane_view
     from numba.core import cgutils
@@ -76,15 +79,14 @@ from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_val
 from ehss.simulation import rk4
 from ehss.simulation.kernel import (
     Loop,
-    at_barrier,
-    beyond_limits,
-    check,
+    LoopVectors,
     closed_loop_rhs,
     controller_project,
     release,
     remember,
     write_log,
 )
+from ehss.simulation.step import beyond_limits, check
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -95,26 +97,40 @@ LANES = 16
 latency of one RK4 stage's chain of divisions and multiplications)."""
 
 # ----------------------------------------------------------------------------- buffer layout
-# rows of the group buffer B (each row holds LANES values, one per scenario)
-R_X = 0  # state X
-R_XS = R_X + L.NX  # stage input state (X at stage 0, X + h k afterwards)
-R_K = R_XS + L.NX  # stage output dX (never cleared: absent blocks stay zero, as in the kernel)
-R_K1 = R_K + L.NX  # the four stage derivatives
-R_K2 = R_K1 + L.NX
-R_K3 = R_K2 + L.NX
-R_K4 = R_K3 + L.NX
-R_SV = R_K4 + L.NX  # signals at the stage time
-R_MEM = R_SV + L.NSV
-R_AUX = R_MEM + L.NM
-R_INJ = R_AUX + L.NA
-R_IO = R_INJ + L.NO
-R_MAXZ1 = R_IO + L.NIO  # running max |z1| (the kernel's stats[S_MAXZ1])
-R_FLAG = R_MAXZ1 + 1  # 1.0: the post-step check needs a closer look at this lane
-R_SC = R_FLAG + 1  # sin and cos of the last sine row evaluated
-R_P = R_SC + 2  # parameters
-R_S = R_P + L.NP  # signal table: row r, column c at R_S + r * SIG_COLS + c; then, at
-# R_S + NROW * SIG_COLS + r, 1.0 when sine row r has the frequency and phase of the sine row
-# before it in every lane (it reuses R_SC, as eval_signals does)
+#: Rows of the group buffer B (each row holds LANES values, one per scenario), by name and
+#: count; the constants ``R_<NAME>`` are their first rows.
+ROWS, R_S = packed("lane_rows", (
+    ("x", L.NX),  # state X
+    ("xs", L.NX),  # stage input state (X at stage 0, X + h k afterwards)
+    ("k", L.NX),  # stage output dX (never cleared: absent blocks stay zero, as in the kernel)
+    ("k1", L.NX), ("k2", L.NX), ("k3", L.NX), ("k4", L.NX),  # the four stage derivatives
+    ("sv", L.NSV),  # signals at the stage time
+    ("mem", L.NM),
+    ("aux", L.NA),
+    ("inj", L.NO),
+    ("io", L.NIO),
+    ("maxz1", 1),  # running max |z1| (the kernel's stats[S_MAXZ1])
+    ("flag", 1),  # 1.0: the post-step check needs a closer look at this lane
+    ("sc", 2),  # sin and cos of the last sine row evaluated
+    ("p", L.NP),  # parameters
+))
+(R_X, R_XS, R_K, R_K1, R_K2, R_K3, R_K4, R_SV, R_MEM, R_AUX, R_INJ, R_IO, R_MAXZ1, R_FLAG, R_SC,
+ R_P) = ROWS
+# R_S, after them, the signal table (its length is the structure's, :func:`buffer_rows`): row
+# r, column c at R_S + r * SIG_COLS + c; then, at R_S + NROW * SIG_COLS + r, 1.0 when sine row
+# r has the frequency and phase of the sine row before it in every lane (it reuses R_SC, as
+# eval_signals does)
+
+
+#: A chunk of stacked scenarios as the group kernel reads them (one row per scenario): states,
+#: signal tables, parameters, switches, the log rows of all scenarios and each one's first
+#: row (``offsets``, one more than scenarios), the stats.
+LaneChunk = namedtuple("LaneChunk", ("X", "S", "P", "I", "rows", "offsets", "stats"))
+
+#: What the lanes' stage functions (:func:`ehss.simulation.rk4.step`) read besides the time:
+#: the group buffer, the group's scenario indices, the chunk's log rows and their offsets, the
+#: lane flags (Wk), the step count, the log interval and the rows each scenario may log.
+LaneRun = namedtuple("LaneRun", ("B", "idx", "rows", "offsets", "Wk", "n", "every", "nlog_max"))
 
 
 def workspace() -> np.ndarray:
@@ -441,7 +457,7 @@ def _build(key: tuple):
                 nan += B[(R_X + i) * LANES + j] * 0.0  # NaN if any state is inf or NaN
             x1 = B[(R_X + L.X_X1) * LANES + j]
             z1 = abs(x1 - B[(R_SV + L.SV_YD) * LANES + j])
-            kb = B[(R_P + CP.kb) * LANES + j]
+            kb = B[(R_P + CP.count_bound) * LANES + j]
             # | not 'or': no short-circuit branches, so the loop vectorises
             broken = (nan != 0.0) | beyond_limits(
                 x1, B[(R_X + L.X_X2) * LANES + j], B[(R_X + L.X_X3) * LANES + j],
@@ -464,6 +480,64 @@ def _build(key: tuple):
             controller_project(SW[CI.kind], lane_view(B, R_X * LANES + j, L.NX),
                                lane_view(B, R_P * LANES + j, L.NP), SW)
 
+    @inline_law
+    def lane_stage(c, s, t, dt):
+        """Stage s (:func:`ehss.simulation.rk4.step`) of every lane: its input (XS = X over
+        the live rows at stage 0, X + h K afterwards, keeping K as k_s; the signals at t + dt/2
+        before stage 1 and at t + dt before stage 3), then the closed loop."""
+        B = c.B
+        if s == 0:
+            for r in LIVE:
+                for j in range(nlanes(B, BROWS)):
+                    B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
+        elif s == 1:
+            signals(rk4.stage_time(1, t, dt), B)
+            keep_advance(B, R_K1, rk4.stage_offset(1, dt))
+        elif s == 2:
+            keep_advance(B, R_K2, rk4.stage_offset(2, dt))
+        else:
+            keep_advance(B, R_K3, rk4.stage_offset(3, dt))
+            signals(rk4.stage_time(3, t, dt), B)
+        stage(rk4.stage_time(s, t, dt), B)
+
+    @inline_law
+    def lane_major(c, t, m):
+        """After the first stage: the log rows of the running lanes (at the kernel's log
+        steps), then :func:`remember_lanes`. ``m`` = (end the run, k, step of the next log row,
+        rows logged)."""
+        _end, k, next_log, nlog = m
+        B = c.B
+        Wk = c.Wk
+        F = Wk.shape[0] - 1
+        if k == next_log or k == c.n:
+            next_log += c.every
+            for j in range(LANES):
+                if Wk[F, j] != 1.0:
+                    continue
+                i = c.idx[j]
+                if nlog < c.nlog_max:
+                    Xj = lane_view(B, R_X * LANES + j, L.NX)
+                    Pj = lane_view(B, R_P * LANES + j, L.NP)
+                    io = lane_view(B, R_IO * LANES + j, L.NIO)
+                    d1, d2 = lumped_uncertainty(Xj, lane_view(B, R_K * LANES + j, L.NX),
+                                                io[L.IO_Q_APPLIED], Pj)
+                    v = LoopVectors(lane_view(B, R_SV * LANES + j, L.NSV),
+                                    lane_view(B, R_MEM * LANES + j, L.NM),
+                                    lane_view(B, R_AUX * LANES + j, L.NA),
+                                    lane_view(B, R_INJ * LANES + j, L.NO), io)
+                    write_log(c.rows[c.offsets[i] + nlog], t, Xj, v, d1, d2, Pj, SW)
+            if nlog < c.nlog_max:
+                nlog += 1
+        end = k == c.n
+        if not end:
+            remember_lanes(t, B)
+        return end, k, next_log, nlog
+
+    @inline_law
+    def lane_update(c, dt):
+        keep(c.B, R_K4)
+        update(c.B, dt)
+
     @njit(**_JIT)
     def finish(i, j, B, X, stats, status, k, nlog):
         """Hand lane j's outcome back to scenario i (as :func:`simulate_into` leaves it)."""
@@ -477,10 +551,19 @@ def _build(key: tuple):
         stats[i, L.S_NLOG] = nlog
 
     @njit(**_JIT_CALLER)
-    def run(t0, X, S, P, I, rows, offsets, stats, idx, B, Wk):
-        """Run scenarios ``idx`` (LANES indices into the stacked chunk arrays; an index may
-        repeat to fill the group, only its first lane reports) from t0 for I[i, I_NSTEPS]
-        steps, writing logs, stats and the final state as :func:`simulate_into` does."""
+    def run(t0, ch, idx, B, Wk):
+        """Run scenarios ``idx`` (LANES indices into the stacked arrays of the chunk ``ch``, a
+        :data:`LaneChunk`; an index may repeat to fill the group, only its first lane reports)
+        from t0 for I[i, I_NSTEPS] steps, writing logs, stats and the final state as
+        :func:`simulate_into` does; B the group buffer (:func:`buffer`), Wk the workspace
+        (:func:`workspace`)."""
+        X = ch.X
+        S = ch.S
+        P = ch.P
+        I = ch.I  # noqa: E741 (the switch vector's name throughout ehss)
+        rows = ch.rows
+        offsets = ch.offsets
+        stats = ch.stats
         dt = P[idx[0], L.P_DT]
         n = I[idx[0], L.I_NSTEPS]
         every = I[idx[0], L.I_LOG_EVERY]
@@ -532,46 +615,15 @@ def _build(key: tuple):
         for r in range(L.NX):
             for j in range(LANES):
                 B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
+        c = LaneRun(B, idx, rows, offsets, Wk, n, every, nlog_max)
         while True:
             t = t0 + k * dt
-            for r in LIVE:
-                for j in range(nlanes(B, BROWS)):
-                    B[(R_XS + r) * LANES + j] = B[(R_X + r) * LANES + j]
-            stage(t, B)
-            if k == next_log or k == n:
-                next_log += every
-                for j in range(LANES):
-                    if Wk[F, j] != 1.0:
-                        continue
-                    i = idx[j]
-                    if nlog < nlog_max:
-                        Xj = lane_view(B, R_X * LANES + j, L.NX)
-                        Pj = lane_view(B, R_P * LANES + j, L.NP)
-                        io = lane_view(B, R_IO * LANES + j, L.NIO)
-                        d1, d2 = lumped_uncertainty(Xj, lane_view(B, R_K * LANES + j, L.NX),
-                                                    io[1], Pj)
-                        write_log(rows[offsets[i] + nlog], t, Xj,
-                                   lane_view(B, R_SV * LANES + j, L.NSV),
-                                   lane_view(B, R_AUX * LANES + j, L.NA),
-                                   lane_view(B, R_INJ * LANES + j, L.NO), io, d1, d2,
-                                   lane_view(B, R_MEM * LANES + j, L.NM), Pj, SW)
-                if nlog < nlog_max:
-                    nlog += 1
-            if k == n:
+            # the stages of ehss.simulation.rk4.step, as the kernel's continuous loop takes them
+            end, _k, next_log, nlog = rk4.step(lane_stage, lane_major, lane_update, c, t, dt, 0,
+                                                (False, k, next_log, nlog))
+            if end:
                 break
-            remember_lanes(t, B)
-            # the stages of ehss.simulation.rk4, as the kernel's continuous loop takes them
-            signals(t + rk4.stage_offset(1, dt), B)
-            keep_advance(B, R_K1, rk4.stage_offset(1, dt))
-            stage(t + rk4.stage_offset(1, dt), B)
-            keep_advance(B, R_K2, rk4.stage_offset(2, dt))
-            stage(t + rk4.stage_offset(2, dt), B)
-            keep_advance(B, R_K3, rk4.stage_offset(3, dt))
-            signals(t + rk4.stage_offset(3, dt), B)
-            stage(t + rk4.stage_offset(3, dt), B)
-            keep(B, R_K4)
             release_lanes(B)
-            update(B, dt)
             clamp(B)
             k += 1
             if screen(B) > 0:

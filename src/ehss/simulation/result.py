@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ehss.constraint import bound_of
 from ehss.errors import ConfigError, EhssError
 from ehss.simulation.result_io import (
     FORMAT_TAG,
@@ -572,8 +573,7 @@ class Result:
         from ehss.metrics import compute_metrics
 
         if kb is None:
-            controller = self.config.get("controller", {})
-            kb = controller.get("kb") if isinstance(controller, Mapping) else None
+            kb = bound_of(self.config)
         return compute_metrics(self["t"], self["y"], self["y_d"], kb=kb, window=window)
 
     def plot(self, kind: str = "overview", path: str | os.PathLike | None = None, **kw: Any):

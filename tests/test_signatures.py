@@ -15,32 +15,6 @@ MAX_ARGS = 8
 COMPILERS = {"law", "inline_law", "njit", "jit", "intrinsic", "generated_jit", "vectorize",
              "cfunc", "overload", "register_jitable"}
 
-# Compiled functions still over the limit (path in src/ehss :: qualified name -> arguments).
-# The coordinator removes this list once the rest of issue 22 is merged; until then each entry
-# must still exist and still be over the limit (test_the_allowlist_does_not_rot).
-ALLOWED = {
-    # helper "step" reworks these (the plant-only step, the log row, radau, lanes, the tick):
-    "simulation/kernel.py::advance_plant": 15,
-    "simulation/kernel.py::plant_step": 13,
-    "simulation/kernel.py::bench_advance": 13,
-    "simulation/kernel.py::write_log": 12,
-    "simulation/lanes.py::_build.run": 11,
-    "simulation/radau.py::radau_run": 17,
-    "simulation/radau.py::fd_jacobian": 14,
-    "simulation/radau.py::newton": 14,
-    "simulation/radau.py::starting_values": 11,
-    "simulation/radau.py::locate_crossing": 10,
-    "simulation/radau.py::log_row": 9,
-    "realtime/tick.py::rt_tick": 32,
-    "realtime/tick.py::tick_post": 27,
-    "realtime/tick.py::tick_pre": 15,
-    # scalar leaf functions of the sensor chain and the wire protocol, not yet on records:
-    "plant/signal_chain.py::sense": 10,
-    "plant/signal_chain.py::transmit": 10,
-    "realtime/protocol.py::request_into": 9,
-}
-
-
 def _name(node) -> str | None:
     """The compiler a decorator or call names: ``law``, ``pl.law``, ``njit(...)``, ..."""
     if isinstance(node, ast.Call):
@@ -111,14 +85,5 @@ def test_the_scan_finds_the_compiled_functions():
 
 def test_no_compiled_function_takes_more_than_8_arguments():
     found = compiled_functions()
-    over = {k: n for k, n in found.items() if n > MAX_ARGS and k not in ALLOWED}
+    over = {k: n for k, n in found.items() if n > MAX_ARGS}
     assert not over, f"compiled functions over {MAX_ARGS} arguments: {over}"
-
-
-def test_the_allowlist_does_not_rot():
-    found = compiled_functions()
-    for key, n in ALLOWED.items():
-        assert key in found, f"{key} is gone: remove it from ALLOWED"
-        assert found[key] > MAX_ARGS, f"{key} takes {found[key]} arguments now: remove it " \
-                                      "from ALLOWED"
-        assert found[key] <= n, f"{key} grew from {n} to {found[key]} arguments"

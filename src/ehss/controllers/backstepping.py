@@ -31,9 +31,9 @@ Virtual-control derivatives (``I[COMMON_I.derivative]``)
     value at the last control instant, evaluated at every RK4 stage; zero at the first instant.
     In continuous mode the half-step stages' inner quotient is a forward difference over dt/2
     while the stored alpha_2 came from a backward one, and the RK4 average of alpha_2-dot is
-    alpha_2-dot + alpha_1-ddot/(3 theta_1): a bias that does not shrink with dt. This was
-    ehss's 'numeric' mode before issue 12; the paper reproduction keeps it as its default so
-    that its published numbers are unchanged (README, "Defaults of the reproduction").
+    alpha_2-dot + alpha_1-ddot/(3 theta_1): a bias that does not shrink with dt. The paper
+    reproduction uses it by default, as a Simulink model of the paper's study would (README,
+    "Defaults of the reproduction").
 ``filter``
     A second-order command filter alpha_c'' = w_f^2 (alpha - alpha_c) - 2 zeta_f w_f alpha_c'
     whose output rate alpha_c' replaces alpha-dot (command-filtered backstepping). The tracking

@@ -58,7 +58,7 @@ from ehss.core.slots import Block, Component, Registry, Slot, codes, declare
 from ehss.core.validate import choice, positive
 from ehss.errors import ParameterError
 
-#: (codes 0-2 keep their values; 'simulink' is the old 'numeric', now a mode of its own)
+#: The virtual-control derivative modes (:mod:`ehss.controllers.backstepping`).
 DERIV = codes("derivative", ("analytic", "numeric", "filter", "simulink"))
 FEED = codes("feed", ("true", "observer", "measured"))
 DERIVATIVES = DERIV._asdict()

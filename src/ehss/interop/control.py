@@ -394,3 +394,38 @@ def bode(sys, path: str | os.PathLike | None = None, *, omega=None, display_marg
     if path is not None:
         fig.savefig(os.fspath(path), dpi=120)
     return fig
+
+
+# ------------------------------------------------------------------------------ the closed loop
+from ehss.interop._control_loop import (  # noqa: E402 (needs ct and the names above)
+    DISTURBANCES,
+    EXOGENOUS,
+    REFERENCE,
+    LoopMargins,
+    LoopPoint,
+    Pole,
+    closed_loop,
+    controller_iosystem,
+    esmo_characteristic_polynomial,
+    esmo_linear_error_matrix,
+    exogenous_inputs,
+    kernel_state,
+    linearize_loop,
+    loop_margins,
+    loop_state,
+    loop_transfer,
+    observer_error_dynamics,
+    observer_iosystem,
+    poles_and_damping,
+    scenario_plant_iosystem,
+    valve_command_iosystem,
+)
+from ehss.interop._control_loop import operating_point as loop_operating_point  # noqa: E402
+
+__all__ += [
+    "DISTURBANCES", "EXOGENOUS", "REFERENCE", "LoopMargins", "LoopPoint", "Pole", "closed_loop",
+    "controller_iosystem", "esmo_characteristic_polynomial", "esmo_linear_error_matrix",
+    "exogenous_inputs", "kernel_state", "linearize_loop", "loop_margins", "loop_operating_point",
+    "loop_state", "loop_transfer", "observer_error_dynamics", "observer_iosystem",
+    "poles_and_damping", "scenario_plant_iosystem", "valve_command_iosystem",
+]

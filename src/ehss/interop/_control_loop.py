@@ -470,8 +470,11 @@ def _steps(values, units, widths, rel=1e-6):
 
 
 def _jacobian(f, z0, h):
-    """df/dz at z0 by central differences with steps h, Richardson-combined (2 D(h/2) - D(h)):
-    second-order accurate also where the saturations of (29) have their kink, at zero error."""
+    """df/dz at z0 by central differences D(h) with steps h, extrapolated by Richardson over
+    h, h/2, h/4: E = 2 D(h/2) - D(h) removes the first-order term that the saturations of
+    (29) leave at their kink (zero error, where e/(|e| + delta) has a one-sided curvature),
+    (4 E(h/2) - E(h))/3 the second-order term of smooth functions and of the kink; the error
+    is O((h/delta)^3) there, O(h^4) elsewhere."""
     f0 = np.asarray(f(z0))
     J = np.empty((f0.size, z0.size))
     for j in range(z0.size):
@@ -481,7 +484,10 @@ def _jacobian(f, z0, h):
             zp[j] += step
             zm[j] -= step
             return (np.asarray(f(zp)) - np.asarray(f(zm))) / ((zp[j] - z0[j]) - (zm[j] - z0[j]))
-        J[:, j] = 2.0 * d(0.5 * h[j]) - d(h[j])
+        d1, d2, d4 = d(h[j]), d(0.5 * h[j]), d(0.25 * h[j])
+        e1 = 2.0 * d2 - d1
+        e2 = 2.0 * d4 - d2
+        J[:, j] = (4.0 * e2 - e1) / 3.0
     return J
 
 
@@ -596,8 +602,9 @@ def linearize_loop(scenario, t: float | None = None, *, outputs: Sequence[str] |
 
     The Jacobians are central differences with per-state steps: 1e-6 of each unit's typical
     magnitude (:data:`UNIT_SCALE`), at most 1e-3 of the observer's saturation layer in
-    position and pressure (:func:`_widths`), at least 64 ulp of the value, combined by one
-    Richardson step (second order also at the saturations' kink). At a trajectory point the
+    position and pressure (:func:`_widths`), at least 64 ulp of the value, extrapolated by
+    Richardson over three steps (:func:`_jacobian`: O((h/delta)^3) = 1e-9 relative at the
+    saturations' kink). At a trajectory point the
     pressure's ulp (1.2e-10 Pa at 1 MPa) against a narrow layer (delta_3 = 5e-4 Pa for the
     RABC's ESMO) limits the observer's pressure-chain entries to about 1e-4 relative; at the
     equilibrium (p_L = 0) there is no such limit.

@@ -176,6 +176,7 @@ class _Packed:
         self.P, self.I, _, _ = scenario.pack()
         self.defaults = _params_of(component)
         self._seen = None
+        self._changed = {}
 
     def update(self, params):
         if params is self._seen:
@@ -183,6 +184,9 @@ class _Packed:
         self._seen = params
         changed = {k: v for k, v in (params or {}).items()
                    if k in self.defaults and v != self.defaults[k]}
+        if changed == self._changed:
+            return
+        self._changed = changed
         if not changed:
             self.P, self.I, _, _ = self.scenario.pack()
             return
@@ -506,7 +510,7 @@ def _scales(units):
     return np.array([UNIT_SCALE.get(u, 1.0) for u in units])
 
 
-def operating_point(scenario, t: float | None = None, loop=None, *, rtol: float = 1e-10,
+def operating_point(scenario, t: float | None = None, loop=None, *, rtol: float = 1e-9,
                     yd: float | None = None) -> LoopPoint:
     """The point :func:`linearize_loop` uses.
 
@@ -543,24 +547,7 @@ def operating_point(scenario, t: float | None = None, loop=None, *, rtol: float 
             x = np.asarray(op.states, dtype=float)
             res = _residual(loop, t0, x, u, units)
         return LoopPoint(t0, x, u, res)
-    from scipy.integrate import solve_ivp
-
-    from ehss.simulation.family import closed_loop_function
-
-    f, x0, n = closed_loop_function(scenario)
-    rows_all = list(range(n))
-    atol = rtol * np.array([UNIT_SCALE.get(u, 1.0) for u in _all_units(scenario, n)])
-    t0 = scenario.sim.t0
-    if t > t0:
-        sol = solve_ivp(f, (t0, float(t)), x0, method="Radau", rtol=rtol, atol=atol)
-        if not sol.success:
-            raise ParameterError(f"integrating the loop to t = {t} s failed: {sol.message}",
-                                 field="t", value=t)
-        xe = sol.y[:, -1]
-    else:
-        xe = x0
-    X = scenario.initial_state()
-    X[rows_all] = xe
+    X = _trajectory_state(scenario, float(t), rtol)
     x = loop_state(scenario, X)
     u = exogenous_inputs(scenario, [t], loop)[:, 0]
     cmd = [i for i, n_ in enumerate(loop.input_labels) if n_.endswith("_in")]
@@ -569,10 +556,39 @@ def operating_point(scenario, t: float | None = None, loop=None, *, rtol: float 
     return LoopPoint(float(t), x, u, _residual(loop, float(t), x, u, units))
 
 
-def _all_units(scenario, n):
-    from ehss.simulation.radau import state_units
+def _trajectory_state(scenario, t: float, rtol: float) -> np.ndarray:
+    """The kernel state X the scenario's compiled loop reaches at t, by ehss's own Radau IIA
+    (:class:`ehss.simulation.radau.RadauRun`, the scenario's compiled family) at ``rtol``."""
+    from ehss.simulation import kernel
+    from ehss.simulation.family import kernels_for
+    from ehss.simulation.radau import RadauRun
+    from ehss.simulation.scenario import SimSettings
+    from ehss.simulation.simulator import check_log_size
 
-    return state_units(scenario)[:n]
+    t0 = scenario.sim.t0
+    if t <= t0:
+        if t < t0:
+            raise ParameterError(f"t = {t} s is before the scenario's start t0 = {t0} s",
+                                 field="t", value=t)
+        return scenario.initial_state()
+    span = t - t0
+    sim = SimSettings(duration=span, dt=span / 1000.0, t0=t0, method="radau", rtol=rtol,
+                      log_rate=1.0 / span)
+    sc = scenario.replace(sim=sim)
+    P, I, S, X = sc.pack()
+    log = np.zeros((check_log_size(sc, None), L.NL))
+    stats = np.zeros(L.NS)
+    W = kernel.workspace()
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        RadauRun(kernels_for(sc), sc).simulate_into(t0, X, S, P, I, log, stats, W)
+    if stats[L.S_STATUS] != L.ST_OK:
+        raise ParameterError(f"the scenario's loop did not reach t = {t} s (status "
+                             f"{int(stats[L.S_STATUS])} at step {int(stats[L.S_STEP])})",
+                             field="t", value=t)
+    return X
 
 
 def _command(scenario, t, x, u_broken):

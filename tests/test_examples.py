@@ -75,3 +75,28 @@ def test_the_paper_example_is_the_reproduced_scenario():
     ref = ReproduceSettings().scenario("ESMO-OCNCS").to_dict()
     assert ours == ref
     assert cfg.window == ReproduceSettings().metric_window()
+
+
+SCRIPTS = sorted(p for p in EXAMPLES.glob("*.py") if "def main(" in p.read_text())
+
+
+def test_every_script_example_is_listed_and_runs_headless(tmp_path):
+    """Every examples/*.py with a ``main(argv)`` (the tutorials) is listed in the README and
+    runs in-process into a temporary folder, leaving no open pyplot figure."""
+    import importlib.util
+
+    pytest.importorskip("control")  # the tutorial of ehss.interop.control
+    import matplotlib.pyplot as plt
+
+    assert SCRIPTS, "no script example found"
+    readme = (EXAMPLES / "README.md").read_text()
+    before = plt.get_fignums()
+    for path in SCRIPTS:
+        assert f"`{path.name}`" in readme, path.name
+        spec = importlib.util.spec_from_file_location(f"example_{path.stem}", path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        out = tmp_path / path.stem
+        assert mod.main([str(out)]) == 0
+        assert any(out.glob("*.png")), path.name
+    assert plt.get_fignums() == before

@@ -243,3 +243,23 @@ def test_linear_step_matches_the_nonlinear_step_ocncs():
     big, small = rel(0.1 * kb), rel(0.01 * kb)
     assert big < 2e-2, big
     assert 70.0 < big / small < 130.0, big / small
+
+
+def test_frozen_point_is_the_converged_trajectory():
+    """``linearize_loop(scenario, t)`` linearises at the state the scenario's loop reaches at t
+    (ehss's Radau IIA): the point's plant and observer states equal those ehss.simulate logs at
+    t with method='radau' at the same rtol (to 1e-7 of each state's unit scale), its inputs
+    are the scenario's signals at t, and the point is not an equilibrium (the reference moves)."""
+    sc = ehss.paper_setup("ESMO-OCNCS")
+    t = 0.05
+    pt = ic.loop_operating_point(sc, t)
+    r = ehss.simulate(sc.replace(sim=ehss.SimSettings(duration=t, dt=1e-5, log_rate=100.0,
+                                                      method="radau", rtol=1e-9)))
+    names = ["x1", "x2", "x3", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1", "Delta_hat2"]
+    scale = np.array([1e-2, 1e-1, 1e6, 1e-2, 1e-1, 1e6, 1.0, 1e9])
+    logged = np.array([np.asarray(r[n])[-1] for n in names])
+    assert np.all(np.abs(pt.x - logged) <= 1e-7 * scale), (pt.x, logged)
+    np.testing.assert_array_equal(pt.u, ic.exogenous_inputs(sc, [t])[:, 0])
+    assert pt.residual > 1e-3
+    lin = ic.linearize_loop(sc, t, point=pt)
+    assert lin.nstates == 8 and np.all(np.isfinite(lin.A))

@@ -263,3 +263,26 @@ def test_frozen_point_is_the_converged_trajectory():
     assert pt.residual > 1e-3
     lin = ic.linearize_loop(sc, t, point=pt)
     assert lin.nstates == 8 and np.all(np.isfinite(lin.A))
+
+
+def test_bare_eso_iosystem_is_the_design_model_plus_its_injections():
+    """An Observer given alone (design model: Table 1) is a system whose x-dot is the design
+    model (5) plus the ESO's bandwidth injections, written out here: v1 = 3 w e1, v2 = 3 w^2 e1,
+    r1 = w^3 e1, v3 = 2 w_p e3, r2 = w_p^2 e3."""
+    w, wp = 800.0, 1500.0
+    o = ic.observer_iosystem(ehss.ESO(omega=w, omega_p=wp))
+    assert o.params == {"omega": w, "omega_p": wp}
+    x = np.array([0.011, 0.02, 2e5, 0.5, 3e7])
+    y1, y2, y3, q = 0.0112, 0.0, 2.1e5, 1e-5
+    e1, e3 = y1 - x[0], y3 - x[2]
+    th1, th2, th3, th4, th5 = P.thetas
+    ref = np.array([x[1] + 3 * w * e1,
+                    th1 * x[2] - th2 * x[1] + 3 * w * w * e1 + x[3],
+                    -th3 * x[1] - th4 * x[2] + th5 * q + 2 * wp * e3 + x[4],
+                    w**3 * e1, wp**2 * e3])
+    got = o.dynamics(0.0, x, [y1, y2, y3, q])
+    np.testing.assert_allclose(got, ref, rtol=1e-13)
+    out = o.output(0.0, x, [y1, y2, y3, q])
+    assert out[8] == pytest.approx(w**3 * e1, rel=1e-13)  # inj_rate1
+    faster = o.dynamics(0.0, x, [y1, y2, y3, q], params={"omega": 2 * w})
+    assert faster[3] == pytest.approx(8 * w**3 * e1, rel=1e-13)

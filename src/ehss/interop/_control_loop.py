@@ -213,8 +213,51 @@ def _memo(fn):
     return wrapped
 
 
-def controller_iosystem(scenario, *, name: str = "controller") -> ct.NonlinearIOSystem:
-    """The scenario's controller (built-in or plug-in) as a ``control.NonlinearIOSystem``."""
+def _scenario_of(obj, plant):
+    """A Scenario around a bare controller or observer (the design model of ``plant``, a
+    Plant or HydraulicParameters, default Table 1)."""
+    from ehss.controllers import OCNCS, Controller
+    from ehss.observers import ESMO, Observer
+    from ehss.plant import Plant
+    from ehss.plant.parameters import HydraulicParameters
+    from ehss.simulation.scenario import Scenario
+
+    if isinstance(obj, Scenario):
+        return obj
+    if isinstance(plant, HydraulicParameters):
+        plant = Plant(params=plant)
+    plant = plant if plant is not None else Plant()
+    if isinstance(obj, Controller):
+        needs = obj.use_estimates or obj.feed == "observer"
+        return Scenario(controller=obj, observer=ESMO() if needs else None, plant=plant)
+    if isinstance(obj, Observer):
+        return Scenario(controller=OCNCS(), observer=obj, plant=plant)
+    raise ParameterError("expected a Scenario, a Controller or an Observer", value=obj)
+
+
+def controller_iosystem(scenario, *, plant=None, name: str = "controller"
+                        ) -> ct.NonlinearIOSystem:
+    """A controller (built-in or plug-in) as a ``control.NonlinearIOSystem``: that of a
+    Scenario, or a Controller itself (its design model from ``plant``, a Plant or
+    HydraulicParameters, default Table 1).
+
+    Inputs: the fed signals ``x1`` [m], ``x2`` [m/s], ``x3`` [Pa] (the true states, or the
+    observer's estimates with ``feed='observer'``), with ``use_estimates`` the observer's
+    ``Delta_hat1`` [m/s^2], ``Delta_hat2`` [Pa/s] and ``Delta_hat1_rate`` [m/s^3] (r_1 of
+    (29)), then the reference ``yd`` [m] and its derivatives ``dyd``, ``ddyd``, ``dddyd``.
+    States: the law's own (the RABC's theta_hat_2..4 of (58); the command filter's in mode
+    'filter'; a plug-in's). Outputs: ``Q_L`` [m^3/s], the common terms ``z1`` ... ``barrier``
+    (the barrier term z_1/(k_b^2 - z_1^2) of (31)) and the law's own terms. Params: the gains
+    and the common options (``kb``, ...), by name; a ``params`` dict given to
+    python-control repacks a validated copy of the controller.
+
+    Both functions call the law once per (t, x, u) (cached), through its compiled wrapper
+    (:func:`controller_function`). A law that reads rows of ``c.X`` other than its own states
+    sees the scenario's initial state there; a continuous-time loop has no control instant
+    (``c.valid`` is False), so the numeric derivative modes are refused. The RABC's post-step
+    projection (``project``) is not applied: its rate projection, in the law, is.
+    """
+    scenario = _scenario_of(scenario, plant)
     _check(scenario)
     ctrl = scenario.controller
     fn = controller_function(type(ctrl))
@@ -258,8 +301,19 @@ def controller_iosystem(scenario, *, name: str = "controller") -> ct.NonlinearIO
                                 params=_params_of(ctrl), name=name)
 
 
-def observer_iosystem(scenario, *, name: str = "observer") -> ct.NonlinearIOSystem:
-    """The scenario's observer (built-in or plug-in) as a ``control.NonlinearIOSystem``."""
+def observer_iosystem(scenario, *, plant=None, name: str = "observer") -> ct.NonlinearIOSystem:
+    """An observer (built-in or plug-in: the ESMO (29), the ESMO with sign functions (8), the
+    ESO) as a ``control.NonlinearIOSystem``: that of a Scenario, or an Observer itself (design
+    model from ``plant``, default Table 1).
+
+    Inputs: the readings ``y1`` [m], ``y2`` [m/s] (the velocity signal; the loop connects the
+    true x_2 when the controller is fed the true states, else nothing: a continuous-time loop
+    has no differentiated position), ``y3`` [Pa] and the load flow ``Q_L`` [m^3/s] the observer
+    believes was applied. States: ``x_hat1, x_hat2, x_hat3, Delta_hat1, Delta_hat2`` (and a
+    plug-in's own). Outputs: the five estimates and the injections ``inj1, inj2, inj3,
+    inj_rate1, inj_rate2`` (v_1, v_2, v_3, r_1, r_2). Params: its gains by name.
+    """
+    scenario = _scenario_of(scenario, plant)
     _check(scenario)
     obs = scenario.observer
     if obs is None:

@@ -14,6 +14,27 @@
   Bode figure, saved if given a path). For frequency responses use python-control's own
   ``control.frequency_response(sys, omega)``.
 
+The closed loop (issue 29; ``examples/tutorial_control.py`` walks through it):
+
+* :func:`observer_iosystem`, :func:`controller_iosystem` -- any observer (ESMO (29), ESMOSign
+  (8), ESO, a plug-in) and any controller (BC, OCNCS (31), RABC (58), PID, a plug-in such as
+  ``examples/custom_controller.py``'s SlidingMode) as a ``control.NonlinearIOSystem`` with named
+  inputs, outputs, states and params, calling the compiled law the simulator inlines (one
+  compiled wrapper per law; about 0.6 us a call of the wrapper, about 13 us a call of
+  python-control's ``output()`` on it); :func:`scenario_plant_iosystem` the scenario's plant as
+  the simulator integrates it;
+* :func:`closed_loop` -- plant, observer, valve command and controller by
+  ``control.interconnect``, the reference and the disturbances as inputs (:data:`REFERENCE`,
+  :data:`DISTURBANCES`; :func:`exogenous_inputs` gives the scenario's); its x-dot is the
+  kernel's compiled loop bit for bit; ``open_at='plant_input'`` breaks it at the plant input;
+* :func:`linearize_loop` -- a named ``StateSpace`` about an equilibrium or a frozen point of the
+  trajectory (:func:`loop_operating_point`), the barrier term and the saturations included;
+  :func:`poles_and_damping`; :func:`loop_transfer` (L at the plant input, broken loop) and
+  :func:`loop_margins` (gain, phase, delay and stability margins);
+* :func:`observer_error_dynamics` -- the observer's linearised error dynamics, against the
+  closed form of the linear part of (29) (:func:`esmo_linear_error_matrix`,
+  :func:`esmo_characteristic_polynomial`).
+
 Signals and units, as in (5): x1 = x_p [m], x2 = x_p-dot [m/s], x3 = p_L [Pa]; u [V] (valve
 voltage), Q_L [m^3/s] (load flow), F_L [N] (external load force, an optional second input).
 

@@ -57,21 +57,23 @@ def margins_table(point_t=None) -> list[dict]:
         pt = ic.loop_operating_point(sc, point_t)
         lin = ic.linearize_loop(sc, point=pt)
         m = ic.loop_margins(ic.loop_transfer(sc, point=pt))
-        rows.append({"name": name, "poles": ic.poles_and_damping(lin), "margins": m})
+        rows.append({"name": name, "poles": ic.poles_and_damping(lin), "margins": m,
+                     "bw": ic.bandwidth(lin)})
     return rows
 
 
 def print_table(rows, title) -> None:
     print(f"\n{title}")
     print(f"{'loop':<11} {'GM [-]':>10} {'w_pc [rad/s]':>13} {'PM [deg]':>9} "
-          f"{'w_gc [rad/s]':>13} {'DM [s]':>10} {'SM [-]':>8}  poles [1/s] (slowest first)")
+          f"{'w_gc [rad/s]':>13} {'DM [s]':>10} {'SM [-]':>8} {'BW [rad/s]':>10}  "
+          "poles [1/s] (slowest first)")
     for r in rows:
         m = r["margins"]
         gm = "inf" if math.isinf(m.gm) else f"{m.gm:.4g}"
         wpc = "-" if math.isinf(m.w_pc) else f"{m.w_pc:.4g}"
         poles = ", ".join(_fmt_pole(p) for p in r["poles"])
         print(f"{r['name']:<11} {gm:>10} {wpc:>13} {m.pm:>9.3f} {m.w_gc:>13.5g} "
-              f"{m.dm:>10.3g} {m.sm:>8.3g}  {poles}")
+              f"{m.dm:>10.3g} {m.sm:>8.3g} {r['bw']:>10.4g}  {poles}")
 
 
 def main(argv=None) -> int:
@@ -112,7 +114,8 @@ def main(argv=None) -> int:
     # 3. poles and margins of the four paper loops ------------------------------------------
     eq = margins_table(None)
     print_table(eq, "The four paper loops at the equilibrium (y_d = 0, at rest, no "
-                    "disturbance); loop broken at the plant input Q_L")
+                    "disturbance); margins of the loop broken at the plant input Q_L (GM < 1: "
+                    "a gain-reduction margin); BW: -3 dB of y_d -> x1")
     tr = margins_table(0.25)
     print_table(tr, "... at the frozen point of the paper's trajectory, t = 0.25 s")
 

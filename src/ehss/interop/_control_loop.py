@@ -731,8 +731,9 @@ class LoopMargins(NamedTuple):
     """Margins of a loop transfer L: gain margin ``gm`` [-] (absolute) at the phase crossover
     ``w_pc`` [rad/s] (``inf`` without one), phase margin ``pm`` [deg] at the gain crossover
     ``w_gc`` [rad/s], delay margin ``dm`` [s] (the least pm/w over the gain crossovers; inf
-    without one), stability margin ``sm`` [-] (least |1 + L(jw)|) at ``w_sm`` [rad/s], and the
-    gain crossover frequency is the loop's bandwidth in this sense."""
+    without one), stability margin ``sm`` [-] (least |1 + L(jw)|) at ``w_sm`` [rad/s]. A gain
+    margin below one is a gain-reduction margin (the loop goes unstable when its gain falls by
+    that factor)."""
 
     gm: float
     pm: float
@@ -811,6 +812,30 @@ def loop_margins(L_, *, omega=None) -> LoopMargins:
     k = int(np.argmin(d))
     return LoopMargins(float(gm), float(pm), float(dm), float(d[k]), float(w_pc), float(w_gc),
                        float(w[k]))
+
+
+def bandwidth(sys_, *, output: str = "x1", input: str = "yd", drop_db: float = -3.0,
+              omega=None) -> float:
+    """The closed-loop bandwidth [rad/s]: the first frequency where |T(jw)| of the channel
+    ``input`` -> ``output`` of a linearised loop (default y_d -> x_1) falls ``drop_db`` below
+    its low-frequency gain (refined by Brent's method; inf if it never does on the grid,
+    default 1e-2 to 1e8 rad/s)."""
+    from scipy.optimize import brentq
+
+    i = sys_.input_labels.index(input)
+    o = sys_.output_labels.index(output)
+    siso = ct.ss(sys_.A, sys_.B[:, [i]], sys_.C[[o], :], sys_.D[[o]][:, [i]])
+    w = np.logspace(-2, 8, 2001) if omega is None else np.asarray(omega, dtype=float)
+    mag = np.abs(_freqresp(siso, w))
+    level = mag[0] * 10.0 ** (drop_db / 20.0)
+    below = np.nonzero(mag < level)[0]
+    if not below.size:
+        return math.inf
+    k = int(below[0])
+    if k == 0:
+        return float(w[0])
+    return float(brentq(lambda x: abs(_freqresp(siso, [x])[0]) - level, w[k - 1], w[k],
+                        xtol=1e-12 * w[k]))
 
 
 class Pole(NamedTuple):
@@ -918,7 +943,7 @@ def esmo_characteristic_polynomial(esmo, params) -> np.ndarray:
 
 
 __all__ = [
-    "DISTURBANCES", "EXOGENOUS", "REFERENCE", "LoopMargins", "LoopPoint", "Pole",
+    "DISTURBANCES", "EXOGENOUS", "REFERENCE", "LoopMargins", "LoopPoint", "Pole", "bandwidth",
     "closed_loop", "controller_iosystem", "esmo_characteristic_polynomial",
     "esmo_linear_error_matrix", "exogenous_inputs", "kernel_state", "linearize_loop",
     "loop_margins", "loop_state", "loop_transfer", "observer_error_dynamics",

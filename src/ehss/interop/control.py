@@ -29,8 +29,9 @@ The closed loop (issue 29; ``examples/tutorial_control.py`` walks through it):
   kernel's compiled loop bit for bit; ``open_at='plant_input'`` breaks it at the plant input;
 * :func:`linearize_loop` -- a named ``StateSpace`` about an equilibrium or a frozen point of the
   trajectory (:func:`loop_operating_point`), the barrier term and the saturations included;
-  :func:`poles_and_damping`; :func:`loop_transfer` (L at the plant input, broken loop) and
-  :func:`loop_margins` (gain, phase, delay and stability margins);
+  :func:`poles_and_damping`, :func:`bandwidth` (y_d -> x_1, -3 dB); :func:`loop_transfer` (L
+  at the plant input, broken loop) and :func:`loop_margins` (gain, phase, delay and stability
+  margins);
 * :func:`observer_error_dynamics` -- the observer's linearised error dynamics, against the
   closed form of the linear part of (29) (:func:`esmo_linear_error_matrix`,
   :func:`esmo_characteristic_polynomial`).
@@ -425,6 +426,7 @@ from ehss.interop._control_loop import (  # noqa: E402 (needs ct and the names a
     LoopMargins,
     LoopPoint,
     Pole,
+    bandwidth,
     closed_loop,
     controller_iosystem,
     esmo_characteristic_polynomial,
@@ -444,7 +446,8 @@ from ehss.interop._control_loop import (  # noqa: E402 (needs ct and the names a
 from ehss.interop._control_loop import operating_point as loop_operating_point  # noqa: E402
 
 __all__ += [
-    "DISTURBANCES", "EXOGENOUS", "REFERENCE", "LoopMargins", "LoopPoint", "Pole", "closed_loop",
+    "DISTURBANCES", "EXOGENOUS", "REFERENCE", "LoopMargins", "LoopPoint", "Pole", "bandwidth",
+    "closed_loop",
     "controller_iosystem", "esmo_characteristic_polynomial", "esmo_linear_error_matrix",
     "exogenous_inputs", "kernel_state", "linearize_loop", "loop_margins", "loop_operating_point",
     "loop_state", "loop_transfer", "observer_error_dynamics", "observer_iosystem",

@@ -286,3 +286,28 @@ def test_bare_eso_iosystem_is_the_design_model_plus_its_injections():
     assert out[8] == pytest.approx(w**3 * e1, rel=1e-13)  # inj_rate1
     faster = o.dynamics(0.0, x, [y1, y2, y3, q], params={"omega": 2 * w})
     assert faster[3] == pytest.approx(8 * w**3 * e1, rel=1e-13)
+
+
+def test_bc_reference_channel_and_bandwidth_in_closed_form():
+    """The BC's linearised channel y_d -> x_1 (the other reference inputs held) in closed form:
+    x_1 = y_d + z_1 with z-dynamics z' = A_z z started by the jump dz/dy_d = g = (-1, -k_1,
+    -(k_1 k_2 + 1)/theta_1) of the error coordinates, so T(s) = 1 + s e_1' (sI - A_z)^{-1} g.
+    The frequency response agrees to 1e-8 and :func:`bandwidth` is T's -3 dB frequency."""
+    from scipy.optimize import brentq
+
+    sc = ehss.paper_setup("BC")
+    c = sc.controller
+    Az = _design(c.k1, c.k2, c.k3, 1.0)
+    g = np.array([-1.0, -c.k1, -(c.k1 * c.k2 + 1.0) / TH1])
+
+    def T(w):
+        s = 1j * w
+        return 1.0 + s * np.linalg.solve(s * np.eye(3) - Az, g)[0]
+
+    lin = ic.linearize_loop(sc, outputs=["x1"])
+    w = np.logspace(0, 5, 11)
+    got = ct.frequency_response(lin[0, 0], w).complex.ravel()
+    ref = np.array([T(x) for x in w])
+    assert np.max(np.abs(got - ref) / np.abs(ref)) < 1e-8
+    w3 = brentq(lambda x: abs(T(x)) - 10 ** (-3 / 20), 1.0, 1e4, xtol=1e-12)
+    assert ic.bandwidth(lin) == pytest.approx(w3, rel=1e-8)

@@ -15,7 +15,7 @@ import pytest
 ct = pytest.importorskip("control")
 
 import ehss  # noqa: E402
-from ehss import _layout as L  # noqa: E402
+from ehss.core import layout as L  # noqa: E402
 from ehss.errors import ParameterError  # noqa: E402
 from ehss.interop import control as ic  # noqa: E402
 from ehss.plant.parameters import HydraulicParameters  # noqa: E402

@@ -7,7 +7,7 @@ Each system's update and output functions call one small compiled wrapper
 (:func:`_controller_template`, :func:`_observer_template`) with the scenario's packed
 parameters: the wrapper builds the law's record (:class:`ehss.plugins.Context`,
 :class:`ehss.plugins.ObserverContext`) from the signals and calls the law the simulator
-inlines into its loop (a copy of the wrapper compiled with that law bound, :func:`ehss._jit.rebind`,
+inlines into its loop (a copy of the wrapper compiled with that law bound, :func:`ehss.core.jit.rebind`,
 cached on disk like the loop's family). There is no second copy of the maths.
 """
 
@@ -21,10 +21,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ehss import _layout as L
-from ehss._jit import law, rebind
 from ehss.controllers.backstepping import FILTER_X
 from ehss.controllers.base import COMMON_P, TERMS, Context, Estimates, Fed
+from ehss.core import layout as L
+from ehss.core.jit import law, rebind
 from ehss.errors import ParameterError
 from ehss.interop.control import ct
 from ehss.observers.base import EST, INJ, ObserverContext, Readings, observer_deriv

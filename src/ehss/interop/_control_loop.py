@@ -8,7 +8,8 @@ Each system's update and output functions call one small compiled wrapper
 parameters: the wrapper builds the law's record (:class:`ehss.plugins.Context`,
 :class:`ehss.plugins.ObserverContext`) from the signals and calls the law the simulator
 inlines into its loop (a copy of the wrapper compiled with that law bound,
-:func:`ehss.core.jit.rebind`, cached on disk like the loop's family). There is no second copy of the maths.
+:func:`ehss.core.jit.rebind`, cached on disk like the loop's family). There is no second copy of
+the maths.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from functools import cache
 from typing import NamedTuple
 
+import control as ct  # (ehss.interop.control, which imports this module, says what to install)
 import numpy as np
 
 from ehss.controllers.backstepping import FILTER_X
@@ -27,7 +28,6 @@ from ehss.controllers.base import COMMON_P, TERMS, Context, Estimates, Fed
 from ehss.core import layout as L
 from ehss.core.jit import law, rebind
 from ehss.errors import ParameterError
-from ehss.interop.control import ct
 from ehss.observers.base import EST, INJ, ObserverContext, Readings, observer_deriv
 from ehss.plant.dynamics import plant_deriv_call
 from ehss.plant.model import PLANT_X
@@ -59,20 +59,21 @@ DERIV = None
 
 
 @law
-def _controller_template(x1, x2, x3, d1, d2, r1, sv, X, dX, P, I, mem, aux):
-    """Q_L [m^3/s] of the bound law ``LAW`` for the fed signals (x1, x2, x3), the estimates
-    (d1, d2, r1), the signal vector ``sv`` and the joint state ``X`` (the law writes its states'
-    derivatives into ``dX`` and its terms into ``aux``); no control instant (h = 0, not
+def _controller_template(u, sv, X, dX, P, I, mem, aux):
+    """Q_L [m^3/s] of the bound law ``LAW`` for u = (x1, x2, x3, d1, d2, r1), the fed signals
+    and the estimates, the signal vector ``sv`` and the joint state ``X`` (the law writes its
+    states' derivatives into ``dX`` and its terms into ``aux``); no control instant (h = 0, not
     valid): a continuous-time loop has none."""
-    c = Context(Fed(x1, x2, x3), Estimates(d1, d2, r1), sv, X, dX, P, I, mem, 0.0, False, aux)
+    c = Context(Fed(u[0], u[1], u[2]), Estimates(u[3], u[4], u[5]), sv, X, dX, P, I, mem, 0.0,
+                False, aux)
     return LAW(c)
 
 
 @law
-def _observer_template(y1, y2, y3, Q_L, X, dX, P, I, inj):
+def _observer_template(y, Q_L, X, dX, P, I, inj):
     """The bound observer's injections (into ``inj``) and state derivative (into ``dX``) for
-    the readings (y1, y2, y3) and the load flow Q_L it believes was applied."""
-    o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
+    the readings y = (y1, y2, y3) and the load flow Q_L it believes was applied."""
+    o = ObserverContext(X, Readings(y[0], y[1], y[2]), P, I, inj)
     INJECTIONS(o)
     DERIV(o, Q_L, dX)
 
@@ -157,13 +158,19 @@ def plant_rows(scenario) -> tuple[int, ...]:
     return tuple(PLANT_X.offsets) + (tuple(PLANT_EXTRA_X.offsets) if extra else ())
 
 
+#: The dataclass field of a common controller slot whose name differs (the counting bound is
+#: the option ``kb``).
+COMMON_FIELDS = {"count_bound": "kb"}
+
+
 def _params_of(component) -> dict:
     """The named parameters of a controller or observer: its gains (and a controller's
     common options with a value, k_b ...)."""
     out = dict(component.gains())
     if hasattr(component, "kb"):
         for n in COMMON_P.names:
-            out[n] = float(getattr(component, n))
+            field = COMMON_FIELDS.get(n, n)
+            out[field] = float(getattr(component, field))
     return out
 
 
@@ -278,6 +285,7 @@ def controller_iosystem(scenario, *, plant=None, name: str = "controller"
     mem = np.zeros(L.NM)
     aux = np.zeros(L.NA)
     nref = 3 + (3 if estimates else 0)
+    uin = np.zeros(6)  # (x1, x2, x3, d1, d2, r1) for the compiled wrapper
 
     @_memo
     def evaluate(t, x, u, params):
@@ -289,7 +297,9 @@ def controller_iosystem(scenario, *, plant=None, name: str = "controller"
         d = (u[3], u[4], u[5]) if estimates else (0.0, 0.0, 0.0)
         if estimates and not ctrl.estimate_rate:
             d = (d[0], d[1], 0.0)
-        Q = fn(u[0], u[1], u[2], d[0], d[1], d[2], sv, X, dX, packed.P, packed.I, mem, aux)
+        uin[:3] = u[:3]
+        uin[3:] = d
+        Q = fn(uin, sv, X, dX, packed.P, packed.I, mem, aux)
         return dX[rows].copy(), np.concatenate(([Q], aux[term_rows]))
 
     def update(t, x, u, params):
@@ -333,7 +343,7 @@ def observer_iosystem(scenario, *, plant=None, name: str = "observer") -> ct.Non
     def evaluate(t, x, u, params):
         packed.update(params)
         X[rows] = x
-        fn(u[0], u[1], u[2], u[3], X, dX, packed.P, packed.I, inj)
+        fn(u[:3], u[3], X, dX, packed.P, packed.I, inj)
         return dX[rows].copy(), np.concatenate((x[:n_est], inj[:len(inj_names)]))
 
     def update(t, x, u, params):

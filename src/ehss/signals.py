@@ -23,14 +23,16 @@ from ehss.errors import ParameterError
 TWO_PI = 2.0 * math.pi
 
 # ----------------------------------------------------------------------------- the signal table
-# Each row of the signal table S is one term added to a channel:
-#   [channel, kind, a, b, c, d, e, f]   (what a, ..., f mean depends on the kind)
+# Each row of the signal table S is one term added to a channel, its columns named by
+# :data:`COL`: [channel, kind, a, b, c, d, e, f] (what a, ..., f mean depends on the kind)
 CHANNEL = codes("channel", ("delta1", "delta2", "load_force", "mu", "reference"))
 SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, SIG_REF = CHANNEL
 N_CHANNELS = len(CHANNEL)
 SK_NONE, SK_CONST, SK_SINE, SK_STEP, SK_CHIRP, SK_RAMP = codes(
     "signal_kind", ("none", "const", "sine", "step", "chirp", "ramp"))
-SIG_COLS = 8
+#: the columns of a signal-table row
+COL = codes("signal_column", ("channel", "kind", "a", "b", "c", "d", "e", "f"))
+SIG_COLS = len(COL)
 #: the evaluated signal vector: the value of each channel, then the reference's derivatives
 SV = codes("sv", ("delta1", "delta2", "load_force", "mu", "yd", "dyd", "ddyd", "dddyd"))
 SV_DELTA1, SV_DELTA2, SV_FL, SV_MU, SV_YD, SV_DYD, SV_DDYD, SV_DDDYD = SV
@@ -159,20 +161,20 @@ def eval_signals(S, t, sv, tmp):
     s = 0.0
     c = 0.0
     for r in range(S.shape[0]):
-        kind = int(S[r, 1])
+        kind = int(S[r, COL.kind])
         if kind == SK_NONE:
             continue
         if kind == SK_SINE:
-            f = S[r, 3]
-            if f != last_f or S[r, 4] != last_p:
-                s, c = sincos_cycles(sine_cycles(f, S[r, 4], t))
+            f = S[r, COL.b]
+            if f != last_f or S[r, COL.c] != last_p:
+                s, c = sincos_cycles(sine_cycles(f, S[r, COL.c], t))
                 last_f = f
-                last_p = S[r, 4]
-            v, d1, d2, d3 = sine_values(S[r, 2], f, s, c)
+                last_p = S[r, COL.c]
+            v, d1, d2, d3 = sine_values(S[r, COL.a], f, s, c)
         else:
-            v, d1, d2, d3 = other_term_values(kind, S[r, 2], S[r, 3], S[r, 4], S[r, 5],
-                                              S[r, 6], t)
-        add_term(sv, int(S[r, 0]), v, d1, d2, d3)
+            v, d1, d2, d3 = other_term_values(kind, S[r, COL.a], S[r, COL.b], S[r, COL.c],
+                                              S[r, COL.d], S[r, COL.e], t)
+        add_term(sv, int(S[r, COL.channel]), v, d1, d2, d3)
 
 
 @law
@@ -190,23 +192,24 @@ def eval_signals_pair(S, ta, tb, sva, svb):
     sb = 0.0
     cb = 0.0
     for r in range(S.shape[0]):
-        kind = int(S[r, 1])
+        kind = int(S[r, COL.kind])
         if kind == SK_NONE:
             continue
-        a = S[r, 2]
+        a = S[r, COL.a]
         if kind == SK_SINE:
-            f = S[r, 3]
-            if f != last_f or S[r, 4] != last_p:
-                sa, ca = sincos_cycles(sine_cycles(f, S[r, 4], ta))
-                sb, cb = sincos_cycles(sine_cycles(f, S[r, 4], tb))
+            f = S[r, COL.b]
+            if f != last_f or S[r, COL.c] != last_p:
+                sa, ca = sincos_cycles(sine_cycles(f, S[r, COL.c], ta))
+                sb, cb = sincos_cycles(sine_cycles(f, S[r, COL.c], tb))
                 last_f = f
-                last_p = S[r, 4]
+                last_p = S[r, COL.c]
             va, da1, da2, da3 = sine_values(a, f, sa, ca)
             vb, db1, db2, db3 = sine_values(a, f, sb, cb)
         else:
-            va, da1, da2, da3 = other_term_values(kind, a, S[r, 3], S[r, 4], S[r, 5], S[r, 6], ta)
-            vb, db1, db2, db3 = other_term_values(kind, a, S[r, 3], S[r, 4], S[r, 5], S[r, 6], tb)
-        ch = int(S[r, 0])
+            b, c, d, e = S[r, COL.b], S[r, COL.c], S[r, COL.d], S[r, COL.e]
+            va, da1, da2, da3 = other_term_values(kind, a, b, c, d, e, ta)
+            vb, db1, db2, db3 = other_term_values(kind, a, b, c, d, e, tb)
+        ch = int(S[r, COL.channel])
         add_term(sva, ch, va, da1, da2, da3)
         add_term(svb, ch, vb, db1, db2, db3)
 

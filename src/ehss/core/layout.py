@@ -175,8 +175,12 @@ LOG_I = declare("I", "log", "log", tuple(
     for i in range(20)))
 I_LOGMAP = LOG_I["logmap0"]
 NLC = len(LOG_I)
-LOG_SRC = 64  # > NA, NO, NX
-LOG_A, LOG_O, LOG_X = 1, 2, 3
+#: a logged column's source code is LOG_SRC * vector + offset: LOG_SRC the least power of two
+#: above every offset of A, O and X
+LOG_SRC = 1 << max(NA, NO, NX).bit_length()
+#: the vectors a logged column can come from (0: none)
+LOG_VECTORS = codes("log_vector", ("none", "A", "O", "X"))
+_, LOG_A, LOG_O, LOG_X = LOG_VECTORS
 NL = NL_CORE + NLC
 
 # ----------------------------------------------------------------------------- kernel status

@@ -75,7 +75,7 @@ except ImportError:  # fallback: lane_view slices (the same view, with the slice
     cgutils = make_array = populate_array = None
 from ehss.controllers.base import COMMON_I, COMMON_P, TERMS
 from ehss.plant.dynamics import lumped_uncertainty
-from ehss.signals import other_term_values, sincos_cycles, sine_cycles, sine_values
+from ehss.signals import COL, other_term_values, sincos_cycles, sine_cycles, sine_values
 from ehss.simulation import rk4
 from ehss.simulation.kernel import (
     Loop,
@@ -233,7 +233,7 @@ def _sine_row(B, o, t):
     """sin and cos of the sine row at offset o of a group buffer, for every lane, into R_SC
     (what :func:`ehss.signals.eval_signals` computes for a sine row)."""
     for j in range(LANES):
-        sn, cs = sincos_cycles(sine_cycles(B[o + 3 * LANES + j], B[o + 4 * LANES + j], t))
+        sn, cs = sincos_cycles(sine_cycles(B[o + COL.b * LANES + j], B[o + COL.c * LANES + j], t))
         B[R_SC * LANES + j] = sn
         B[(R_SC + 1) * LANES + j] = cs
 
@@ -242,10 +242,10 @@ def _sine_row(B, o, t):
 def _sine_term(B, j, ch, o, sn, cs):
     """Lane j's sine term (the row at offset o, with its sin sn and cos cs) into SV."""
     if ch == L.SIG_REF:
-        v, d1, d2, d3 = sine_values(B[o + 2 * LANES + j], B[o + 3 * LANES + j], sn, cs)
+        v, d1, d2, d3 = sine_values(B[o + COL.a * LANES + j], B[o + COL.b * LANES + j], sn, cs)
         _add_reference(B, j, v, d1, d2, d3)
     else:
-        B[(R_SV + ch) * LANES + j] += B[o + 2 * LANES + j] * sn
+        B[(R_SV + ch) * LANES + j] += B[o + COL.a * LANES + j] * sn
 
 
 @njit(**_JIT)
@@ -298,7 +298,7 @@ def structure_key(I: np.ndarray, S: np.ndarray, live: tuple = (), family: str = 
     kinds = [int(v) for v in S[:, 1]]
     while kinds and kinds[-1] == L.SK_NONE:  # padding rows of a stacked table
         kinds.pop()
-    chans = tuple(int(S[r, 0]) if kinds[r] != L.SK_NONE else 0 for r in range(len(kinds)))
+    chans = tuple(int(S[r, COL.channel]) if kinds[r] != L.SK_NONE else 0 for r in range(len(kinds)))
     return tuple(sw), tuple(kinds), chans, tuple(live), family
 
 
@@ -381,15 +381,17 @@ def _build(key: tuple):
             elif ch == L.SIG_REF:
                 for j in range(LANES):
                     v, d1, d2, d3 = other_term_values(
-                        kind, B[o + 2 * LANES + j], B[o + 3 * LANES + j], B[o + 4 * LANES + j],
-                        B[o + 5 * LANES + j], B[o + 6 * LANES + j], t,
+                        kind, B[o + COL.a * LANES + j], B[o + COL.b * LANES + j],
+                        B[o + COL.c * LANES + j], B[o + COL.d * LANES + j],
+                        B[o + COL.e * LANES + j], t,
                     )
                     _add_reference(B, j, v, d1, d2, d3)
             else:
                 for j in range(LANES):
                     v, _d1, _d2, _d3 = other_term_values(
-                        kind, B[o + 2 * LANES + j], B[o + 3 * LANES + j], B[o + 4 * LANES + j],
-                        B[o + 5 * LANES + j], B[o + 6 * LANES + j], t,
+                        kind, B[o + COL.a * LANES + j], B[o + COL.b * LANES + j],
+                        B[o + COL.c * LANES + j], B[o + COL.d * LANES + j],
+                        B[o + COL.e * LANES + j], t,
                     )
                     B[(R_SV + ch) * LANES + j] += v
 
@@ -603,7 +605,7 @@ def _build(key: tuple):
             same = last >= 0
             for j in range(LANES):
                 i = idx[j]
-                if S[i, r, 3] != S[i, last, 3] or S[i, r, 4] != S[i, last, 4]:
+                if S[i, r, COL.b] != S[i, last, COL.b] or S[i, r, COL.c] != S[i, last, COL.c]:
                     same = False
             B[(R_S + NROW * L.SIG_COLS + r) * LANES] = 1.0 if same else 0.0
             last = r

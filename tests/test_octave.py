@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from ehss.simulation.result import Result
+from ehss.simulation.result_io import meta_json
 
 OCTAVE = shutil.which("octave-cli")
 pytestmark = pytest.mark.skipif(
@@ -89,7 +90,7 @@ def test_octave_loads_names_values_and_units(tmp_path):
         assert np.array_equal(np.signbit(back), np.signbit(r[k])), k  # -0.0 stays -0.0
     assert got["unit"] == [f"{k} {r.units[k]}" for k in r.names]
     status, version, samples, seed, sha = got["meta"][0].split(" ")
-    meta = r._meta_json()
+    meta = meta_json(r)
     assert (status, version, int(samples)) == ("diverged", "0.9.1", len(r))
     assert float(seed) == r.seed and sha in meta and len(sha) == 64
     assert float(got["kb"][0]) == r.config["controller"]["kb"]

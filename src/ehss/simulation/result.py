@@ -358,6 +358,31 @@ class Result:
             f"Result(status={self.status!r}, {len(self.signals)} signals, {n} samples, {span})"
         )
 
+    def _repr_html_(self) -> str:
+        """A compact HTML summary for Jupyter: status, span, seed, version, and one row per
+        signal with its unit and range (at most 24 rows; the rest counted)."""
+        from ehss.metrics.display import fmt_value, html_table
+
+        n = len(self)
+        span = f"t = [{self.t[0]:.6g}, {self.t[-1]:.6g}] s" if n else "t = []"
+        head = (f"Result: status {self.status!r}, {len(self.signals)} signals, {n} samples, "
+                f"{span}, seed {self.seed}, ehss {self.version}")
+        rows = []
+        names = [k for k in self.names if k != "t"]
+        for k in names[:24]:
+            v = self.signals[k]
+            lo, hi = (fmt_value(float(np.nanmin(v))), fmt_value(float(np.nanmax(v)))) \
+                if v.size and np.isfinite(v).any() else ("", "")
+            rows.append((k, self.units.get(k, ""), lo, hi))
+        if len(names) > 24:
+            rows.append((f"... {len(names) - 24} more", "", "", ""))
+        out = html_table(["signal", "unit", "min", "max"], rows, caption=head)
+        if self.message:
+            import html as _html
+
+            out += f"<p>{_html.escape(self.message)}</p>"
+        return out
+
     def equals(self, other: object, *, equal_nan: bool = True) -> bool:
         """True if ``other`` holds the same signals (exactly), units and metadata."""
         if not isinstance(other, Result):
@@ -568,13 +593,15 @@ class Result:
     def metrics(self, window: Any = None, kb: float | None = None) -> dict:
         """Tracking metrics of ``y`` against ``y_d`` (see :func:`ehss.metrics.compute_metrics`).
 
-        ``kb`` [m] defaults to ``config['controller']['kb']`` when present.
+        ``kb`` [m] defaults to ``config['controller']['kb']`` when present. The value is a
+        :class:`~ehss.metrics.display.Metrics`, a plain ``dict`` that Jupyter shows as a table.
         """
         from ehss.metrics import compute_metrics
+        from ehss.metrics.display import Metrics
 
         if kb is None:
             kb = bound_of(self.config)
-        return compute_metrics(self["t"], self["y"], self["y_d"], kb=kb, window=window)
+        return Metrics(compute_metrics(self["t"], self["y"], self["y_d"], kb=kb, window=window))
 
     def plot(self, kind: str = "overview", path: str | os.PathLike | None = None, **kw: Any):
         """Draw plot kind ``kind`` of the registry :mod:`ehss.reports.plot_kinds`; returns a

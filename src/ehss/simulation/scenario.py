@@ -241,6 +241,53 @@ class Scenario:
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ParameterError(f"seed must be an integer, got {self.seed!r}", field="seed")
 
+    # ------------------------------------------------------------------ display
+    def _parts(self) -> list[tuple[str, str]]:
+        """(part, compact text) rows: every part of the scenario, each showing only what
+        differs from its defaults (a controller's and an observer's gains always)."""
+        import dataclasses
+
+        from ehss.metrics.display import compact_repr
+
+        def gains(comp) -> list[str]:
+            base = Controller if isinstance(comp, Controller) else Observer
+            own = {f.name for f in dataclasses.fields(base)}
+            return [f.name for f in dataclasses.fields(comp) if f.name not in own]
+
+        rows = []
+        if self.name:
+            rows.append(("name", repr(self.name)))
+        rows.append(("controller", compact_repr(self.controller,
+                                                always=gains(self.controller))))
+        rows.append(("observer", "None" if self.observer is None else
+                     compact_repr(self.observer, always=gains(self.observer))))
+        for part in ("plant", "uncertainty", "reference", "sim", "initial"):
+            rows.append((part, compact_repr(getattr(self, part))))
+        if self.bench is not None:
+            rows.append(("bench", compact_repr(self.bench)))
+        rows.append(("seed", str(self.seed)))
+        return rows
+
+    def __repr__(self) -> str:
+        """One line per part, only the values that differ from the defaults (fits a
+        screen); ``to_dict()`` has every field."""
+        import textwrap
+
+        lines = ["Scenario("]
+        for part, text in self._parts():
+            lines += textwrap.wrap(f"{part}={text},", width=96, initial_indent="    ",
+                                   subsequent_indent="        ", break_long_words=False,
+                                   break_on_hyphens=False)
+        lines.append(")")
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        """A compact HTML table for Jupyter, one row per part (see :meth:`__repr__`)."""
+        from ehss.metrics.display import html_table
+
+        return html_table(["part", "differs from the defaults"], self._parts(),
+                          caption="Scenario")
+
     # ------------------------------------------------------------------ config round trip
     def to_dict(self) -> dict:
         return to_dict(self)

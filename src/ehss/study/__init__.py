@@ -11,6 +11,7 @@ study file (:mod:`ehss.cli.study`).
 
 from ehss.study.run import StudyInterrupted, load_study, merge_studies, run_chunk, run_study
 from ehss.study.spec import DISTRIBUTIONS, KINDS, Parameter, StudySpec
+from ehss.study.summary import StudySummary, summarize
 
 __all__ = ["DISTRIBUTIONS", "KINDS", "Parameter", "StudyInterrupted", "StudySpec",
-           "load_study", "merge_studies", "run_chunk", "run_study"]
+           "StudySummary", "load_study", "merge_studies", "run_chunk", "run_study", "summarize"]

@@ -6,7 +6,8 @@ The paper compares four controllers (BC, OCNCS, ESMO-RABC and the proposed ESMO-
 one set of conditions: y_d = 0.01 sin(2 pi t) m, sinusoidal lumped uncertainties and the exact
 parameters of Table 1. This tutorial keeps the four laws with their published gains and changes
 the scenario around them: a faster, two-tone reference, a load-force step, 20 % less bulk
-modulus and 50 % more leakage in the true plant than the laws assume. Every number below is computed when the page is built.
+modulus and 50 % more leakage in the true plant than the laws assume. Every number below is
+computed when the page is built.
 """
 
 # %%
@@ -27,7 +28,7 @@ sim = ehss.SimSettings(duration=1.2, dt=1e-6, log_rate=2000.0)
 scenarios = [ehss.paper_setup(name, sim=sim).replace(reference=reference,
                                                      uncertainty=uncertainty, plant=plant)
              for name in ehss.CONTROLLERS]
-scenarios[-1]
+scenarios[-1]  # noqa: B018
 
 # %%
 # ``repr`` (and, in Jupyter, the table above) shows only what differs from the defaults.
@@ -37,7 +38,7 @@ print(repr(scenarios[-1]))
 # Run them
 # --------
 # :func:`ehss.simulate_batch` runs the four on all cores; each result equals the single run of
-# the same scenario bit for bit. A barrier law that reaches |z1| = k_b stops the run with
+# the same scenario bit for bit. A barrier law that reaches :math:`|z_1| = k_b` stops the run with
 # status ``'constraint_violated'`` (``on_violation='raise'``), so the status is part of the
 # answer.
 results = ehss.simulate_batch(scenarios)
@@ -51,7 +52,7 @@ for name, r in zip(ehss.CONTROLLERS, results, strict=True):
 
 # %%
 # The metrics of one run render as a table in a notebook (a plain ``dict`` underneath):
-results[-1].metrics(window=(0.2, 1.2))
+results[-1].metrics(window=(0.2, 1.2))  # noqa: B018
 
 # %%
 # Tracking errors

@@ -55,9 +55,9 @@ print(table[["draw", "controller", "beta_e", "B_p", "C_il", "pe", "kb_held"]].he
 
 # %%
 # :func:`ehss.study.summarize` is the report's first table: the share of runs that held
-# |z1| < k_b with its 95 % interval, and PE quantiles. In a notebook it renders as HTML.
+# :math:`|z_1| < k_b` with its 95 % interval, and PE quantiles. In a notebook it renders as HTML.
 summary = summarize(table)
-summary
+summary  # noqa: B018
 
 # %%
 print(summary)
@@ -109,7 +109,7 @@ ax.legend(fontsize=8)
 fig.tight_layout()
 
 # %%
-# The full report (``report=True``, the default) adds P(|z1| < k_b) with Wilson and
+# The full report (``report=True``, the default) adds :math:`P(|z_1| < k_b)` with Wilson and
 # Clopper-Pearson intervals, box and violin plots, empirical CDFs, the paired comparison
 # (Wilcoxon signed-rank), Spearman correlations and robustness heat maps; the study's folder
 # is resumable (``resume=True`` after a kill continues with nothing lost or repeated).

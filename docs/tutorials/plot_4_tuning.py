@@ -4,7 +4,7 @@ Tuning gains with optuna
 
 The paper gives the OCNCS's gains k_1, k_2, k_3 without saying how they were found. A ``tune``
 study searches them with optuna (TPE or CMA-ES, seeded) for a weighted sum of metrics averaged
-over a scenario set, subject to |z1| < k_b in every run and the valve voltage (4) staying
+over a scenario set, subject to :math:`|z_1| < k_b` in every run and the valve voltage (4) staying
 within +-u_max. Infeasible trials are penalised and never chosen. The result is a scenario
 file with the best gains that ``ehss simulate`` runs.
 
@@ -22,6 +22,7 @@ form (``ehss study examples/studies/tune.toml --out DIR``).
 # are searched on log scales around the paper's simulation gains (k1 = 200, k2 = 2000,
 # k3 = 200).
 import json
+import math
 import tempfile
 import tomllib
 from pathlib import Path
@@ -36,8 +37,6 @@ from ehss.study.tune import run_tune
 # The plant starts moving with the reference (x2(0) = dy_d(0), x3(0) the pressure that holds
 # that velocity against the damping): started at rest, every law asks the valve for more than
 # +-u_max in the first milliseconds, and no trial would be feasible.
-import math  # noqa: E402
-
 sim = ehss.SimSettings(duration=0.3, dt=2e-6, log_rate=1000.0)
 p = ehss.HydraulicParameters.table1()
 v0 = 2 * math.pi * 0.01 * 1.0  # dy_d(0) of 0.01 sin(2 pi t) [m/s]

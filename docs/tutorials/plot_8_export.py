@@ -25,7 +25,7 @@ import ehss
 
 result = ehss.simulate(ehss.paper_setup("ESMO-OCNCS", sim=ehss.SimSettings(
     duration=0.2, dt=1e-6, log_rate=1000.0)))
-result
+result  # noqa: B018
 
 # %%
 # pandas

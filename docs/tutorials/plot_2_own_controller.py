@@ -49,8 +49,8 @@ G, T, R = GAINS.at, TERMS.at, pl.REF
 # loop, as the built-in laws are. Here: demand a velocity v and deliver the flow
 # Q_L = A_p v, the piston area read off the nominal design model (5) as theta_3 / theta_5,
 # less a pressure feedback k_c x_3 that damps the lightly damped oil column (a flow law
-# without it rings at the hydraulic natural frequency and diverges above a gain of about
-# 20 1/s, see :doc:`plot_7_python_control`).
+# without it rings at the hydraulic natural frequency and has a small gain margin, computed
+# in :doc:`plot_7_python_control`).
 D = pl.DESIGN
 
 

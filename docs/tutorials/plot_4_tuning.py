@@ -16,11 +16,11 @@ form (``ehss study examples/studies/tune.toml --out DIR``).
 # The tuning problem
 # ------------------
 # The scenario set is two Monte Carlo draws of the true bulk modulus and damping around a
-# scenario with three quarters of the paper's pressure disturbance Delta_2 (at the paper's
-# 2e9 Pa/s the OCNCS with its published gains already asks the valve for about 1 % more than
-# u_max at the disturbance's peaks, so a handful of trials finds nothing feasible). The gains
-# are searched on log scales around the paper's simulation gains (k1 = 200, k2 = 2000,
-# k3 = 200).
+# scenario with three quarters of the paper's pressure disturbance Delta_2: at the paper's
+# 2e9 Pa/s the OCNCS with its published gains already asks the valve for more than u_max at
+# the disturbance's peaks (computed below), so a handful of trials finds nothing feasible.
+# The gains are searched on log scales around the paper's simulation gains (k1 = 200,
+# k2 = 2000, k3 = 200).
 import json
 import math
 import tempfile
@@ -28,6 +28,7 @@ import tomllib
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 
 import ehss
 from ehss.study import Parameter, StudySpec
@@ -43,6 +44,21 @@ v0 = 2 * math.pi * 0.01 * 1.0  # dy_d(0) of 0.01 sin(2 pi t) [m/s]
 base = ehss.paper_setup("OCNCS", sim=sim, derivative="simulink").replace(
     initial=ehss.InitialState(x2=v0, x3=p.B_p * v0 / p.A_p),
     uncertainty=ehss.Uncertainty(delta1=ehss.Sine(2.0, 1.0), delta2=ehss.Sine(1.5e9, 1.0)))
+
+
+def demanded_voltage(r):
+    """Peak |u| that the law's Q_L asks of the valve, the inverse of (4), unclamped [V]."""
+    Q, pL = r["Q_L"], r["x3"]
+    u = p.u_max * np.sqrt(p.dp_r / (p.p_s - np.sign(Q) * pL)) * Q / p.Q_r
+    return float(np.abs(u).max())
+
+
+for amp in (2.0e9, 1.5e9):
+    sc = base.replace(uncertainty=ehss.Uncertainty(delta1=ehss.Sine(2.0, 1.0),
+                                                   delta2=ehss.Sine(amp, 1.0)))
+    print(f"Delta_2 amplitude {amp:.2g} Pa/s: the paper's gains ask for up to "
+          f"{demanded_voltage(ehss.simulate(sc)):.2f} V (u_max = {p.u_max:g} V)")
+
 spec = StudySpec(
     kind="tune",
     scenarios={"OCNCS": base.to_dict()},

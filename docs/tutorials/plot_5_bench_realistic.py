@@ -46,9 +46,11 @@ print(f"valve command saturated (|u| >= 0.999 u_max) in {np.mean(abs(u) >= 9.99)
 # %%
 # What the bench adds
 # -------------------
-# Quantised, noisy readings (the 16-bit A/D of a +-50 mm transmitter is 1.5 um a code), the
-# valve command through the 12-bit D/A, and chamber pressures that the load-pressure model does
-# not have.
+# Quantised, noisy readings (the A/D's resolution is printed below), the valve command
+# through the 12-bit D/A, and chamber pressures that the load-pressure model does not have.
+x_sensor = bench.bench.displacement
+print(f"displacement transmitter {1e3 * x_sensor.lo:g} .. {1e3 * x_sensor.hi:g} mm through a "
+      f"{x_sensor.adc_bits}-bit A/D: {1e6 * x_sensor.resolution:.2f} um per code")
 fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
 win = (r_bench.t >= 0.5) & (r_bench.t <= 0.6)
 axes[0].plot(r_bench.t[win], 1e6 * (r_bench["y"] - r_bench["y_d"])[win], label="measured z1")

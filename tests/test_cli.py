@@ -211,7 +211,7 @@ BAD = {
     "unknown field": ("[sim]\nbogus = 1\n", "scenario.sim.bogus"),
     "unknown section": ("[simulation]\ndt = 1e-6\n", "scenario.simulation"),
     "wrong unit": ('[sim]\ndt = "2 mm"\n', "scenario.sim.dt"),
-    "unknown unit": ('[sim]\ndt = "2 fortnights"\n', "scenario.sim.dt"),
+    "unknown unit": ('[sim]\ndt = "2 wobbles"\n', "scenario.sim.dt"),
     "wrong type": ('[sim]\nduration = "long"\n', "scenario.sim.duration"),
     "wrong type (bool)": ("[sim]\nduration = true\n", "scenario.sim.duration"),
     "gain as text": ('[controller]\ntype = "OCNCS"\nk2 = "2000"\n', "scenario.controller.k2"),

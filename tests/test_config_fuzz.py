@@ -76,8 +76,12 @@ def _load(tmp_path, data: bytes):
     try:
         load_scenario(path)
     except EhssError as exc:
-        msg = str(exc)
-        assert msg and "\n" not in msg, repr(msg)
+        # every error of the file, one line each (ConfigError.errors)
+        errors = getattr(exc, "errors", [exc])
+        assert len(str(exc).splitlines()) == len(errors), repr(str(exc))
+        for err in errors:
+            msg = str(err)
+            assert msg and "\n" not in msg, repr(msg)
 
 
 _SETTINGS = settings(max_examples=300, deadline=None, derandomize=True,

@@ -36,11 +36,25 @@ class ParameterError(EhssError, ValueError):
 
 
 class ConfigError(EhssError, ValueError):
-    """A scenario file or configuration mapping is invalid; ``path`` names the field."""
+    """A scenario file or configuration mapping is invalid; ``path`` names the field.
 
-    def __init__(self, message: str, *, path: str | None = None):
+    ``errors`` lists every error found in the file or mapping (validation goes on past the
+    first; one line each, each naming its field); ``[self]`` for a single error."""
+
+    def __init__(self, message: str, *, path: str | None = None,
+                 errors: list[ConfigError] | None = None):
         super().__init__(message)
         self.path = path
+        self.errors: list[ConfigError] = list(errors) if errors else [self]
+
+    @classmethod
+    def combine(cls, errors: list[ConfigError]) -> ConfigError:
+        """One error standing for ``errors`` (itself when there is one): its message has one
+        line per error, its ``errors`` lists them all (nested combinations flattened)."""
+        flat = [e for err in errors for e in err.errors]
+        if len(flat) == 1:
+            return flat[0]
+        return cls("\n".join(str(e) for e in flat), path=flat[0].path, errors=flat)
 
 
 class SimulationError(EhssError, RuntimeError):

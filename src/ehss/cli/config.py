@@ -1,9 +1,10 @@
 """Scenario files for the command line: TOML with SI numbers or quantities with units.
 
 A number is taken in the field's SI unit (``dt = 1e-6`` is 1e-6 s). A string with a unit is
-converted to SI when its dimension is the field's (``dt = "1 us"``, ``p_s = "8 MPa"``,
-``Q_r = "30 L/min"``, ``kb = "1 mm"``); a string of another dimension (``dt = "1 mm"``) or with an
-unknown unit is refused with a :class:`~ehss.errors.ConfigError` naming the dotted field.
+converted to SI by :mod:`ehss.units` (pint) when its dimension is the field's (``dt = "1 us"``,
+``p_s = "3000 psi"``, ``Q_r = "10 gpm"``, ``kb = "2 in"``); a string of another dimension
+(``dt = "1 mm"``) or with an unknown unit is refused with a :class:`~ehss.errors.ConfigError`
+naming the dotted field. Every error of a file is reported at once (the error's ``errors``).
 Gains and other fields without a unit in :data:`FIELD_UNITS` take plain numbers only.
 
 ``ehss compare`` files add a ``[[controllers]]`` array of tables, each with ``label``, a
@@ -13,14 +14,13 @@ commands read an optional ``[metrics]`` table with ``window = [t0, t1]`` [s].
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ehss.errors import ConfigError, did_you_mean
+from ehss.errors import ConfigError, ParameterError, did_you_mean
 from ehss.simulation import Scenario
 
 __all__ = [
@@ -33,48 +33,6 @@ __all__ = [
     "parse_quantity",
     "to_si",
 ]
-
-# base dimensions: metre, kilogram, second, ampere, radian (kept apart so rad/s is not Hz)
-_Dim = tuple[int, int, int, int, int]
-_BASE: dict[str, tuple[float, _Dim]] = {
-    "m": (1.0, (1, 0, 0, 0, 0)),
-    "g": (1e-3, (0, 1, 0, 0, 0)),
-    "s": (1.0, (0, 0, 1, 0, 0)),
-    "min": (60.0, (0, 0, 1, 0, 0)),
-    "h": (3600.0, (0, 0, 1, 0, 0)),
-    "Hz": (1.0, (0, 0, -1, 0, 0)),
-    "N": (1.0, (1, 1, -2, 0, 0)),
-    "Pa": (1.0, (-1, 1, -2, 0, 0)),
-    "bar": (1e5, (-1, 1, -2, 0, 0)),
-    "L": (1e-3, (3, 0, 0, 0, 0)),
-    "l": (1e-3, (3, 0, 0, 0, 0)),
-    "V": (1.0, (2, 1, -3, -1, 0)),
-    "A": (1.0, (0, 0, 0, 1, 0)),
-    "rad": (1.0, (0, 0, 0, 0, 1)),
-    "deg": (math.pi / 180.0, (0, 0, 0, 0, 1)),
-}
-_PREFIX = {"G": 1e9, "M": 1e6, "k": 1e3, "c": 1e-2, "m": 1e-3, "u": 1e-6, "µ": 1e-6,
-           "n": 1e-9}
-_DIM_NAMES: dict[_Dim, str] = {
-    (1, 0, 0, 0, 0): "a length",
-    (0, 1, 0, 0, 0): "a mass",
-    (0, 0, 1, 0, 0): "a time",
-    (0, 0, -1, 0, 0): "a frequency",
-    (1, 1, -2, 0, 0): "a force",
-    (-1, 1, -2, 0, 0): "a pressure",
-    (-1, 1, -3, 0, 0): "a pressure rate",
-    (3, 0, 0, 0, 0): "a volume",
-    (2, 0, 0, 0, 0): "an area",
-    (1, 0, -1, 0, 0): "a velocity",
-    (1, 0, -2, 0, 0): "an acceleration",
-    (3, 0, -1, 0, 0): "a flow",
-    (0, 1, -1, 0, 0): "a damping coefficient",
-    (4, -1, 1, 0, 0): "a leakage coefficient",
-    (2, 1, -3, -1, 0): "a voltage",
-    (0, 0, 0, 0, 1): "an angle",
-    (0, 0, -1, 0, 1): "an angular velocity",
-    (0, 0, 0, 0, 0): "dimensionless",
-}
 
 #: SI unit of each field that accepts a quantity string, by dotted path (signal terms are
 #: handled by channel, see :func:`signal_unit`).
@@ -102,79 +60,10 @@ _CHANNEL_UNITS = {"reference": "m", "uncertainty.delta1": "m/s^2",
 _TERM_FIELD_UNITS = {"frequency": "Hz", "f0": "Hz", "f1": "Hz", "bandwidth": "Hz",
                      "phase": "rad", "time": "s", "start": "s", "duration": "s"}
 
-_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
-_TOKEN = re.compile(r"\s*(\(|\)|\*|/|\.|[A-Za-zµ]+(?:\^-?\d+|\*\*-?\d+)?)")
-
-
-def _unit_token(tok: str) -> tuple[float, _Dim]:
-    name, power = tok, 1
-    for sep in ("**", "^"):
-        if sep in tok:
-            name, p = tok.split(sep)
-            power = int(p)
-            break
-    if name == "kg":
-        f, d = 1.0, _BASE["g"][1]
-    elif name in _BASE:
-        f, d = _BASE[name]
-    elif len(name) > 1 and name[0] in _PREFIX and name[1:] in _BASE:
-        f, d = _PREFIX[name[0]] * _BASE[name[1:]][0], _BASE[name[1:]][1]
-    else:
-        raise ValueError(f"unknown unit {name!r}")
-    return f**power, tuple(power * x for x in d)  # type: ignore[return-value]
-
-
-def parse_unit(text: str) -> tuple[float, _Dim]:
-    """``'m^3/(s Pa)'`` -> (factor to SI, dimension exponents over m, kg, s, A, rad)."""
-    tokens = [t for t in _TOKEN.findall(text) if t.strip()]
-    if "".join(tokens).replace(" ", "") != text.replace(" ", ""):
-        raise ValueError(f"cannot read the unit {text!r}")
-    pos = 0
-
-    def expr() -> tuple[float, _Dim]:
-        nonlocal pos
-        f, d = term()
-        while pos < len(tokens) and tokens[pos] != ")":
-            op = tokens[pos]
-            if op in ("*", "."):
-                pos += 1
-                f2, d2 = term()
-                f, d = f * f2, tuple(a + b for a, b in zip(d, d2, strict=True))
-            elif op == "/":
-                pos += 1
-                f2, d2 = term()
-                f, d = f / f2, tuple(a - b for a, b in zip(d, d2, strict=True))
-            else:  # juxtaposition: multiplication
-                f2, d2 = term()
-                f, d = f * f2, tuple(a + b for a, b in zip(d, d2, strict=True))
-        return f, d
-
-    def term() -> tuple[float, _Dim]:
-        nonlocal pos
-        if pos >= len(tokens):
-            raise ValueError(f"cannot read the unit {text!r}")
-        tok = tokens[pos]
-        pos += 1
-        if tok == "(":
-            v = expr()
-            if pos >= len(tokens) or tokens[pos] != ")":
-                raise ValueError(f"unbalanced parentheses in the unit {text!r}")
-            pos += 1
-            return v
-        if tok in (")", "*", "/", "."):
-            raise ValueError(f"cannot read the unit {text!r}")
-        return _unit_token(tok)
-
-    if not tokens:
-        raise ValueError("no unit")
-    value = expr()
-    if pos != len(tokens):
-        raise ValueError(f"cannot read the unit {text!r}")
-    return value
-
-
 def parse_quantity(text: str) -> tuple[float, str]:
     """``'1 us'`` -> (1.0, 'us'); raises ValueError without a leading number."""
+    from ehss.core.units import _NUMBER
+
     m = _NUMBER.match(text)
     if not m:
         raise ValueError(f"{text!r} is not a number followed by a unit")
@@ -182,31 +71,14 @@ def parse_quantity(text: str) -> tuple[float, str]:
 
 
 def to_si(value: Any, unit: str, path: str) -> Any:
-    """``value`` (number, or quantity string) in the SI ``unit`` of field ``path``."""
-    if not isinstance(value, str):
-        return value
-    want_f, want_d = parse_unit(unit)
-    kind = _DIM_NAMES.get(want_d, f"in {unit}")
+    """``value`` (number, or quantity string) in the SI ``unit`` of field ``path``
+    (:func:`ehss.units.convert`); a ConfigError naming ``path`` when it cannot be."""
+    from ehss.core.units import convert
+
     try:
-        number, u = parse_quantity(value)
-    except ValueError:
-        raise ConfigError(
-            f"{path}: expected a number [{unit}] or a quantity such as '1 {unit}', "
-            f"got {value!r}", path=path) from None
-    if not u:
-        raise ConfigError(
-            f"{path}: {value!r} is a string without a unit; write {number!r} (a number in "
-            f"{unit}) or '{number!r} {unit}'", path=path)
-    try:
-        f, d = parse_unit(u)
-    except ValueError as exc:
-        raise ConfigError(f"{path}: {value!r}: {exc}", path=path) from None
-    if d != want_d:
-        got = _DIM_NAMES.get(d, f"a quantity in {u}")
-        raise ConfigError(
-            f"{path}: {value!r} is {got}, but {path.split('.')[-1]} is {kind} [{unit}]; "
-            f"give it in {unit} or a compatible unit", path=path)
-    return number * f / want_f
+        return convert(value, unit, path)
+    except ParameterError as exc:
+        raise ConfigError(str(exc), path=path) from None
 
 
 def signal_unit(channel: str, key: str) -> str | None:
@@ -222,37 +94,65 @@ def signal_unit(channel: str, key: str) -> str | None:
     return None
 
 
-def convert_units(data: Any, path: str = "", shown: str = "scenario") -> Any:
+_DROP = object()  # a field whose conversion failed (reported once, left out of the mapping)
+
+
+def convert_units(data: Any, path: str = "", shown: str = "scenario",
+                  errors: list[ConfigError] | None = None) -> Any:
     """Return ``data`` with every quantity string converted to SI (see the module docstring).
 
     ``path`` is the dotted location inside the scenario; ``shown`` the prefix used in errors.
+    Every field that cannot be converted is reported: appended to ``errors`` (and left out of
+    the mapping returned) when a list is given, else raised together as one ConfigError.
     """
+    collect = [] if errors is None else errors
+    out = _convert(data, path, shown, collect)
+    if errors is None and collect:
+        raise ConfigError.combine(collect)
+    return out
+
+
+def _convert(data: Any, path: str, shown: str, errors: list[ConfigError]) -> Any:
     if isinstance(data, dict):
         out = {}
         for k, v in data.items():
             sub = f"{path}.{k}" if path else str(k)
-            out[k] = convert_units(v, sub, shown)
+            got = _convert(v, sub, shown, errors)
+            if got is not _DROP:
+                out[k] = got
         return out
     where = f"{shown}.{path}" if shown else path
     if isinstance(data, list):
         if path in _CHANNEL_UNITS:
-            return [_convert_term(term, path, i, shown) for i, term in enumerate(data)]
-        if path in FIELD_UNITS:
-            return [to_si(v, FIELD_UNITS[path], f"{where}[{i}]") for i, v in enumerate(data)]
-        return [convert_units(v, f"{path}[{i}]", shown) for i, v in enumerate(data)]
+            items = [_convert_term(term, path, i, shown, errors) for i, term in enumerate(data)]
+        elif path in FIELD_UNITS:
+            items = [_si(v, FIELD_UNITS[path], f"{where}[{i}]", errors)
+                     for i, v in enumerate(data)]
+        else:
+            items = [_convert(v, f"{path}[{i}]", shown, errors) for i, v in enumerate(data)]
+        return _DROP if any(v is _DROP for v in items) else items
     if path in FIELD_UNITS:
-        return to_si(data, FIELD_UNITS[path], where)
+        return _si(data, FIELD_UNITS[path], where, errors)
     return data
 
 
-def _convert_term(term: Any, channel: str, i: int, shown: str) -> Any:
+def _si(value: Any, unit: str, where: str, errors: list[ConfigError]) -> Any:
+    try:
+        return to_si(value, unit, where)
+    except ConfigError as exc:
+        errors.append(exc)
+        return _DROP
+
+
+def _convert_term(term: Any, channel: str, i: int, shown: str,
+                  errors: list[ConfigError]) -> Any:
     if not isinstance(term, dict):
         return term
     out = {}
     for k, v in term.items():
         unit = signal_unit(channel, k)
-        out[k] = to_si(v, unit, f"{shown}.{channel}[{i}].{k}") if unit else v
-    return out
+        out[k] = _si(v, unit, f"{shown}.{channel}[{i}].{k}", errors) if unit else v
+    return _DROP if any(v is _DROP for v in out.values()) else out
 
 
 def _as_term_list(data: dict) -> dict:
@@ -405,13 +305,26 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> RunConfig:
         raise ConfigError("scenario.controllers: a [[controllers]] array is for 'ehss compare';"
                           " 'ehss simulate' takes one [controller] table", path="controllers")
     _check_tables(raw)
-    data = convert_units(_as_term_list(raw))
-    window = _window(data)
+    errors: list[ConfigError] = []
+    data = convert_units(_as_term_list(raw), errors=errors)
+    window = _collect(errors, _window, data)
     data = {k: v for k, v in data.items() if k not in _CLI_SECTIONS}
     data = _apply_overrides(data, overrides)
-    scenario = Scenario.from_dict(data, path="scenario")
-    _require(raw, ("sim", "controller"))
+    scenario = _collect(errors, Scenario.from_dict, data, path="scenario")
+    if not errors:  # a missing table once the fields given are right (as before)
+        _require(raw, ("sim", "controller"))
+    if errors:  # every error of the file at once
+        raise ConfigError.combine(errors)
     return RunConfig(scenario, window)
+
+
+def _collect(errors: list[ConfigError], func, *args, **kwargs):
+    """``func(*args, **kwargs)``, its ConfigError appended to ``errors`` (None returned)."""
+    try:
+        return func(*args, **kwargs)
+    except ConfigError as exc:
+        errors.append(exc)
+        return None
 
 
 def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConfig:
@@ -430,8 +343,9 @@ def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConf
                 f"scenario.{key}: in a comparison file the {key} goes inside each "
                 "[[controllers]] entry", path=key)
     shared = {k: v for k, v in raw.items() if k != "controllers"}
-    shared = convert_units(_as_term_list(shared))
-    window = _window(shared)
+    errors: list[ConfigError] = []
+    shared = convert_units(_as_term_list(shared), errors=errors)
+    window = _collect(errors, _window, shared)
     shared = {k: v for k, v in shared.items() if k not in _CLI_SECTIONS}
     shared = _apply_overrides(shared, overrides)
     scenarios: dict[str, Scenario] = {}
@@ -457,15 +371,20 @@ def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConf
         if label in scenarios:
             raise ConfigError(f"{where}.label: {label!r} is used twice", path=f"{where}.label")
         part = convert_units({k: entry[k] for k in ("controller", "observer") if k in entry},
-                             shown=where)
+                             shown=where, errors=errors)
         d = {**shared, **part, "name": label}
         try:
             scenarios[label] = Scenario.from_dict(d, path="scenario")
         except ConfigError as exc:
-            p = exc.path or ""
-            if p.startswith(("scenario.controller", "scenario.observer")):
-                msg = str(exc).replace("scenario.", f"{where}.", 1)
-                raise ConfigError(msg, path=p.replace("scenario", where, 1)) from None
-            raise
-    _require(raw, ("sim",))
+            for e in exc.errors:
+                p = e.path or ""
+                if p.startswith(("scenario.controller", "scenario.observer")):
+                    msg = str(e).replace("scenario.", f"{where}.", 1)
+                    e = ConfigError(msg, path=p.replace("scenario", where, 1))
+                if all(str(e) != str(f) for f in errors):  # a shared field's error once
+                    errors.append(e)
+    if not errors:  # a missing table once the fields given are right (as before)
+        _require(raw, ("sim",))
+    if errors:  # every error of the file at once
+        raise ConfigError.combine(errors)
     return CompareConfig(scenarios, window)

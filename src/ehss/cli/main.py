@@ -634,7 +634,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.func(args)
     except (ConfigError, ParameterError) as exc:
         where = getattr(args, "config", None)
-        _error(f"{where}: {exc}" if where is not None and str(where) not in str(exc) else exc)
+        for err in getattr(exc, "errors", [exc]):  # every error of a file, one line each
+            _error(f"{where}: {err}" if where is not None and str(where) not in str(err)
+                   else err)
         return EXIT_USAGE
     except EhssError as exc:
         _error(exc)

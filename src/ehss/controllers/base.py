@@ -55,6 +55,7 @@ from typing import Any, ClassVar, NamedTuple
 
 from ehss.constraint import checked_bound
 from ehss.core.slots import Block, Component, Registry, Slot, codes, declare
+from ehss.core.units import to_si_fields
 from ehss.core.validate import choice, positive
 from ehss.errors import ParameterError
 
@@ -188,6 +189,7 @@ class Controller(Component):
     _registry: ClassVar = REGISTRY
 
     def __post_init__(self):
+        to_si_fields(self, {"kb": "m", "filter_omega": "rad/s", "velocity_tau": "s"})
         choice("derivative", self.derivative, tuple(DERIVATIVES))
         choice("feed", self.feed, tuple(FEEDS))
         choice("signs", self.signs, tuple(SIGNS))

@@ -57,48 +57,63 @@ def _type_ok(value, hint) -> bool:
 
 def from_dict(cls, data, path: str):
     """Build dataclass ``cls`` from mapping ``data``; unknown or mistyped fields raise
-    :class:`ConfigError` naming ``path.field``."""
-    from ehss.signals import as_signal
-
+    :class:`ConfigError` naming ``path.field``, every wrong field of the mapping at once
+    (:meth:`ConfigError.combine`)."""
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a table/mapping, got {data!r}", path=path)
     hints = _hints(cls)
     names = {f.name for f in dataclasses.fields(cls) if f.init}
     kwargs = {}
+    errors: list[ConfigError] = []
     for key, value in data.items():
         if key in ("type", "law") and getattr(cls, "registry", None) is not None:
             continue
-        if key not in names:
-            raise ConfigError(
-                f"{path}.{key}: unknown field{did_you_mean(key, names)}; valid fields: "
-                f"{', '.join(sorted(names))}",
-                path=f"{path}.{key}",
-            )
-        hint = hints.get(key)
-        sub = f"{path}.{key}"
-        if hint is not None and _is_signal(hint):
-            try:
-                kwargs[key] = as_signal(value)
-            except ParameterError as exc:
-                raise ConfigError(f"{sub}: {exc}", path=sub) from None
-            continue
-        dc = _dataclass_in(hint)
-        if dc is not None and isinstance(value, dict):
-            kwargs[key] = from_dict(_resolve(dc, value, sub), value, sub)
-            continue
-        if hint is not None and not _type_ok(value, hint):
-            raise ConfigError(
-                f"{sub}: expected {_hint_name(hint)}, got {value!r} ({type(value).__name__})",
-                path=sub,
-            )
-        kwargs[key] = tuple(value) if isinstance(value, list) else value
+        try:
+            _field(cls, key, value, names, hints, path, kwargs)
+        except ConfigError as exc:
+            errors.append(exc)
+    if errors:  # every field's error, not the first only
+        raise ConfigError.combine(errors)
     try:
         return cls(**kwargs)
     except ParameterError as exc:
         field = f"{path}.{exc.field}" if exc.field else path
-        raise ConfigError(f"{field}: {exc}", path=field) from None
+        msg = str(exc)
+        if exc.field and msg.startswith(f"{exc.field}: "):  # a unit error names its field
+            msg = msg[len(exc.field) + 2:]
+        raise ConfigError(f"{field}: {msg}", path=field) from None
     except TypeError as exc:  # pragma: no cover - missing required fields
         raise ConfigError(f"{path}: {exc}", path=path) from None
+
+
+def _field(cls, key, value, names, hints, path, kwargs) -> None:
+    """Validate field ``key`` of ``cls`` into ``kwargs``; a ConfigError naming it if wrong."""
+    from ehss.signals import as_signal
+
+    if key not in names:
+        raise ConfigError(
+            f"{path}.{key}: unknown field{did_you_mean(key, names)}; valid fields: "
+            f"{', '.join(sorted(names))}",
+            path=f"{path}.{key}",
+        )
+    hint = hints.get(key)
+    sub = f"{path}.{key}"
+    if hint is not None and _is_signal(hint):
+        try:
+            kwargs[key] = as_signal(value)
+        except ParameterError as exc:
+            raise ConfigError(f"{sub}: {exc}", path=sub) from None
+        return
+    dc = _dataclass_in(hint)
+    if dc is not None and isinstance(value, dict):
+        kwargs[key] = from_dict(_resolve(dc, value, sub), value, sub)
+        return
+    if hint is not None and not _type_ok(value, hint):
+        raise ConfigError(
+            f"{sub}: expected {_hint_name(hint)}, got {value!r} ({type(value).__name__})",
+            path=sub,
+        )
+    kwargs[key] = tuple(value) if isinstance(value, list) else value
 
 
 @functools.cache

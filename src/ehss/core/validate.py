@@ -7,7 +7,13 @@ import math
 from ehss.errors import ParameterError
 
 
-def finite(name: str, value) -> float:
+def finite(name: str, value, unit: str = "") -> float:
+    """``value`` as a finite float; a quantity string (``'1 us'``) is converted to the SI
+    ``unit`` first (:func:`ehss.core.units.convert`) when the field has one."""
+    if isinstance(value, str) and unit:
+        from ehss.core.units import convert
+
+        value = convert(value, unit, name)
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -20,7 +26,7 @@ def finite(name: str, value) -> float:
 
 
 def positive(name: str, value, unit: str = "") -> float:
-    v = finite(name, value)
+    v = finite(name, value, unit)
     if v <= 0.0:
         u = f" {unit}" if unit else ""
         raise ParameterError(
@@ -30,7 +36,7 @@ def positive(name: str, value, unit: str = "") -> float:
 
 
 def nonnegative(name: str, value, unit: str = "") -> float:
-    v = finite(name, value)
+    v = finite(name, value, unit)
     if v < 0.0:
         u = f" {unit}" if unit else ""
         raise ParameterError(

@@ -29,6 +29,7 @@ from typing import Any, ClassVar, NamedTuple
 from ehss.core import layout as L
 from ehss.core.jit import inline_law
 from ehss.core.slots import Block, Component, Registry, Slot, declare
+from ehss.core.units import to_si_fields
 from ehss.plant.model import accel, pressure_rate
 
 #: The estimates every observer provides (what feed='observer' and use_estimates read).
@@ -112,6 +113,7 @@ class Observer(Component):
     _registry: ClassVar = REGISTRY
 
     def __post_init__(self):
+        to_si_fields(self, {"omega": "rad/s", "omega_p": "rad/s"})
         self._check_component()
 
     def state_rows(self) -> tuple[int, ...]:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ehss.core.slots import Slot, codes, declare
+from ehss.core.units import to_si_fields
 from ehss.core.validate import choice, nonnegative, positive
 from ehss.errors import ParameterError
 from ehss.plant.model import DESIGN_P
@@ -143,6 +144,7 @@ class Limits:
     pressure: float = 1.0e9  # |x3| [Pa]
 
     def __post_init__(self):
+        to_si_fields(self, {"stroke": "m", "velocity": "m/s", "pressure": "Pa"})
         if self.stroke is not None:
             positive("limits.stroke", self.stroke, "m")
         positive("limits.velocity", self.velocity, "m/s")
@@ -332,6 +334,7 @@ class Bench:
     delay: float = 0.0
 
     def __post_init__(self):
+        to_si_fields(self, {"delay": "s"})
         nonnegative("delay", self.delay, "s")
 
     def pack(self, P, I, seed: int, dt: float, Ts: float):

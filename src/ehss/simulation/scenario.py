@@ -11,6 +11,7 @@ import numpy as np
 from ehss.controllers import OCNCS, Controller
 from ehss.core import layout as L
 from ehss.core.config import from_dict, to_dict
+from ehss.core.units import to_si_fields
 from ehss.core.validate import choice, finite, positive
 from ehss.errors import ParameterError
 from ehss.observers import Observer
@@ -78,6 +79,7 @@ class SimSettings:
     max_steps: int = 10_000_000
 
     def __post_init__(self):
+        to_si_fields(self, {"duration": "s", "dt": "s", "Ts": "s", "log_rate": "Hz", "t0": "s"})
         positive("duration", self.duration, "s")
         positive("dt", self.dt, "s")
         choice("mode", self.mode, ("continuous", "sampled"))
@@ -178,6 +180,8 @@ class InitialState:
     Delta_hat2: float = 0.0
 
     def __post_init__(self):
+        to_si_fields(self, {"x1": "m", "x2": "m/s", "x3": "Pa", "x_hat1": "m", "x_hat2": "m/s",
+                            "x_hat3": "Pa", "Delta_hat1": "m/s^2", "Delta_hat2": "Pa/s"})
         for n in ("x1", "x_hat1"):
             if getattr(self, n) is not None:
                 finite(n, getattr(self, n))

@@ -25,9 +25,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ehss"
 #: them, Result.metrics() delegates to them) while the metrics import nothing of ehss; and the
 #: plug-in API ``plugins`` (built on the controller and observer bases) sits right above them.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("core", "core.jit", "core.units", "core.validate", "_version", "errors", "signals",
-     "core.slots",
-     "core.config", "outputs", "core.cache", "constraint"),
+    ("core", "core.jit", "core.units", "core.notice", "core.validate", "_version", "errors",
+     "signals", "core.slots", "core.config", "outputs", "core.cache", "constraint"),
     ("plant",),
     ("core.layout",),
     ("observers", "controllers"),

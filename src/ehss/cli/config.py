@@ -388,3 +388,39 @@ def load_compare(path: str | Path, overrides: dict | None = None) -> CompareConf
     if errors:  # every error of the file at once
         raise ConfigError.combine(errors)
     return CompareConfig(scenarios, window)
+
+
+def scenario_schema() -> dict:
+    """The JSON Schema (draft 2020-12) of a scenario file (``ehss simulate``, ``ehss
+    compare``): every table and field :func:`load_scenario` and :func:`load_compare` read,
+    their types, defaults and SI units (a quantity field takes a number in its SI unit or a
+    string with a compatible unit). ``ehss config schema`` prints it, for editors that complete
+    and check TOML files against a JSON Schema (e.g. Taplo, the Even Better TOML extension)."""
+    from ehss._version import __version__
+    from ehss.core.config import json_schema
+
+    schema = json_schema(Scenario, FIELD_UNITS, signal_units=signal_unit)
+    props = schema["properties"]
+    props["metrics"] = {
+        "type": "object", "additionalProperties": False,
+        "description": "the metric window of ehss simulate / compare",
+        "properties": {"window": {"type": "array", "minItems": 2, "maxItems": 2,
+                                  "items": {"type": "number"},
+                                  "description": "[t0, t1] [s], t0 < t1"}}}
+    props["rt"] = {"type": "object", "description": "settings of ehss rt run and ehss bench "
+                                                    "serve (see ehss.realtime)"}
+    entry = {"type": "object", "additionalProperties": False, "required": ["controller"],
+             "properties": {"label": {"type": "string",
+                                      "pattern": r"^[A-Za-z0-9_+-][A-Za-z0-9_.+-]{0,63}$"},
+                            "controller": props["controller"],
+                            "observer": props["observer"]}}
+    props["controllers"] = {"type": "array", "minItems": 1, "items": entry,
+                            "description": "ehss compare: the runs compared (the other tables "
+                                           "are shared)"}
+    schema.update({"$schema": "https://json-schema.org/draft/2020-12/schema",
+                   "$id": f"https://ehss.invalid/schema/scenario-{__version__}.json",
+                   "title": "ehss scenario file",
+                   "description": "A scenario file of ehss simulate (one [controller]) or ehss "
+                                  "compare ([[controllers]]). Numbers are SI; a string with a "
+                                  "unit ('3000 psi', '10 gpm', '1 us') is converted."})
+    return schema

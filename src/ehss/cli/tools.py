@@ -19,6 +19,7 @@ import argparse
 import contextlib
 import difflib
 import json
+import logging
 import re
 import sys
 from pathlib import Path
@@ -119,14 +120,35 @@ def register(sub) -> None:
     v.set_defaults(func=cmd_validate)
 
     c = sub.add_parser(
-        "cache", help="the compiled-kernel cache: 'info' or 'clear'",
+        "cache", help="the compiled-kernel cache: 'info', 'clear' or 'warm'",
         description="Numba compiles ehss's kernels once and caches them in "
                     "~/.cache/ehss/numba/<hash of the sources> (or in NUMBA_CACHE_DIR). "
                     "'info' says where, how many compiled functions and how much space; "
-                    "'clear' removes ehss's compiled code only (the next run compiles again).")
-    c.add_argument("action", choices=("info", "clear"))
+                    "'clear' removes ehss's compiled code only (the next run compiles again); "
+                    "'warm' compiles on purpose (a bench PC before a session, a cluster "
+                    "image): the continuous-time loop that simulate and compare run, with "
+                    "--all also the sampled-data loop, the command filters' start and the "
+                    "stiff integrator (what reproduce and the studies need).")
+    c.add_argument("action", choices=("info", "clear", "warm"))
+    c.add_argument("--all", action="store_true",
+                   help="warm: every loop, not only the continuous-time one")
     c.add_argument("--json", action="store_true", help="the answer as JSON on stdout")
+    c.add_argument("-q", "--quiet", action="store_true", help="warm: no notice on stderr")
     c.set_defaults(func=cmd_cache)
+
+    g = sub.add_parser(
+        "config", help="scenario files: 'schema' (JSON Schema) or 'validate CONFIG.toml'",
+        description="'schema' prints the JSON Schema of a scenario file (every table and "
+                    "field, types, defaults, SI units; quantity fields take a number in SI or "
+                    "a string with a unit) for editors that complete and check TOML files "
+                    "(e.g. Taplo / Even Better TOML: #:schema ehss-scenario.json); "
+                    "'validate' is 'ehss validate'.")
+    g.add_argument("action", choices=("schema", "validate"))
+    g.add_argument("config", type=Path, nargs="?", metavar="CONFIG.toml",
+                   help="validate: the scenario file")
+    g.add_argument("--json", action="store_true",
+                   help="validate: the summary as JSON (schema is always JSON)")
+    g.set_defaults(func=cmd_config)
 
     for name, parser in sub.choices.items():
         if name not in ("simulate", "compare", "reproduce"):
@@ -167,8 +189,11 @@ def _running(func, name: str):
         elif args.out is None:  # the command's default, made explicit for --json
             args.out = Path("out") / args.config.stem
         kind = "experiment" if getattr(args, "experiment", False) else name
-        if not args.quiet:
-            first_run_notice(kind)
+        if name == "reproduce":
+            if not args.quiet:
+                first_run_notice(kind)
+        else:  # simulate, compare: the run says when it compiles, once its inputs are read
+            log_to_stderr(not args.quiet)
         if not args.json:
             return func(args)
         with contextlib.redirect_stdout(sys.stderr):
@@ -182,6 +207,30 @@ def _running(func, name: str):
         return code
 
     return run
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Log records on the current ``sys.stderr`` as ``ehss: message``."""
+
+    def emit(self, record):
+        self.stream = sys.stderr
+        super().emit(record)
+
+
+_HANDLER = _StderrHandler()
+_HANDLER.setFormatter(logging.Formatter("ehss: %(message)s"))
+
+
+def log_to_stderr(on: bool = True) -> None:
+    """Show the INFO records of logger ``'ehss'`` (the compile notice,
+    :mod:`ehss.core.notice`) on stderr (``on``), or stop showing them (``-q``)."""
+    log = logging.getLogger("ehss")
+    if on:
+        if _HANDLER not in log.handlers:
+            log.addHandler(_HANDLER)
+        log.setLevel(logging.INFO)
+    elif _HANDLER in log.handlers:
+        log.removeHandler(_HANDLER)
 
 
 def first_run_notice(kind: str) -> bool:
@@ -242,9 +291,65 @@ def _size(n: int) -> str:
     return f"{n} B"  # pragma: no cover
 
 
+def cmd_config(args: argparse.Namespace) -> int:
+    from ehss.errors import ConfigError
+
+    if args.action == "schema":
+        if args.config is not None:
+            raise ConfigError("config schema takes no file ('ehss config schema > "
+                              "ehss-scenario.json')", path="config")
+        from ehss.cli.config import scenario_schema
+
+        print(json.dumps(scenario_schema(), indent=2))
+        return 0
+    if args.config is None:
+        raise ConfigError("config validate needs CONFIG.toml", path="config")
+    return cmd_validate(args)
+
+
+def cache_warm(everything: bool = False) -> list[tuple[str, float]]:
+    """Compile (and cache) the loops runs need: the continuous-time loop, and with
+    ``everything`` the sampled-data loop, the command filters' start and the stiff integrator
+    (:func:`ehss.paper.warmup.compile_later_kernels`). Returns (what, seconds) of each."""
+    import time
+
+    from ehss.paper.scenarios import paper_setup
+    from ehss.simulation import SimSettings, simulate
+
+    done = []
+    t0 = time.perf_counter()
+    simulate(paper_setup("ESMO-OCNCS", sim=SimSettings(duration=0.002, dt=1e-5)))
+    done.append(("continuous-time loop", time.perf_counter() - t0))
+    if everything:
+        from ehss.paper.warmup import compile_later_kernels
+
+        t0 = time.perf_counter()
+        compile_later_kernels()
+        done.append(("sampled-data loop, command filters, stiff integrator",
+                     time.perf_counter() - t0))
+    return done
+
+
 def cmd_cache(args: argparse.Namespace) -> int:
     from ehss.core import cache as _cache
 
+    if args.action == "warm":
+        log_to_stderr(not args.quiet)
+        done = cache_warm(args.all)
+        info = _cache.cache_info()
+        if args.json:
+            print(json.dumps({"warmed": [{"what": w, "seconds": round(s, 3)} for w, s in done],
+                              **info.to_json()}, indent=2))
+        else:
+            for w, s in done:
+                print(f"warm: {w} ({s:.1f} s)")
+            print(f"cache: {info.location}, {info.functions} compiled functions, "
+                  f"{_size(info.bytes)}")
+        return 0
+    if args.all:
+        from ehss.errors import ConfigError
+
+        raise ConfigError("--all applies to 'ehss cache warm'", path="all")
     if args.action == "clear":
         files, size = _cache.clear_cache()
         if args.json:

@@ -213,3 +213,105 @@ def _hint_name(hint) -> str:
     if typing.get_origin(hint) in (typing.Union, types.UnionType):
         return " or ".join(_hint_name(a) for a in typing.get_args(hint))
     return getattr(hint, "__name__", str(hint))
+
+
+# ----------------------------------------------------------------------------- JSON Schema
+_QUANTITY = r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*\S.*$"
+
+
+def json_schema(cls, units: dict[str, str] | None = None, path: str = "",
+                signal_units=None, *, concrete: bool = False) -> dict:
+    """A JSON Schema (draft 2020-12) of the mapping :func:`from_dict` reads into dataclass
+    ``cls``: its fields, their types and defaults, ``additionalProperties: false``; a field
+    whose dotted path (from ``path``) has an SI unit in ``units`` takes a number in that unit
+    or a quantity string (``"3000 psi"``); a polymorphic base (controllers, observers) takes
+    one of its registered types. ``signal_units(field, key)`` gives the unit of a signal
+    term's key where a signal field's terms have units."""
+    import json
+
+    from ehss.signals import _TERM_TYPES
+
+    units = units or {}
+    registry = getattr(cls, "registry", None)
+    if registry is not None and not concrete:
+        options = []
+        for name, sub in sorted(registry().items()):
+            s = json_schema(sub, units, path, signal_units, concrete=True)
+            s["properties"] = {"type": {"const": name}, **s["properties"]}
+            s["required"] = ["type"]
+            s["title"] = name
+            options.append(s)
+        plugin = {"type": "object", "title": "plug-in",
+                  "description": "a plug-in law named by its import path 'module:Class'",
+                  "properties": {"law": {"type": "string", "pattern": r"^[\w.]+:[\w.]+$"},
+                                 "type": {"type": "string"}},
+                  "required": ["law"]}
+        return {"anyOf": [*options, plugin]}
+    hints = _hints(cls)
+    props: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init or f.name.startswith("_"):
+            continue
+        sub = f"{path}.{f.name}" if path else f.name
+        hint = hints.get(f.name)
+        if _is_signal(hint):
+            term_schemas = []
+            for tname, tcls in sorted(_TERM_TYPES.items()):
+                tprops: dict[str, Any] = {"type": {"const": tname}}
+                for tf in dataclasses.fields(tcls):
+                    unit = signal_units(sub, tf.name) if signal_units else None
+                    tprops[tf.name] = _leaf(_hints(tcls).get(tf.name), unit)
+                term_schemas.append({"type": "object", "title": tname, "properties": tprops,
+                                     "required": ["type"], "additionalProperties": False})
+            term = {"anyOf": term_schemas}
+            props[f.name] = {"anyOf": [term, {"type": "array", "items": term}],
+                             "description": "a signal: one term or an array of terms"}
+            continue
+        dc = _dataclass_in(hint)
+        if dc is not None:
+            props[f.name] = json_schema(dc, units, sub, signal_units)
+            continue
+        props[f.name] = _leaf(hint, units.get(sub))
+        default = f.default
+        if default is not dataclasses.MISSING:
+            try:
+                json.dumps(default)
+            except TypeError:
+                pass
+            else:
+                if default is not None:
+                    props[f.name]["default"] = default
+    doc = (cls.__doc__ or "").strip().split("\n\n")[0]
+    return {"type": "object", "title": cls.__name__, "description": " ".join(doc.split()),
+            "properties": props, "additionalProperties": False}
+
+
+def _leaf(hint, unit: str | None) -> dict:
+    """The schema of one scalar field (a number, or a quantity string where it has a unit)."""
+    kinds = []
+    args = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union,
+                                                                 types.UnionType) else (hint,)
+    for a in args:
+        if a is float:
+            kinds.append({"type": "number"})
+        elif a is int:
+            kinds.append({"type": "integer"})
+        elif a is bool:
+            kinds.append({"type": "boolean"})
+        elif a is str:
+            kinds.append({"type": "string"})
+        elif typing.get_origin(a) in (tuple, list) or a in (tuple, list):
+            kinds.append({"type": "array"})
+        elif a is dict or typing.get_origin(a) is dict:
+            kinds.append({"type": "object"})
+    out: dict[str, Any] = {}
+    if unit is not None:
+        kinds = [k for k in kinds if k.get("type") != "string"]
+        kinds.append({"type": "string", "pattern": _QUANTITY,
+                      "description": f"a quantity with a unit compatible with {unit}"})
+        out["description"] = f"[{unit}] a number in {unit}, or a string with a unit"
+    if len(kinds) == 1:
+        out.update(kinds[0] if unit is None else {"anyOf": kinds})
+    elif kinds:
+        out["anyOf"] = kinds
+    return out

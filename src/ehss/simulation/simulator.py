@@ -10,6 +10,7 @@ import numpy as np
 from ehss._version import __version__
 from ehss.constraint import at_barrier_array
 from ehss.core import layout as L
+from ehss.core.notice import compiling
 from ehss.errors import (
     ConstraintViolationError,
     DivergenceError,
@@ -189,6 +190,22 @@ def check_run_time(scenario: Scenario, max_run_seconds: float | None = None) -> 
     return est
 
 
+def compiled_loop(family, scenario: Scenario) -> tuple:
+    """(the compiled function a run of ``scenario`` calls, what it is in words, its rough
+    compile time [s] on two quiet cores, from benchmarks/README.md): what the first-run notice
+    says (:func:`ehss.core.notice.compiling`)."""
+    if scenario.sim.method == "radau":
+        fn, what, seconds = family.fns["radau_run"], "the stiff integrator (Radau IIA)", 15
+    elif scenario.sim.mode == "sampled":
+        fn, what, seconds = family.fns["simulate_sampled"], "the sampled-data loop", 20
+    else:
+        fn, what, seconds = family.fns["simulate_continuous"], "the continuous-time loop", 12
+    if family.tag != "builtin":
+        what += f" of the plug-in laws (family {family.tag})"
+        seconds += 12
+    return fn, what, seconds
+
+
 def _run_interruptible(kernels, t0, X, S, P, I, log, stats) -> int:
     """Run the compiled loop in a worker thread (it releases the GIL) while this thread waits,
     so that Ctrl-C reaches Python: the first KeyboardInterrupt sets the workspace's stop
@@ -259,13 +276,15 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     kernels = kernels_for(scenario)
+    first, what, seconds = compiled_loop(kernels, scenario)
     solver = None
     if scenario.sim.method == "radau":
         from ehss.simulation.radau import RS, RadauRun
 
         kernels = solver = RadauRun(kernels, scenario)
     t_start = time.perf_counter()
-    signum = _run_interruptible(kernels, scenario.sim.t0, X, S, P, I, log, stats)
+    with compiling(first, what, seconds):  # the one-time notice, inputs validated above
+        signum = _run_interruptible(kernels, scenario.sim.t0, X, S, P, I, log, stats)
     wall = time.perf_counter() - t_start
     result = build_result(scenario, log, stats, wall, solver)
     status = int(stats[L.S_STATUS])

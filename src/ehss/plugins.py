@@ -134,14 +134,73 @@ def observer_states(owner: str, slots):
     return declare("X", "observer", owner, slots)
 
 
+#: The contract's functions of each role: attribute -> (required, its parameters).
+CONTRACT = {
+    "controller": {"law": (True, ("c",)), "project": (False, ("X", "P", "I"))},
+    "observer": {"injections": (True, ("o",)), "deriv": (False, ("o", "Q_L", "dX")),
+                 "discrete_step": (False, ("o", "Q_L", "T"))},
+}
+
+
+def check_laws(cls, role: str) -> None:
+    """Refuse, with what to fix, a plug-in class whose laws the loop could not compile: a law
+    missing, not compiled (no ``@pl.law``), with another number of parameters than the
+    contract's (:data:`CONTRACT`), or calling a plain Python function of its module (which
+    numba cannot call from compiled code). Run by :func:`register_controller` and
+    :func:`register_observer`, before anything compiles."""
+    import inspect
+    import types
+
+    from ehss.errors import ParameterError
+
+    name = getattr(cls, "type_name", cls.__name__)
+    for attr, (required, params) in CONTRACT[role].items():
+        fn = getattr(cls, attr, None)
+        where = f"{name}.{attr}"
+        if fn is None:
+            if required:
+                raise ParameterError(
+                    f"{where}: missing; a plug-in {role} names its compiled "
+                    f"{attr}({', '.join(params)}) function: {attr}: ClassVar = my_{attr} "
+                    "(see ehss.plugins)", field=attr)
+            continue
+        py = getattr(fn, "py_func", None)
+        if py is None or not hasattr(fn, "targetoptions"):
+            what = (f"{fn.__name__}, a plain Python function" if isinstance(
+                fn, types.FunctionType) else f"{fn!r}, not a compiled function")
+            raise ParameterError(
+                f"{where} = {what}: decorate it with @pl.law (import ehss.plugins as pl) so "
+                "that it compiles into the loop", field=attr, value=fn)
+        try:
+            got = [p.name for p in inspect.signature(py).parameters.values()]
+        except (TypeError, ValueError):  # pragma: no cover - a builtin
+            got = None
+        if got is not None and len(got) != len(params):
+            raise ParameterError(
+                f"{where} = {py.__name__}({', '.join(got)}): the contract's signature is "
+                f"{attr}({', '.join(params)}) ({len(params)} parameter"
+                f"{'s' * (len(params) > 1)}; see ehss.plugins)", field=attr, value=fn)
+        for ref in py.__code__.co_names:
+            target = py.__globals__.get(ref)
+            if (isinstance(target, types.FunctionType) and target.__module__ == py.__module__
+                    and ref not in py.__code__.co_varnames):
+                raise ParameterError(
+                    f"{where} = {py.__name__} calls {ref}, a plain Python function: decorate "
+                    f"{ref} with @pl.law too (compiled code calls compiled code only)",
+                    field=attr, value=fn)
+
+
 def register_controller(cls):
-    """Register a plug-in controller class (a class decorator; see the module docstring)."""
+    """Register a plug-in controller class (a class decorator; see the module docstring).
+    Its laws are checked first (:func:`check_laws`)."""
+    check_laws(cls, "controller")
     cls.import_path = f"{cls.__module__}:{cls.__qualname__}"
     return _register_controller(cls)
 
 
 def register_observer(cls):
-    """Register a plug-in observer class."""
+    """Register a plug-in observer class (its laws checked first, :func:`check_laws`)."""
+    check_laws(cls, "observer")
     cls.import_path = f"{cls.__module__}:{cls.__qualname__}"
     return _register_observer(cls)
 
@@ -156,8 +215,8 @@ def load(path: str):
     return cls
 
 
-__all__ = ["DESIGN", "EST", "INJ", "PLANT", "REF", "TERMS", "Context", "Controller",
-           "Estimates", "Fed", "Observer", "ObserverContext", "Readings", "Slot",
+__all__ = ["CONTRACT", "DESIGN", "EST", "INJ", "PLANT", "REF", "TERMS", "Context", "Controller",
+           "Estimates", "Fed", "Observer", "ObserverContext", "Readings", "Slot", "check_laws",
            "controller_params", "controller_states", "controller_terms", "design_model", "law",
            "load", "observer_params", "observer_states", "register_controller",
            "register_observer"]

@@ -247,9 +247,41 @@ def _run_interruptible(kernels, t0, X, S, P, I, log, stats) -> int:
     return signum
 
 
+def _run_python(family, t0, X, S, P, I, log, stats) -> int:
+    """The loop as plain Python (:mod:`ehss.simulation.pyengine`), in the calling thread (so
+    that ``breakpoint()`` in a law stops there)."""
+    from types import SimpleNamespace
+
+    from ehss.simulation import kernel as _k
+    from ehss.simulation.pyengine import python_family_functions
+
+    _k.simulate_into(t0, X, S, P, I, log, stats, workspace(),
+                     SimpleNamespace(fns=python_family_functions(family)))
+    return 0
+
+
+def _engine(engine: str | None) -> str:
+    import os
+
+    if engine is None:
+        engine = "python" if os.environ.get("EHSS_DEBUG_LAWS", "") not in ("", "0") \
+            else "compiled"
+    if engine not in ("compiled", "python"):
+        raise ParameterError(f"engine must be 'compiled' or 'python', got {engine!r}",
+                             field="engine", value=engine)
+    return engine
+
+
 def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
-             max_log_bytes: int | None = None, max_run_seconds: float | None = None) -> Result:
+             max_log_bytes: int | None = None, max_run_seconds: float | None = None,
+             engine: str | None = None) -> Result:
     """Simulate one scenario.
+
+    ``engine='python'`` runs the same loop with the laws as plain Python (nothing compiles;
+    ``breakpoint()`` and ``print`` work inside a law; slow: a few ms of simulated time;
+    :mod:`ehss.simulation.pyengine`); the default is ``'compiled'``, or ``'python'`` when the
+    environment sets ``EHSS_DEBUG_LAWS=1``. The Python engine runs the RK4 loops (not
+    ``method='radau'``) and does not catch Ctrl-C into a partial result.
 
     Raises
     ------
@@ -269,10 +301,15 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     """
     if not isinstance(scenario, Scenario):
         raise ParameterError("simulate() expects a Scenario", value=scenario)
+    engine = _engine(engine)
+    if engine == "python" and scenario.sim.method == "radau":
+        raise ParameterError("the Python engine runs the RK4 loops; use method='rk4' to debug "
+                             "a law", field="engine", value=engine)
     P, I, S, X = scenario.pack()
     check_initial_constraint(scenario, X)
     n_log = check_log_size(scenario, max_log_bytes)
-    check_run_time(scenario, max_run_seconds)
+    if engine == "compiled":
+        check_run_time(scenario, max_run_seconds)
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     kernels = kernels_for(scenario)
@@ -283,8 +320,11 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
 
         kernels = solver = RadauRun(kernels, scenario)
     t_start = time.perf_counter()
-    with compiling(first, what, seconds):  # the one-time notice, inputs validated above
-        signum = _run_interruptible(kernels, scenario.sim.t0, X, S, P, I, log, stats)
+    if engine == "python":
+        signum = _run_python(kernels, scenario.sim.t0, X, S, P, I, log, stats)
+    else:
+        with compiling(first, what, seconds):  # the one-time notice, inputs validated above
+            signum = _run_interruptible(kernels, scenario.sim.t0, X, S, P, I, log, stats)
     wall = time.perf_counter() - t_start
     result = build_result(scenario, log, stats, wall, solver)
     status = int(stats[L.S_STATUS])

@@ -36,6 +36,8 @@ def _cases() -> dict:
         "PID": dataclasses.replace(esmo_ocncs, controller=PID(), observer=None),
         "OCNCS + ESMOSign": dataclasses.replace(esmo_ocncs, observer=ESMOSign()),
         "OCNCS + ESO": dataclasses.replace(esmo_ocncs, observer=ESO()),
+        "ESMO-OCNCS sampled": dataclasses.replace(esmo_ocncs, sim=dataclasses.replace(
+            SIM, mode="sampled", Ts=1e-4)),
     }
     assert {type(s.controller) for s in cases.values()} == {BC, OCNCS, RABC, PID}
     assert {type(s.observer) for s in cases.values()} == {type(None), ESMO, ESMOSign, ESO}

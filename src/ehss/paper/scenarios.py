@@ -54,7 +54,19 @@ def paper_setup(name: str, *, sim: SimSettings | None = None, derivative: str = 
     """The scenario of controller ``name`` (one of :data:`~ehss.paper.published.CONTROLLERS`) in the
     simulation study; ``sim`` overrides the settings, ``derivative`` and ``controller_options`` the
     controller's options (e.g. ``feed``; an unknown one raises
-    :class:`~ehss.errors.ParameterError`)."""
+    :class:`~ehss.errors.ParameterError`).
+
+    .. note:: ``derivative`` defaults to ``'analytic'`` (the virtual controls' exact
+       derivatives), while ``ehss reproduce`` uses ``'simulink'`` (the numeric derivatives of
+       the paper's Simulink model, its ``--derivative`` default): pass
+       ``derivative='simulink'`` to get the CLI's numbers of Tables 2-3. The choice is logged
+       (logger ``'ehss'``, INFO)."""
+    import logging
+
+    logging.getLogger("ehss").info(
+        "paper_setup(%r): derivative=%r%s", name, derivative,
+        " (ehss reproduce uses 'simulink': pass derivative='simulink' for its numbers)"
+        if derivative != "simulink" else " (as ehss reproduce)")
     opts = {"derivative": derivative, "kb": 0.001, **controller_options}
     if name in CONTROLLER_TYPES:
         check_fields(CONTROLLER_TYPES[name], controller_options, "controller", settings=False)

@@ -157,7 +157,11 @@ def _root_figure(ax: Axes) -> Figure:
 
 
 def _run_label(result: Result) -> str | None:
-    """A short name of the run's controller, if its configuration gives one."""
+    """The run's name as the user gave it (the scenario's ``name``, a comparison's label:
+    'ESMO-OCNCS', not its controller's type 'OCNCS'), else a short name of its controller."""
+    name = result.config.get("name")
+    if isinstance(name, str) and name:
+        return name
     ctrl = result.config.get("controller")
     if isinstance(ctrl, str):
         return ctrl
@@ -211,9 +215,20 @@ def _finish_axes(ax: Axes, *, xlabel: str | None = "time t [s]", legend: bool = 
         ax.legend(**LEGEND_BESIDE)
 
 
+def _figure(fig, figsize) -> Figure:
+    """The figure to draw into: the caller's (a Figure or a SubFigure, as matplotlib's
+    ``fig.subfigures()`` makes them), else a new one of ``figsize``."""
+    if fig is None:
+        return Figure(figsize=figsize, layout="constrained")
+    if not hasattr(fig, "subplots") or not hasattr(fig, "suptitle"):
+        raise ConfigError(f"fig must be a matplotlib Figure or SubFigure, got {fig!r}",
+                          path="fig")
+    return fig
+
+
 def _maybe_save(fig: Figure, path: str | os.PathLike | None) -> None:
     if path is not None:
-        save_figure(fig, path)
+        save_figure(_root_figure(fig) if fig.figure is not fig else fig, path)
 
 
 def _violation_spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
@@ -370,11 +385,14 @@ def plot_tracking_and_error(
     kb: float | None = None,
     title: str | None = None,
     *,
+    fig: Figure | None = None,
     path: str | os.PathLike | None = None,
 ) -> Figure:
-    """Tracking (top) and tracking error with bounds (bottom), one figure per controller."""
+    """Tracking (top) and tracking error with bounds (bottom), one figure per controller.
+
+    ``fig``: a Figure or SubFigure to draw into (default: a new Figure); returned."""
     _require(result, ("t", "y_d", "y"), "plot_tracking_and_error")
-    fig = Figure(figsize=(8, 6.4), layout="constrained")
+    fig = _figure(fig, (8, 6.4))
     ax_track, ax_err = fig.subplots(2, 1, sharex=True)
     plot_tracking(result, ax=ax_track, title="(a) position tracking")
     plot_error(result, kb=kb, ax=ax_err, title="(b) tracking error")
@@ -403,6 +421,7 @@ def plot_estimates(
     *,
     errors: bool = False,
     clip_startup: bool = False,
+    fig: Figure | None = None,
     path: str | os.PathLike | None = None,
 ) -> Figure:
     """Observer performance, Fig. 7 analogue: five panels, truth solid and estimate dashed.
@@ -416,7 +435,7 @@ def plot_estimates(
     needed = ["t"] + [n for p in _ESTIMATE_PANELS for n in p[1:3]]
     _require(result, needed, "plot_estimates")
     n = len(_ESTIMATE_PANELS)
-    fig = Figure(figsize=(13 if errors else 9.5, 11.5), layout="constrained")
+    fig = _figure(fig, (13 if errors else 9.5, 11.5))
     grid = fig.subplots(n, 2 if errors else 1, sharex=True, squeeze=False)
     t = result.t
     late = t >= t[0] + 0.05 * (t[-1] - t[0])
@@ -495,9 +514,13 @@ def plot_comparison(
     kb: float | None = None,
     *,
     title: str | None = None,
+    ax: Axes | None = None,
     path: str | os.PathLike | None = None,
 ) -> Figure:
     """Tracking errors of several controllers overlaid, with the ``±kb`` bound.
+
+    ``ax``: the Axes to draw into (default: a new Figure's); the Figure holding it is
+    returned.
 
     ``results`` maps a legend label to a Result. ``kb`` [m] defaults to the ``kb`` found in
     the results' controller configurations (it must be the same in all that give one).
@@ -516,8 +539,11 @@ def plot_comparison(
         kb = found.pop() if found else None
     else:
         kb = _checked_kb(kb)
-    fig = Figure(figsize=(9, 4.2), layout="constrained")
-    ax = fig.add_subplot()
+    if ax is None:
+        fig = Figure(figsize=(9, 4.2), layout="constrained")
+        ax = fig.add_subplot()
+    else:
+        fig = _root_figure(ax)
     units = set()
     factor = 1.0
     for label, result in results.items():
@@ -551,16 +577,19 @@ def plot_overview(
     kb: float | None = None,
     title: str | None = None,
     *,
+    fig: Figure | None = None,
     path: str | os.PathLike | None = None,
 ) -> Figure:
     """Tracking, tracking error, and the control input: ``Q_L`` and ``u`` when logged.
 
-    The figure has 2 panels plus one for each of ``Q_L`` and ``u`` present in the result.
+    The figure has 2 panels plus one for each of ``Q_L`` and ``u`` present in the result;
+    ``fig``: a Figure or SubFigure to draw them into (default: a new Figure); returned.
+    The title names the run as the user named it (the scenario's ``name``).
     """
     _require(result, ("t", "y_d", "y"), "plot_overview")
     extra = [n for n in ("Q_L", "u") if n in result]
     n_axes = 2 + len(extra)
-    fig = Figure(figsize=(8, 2.5 * n_axes + 0.6), layout="constrained")
+    fig = _figure(fig, (8, 2.5 * n_axes + 0.6))
     axes = fig.subplots(n_axes, 1, sharex=True)
     plot_tracking(result, ax=axes[0], title="position tracking")
     plot_error(result, kb=kb, ax=axes[1], title="tracking error")

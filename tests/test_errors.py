@@ -50,8 +50,13 @@ def test_leakage_may_be_zero_but_not_negative():
 
 
 def test_non_numeric_parameter():
-    with pytest.raises(ParameterError, match=r"beta_e must be a number, got 'stiff'"):
+    # a string is read as a quantity with a unit (ehss.core.units): one that is none is
+    # refused naming the field and what it takes
+    with pytest.raises(ParameterError, match=r"beta_e: expected a number \[Pa\] or a quantity "
+                                             r"such as '1 Pa', got 'stiff'"):
         HydraulicParameters(beta_e="stiff")
+    with pytest.raises(ParameterError, match=r"beta_e must be a number, got \[1\]"):
+        HydraulicParameters(beta_e=[1])
 
 
 @pytest.mark.parametrize("kb", [0.0, -1e-3])

@@ -318,13 +318,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         converged=not args.no_converged,
     )
     say = _Progress(args.quiet)
-    say(f"virtual-control derivatives: {args.derivative} (--derivative; the Python "
-        "paper_setup() defaults to 'analytic': pass derivative='simulink' there for these "
-        "numbers)")
     command = "ehss " + " ".join(shlex.quote(a) for a in args.argv)
     txn = open_run(args, args.out, {"settings": repr(settings), "sensitivity": args.sensitivity})
     if _already_complete(txn, args.out):
         return EXIT_OK
+    say(f"virtual-control derivatives: {args.derivative} (--derivative; the Python "
+        "paper_setup() defaults to 'analytic': pass derivative='simulink' there for these "
+        "numbers)")
     rep = reproduce(settings, args.out, sensitivity=args.sensitivity,
                     figures=not args.no_figures, progress=say, command=command, txn=txn)
     txn.commit()

@@ -197,3 +197,18 @@ def test_importing_ehss_leaves_pint_alone():
             "assert registry() is not app\n")
     subprocess.run([sys.executable, "-c", code], check=True)
     assert registry() is registry()
+
+
+def test_a_comparison_file_reports_every_error_once(tmp_path):
+    from ehss.cli.config import load_compare
+
+    path = tmp_path / "compare.toml"
+    path.write_text('[sim]\nduration = "10 ms"\ndt = "1 mm"\n'
+                    '[[controllers]]\nlabel = "a"\n'
+                    'controller = { type = "OCNCS", kb = "2 wobbles" }\n'
+                    '[[controllers]]\nlabel = "b"\ncontroller = { type = "BC", k9 = 1 }\n',
+                    encoding="utf-8")
+    with pytest.raises(ConfigError) as exc:
+        load_compare(path)
+    assert [e.path for e in exc.value.errors] == [
+        "scenario.sim.dt", "controllers[0].controller.kb", "controllers[1].controller.k9"]

@@ -5,10 +5,11 @@ makes it the default) runs the very loop the compiled engine runs, the same gene
 (:mod:`ehss.simulation.dispatch`) and the same laws, but as the Python functions they are
 written as (numba's ``py_func``): nothing is compiled, so ``breakpoint()``, ``print`` and a
 debugger's breakpoints work inside a law, a plug-in's or a built-in one, and an exception
-inside a law comes with its Python traceback. It is slow (about a thousand times slower than
-the compiled loop: keep such runs to a few ms of simulated time, or enlarge dt) and gives the
-compiled engine's result to rounding (``tests/test_pyengine.py``: 1e-12 on every built-in
-law and the example plug-in).
+inside a law comes with its Python traceback. It is slow (about 0.4 ms per RK4 step of the
+ESMO-OCNCS loop on an AMD EPYC core, hundreds of times the compiled loop: keep such runs to a
+few ms of simulated time, or enlarge dt) and gives the compiled engine's result
+(``tests/test_pyengine.py`` asks 1e-12 on every built-in law and the example plug-in; they
+agree bit for bit, as the same IEEE operations run in the same order).
 
 How: :func:`as_python` copies a compiled function's Python function with every compiled
 function it reaches (through its globals or its closure) replaced by its own Python copy,

@@ -101,6 +101,11 @@ def test_a_law_may_do_what_only_python_does(monkeypatch):
     monkeypatch.setenv("EHSS_DEBUG_LAWS", "1")
     result = ehss.simulate(sc)
     assert result.status == "ok" and len(calls) == 4 * 100 + 1  # 4 stages, the last sample
+    monkeypatch.delenv("EHSS_DEBUG_LAWS")
+    calls.clear()
+    with ehss.debug():  # the same, for a block of code
+        ehss.simulate(sc)
+    assert len(calls) == 401
     with pytest.raises(ParameterError, match="engine must be 'compiled' or 'python'"):
         ehss.simulate(sc, engine="numba")
 

@@ -32,6 +32,7 @@ from ehss.simulation import (
     Result,
     Scenario,
     SimSettings,
+    debug,
     load_batch,
     load_metrics,
     load_result,
@@ -48,5 +49,5 @@ __all__ = [
     "Scenario", "Signal", "SimSettings", "simulate", "Sine", "SimulationError", "Step",
     "Uncertainty", "__version__", "compute_metrics", "load_batch", "load_metrics", "load_result",
     "load_study",
-    "paper_setup", "simulate_batch",
+    "debug", "paper_setup", "simulate_batch",
 ]

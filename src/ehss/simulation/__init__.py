@@ -5,9 +5,10 @@ from ehss.simulation.batch_store import load_batch, load_metrics
 from ehss.simulation.family import explain
 from ehss.simulation.result import SIGNAL_UNITS, Result, load_result
 from ehss.simulation.scenario import InitialState, Scenario, SimSettings
-from ehss.simulation.simulator import simulate
+from ehss.simulation.simulator import debug, simulate
 
 __all__ = [
-    "SIGNAL_UNITS", "InitialState", "Result", "Scenario", "SimSettings", "explain", "load_batch",
+    "SIGNAL_UNITS", "InitialState", "Result", "Scenario", "SimSettings", "debug", "explain",
+    "load_batch",
     "load_metrics", "load_result", "simulate", "simulate_batch",
 ]

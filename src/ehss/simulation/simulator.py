@@ -3,6 +3,8 @@ output in a :class:`~ehss.simulation.result.Result`."""
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import time
 
 import numpy as np
@@ -260,9 +262,26 @@ def _run_python(family, t0, X, S, P, I, log, stats) -> int:
     return 0
 
 
+_ENGINE = contextvars.ContextVar("ehss_engine", default=None)
+
+
+@contextlib.contextmanager
+def debug():
+    """Within ``with ehss.debug():``, :func:`simulate` runs the Python engine by default
+    (``engine='python'``: the laws as plain Python, ``breakpoint()`` and ``print`` work inside
+    them; :mod:`ehss.simulation.pyengine`), as ``EHSS_DEBUG_LAWS=1`` does for a process."""
+    token = _ENGINE.set("python")
+    try:
+        yield
+    finally:
+        _ENGINE.reset(token)
+
+
 def _engine(engine: str | None) -> str:
     import os
 
+    if engine is None:
+        engine = _ENGINE.get()
     if engine is None:
         engine = "python" if os.environ.get("EHSS_DEBUG_LAWS", "") not in ("", "0") \
             else "compiled"

@@ -143,3 +143,27 @@ def test_config_schema_is_a_json_schema_the_examples_satisfy():
     assert len(list(validator.iter_errors(bad))) >= 3
     unit = validator.iter_errors({"sim": {"dt": "1 us"}, "plant": {"params": {"p_s": "3000 psi"}}})
     assert list(unit) == []
+
+
+def test_the_progress_line_on_a_terminal(monkeypatch, capsys):
+    """On a terminal (here forced by EHSS_PROGRESS=1) the notice is also a progress line on
+    stderr, ending with how long it took; EHSS_PROGRESS=0 turns it off."""
+    import time
+
+    from ehss.core import notice
+
+    class Fn:
+        signatures: list = []
+
+    monkeypatch.setattr(notice, "will_compile", lambda fn: True)
+    monkeypatch.setattr(notice, "_announced", set())
+    monkeypatch.setenv("EHSS_PROGRESS", "1")
+    with notice.compiling(Fn, "the test loop", 3):
+        time.sleep(1.3)
+    err = capsys.readouterr().err
+    assert err.startswith("\rehss: compiling the test loop, one time, about 3 s")
+    assert " ... 1 s" in err and err.rstrip("\n").split("\r")[-1].split(" ... done in ")[1]
+    monkeypatch.setenv("EHSS_PROGRESS", "0")
+    with notice.compiling(Fn, "another loop", 3):
+        pass
+    assert capsys.readouterr().err == ""

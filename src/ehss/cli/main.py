@@ -322,6 +322,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     txn = open_run(args, args.out, {"settings": repr(settings), "sensitivity": args.sensitivity})
     if _already_complete(txn, args.out):
         return EXIT_OK
+    say(f"virtual-control derivatives: {args.derivative} (--derivative; the Python "
+        "paper_setup() defaults to 'analytic': pass derivative='simulink' there for these "
+        "numbers)")
     rep = reproduce(settings, args.out, sensitivity=args.sensitivity,
                     figures=not args.no_figures, progress=say, command=command, txn=txn)
     txn.commit()
@@ -634,7 +637,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.func(args)
     except (ConfigError, ParameterError) as exc:
         where = getattr(args, "config", None)
-        _error(f"{where}: {exc}" if where is not None and str(where) not in str(exc) else exc)
+        for err in getattr(exc, "errors", [exc]):  # every error of a file, one line each
+            _error(f"{where}: {err}" if where is not None and str(where) not in str(err)
+                   else err)
         return EXIT_USAGE
     except EhssError as exc:
         _error(exc)

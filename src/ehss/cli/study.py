@@ -120,10 +120,14 @@ def _parameter(entry, i: int, kind: str):
         raise ConfigError(f"{where}: {exc}", path=where) from None
 
 
-def load_study_config(path: str | Path, *, n: int | None = None, duration: float | None = None):
+def load_study_config(path: str | Path, *, n: int | None = None, duration: float | None = None,
+                      threads: int | None = None, shard: tuple[int, int] | None = None):
     """Read a study file (module docstring) into a checked
     :class:`~ehss.study.spec.StudySpec`; ``n`` and ``duration`` override ``study.n`` and the
-    simulated time. Raises a one-line ConfigError for any fault, before anything runs."""
+    simulated time. Raises a one-line ConfigError (or ParameterError) for any fault, before
+    anything runs or is written: every field, and the study's size
+    (:meth:`~ehss.study.spec.StudySpec.check_size`, with ``threads`` and ``shard`` as the run
+    will have them)."""
     from ehss.cli.config import convert_units, load_compare, load_scenario, load_toml
     from ehss.study.spec import KINDS, StudySpec
 
@@ -228,12 +232,8 @@ def load_study_config(path: str | Path, *, n: int | None = None, duration: float
                      parameters=parameters, window=window,
                      heatmap=tuple(heat) if isinstance(heat, list) else heat, tune=tune,
                      **opts)
-    from ehss.simulation.batch_store import METRIC_COLUMNS
-
-    if spec.worst_metric not in METRIC_COLUMNS:
-        raise ConfigError(f"study.worst_metric: unknown {spec.worst_metric!r}; choose a "
-                          "metric column such as pe, rmse, max_abs_z1", path="study.worst_metric")
     spec.check()
+    spec.check_size(threads=threads, shard=shard)
     return spec
 
 
@@ -302,7 +302,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         raise ConfigError(f"unexpected argument {str(args.shards[0])!r} (folders go after "
                           "'ehss study merge')", path="argv")
     args.config = Path(args.config)
-    spec = load_study_config(args.config, n=args.draws, duration=args.duration)
+    spec = load_study_config(args.config, n=args.draws, duration=args.duration,
+                             threads=args.threads, shard=args.shard)
     if spec.kind == "tune":
         from ehss.study.tune import run_tune
 

@@ -4,6 +4,7 @@ output in a :class:`~ehss.simulation.result.Result`."""
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -11,6 +12,7 @@ from ehss._version import __version__
 from ehss.constraint import at_barrier_array
 from ehss.core import layout as L
 from ehss.errors import (
+    ConfigError,
     ConstraintViolationError,
     DivergenceError,
     ParameterError,
@@ -139,15 +141,46 @@ def build_result(scenario, log, stats, wall=None, solver=None) -> Result:
 MAX_LOG_BYTES = 4 * 2**30
 
 
+def _env_limit(name: str, default: float, what: str, example: str) -> float:
+    """The limit the environment variable ``name`` sets (a number > 0, ``inf`` for none),
+    else ``default``; a value that is not one is a one-line ParameterError (exit 2)."""
+    import math
+    import os
+
+    env = os.environ.get(name)
+    if env is None or not env.strip():
+        return default
+    try:
+        v = float(env)
+    except ValueError:
+        v = math.nan
+    if not v > 0:  # NaN too
+        raise ParameterError(f"{name}={env!r}: expected {what} > 0 (e.g. {name}={example}, "
+                             f"or inf for no limit); unset it for the default",
+                             field=name, value=env)
+    return v
+
+
+def log_byte_limit(max_log_bytes: float | None = None) -> float:
+    """The memory limit [bytes]: ``max_log_bytes``, else ``EHSS_MAX_LOG_BYTES``, else
+    :data:`MAX_LOG_BYTES` (a bad variable is a one-line ParameterError)."""
+    if max_log_bytes is not None:
+        return max_log_bytes
+    return _env_limit("EHSS_MAX_LOG_BYTES", MAX_LOG_BYTES, "a number of bytes", "8e9")
+
+
+def run_seconds_limit(max_run_seconds: float | None = None) -> float:
+    """The run-time limit [s]: ``max_run_seconds``, else ``EHSS_MAX_RUN_SECONDS``, else
+    :data:`MAX_RUN_SECONDS` (a bad variable is a one-line ParameterError)."""
+    if max_run_seconds is not None:
+        return max_run_seconds
+    return _env_limit("EHSS_MAX_RUN_SECONDS", MAX_RUN_SECONDS, "a number of seconds", "2e5")
+
+
 def check_log_size(scenario: Scenario, max_log_bytes: int | None = None) -> int:
     """Rows of the run's log; refuses, with the numbers, a log larger than the limit before
     anything is allocated (``--duration 1e12`` asked for 227 PiB)."""
-    import os
-
-    limit = max_log_bytes
-    if limit is None:
-        env = os.environ.get("EHSS_MAX_LOG_BYTES")
-        limit = int(float(env)) if env else MAX_LOG_BYTES
+    limit = log_byte_limit(max_log_bytes)
     n_log = scenario.sim.steps // scenario.sim.log_every + 2
     need = n_log * L.NL * 8
     if need > limit:
@@ -172,12 +205,7 @@ def check_run_time(scenario: Scenario, max_run_seconds: float | None = None) -> 
     """The run's estimated wall time [s] (steps x :data:`STEP_SECONDS_ESTIMATE`); refuses,
     with the numbers, a run estimated to take longer than the limit (default
     :data:`MAX_RUN_SECONDS`), before anything runs."""
-    import os
-
-    limit = max_run_seconds
-    if limit is None:
-        env = os.environ.get("EHSS_MAX_RUN_SECONDS")
-        limit = float(env) if env else MAX_RUN_SECONDS
+    limit = run_seconds_limit(max_run_seconds)
     est = scenario.sim.steps * STEP_SECONDS_ESTIMATE
     if est > limit:
         raise ParameterError(
@@ -230,6 +258,130 @@ def _run_interruptible(kernels, t0, X, S, P, I, log, stats) -> int:
     return signum
 
 
+def _law_files(scenario) -> list[tuple[str, object]]:
+    """(name, Python function) of the scenario's controller and observer laws that live outside
+    ehss (plug-ins): where an error in compiled code is looked for."""
+    import inspect
+
+    out = []
+    for part in (scenario.controller, scenario.observer):
+        if part is None:
+            continue
+        mod = type(part).__module__
+        if mod.startswith("ehss."):
+            continue
+        for attr in ("law", "project", "injections", "deriv", "discrete_step"):
+            fn = getattr(type(part), attr, None)
+            py = getattr(fn, "py_func", fn)
+            if py is None or not callable(py):
+                continue
+            try:
+                inspect.getsourcefile(py)
+            except TypeError:
+                continue
+            out.append((attr, py))
+    return out
+
+
+def _is_compile_error(exc: BaseException) -> bool:
+    try:
+        from numba.core.errors import NumbaError
+    except ImportError:  # pragma: no cover
+        return False
+    return isinstance(exc, NumbaError)
+
+
+def compile_error(scenario, exc: BaseException) -> ConfigError:
+    """The one-line ConfigError for numba failing to compile a scenario's laws: it names the
+    plug-in file and line numba points at (the first location in a file outside ehss)."""
+    import re
+
+    text = str(exc)
+    pkg = str(Path(__file__).resolve().parents[1])
+    where = None
+    for m in re.finditer(r'File "([^"]+)", line (\d+)', text):
+        if not m.group(1).startswith(pkg):
+            where = f"{m.group(1)}:{m.group(2)}"
+            break
+    if where is None:
+        import inspect
+
+        laws = _law_files(scenario)
+        if laws:
+            fn = laws[0][1]
+            where = f"{inspect.getsourcefile(fn)}:{inspect.getsourcelines(fn)[1]}"
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    what = next((ln for ln in lines if not ln.startswith(("File ", "During:", "^", ">"))),
+                type(exc).__name__)
+    what = re.sub(r"\x1b\[[0-9;]*m", "", what)[:240]
+    return ConfigError(f"numba cannot compile the law at {where or 'an unknown place'}: "
+                       f"{what} (plug-in laws are compiled in nopython mode: see "
+                       "ehss.plugins for what the code may use)", path="controller.law")
+
+
+def _raise_site(scenario, exc: BaseException) -> str:
+    """``file:line`` of the ``raise`` of ``exc``'s class in the scenario's plug-in laws (numba
+    keeps no Python traceback of compiled code), else of the law's first line."""
+    import inspect
+
+    first = None
+    for _name, fn in _law_files(scenario):
+        try:
+            lines, start = inspect.getsourcelines(fn)
+            file = inspect.getsourcefile(fn)
+        except (OSError, TypeError):
+            continue
+        first = first or f"{file}:{start}"
+        for i, line in enumerate(lines):
+            if f"raise {type(exc).__name__}" in line:
+                return f"{file}:{start + i}"
+    return first or "?"
+
+
+def _law_raised(scenario, exc, log, stats, X, wall, raise_on_failure):
+    """A raise inside the compiled loop (a plug-in's law): stop like a divergence, with what
+    the log holds so far (the loop had no chance to count its rows: they are the rows up to
+    the last one with a nonzero time, or the first one)."""
+    t_col = log[:, L.L_T]
+    nz = np.flatnonzero(t_col)
+    nlog = int(nz[-1]) + 1 if nz.size else (1 if log.shape[0] and np.any(log[0]) else 0)
+    every = scenario.sim.log_every
+    stats[L.S_NLOG] = nlog
+    stats[L.S_STEP] = max(0, (nlog - 1) * every)
+    stats[L.S_STATUS] = L.ST_NONFINITE
+    result = build_result(scenario, log, stats, wall, None)
+    t_fail = float(result.t[-1]) if len(result) else scenario.sim.t0
+    msg = (f"run stopped at about t = {t_fail:.6g} s: the law raised {type(exc).__name__}: "
+           f"{exc} (at {_raise_site(scenario, exc)}). {len(result)} logged samples up to "
+           f"t = {t_fail:.6g} s are kept in the error's .result")
+    result = Result(signals=result.signals, units=result.units, config=result.config,
+                    seed=result.seed, version=result.version, status="diverged", message=msg,
+                    stats=result.stats)
+    if raise_on_failure:
+        state = {"x1": float(X[L.X_X1]), "x2": float(X[L.X_X2]), "x3": float(X[L.X_X3])}
+        raise DivergenceError(msg, time=t_fail, state=state, result=result) from None
+    return result
+
+
+def check_compiles(scenario: Scenario) -> None:
+    """Compile a scenario whose controller or observer is a plug-in before anything is
+    written (a few steps of the same compiled loop, which the run then reuses): numba's
+    failure is a one-line ConfigError naming the plug-in file and line (exit 2). Nothing for
+    the built-in laws (they compile)."""
+    import dataclasses
+
+    if not _law_files(scenario):
+        return
+    sim = scenario.sim
+    step = max(sim.dt, sim.Ts or 0.0)
+    short = dataclasses.replace(scenario, sim=dataclasses.replace(
+        sim, duration=min(sim.duration, 4 * step), log_rate=None))
+    try:
+        simulate(short, raise_on_failure=False)
+    except (DivergenceError, ConstraintViolationError, RunInterrupted):
+        pass  # the real run reports those
+
+
 def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
              max_log_bytes: int | None = None, max_run_seconds: float | None = None) -> Result:
     """Simulate one scenario.
@@ -265,7 +417,13 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
 
         kernels = solver = RadauRun(kernels, scenario)
     t_start = time.perf_counter()
-    signum = _run_interruptible(kernels, scenario.sim.t0, X, S, P, I, log, stats)
+    try:
+        signum = _run_interruptible(kernels, scenario.sim.t0, X, S, P, I, log, stats)
+    except Exception as exc:  # a compile error, or a raise inside a (plug-in's) compiled law
+        if _is_compile_error(exc):
+            raise compile_error(scenario, exc) from None
+        return _law_raised(scenario, exc, log, stats, X, time.perf_counter() - t_start,
+                           raise_on_failure)
     wall = time.perf_counter() - t_start
     result = build_result(scenario, log, stats, wall, solver)
     status = int(stats[L.S_STATUS])

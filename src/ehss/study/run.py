@@ -292,6 +292,12 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
         k, n = shard
         if not (isinstance(k, int) and isinstance(n, int) and 1 <= k <= n):
             raise ConfigError(f"--shard K/N needs 1 <= K <= N, got {k}/{n}", path="shard")
+    spec.check_size(threads=threads, shard=shard)
+    from ehss.simulation.scenario import Scenario
+    from ehss.simulation.simulator import check_compiles
+
+    for base in spec.scenarios.values():  # a plug-in law compiles before anything is written
+        check_compiles(Scenario.from_dict(base, path="scenario"))
     folder = Path(out)
     say = (lambda m: None) if quiet else (lambda m: print(f"ehss study: {m}", file=sys.stderr))
     journal, done = _open(spec, folder, resume=resume, overwrite=overwrite, command=command,
@@ -303,15 +309,15 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
     bounds = chunk_bounds(spec)
     mine = [c for c in range(len(bounds)) if shard is None or c % shard[1] == shard[0] - 1]
     todo = [c for c in mine if str(c) not in journal.chunks]
-    cols, seeds = spec.design()
+    design = _DesignStream(spec)
     nl = len(spec.labels)
     total = sum((bounds[c][1] - bounds[c][0]) * nl for c in mine)
     (folder / CHUNKS).mkdir(exist_ok=True)
     bar = _bar(total, total - sum((bounds[c][1] - bounds[c][0]) * nl for c in todo), quiet)
 
     def args_of(c):
-        a, b = bounds[c]
-        return a, {k: v[a:b] for k, v in cols.items()}, [int(s) for s in seeds[a:b]]
+        a, cols, seeds = design.chunk(c)
+        return a, cols, [int(s) for s in seeds]
 
     def finish(c, table):
         name = f"{CHUNKS}/chunk-{c:05d}.parquet"
@@ -340,6 +346,25 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
     _finalise(spec, folder, journal, mine, signals=signals, report=report and shard is None,
               worst=shard is None, say=say)
     return folder
+
+
+class _DesignStream:
+    """The design of ``spec`` chunk by chunk (:meth:`StudySpec.design_chunks`), asked for in
+    increasing chunk order (the chunks a run still has to do): memory holds one chunk,
+    whatever ``n``."""
+
+    def __init__(self, spec: StudySpec):
+        self._it = enumerate(spec.design_chunks())
+        self._last = -1
+
+    def chunk(self, c: int):
+        if c <= self._last:
+            raise EhssError(f"internal: design chunk {c} asked for after {self._last}")
+        for i, item in self._it:
+            self._last = i
+            if i == c:
+                return item
+        raise EhssError(f"internal: the design has no chunk {c}")
 
 
 def _bar(total: int, initial: int, quiet: bool):

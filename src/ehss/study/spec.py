@@ -60,6 +60,14 @@ NORMAL_PROBE_SD = 6.0
 #: Unit-cube coordinates are kept inside [U_EPS, 1 - U_EPS] before an inverse CDF (a Sobol or
 #: LHS point may be exactly 0).
 U_EPS = 1e-12
+#: Bytes a row of a study's table takes in memory beyond its 8-byte columns (the controller
+#: label, pandas' index): what :meth:`StudySpec.check_size` counts per run.
+TABLE_ROW_OVERHEAD = 64
+#: Copies of an LHS, Sobol or Morris design's points held at once while it is drawn.
+DESIGN_COPIES = 4
+
+#: Columns of the metrics table that are not metrics (no worst case is ranked by them).
+_NOT_METRICS = ("index", "name", "seed", "status", "message")
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
@@ -170,7 +178,38 @@ class Parameter:
 
     # ------------------------------------------------------------------ checks
     def check(self, kind: str, where: str) -> None:
-        """One-line ConfigErrors for a distribution that cannot be drawn from."""
+        """One-line ConfigErrors for a distribution that cannot be drawn from, and for any
+        field given with the wrong type (even one this ``dist`` does not use)."""
+        for key in ("mean", "sd", "low", "high"):
+            v = getattr(self, key)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
+                                  or not math.isfinite(v)):
+                raise ConfigError(f"{where}.{key}: expected a finite number, got {v!r}",
+                                  path=f"{where}.{key}")
+        if self.levels is not None and (isinstance(self.levels, bool)
+                                        or not isinstance(self.levels, int)
+                                        or self.levels < 1):
+            raise ConfigError(f"{where}.levels: an integer >= 1 (points from low to high), "
+                              f"got {self.levels!r}", path=f"{where}.levels")
+        for key in ("log", "relative"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(f"{where}.{key}: expected true or false, got "
+                                  f"{getattr(self, key)!r}", path=f"{where}.{key}")
+        if self.values is not None:
+            for k, v in enumerate(self.values):
+                scalar = isinstance(v, int | float | str) and not (
+                    isinstance(v, float) and not math.isfinite(v))
+                if not scalar or (self.relative and (isinstance(v, bool | str))):
+                    want = ("a finite number (relative = true: a factor on the nominal)"
+                            if self.relative else "a finite number, true/false or a string")
+                    raise ConfigError(f"{where}.values[{k}]: expected {want}, got {v!r}",
+                                      path=f"{where}.values")
+        if self.weights is not None:
+            for k, w in enumerate(self.weights):
+                if isinstance(w, bool) or not isinstance(w, int | float):
+                    raise ConfigError(f"{where}.weights[{k}]: expected a number, got {w!r}",
+                                      path=f"{where}.weights")
+
         def num(key):
             v = getattr(self, key)
             if v is None:
@@ -230,6 +269,11 @@ class Parameter:
         if isinstance(nominal, bool) or not isinstance(nominal, int | float):
             raise ConfigError(f"{self.path}: relative = true needs a numeric nominal value, "
                               f"the scenario has {nominal!r}", path=self.path)
+        if nominal == 0 or not math.isfinite(nominal):
+            raise ConfigError(f"{self.path}: relative = true scales the nominal value, which "
+                              f"is {nominal!r} in the scenario: every draw would be "
+                              f"{nominal!r}; give absolute values (relative = false)",
+                              path=self.path)
         return float(nominal)
 
     def _mean(self, nominal: Any) -> float:
@@ -389,6 +433,27 @@ class StudySpec:
                 or self.chunk_draws < 1):
             raise ConfigError(f"study.chunk_draws: an integer >= 1, got {self.chunk_draws!r}",
                               path="study.chunk_draws")
+        if isinstance(self.worst, bool) or not isinstance(self.worst, int) or self.worst < 0:
+            raise ConfigError(f"study.worst: the number of worst runs per controller to write "
+                              f"as scenario files, an integer >= 0, got {self.worst!r}",
+                              path="study.worst")
+        from ehss.simulation.batch_store import METRIC_COLUMNS
+
+        if not isinstance(self.worst_metric, str) or self.worst_metric not in METRIC_COLUMNS \
+                or self.worst_metric in _NOT_METRICS:
+            raise ConfigError(f"study.worst_metric: unknown {self.worst_metric!r}; choose a "
+                              "metric column such as pe, rmse, max_abs_z1",
+                              path="study.worst_metric")
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ConfigError(f"study.name: a non-empty string, got {self.name!r}",
+                              path="study.name")
+        if not isinstance(self.tune, dict):
+            raise ConfigError(f"study.tune: expected a table, got {self.tune!r}",
+                              path="study.tune")
+        if self.tune and self.kind != "tune":
+            raise ConfigError(f"study.tune: applies only with kind = 'tune' (this study is "
+                              f"{self.kind!r}); remove the [study.tune] table",
+                              path="study.tune")
         for label, base in self.scenarios.items():
             if self.window is not None:
                 sim = base.get("sim", {})
@@ -403,10 +468,24 @@ class StudySpec:
             raise ConfigError("study.parameters: a study varies at least one parameter; add "
                               "[[study.parameters]] tables", path="study.parameters")
         names = [p.name for p in self.parameters]
-        dup = sorted({x for x in names if names.count(x) > 1})
+        dup = sorted({x for x in names if isinstance(x, str) and names.count(x) > 1})
         if dup:
             raise ConfigError(f"study.parameters: {dup[0]!r} is varied twice",
                               path="study.parameters")
+        # One parameter per field: two distributions on one path would both be columns of
+        # the table while only the last is applied (the table would lie), and no rule to
+        # combine them (sum, product, override) is obvious enough to apply silently.
+        seen: dict[tuple, tuple[int, Parameter]] = {}
+        for i, p in enumerate(self.parameters):
+            key = tuple(split_path(p.path))
+            if key in seen:
+                j, q = seen[key]
+                raise ConfigError(
+                    f"study.parameters[{i}] ({p.name}): {p.path} is varied twice (also by "
+                    f"study.parameters[{j}], {q.name}); only one value can be applied to a "
+                    "field: remove one of them or merge them into one distribution",
+                    path=f"study.parameters[{i}].path")
+            seen[key] = (i, p)
         for i, p in enumerate(self.parameters):
             where = f"study.parameters[{i}] ({p.path})"
             p.check(self.kind, where)
@@ -425,10 +504,16 @@ class StudySpec:
                             f"{where}: {p.describe()} reaches {v!r}, outside the valid "
                             f"{what} of {p.path} (controller {label}): {exc}",
                             path=p.path) from None
+        if self.kind == "tune":
+            from ehss.study.tune import tune_problem
+
+            tune_problem(self)
         if self.heatmap is not None:
-            if len(self.heatmap) != 2 or any(h not in names for h in self.heatmap):
+            if (not isinstance(self.heatmap, tuple | list) or len(self.heatmap) != 2
+                    or any(not isinstance(h, str) or h not in names for h in self.heatmap)
+                    or self.heatmap[0] == self.heatmap[1]):
                 raise ConfigError(f"study.heatmap: two varied parameters' names, got "
-                                  f"{list(self.heatmap)!r}; varied: {', '.join(names)}",
+                                  f"{self.heatmap!r}; varied: {', '.join(names)}",
                                   path="study.heatmap")
 
     # ------------------------------------------------------------------ the design
@@ -465,30 +550,136 @@ class StudySpec:
 
     def design(self) -> tuple[dict[str, list], np.ndarray]:
         """(columns, seeds): the value of every parameter at every draw (SI, one list per
-        parameter name) and each draw's noise seed (shared by all controllers)."""
-        if self.kind == "sweep":
-            import itertools
+        parameter name) and each draw's noise seed (shared by all controllers). The whole
+        design at once: :meth:`design_chunks` streams it (what a study runs)."""
+        cols: dict[str, list] = {p.name: [] for p in self.parameters}
+        seeds = []
+        for _first, c, s in self.design_chunks(max(1, self.draws())):
+            for k, v in c.items():
+                cols[k] += v
+            seeds.append(s)
+        return cols, (np.concatenate(seeds) if seeds else np.zeros(0, dtype=np.int64))
 
-            grids = [p.grid(self.nominal(p)) for p in self.parameters]
-            rows = list(itertools.product(*grids))
-            cols = {p.name: [_plain(r[i]) for r in rows] for i, p in enumerate(self.parameters)}
-            n = len(rows)
+    def design_chunks(self, chunk_draws: int | None = None):
+        """The design streamed: ``(first, columns, seeds)`` for draws ``first .. first + k -
+        1``, ``chunk_draws`` (default the spec's) at a time, in order; the concatenation is
+        :meth:`design`, bit for bit, whatever the chunking. A Monte Carlo design and a sweep
+        are drawn chunk by chunk (memory does not grow with ``n``); an LHS, Sobol or Morris
+        design is one whole set of points (``n x d`` floats, counted by :meth:`check_size`)
+        whose values are made chunk by chunk."""
+        k = int(chunk_draws or self.chunk_draws)
+        n = self.draws()
+        d = len(self.parameters)
+        seed_rng = np.random.default_rng([self.seed, 1])
+        nominals = [self.nominal(p) for p in self.parameters]
+        if self.kind == "sweep":
+            grids = [p.grid(nom) for p, nom in zip(self.parameters, nominals, strict=True)]
+            sizes = [len(g) for g in grids]
+        elif self.kind == "montecarlo":
+            rng = np.random.default_rng(self.seed)
         else:
             U = self.unit_design()
-            n = U.shape[0]
-            cols = {p.name: [_plain(v) for v in p.value(U[:, i], self.nominal(p))]
-                    for i, p in enumerate(self.parameters)}
-        seeds = np.random.default_rng([self.seed, 1]).integers(0, 2**31 - 1, size=n)
-        return cols, seeds
+        for a in range(0, n, k):
+            b = min(n, a + k)
+            if self.kind == "sweep":  # itertools.product order: the last varies fastest
+                idx = np.arange(a, b, dtype=np.int64)
+                digits = []
+                for size in reversed(sizes):
+                    digits.append(idx % size)
+                    idx = idx // size
+                digits.reverse()
+                cols = {p.name: [_plain(grids[i][j]) for j in digits[i]]
+                        for i, p in enumerate(self.parameters)}
+            else:
+                u = rng.random((b - a, d)) if self.kind == "montecarlo" else U[a:b]
+                cols = {p.name: [_plain(v) for v in p.value(u[:, i], nominals[i])]
+                        for i, p in enumerate(self.parameters)}
+            seeds = seed_rng.integers(0, 2**31 - 1, size=b - a)
+            yield a, cols, seeds
 
     def draws(self) -> int:
         if self.kind == "sweep":
-            return math.prod(len(p.grid(self.nominal(p))) for p in self.parameters)
+            return math.prod(len(p.values) if p.values is not None else int(p.levels)
+                             for p in self.parameters)
         if self.kind == "sobol":
             return self.n * (len(self.parameters) + 2)
         if self.kind == "morris":
             return self.n * (len(self.parameters) + 1)
         return self.n
+
+    def check_size(self, *, threads: int | None = None, shard: tuple[int, int] | None = None,
+                   max_run_seconds: float | None = None,
+                   max_bytes: float | None = None) -> dict:
+        """Refuse, before the design is built, a study larger than ``simulate`` allows: every
+        run is checked as ``simulate`` checks it (its log within ``EHSS_MAX_LOG_BYTES``, its
+        estimated time within ``EHSS_MAX_RUN_SECONDS``,
+        :func:`~ehss.simulation.simulator.check_log_size`,
+        :func:`~ehss.simulation.simulator.check_run_time`); then the whole study (this
+        shard's share) is estimated at
+        :data:`~ehss.simulation.simulator.STEP_SECONDS_ESTIMATE` a step on ``threads`` cores
+        (default numba's) against the same run-time limit, and what it holds in memory (the
+        table the report and worst cases read, a row per run; an LHS, Sobol or Morris design's
+        points) against the same memory limit. The environment variables (or the arguments)
+        raise the limits. Returns the estimates (``runs``, ``seconds``, ``bytes``); raises a
+        one-line ParameterError (exit 2)."""
+        from ehss.errors import ParameterError
+        from ehss.simulation.simulator import (
+            STEP_SECONDS_ESTIMATE,
+            check_log_size,
+            check_run_time,
+            log_byte_limit,
+            run_seconds_limit,
+        )
+
+        byte_limit = log_byte_limit(max_bytes)
+        time_limit = run_seconds_limit(max_run_seconds)
+        steps = 0
+        for label, base in self.scenarios.items():
+            sc = Scenario.from_dict(base, path="scenario")
+            try:
+                check_log_size(sc, byte_limit)
+                check_run_time(sc, time_limit)
+            except ParameterError as exc:
+                raise ParameterError(f"study: controller {label}: each run: {exc}",
+                                     field=exc.field, value=exc.value) from None
+            steps += sc.sim.steps
+        draws = self.draws()
+        if shard is not None:
+            draws = -(-draws // int(shard[1]))
+        if threads is None:
+            import numba
+
+            threads = numba.get_num_threads()
+        threads = max(1, int(threads))
+        runs = draws * len(self.scenarios)
+        seconds = draws * steps * STEP_SECONDS_ESTIMATE / threads
+        where = f"{draws} draws x {len(self.scenarios)} controller(s) = {runs} runs"
+        if seconds > time_limit:
+            raise ParameterError(
+                f"study: {where} would take about {seconds / 3600:.3g} h ({steps} steps a draw "
+                f"at ~{STEP_SECONDS_ESTIMATE * 1e9:.0f} ns each on {threads} thread(s)) against "
+                f"a limit of {time_limit / 3600:.3g} h: lower study.n (-n), shorten the runs "
+                "(--duration), split the study (--shard K/N, --dask) or raise the limit "
+                "(EHSS_MAX_RUN_SECONDS)", field="study.n", value=self.n)
+        from ehss.study.run import study_columns
+
+        table = runs * (8 * len(study_columns(self)) + TABLE_ROW_OVERHEAD)
+        points = (draws * len(self.parameters) * 8 * DESIGN_COPIES
+                  if self.kind in ("lhs", "sobol", "morris") else 0)
+        if self.kind == "sweep":  # each grid, as a list of Python floats
+            points = 40 * sum(len(p.values) if p.values is not None else int(p.levels)
+                              for p in self.parameters)
+        need = table + points
+        if need > byte_limit:
+            what = f"its table of {runs} rows (read whole by the report and worst cases)"
+            if points:
+                what += f" and its {self.kind} design's {draws} x {len(self.parameters)} points"
+            raise ParameterError(
+                f"study: {where} would hold about {need / 2**30:.3g} GiB in memory ({what}) "
+                f"against a limit of {byte_limit / 2**30:.3g} GiB: lower study.n (-n), split "
+                "the study (--shard K/N) or raise the limit (EHSS_MAX_LOG_BYTES)",
+                field="study.n", value=self.n)
+        return {"runs": runs, "seconds": seconds, "bytes": need}
 
     def scenario_dict(self, label: str, values: dict[str, Any], seed: int) -> dict:
         """The scenario mapping of controller ``label`` at one draw."""

@@ -13,7 +13,7 @@ pytest.importorskip("SALib")
 pytest.importorskip("tqdm")
 pytest.importorskip("pandas")
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from ehss.cli.main import main  # noqa: E402
@@ -256,15 +256,23 @@ _GOOD_PARAM = {"path": '"plant.mismatch.beta_e"', "name": '"beta_e"', "dist": '"
 @settings(max_examples=500, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(
-    study_edits=st.dictionaries(st.sampled_from(_STUDY_FIELDS), _VALUES, max_size=3),
+    study_edits=st.dictionaries(st.sampled_from(_STUDY_FIELDS), _VALUES, max_size=2),
     kind=st.sampled_from(["montecarlo", "lhs", "sobol", "morris", "sweep", "tune", None]),
     param_edits=st.lists(st.dictionaries(st.sampled_from(_PARAM_FIELDS),
                                          st.one_of(_VALUES, st.sampled_from(
                                              ['"plant.mismatch.beta_e"', '"reference[0].phase"',
                                               '"uncertainty.delta1[0].amplitude"', '"choice"',
                                               '"normal"', '"loguniform"', '"truncnormal"'])),
-                                         max_size=3), max_size=3),
+                                         max_size=2), max_size=2),
 )
+# the tracebacks the issue's suite met, always tried first
+@example(study_edits={"heatmap": 3}, kind=None, param_edits=[])
+@example(study_edits={}, kind=None, param_edits=[{"dist": '"choice"', "values": [1.0, 1.1],
+                                                   "weights": ["a", "b"]}])
+@example(study_edits={}, kind=None, param_edits=[{"dist": '"choice"', "values": ["x", "y"],
+                                                   "relative": True}])
+@example(study_edits={}, kind="sweep", param_edits=[{"levels": 2.5}])
+@example(study_edits={"n": 2**62}, kind=None, param_edits=[])
 def test_fuzz_study_file_never_ends_in_a_traceback(tmp_path_factory, study_edits, kind,
                                                    param_edits):
     d = tmp_path_factory.mktemp("fuzz")

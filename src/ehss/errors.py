@@ -43,6 +43,22 @@ class ConfigError(EhssError, ValueError):
         self.path = path
 
 
+class IntegrityError(EhssError, ValueError):
+    """A file or folder ehss wrote no longer matches what it recorded: a checksum or size that
+    differs from its manifest or journal, a listed file missing, a file that cannot be read
+    (cut short, edited), a manifest whose counts disagree with its files. ``path`` names it.
+    The CLI treats it as bad input (exit 2)."""
+
+    def __init__(self, message: str, *, path: str | None = None):
+        super().__init__(message)
+        self.path = path
+
+
+class IncompleteWarning(UserWarning):
+    """A loader was asked for (``partial=True``) and gave what an unfinished or damaged folder
+    holds: the data are marked incomplete (e.g. ``df.attrs['complete'] = False``)."""
+
+
 class SimulationError(EhssError, RuntimeError):
     """A run stopped early.
 

@@ -40,9 +40,12 @@ def open_run(args: argparse.Namespace, out: Path, config=None):
 def precheck(scenarios: dict, window=None) -> None:
     """What can be refused before anything runs (exit 2, nothing written): a barrier law
     starting at |z1(0)| >= k_b, a log larger than the limit, a run estimated to take longer
-    than the limit, a metric window (``window``, else the whole run) that would hold fewer than
-    the 3 logged samples scoring needs (the output folder is checked by :func:`open_run`)."""
+    than the limit, a plug-in law numba cannot compile (compiled here, before the folder is
+    opened; the run reuses it), a metric window (``window``, else the whole run) that would
+    hold fewer than the 3 logged samples scoring needs (the output folder is checked by
+    :func:`open_run`)."""
     from ehss.simulation.simulator import (
+        check_compiles,
         check_initial_constraint,
         check_log_size,
         check_run_time,
@@ -56,6 +59,11 @@ def precheck(scenarios: dict, window=None) -> None:
         except ParameterError as exc:
             raise ParameterError(f"{label}: {exc}", field=exc.field, value=exc.value) from None
         _check_scored_samples(label, sc, window)
+    for label, sc in scenarios.items():  # a plug-in's law compiles before anything is written
+        try:
+            check_compiles(sc)
+        except ConfigError as exc:
+            raise ConfigError(f"{label}: {exc}", path=exc.path) from None
 
 
 def _check_scored_samples(label: str, sc, window) -> None:

@@ -16,7 +16,16 @@ memory limit, a run estimated to take longer than the run-time limit, an --out t
 writable folder or holds another run, an option that does not apply); 130 interrupted by
 Ctrl-C, 143 by
 SIGTERM (the run in progress stops within a few ms of work, its partial result is written with
-status 'interrupted', the remaining runs are skipped; ``--resume`` continues the run later).
+status 'interrupted', the remaining runs are skipped; ``--resume`` continues the run later);
+3 an internal error (a bug in ehss or an unforeseen failure): one line on stderr naming the
+exception and the path of a saved report with its traceback (``~/.cache/ehss/reports/``, or
+``EHSS_REPORT_DIR``), never a traceback on the terminal; a folder being written keeps its
+journal, so it is visibly incomplete.
+
+The same table holds for every command: ``simulate``, ``compare``, ``reproduce``, ``explain``,
+``validate``, ``study`` (and ``study merge``), ``cache``, ``rt``, ``bench`` and ``host``. A
+damaged or incomplete input folder (a study, batch or result whose files no longer match their
+manifest, :class:`ehss.errors.IntegrityError`) is bad input: exit 2.
 The table is tested for every command (``tests/test_exit_codes.py``).
 """
 
@@ -32,9 +41,41 @@ from pathlib import Path
 
 from ehss._version import __version__
 from ehss.cli.common import fit_window, one_line, open_run, precheck, warn
-from ehss.errors import ConfigError, EhssError, ParameterError
+from ehss.errors import ConfigError, EhssError, IntegrityError, ParameterError
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+#: An internal error: one line and the path of the saved traceback report (module docstring).
+EXIT_INTERNAL = 3
+
+
+def save_report(exc: BaseException, argv: Sequence[str] | None = None) -> Path | None:
+    """Write the traceback of ``exc`` (with the command, ehss, Python and platform versions)
+    to a new file in ``EHSS_REPORT_DIR``, else ``~/.cache/ehss/reports``, else the temporary
+    folder; returns its path (None when nothing could be written)."""
+    import os
+    import platform
+    import tempfile
+    import traceback
+
+    text = (f"ehss {__version__}, Python {platform.python_version()}, {platform.platform()}\n"
+            f"command: ehss {' '.join(shlex.quote(a) for a in (argv or []))}\n"
+            f"time: {time.strftime('%Y-%m-%dT%H:%M:%S%z')}\n\n"
+            + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+    stamp = time.strftime("%Y%m%dT%H%M%S")
+    dirs = [os.environ.get("EHSS_REPORT_DIR"),
+            Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ehss" / "reports",
+            Path(tempfile.gettempdir()) / "ehss-reports"]
+    for d in dirs:
+        if not d:
+            continue
+        try:
+            Path(d).mkdir(parents=True, exist_ok=True)
+            path = Path(d) / f"ehss-error-{stamp}-{os.getpid()}.txt"
+            path.write_text(text, encoding="utf-8")
+            return path
+        except OSError:
+            continue
+    return None
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -125,7 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Electro-hydraulic servo systems: simulate scenarios, compare controllers "
                     "and reproduce the paper's simulation study (ESMO-based OCNCS).",
         epilog="Run 'ehss COMMAND --help' for the options of a command. Exit codes: 0 ok, "
-               "1 a run stopped early (results still written), 2 bad command line or config.",
+               "1 a run stopped early (results still written), 2 bad command line or config, "
+               "3 internal error (traceback saved to a report file).",
     )
     p.add_argument("--version", action="version", version=f"ehss {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -276,6 +318,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         _error(f"--seeds must be at least 1, got {args.seeds}")
         return EXIT_USAGE
+    window = _experiment_window(window, args.duration, explicit=args.window is not None)
     txn = open_run(args, out, {"controllers": list(args.controllers), "duration": args.duration,
                             "window": list(window), "seeds": args.seeds,
                             "seed": getattr(args, "seed", None) or 0,
@@ -297,6 +340,32 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     for name in failed:
         _error(f"{name} did not finish: {data[name]['metrics']['status']}")
     return EXIT_RUN_FAILED if failed else EXIT_OK
+
+
+#: The bench's control period [s] (the experiment logs every sample).
+_BENCH_TS = 1e-3
+
+
+def _experiment_window(window, duration: float, explicit: bool):
+    """The experiment's metric window for a run of ``duration`` s, checked before anything is
+    written: a --window outside the run, or one holding fewer than the 3 samples the metrics
+    need, is refused (exit 2); the default window (from 0.5 s, past the start-up transient)
+    falls back to the whole run, with a warning, when --duration is shorter than that."""
+    w0, w1 = window
+    end = duration if w1 is None else min(w1, duration)
+    if w0 >= duration:
+        if explicit:
+            raise ConfigError(f"--window {w0:g},{w1:g} starts after the run's end "
+                              f"(--duration {duration:g} s): choose a window inside the run",
+                              path="window")
+        warn(f"the default metric window starts at {w0:g} s, after the run's end "
+             f"(--duration {duration:g} s): scoring the whole run")
+        w0, window = 0.0, (0.0, w1)
+    if (end - w0) / _BENCH_TS + 1 < 3:
+        raise ConfigError(f"the metric window [{w0:g}, {end:g}] s holds fewer than the 3 "
+                          f"control samples (one every {_BENCH_TS * 1e3:g} ms) the metrics "
+                          "need: lengthen --duration or widen --window", path="window")
+    return window
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -546,7 +615,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if _already_complete(txn, out):
         return EXIT_OK
     runs = _run_all({label: sc}, say, txn, out, args.format)
-    files = _write_outputs(runs, args.window or cfg.window, out, not args.no_figures, say)
+    files = _write_outputs(runs, args.window or cfg.window, out, _figures_wanted(args), say)
     _finish(txn, out)
     print(f"wrote {len(files)} files into {out}")
     err = runs[label][2]
@@ -584,6 +653,18 @@ def _finish(txn, out: Path) -> None:
           "--overwrite replaces it")
 
 
+def _figures_wanted(args) -> bool:
+    """Figures, unless --no-figures or the run was interrupted: then the partial result and
+    metrics.json are written at once (drawing would keep a Ctrl-C waiting about a second for
+    matplotlib) and ``--resume`` draws them with the finished run."""
+    if args.no_figures:
+        return False
+    if getattr(_run_all, "interrupted", 0):
+        warn("interrupted: figures skipped (--resume draws them when the run finishes)")
+        return False
+    return True
+
+
 def _interrupted_code() -> int:
     """130 (SIGINT) or 143 (SIGTERM) when the last _run_all was interrupted, else 0."""
     sig = getattr(_run_all, "interrupted", 0)
@@ -602,7 +683,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if _already_complete(txn, out):
         return EXIT_OK
     runs = _run_all(cfg.scenarios, say, txn, out, args.format)
-    files = _write_outputs(runs, args.window or cfg.window, out, not args.no_figures, say)
+    files = _write_outputs(runs, args.window or cfg.window, out, _figures_wanted(args), say)
     _finish(txn, out)
     print(f"wrote {len(files)} files into {out}")
     failed = [label for label, (_, _, err, _, _) in runs.items() if err is not None]
@@ -632,7 +713,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
-    except (ConfigError, ParameterError) as exc:
+    except (ConfigError, ParameterError, IntegrityError) as exc:
         where = getattr(args, "config", None)
         _error(f"{where}: {exc}" if where is not None and str(where) not in str(exc) else exc)
         return EXIT_USAGE
@@ -650,6 +731,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         _error("interrupted")
         return EXIT_TERMINATED if getattr(exc, "signal_number", 2) == 15 else EXIT_INTERRUPTED
+    except Exception as exc:  # a bug or an unforeseen failure: no traceback reaches the user
+        report = save_report(exc, argv)
+        where = (f"the traceback is saved in {report}" if report is not None
+                 else "no report could be saved")
+        _error(f"internal error: {type(exc).__name__}: {one_line(exc)[:300]} ({where}; "
+               "please report it with that file)")
+        return EXIT_INTERNAL
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

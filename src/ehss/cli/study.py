@@ -289,6 +289,22 @@ def register(sub) -> None:
     s.set_defaults(func=cmd_study)
 
 
+def _exit_now_if_abandoned(code: int) -> None:
+    """After a Ctrl-C that dropped the chunk in flight, its runs still occupy the batch's
+    threads, which the interpreter would wait for at exit (seconds, a chunk's work): exit at
+    once instead. The folder is consistent already (a chunk is recorded only whole, the
+    journal written atomically: what a kill at any instant leaves, which ``--resume``
+    handles)."""
+    import os
+
+    from ehss.study import run
+
+    if getattr(run._unless_stopped, "abandoned", False):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from ehss.study import StudyInterrupted, merge_studies, run_study
 
@@ -318,7 +334,9 @@ def cmd_study(args: argparse.Namespace) -> int:
                   report=not args.no_report, quiet=args.quiet, command=cmd.strip())
     except StudyInterrupted as exc:
         print(f"ehss: interrupted: {exc}", file=sys.stderr)
-        return 143 if exc.signal_number == signal.SIGTERM else 130
+        code = 143 if exc.signal_number == signal.SIGTERM else 130
+        _exit_now_if_abandoned(code)
+        return code
     where = f"shard {args.shard[0]}/{args.shard[1]} " if args.shard else ""
     print(f"study {where}written into {args.out}", file=sys.stdout)
     return 0

@@ -7,6 +7,7 @@ import dataclasses
 import functools
 import types
 import typing
+from pathlib import Path
 from typing import Any
 
 from ehss.errors import ConfigError, ParameterError, did_you_mean
@@ -175,6 +176,20 @@ def _resolve(base, value, path):
     return reg[name]
 
 
+def user_frame(exc: BaseException) -> str:
+    """``file:line`` of the innermost frame of ``exc``'s traceback outside ehss and Python's
+    import machinery (the line of the user's plug-in file that failed), else of the innermost
+    frame."""
+    import traceback
+
+    pkg = str(Path(__file__).resolve().parents[1])
+    frames = traceback.extract_tb(exc.__traceback__)
+    mine = [f for f in frames if not f.filename.startswith(pkg)
+            and not f.filename.startswith("<frozen") and "importlib" not in f.filename]
+    f = (mine or frames or [None])[-1]
+    return f"{f.filename}:{f.lineno}" if f is not None else "?"
+
+
 def load_class(path: str):
     """The object a ``"module:Class"`` import path names (a plug-in's class: importing it
     registers it)."""
@@ -185,8 +200,20 @@ def load_class(path: str):
         raise ConfigError(f"law = {path!r}: expected 'module:Class'", path="law")
     try:
         obj = importlib.import_module(mod)
+    except SyntaxError as exc:  # the user's file (or one it imports) does not parse
+        where = f"{exc.filename}:{exc.lineno}" if exc.filename else mod
+        raise ConfigError(f"law = {path!r}: syntax error at {where}: {exc.msg}; fix that "
+                          "line of the plug-in file", path="law") from None
     except ImportError as exc:
-        raise ConfigError(f"law = {path!r}: cannot import {mod!r}: {exc}", path="law") from None
+        if getattr(exc, "name", None) == mod:
+            raise ConfigError(f"law = {path!r}: cannot import {mod!r}: {exc} (the module is "
+                              "looked up beside the config file, then on the Python path)",
+                              path="law") from None
+        raise ConfigError(f"law = {path!r}: importing {mod!r} failed at {user_frame(exc)}: "
+                          f"{exc}", path="law") from None
+    except Exception as exc:  # the user's module raised while it was imported
+        raise ConfigError(f"law = {path!r}: importing {mod!r} failed at {user_frame(exc)}: "
+                          f"{type(exc).__name__}: {exc}", path="law") from None
     for part in name.split("."):
         obj = getattr(obj, part, None)
         if obj is None:

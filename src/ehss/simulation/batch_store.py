@@ -42,7 +42,7 @@ import numpy as np
 
 from ehss._version import __version__
 from ehss.core import layout as L
-from ehss.errors import ConfigError, EhssError, ParameterError
+from ehss.errors import ConfigError, EhssError, IntegrityError, ParameterError
 from ehss.metrics import METRIC_UNITS
 from ehss.outputs import atomic_file, sha256_file, write_json_atomic
 from ehss.simulation.result import Result
@@ -225,7 +225,37 @@ def _manifest(path: Path) -> dict:
         raise EhssError(f"{str(f)!r} is not valid JSON: {exc}") from exc
     if not isinstance(m, dict) or m.get("format") != "ehss-batch":
         raise EhssError(f"{str(f)!r} is not an ehss batch manifest")
+    _check_manifest(f, m)
     return m
+
+
+def _check_manifest(f: Path, m: dict) -> None:
+    """The manifest's counts agree with each other: ``n`` scenarios in contiguous chunks
+    ``[0, a), [a, b), ... [., n)``, no more chunk files than chunks, a known kind; else an
+    IntegrityError (an edited or damaged manifest, which a loader must not trust)."""
+    def bad(why: str):
+        raise IntegrityError(f"{str(f)!r}: damaged batch manifest: {why}; it no longer "
+                             "describes the files beside it (rerun the batch)", path=str(f))
+
+    n, chunks, files = m.get("n"), m.get("chunks"), m.get("files", [])
+    if m.get("kind") not in ("results", "metrics"):
+        bad(f"kind {m.get('kind')!r} is neither 'results' nor 'metrics'")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        bad(f"n = {n!r} is not a number of scenarios")
+    if not isinstance(chunks, list) or not isinstance(files, list):
+        bad("chunks or files is not a list")
+    edge = 0
+    for c in chunks:
+        if (not isinstance(c, list) or len(c) != 2 or c[0] != edge
+                or any(isinstance(v, bool) or not isinstance(v, int) for v in c) or c[1] <= c[0]):
+            bad(f"chunk {c!r} does not follow [{edge}, ...)")
+        edge = c[1]
+    if edge != n:
+        bad(f"n = {n} but its chunks cover {edge} scenarios")
+    if len(files) > len(chunks):
+        bad(f"{len(files)} chunk files for {len(chunks)} chunks")
+    if not isinstance(m.get("complete", True), bool):
+        bad(f"complete = {m.get('complete')!r}")
 
 
 def _entries(path: Path, m: dict) -> list[dict]:
@@ -246,14 +276,16 @@ def _check_entry(path: Path, entry: dict) -> Path:
     """The chunk file of ``entry``, refused when missing or not what the manifest recorded."""
     p = path / entry["name"]
     if not p.is_file():
-        raise EhssError(f"{str(path)!r}: chunk file {entry['name']} is missing")
+        raise IntegrityError(f"{str(path)!r}: chunk file {entry['name']} is missing",
+                             path=str(p))
     if p.resolve().parent != path.resolve():  # a link out of the folder
         raise EhssError(f"{str(path)!r}: chunk file {entry['name']} links outside the batch "
                         "folder")
     if "sha256" in entry and (p.stat().st_size != entry["bytes"]
                               or sha256_file(p) != entry["sha256"]):
-        raise EhssError(f"{str(path)!r}: chunk file {entry['name']} changed since the batch "
-                        "wrote it (size or SHA-256 differ from the manifest)")
+        raise IntegrityError(f"{str(path)!r}: chunk file {entry['name']} changed since the "
+                             "batch wrote it (size or SHA-256 differ from the manifest)",
+                             path=str(p))
     return p
 
 
@@ -305,8 +337,20 @@ class BatchResults(Sequence):
 
     def _chunk(self, c: int):
         if self._cached is None or self._cached[0] != c:
-            with np.load(_check_entry(self.path, self._entries[c]), allow_pickle=False) as z:
-                data = (z["rows"], z["offsets"], json.loads(str(z["meta"][()])))
+            f = _check_entry(self.path, self._entries[c])
+            try:
+                with np.load(f, allow_pickle=False) as z:
+                    data = (z["rows"], z["offsets"], json.loads(str(z["meta"][()])))
+            except Exception as exc:  # zipfile, numpy, JSON: a damaged file, one error
+                raise IntegrityError(f"{str(f)!r}: damaged chunk file ({type(exc).__name__}: "
+                                     f"{exc})", path=str(f)) from None
+            a, b = self._bounds[c]
+            rows, offsets, meta = data
+            if (offsets.ndim != 1 or offsets.shape[0] != b - a + 1 or len(meta) != b - a
+                    or offsets[0] != 0 or offsets[-1] != rows.shape[0]
+                    or np.any(np.diff(offsets) < 0)):
+                raise IntegrityError(f"{str(f)!r}: holds {len(meta)} results where the "
+                                     f"manifest's chunk [{a}, {b}) has {b - a}", path=str(f))
             self._cached = (c, data)
         return self._cached[1]
 
@@ -367,7 +411,21 @@ def load_metrics(path: str | os.PathLike, *, as_frame: bool = False):
         )
     entries = _entries(path, m)
     _complete(path, m, entries)
-    table = concat_tables([read_metrics_chunk(_check_entry(path, e)) for e in entries])
+    bounds = [tuple(x) for x in m["chunks"]]
+    parts = []
+    for (a, b), e in zip(bounds, entries, strict=False):
+        f = _check_entry(path, e)
+        try:
+            part = read_metrics_chunk(f)
+        except Exception as exc:  # pyarrow: a damaged file, one error
+            raise IntegrityError(f"{str(f)!r}: damaged chunk file ({type(exc).__name__}: "
+                                 f"{exc})", path=str(f)) from None
+        rows = len(next(iter(part.values()))) if part else 0
+        if rows != b - a:
+            raise IntegrityError(f"{str(f)!r}: holds {rows} rows where the manifest's chunk "
+                                 f"[{a}, {b}) has {b - a}", path=str(f))
+        parts.append(part)
+    table = concat_tables(parts)
     return metrics_frame(table) if as_frame else table
 
 

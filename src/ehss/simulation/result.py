@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ehss.constraint import bound_of
-from ehss.errors import ConfigError, EhssError
+from ehss.errors import ConfigError, EhssError, IntegrityError
 from ehss.simulation.result_io import (
     FORMAT_TAG,
     FORMAT_VERSION,
@@ -559,9 +559,9 @@ class Result:
         except EhssError:
             raise
         except Exception as exc:  # a foreign or damaged file: say so, keep the cause
-            raise EhssError(
+            raise IntegrityError(
                 f"{str(path)!r} could not be read as an ehss .{fmt.name} result: "
-                f"{type(exc).__name__}: {exc}"
+                f"{type(exc).__name__}: {exc}", path=str(path)
             ) from exc
 
     # ------------------------------------------------------------------ analysis
@@ -592,6 +592,70 @@ class Result:
         return plot_kind(kind)(self, path=path, **kw)
 
 
-def load_result(path: str | os.PathLike, format: str | None = None) -> Result:
-    """Read a result written by :meth:`Result.save` (same as :meth:`Result.load`)."""
-    return Result.load(path, format=format)
+def load_result(path: str | os.PathLike, format: str | None = None, *,
+                partial: bool = False) -> Result:
+    """Read a result written by :meth:`Result.save` (as :meth:`Result.load`), checked against
+    the run folder it lies in.
+
+    A result inside an ehss run folder (``ehss simulate``/``compare``/``reproduce``: the
+    folder itself, or up to two levels above, holds ``manifest.json`` or the journal of an
+    unfinished run) is checked against the size and SHA-256 the folder recorded for it: a
+    file that changed since, or that the journal does not record as written whole, is refused
+    with an :class:`~ehss.errors.IntegrityError`, unless ``partial=True``: then it is read
+    with an :class:`~ehss.errors.IncompleteWarning` and its ``message`` says what did not
+    match. A file that cannot be read is always an EhssError (never a raw numpy, zipfile or
+    pyarrow exception). A result saved elsewhere is read as it is."""
+    problem = _folder_check(Path(path))
+    if problem is not None and not partial:
+        raise IntegrityError(f"{problem}; load_result(..., partial=True) reads it anyway",
+                             path=str(path))
+    res = Result.load(path, format=format)
+    if problem is not None:
+        import dataclasses
+        import warnings
+
+        from ehss.errors import IncompleteWarning
+
+        warnings.warn(problem, IncompleteWarning, stacklevel=2)
+        res = dataclasses.replace(res, message=(res.message + " " if res.message else "")
+                                  + f"[not verified: {problem}]")
+    return res
+
+
+def _folder_check(path: Path) -> str | None:
+    """What is wrong with ``path`` as its run folder recorded it (None: it verifies, or it is
+    in no run folder)."""
+    import json
+
+    from ehss.outputs import JOURNAL, MANIFEST, sha256_file
+
+    if not path.is_file():
+        return None  # Result.load says so
+    here = path.resolve()
+    for folder in list(here.parents)[:3]:
+        journal, manifest = folder / JOURNAL, folder / MANIFEST
+        if not (journal.is_file() or manifest.is_file()):
+            continue
+        doc_path = journal if journal.is_file() else manifest
+        try:
+            doc = json.loads(doc_path.read_text(encoding="utf-8"))
+            files = doc["files"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return f"{doc_path} is damaged: the file cannot be checked against it"
+        rel = here.relative_to(folder).as_posix()
+        entry = files.get(rel) if isinstance(files, dict) else None
+        if entry is None:
+            if rel not in files and doc_path == manifest:
+                return None  # a file the run did not list (not one of its results)
+            return (f"{path}: the run that wrote {folder} did not finish writing it (not "
+                    f"recorded whole in {doc_path.name})")
+        try:
+            same = (path.stat().st_size == entry["bytes"]
+                    and sha256_file(path) == entry["sha256"])
+        except (KeyError, TypeError):
+            return f"{doc_path} is damaged: no size or SHA-256 for {rel}"
+        if not same:
+            return (f"{path}: changed since the run wrote it (size or SHA-256 differ from "
+                    f"{doc_path.name}): edited, cut or damaged")
+        return None
+    return None

@@ -240,6 +240,9 @@ class Scenario:
             )
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ParameterError(f"seed must be an integer, got {self.seed!r}", field="seed")
+        if not 0 <= self.seed < 2**64:  # what the noise streams take (ehss.plant.rng)
+            raise ParameterError(f"seed must be in [0, 2**64), got {self.seed!r}; use a "
+                                 "non-negative integer", field="seed", value=self.seed)
 
     # ------------------------------------------------------------------ config round trip
     def to_dict(self) -> dict:

@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from ehss._version import __version__
-from ehss.errors import ConfigError, EhssError
+from ehss.errors import ConfigError, EhssError, IncompleteWarning, IntegrityError
 from ehss.outputs import (
     JOURNAL,
     MANIFEST,
@@ -226,7 +226,8 @@ def _clean(j: _Journal) -> None:
 
 
 class _StopFlag:
-    """SIGINT/SIGTERM: stop after the chunk in flight (a second Ctrl-C aborts at once)."""
+    """SIGINT/SIGTERM: stop at once; the chunk in flight is dropped (a chunk is recorded only
+    whole, so the folder keeps the finished chunks and ``--resume`` runs the rest)."""
 
     def __init__(self, say: Callable[[str], None]):
         self.signal = 0
@@ -243,7 +244,7 @@ class _StopFlag:
         if self.signal:
             raise StudyInterrupted("interrupted again: stopped at once", signum)
         self.signal = signum
-        self.say("stopping after the chunk in flight (Ctrl-C again to stop at once); "
+        self.say("stopping: the chunk in flight is dropped (its runs are not recorded); "
                  "--resume continues the study")
 
     def __exit__(self, *exc):
@@ -326,13 +327,18 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
         bar.update(table.num_rows)
 
     ran = 0
+    _unless_stopped.abandoned = False
     with _StopFlag(say) as stop:
         try:
             if dask is None:
                 for c in todo:
                     if stop.signal or (max_chunks is not None and ran >= max_chunks):
                         break
-                    finish(c, run_chunk(spec, *args_of(c), threads=threads))
+                    table = _unless_stopped(
+                        lambda c=c: run_chunk(spec, *args_of(c), threads=threads), stop)
+                    if table is None:  # interrupted: the chunk in flight is dropped
+                        break
+                    finish(c, table)
                     ran += 1
             else:
                 ran = _run_dask(spec, dask, todo, args_of, finish, stop, max_chunks)
@@ -346,6 +352,39 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
     _finalise(spec, folder, journal, mine, signals=signals, report=report and shard is None,
               worst=shard is None, say=say)
     return folder
+
+
+def _unless_stopped(fn, stop):
+    """``fn()``, run in a worker thread while the main thread watches ``stop`` (a signal
+    handler sets it), so a Ctrl-C is answered within 50 ms instead of after the chunk; returns
+    None when stopped first (the worker is left to finish in the background, its table
+    unused: ``ehss study`` then exits without waiting for it). Off the main thread (no
+    signals there) ``fn`` runs directly."""
+    if threading.current_thread() is not threading.main_thread():
+        return fn()
+    box: list = []
+    done = threading.Event()
+
+    def work():
+        try:
+            box.append((True, fn()))
+        except BaseException as exc:  # handed to the caller's thread
+            box.append((False, exc))
+        finally:
+            done.set()
+
+    threading.Thread(target=work, name="ehss-study-chunk", daemon=True).start()
+    while not done.wait(0.05):
+        if stop.signal:
+            _unless_stopped.abandoned = True
+            return None
+    ok, value = box[0]
+    if not ok:
+        raise value
+    return value
+
+
+_unless_stopped.abandoned = False
 
 
 class _DesignStream:
@@ -455,36 +494,160 @@ def _study_doc(folder: Path) -> dict:
     sf = folder / STUDY_FILE
     if not sf.is_file():
         raise EhssError(f"{folder}: not an ehss study folder (no {STUDY_FILE})")
-    return json.loads(sf.read_text())
+    try:
+        doc = json.loads(sf.read_text(encoding="utf-8"))
+        StudySpec.from_dict(doc["spec"])
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        raise IntegrityError(f"{sf}: damaged: not the study file ehss wrote ({type(exc).__name__}"
+                             f": {exc}); rerun the study into a new folder", path=str(sf)) from None
+    if not isinstance(doc, dict):
+        raise IntegrityError(f"{sf}: damaged: not the study file ehss wrote", path=str(sf))
+    return doc
+
+
+def _read_checked(path: Path, entry: dict | None, what: str):
+    """The Parquet table at ``path``, checked against ``entry`` (its size and SHA-256 as the
+    manifest or journal recorded them); any mismatch or unreadable file is an
+    :class:`~ehss.errors.IntegrityError` (never a raw pyarrow exception)."""
+    if not path.is_file():
+        raise IntegrityError(f"{path}: missing ({what} lists it)", path=str(path))
+    if entry is None:
+        raise IntegrityError(f"{path}: not listed by {what}: it was not written whole",
+                             path=str(path))
+    size = entry.get("bytes")
+    if (size is not None and path.stat().st_size != size) or \
+            sha256_file(path) != entry.get("sha256"):
+        raise IntegrityError(f"{path}: changed since the study wrote it (size or SHA-256 "
+                             f"differ from {what}): it was edited, cut or damaged",
+                             path=str(path))
+    try:
+        return _read_table(path)
+    except Exception as exc:  # pyarrow's ArrowInvalid, OSError, ...
+        raise IntegrityError(f"{path}: cannot be read as Parquet ({type(exc).__name__}: "
+                             f"{exc})", path=str(path)) from None
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise IntegrityError(f"{path}: damaged: not valid JSON ({exc})", path=str(path)) from None
+    if not isinstance(doc, dict):
+        raise IntegrityError(f"{path}: damaged: not what ehss writes", path=str(path))
+    return doc
 
 
 def load_study(path: str | os.PathLike, *, partial: bool = False):
     """The table of the study in folder ``path`` as a pandas DataFrame (a row per run, the
     columns of the module docstring; ``df.attrs`` names the study, its kind, controllers and
-    parameters; the whole study is in ``study.json``). A study still
-    running or interrupted is refused unless ``partial=True`` (then: its finished chunks)."""
+    parameters, and says whether the table is ``complete``; the whole study is in
+    ``study.json``).
+
+    Every file read is checked first: a finished study's ``study.json`` and
+    ``results.parquet`` against the sizes and SHA-256 of ``manifest.json``, an unfinished
+    one's chunk files against its journal, and the table's rows against the design (every run
+    once, in order). A study still running or interrupted, or whose files do not match, is
+    refused with an :class:`~ehss.errors.IntegrityError` (EhssError) unless
+    ``partial=True``: then what verifies is returned (the finished chunks that match; a
+    changed table is read as it is, if it can be), with an
+    :class:`~ehss.errors.IncompleteWarning` and ``df.attrs['complete'] = False``,
+    ``df.attrs['problems']`` saying what did not match. A file that cannot be read at all is
+    refused even then. Reading while the study finishes (the chunks merged into the table and
+    removed) reads the finished table."""
+    folder = Path(path)
+    for _attempt in range(5):
+        try:
+            return _load_study_once(folder, partial)
+        except _Moved:  # the final merge ran meanwhile: read again
+            continue
+    raise IntegrityError(f"{folder}: the study's files kept changing while they were read; "
+                         "read it again when it has finished", path=str(folder))
+
+
+class _Moved(Exception):
+    """The folder changed while it was read (the study's final merge)."""
+
+
+def _load_study_once(folder: Path, partial: bool):
+    import warnings
+
     import pandas as pd
 
-    folder = Path(path)
     doc = _study_doc(folder)
-    if (folder / RESULTS).is_file() and not (folder / JOURNAL).is_file():
-        df = _read_table(folder / RESULTS).to_pandas()
+    spec = StudySpec.from_dict(doc["spec"])
+    problems: list[str] = []
+    journal = _read_json(folder / JOURNAL)
+    manifest = _read_json(folder / MANIFEST) if journal is None else None
+    if journal is None and manifest is not None:
+        files = manifest.get("files", {})
+        try:
+            _check_study_file(folder, files.get(STUDY_FILE))
+        except IntegrityError as exc:
+            if not partial:
+                raise
+            problems.append(str(exc))
+        try:
+            table = _read_checked(folder / RESULTS, files.get(RESULTS), MANIFEST)
+        except IntegrityError as exc:
+            if not partial or not (folder / RESULTS).is_file():
+                raise
+            problems.append(str(exc))
+            try:
+                table = _read_table(folder / RESULTS)
+            except Exception as exc2:
+                raise IntegrityError(f"{folder / RESULTS}: cannot be read as Parquet "
+                                     f"({type(exc2).__name__}: {exc2})",
+                                     path=str(folder / RESULTS)) from None
+        df = table.to_pandas()
+        want = spec.draws() * len(spec.labels)
+        shard = doc.get("shard")
+        if shard is None and (len(df) != want or "run" not in df
+                              or not np.array_equal(df["run"].to_numpy(), np.arange(want))):
+            msg = (f"{folder / RESULTS}: holds {len(df)} rows where the study has {want} runs "
+                   "(each once, in order)")
+            if not partial:
+                raise IntegrityError(msg, path=str(folder / RESULTS))
+            problems.append(msg)
     else:
+        if journal is None:
+            raise EhssError(f"{folder}: neither a manifest nor a journal: not a folder ehss "
+                            "finished or is writing")
         if not partial:
             raise EhssError(f"{folder}: the study is not finished (continue it with --resume, "
                             "or load_study(..., partial=True) for its finished chunks)")
-        j = json.loads((folder / JOURNAL).read_text())
-        chunks = j.get("study", {}).get("chunks", {})
-        parts = [_read_table(folder / chunks[c]["file"]).to_pandas()
-                 for c in sorted(chunks, key=int)]
+        problems.append("the study is not finished")
+        chunks = journal.get("study", {}).get("chunks", {})
+        parts = []
+        for c in sorted(chunks, key=int):
+            entry = chunks[c]
+            p = folder / str(entry.get("file", ""))
+            try:
+                parts.append(_read_checked(p, entry, JOURNAL).to_pandas())
+            except IntegrityError as exc:
+                if not p.exists() and (folder / MANIFEST).exists():
+                    raise _Moved() from None  # merged into results.parquet meanwhile
+                problems.append(str(exc))
         df = (pd.concat(parts, ignore_index=True) if parts
-              else pd.DataFrame(columns=study_columns(StudySpec.from_dict(doc["spec"]))))
-    spec = doc["spec"]  # small labels only: pandas copies attrs on every operation
-    df.attrs = {"study": spec.get("name"), "kind": spec.get("kind"),
-                "controllers": list(spec.get("scenarios", {})),
-                "parameters": [p.get("name") or p["path"] for p in spec.get("parameters", [])],
-                "shard": doc.get("shard")}
+              else pd.DataFrame(columns=study_columns(spec)))
+    if problems:
+        warnings.warn(f"{folder}: partial study: " + "; ".join(problems), IncompleteWarning,
+                      stacklevel=3)
+    sd = doc["spec"]  # small labels only: pandas copies attrs on every operation
+    df.attrs = {"study": sd.get("name"), "kind": sd.get("kind"),
+                "controllers": list(sd.get("scenarios", {})),
+                "parameters": [p.get("name") or p["path"] for p in sd.get("parameters", [])],
+                "shard": doc.get("shard"), "complete": not problems, "problems": problems}
     return df
+
+
+def _check_study_file(folder: Path, entry: dict | None) -> None:
+    p = folder / STUDY_FILE
+    if entry is None or p.stat().st_size != entry.get("bytes") or \
+            sha256_file(p) != entry.get("sha256"):
+        raise IntegrityError(f"{p}: changed since the study wrote it (size or SHA-256 differ "
+                             f"from {MANIFEST})", path=str(p))
 
 
 def merge_studies(shards: Sequence[str | os.PathLike], out: str | os.PathLike, *,
@@ -512,8 +675,9 @@ def merge_studies(shards: Sequence[str | os.PathLike], out: str | os.PathLike, *
             raise ConfigError(f"ehss study merge: {s} is not finished (run it with --resume)",
                               path="shards")
     spec = StudySpec.from_dict(docs[0]["spec"])
-    df = pd.concat([_read_table(Path(s) / RESULTS).to_pandas() for s in shards],
+    df = pd.concat([load_study(s) for s in shards],  # each shard's files verified
                    ignore_index=True).sort_values("run", kind="stable").reset_index(drop=True)
+    df.attrs = {}
     if not np.array_equal(df["run"].to_numpy(), np.arange(spec.draws() * len(spec.labels))):
         raise EhssError("ehss study merge: the shards' rows do not make the whole study once")
     folder = Path(out)

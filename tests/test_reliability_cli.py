@@ -114,3 +114,81 @@ def test_a_short_experiment_scores_the_whole_run(tmp_path, capsys):
     assert "Traceback" not in err and code in (0, 1), err
     assert "scoring the whole run" in err
     assert (Path(out) / "manifest.json").is_file()
+
+
+# ----------------------------------------------------------------------------- Ctrl-C
+def _spawn(args, out: Path):
+    import os
+    import subprocess
+    import sys
+
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.Popen([sys.executable, "-m", "ehss", *args, "--out", str(out)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_for(pred, proc, limit=300.0):
+    import time
+
+    t0 = time.time()
+    while not pred():
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        assert time.time() - t0 < limit
+        time.sleep(0.02)
+
+
+def test_ctrl_c_of_simulate_writes_the_partial_result_at_once(tmp_path):
+    """The partial result and metrics.json are written; the figures are not drawn (they kept
+    a Ctrl-C waiting a second or more; --resume draws them)."""
+    import signal
+
+    from ehss.outputs import JOURNAL
+    from ehss.simulation.result import load_result
+
+    cfg = tmp_path / "long.toml"
+    cfg.write_text('[sim]\nduration = 30.0\ndt = 1e-6\n[controller]\ntype = "OCNCS"\n')
+    out = tmp_path / "out"
+    proc = _spawn(["simulate", str(cfg)], out)
+    _wait_for(lambda: (out / JOURNAL).exists(), proc)
+    import time
+
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert b"Traceback" not in err and b"figures skipped" in err, err
+    assert load_result(out / "result.npz", partial=True).status == "interrupted"
+    assert (out / "metrics.json").is_file() and not list(out.glob("*.png"))
+    assert (out / JOURNAL).is_file()
+
+
+def test_ctrl_c_of_a_study_drops_the_chunk_in_flight_instead_of_waiting(tmp_path):
+    import signal
+
+    pytest.importorskip("SALib")
+    pytest.importorskip("tqdm")
+    from ehss.study import load_study
+
+    (tmp_path / "scenario.toml").write_text(
+        '[sim]\nduration = 3.0\ndt = 1e-6\nlog_rate = 100.0\n[controller]\ntype = "OCNCS"\n')
+    (tmp_path / "study.toml").write_text(
+        '[study]\nkind = "montecarlo"\nscenario = "scenario.toml"\nn = 12\nchunk_draws = 4\n'
+        '[[study.parameters]]\npath = "plant.mismatch.beta_e"\nlow = 0.9\nhigh = 1.1\n')
+    out = tmp_path / "out"
+    proc = _spawn(["study", str(tmp_path / "study.toml"), "-q"], out)
+    _wait_for(lambda: (out / "chunks").is_dir() and any((out / "chunks").glob("chunk-*")),
+              proc)
+    import time
+
+    time.sleep(0.3)  # the second chunk (seconds of work) is in flight
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert b"dropped" in err and b"--resume" in err, err
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        done = load_study(out, partial=True)
+    assert len(done) == 4  # the first chunk only: the one in flight was not waited for

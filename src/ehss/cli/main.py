@@ -694,7 +694,25 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------------- entry point
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``ehss`` command; returns the exit code (see the module docstring)."""
+    """Run the ``ehss`` command; returns the exit code (see the module docstring).
+
+    Called as the command itself (``argv`` None), an interrupted run exits as soon as its
+    outputs are written: the interpreter's own shutdown (numba's compiled code, the batch
+    threads of a study's dropped chunk) would keep a Ctrl-C waiting for up to a second."""
+    code = _main(argv)
+    if argv is None and code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        import os
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:

@@ -346,9 +346,10 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
             bar.close()
     left = [c for c in mine if str(c) not in journal.chunks]
     if left:
+        dropped = " (the chunk in flight was dropped)" if _unless_stopped.abandoned else ""
         raise StudyInterrupted(
-            f"stopped with {len(mine) - len(left)} of {len(mine)} chunks done; continue with "
-            f"--resume", stop.signal or 2)
+            f"stopped with {len(mine) - len(left)} of {len(mine)} chunks done{dropped}; "
+            "continue with --resume", stop.signal or 2)
     _finalise(spec, folder, journal, mine, signals=signals, report=report and shard is None,
               worst=shard is None, say=say)
     return folder

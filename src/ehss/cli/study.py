@@ -233,6 +233,10 @@ def load_study_config(path: str | Path, *, n: int | None = None, duration: float
                      heatmap=tuple(heat) if isinstance(heat, list) else heat, tune=tune,
                      **opts)
     spec.check()
+    if spec.kind == "tune":
+        from ehss.study.tune import tune_problem
+
+        tune_problem(spec)  # the [study.tune] table, before anything runs
     spec.check_size(threads=threads, shard=shard)
     return spec
 

@@ -504,10 +504,6 @@ class StudySpec:
                             f"{where}: {p.describe()} reaches {v!r}, outside the valid "
                             f"{what} of {p.path} (controller {label}): {exc}",
                             path=p.path) from None
-        if self.kind == "tune":
-            from ehss.study.tune import tune_problem
-
-            tune_problem(self)
         if self.heatmap is not None:
             if (not isinstance(self.heatmap, tuple | list) or len(self.heatmap) != 2
                     or any(not isinstance(h, str) or h not in names for h in self.heatmap)
@@ -661,9 +657,12 @@ class StudySpec:
                 f"a limit of {time_limit / 3600:.3g} h: lower study.n (-n), shorten the runs "
                 "(--duration), split the study (--shard K/N, --dask) or raise the limit "
                 "(EHSS_MAX_RUN_SECONDS)", field="study.n", value=self.n)
-        from ehss.study.run import study_columns
+        from ehss.simulation.batch_store import METRIC_COLUMNS
 
-        table = runs * (8 * len(study_columns(self)) + TABLE_ROW_OVERHEAD)
+        # the columns of ehss.study.run.study_columns: run, draw, controller, seed, the
+        # parameters, the metrics (less index, name, seed) and kb_held
+        ncols = 4 + len(self.parameters) + len(METRIC_COLUMNS) - 3 + 1
+        table = runs * (8 * ncols + TABLE_ROW_OVERHEAD)
         points = (draws * len(self.parameters) * 8 * DESIGN_COPIES
                   if self.kind in ("lhs", "sobol", "morris") else 0)
         if self.kind == "sweep":  # each grid, as a list of Python floats

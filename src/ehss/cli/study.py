@@ -40,7 +40,23 @@ Numbers are SI; absolute values may be quantities with units (``low = "6 MPa"``)
 field has a unit, as in scenario files. Paths into signals index their terms:
 ``uncertainty.delta1[0].amplitude``. A ``sweep`` parameter gives ``values = [...]`` or
 ``low``, ``high``, ``levels`` (and ``log = true``). Every error is one line naming the field,
-before anything runs (exit 2).
+before anything runs or is written (exit 2), among them:
+
+* a field varied by two ``[[study.parameters]]`` (the same ``path``, however written):
+  refused, since only one value can be applied to it and the table would show both; merge
+  them into one distribution;
+* ``relative = true`` on a field whose nominal value is 0 (every draw would be 0);
+* a field of the wrong type, even one the distribution does not use (``levels = 2.5``);
+* a study larger than ``simulate`` allows (:meth:`~ehss.study.spec.StudySpec.check_size`):
+  each run as ``simulate`` checks it, the whole study's estimated time on the local threads
+  (this shard's share) against ``EHSS_MAX_RUN_SECONDS`` (default 24 h) and its memory (the
+  table the report reads, an LHS/Sobol/Morris design's points) against
+  ``EHSS_MAX_LOG_BYTES`` (default 4 GiB); the variables raise the limits. The design itself is
+  drawn chunk by chunk, so memory does not grow with ``n``.
+
+Ctrl-C (or SIGTERM) stops at once: the chunk in flight is dropped, the finished chunks stay
+(exit 130/143) and ``--resume`` continues. An internal error exits 3 with a saved report
+(:mod:`ehss.cli.main`).
 """
 
 from __future__ import annotations

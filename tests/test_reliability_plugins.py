@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import uuid
 
+import numpy as np
 import pytest
 
 from ehss.cli.main import main
@@ -144,7 +145,21 @@ def test_the_python_api_raises_a_divergence_with_the_partial_result(tmp_path):
         sc = load_scenario(cfg).scenario
         with pytest.raises(DivergenceError) as info:
             simulate(sc)
+        # a batch (what a study runs) stops each such run the same way, and runs the rest
+        import dataclasses
+
+        from ehss.simulation import simulate_batch
+
+        calm = dataclasses.replace(sc, reference=load_scenario(cfg).scenario.reference,
+                                   seed=1)
+        calm = dataclasses.replace(calm, controller=dataclasses.replace(calm.controller,
+                                                                        k=1e-9))
+        results = simulate_batch([sc, calm], lanes=False)
     finally:
         sys.path.remove(str(tmp_path))
     assert info.value.result is not None and len(info.value.result) > 10
     assert info.value.time > 0
+    assert results[0].status == "diverged" and "too far" in results[0].message
+    assert str(f) in results[0].message
+    assert np.array_equal(results[0]["y"], info.value.result["y"])
+    assert results[1].status == "ok"  # a tiny gain: x1 never reaches 5 mm, no raise

@@ -320,7 +320,11 @@ class Chunk:
             def work(g: int) -> None:
                 key, idx = groups[g]
                 t0 = time.perf_counter()
-                kernels[key](*args(key, idx))
+                try:
+                    kernels[key](*args(key, idx))
+                except Exception as exc:  # a raise inside a (plug-in's) compiled law
+                    for k in np.unique(idx).tolist():
+                        self._law_raised(k, exc)
                 ks = np.unique(idx)
                 self.walls[ks] = (time.perf_counter() - t0) / len(ks)
 
@@ -354,8 +358,11 @@ class Chunk:
                 W = local.W = _padded_zeros((NW, WCOLS))
             a, b = self.offsets[k], self.offsets[k + 1]
             t0 = time.perf_counter()
-            loop(self.t0[k], self.X[k], self.S[k], self.P[k], self.I[k], self.rows[a:b],
-                 self.stats[k], W)
+            try:
+                loop(self.t0[k], self.X[k], self.S[k], self.P[k], self.I[k], self.rows[a:b],
+                     self.stats[k], W)
+            except Exception as exc:  # a raise inside a (plug-in's) compiled law
+                self._law_raised(k, exc)
             self.walls[k] = time.perf_counter() - t0
             return k
 
@@ -397,6 +404,21 @@ class Chunk:
         t = log[:, L.L_T]
         return log[(t >= window[0]) & (t <= window[1])]
 
+    def _law_raised(self, k: int, exc: BaseException) -> None:
+        """Scenario ``k``'s compiled loop raised (a plug-in's law): it stops like a
+        divergence, with the rows it logged (:func:`ehss.simulation.simulator.mark_law_raised`)
+        and the exception in its message; the other scenarios run on."""
+        from ehss.simulation.simulator import law_raised_message, mark_law_raised
+
+        sc = self.scenarios[k]
+        log = self.rows[self.offsets[k] : self.offsets[k + 1]]
+        mark_law_raised(sc, log, self.stats[k])
+        n = int(self.stats[k, L.S_NLOG])
+        t_fail = float(log[n - 1, L.L_T]) if n else sc.sim.t0
+        if not hasattr(self, "raised"):
+            self.raised = {}
+        self.raised[k] = law_raised_message(sc, exc, t_fail)
+
     def result(self, k: int) -> Result:
         sc = self.scenarios[k]
         stats = self.stats[k]
@@ -411,6 +433,9 @@ class Chunk:
 
                 t_fail = float(solver.rstats[RS.t_stop])
             res.message = failure_message(sc, self.X[k], stats, t_fail)
+            raised = getattr(self, "raised", {})
+            if k in raised:
+                res.message = raised[k]
         return res
 
     def metrics_row(self, k: int, window) -> dict[str, Any]:

@@ -338,22 +338,33 @@ def _raise_site(scenario, exc: BaseException) -> str:
     return first or "?"
 
 
+def mark_law_raised(scenario, log, stats) -> None:
+    """Set ``stats`` of a run whose compiled loop raised (it had no chance to): status
+    diverged, and the log rows it wrote, those up to the last one with a nonzero time (or
+    the first one)."""
+    nz = np.flatnonzero(log[:, L.L_T])
+    nlog = int(nz[-1]) + 1 if nz.size else (1 if log.shape[0] and np.any(log[0]) else 0)
+    stats[L.S_NLOG] = nlog
+    stats[L.S_STEP] = max(0, (nlog - 1) * scenario.sim.log_every)
+    stats[L.S_STATUS] = L.ST_NONFINITE
+
+
+def law_raised_message(scenario, exc: BaseException, t_fail: float) -> str:
+    """Why a run whose law raised stopped: the exception and the ``raise`` in the user's
+    file."""
+    return (f"run stopped at about t = {t_fail:.6g} s: the law raised "
+            f"{type(exc).__name__}: {exc} (at {_raise_site(scenario, exc)})")
+
+
 def _law_raised(scenario, exc, log, stats, X, wall, raise_on_failure):
     """A raise inside the compiled loop (a plug-in's law): stop like a divergence, with what
     the log holds so far (the loop had no chance to count its rows: they are the rows up to
     the last one with a nonzero time, or the first one)."""
-    t_col = log[:, L.L_T]
-    nz = np.flatnonzero(t_col)
-    nlog = int(nz[-1]) + 1 if nz.size else (1 if log.shape[0] and np.any(log[0]) else 0)
-    every = scenario.sim.log_every
-    stats[L.S_NLOG] = nlog
-    stats[L.S_STEP] = max(0, (nlog - 1) * every)
-    stats[L.S_STATUS] = L.ST_NONFINITE
+    mark_law_raised(scenario, log, stats)
     result = build_result(scenario, log, stats, wall, None)
     t_fail = float(result.t[-1]) if len(result) else scenario.sim.t0
-    msg = (f"run stopped at about t = {t_fail:.6g} s: the law raised {type(exc).__name__}: "
-           f"{exc} (at {_raise_site(scenario, exc)}). {len(result)} logged samples up to "
-           f"t = {t_fail:.6g} s are kept in the error's .result")
+    msg = (f"{law_raised_message(scenario, exc, t_fail)}. {len(result)} logged samples up "
+           f"to t = {t_fail:.6g} s are kept in the error's .result")
     result = Result(signals=result.signals, units=result.units, config=result.config,
                     seed=result.seed, version=result.version, status="diverged", message=msg,
                     stats=result.stats)

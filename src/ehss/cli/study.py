@@ -40,7 +40,23 @@ Numbers are SI; absolute values may be quantities with units (``low = "6 MPa"``)
 field has a unit, as in scenario files. Paths into signals index their terms:
 ``uncertainty.delta1[0].amplitude``. A ``sweep`` parameter gives ``values = [...]`` or
 ``low``, ``high``, ``levels`` (and ``log = true``). Every error is one line naming the field,
-before anything runs (exit 2).
+before anything runs or is written (exit 2), among them:
+
+* a field varied by two ``[[study.parameters]]`` (the same ``path``, however written):
+  refused, since only one value can be applied to it and the table would show both; merge
+  them into one distribution;
+* ``relative = true`` on a field whose nominal value is 0 (every draw would be 0);
+* a field of the wrong type, even one the distribution does not use (``levels = 2.5``);
+* a study larger than ``simulate`` allows (:meth:`~ehss.study.spec.StudySpec.check_size`):
+  each run as ``simulate`` checks it, the whole study's estimated time on the local threads
+  (this shard's share) against ``EHSS_MAX_RUN_SECONDS`` (default 24 h) and its memory (the
+  table the report reads, an LHS/Sobol/Morris design's points) against
+  ``EHSS_MAX_LOG_BYTES`` (default 4 GiB); the variables raise the limits. The design itself is
+  drawn chunk by chunk, so memory does not grow with ``n``.
+
+Ctrl-C (or SIGTERM) stops at once: the chunk in flight is dropped, the finished chunks stay
+(exit 130/143) and ``--resume`` continues. An internal error exits 3 with a saved report
+(:mod:`ehss.cli.main`).
 """
 
 from __future__ import annotations
@@ -120,10 +136,14 @@ def _parameter(entry, i: int, kind: str):
         raise ConfigError(f"{where}: {exc}", path=where) from None
 
 
-def load_study_config(path: str | Path, *, n: int | None = None, duration: float | None = None):
+def load_study_config(path: str | Path, *, n: int | None = None, duration: float | None = None,
+                      threads: int | None = None, shard: tuple[int, int] | None = None):
     """Read a study file (module docstring) into a checked
     :class:`~ehss.study.spec.StudySpec`; ``n`` and ``duration`` override ``study.n`` and the
-    simulated time. Raises a one-line ConfigError for any fault, before anything runs."""
+    simulated time. Raises a one-line ConfigError (or ParameterError) for any fault, before
+    anything runs or is written: every field, and the study's size
+    (:meth:`~ehss.study.spec.StudySpec.check_size`, with ``threads`` and ``shard`` as the run
+    will have them)."""
     from ehss.cli.config import convert_units, load_compare, load_scenario, load_toml
     from ehss.study.spec import KINDS, StudySpec
 
@@ -228,12 +248,12 @@ def load_study_config(path: str | Path, *, n: int | None = None, duration: float
                      parameters=parameters, window=window,
                      heatmap=tuple(heat) if isinstance(heat, list) else heat, tune=tune,
                      **opts)
-    from ehss.simulation.batch_store import METRIC_COLUMNS
-
-    if spec.worst_metric not in METRIC_COLUMNS:
-        raise ConfigError(f"study.worst_metric: unknown {spec.worst_metric!r}; choose a "
-                          "metric column such as pe, rmse, max_abs_z1", path="study.worst_metric")
     spec.check()
+    if spec.kind == "tune":
+        from ehss.study.tune import tune_problem
+
+        tune_problem(spec)  # the [study.tune] table, before anything runs
+    spec.check_size(threads=threads, shard=shard)
     return spec
 
 
@@ -289,6 +309,22 @@ def register(sub) -> None:
     s.set_defaults(func=cmd_study)
 
 
+def _exit_now_if_abandoned(code: int) -> None:
+    """After a Ctrl-C that dropped the chunk in flight, its runs still occupy the batch's
+    threads, which the interpreter would wait for at exit (seconds, a chunk's work): exit at
+    once instead. The folder is consistent already (a chunk is recorded only whole, the
+    journal written atomically: what a kill at any instant leaves, which ``--resume``
+    handles)."""
+    import os
+
+    from ehss.study import run
+
+    if getattr(run._unless_stopped, "abandoned", False):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from ehss.study import StudyInterrupted, merge_studies, run_study
 
@@ -302,7 +338,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         raise ConfigError(f"unexpected argument {str(args.shards[0])!r} (folders go after "
                           "'ehss study merge')", path="argv")
     args.config = Path(args.config)
-    spec = load_study_config(args.config, n=args.draws, duration=args.duration)
+    spec = load_study_config(args.config, n=args.draws, duration=args.duration,
+                             threads=args.threads, shard=args.shard)
     if spec.kind == "tune":
         from ehss.study.tune import run_tune
 
@@ -317,7 +354,9 @@ def cmd_study(args: argparse.Namespace) -> int:
                   report=not args.no_report, quiet=args.quiet, command=cmd.strip())
     except StudyInterrupted as exc:
         print(f"ehss: interrupted: {exc}", file=sys.stderr)
-        return 143 if exc.signal_number == signal.SIGTERM else 130
+        code = 143 if exc.signal_number == signal.SIGTERM else 130
+        _exit_now_if_abandoned(code)
+        return code
     where = f"shard {args.shard[0]}/{args.shard[1]} " if args.shard else ""
     print(f"study {where}written into {args.out}", file=sys.stdout)
     return 0

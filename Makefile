@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= results/paper
 
-.PHONY: venv reproduce test lint bench clean
+.PHONY: venv reproduce test lint bench docs docs-check clean
 
 $(BIN)/ehss: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,5 +28,17 @@ lint: venv
 bench: venv
 	$(BIN)/python benchmarks/bench_single.py
 
+# make docs: the site into docs/_build/html (Sphinx, -W: a warning fails the build; -n: every
+# cross-reference into ehss must resolve; the gallery and tutorials run); then its internal
+# links and images are checked (docs/_ext/checklinks.py). Installs the 'docs' extra on first use.
+$(BIN)/sphinx-build: pyproject.toml | $(BIN)/ehss
+	$(BIN)/python -m pip install --quiet -e '.[dev,docs]'
+	@touch $@
+
+docs: $(BIN)/sphinx-build
+	$(BIN)/sphinx-build -W --keep-going -n -b html docs docs/_build/html
+	$(BIN)/python docs/_ext/checklinks.py docs/_build/html
+
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info
+	rm -rf $(VENV) build dist src/*.egg-info docs/_build docs/auto_examples \
+	       docs/auto_tutorials docs/reference/generated docs/sg_execution_times.rst

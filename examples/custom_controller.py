@@ -1,4 +1,8 @@
-"""Sliding-mode position control with a boundary layer on the public API (ehss.plugins) only:
+"""
+Your own controller: sliding-mode position control
+==================================================
+
+Sliding-mode position control with a boundary layer on the public API (ehss.plugins) only:
 e = x1 - y_d, s = e'' + 2 lam e' + lam^2 e (e'' on the design model (5) with Delta_hat_1), and Q_L
 makes s' = -K sat(s/phi) on (5) with Delta_hat_2. README: "Your own controller in 30 lines"."""
 from dataclasses import dataclass

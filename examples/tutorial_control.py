@@ -1,4 +1,8 @@
-"""Tutorial: the paper's loops in python-control (ehss.interop.control, issue 29).
+"""
+The paper's loops in python-control
+===================================
+
+Tutorial: the paper's loops in python-control (ehss.interop.control, issue 29).
 
 Run ``python examples/tutorial_control.py [OUT_DIR]`` (headless; figures go to OUT_DIR, or a
 temporary folder). It walks through:
@@ -185,4 +189,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    code = main()
+    if code:  # a clean end returns (the docs gallery runs this file as __main__)
+        raise SystemExit(code)

@@ -250,7 +250,14 @@ class Term:
 
 @dataclass(frozen=True)
 class Constant(Term):
-    """A constant value."""
+    """A constant value.
+
+    Parameters
+    ----------
+    value : float
+        The value, in the channel's unit (y_d [m], Delta_1 [m/s^2], Delta_2 [Pa/s], F_L [N],
+        mu [m/s^2]).
+    """
 
     value: float
 
@@ -267,6 +274,15 @@ class Sine(Term):
 
     The paper's study uses ``Sine(0.01, 1.0)`` as y_d [m], ``Sine(2.0, 1.0)`` as Delta_1 [m/s^2]
     and ``Sine(2e9, 1.0)`` as Delta_2 [Pa/s] (Sect. 4, with omega = 1 Hz).
+
+    Parameters
+    ----------
+    amplitude : float
+        Amplitude, in the channel's unit (y_d [m], Delta_1 [m/s^2], ...).
+    frequency : float
+        Frequency [Hz], >= 0.
+    phase : float
+        Phase [rad] at t = 0.
     """
 
     amplitude: float
@@ -284,7 +300,15 @@ class Sine(Term):
 
 @dataclass(frozen=True)
 class Step(Term):
-    """amplitude for t >= time, else 0."""
+    """amplitude for t >= time, else 0 (a disturbance only: a reference must be smooth).
+
+    Parameters
+    ----------
+    amplitude : float
+        Height of the step, in the channel's unit (F_L [N], Delta_1 [m/s^2], ...).
+    time : float
+        When the step happens [s].
+    """
 
     amplitude: float
     time: float = 0.0
@@ -300,7 +324,15 @@ class Step(Term):
 
 @dataclass(frozen=True)
 class Ramp(Term):
-    """slope * (t - start) for t >= start, else 0."""
+    """slope * (t - start) for t >= start, else 0 (a disturbance only).
+
+    Parameters
+    ----------
+    slope : float
+        Rate, in the channel's unit per second.
+    start : float
+        When the ramp starts [s].
+    """
 
     slope: float
     start: float = 0.0
@@ -317,7 +349,21 @@ class Ramp(Term):
 @dataclass(frozen=True)
 class Chirp(Term):
     """Linear chirp amplitude * sin(2 pi (f0 tau + (f1 - f0) tau^2 / (2 T))), tau = t - start,
-    active for 0 <= tau <= duration and zero outside."""
+    active for 0 <= tau <= duration and zero outside (a disturbance only).
+
+    Parameters
+    ----------
+    amplitude : float
+        Amplitude, in the channel's unit.
+    f0 : float
+        Frequency at the start [Hz], >= 0.
+    f1 : float
+        Frequency at the end [Hz], >= 0.
+    duration : float
+        Length of the sweep T [s], > 0.
+    start : float
+        When the sweep starts [s].
+    """
 
     amplitude: float
     f0: float
@@ -344,6 +390,17 @@ class BandLimitedNoise(Term):
 
     A random-phase multisine is smooth, evaluable at any RK4 stage time, exactly reproducible from
     its seed and strictly band-limited, which sampled white noise is not.
+
+    Parameters
+    ----------
+    rms : float
+        Root-mean-square value, in the channel's unit, >= 0.
+    bandwidth : float
+        Highest frequency [Hz], > 0.
+    seed : int
+        Seed of the random phases.
+    components : int
+        Number of sines, >= 1.
     """
 
     rms: float

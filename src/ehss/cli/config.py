@@ -174,7 +174,11 @@ def parse_unit(text: str) -> tuple[float, _Dim]:
 
 
 def parse_quantity(text: str) -> tuple[float, str]:
-    """``'1 us'`` -> (1.0, 'us'); raises ValueError without a leading number."""
+    """``'1 us'`` -> (1.0, 'us'); raises ValueError without a leading number.
+
+    >>> parse_quantity("30 L/min")
+    (30.0, 'L/min')
+    """
     m = _NUMBER.match(text)
     if not m:
         raise ValueError(f"{text!r} is not a number followed by a unit")
@@ -182,7 +186,16 @@ def parse_quantity(text: str) -> tuple[float, str]:
 
 
 def to_si(value: Any, unit: str, path: str) -> Any:
-    """``value`` (number, or quantity string) in the SI ``unit`` of field ``path``."""
+    """``value`` (number, or quantity string) in the SI ``unit`` of field ``path``; a
+    quantity of another dimension raises a :class:`~ehss.errors.ConfigError` naming ``path``.
+
+    >>> to_si("8 MPa", "Pa", "plant.params.p_s")
+    8000000.0
+    >>> round(to_si("30 L/min", "m^3/s", "plant.params.Q_r"), 9)
+    0.0005
+    >>> to_si(1e-6, "s", "sim.dt")  # a number is SI already
+    1e-06
+    """
     if not isinstance(value, str):
         return value
     want_f, want_d = parse_unit(unit)

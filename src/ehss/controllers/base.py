@@ -15,37 +15,7 @@ switches ``c.I``; the memory of the last control instant ``c.mem`` with the time
 then and whether it is ``c.valid``; and ``c.aux``, into which it writes its terms. Each reads
 its slots by name: ``c.P[GAINS.k1]``, ``c.X[STATES.theta_hat2]``, ``c.aux[TERMS.z2]``.
 
-Common options
---------------
-derivative : {'analytic', 'numeric', 'filter', 'simulink'}
-    How alpha_1-dot and alpha_2-dot are obtained (see :mod:`ehss.controllers.backstepping`):
-    'numeric' converges to the true derivative as O(dt); 'simulink' is the chained Simulink
-    Derivative blocks (the reproduction's default), whose continuous-mode bias does not shrink.
-numeric_start : {'analytic', 'zero'}
-    What mode 'numeric' gives at the first control instant, where there is no earlier value to
-    difference against: the analytic alpha-dot (default), or zero (what a Simulink Derivative
-    block outputs; mode 'simulink' always starts at zero).
-feed : {'true', 'observer', 'measured'}
-    The signals the law is given: the true states (the paper's simulation), the observer
-    estimates x_hat_1..3, or measurements (x_1 and p_L measured, velocity by differentiating x_1,
-    optionally low-pass filtered with time constant ``velocity_tau``).
-signs : {'corrected', 'paper'}
-    'paper' uses the printed signs of the BC (Sect. 4 i), which are unstable, and of Q_L in (58),
-    whose +theta_1 z2 leaves an uncancelled 2 theta_1 z2 z3 in V-dot (harmless in practice since
-    theta_1^2 << k2 k3, but not what the Lyapunov argument needs).
-kb : float
-    Output-constraint bound k_b [m]: the bound |z_1| < k_b against which every controller's
-    violations are counted (the ``count_bound`` slot every controller has). A barrier law also
-    declares the barrier of (33) as a gain of its own (``GAINS.kb`` of
-    :mod:`ehss.controllers.ocncs`), filled from the same field: for the OCNCS ``kb`` sets both,
-    as the paper's k_b is both.
-use_estimates : bool
-    Compensate with Delta_hat_1, Delta_hat_2 from the observer.
-estimate_rate : bool
-    In mode 'analytic', include d(Delta_hat_1)/dt (the observer's own injection L_4 v_2) in
-    alpha_2-dot; without it the chain rule treats Delta_hat_1 as piecewise constant. In sampled
-    mode it is the rate the observer's discrete step applies (after the semi-implicit ESMO
-    step: (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s; see ``SimSettings.observer_discretisation``).
+The options every controller shares are the parameters of :class:`Controller`.
 """
 
 from __future__ import annotations
@@ -163,6 +133,45 @@ class Controller(Component):
     function of one :class:`Context`) and optionally ``project`` (compiled
     ``project(X, P, I)``, run after every integration step). :func:`register` gives it its
     dispatch code.
+
+    Parameters
+    ----------
+    derivative : {'analytic', 'numeric', 'filter', 'simulink'}
+        How alpha_1-dot and alpha_2-dot are obtained (see :mod:`ehss.controllers.backstepping`):
+        'numeric' converges to the true derivative as O(dt); 'simulink' is the chained Simulink
+        Derivative blocks (the reproduction's default), whose continuous-mode bias does not shrink.
+    numeric_start : {'analytic', 'zero'}
+        What mode 'numeric' gives at the first control instant, where there is no earlier value to
+        difference against: the analytic alpha-dot (default), or zero (what a Simulink Derivative
+        block outputs; mode 'simulink' always starts at zero).
+    feed : {'true', 'observer', 'measured'}
+        The signals the law is given: the true states (the paper's simulation), the observer
+        estimates x_hat_1..3, or measurements (x_1 and p_L measured, velocity by differentiating
+        x_1, optionally low-pass filtered with time constant ``velocity_tau``).
+    signs : {'corrected', 'paper'}
+        'paper' uses the printed signs of the BC (Sect. 4 i), which are unstable, and of Q_L in
+        (58), whose +theta_1 z2 leaves an uncancelled 2 theta_1 z2 z3 in V-dot (harmless in practice
+        since theta_1^2 << k2 k3, but not what the Lyapunov argument needs).
+    kb : float
+        Output-constraint bound k_b [m]: the bound |z_1| < k_b against which every controller's
+        violations are counted (the ``count_bound`` slot every controller has). A barrier law also
+        declares the barrier of (33) as a gain of its own (``GAINS.kb`` of
+        :mod:`ehss.controllers.ocncs`), filled from the same field: for the OCNCS ``kb`` sets both,
+        as the paper's k_b is both.
+    use_estimates : bool
+        Compensate with Delta_hat_1, Delta_hat_2 from the observer.
+    estimate_rate : bool
+        In mode 'analytic', include d(Delta_hat_1)/dt (the observer's own injection L_4 v_2) in
+        alpha_2-dot; without it the chain rule treats Delta_hat_1 as piecewise constant. In sampled
+        mode it is the rate the observer's discrete step applies (after the semi-implicit ESMO step:
+        (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s; see ``SimSettings.observer_discretisation``).
+    filter_omega : float
+        Command-filter natural frequency omega_f [rad/s] (mode 'filter').
+    filter_zeta : float
+        Command-filter damping zeta_f (mode 'filter').
+    velocity_tau : float
+        Feed 'measured': time constant [s] of the low-pass filter on the differentiated x_1 (0:
+        none).
     """
 
     derivative: str = "analytic"

@@ -89,6 +89,17 @@ class OCNCS(Controller):
     ESMO it is the proposed ESMO-based OCNCS of Sect. 4 iv. ``on_violation`` says what happens
     when |z_1| reaches k_b during a run: 'raise' (stop with an error naming time and state) or
     'record' (continue with the barrier saturated and count the violation).
+
+    Parameters
+    ----------
+    k1, k2, k3 : float
+        Gains of the three steps of (31).
+    on_violation : {'raise', 'record'}
+        What happens when |z_1| reaches k_b (above).
+    barrier_eps : float
+        Record mode: |z_1| is clipped to (1 - eps) k_b inside the law.
+    kb : float
+        The barrier k_b of (33) [m], also the bound violations are counted against.
     """
 
     k1: float = GAINS.field("k1")

@@ -66,7 +66,16 @@ def esmo_sign_injections(o):
 @dataclass(frozen=True)
 class ESMOSign(Observer):
     """ESMO with sign functions (8), signs corrected to agree with (9) unless
-    ``signs='paper'``; needs a velocity signal (the true x_2 or differentiated x_1)."""
+    ``signs='paper'``; needs a velocity signal (the true x_2 or differentiated x_1).
+
+    Parameters
+    ----------
+    L1, L2, L3, L4, L5 : float
+        Gains L_1..L_5 of (8).
+    signs : {'corrected', 'paper'}
+        'corrected': injections of the sign that agrees with (9); 'paper': the printed
+        -L_i sign(.) of (8), which diverges.
+    """
 
     L1: float = GAINS.field("L1")
     L2: float = GAINS.field("L2")

@@ -113,7 +113,14 @@ MISMATCH_FIELDS = ("B_p", "beta_e", "C_il", "m", "A_p", "V_t")
 @dataclass(frozen=True)
 class Mismatch:
     """Factors true/nominal per parameter: the true plant uses ``nominal * factor`` while the
-    controller and observer keep the nominal model (Sect. 2, Remark 4)."""
+    controller and observer keep the nominal model (Sect. 2, Remark 4).
+
+    Parameters
+    ----------
+    B_p, beta_e, C_il, m, A_p, V_t : float
+        True/nominal factor of that parameter of :class:`HydraulicParameters` (> 0; 1: the
+        true plant has the nominal value).
+    """
 
     B_p: float = 1.0
     beta_e: float = 1.0
@@ -136,7 +143,17 @@ class Limits:
 
     ``stroke`` bounds |x1| [m]; ``None`` (the default) means the cylinder's stroke for the
     two-chamber model (the rod half a stroke past its end stop has broken through it) and 1 m
-    for the load-pressure model (5), which has no geometry."""
+    for the load-pressure model (5), which has no geometry.
+
+    Parameters
+    ----------
+    stroke : float or None
+        Largest |x1| [m] before the run stops as diverged (``None``: see above).
+    velocity : float
+        Largest |x2| [m/s].
+    pressure : float
+        Largest |x3| = |p_L| [Pa].
+    """
 
     stroke: float | None = None  # |x1| [m]
     velocity: float = 10.0  # |x2| [m/s]
@@ -156,6 +173,18 @@ class Uncertainty:
     delta1 [m/s^2] and delta2 [Pa/s] are injected directly as the lumped Delta_1, Delta_2 (the
     paper's simulation: ``Sine(2, 1)`` and ``Sine(2e9, 1)``); load_force F_L [N] and mu [m/s^2]
     enter (1)/(5) physically; friction and parameter mismatch are part of :class:`Plant`.
+
+    Parameters
+    ----------
+    delta1 : Signal
+        Lumped uncertainty Delta_1 of (5) [m/s^2], injected directly.
+    delta2 : Signal
+        Lumped uncertainty Delta_2 of (5) [Pa/s], injected directly.
+    load_force : Signal
+        External load force F_L of (1) [N] (enters Delta_1 of (5) as -F_L/m).
+    mu : Signal
+        Structural vibration and unmodelled characteristics mu of (5) [m/s^2] (part of
+        Delta_1).
     """
 
     delta1: Signal = field(default_factory=Signal)
@@ -323,7 +352,20 @@ class Bench:
     """The bench's signal chain for sampled-data runs (Sect. 4.2): the displacement and the two
     pressure sensors (4-20 mA, 2-10 V, 16-bit A/D), the valve command through the 12-bit D/A
     (+-10 V, -40..40 mA), and the controller's computation delay (0 <= delay <= T_s). Sensor
-    noise is drawn from the scenario's seed."""
+    noise is drawn from the scenario's seed.
+
+    Parameters
+    ----------
+    displacement : Sensor
+        The displacement transmitter and its A/D channel (x1).
+    pressure_1, pressure_2 : Sensor
+        The chamber pressure transmitters and their A/D channels (p1, p2; p_L = p1 - p2).
+    actuator : Actuator or None
+        The valve command's D/A and current amplifier (``None``: the command reaches the valve
+        exactly).
+    delay : float
+        Computation delay of the controller [s], 0 <= delay <= T_s.
+    """
 
     displacement: Sensor = field(default_factory=lambda: BENCH_DISPLACEMENT_SENSOR)
     pressure_1: Sensor = field(default_factory=lambda: BENCH_PRESSURE_SENSOR_P1)

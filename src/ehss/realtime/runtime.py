@@ -124,7 +124,40 @@ from ehss.simulation.simulator import log_to_signals
 
 @dataclass(frozen=True)
 class RtSettings:
-    """The ``[rt]`` table of a scenario file (all optional)."""
+    """The ``[rt]`` table of a scenario file (all optional; the module docstring describes the
+    tick these settings pace).
+
+    Parameters
+    ----------
+    backend : {'mock', 'udp', 'comedi'}
+        The I/O: the simulated bench in this process, a bench over UDP
+        (``ehss bench serve``), or the PCI-1716/ACL-6126 boards through comedi.
+    host : str
+        The UDP bench's address.
+    port : int
+        The UDP bench's port (0: any free port).
+    paced : bool
+        Wait for each tick's deadline (real time); false runs the ticks back to back.
+    spin : float
+        How long before each deadline the loop stops sleeping and spins [s].
+    reply_wait : float or None
+        Paced: how long past the deadline to wait for the tick's readings [s] (``None``:
+        half a control period T_s).
+    reply_timeout : float
+        Unpaced: how long to wait for the readings [s].
+    ring_rows : int
+        Rows of the log's ring buffer (at least two chunks).
+    chunk_rows : int
+        Rows the writer thread moves to disk at a time.
+    priority : int or None
+        SCHED_FIFO priority to request (``None``: do not ask); a refusal is reported.
+    cpu : int or None
+        CPU to pin the loop to (``None``: do not pin).
+    comedi : dict or None
+        The ``[rt.comedi]`` table of the comedi backend (:mod:`ehss.realtime.comedi`).
+    limits : SafetyLimits
+        The safety thresholds, given as fields of the same ``[rt]`` table.
+    """
 
     backend: str = "mock"
     host: str = "127.0.0.1"

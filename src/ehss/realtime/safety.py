@@ -133,7 +133,42 @@ def limit_command(run, u, vec):
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Thresholds of the safety layer (SI units; ticks are control periods)."""
+    """Thresholds of the safety layer (SI units; ticks are control periods; the faults they
+    trip are listed in the module docstring).
+
+    Parameters
+    ----------
+    stroke : float
+        Stroke fault: largest measured |x1| [m].
+    kb : float
+        Barrier fault: the bound k_b on |z1| [m] (0: no barrier check).
+    on_barrier : {'fault', 'record'}
+        What reaching k_b does: latch a fault, or count it.
+    wire_break_mA : float
+        Wire-break fault below this loop current [mA] (NE43: 3.6 mA).
+    over_range_mA : float
+        Over-range fault above this loop current [mA] (NE43: 21 mA).
+    max_missed : int
+        Link-timeout fault after this many consecutive ticks without a reply.
+    link_error_limit : float
+        Link-errors fault when the leaky counter of link errors reaches this.
+    link_error_decay : float
+        What the link-error counter loses per tick, in [0, 1).
+    overrun_limit : float
+        Overrun fault when the leaky counter of overruns reaches this.
+    overrun_decay : float
+        What the overrun counter loses per tick, in [0, 1).
+    overrun_grace : int
+        Ticks at the start whose overruns are not counted towards the fault.
+    heartbeat_timeout : float
+        Heartbeat fault when an attached host is silent this long [s].
+    u_min, u_max : float
+        The command's range [V], u_min <= 0 <= u_max.
+    slew_rate : float
+        Largest rate of change of the command [V/s] (inf: none).
+    extra : dict
+        Thresholds of a plug-in's own checks (not read from the ``[rt]`` table).
+    """
 
     stroke: float = 0.1
     kb: float = 0.0  # 0: no barrier check

@@ -166,7 +166,27 @@ class SimSettings:
 class InitialState:
     """Initial plant and observer state. ``x1 = None`` starts on the reference, x1(0) = y_d(0);
     the plant starts at rest (x2 = 0, x3 = 0) unless told otherwise; ``x_hat1 = None`` starts the
-    observer at the initial position, the other estimates at zero."""
+    observer at the initial position, the other estimates at zero.
+
+    Parameters
+    ----------
+    x1 : float or None
+        Initial position [m] (``None``: y_d(t0)).
+    x2 : float
+        Initial velocity [m/s].
+    x3 : float
+        Initial load pressure p_L [Pa].
+    x_hat1 : float or None
+        Observer's initial position estimate [m] (``None``: the initial position).
+    x_hat2 : float
+        Observer's initial velocity estimate [m/s].
+    x_hat3 : float
+        Observer's initial load-pressure estimate [Pa].
+    Delta_hat1 : float
+        Observer's initial estimate of Delta_1 [m/s^2].
+    Delta_hat2 : float
+        Observer's initial estimate of Delta_2 [Pa/s].
+    """
 
     x1: float | None = None
     x2: float = 0.0
@@ -187,7 +207,32 @@ class InitialState:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One closed-loop run: plant, uncertainties, reference, observer, controller, settings."""
+    """One closed-loop run: plant, uncertainties, reference, observer, controller, settings.
+
+    Parameters
+    ----------
+    controller : Controller
+        The control law and its gains (:mod:`ehss.controllers`, or a plug-in); in a file, a
+        ``[controller]`` table whose ``type`` names the class.
+    observer : Observer or None
+        The observer (:mod:`ehss.observers`) or none; in a file, an ``[observer]`` table.
+    plant : Plant
+        The simulated actuator.
+    uncertainty : Uncertainty
+        The disturbances Delta_1, Delta_2, F_L, mu.
+    reference : Signal
+        The reference y_d [m]: smooth terms only (Assumption 1: Sine, Constant).
+    sim : SimSettings
+        Integration and logging.
+    initial : InitialState
+        Initial plant and observer states.
+    bench : Bench or None
+        The bench's sensors, converters and computation delay (sampled mode only).
+    seed : int
+        Seed of every random draw of the run (sensor noise, noise terms).
+    name : str
+        Free text naming the run (``ehss compare`` labels set it).
+    """
 
     controller: Controller = field(default_factory=OCNCS)
     observer: Observer | None = None

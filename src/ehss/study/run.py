@@ -99,7 +99,7 @@ def chunk_bounds(spec: StudySpec) -> list[tuple[int, int]]:
 # ----------------------------------------------------------------------------- one chunk
 def run_chunk(spec: StudySpec | dict, first: int, values: dict[str, list], seeds: Sequence[int],
               threads: int | None = None):
-    """Run draws ``first .. first + len(seeds) - 1`` of ``spec`` (their parameter ``values``,
+    """Run draws ``first`` to ``first + len(seeds) - 1`` of ``spec`` (their parameter ``values``,
     one list per parameter, and noise ``seeds``) for every controller in one
     :func:`~ehss.simulation.simulate_batch` call, metrics only; returns the rows as a
     :class:`pyarrow.Table` (columns :func:`study_columns`). This is what a dask worker runs."""

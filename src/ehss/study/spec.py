@@ -314,6 +314,37 @@ class StudySpec:
     (``None``: the whole run). ``chunk_draws`` draws (times every controller) make one chunk,
     the unit of writing, resuming and distributing. ``worst`` worst runs per controller are
     written as scenario files. ``tune`` holds the tuning options (:mod:`ehss.study.tune`).
+
+    Parameters
+    ----------
+    kind : {'montecarlo', 'lhs', 'sobol', 'morris', 'sweep', 'tune'}
+        The design: random draws, a Latin hypercube, Saltelli's design for Sobol indices,
+        Morris trajectories, a full grid, or a tuning of gains.
+    scenarios : dict
+        Controller label -> base scenario (above).
+    parameters : tuple of Parameter
+        The varied fields.
+    n : int
+        Draws (sobol: a power of two, n (d + 2) draws; morris: trajectories of d + 1 draws;
+        sweep: the grid; tune: the scenario set's draws).
+    seed : int
+        Seed of the design and of every run's noise.
+    window : tuple of float or None
+        Metrics window [t0, t1] [s].
+    chunk_draws : int
+        Draws per chunk (times every controller).
+    worst : int
+        Worst runs per controller written as scenario files.
+    worst_metric : str
+        The metric column that ranks the worst runs (``pe``, ``rmse``, ``max_abs_z1``, ...).
+    heatmap : tuple of str or None
+        The two parameters (by name) of the robustness map in the report.
+    morris_levels : int
+        Morris: the grid's levels (even).
+    tune : dict
+        The tuning options (:mod:`ehss.study.tune`).
+    name : str
+        The study's name (default: the study file's stem).
     """
 
     kind: str

@@ -88,7 +88,10 @@ numpydoc_validation_checks = set()
 sphinx_gallery_conf = {
     "examples_dirs": ["../examples", "tutorials"],
     "gallery_dirs": ["auto_examples", "auto_tutorials"],
-    "filename_pattern": r"\.py$",  # every script runs at build time
+    # every script runs at build time but custom_controller.py: a plug-in module, not a
+    # script; run as __main__ it would register SlidingMode under a second module name, and
+    # scenario_files.py runs it through custom_controller.toml as ehss loads a plug-in
+    "filename_pattern": r"/(?!custom_controller\.py$)[^/]+\.py$",
     "ignore_pattern": r"(__init__|conftest)\.py$",
     "image_scrapers": ("matplotlib", "gallery.ehss_figures"),
     "reset_argv": "gallery.reset_argv",
@@ -106,6 +109,8 @@ sphinx_gallery_conf = {
 # -- HTML ------------------------------------------------------------------------------------
 html_theme = "pydata_sphinx_theme"
 html_title = f"ehss {version}"
+html_favicon = "_static/ehss-icon.svg"
+html_logo = "_static/ehss-icon.svg"
 html_theme_options = {
     "navigation_with_keys": False,
     "show_toc_level": 2,

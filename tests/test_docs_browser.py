@@ -167,8 +167,10 @@ def test_page_loads_cleanly(site, browser, which):
 
 def test_math_renders_offline(site, browser):
     """The API pages' equations are typeset by the MathJax the build ships (no network)."""
-    page = "reference/generated/api/ehss.plant.HydraulicParameters.html"
-    _need((SITE / page).exists(), f"no {page}")
+    pages = sorted(p for p in (SITE / "reference").rglob("*.html")
+                   if 'class="math' in p.read_text(encoding="utf-8"))
+    assert pages, "no page of the reference has an equation"
+    page = pages[0].relative_to(SITE).as_posix()
     got = _read(browser, f"{site}/{page}")
     assert not got["errors"] and not got["failed"], got
     browser.wait_for("document.querySelector('mjx-container') !== null", timeout=20,

@@ -41,6 +41,8 @@ def check(root: Path) -> tuple[list[str], int, int]:
     root = root.resolve()
     pages: dict[Path, _Page] = {}
     for f in sorted(root.rglob("*.html")):
+        if f.relative_to(root).parts[0] == "_static":  # the theme's templates, not pages
+            continue
         p = _Page()
         p.feed(f.read_text(encoding="utf-8", errors="replace"))
         pages[f] = p
@@ -69,6 +71,10 @@ def check(root: Path) -> tuple[list[str], int, int]:
             if tag == "img" and target.stat().st_size == 0:
                 faults.append(f"{rel}: img {url}: empty file")
             frag = unquote(parts.fragment)
+            # viewcode's "[docs]" links from the highlighted sources name an object by the
+            # module that defines it, not where the reference documents it: file checked only
+            if rel.parts[0] == "_modules" and target.parts[-2:-1] != ("_modules",):
+                frag = ""
             if frag and target.suffix == ".html":
                 ids = pages[target].ids if target in pages else set()
                 if frag not in ids:

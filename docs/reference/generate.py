@@ -79,7 +79,8 @@ def _value(modname: str, name: str):
 
 
 def _key(obj):
-    return ("module", obj.__name__) if inspect.ismodule(obj) else ("id", id(obj))
+    return ("module", obj.__name__) if inspect.ismodule(obj) and not _is_data(obj) else (
+        "id", id(obj))
 
 
 def canonical() -> dict:
@@ -101,8 +102,15 @@ def _is_constant(obj) -> bool:
 
 
 def _is_data(obj) -> bool:
-    return not (inspect.isclass(obj) or inspect.isroutine(obj) or inspect.ismodule(obj)
-                or callable(obj))
+    """A constant: not a class, a function or an importable module (the slot offset
+    namespaces of :mod:`ehss.core.slots` are modules nothing imports: constants)."""
+    import sys
+
+    if inspect.ismodule(obj):
+        return sys.modules.get(obj.__name__) is not obj
+    if inspect.isfunction(obj) and not obj.__doc__:  # an alias (``law = inline_law``) with a
+        return True  # ``#:`` comment where it is bound
+    return not (inspect.isclass(obj) or inspect.isroutine(obj) or callable(obj))
 
 
 def _data_doc(modname: str, name: str) -> str:
@@ -124,8 +132,20 @@ def _data_doc(modname: str, name: str) -> str:
         except Exception:  # noqa: BLE001 - a module without source
             continue
         if ("", name) in docs:
-            return "\n".join(docs[("", name)]).strip()
+            lines = list(docs[("", name)])
+            _escape_bars(lines)
+            return "\n".join(lines).strip()
     return ""
+
+
+def _escape_bars(lines: list[str]) -> None:
+    """``|z_1|`` is an absolute value, not a substitution (``docs/_ext/ehss_refs.py``)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "_ext"))
+    from ehss_refs import escape_bars
+
+    escape_bars(None, "data", "", None, None, lines)
 
 
 def _data_summary(obj) -> str:

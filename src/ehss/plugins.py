@@ -94,6 +94,8 @@ INJ = _INJ.at
 #: Offsets of the plant states in X (``x1``, ``x2``, ``x3``).
 PLANT = L.PLANT_X.at
 
+#: The decorator that compiles a law (``@law def my_law(c): ...``): numba's ``njit``, cached
+#: and inlined into the loop that calls it (:mod:`ehss.core.jit`).
 law = inline_law
 """Decorator for a plug-in's compiled function (inlined into the loop, like the built-ins)."""
 
@@ -126,6 +128,7 @@ def controller_terms(owner: str, slots):
 
 
 def observer_params(owner: str, slots):
+    """Declare an observer's own parameters (a Block; ``.at`` has their offsets in P)."""
     return declare("P", "observer", owner, slots)
 
 

@@ -37,6 +37,8 @@ from ehss.simulation.scenario import Scenario
 
 
 class BenchIO(Protocol):
+    """What :class:`RealtimeLoop` needs of a bench: read the sensors, write the command."""
+
     def read(self) -> tuple[float, float]:
         """Current readings: x1 [m], p_L [Pa]."""
 

@@ -67,7 +67,11 @@ _TERM_FIELD_UNITS = {"frequency": "Hz", "f0": "Hz", "f1": "Hz", "bandwidth": "Hz
                      "phase": "rad", "time": "s", "start": "s", "duration": "s"}
 
 def parse_quantity(text: str) -> tuple[float, str]:
-    """``'1 us'`` -> (1.0, 'us'); raises ValueError without a leading number."""
+    """``'1 us'`` -> (1.0, 'us'); raises ValueError without a leading number.
+
+    >>> parse_quantity("30 L/min")
+    (30.0, 'L/min')
+    """
     from ehss.core.units import _NUMBER
 
     m = _NUMBER.match(text)
@@ -78,7 +82,16 @@ def parse_quantity(text: str) -> tuple[float, str]:
 
 def to_si(value: Any, unit: str, path: str) -> Any:
     """``value`` (number, or quantity string) in the SI ``unit`` of field ``path``
-    (:func:`ehss.units.convert`); a ConfigError naming ``path`` when it cannot be."""
+    (``ehss.core.units.convert``); a quantity of another dimension raises a
+    :class:`~ehss.errors.ConfigError` naming ``path``.
+
+    >>> to_si("8 MPa", "Pa", "plant.params.p_s")
+    8000000.0
+    >>> round(to_si("30 L/min", "m^3/s", "plant.params.Q_r"), 9)
+    0.0005
+    >>> to_si(1e-6, "s", "sim.dt")  # a number is SI already
+    1e-06
+    """
     from ehss.core.units import convert
 
     try:

@@ -50,6 +50,16 @@ def test_study_writes_everything(tmp_path):
         assert k in a, k
     assert a["samples"] == 501 and a["valve"] is True
     assert "sensitivity" not in js  # sensitivity=False (the CLI's --sensitivity none)
+    # the ESMO rows' observer at T_s against 1000 sub-steps, stated beside the rows
+    oe = js["observer_error"]
+    assert set(oe) == {"ESMO-OCNCS", "ESMO-RABC"}
+    for r in oe.values():
+        assert r["substeps"] == 1000 and r["seeds"] == [0]
+        p1, pn = r["pe"][0]
+        assert p1 > 0 and pn > 0 and p1 != pn  # the sub-stepped observer is another run
+        assert r["pe_rel"][0] == pytest.approx((p1 - pn) / pn)
+        assert r["delta_hat2_diff_rms"][0] > 0
+    assert "Observer discretisation error at T_s" in (tmp_path / "report.md").read_text()
     assert set(a["uncertainties"]) == set(BENCH_UNCERTAINTIES)
     html = (tmp_path / "report.html").read_text()
     assert "SIMULATED" in html and "<svg" in html and "<img" not in html

@@ -93,6 +93,7 @@ SIM_I = declare("I", "sim", "sim", (
     Slot("nsteps", "", "number of integration steps"),
     Slot("obs_disc", "", "sampled mode: 0 forward Euler; 1 the observer's own discrete step"),
     Slot("active", "", "rows of X the configured loop integrates (derived from the blocks)"),
+    Slot("obs_sub", "", "sampled mode: observer sub-steps per control period (each T_s/N)"),
 ))
 _export("I_", SIM_I)
 I_NXA = I_ACTIVE  # noqa: F821 (generated above)

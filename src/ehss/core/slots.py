@@ -77,7 +77,7 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("bench", 29, "shared"),
     ),
     "I": (
-        ("sim", 6, "shared"),
+        ("sim", 7, "shared"),
         ("bench", 6, "shared"),
         ("plant", 7, "shared"),
         ("controller.common", 9, "shared"),

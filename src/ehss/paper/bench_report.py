@@ -179,6 +179,32 @@ def write_bench_outputs(out: Path, data: dict, rows: dict, sens: dict | None, fi
     return data
 
 
+def _observer_error_section(oe: dict) -> tuple:
+    """The section stating the ESMO's discretisation error at T_s beside Tables 4-5 (from
+    :func:`ehss.paper.bench_study.observer_error`)."""
+    n = next(iter(oe.values()))["substeps"]
+    header = ["controller", "seed", "PE at T_s", f"PE at T_s/{n}", "PE change",
+              "Delta_hat_1 RMS diff (relative)", "Delta_hat_2 RMS diff (relative)"]
+    cells = []
+    for name, r in oe.items():
+        for q, sd in enumerate(r["seeds"]):
+            p1, pn = r["pe"][q]
+            rel = r["pe_rel"][q]
+            cells.append([name, str(sd), fmt(p1, "pe"), fmt(pn, "pe"),
+                          "-" if rel is None else f"{rel * 100:+.2f} %"]
+                         + [f"{r[f'delta_hat{j}_diff_rms'][q]:.3g} "
+                            f"({r[f'delta_hat{j}_diff_rel'][q] * 100:.2f} %)"
+                            if r[f"delta_hat{j}_diff_rel"][q] is not None else "-"
+                            for j in (1, 2)])
+    text = (f"The observer of the ESMO rows steps once per T_s = {TS:g} s (the semi-implicit "
+            "step of (29)); rerun with it sub-stepped {n} times per period "
+            "(SimSettings.observer_substeps, the continuous-time observer fed the same held "
+            "samples), same seed, same sampled controller, closed loop. PE on the displacement "
+            "sensor over the window; Delta_hat differences as RMS over the window, relative to "
+            "the sub-stepped run's RMS.").replace("{n}", str(n))
+    return ("Observer discretisation error at T_s", text, (header, cells))
+
+
 def report_sections(rows, data, sens, duration, window, seeds) -> list:
     """(title, text, table or None) of the report, Markdown and HTML alike."""
     n = len(seeds)
@@ -187,6 +213,9 @@ def report_sections(rows, data, sens, duration, window, seeds) -> list:
                         ("Table 5: statistics of the tracking error z1 = y - y_d", TABLE5_KEYS)):
         sec.append((title, f"Each cell: ours / paper (ours / paper), ours the median over "
                            f"{n} noise seeds. Window {window}.", _table(rows, keys)))
+    oe = data.get("observer_error")
+    if oe:
+        sec.append(_observer_error_section(oe))
     sec.append(("Spread over the seeds",
                 "Per controller and metric: median, quartiles and range over the seeds, a 95 % "
                 "distribution-free confidence interval of the median (order statistics), the "
@@ -319,6 +348,19 @@ def table_text(data: dict) -> str:
                 cells.append(f"{k}={fmt(m.get(k))} / {fmt(p.get(k))} ({rtxt})")
             held = m.get("kb_violations") == 0
             lines.append(f"  {name:11s} " + "  ".join(cells) + f"  |z1|<kb held: {held}")
+        lines.append("")
+    oe = data.get("observer_error")
+    if oe:
+        lines.append("Observer discretisation error (T_s against T_s/N sub-steps, seed, closed "
+                     "loop): PE change, Delta_hat RMS differences relative")
+        for name, r in oe.items():
+            for q, sd in enumerate(r["seeds"]):
+                rel = r["pe_rel"][q]
+                d1, d2 = r["delta_hat1_diff_rel"][q], r["delta_hat2_diff_rel"][q]
+                lines.append(f"  {name:11s} seed {sd} N={r['substeps']}: PE "
+                             + ("-" if rel is None else f"{rel * 100:+.2f} %")
+                             + "  Delta_hat_1 " + ("-" if d1 is None else f"{d1 * 100:.2f} %")
+                             + "  Delta_hat_2 " + ("-" if d2 is None else f"{d2 * 100:.2f} %"))
         lines.append("")
     lines.append("Saturation share of u (|u| >= 0.999 u_max) and sign reversals of u per second, "
                  "medians over the seeds:")

@@ -48,8 +48,8 @@ from ehss.paper.published import (
 from ehss.plant import Fluid, TwoChamberParameters
 
 __all__ = [
-    "SENSITIVITY_VARIANTS", "median_ci", "run_experiment_study", "run_metrics",
-    "sensitivity_study", "summarise",
+    "OBSERVER_REFERENCE_SUBSTEPS", "SENSITIVITY_VARIANTS", "median_ci", "observer_error",
+    "run_experiment_study", "run_metrics", "sensitivity_study", "summarise",
 ]
 
 
@@ -132,6 +132,75 @@ def summarise(values, paper=None) -> dict:
         out["paper_share_below"] = float(np.mean(a < p))
         out["paper_in_range"] = bool(a.min() <= p <= a.max())
         out["paper_in_ci"] = bool(lo is not None and lo <= p <= hi)
+    return out
+
+
+#: Observer sub-steps per control period of the reference the bench's T_s = 1 ms observer is
+#: held against (:func:`observer_error`): T_s/1000 = 1 us, the simulation study's step.
+OBSERVER_REFERENCE_SUBSTEPS = 1000
+
+
+def _rms(x) -> float:
+    import numpy as np
+
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else math.nan
+
+
+def observer_error(names=("ESMO-OCNCS", "ESMO-RABC"), *, seeds=(0,), duration: float = 5.0,
+                   window=(0.5, None), substeps: int = OBSERVER_REFERENCE_SUBSTEPS,
+                   threads: int | None = None) -> dict:
+    """The discretisation error of the bench's observer: each ESMO-based row of
+    ``names`` on each seed of ``seeds``, with the observer stepping once per T_s (the study's
+    runs) against ``substeps`` sub-steps of T_s/``substeps`` per period
+    (``SimSettings(observer_substeps=...)``: in the limit the continuous-time observer (29)
+    fed the same held samples and Q_L), the same noise seed, the same sampled controller.
+
+    Closed loop: the two runs' samples part as their commands differ, so the differences
+    include the loop's response to the observer's error (what Tables 4-5 would move by).
+    Returns ``{name: {"seeds", "substeps", "pe": [N = 1, N = substeps] per seed,
+    "pe_rel": (PE_1 - PE_N)/PE_N per seed, "delta_hat{j}_rms": [RMS of Delta_hat_j at N = 1,
+    at N = substeps] per seed, "delta_hat{j}_diff_rms": RMS of their difference per seed,
+    "delta_hat{j}_diff_rel": that over the RMS at N = substeps}}``, RMS and PE over
+    ``window`` (PE on the displacement sensor, as Tables 4-5)."""
+    import dataclasses
+
+    import numpy as np
+
+    names = [n for n in names if n.startswith("ESMO-")]
+    setups = []
+    for n in names:
+        for sd in seeds:
+            sc = experiment_setup(n, duration=duration, seed=sd)
+            for N in (1, substeps):
+                setups.append((n, (sd, N), sc.replace(
+                    sim=dataclasses.replace(sc.sim, observer_substeps=N))))
+    results = _batch(setups, threads) if setups else []
+    w0, w1 = window if window is not None else (None, None)
+    out = {}
+    for i, n in enumerate(names):
+        row = {"seeds": list(seeds), "substeps": substeps, "pe": [], "pe_rel": []}
+        for j in (1, 2):
+            for k in ("rms", "diff_rms", "diff_rel"):
+                row[f"delta_hat{j}_{k}"] = []
+        for q, _sd in enumerate(seeds):
+            r1, rn = results[2 * (i * len(seeds) + q)], results[2 * (i * len(seeds) + q) + 1]
+            p1, pn = run_metrics(r1, window)["pe"], run_metrics(rn, window)["pe"]
+            row["pe"].append([p1, pn])
+            row["pe_rel"].append((p1 - pn) / pn if p1 is not None and pn else None)
+            t = np.asarray(r1["t"])
+            sel = np.ones(len(t), bool)
+            if w0 is not None:
+                sel &= t >= w0
+            if w1 is not None:
+                sel &= t <= w1
+            for j in (1, 2):
+                a = np.asarray(r1[f"Delta_hat{j}"])[sel]
+                b = np.asarray(rn[f"Delta_hat{j}"])[sel]
+                ref = _rms(b)
+                row[f"delta_hat{j}_rms"].append([_rms(a), ref])
+                row[f"delta_hat{j}_diff_rms"].append(_rms(a - b))
+                row[f"delta_hat{j}_diff_rel"].append(_rms(a - b) / ref if ref else None)
+        out[n] = row
     return out
 
 
@@ -245,7 +314,8 @@ def sensitivity_study(*, controllers=CONTROLLERS, seeds=range(8), duration: floa
 def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 5.0,
                          window=(0.5, None), seed: int = 0, seeds: int = SEEDS,
                          figures: bool = True, sensitivity: bool = False,
-                         sensitivity_seeds: int = 8, threads: int | None = None) -> dict:
+                         sensitivity_seeds: int = 8, threads: int | None = None,
+                         observer_check: bool = True) -> dict:
     """Simulate the four controllers on the simulated bench over ``seeds`` noise seeds
     (``seed .. seed + seeds - 1``) and write ``results.json``, ``table4.csv``, ``table5.csv``,
     ``fig9..fig12_<name>.png/.svg`` (tracking and error with +-k_b, first seed),
@@ -258,7 +328,10 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
     it), ``metrics`` (the medians; the status is the worst over the seeds),
     ``saturation_share`` and ``numerical_scatter`` (the metrics of the first seed under the
     x1 start perturbations :data:`~ehss.paper.bench_setup.PERTURBATIONS`). ``sensitivity=True`` adds
-    :func:`sensitivity_study` over ``sensitivity_seeds`` seeds."""
+    :func:`sensitivity_study` over ``sensitivity_seeds`` seeds. ``observer_check`` (default)
+    adds ``observer_error``: the ESMO rows' first seed with the observer at T_s against
+    :data:`OBSERVER_REFERENCE_SUBSTEPS` sub-steps per period (:func:`observer_error`), which
+    the report states beside the rows."""
     import time
 
     from ehss.simulation.scenario import InitialState
@@ -354,6 +427,9 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
     }
     if sens is not None:
         data["sensitivity"] = sens
+    if observer_check:
+        data["observer_error"] = observer_error(controllers, seeds=(seed,), duration=duration,
+                                                window=window, threads=threads)
     data["timing_s"] = {"runs": t_runs, "total_without_figures": wall,
                         "runs_count": len(setups) + len(pert)}
     data["version"] = __version__

@@ -408,16 +408,20 @@ def control_sample(t, X, sv, dXs, lp):
     mem[L.M_QP] = io[L.IO_Q_CMD]
     mem[L.M_UP] = apply_actuator(io[L.IO_U], P, I)
     ts = P[L.P_TS]
+    nsub = max(I[L.I_OBS_SUB], 1)  # observer sub-steps of T_s/nsub each
+    hs = ts / nsub
     first = X_OBS
+    y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
+    y2 = X[L.X_X2] if I[CI.feed] == FEED.true else io[L.IO_V_MEASURED]
+    y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
+    o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
     if I[L.I_OBS_DISC] == 1:
         # the observer's own discrete step on the same readings (the semi-implicit ESMO (29));
         # the controller states by forward Euler
-        y1 = mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1]
-        y2 = X[L.X_X2] if I[CI.feed] == FEED.true else io[L.IO_V_MEASURED]
-        y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         d1_old = X[E.Delta_hat1]
-        o = ObserverContext(X, Readings(y1, y2, y3), P, I, inj)
-        if observer_discrete_step(I[OI.kind], o, io[L.IO_Q_OBSERVER], ts):
+        if observer_discrete_step(I[OI.kind], o, io[L.IO_Q_OBSERVER], hs):
+            for _ in range(nsub - 1):
+                observer_discrete_step(I[OI.kind], o, io[L.IO_Q_OBSERVER], hs)
             first = X_CTRL
             # the law's Delta_hat_1 rate from the next instant on: the one this step applied
             # (its backward difference; for the semi-implicit ESMO L_4 v_2 of the implicit
@@ -427,7 +431,15 @@ def control_sample(t, X, sv, dXs, lp):
     filt = I[CI.derivative] == DERIV.filter
     for i in range(first, L.X_PLANT_EXTRA):  # forward Euler of observer + controller states
         if i < FX.alpha1_c or i > FX.dalpha2_c or not filt:
-            X[i] += ts * dXs[i]
+            X[i] += (hs if i < X_CTRL else ts) * dXs[i]
+    if first == X_OBS and nsub > 1 and I[OI.kind] != 0:
+        # the observer's remaining forward-Euler sub-steps: its injections and derivative
+        # afresh at each (the controller rows of dXs were used above)
+        for _ in range(nsub - 1):
+            observer_injections(I[OI.kind], o)
+            observer_derivative(I[OI.kind], o, io[L.IO_Q_OBSERVER], dXs)
+            for i in range(X_OBS, X_CTRL):
+                X[i] += hs * dXs[i]
     controller_project(I[CI.kind], X, P, I)
     if filt:
         # the command filters by backward Euler: stable for any omega_f T_s (forward Euler is

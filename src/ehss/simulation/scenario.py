@@ -48,6 +48,13 @@ class SimSettings:
         Delta_hat_1 rate (``estimate_rate``) is the one the observer's step applies: the
         injection r_1 under forward Euler, the rate the semi-implicit step applied over the
         last period, (Delta_hat_1[k] - Delta_hat_1[k-1])/T_s, under 'implicit'.
+    observer_substeps : int
+        Sampled mode only: the observer steps N times at T_s/N within each control period, on
+        the readings and the observer's Q_L of that sample (held over the period), its own
+        discrete step or forward Euler alike (default 1: one step of T_s). N large gives the
+        continuous-time observer (29) fed the same held samples, so N = 1 against N = 1000
+        measures the observer's discretisation error at T_s
+        (``benchmarks/bench_observer_substeps.py``). The controller states still step once.
     method : {'rk4', 'radau'}
         Continuous mode only: the integrator. 'rk4' (default) is the fixed-step classical RK4
         at ``dt`` (the paper's Simulink ode4 study); 'radau' the adaptive stiff integrator
@@ -72,6 +79,7 @@ class SimSettings:
     log_rate: float | None = 1000.0
     t0: float = 0.0
     observer_discretisation: str = "implicit"
+    observer_substeps: int = 1
     method: str = "rk4"
     rtol: float = 1e-8
     atol: float | None = None
@@ -83,6 +91,15 @@ class SimSettings:
         choice("mode", self.mode, ("continuous", "sampled"))
         choice("observer_discretisation", self.observer_discretisation, ("implicit", "euler"))
         finite("t0", self.t0)
+        n = self.observer_substeps
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 1_000_000:
+            raise ParameterError(f"observer_substeps must be an integer in [1, 1e6], got {n!r}",
+                                 field="observer_substeps", value=n)
+        if n > 1 and self.mode != "sampled":
+            raise ParameterError(
+                "observer_substeps sub-divides the control period T_s of mode 'sampled'; in mode "
+                "'continuous' the observer is integrated with the plant at every step",
+                field="observer_substeps", value=n)
         choice("method", self.method, ("rk4", "radau"))
         positive("rtol", self.rtol)
         if not 1e-14 <= self.rtol <= 0.1:
@@ -304,6 +321,7 @@ class Scenario:
         P[L.P_TS] = sim.Ts if sim.mode == "sampled" else sim.dt
         I[L.I_SAMPLED] = 1 if sim.mode == "sampled" else 0
         I[L.I_OBS_DISC] = 1 if sim.observer_discretisation == "implicit" else 0
+        I[L.I_OBS_SUB] = sim.observer_substeps
         I[L.I_M] = sim.steps_per_sample
         I[L.I_NSTEPS] = sim.steps
         I[L.I_LOG_EVERY] = sim.log_every

@@ -94,6 +94,7 @@ SIM_I = declare("I", "sim", "sim", (
     Slot("obs_disc", "", "sampled mode: 0 forward Euler; 1 the observer's own discrete step"),
     Slot("active", "", "rows of X the configured loop integrates (derived from the blocks)"),
     Slot("obs_sub", "", "sampled mode: observer sub-steps per control period (each T_s/N)"),
+    Slot("filt_disc", "", "sampled mode, 'filter': 0 backward Euler; 1 exact for the ramp"),
 ))
 _export("I_", SIM_I)
 I_NXA = I_ACTIVE  # noqa: F821 (generated above)

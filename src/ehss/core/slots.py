@@ -77,7 +77,7 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("bench", 29, "shared"),
     ),
     "I": (
-        ("sim", 7, "shared"),
+        ("sim", 8, "shared"),
         ("bench", 6, "shared"),
         ("plant", 7, "shared"),
         ("controller.common", 9, "shared"),

@@ -44,6 +44,7 @@ STOP_POLL + 1 steps, whichever comes first, with a log row at the step it stops)
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from typing import Any, NamedTuple
 
@@ -354,6 +355,46 @@ def command_filter_backward_euler(X, xf, dxf, alpha, T, P):
 
 
 @inline_law
+def command_filter_exact(X, xf, dxf, alpha, rate, T, P):
+    """The exact step over T of alpha_c'' = w^2 (alpha - alpha_c) - 2 zeta w alpha_c' (value
+    in row xf of X, rate in row dxf) for the input ramp alpha(t_k + s) = alpha + rate s:
+    ramp-invariant, so stable for any w T and, with ``rate`` the backward difference of the
+    last two samples, without backward Euler's extra period of lag (its O(T) error).
+
+    In the error coordinates eps = alpha_c - alpha(t) + 2 zeta rate/w, f = alpha_c' - rate
+    the filter is homogeneous, [eps, f]' = A [eps, f] with A = [[0, 1], [-w^2, -2 zeta w]],
+    so one step is [eps, f](T) = e^{A T} [eps, f](0), e^{A T} = e^{mu T} (C I + S (A - mu I)),
+    mu = -zeta w, nu^2 = w^2 (zeta^2 - 1): C = cosh(nu T), S = sinh(nu T)/nu (nu real; as
+    e^{(mu +- nu) T} halves, without overflow), cos and sin/|nu| (nu imaginary), 1 and T
+    (critical damping)."""
+    w = P[CP.filter_omega]
+    z = P[CP.filter_zeta]
+    mu = -z * w
+    nu2 = w * w * (z * z - 1.0)
+    if nu2 * T * T > 1e-16:
+        nu = math.sqrt(nu2)
+        ep = math.exp((mu + nu) * T)
+        em = math.exp((mu - nu) * T)
+        c = 0.5 * (ep + em)
+        sn = 0.5 * (ep - em) / nu
+    elif nu2 * T * T < -1e-16:
+        nu = math.sqrt(-nu2)
+        g = math.exp(mu * T)
+        c = g * math.cos(nu * T)
+        sn = g * math.sin(nu * T) / nu
+    else:
+        g = math.exp(mu * T)
+        c = g
+        sn = g * T
+    e0 = X[xf] - alpha + 2.0 * z * rate / w
+    f0 = X[dxf] - rate
+    e1 = c * e0 + sn * (z * w * e0 + f0)
+    f1 = c * f0 + sn * (-w * w * e0 - z * w * f0)
+    X[xf] = alpha + rate * T - 2.0 * z * rate / w + e1
+    X[dxf] = rate + f1
+
+
+@inline_law
 def remember(mem, t, aux, x1, io):
     """What the numeric derivatives and the velocity difference need from a control instant
     (continuous mode: each major step; sampled mode: each sample), in one place. Sets
@@ -404,6 +445,11 @@ def control_sample(t, X, sv, dXs, lp):
         y3 = mem[L.M_Y3] if I[L.I_SENSORS] == 1 else X[L.X_X3]
         io[L.IO_U] = voltage_from_flow(io[L.IO_Q_CMD], y3, P[L.P_PS], P[L.P_QR], P[L.P_UMAX],
                                      P[L.P_DPR])
+    # the last instant's virtual controls (before remember() overwrites them) and whether
+    # there was one: the ramp of the exact command-filter step
+    a1_last = mem[L.M_A1]
+    a2_last = mem[L.M_A2]
+    had_last = mem[L.M_N] > 0.5
     remember(mem, t, aux, mem[L.M_Y1] if I[L.I_SENSORS] == 1 else X[L.X_X1], io)
     mem[L.M_QP] = io[L.IO_Q_CMD]
     mem[L.M_UP] = apply_actuator(io[L.IO_U], P, I)
@@ -444,8 +490,15 @@ def control_sample(t, X, sv, dXs, lp):
     if filt:
         # the command filters by backward Euler: stable for any omega_f T_s (forward Euler is
         # unstable once omega_f T_s > 2 zeta_f, e.g. the default 1e4 rad/s at 1 ms)
-        command_filter_backward_euler(X, FX.alpha1_c, FX.dalpha1_c, aux[T.alpha1], ts, P)
-        command_filter_backward_euler(X, FX.alpha2_c, FX.dalpha2_c, aux[T.alpha2], ts, P)
+        if I[L.I_FILT_DISC] == 1:
+            # exact for the ramp through the last two instants (SimSettings.filter_discretisation)
+            r1 = (aux[T.alpha1] - a1_last) / ts if had_last else 0.0
+            r2 = (aux[T.alpha2] - a2_last) / ts if had_last else 0.0
+            command_filter_exact(X, FX.alpha1_c, FX.dalpha1_c, aux[T.alpha1], r1, ts, P)
+            command_filter_exact(X, FX.alpha2_c, FX.dalpha2_c, aux[T.alpha2], r2, ts, P)
+        else:
+            command_filter_backward_euler(X, FX.alpha1_c, FX.dalpha1_c, aux[T.alpha1], ts, P)
+            command_filter_backward_euler(X, FX.alpha2_c, FX.dalpha2_c, aux[T.alpha2], ts, P)
 
 
 #: The plant-only step's storage (:func:`plant_step`): the joint state X, the stage input Xt,

@@ -55,6 +55,14 @@ class SimSettings:
         continuous-time observer (29) fed the same held samples, so N = 1 against N = 1000
         measures the observer's discretisation error at T_s
         (``benchmarks/bench_observer_substeps.py``). The controller states still step once.
+    filter_discretisation : {'backward_euler', 'exact_ramp'}
+        Sampled mode, derivative mode 'filter' only: how the command filters step at T_s.
+        'backward_euler' (default) is stable for any omega_f T_s but lags by one extra period
+        (an O(T_s) error: at T_s = dt = 1 us it moves the RMSE by up to 4 % against the
+        continuous loop, tests/test_esmo_discrete.py); 'exact_ramp' is the exact solution of
+        the filter over the period for the virtual control's ramp through the last two
+        samples (:func:`ehss.simulation.kernel.command_filter_exact`), stable for any
+        omega_f T_s and second order.
     method : {'rk4', 'radau'}
         Continuous mode only: the integrator. 'rk4' (default) is the fixed-step classical RK4
         at ``dt`` (the paper's Simulink ode4 study); 'radau' the adaptive stiff integrator
@@ -80,6 +88,7 @@ class SimSettings:
     t0: float = 0.0
     observer_discretisation: str = "implicit"
     observer_substeps: int = 1
+    filter_discretisation: str = "backward_euler"
     method: str = "rk4"
     rtol: float = 1e-8
     atol: float | None = None
@@ -91,6 +100,8 @@ class SimSettings:
         choice("mode", self.mode, ("continuous", "sampled"))
         choice("observer_discretisation", self.observer_discretisation, ("implicit", "euler"))
         finite("t0", self.t0)
+        choice("filter_discretisation", self.filter_discretisation,
+               ("backward_euler", "exact_ramp"))
         n = self.observer_substeps
         if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 1_000_000:
             raise ParameterError(f"observer_substeps must be an integer in [1, 1e6], got {n!r}",
@@ -322,6 +333,7 @@ class Scenario:
         I[L.I_SAMPLED] = 1 if sim.mode == "sampled" else 0
         I[L.I_OBS_DISC] = 1 if sim.observer_discretisation == "implicit" else 0
         I[L.I_OBS_SUB] = sim.observer_substeps
+        I[L.I_FILT_DISC] = 1 if sim.filter_discretisation == "exact_ramp" else 0
         I[L.I_M] = sim.steps_per_sample
         I[L.I_NSTEPS] = sim.steps
         I[L.I_LOG_EVERY] = sim.log_every

@@ -16,10 +16,10 @@ against delta_3 = 0.05 Pa) RK4 does not resolve the observer's sliding layer, th
 chatters at the step, and that run is itself up to 4.7 % in RMSE away from the converged loop
 (measured on A = 2 mm, f = 0.5 Hz, D_1 = 0, D_2 = 5e8 Pa/s, f_d = 3 Hz, k_b = 3 mm, 1 s:
 -4.7 %, -3.2 %, -3.1 % at dt = 1, 0.5, 0.25 us; the sampled ESMO -0.07 %, -0.04 %, -0.02 %).
-That was the +4.9 % 'sampled against continuous' of the issue: the continuous RK4 run's
-error, not the sampled step's. For 'numeric' and 'simulink' the loop differences each
-virtual control over the fixed step, so their limit depends on the step by design (method
-'radau' refuses them): the reference is continuous mode with RK4 at the same dt, 'simulink'
+So a 'sampled against continuous RK4' comparison there (+4.9 % in RMSE) measures the
+continuous RK4 run's error, not the sampled step's. For 'numeric' and 'simulink' the loop
+differences each virtual control over the fixed step, so their limit depends on the step by
+design (method 'radau' refuses them): the reference is continuous mode with RK4 at the same dt, 'simulink'
 against continuous 'numeric' from zero (tests/test_sampled_consistency.py says why).
 
 The observer's discretisation is the semi-implicit step of

@@ -68,6 +68,16 @@ TS = 1e-3
 DT = 1e-4
 LOAD_FORCE = 800.0  # [N], see the module docstring
 DELAY = 2e-4  # [s]
+#: The valve lands' orifice transition pressure of the bench's plant [Pa]: the regularisation
+#: of :func:`ehss.plant.realistic.orifice_root` the bench keeps (the library's default is 1 Pa,
+#: the textbook orifice to 4e-8). Why 1e4 Pa here: the bench's plant runs by RK4 at DT =
+#: 1e-4 s, and a fully open land's pressure chain has the rate K a beta_e/V / (2 sqrt(dp))
+#: (4.8e5/(2 sqrt(dp)) 1/s with the bench's parameters), beyond RK4's stability (2.8/DT) for
+#: drops below 73 Pa; inside the band the cubic's rate is 1.25 (4.8e5)/sqrt(p_tr), times DT
+#: 0.6 at 1e4 Pa (the step resolves every land at every drop) but 59 at 1 Pa (the step would
+#: chatter within ~70 Pa of a zero drop). The band's 1e4 Pa is below the pressure sensors'
+#: noise (P_NOISE = 2e4 Pa); its pressure error bound is in orifice_root.
+TRANSITION_PRESSURE = 1e4
 X_NOISE = 5e-6  # [m]
 P_NOISE = 2e4  # [Pa]
 AIR_FRACTION = 0.005  # entrained air at atmospheric pressure [-], see bench_fluid
@@ -118,7 +128,8 @@ def bench_plant(**overrides) -> Plant:
         mismatch=Mismatch(B_p=1.3, beta_e=0.85, C_il=2.0),
         friction=Friction(coulomb=150.0, static=250.0, stribeck_velocity=0.005),
         spool=SpoolDynamics(order=2, bandwidth_hz=1000.0, zeta=0.7),
-        chambers=TwoChamberParameters(fluid=bench_fluid()),
+        chambers=TwoChamberParameters(fluid=bench_fluid(),
+                                      transition_pressure=TRANSITION_PRESSURE),
     )
     kw.update(overrides)
     return Plant(**kw)

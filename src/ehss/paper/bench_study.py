@@ -32,6 +32,7 @@ from ehss.paper.bench_setup import (
     SATURATION_LEVEL,
     SCATTER_NEGLIGIBLE,
     SEEDS,
+    TRANSITION_PRESSURE,
     TS,
     X_NOISE,
     bench_plant,
@@ -263,7 +264,8 @@ def _variant_kw(spec: dict) -> dict:
             else:
                 kw["bench"] = bench_signal_chain(delay=f)
         elif k == "plant":
-            kw["plant"] = bench_plant(chambers=TwoChamberParameters(fluid=Fluid()))
+            kw["plant"] = bench_plant(chambers=TwoChamberParameters(
+                fluid=Fluid(), transition_pressure=TRANSITION_PRESSURE))
         else:
             kw[k] = v
     return kw

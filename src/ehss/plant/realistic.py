@@ -119,6 +119,16 @@ def orifice_root(dp, p_tr):
     land (Simscape's "Orifice (IL)" uses the same idea with a critical Reynolds number); the
     default ``p_tr`` (:class:`TwoChamberParameters`) is a numerical regularisation, far below
     every operating pressure drop. A NaN ``dp`` gives NaN (the kernel's check reports it).
+
+    Error bound: the cubic differs from the square root only inside the band, by at most
+    :math:`\\max_{0 \\le x \\le 1} |\\sqrt x - \\tfrac54 x + \\tfrac14 x^3|\\,\\sqrt{p_{tr}} =
+    0.2011\\sqrt{p_{tr}}` (at :math:`x = 0.165`), so a land of opening :math:`a` carries at
+    most :math:`0.2011\\,K a \\sqrt{p_{tr}}` [m^3/s] more or less than the textbook orifice,
+    and only while its drop is within :math:`p_{tr}` of zero; where that flow is balanced
+    (a chamber held at supply or tank pressure) the pressure it settles at moves by less than
+    :math:`p_{tr}`. With the default ``p_tr`` = 1 Pa the two-chamber plant is within 4e-8 of
+    the textbook model in relative pressure on a reversal and an end-stop run (1e4 Pa, the old
+    default: 4e-5 and 4e-4; tests/test_orifice_textbook.py).
     """
     if dp >= p_tr:
         return math.sqrt(dp)
@@ -483,8 +493,12 @@ class TwoChamberParameters:
         :attr:`ehss.plant.Plant.end_stops` gives others; False: none.
     transition_pressure : float
         ``p_tr`` of :func:`orifice_root` [Pa], > 0: below this drop a land's flow is the
-        regularising cubic. 1e4 Pa is far below every operating drop (MPa) and keeps the
-        land's slope finite.
+        regularising cubic, within 0.2011 K a sqrt(p_tr) of the textbook orifice (see
+        :func:`orifice_root`). The default 1 Pa makes the plant the textbook two-chamber model
+        to about 4e-8 in relative pressure while the land's slope at zero drop stays finite
+        (1.25/sqrt(p_tr)) for the stiff integrator. A fixed-step RK4 at a coarse step may
+        need a wider band to resolve a land near zero drop (the simulated bench at dt = 1e-4 s
+        keeps 1e4 Pa, :data:`ehss.paper.bench_setup.TRANSITION_PRESSURE`, which says why).
     underlap : float
         Underlap of each land [V of opening], >= 0 (:func:`valve_flows`); 0: the zero-lap valve.
     fluid : Fluid
@@ -496,7 +510,7 @@ class TwoChamberParameters:
     C_el: float = 0.0
     stroke: float | None = None
     end_stops: bool = True
-    transition_pressure: float = 1e4
+    transition_pressure: float = 1.0
     underlap: float = 0.0
     fluid: Fluid = field(default_factory=Fluid)
 

@@ -19,8 +19,8 @@ chatters at the step, and that run is itself up to 4.7 % in RMSE away from the c
 So a 'sampled against continuous RK4' comparison there (+4.9 % in RMSE) measures the
 continuous RK4 run's error, not the sampled step's. For 'numeric' and 'simulink' the loop
 differences each virtual control over the fixed step, so their limit depends on the step by
-design (method 'radau' refuses them): the reference is continuous mode with RK4 at the same dt, 'simulink'
-against continuous 'numeric' from zero (tests/test_sampled_consistency.py says why).
+design (method 'radau' refuses them): the reference is continuous mode with RK4 at the same
+dt, 'simulink' against continuous 'numeric' from zero (tests/test_sampled_consistency.py says why).
 
 The observer's discretisation is the semi-implicit step of
 :func:`ehss.observers.esmo.esmo_discrete_step` (the injections (29) by backward Euler: each

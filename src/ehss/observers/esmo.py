@@ -82,6 +82,19 @@ def esmo_discrete_step(o, Q_L, T):
     step under forward Euler (about e^25 per second at 1 ms), faster than the weak velocity
     injection (L_2 = 0.8) can correct; RK4 is accurate there (w T ~ 0.23).
 
+    Why this and not an exponential update or sub-steps. Each injection of (29) is a
+    saturation L e/(|e| + delta): inside its layer (|e| << delta) a linear chain of rate
+    L/delta (L_3/delta_3 = 1.8e11 1/s with the simulation gains), outside a relay of size L.
+    An exponential update of the linear part is exact only while the error stays inside the
+    layer; backward Euler of the injection is exact for the relay too (the step lands on the
+    measurement's side of the layer instead of overshooting it), L-stable in the layer, and
+    its error at T_s = dt is first order in the slow dynamics only. Measured over the issue's
+    scenario family at T_s = dt = 1 us (tests/test_esmo_discrete.py), the sampled ESMO-OCNCS
+    and ESMO-RABC are within 0.53 % in PE and 0.14 % in RMSE of the converged continuous loop
+    (Radau); 10 sub-steps per sample (``SimSettings.observer_substeps``) move the worst corner
+    from -0.53 % to -0.40 %: no need for them at T_s = dt. At the bench's T_s = 1 ms they
+    matter (``benchmarks/bench_observer_substeps.py``).
+
     Steps: prediction x_hat^- = RK4 step of f(x_hat, Q_L) + Delta_hat; position chain
     e_1 + T L_1 s_1(e_1) = y_1 - x_hat_1^- gives e_1^+; pressure chain
     e_3 + T L_3 (1 + T L_5) s_3(e_3) = y_3 - x_hat_3^- gives e_3^+; the injections (29) of

@@ -32,6 +32,10 @@ the default backward Euler lags one extra period, which alone moved the RMSE by 
 (ESMO-OCNCS, A = 20 mm, f = 5 Hz, D_1 = 0, D_2 = 4e10 Pa/s, f_d = 0.5 Hz, k_b = 0.4 mm; +0.87 %
 for the OCNCS without observer, +3.7 % with the forward-Euler observer: the filter's, not the
 observer's error).
+
+Open: over 1 s one corner is not within 1 % (ESMO-RABC, 'analytic', RMSE +13.4 % where the
+loop has lost the reference, PE ten times k_b); :func:`test_rabc_corner_over_one_second` keeps
+it as a strict expected failure with what was ruled out.
 """
 
 from __future__ import annotations
@@ -81,15 +85,20 @@ def pe_rmse(r) -> tuple[float, float]:
     return float(np.max(np.abs(e))), float(np.sqrt(np.mean(e * e)))
 
 
-@functools.cache
 def reference(name, mode, c) -> tuple[float, float]:
-    """PE, RMSE of the continuous loop the sampled run of ``mode`` converges to."""
+    """PE, RMSE of the continuous loop the sampled run of ``mode`` converges to (over
+    :data:`DURATION`)."""
+    return _reference(name, mode, c, DURATION)
+
+
+@functools.cache
+def _reference(name, mode, c, duration) -> tuple[float, float]:
     if mode in ("analytic", "filter"):
-        sim = SimSettings(duration=DURATION, method="radau", rtol=1e-8, log_rate=1e4)
+        sim = SimSettings(duration=duration, method="radau", rtol=1e-8, log_rate=1e4)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the RABC layer's tolerance hint (rtol 1e-8 holds)
             return pe_rmse(ehss.simulate(scenario(name, mode, c, sim)))
-    sim = SimSettings(duration=DURATION, dt=DT, log_rate=1e4)
+    sim = SimSettings(duration=duration, dt=DT, log_rate=1e4)
     opts = {"numeric_start": "zero"} if mode == "simulink" else {}
     return pe_rmse(ehss.simulate(scenario(name, "numeric", c, sim, **opts)))
 
@@ -170,3 +179,28 @@ def test_filter_discretisation_validated():
     sim = SimSettings(mode="sampled", Ts=1e-3, dt=1e-4, filter_discretisation="exact_ramp")
     assert ehss.paper_setup("BC", sim=sim).pack()[1][L.I_FILT_DISC] == 1
     assert ehss.paper_setup("BC").pack()[1][L.I_FILT_DISC] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="open (issue 28): on this corner over 1 s the semi-implicit "
+                   "ESMO-RABC drifts from the converged loop")
+def test_rabc_corner_over_one_second():
+    """Known open case, kept so that it cannot be forgotten: ESMO-RABC, 'analytic', A = 20 mm,
+    f = 5 Hz, D_1 = 0, D_2 = 4e10 Pa/s, f_d = 0.5 Hz, k_b = 0.4 mm, over 1 s (the default grid
+    runs 0.25 s, where it is within 0.53 %). Measured: sampled semi-implicit RMSE +13.4 %
+    (PE -0.53 %), max |dx1| 8.4e-4 m at dt = 1 us and 6.5e-4 m at 0.5 us (slow convergence);
+    the same without ``estimate_rate`` (+13.4 %: not the law's Delta_hat_1 rate) and with the
+    Delta_hat_2 -> x_hat_3 coupling of the step halved (+13.3 %); the forward-Euler observer
+    -0.16 % (2.4e-5 m), continuous RK4 +0.02 % (1.3e-6 m). There the RABC loses the
+    reference (PE 4.2 mm, ten times k_b), so the loop is far outside its design envelope."""
+    global DURATION
+    saved = DURATION
+    DURATION = 1.0
+    try:
+        c = (1, 1, 0, 1, 0, 0)
+        dp, dq = relative_errors("ESMO-RABC", "analytic", c)
+    finally:
+        DURATION = saved
+    assert abs(dp) < 0.02  # the PE agrees; the RMSE is what drifts
+    assert max(abs(dp), abs(dq)) <= TOL, (dp, dq)

@@ -91,9 +91,11 @@ def esmo_discrete_step(o, Q_L, T):
     its error at T_s = dt is first order in the slow dynamics only. Measured over the issue's
     scenario family at T_s = dt = 1 us (tests/test_esmo_discrete.py), the sampled ESMO-OCNCS
     and ESMO-RABC are within 0.53 % in PE and 0.14 % in RMSE of the converged continuous loop
-    (Radau); 10 sub-steps per sample (``SimSettings.observer_substeps``) move the worst corner
-    from -0.53 % to -0.40 %: no need for them at T_s = dt. At the bench's T_s = 1 ms they
-    matter (``benchmarks/bench_observer_substeps.py``).
+    (Radau) on 0.25 s runs (one RABC corner drifts by 13 % in RMSE over 1 s, where the loop
+    has lost the reference: open, kept there as an expected failure). 10 sub-steps per
+    sample (``SimSettings.observer_substeps``) move the worst corner from -0.53 % to -0.40 %:
+    no need for them at T_s = dt. At the bench's T_s = 1 ms they matter
+    (``benchmarks/bench_observer_substeps.py``).
 
     Steps: prediction x_hat^- = RK4 step of f(x_hat, Q_L) + Delta_hat; position chain
     e_1 + T L_1 s_1(e_1) = y_1 - x_hat_1^- gives e_1^+; pressure chain

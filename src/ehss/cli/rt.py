@@ -13,7 +13,18 @@ target's settings (:class:`ehss.realtime.runtime.RtSettings`) and safety limits
 (:class:`ehss.realtime.safety.SafetyLimits`); ``ehss simulate`` ignores that table.
 
 Exit codes of ``rt run``: 0 the run ended in STOPPED; 1 it ended in FAULT (the log, the
-faults and the result are still written); 2 a bad command line or configuration.
+faults and the result are still written), or ``--resume`` finished a killed run from its log;
+2 a bad command line or configuration, a bad ``--inject`` spec, a port that cannot be bound, an
+``--out`` that holds another run (nothing is written); 130 Ctrl-C, 143 SIGTERM (the loop
+writes 0 V and stops at once; the log, rt_summary.json, result.npz, faults.json and
+metrics.json of the ticks run are written and the folder committed, result status
+'interrupted').
+
+The output folder is a transaction (:mod:`ehss.outputs`): rt_meta.json, every log chunk and
+the summary go through the folder's journal as they are written, so a target killed outright
+(SIGKILL, a power cut) leaves a folder whose journal lists them: ``--overwrite`` removes it,
+``--resume`` finishes it from its log. ``ehss bench serve``: 0 when it ends, 2 for a bad
+option, ``--inject`` spec or a port that cannot be bound.
 """
 
 from __future__ import annotations
@@ -60,7 +71,13 @@ def register(sub) -> None:
             r.add_argument("--out", type=Path, default=None, metavar="DIR",
                            help="output folder (default: out/rt_<config name>)")
             r.add_argument("--overwrite", action="store_true",
-                           help="replace the previous ehss run in --out")
+                           help="replace the previous ehss run in --out (also one a killed "
+                                "target left unfinished)")
+            r.add_argument("--resume", action="store_true",
+                           help="finish the run a killed target left unfinished in --out "
+                                "from its log (result, summary, metrics, manifest; a "
+                                "real-time run cannot be continued: nothing is run again); "
+                                "nothing to do for a complete one")
             r.add_argument("--host-link", type=port_number, default=None, metavar="PORT",
                            help="open the TCP control port (0: any free port); the target "
                                 "then waits in ARMED for the host's start")
@@ -150,7 +167,11 @@ def make_backend(scenario, settings, injections=()):
     if settings.backend == "mock":
         return MockBackend(BenchCore(scenario, tuple(injections)))
     if settings.backend == "udp":
-        return UdpBackend(settings.host, settings.port)
+        try:
+            return UdpBackend(settings.host, settings.port)
+        except OSError as exc:  # an address that does not resolve or cannot be reached
+            raise ConfigError(f"--host {settings.host} --port {settings.port}: cannot open "
+                              f"the bench link ({exc.strerror or exc})", path="host") from None
     try:
         from ehss.realtime.comedi import ComediBackend
     except ImportError as exc:  # pragma: no cover
@@ -192,11 +213,149 @@ def _report(target, res) -> list[str]:
     return lines
 
 
-def cmd_rt_run(args) -> int:
-    from ehss.cli.common import open_run
+def _injections(specs) -> tuple:
+    """The ``--inject`` specs, each validated before anything runs (ConfigError, exit 2)."""
     from ehss.errors import ConfigError
     from ehss.realtime.bench import Injection
+
+    try:
+        return tuple(Injection.parse(t) for t in specs)
+    except ValueError as exc:
+        raise ConfigError(str(exc), path="inject") from None
+
+
+def _bind_error(option: str, what: str, host: str, port: int, exc: OSError):
+    """A port that cannot be bound as one line naming it (ConfigError: exit 2)."""
+    import errno
+
+    from ehss.errors import ConfigError
+
+    why = exc.strerror or str(exc)
+    if exc.errno == errno.EADDRINUSE:
+        fix = ("another process holds it (an earlier ehss bench serve or rt run still "
+               f"running?): stop it or choose another {option}")
+    elif exc.errno == errno.EACCES:
+        fix = f"ports below 1024 need privileges: choose another {option}"
+    elif exc.errno == errno.EADDRNOTAVAIL:
+        fix = f"{host} is not an address of this machine"
+    else:
+        fix = f"choose another {option}"
+    return ConfigError(f"{option} {port}: cannot bind {what} port {host}:{port} ({why}); {fix}",
+                       path=option.lstrip("-"))
+
+
+def _open_host_link(target, args):
+    from ehss.realtime.host import HostLink
+
+    try:
+        return HostLink(target, args.link_address, args.host_link, args.token).start()
+    except OSError as exc:
+        raise _bind_error("--host-link", "the TCP control", args.link_address, args.host_link,
+                          exc) from None
+
+
+def _holds_a_run(out: Path) -> bool:
+    from ehss.outputs import JOURNAL, MANIFEST
+
+    return (out / JOURNAL).exists() or (out / MANIFEST).exists()
+
+
+def _score(res, window, faults) -> dict:
+    """metrics.json: the tracking metrics of the ticks the law drove the valve (state RUN)
+    before the first FAULT (after it the valve is at 0 V and the log may hold the reading that
+    tripped it, a NaN), with what was scored; ``not_scored`` says why when nothing could be."""
+    import numpy as np
+
+    from ehss.realtime.safety import RUN
+
+    if len(res) < 3:
+        return {"not_scored": f"{len(res)} logged tick(s): scoring needs at least 3"}
+    state = np.asarray(res["state"])
+    stop = faults[0]["tick"] if faults else len(res)
+    ticks = np.asarray(res["tick"])
+    idx = np.flatnonzero((state == RUN) & (ticks < stop))
+    if idx.size < 3:
+        return {"not_scored": f"{idx.size} tick(s) in RUN before the first FAULT: scoring "
+                              "needs at least 3"}
+    t = res["t"]
+    part = res.window(float(t[idx[0]]), float(t[idx[-1]]))
+    try:
+        metrics = part.metrics(window=window) if window else part.metrics()
+    except ValueError as exc:  # (a ParameterError or ConfigError too)
+        return {"not_scored": " ".join(str(exc).split())}
+    metrics = dict(metrics)
+    metrics["scored_ticks"] = [int(ticks[idx[0]]), int(ticks[idx[-1]])]
+    if faults:
+        metrics["scored_note"] = (f"the ticks in RUN before the FAULT {faults[0]['cause']} at "
+                                  f"tick {faults[0]['tick']}")
+    return metrics
+
+
+def _write_outputs(out: Path, res, faults, window) -> None:
+    """result.npz, faults.json and metrics.json, each atomically and through the journal."""
+    from ehss.outputs import write_text_atomic
+
+    res.save(out / "result.npz")
+    write_text_atomic(out / "faults.json", json.dumps(faults, indent=1, default=str))
+    write_text_atomic(out / "metrics.json", json.dumps(_score(res, window, faults), indent=1,
+                                                       default=str))
+
+
+def _finish_from_log(args, cfg, out: Path, txn) -> int:
+    """``rt run --resume`` on a folder a killed target left unfinished: a real-time run cannot
+    be continued (the bench has moved on, the law's state is gone), so what the folder's
+    journal verifies (rt_meta.json, the log chunks) is kept and the run is finished from its
+    log: result.npz (status 'interrupted'), rt_summary.json, faults.json (the faults the log's
+    state and cause columns show) and metrics.json, then the manifest. Exit 1."""
+    import numpy as np
+
+    from ehss.core import layout as L
+    from ehss.errors import EhssError
+    from ehss.outputs import write_text_atomic
+    from ehss.realtime.runtime import read_chunks, rows_to_result
+    from ehss.realtime.safety import CAUSES, FAULT
+    from ehss.realtime.tick import E_CAUSE, E_STATE, E_TICK
+
+    try:
+        meta = json.loads((out / "rt_meta.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise EhssError(f"--resume {out}: the unfinished run has no readable rt_meta.json: "
+                        "nothing to finish; --overwrite replaces it") from None
+    chunks = sorted((out / "log").glob("chunk_*.npy"))
+    names = [f"chunk_{i:06d}.npy" for i in range(len(chunks))]
+    if [c.name for c in chunks] != names:
+        gap = next(n for n, c in zip(names, chunks, strict=False) if c.name != n)
+        raise EhssError(f"--resume {out}: log/{gap} is missing or did not verify: the log has "
+                        "a gap; --overwrite replaces the run")
+    rows = read_chunks(out / "log")
+    x = L.NL
+    faults = []
+    hit = np.flatnonzero(rows[:, x + E_STATE] == FAULT)
+    if hit.size:
+        r = rows[hit[0]]
+        faults.append({"tick": int(r[x + E_TICK]), "cause": CAUSES[int(r[x + E_CAUSE])],
+                       "time_s": float(r[x + E_TICK]) * float(meta["Ts"]),
+                       "values": {"note": "from the log: the killed target's record was lost"}})
+    n = len(rows)
+    said = f"the target stopped at tick {n} without finishing (killed); finished from its log"
+    summary = {"state": f"unknown ({said})", "faults": faults, "ticks": n,
+               "finished_from_log": True}
+    write_text_atomic(out / "rt_summary.json", json.dumps(summary, indent=1))
+    res = rows_to_result(rows, meta["scenario"], status="interrupted", message=said,
+                         stats={"target": {k: v for k, v in summary.items() if k != "faults"},
+                                "faults": faults})
+    _write_outputs(out, res, faults, cfg.window)
+    txn.commit()
+    print(f"finished the killed run in {out} from its log ({n} ticks): result.npz, "
+          "rt_summary.json, metrics.json, manifest")
+    return 1
+
+
+def cmd_rt_run(args) -> int:
+    from ehss.cli.common import open_run, warn
+    from ehss.errors import ConfigError, RunInterrupted
     from ehss.realtime.runtime import Target
+    from ehss.realtime.safety import STOPPED
 
     cfg, settings = _load(args)
     sc = cfg.scenario
@@ -204,38 +363,51 @@ def cmd_rt_run(args) -> int:
     if (args.inject or args.allow_inject) and settings.backend != "mock":
         raise ConfigError("--inject and --allow-inject are for --backend mock (ehss bench "
                           "serve --inject for the udp bench)", path="inject")
-    try:
-        injections = tuple(Injection.parse(t) for t in args.inject)
-    except ValueError as exc:
-        raise ConfigError(str(exc), path="inject") from None
+    injections = _injections(args.inject)
+    config = {"scenario": sc.to_dict(), "rt": str(settings)}
+    if getattr(args, "resume", False) and _holds_a_run(out):
+        txn = open_run(args, out, config)
+        if txn.complete:
+            print(f"nothing to resume: {out} holds the complete run of these options "
+                  "(manifest verified)")
+            return 0
+        return _finish_from_log(args, cfg, out, txn)
+    # everything that can be refused is, before the folder is touched: the scenario, the
+    # bench's address, the control port
     backend = make_backend(sc, settings, injections)
-    target = Target(sc, settings, backend)  # refuses a continuous or true-state scenario
-    target.allow_inject = bool(args.allow_inject)
-    txn = open_run(args, out, {"scenario": sc.to_dict(), "rt": str(settings)})
-    target.folder = out
     link = None
-    if args.host_link is not None:
-        from ehss.realtime.host import HostLink
-
-        link = HostLink(target, args.link_address, args.host_link, args.token).start()
+    try:
+        target = Target(sc, settings, backend)  # refuses a continuous or true-state scenario
+        target.allow_inject = bool(args.allow_inject)
+        if args.host_link is not None:
+            link = _open_host_link(target, args)
+        txn = open_run(args, out, config)
+    except BaseException:
+        backend.close()
+        if link is not None:
+            link.close()
+        raise
+    target.folder = out
+    if link is not None:
         print(f"host link on {args.link_address}:{link.port}", flush=True)
+    interrupted = None
     try:
         res = target.run(start=link is None, stop_on_fault=link is None)
+    except RunInterrupted as exc:  # Ctrl-C or SIGTERM: the ticks run are written all the same
+        res, interrupted = exc.result, exc
     finally:
         backend.close()
         if link is not None:
             link.close()
-    res.save(out / "result.npz")
-    (out / "faults.json").write_text(json.dumps(target.safety.faults, indent=1))
-    metrics = {}
-    if len(res) > 2:
-        metrics = res.metrics(window=cfg.window) if cfg.window else res.metrics()
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1, default=str))
+    _write_outputs(out, res, target.safety.faults, cfg.window)
     txn.commit()
     for line in _report(target, res):
         _say(args, line)
     print(f"wrote the log and result.npz into {out}")
-    return 0 if target.safety.state == 4 else 1
+    if interrupted is not None:
+        warn(f"{res.message}: {out} holds the ticks run (result status 'interrupted')")
+        return 143 if interrupted.signal_number == 15 else 130
+    return 0 if target.safety.state == STOPPED else 1
 
 
 def cmd_rt_check(args) -> int:
@@ -280,21 +452,26 @@ def cmd_rt_check(args) -> int:
 def cmd_bench_serve(args) -> int:
     from ehss.cli.config import load_scenario, load_toml
     from ehss.errors import ConfigError
-    from ehss.realtime.bench import DEFAULT_PORT, BenchCore, BenchServer, Injection
+    from ehss.realtime.bench import DEFAULT_PORT, BenchCore, BenchServer
 
     if args.host not in LOOPBACK and not args.allow_remote:
         raise ConfigError(f"--host {args.host}: the bench binds the loopback unless "
                           "--allow-remote is given", path="host")
-    try:
-        injections = tuple(Injection.parse(t) for t in args.inject)
-    except ValueError as exc:
-        raise ConfigError(str(exc), path="inject") from None
+    injections = _injections(args.inject)
     cfg = load_scenario(args.config)
     table = load_toml(args.config).get("rt") or {}
-    port = args.port if args.port is not None else int(table.get("port", DEFAULT_PORT))
+    port = args.port
+    if port is None:
+        port = table.get("port", DEFAULT_PORT)
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise ConfigError(f"scenario.rt.port must be an integer port 0..65535, got "
+                              f"{port!r}", path="rt.port")
     core = BenchCore(cfg.scenario, injections)
-    server = BenchServer(core, args.host, port, idle_timeout=args.idle_timeout,
-                         spin=args.spin)
+    try:
+        server = BenchServer(core, args.host, port, idle_timeout=args.idle_timeout,
+                             spin=args.spin)
+    except OSError as exc:
+        raise _bind_error("--port", "the bench's UDP", args.host, port, exc) from None
     if args.cpu is not None:
         from ehss.realtime.runtime import request_realtime
 

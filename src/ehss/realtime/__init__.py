@@ -188,32 +188,95 @@ class SimulatedBench:
 
 
 class RealtimeLoop:
-    """Read, compute, write every T_s, against a :class:`BenchIO`.
+    """Read, compute, write every T_s, against a :class:`BenchIO`, under the target's safety
+    layer (:class:`ehss.realtime.safety.Safety`, the one ``ehss rt run`` uses).
 
-    ``clock`` (seconds, monotonic) and ``sleep`` are injected; with ``paced=False`` the loop
-    does not wait for the wall clock. Timing is recorded: the computation time of each sample
-    and its lateness against the schedule; a sample whose work exceeds T_s is an overrun.
+    Each sample k: read the bench; in RUN check the readings (finite, within the stroke),
+    step the law, check its command and state (finite) and |z1| against k_b; write the
+    command, clamped and slew-limited (:meth:`~ehss.realtime.safety.Safety.limit`), or 0 V
+    in any other state. Any fault latches FAULT and writes 0 V in the sample that detects it:
+    a NaN or out-of-stroke reading, a NaN command, the barrier (``on_barrier = 'fault'``), an
+    exception of the bench's ``read`` or ``write`` (cause ``io_error``; after a failed write
+    0 V is written at once) or of the law (``law_error``), persistent overruns (paced). The
+    log is kept whatever happens: :meth:`run` returns the samples run, with status
+    ``'interrupted'`` and the faults in ``stats['faults']`` after a fault; Ctrl-C writes 0 V
+    and raises :class:`ehss.errors.RunInterrupted` carrying that result. When the loop ends,
+    for any reason, 0 V is written once more.
+
+    This is the loop in Python, for benches driven from Python and for tests; ``ehss rt run``
+    (:class:`ehss.realtime.runtime.Target`) is the real-time target: the same checks in one
+    compiled call per tick, nothing allocated in its loop, the log on disk.
+
+    Parameters
+    ----------
+    controller : SampledController
+        The scenario's law.
+    bench : BenchIO
+        ``read() -> (x1 [m], p_L [Pa])``, ``write(u [V], Q_L [m^3/s])`` (and, for a simulated
+        bench, ``advance(T_s)``).
+    clock, sleep : callable
+        The monotonic clock [s] and the sleep (injected in tests).
+    paced : bool
+        Wait for the wall clock (``False``: as fast as possible).
+    limits : SafetyLimits, optional
+        The safety layer's thresholds; default the scenario's, as ``ehss rt run`` derives
+        them (:func:`ehss.realtime.runtime.default_limits`).
+
+    Notes
+    -----
+    The result's ``u`` is the law's command (what :func:`ehss.simulate` logs; 0 V where the
+    law did not run), ``u_cmd`` the command written, ``state`` and ``fault_cause`` the safety
+    layer's state and latched cause (codes of :data:`~ehss.realtime.safety.STATE_NAMES` and
+    :data:`~ehss.realtime.safety.CAUSES`). Timing: the computation time of each sample and
+    its lateness against the schedule; a sample whose work exceeds T_s is an overrun.
     """
 
     def __init__(self, controller: SampledController, bench: BenchIO, *,
-                 clock=time.monotonic, sleep=time.sleep, paced: bool = True):
+                 clock=time.monotonic, sleep=time.sleep, paced: bool = True, limits=None):
         self.controller = controller
         self.bench = bench
         self.clock = clock
         self.sleep = sleep
         self.paced = paced
+        self.limits = limits
+        self.safety = None
 
-    def run(self, duration: float) -> Result:
+    def _safe_write(self) -> None:
+        try:
+            self.bench.write(0.0, 0.0)
+        except Exception:  # noqa: BLE001 (the fault is recorded; nothing more to do here)
+            pass
+
+    def run(self, duration: float, *, stop_on_fault: bool = True) -> Result:
+        """Run ``duration`` seconds (``round(duration / T_s) + 1`` samples); returns the log
+        (status ``'interrupted'`` when a fault stopped it, see the class docstring).
+
+        Raises
+        ------
+        ParameterError
+            For a duration that is not > 0.
+        RunInterrupted
+            On Ctrl-C, after 0 V is written; ``.result`` holds the samples run.
+        """
+        from ehss.errors import RunInterrupted
+        from ehss.realtime.runtime import default_limits
+        from ehss.realtime.safety import FAULT, RUN, STOPPED, Safety, SafetyLimits
+
         if not duration > 0:
             raise ParameterError(f"duration must be > 0 s, got {duration!r}", field="duration")
         c = self.controller
         Ts = c.Ts
         n = int(round(duration / Ts)) + 1
         t0 = c.scenario.sim.t0
+        limits = self.limits or SafetyLimits(**default_limits(c.scenario))
+        sf = self.safety = Safety(limits, Ts)
+        sf.arm()
+        sf.start()
         names = ("t", "y_d", "y", "z1", "u", "Q_L", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1",
-                 "Delta_hat2", "alpha1", "alpha2", "barrier", "compute_time", "lateness")
+                 "Delta_hat2", "alpha1", "alpha2", "barrier", "compute_time", "lateness",
+                 "u_cmd", "state", "fault_cause")
         log = {k: np.zeros(n) for k in names}
-        units = {"compute_time": "s", "lateness": "s"}
+        units = {"compute_time": "s", "lateness": "s", "u_cmd": "V"}
         plant0 = getattr(self.bench, "plant_signals", None) or {}
         for key, (_v, unit) in plant0.items():
             log[key] = np.zeros(n)
@@ -221,46 +284,102 @@ class RealtimeLoop:
         advance = getattr(self.bench, "advance", None)
         start = self.clock()
         overruns = 0
-        for k in range(n):
-            t = t0 + k * Ts
-            if self.paced:
-                wait = start + k * Ts - self.clock()
-                if wait > 0:
-                    self.sleep(wait)
-            began = self.clock()
-            x1, p_L = self.bench.read()
-            u, Q = c.step(t, x1, p_L)
-            self.bench.write(u, Q)
-            done = self.clock()
-            terms = c.terms
-            y = getattr(self.bench, "true_position", x1)
-            log["t"][k] = t
-            log["y"][k] = y
-            log["u"][k] = u
-            log["Q_L"][k] = Q
-            for key in ("y_d", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1", "Delta_hat2",
-                        "alpha1", "alpha2", "barrier"):
-                log[key][k] = terms[key]
-            log["z1"][k] = y - terms["y_d"]
-            if plant0:
-                for key, (v, _unit) in self.bench.plant_signals.items():
-                    log[key][k] = v
-            log["compute_time"][k] = done - began
-            log["lateness"][k] = began - (start + k * Ts) if self.paced else 0.0
-            if done - began > Ts:
-                overruns += 1
-            if advance is not None and k < n - 1:
-                advance(Ts)
+        rows = 0
+        nan = float("nan")
+        interrupted = None
+        try:
+            for k in range(n):
+                t = t0 + k * Ts
+                if self.paced:
+                    wait = start + k * Ts - self.clock()
+                    if wait > 0:
+                        self.sleep(wait)
+                began = self.clock()
+                try:
+                    x1, p_L = self.bench.read()
+                    x1, p_L = float(x1), float(p_L)
+                except Exception as exc:  # noqa: BLE001 (FAULT io_error, 0 V)
+                    sf.io_error(k, "read", exc)
+                    x1 = p_L = nan
+                u = Q = 0.0
+                if sf.state == RUN:
+                    sf.check_reading(k, x1, p_L)
+                if sf.state == RUN:
+                    try:
+                        u, Q = c.step(t, x1, p_L)
+                    except Exception as exc:  # noqa: BLE001 (FAULT law_error, 0 V)
+                        sf.law_error(k, exc)
+                        u = Q = 0.0
+                    else:
+                        if not sf.check_command(k, u, Q, c.X):
+                            sf.check_barrier(k, x1 - float(c._sv[L.SV_YD]))
+                run = sf.state == RUN
+                u_out = sf.limit(u if run else 0.0)  # 0 V in any state but RUN
+                q_out = Q if run else 0.0
+                try:
+                    self.bench.write(u_out, q_out)
+                except Exception as exc:  # noqa: BLE001 (FAULT io_error, then 0 V at once)
+                    sf.io_error(k, "write", exc)
+                    u_out = sf.limit(0.0)
+                    self._safe_write()
+                done = self.clock()
+                terms = c.terms
+                y = getattr(self.bench, "true_position", x1)
+                log["t"][k] = t
+                log["y"][k] = y
+                log["u"][k] = u if run else 0.0
+                log["Q_L"][k] = q_out
+                log["u_cmd"][k] = u_out
+                for key in ("y_d", "x_hat1", "x_hat2", "x_hat3", "Delta_hat1", "Delta_hat2",
+                            "alpha1", "alpha2", "barrier"):
+                    log[key][k] = terms[key]
+                log["z1"][k] = y - terms["y_d"]
+                if plant0:
+                    for key, (v, _unit) in self.bench.plant_signals.items():
+                        log[key][k] = v
+                log["compute_time"][k] = done - began
+                log["lateness"][k] = began - (start + k * Ts) if self.paced else 0.0
+                if done - began > Ts:
+                    overruns += 1
+                    if self.paced:
+                        sf.overrun(k, done - began - Ts)
+                sf.decay()
+                log["state"][k] = sf.state
+                log["fault_cause"][k] = sf.cause
+                rows = k + 1
+                if stop_on_fault and sf.state == FAULT:
+                    break
+                if advance is not None and k < n - 1:
+                    advance(Ts)
+        except KeyboardInterrupt as exc:
+            interrupted = exc
+        finally:
+            self._safe_write()  # the valve centred when the loop ends, whatever ended it
+            if sf.state != FAULT:
+                sf.stop()
+        log = {k: v[:rows] for k, v in log.items()}
         ct = log["compute_time"]
         stats = {
-            "samples": n, "overruns": overruns, "compute_time_max_s": float(ct.max()),
-            "compute_time_mean_s": float(ct.mean()), "paced": self.paced,
-            "lateness_max_s": float(log["lateness"].max()),
+            "samples": rows, "overruns": overruns,
+            "compute_time_max_s": float(ct.max()) if rows else 0.0,
+            "compute_time_mean_s": float(ct.mean()) if rows else 0.0, "paced": self.paced,
+            "lateness_max_s": float(log["lateness"].max()) if rows else 0.0,
+            "target": {k: v for k, v in sf.summary().items() if k != "faults"},
+            "faults": list(sf.faults),
         }
-        return Result.from_signals(
+        said = [f"FAULT {f['cause']} at sample {f['tick']}" for f in sf.faults]
+        if interrupted is not None:
+            said.append(f"interrupted at sample {rows}")
+        status = "ok" if sf.state == STOPPED and interrupted is None else "interrupted"
+        res = Result.from_signals(
             log, config=c.scenario.to_dict(), seed=c.scenario.seed, version=__version__,
-            units=units, stats=stats,
+            units=units, stats=stats, status=status,
+            message="" if status == "ok" else "; ".join(said),
         )
+        if interrupted is not None:
+            raise RunInterrupted(res.message, time=rows * Ts, result=res,
+                                 signal_number=getattr(interrupted, "signal_number", 2))
+        return res
 
 
 __all__ = ["BenchIO", "RealtimeLoop", "SampledController", "SimulatedBench"]

@@ -55,25 +55,94 @@ from ehss.simulation.scenario import Scenario
 DEFAULT_PORT = 47010
 
 
+#: the faults a bench can inject (:class:`Injection`), and those that name a channel
+INJECTION_KINDS = ("wire_break", "over_range", "nan", "stall")
+CHANNEL_KINDS = ("wire_break", "over_range")
+#: the transmitters by channel number, as ``--inject KIND@TICK:CHANNEL`` names them
+INJECTION_CHANNELS = ("displacement", "pressure_1", "pressure_2")
+
+
 @dataclass(frozen=True)
 class Injection:
     """A fault the bench injects from tick ``tick`` on: ``'wire_break'`` (the loop current of
-    ``channel`` 0/1/2 drops to 0 mA), ``'nan'`` (the float readings become NaN), ``'stall'``
-    (the bench stops answering)."""
+    ``channel`` 0/1/2 drops to 0 mA, its conditioner flags a wire break), ``'over_range'``
+    (the conditioner flags ``channel`` over-range, > 21 mA), ``'nan'`` (the float fields of
+    the reply become NaN: an ideal-sensor bench's readings, a simulated bench's plant state),
+    ``'stall'`` (the bench stops answering).
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`INJECTION_KINDS`.
+    tick : int
+        The first tick of the fault (>= 0).
+    channel : int
+        The transmitter, 0 displacement, 1 pressure_1 (p1), 2 pressure_2 (p2); only
+        ``wire_break`` and ``over_range`` name one.
+
+    Raises
+    ------
+    ParameterError
+        For any other kind, a negative or non-integer tick, a channel outside 0-2.
+    """
 
     kind: str
     tick: int
     channel: int = 0
 
+    def __post_init__(self):
+        from ehss.errors import ParameterError
+
+        if self.kind not in INJECTION_KINDS:
+            raise ParameterError(f"inject: the kind must be one of {', '.join(INJECTION_KINDS)}"
+                                 f", got {self.kind!r}", field="inject", value=self.kind)
+        if isinstance(self.tick, bool) or not isinstance(self.tick, int) or self.tick < 0:
+            raise ParameterError(f"inject: the tick must be an integer >= 0, got "
+                                 f"{self.tick!r}", field="inject", value=self.tick)
+        if isinstance(self.channel, bool) or self.channel not in range(len(INJECTION_CHANNELS)):
+            raise ParameterError(f"inject: the channel must be {_CHANNELS_SAID}, got "
+                                 f"{self.channel!r}", field="inject", value=self.channel)
+
     @classmethod
     def parse(cls, text: str) -> Injection:
-        """``KIND@TICK`` or ``KIND@TICK:CHANNEL``, e.g. ``wire_break@200:0``."""
-        kind, _, rest = text.partition("@")
-        tick, _, ch = rest.partition(":")
-        if kind not in ("wire_break", "nan", "stall") or not tick.isdigit():
-            raise ValueError(f"--inject must be KIND@TICK[:CHANNEL] with KIND one of "
-                             f"wire_break, nan, stall; got {text!r}")
-        return cls(kind, int(tick), int(ch) if ch.isdigit() else 0)
+        """``KIND@TICK`` or, for a transmitter fault, ``KIND@TICK:CHANNEL``, e.g.
+        ``wire_break@200:0`` (the channel by number 0-2 or by name, ``pressure_1``).
+
+        Raises
+        ------
+        ParameterError
+            For a spec that is not one of these forms (an unknown kind, a tick that is not
+            an integer >= 0, a channel outside 0-2, a channel on ``nan`` or ``stall``): the
+            message quotes the spec and says the form.
+        """
+        from ehss.errors import ParameterError
+
+        form = (f"--inject {text!r}: the form is KIND@TICK[:CHANNEL], KIND one of "
+                f"{', '.join(INJECTION_KINDS)}, TICK an integer >= 0, CHANNEL "
+                f"{_CHANNELS_SAID} (only for {' and '.join(CHANNEL_KINDS)})")
+        kind, at, rest = str(text).partition("@")
+        tick, colon, ch = rest.partition(":")
+        if not at or kind not in INJECTION_KINDS:
+            raise ParameterError(f"{form}; unknown kind {kind!r}" if at else form,
+                                 field="inject", value=text)
+        if not (tick.isascii() and tick.isdigit()):
+            raise ParameterError(f"{form}; bad tick {tick!r}", field="inject", value=text)
+        channel = 0
+        if colon:
+            if kind not in CHANNEL_KINDS:
+                raise ParameterError(f"{form}; {kind} takes no channel", field="inject",
+                                     value=text)
+            if ch in INJECTION_CHANNELS:
+                channel = INJECTION_CHANNELS.index(ch)
+            elif ch.isascii() and ch.isdigit() and int(ch) < len(INJECTION_CHANNELS):
+                channel = int(ch)
+            else:
+                raise ParameterError(f"{form}; bad channel {ch!r}", field="inject",
+                                     value=text)
+        return cls(kind, int(tick), channel)
+
+
+_CHANNELS_SAID = ", ".join(f"{i} ({n})" for i, n in enumerate(INJECTION_CHANNELS))
 
 
 class BenchCore:
@@ -183,6 +252,8 @@ class BenchCore:
                 if inj.kind == "wire_break":
                     c[inj.channel] = 0
                     s[inj.channel] = 1
+                elif inj.kind == "over_range":
+                    s[inj.channel] = 2
                 elif inj.kind == "nan":
                     x1 = x3 = math.nan
         return pr.encode_reply(self.tx, self.tick, flags, echo_ns, now_ns, c[0], c[1], c[2],
@@ -256,4 +327,5 @@ class BenchServer:
         return th
 
 
-__all__ = ["DEFAULT_PORT", "BenchCore", "BenchServer", "Injection"]
+__all__ = ["CHANNEL_KINDS", "DEFAULT_PORT", "INJECTION_CHANNELS", "INJECTION_KINDS", "BenchCore",
+           "BenchServer", "Injection"]

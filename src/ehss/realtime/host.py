@@ -20,9 +20,10 @@ One JSON object per line each way. Requests (``"cmd"``):
                       committed (:func:`after_commit`): the tick never pushes anything
 ``params``            the law's parameters: value, unit, valid range, tunable or read-only
                       with the reason (:func:`parameter_table`), the epoch and its changes
-``inject``            ``{"cmd": "inject", "kind": "nan"}`` (``wire_break`` with ``channel``,
-                      ``stall``; ``clear`` ends them): the in-process mock bench injects that
-                      fault from its next tick, as ``ehss bench serve --inject`` does;
+``inject``            ``{"cmd": "inject", "kind": "nan"}`` (``wire_break`` or ``over_range``
+                      with ``channel``, ``stall``; ``clear`` ends them): the in-process mock
+                      bench injects that fault from its next tick, as ``ehss bench serve
+                      --inject`` does;
                       only when the target was started with ``allow_inject`` (``ehss rt
                       run --backend mock --allow-inject``), refused otherwise
 ``quit``              end the run at the next tick boundary (0 V is written)
@@ -347,7 +348,7 @@ def parameter_table(target) -> dict:
 def inject(target, kind, channel=0) -> dict:
     """Have the in-process mock bench inject ``kind`` from its next tick (see the module
     docstring); refused unless the target allows it and its backend is the mock."""
-    from ehss.realtime.bench import Injection
+    from ehss.realtime.bench import CHANNEL_KINDS, INJECTION_KINDS, Injection
 
     core = getattr(target.backend, "core", None)
     if not getattr(target, "allow_inject", False) or core is None:
@@ -356,11 +357,10 @@ def inject(target, kind, channel=0) -> dict:
     if kind == "clear":  # the bench's faults cleared (before a reset and a new start)
         core.injections = ()
         return {"ok": True, "injected": "clear"}
-    if kind not in ("nan", "wire_break", "stall") or isinstance(channel, bool) or \
-            channel not in (0, 1, 2):
-        return {"ok": False, "error": "inject: kind is nan, wire_break, stall or clear, "
-                                      "channel 0-2"}
-    inj = Injection(kind, int(core.tick) + 1, int(channel))
+    if kind not in INJECTION_KINDS or isinstance(channel, bool) or channel not in (0, 1, 2):
+        return {"ok": False, "error": f"inject: kind is {', '.join(INJECTION_KINDS)} or "
+                                      "clear, channel 0-2"}
+    inj = Injection(kind, int(core.tick) + 1, int(channel) if kind in CHANNEL_KINDS else 0)
     core.injections = (*core.injections, inj)  # one reference store: the loop sees it whole
     return {"ok": True, "injected": kind, "from_bench_tick": inj.tick}
 

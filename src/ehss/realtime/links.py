@@ -81,6 +81,17 @@ class DatagramBackend:
             self.rtt_ns = time.monotonic_ns() - int(self._meta[2])
             return GOT
 
+    def warm_up(self) -> None:
+        """Encode and decode one datagram each way on scratch buffers: numba loads the
+        compiled codec on its first call, which must not be a tick's (before, the first
+        tick's poll paid it: about 2.5 s on a loaded 2-core machine, a missed reply)."""
+        tx = np.zeros(pr.MAX_DATAGRAM, dtype=np.uint8)
+        pr.request_into(tx, 0, 0, 0, 0, 0.0, 0.0, np.zeros(2))
+        buf = bytearray(pr.MAX_DATAGRAM)
+        n = pr.encode_reply(buf, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0.0, 0.0)
+        pr.reply_into(np.frombuffer(buf, dtype=np.uint8), n, 0, np.zeros(4, dtype=np.int64),
+                      np.zeros(3), np.zeros(3, dtype=np.int64), np.zeros(3).view(np.uint8))
+
     def close(self) -> None:
         pass
 

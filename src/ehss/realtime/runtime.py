@@ -65,7 +65,8 @@ import numpy as np
 
 from ehss._version import __version__
 from ehss.core import layout as L
-from ehss.errors import ConfigError, EhssError, ParameterError
+from ehss.errors import ConfigError, EhssError, ParameterError, RunInterrupted
+from ehss.outputs import atomic_file, write_text_atomic
 from ehss.plant.signal_chain import (
     ACTUATOR_DAC_BITS,
     ACTUATOR_DAC_VMAX,
@@ -91,13 +92,17 @@ from ehss.realtime.tick import (
     E_COMPUTE,
     E_IO,
     E_STATE,
+    E_UCMD,
     EXTRA_COLUMNS,
+    IN_RUN,
     K_BARRIER_HIT,
     K_BENCH_FLAGS,
     K_CODES,
     K_COMMAND,
+    K_NONE,
     K_READING,
     K_TRANSMITTER,
+    K_TRUTH,
     NCOLS,
     NIN,
     NT,
@@ -233,6 +238,7 @@ class RingLog:
         self._next_signal = chunk_rows
         self._thread = None
         self.kept: list[np.ndarray] = []  # without a folder: the drained rows, in memory
+        self.error = ""  # what stopped the writer (the rows not written are then dropped)
         if self.folder is not None:
             self.folder.mkdir(parents=True, exist_ok=True)
 
@@ -254,6 +260,12 @@ class RingLog:
         self._thread.start()
 
     def _work(self) -> None:
+        try:
+            self._drain()
+        except Exception as exc:  # noqa: BLE001 (a full disk: reported, the loop runs on)
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _drain(self) -> None:
         while not self._stop.is_set():
             self._ready.clear()  # before the check: a chunk committed after it sets it again
             if self.count - self.flushed >= self.chunk_rows:
@@ -271,12 +283,11 @@ class RingLog:
             self.kept.append(rows)
         else:
             path = self.folder / f"chunk_{self.chunks:06d}.npy"
-            tmp = path.with_name(f".{path.name}.tmp")
-            with open(tmp, "wb") as fh:
+            # written atomically (temporary name, fsync, rename) and, under an open output
+            # run, named in its journal before and recorded (size, SHA-256) after: a killed
+            # target's folder lists every chunk, so --overwrite and --resume handle it
+            with atomic_file(path) as tmp, open(tmp, "wb") as fh:
                 np.save(fh, rows)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
             self.files.append(path)
         self.chunks += 1
         self.flushed += n
@@ -340,8 +351,12 @@ def load_rt_log(folder: str | os.PathLike) -> Result:
         summ = json.loads((folder / "rt_summary.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
         summ = {"state": "unknown (the run did not finish)"}
-    status = "ok" if summ.get("state") == "STOPPED" else "interrupted"
+    # (a run stopped by Ctrl-C or SIGTERM ends in STOPPED too: its summary says so)
+    status = "ok" if summ.get("state") == "STOPPED" and not summ.get("interrupted_by") \
+        else "interrupted"
     msg = "" if status == "ok" else f"target state {summ.get('state')}: {summ.get('faults')}"
+    if summ.get("interrupted_by"):
+        msg += f"; interrupted by {summ['interrupted_by']}"
     return rows_to_result(rows, meta["scenario"], status=status, message=msg,
                           stats={"target": {k: v for k, v in summ.items() if k != "faults"}})
 
@@ -502,16 +517,17 @@ class Target:
         row = np.zeros(NCOLS)
         if fused is not None:
             fused(tuple(cp), inp, row)
-        else:
-            tick_pre(tuple(cp), inp)
-            tick_post(0, False, tuple(cp), inp, row)
+        # the halves also with the fused tick: a tick whose law raised writes 0 V through
+        # tick_post
+        tick_pre(tuple(cp), inp)
+        tick_post(0, False, tuple(cp), inp, row)
         # the safety layer's predicates as the fault records call them from Python
         sf = Safety(self.safety.limits, self.Ts)
         sf.state = RUN
         rd = cp.rd
         sf.check_transmitters(0, rd[L.RD_I_X], rd[L.RD_I_P1], rd[L.RD_I_P2], 0, 0, 0)
         sf.check_reading(0, cp.T[T_Y1], cp.T[T_Y3])
-        sf.check_command(0, c._mem[L.M_UP], c._mem[L.M_QP])
+        sf.check_command(0, c._mem[L.M_UP], c._mem[L.M_QP], c.X.copy())
         sf.check_barrier(0, cp.T[T_Z1])
         sf.limit(0.0)
         if not self.ideal:
@@ -547,7 +563,9 @@ class Target:
         elif check == K_READING:
             sf.check_reading(k, T[T_Y1], T[T_Y3])
         elif check == K_COMMAND:
-            sf.check_command(k, mem[L.M_UP], mem[L.M_QP])
+            sf.check_command(k, mem[L.M_UP], mem[L.M_QP], a.X)
+        elif check == K_TRUTH:
+            sf.trip(k, C_BAD_READING, truth=str(a.truth.tolist()), bench_flags=flags)
         else:  # K_BARRIER (a fault) or K_BARRIER_HIT (recorded)
             sf.check_barrier(k, T[T_Z1])
         if check != K_BARRIER_HIT and sf.state != FAULT:  # pragma: no cover (one predicate)
@@ -574,7 +592,8 @@ class Target:
                     "Ts": self.Ts, "columns": [n for n, _, _ in self.scenario.log_columns()],
                     "extra_columns": [n for n, _ in EXTRA_COLUMNS],
                     "settings": _settings_doc(st)}
-            (self.folder / "rt_meta.json").write_text(json.dumps(meta, indent=1))
+            # through the open output run's journal (ehss.outputs), as every file of the folder
+            write_text_atomic(self.folder / "rt_meta.json", json.dumps(meta, indent=1))
         self.realtime = request_realtime(st.priority, st.cpu)
         # ---- everything the loop touches, bound and allocated now
         P, I, X = c.P, c.I, c.X
@@ -612,6 +631,8 @@ class Target:
         rtts = np.zeros(ticks)
         errors_seen = be.errors
         self._warm_up(a, fused)
+        if hasattr(be, "warm_up"):  # the backend's own compiled code (a datagram codec)
+            be.warm_up()
         if hasattr(be, "drain"):
             be.drain()
         if sf.arm():  # a run starts the law from its initial values (a no-op on a fresh one)
@@ -630,6 +651,7 @@ class Target:
         gc_was = gc.isenabled()
         gc.disable()
         k = 0
+        interrupted = None
         start_ns = monotonic_ns()
         try:
             while k < ticks:
@@ -653,15 +675,22 @@ class Target:
                     if self._quit or sf.state == STOPPED:  # the host ended the run
                         break
                 t = t0 + k * Ts
-                got = poll(k, began + wait_ns) == GOT
+                try:
+                    got = poll(k, began + wait_ns) == GOT
+                    read_exc = None
+                except Exception as exc:  # noqa: BLE001 (a driver's error: FAULT, 0 V)
+                    got, read_exc = False, exc
                 polled = monotonic_ns()
                 while be.errors > errors_seen:
                     errors_seen += 1
                     sf.link_error(k, be.last_error)
-                if got:
+                if read_exc is not None:
+                    sf.io_error(k, "read", read_exc)
+                elif got:
                     sf.reply_ok()
                 else:
                     sf.reply_missed(k)
+                sf.check_heartbeat(k, polled)  # before the command: 0 V in this tick
                 run = sf.state == RUN
                 row = ring.row()
                 log_it = row is not None
@@ -674,22 +703,36 @@ class Target:
                 flags = be.flags
                 tick_inputs(inp, run, got, flags, t, k, tlog, log_it, missed, late_s, rtt_s,
                             self.epoch)
-                if fused is not None:
-                    check = fused(a, inp, row)
-                else:
-                    check, go = tick_pre(a, inp)
-                    if go:
-                        control_sample(t, X, sv, dX, lp)
-                    check = tick_post(check, go == 1, a, inp, row)
-                if check and check != K_BARRIER_HIT:
+                law_exc = None
+                try:
+                    if fused is not None:
+                        check = fused(a, inp, row)
+                    else:
+                        check, go = tick_pre(a, inp)
+                        if go:
+                            control_sample(t, X, sv, dX, lp)
+                        check = tick_post(check, go == 1, a, inp, row)
+                except Exception as exc:  # noqa: BLE001 (the law raised: FAULT, 0 V)
+                    law_exc = exc
+                    inp[IN_RUN] = 0.0  # the command of a state other than RUN: 0 V
+                    check = tick_post(K_NONE, False, a, inp, row)
+                if (check and check != K_BARRIER_HIT) or law_exc is not None:
                     run = False  # a fault found in this tick: its command is already 0 V
                 sending = monotonic_ns()
-                send(k, pr.Q_ADVANCE if run else pr.Q_ADVANCE | pr.Q_SAFE, int(T[T_CODE]),
-                     T[T_U_OUT], T[T_Q_OUT])
+                try:
+                    send(k, pr.Q_ADVANCE if run else pr.Q_ADVANCE | pr.Q_SAFE, int(T[T_CODE]),
+                         T[T_U_OUT], T[T_Q_OUT])
+                    write_exc = None
+                except Exception as exc:  # noqa: BLE001 (FAULT, and 0 V at once)
+                    write_exc = exc
                 now = monotonic_ns()
+                if law_exc is not None:
+                    sf.law_error(k, law_exc)
                 if check:  # recorded once the safe command is out
                     self._record(check, k, a, flags)
-                sf.check_heartbeat(k, now)
+                if write_exc is not None:
+                    sf.io_error(k, "write", write_exc)
+                    row[x + E_UCMD] = self._safe_write(k, safe_code)
                 sf.decay()
                 lateness[k] = late_s
                 rtts[k] = rtt_s
@@ -707,6 +750,8 @@ class Target:
                 k += 1
                 if stop_on_fault and sf.state == FAULT:
                     break
+        except KeyboardInterrupt as exc:  # Ctrl-C (SIGTERM in the CLI): stop, keep the log
+            interrupted = exc
         finally:
             if gc_was:
                 gc.enable()
@@ -715,24 +760,46 @@ class Target:
             if sf.state != FAULT:
                 sf.stop()
             # the safe command once more (a real D/A holds its last value after the loop)
-            be.send(k, pr.Q_SAFE, safe_code, 0.0, 0.0)
+            self._safe_write(k, safe_code, pr.Q_SAFE)
             ring.close()
-        n = k
+        n = k + 1 if ring.count + ring.dropped > k else k  # (an interrupt after the commit)
         self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced, io_time[:n])
         self.stats.update({"ticks": n, "overruns": overruns, "periods_skipped": skipped,
                            "log_rows_dropped": ring.dropped, "log_chunks": ring.chunks,
+                           "log_error": ring.error,
                            "realtime": self.realtime, "param_changes": self.param_log})
+        signum = 0 if interrupted is None else getattr(interrupted, "signal_number", 2)
         summary = {**sf.summary(), **self.stats}
+        if signum:
+            summary["interrupted_by"] = "SIGTERM" if signum == 15 else "SIGINT"
         if self.folder is not None:
-            (self.folder / "rt_summary.json").write_text(json.dumps(summary, indent=1,
-                                                                    default=str))
+            write_text_atomic(self.folder / "rt_summary.json",
+                              json.dumps(summary, indent=1, default=str))
         rows = ring.all_rows()
-        status = "ok" if sf.state == STOPPED else "interrupted"
-        msg = "" if status == "ok" else "; ".join(
-            f"FAULT {f['cause']} at tick {f['tick']}" for f in sf.faults)
-        return rows_to_result(rows, self.scenario.to_dict(), status=status, message=msg,
-                              stats={"target": {k: v for k, v in summary.items()
-                                                if k != "faults"}, "faults": sf.faults})
+        status = "ok" if sf.state == STOPPED and not signum else "interrupted"
+        said = [f"FAULT {f['cause']} at tick {f['tick']}" for f in sf.faults]
+        if signum:
+            said.append(f"interrupted by {summary['interrupted_by']} at tick {n}")
+        res = rows_to_result(rows, self.scenario.to_dict(), status=status,
+                             message="; ".join(said) if status != "ok" else "",
+                             stats={"target": {k: v for k, v in summary.items()
+                                               if k != "faults"}, "faults": sf.faults})
+        if signum:
+            raise RunInterrupted(res.message, time=n * self.Ts, result=res,
+                                 signal_number=signum)
+        return res
+
+    def _safe_write(self, k: int, safe_code: int, flags: int = pr.Q_ADVANCE | pr.Q_SAFE):
+        """Write 0 V (the D/A's mid-scale ``safe_code``) for tick ``k`` outside the tick's own
+        write: after a write that raised, and once more when the loop ends. Returns the
+        command written, 0.0, or NaN when this write raised too (nothing more can be done
+        from here; the fault is recorded)."""
+        self.safety.limit(0.0)  # not in RUN: the limiter's slew memory restarts at 0 V
+        try:
+            self.backend.send(k, flags, safe_code, 0.0, 0.0)
+        except Exception:  # noqa: BLE001
+            return math.nan
+        return 0.0
 
 
 def measure_round_trip(backend, n: int = 1000, timeout: float = 0.1) -> np.ndarray:

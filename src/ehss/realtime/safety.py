@@ -19,8 +19,10 @@ Faults (thresholds in :class:`SafetyLimits`)
                      conditioner's status
 ``over_range``       a loop current above 21 mA, or the conditioner's over-range status
 ``bad_reading``      a non-finite reading, an A/D code outside the converter, or a bench that
-                     reports its plant non-finite or past its limits
-``bad_command``      a non-finite command from the law
+                     reports its plant non-finite (its flag, or non-finite state fields in
+                     its reply) or past its limits
+``bad_command``      a non-finite command from the law, or a non-finite state of the law
+                     (an observer estimate, a controller state) after its step
 ``stroke``           the measured rod position beyond +- the stroke limit
 ``barrier``          |z1| >= k_b (``on_barrier = 'fault'``; with ``'record'`` it is counted)
 ``link_timeout``     ``max_missed`` consecutive ticks without the expected reply
@@ -33,6 +35,14 @@ Faults (thresholds in :class:`SafetyLimits`)
                      the first ``overrun_grace`` ticks (start-up: page faults, first calls);
                      every overrun is still counted in the run's statistics
 ``heartbeat``        an attached host silent for ``heartbeat_timeout`` seconds
+``io_error``         the backend's read or write raised (a driver or socket error)
+``law_error``        the law raised (a plug-in's ``raise`` inside its compiled law)
+
+Every check runs each tick before the command is written, so the tick that detects a fault
+writes 0 V (the D/A's mid-scale code): readings, transmitters, link and heartbeat before the
+law, its command and state after it; an exception of the law or of the backend's read is
+caught in the tick and 0 V written in its place, one of the write is followed at once by a
+second, safe write.
 
 The limiter (:meth:`Safety.limit`) clamps the command to ``[u_min, u_max]`` and limits its slew
 rate to ``slew_rate`` V/s; in a non-RUN state it returns 0 V and resets the slew memory.
@@ -55,10 +65,13 @@ from ehss.plant.signal_chain import I_OVER_RANGE_MA, I_WIRE_BREAK_MA, STATUS_OK
 STATE_NAMES = ("INIT", "ARMED", "RUN", "FAULT", "STOPPED")
 INIT, ARMED, RUN, FAULT, STOPPED = codes("state", STATE_NAMES)
 
+#: the causes of a FAULT; a log's ``fault_cause`` column holds the index (new causes are only
+#: ever appended, so older logs keep their codes)
 CAUSES = ("none", "wire_break", "over_range", "bad_reading", "bad_command", "stroke", "barrier",
-          "link_timeout", "link_errors", "overrun", "heartbeat")
+          "link_timeout", "link_errors", "overrun", "heartbeat", "io_error", "law_error")
 (C_NONE, C_WIRE_BREAK, C_OVER_RANGE, C_BAD_READING, C_BAD_COMMAND, C_STROKE, C_BARRIER,
- C_LINK_TIMEOUT, C_LINK_ERRORS, C_OVERRUN, C_HEARTBEAT) = codes("cause", CAUSES)
+ C_LINK_TIMEOUT, C_LINK_ERRORS, C_OVERRUN, C_HEARTBEAT, C_IO_ERROR,
+ C_LAW_ERROR) = codes("cause", CAUSES)
 CHANNELS = ("displacement", "pressure_1", "pressure_2")
 
 #: Slots of :attr:`Safety.vec`, the limits and the limiter's memory as the compiled tick
@@ -110,6 +123,16 @@ def command_fault(u, q):
     if not (math.isfinite(u) and math.isfinite(q)):
         return C_BAD_COMMAND
     return C_NONE
+
+
+@inline_law
+def state_fault(X):
+    """The index of the first non-finite entry of the law's state vector X, -1 when all are
+    finite (an observer estimate or a controller state the law's step made NaN or inf)."""
+    for i in range(X.size):
+        if not math.isfinite(X[i]):
+            return i
+    return -1
 
 
 @inline_law
@@ -293,10 +316,25 @@ class Safety:
             return self.trip(tick, C_STROKE, x1=y1, stroke=self.limits.stroke)
         return False
 
-    def check_command(self, tick, u, q) -> bool:
+    def check_command(self, tick, u, q, X=None) -> bool:
+        """A non-finite command u [V], Q_L [m^3/s], or (``X`` given) a non-finite state of the
+        law (:func:`state_fault`: the first such entry of X is recorded)."""
         if command_fault(u, q) != C_NONE:
             return self.trip(tick, C_BAD_COMMAND, u=u, Q_L=q)
+        if X is not None:
+            i = state_fault(X)
+            if i >= 0:
+                return self.trip(tick, C_BAD_COMMAND, u=u, Q_L=q, state_index=int(i),
+                                 state=float(X[i]))
         return False
+
+    def io_error(self, tick, during: str, exc: BaseException) -> bool:
+        """The backend's read or write (``during``) raised ``exc``: FAULT ``io_error``."""
+        return self.trip(tick, C_IO_ERROR, during=during, error=_describe(exc))
+
+    def law_error(self, tick, exc: BaseException) -> bool:
+        """The law raised ``exc`` during its step: FAULT ``law_error``."""
+        return self.trip(tick, C_LAW_ERROR, error=_describe(exc))
 
     def check_barrier(self, tick, z1) -> bool:
         kb = self.limits.kb
@@ -368,6 +406,12 @@ class Safety:
                 "missed_replies": self.missed, "link_errors": self.link_errors}
 
 
+def _describe(exc: BaseException) -> str:
+    """``'ValueError: the message'``: an exception in one line for a fault record."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def _jsonable(v):
     if isinstance(v, float) and not math.isfinite(v):
         return repr(float(v))
@@ -380,5 +424,5 @@ def _jsonable(v):
         return str(v)
 
 
-__all__ = ["ARMED", "CAUSES", "NV", "FAULT", "INIT", "RUN", "STATE_NAMES", "STOPPED", "Safety",
-           "SafetyLimits"]
+__all__ = ["ARMED", "CAUSES", "C_IO_ERROR", "C_LAW_ERROR", "NV", "FAULT", "INIT", "RUN",
+           "STATE_NAMES", "STOPPED", "Safety", "SafetyLimits"]

@@ -42,6 +42,7 @@ from ehss.realtime.safety import (
     command_fault,
     limit_command,
     reading_fault,
+    state_fault,
     transmitter_fault,
 )
 from ehss.signals import eval_signals
@@ -66,10 +67,13 @@ EXTRA_COLUMNS = (
 NCOLS = L.NL + len(EXTRA_COLUMNS)
 
 #: what :func:`rt_tick` returns: the check that tripped (the loop records it), or
-#: K_BARRIER_HIT for |z1| >= k_b under ``on_barrier = 'record'`` (counted, no fault)
+#: K_BARRIER_HIT for |z1| >= k_b under ``on_barrier = 'record'`` (counted, no fault);
+#: K_TRUTH: the bench's state fields (a simulated bench's plant, an ideal bench's readings)
+#: not finite
 (K_NONE, K_CODES, K_BENCH_FLAGS, K_TRANSMITTER, K_READING, K_COMMAND, K_BARRIER,
- K_BARRIER_HIT) = codes("tick_check", ("none", "codes", "bench_flags", "transmitter", "reading",
-                                       "command", "barrier", "barrier_hit"))
+ K_BARRIER_HIT, K_TRUTH) = codes("tick_check", (
+     "none", "codes", "bench_flags", "transmitter", "reading", "command", "barrier",
+     "barrier_hit", "truth"))
 
 #: slots of the tick's float vector T (the loop's own state across ticks and this tick's
 #: outputs; constants ``T_<NAME>``)
@@ -172,6 +176,10 @@ def tick_pre(setup, inp):
             return K_TRANSMITTER, 0
     if reading_fault(y1, y3, vec[V_STROKE]) != C_NONE:
         return K_READING, 0
+    if a.truth_known:  # the state the bench reports (logged as the plant's): finite
+        for j in range(a.truth.size):
+            if not math.isfinite(a.truth[j]):
+                return K_TRUTH, 0
     W = a.W
     mem = W[WS.mem]
     mem[L.M_Y1] = y1
@@ -198,7 +206,7 @@ def tick_post(check, ran, setup, inp, row):
         T[T_RAN] = 1.0
         u = mem[L.M_UP]
         q = mem[L.M_QP]
-        if command_fault(u, q) != C_NONE:
+        if command_fault(u, q) != C_NONE or state_fault(a.X) >= 0:
             check = K_COMMAND
         else:
             z1 = T[T_Y1] - sv[L.SV_YD]

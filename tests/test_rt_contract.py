@@ -225,3 +225,14 @@ def test_an_interrupt_ends_the_run_with_the_ticks_run_written(sig, code, tmp_pat
     assert res.status == "interrupted" and len(res) == summary["ticks"] >= 500
     assert res["u_cmd"][-1] == res["u_cmd"][-1]  # a whole last row
     print(f"exited {after:.3f} s after {signal.Signals(sig).name}")
+
+
+def test_a_busy_host_page_port_is_one_line_exit_2(capsys):
+    pytest.importorskip("uvicorn")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen(1)
+        port = held.getsockname()[1]
+        assert main(["host", "--port", str(port)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert f"--port {port}" in line and "in use" in line

@@ -64,7 +64,14 @@ def cmd_host(args) -> int:
     fam = socket.AF_INET6 if ":" in args.address else socket.AF_INET
     sock = socket.socket(fam, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind((args.address, args.port))
+    try:
+        sock.bind((args.address, args.port))
+    except OSError as exc:  # a busy port: one line naming it, exit 2
+        from ehss.cli.rt import bind_error
+
+        sock.close()
+        raise bind_error("--port", "the host page's HTTP", args.address, args.port,
+                         exc) from None
     port = sock.getsockname()[1]
     hosts = () if args.address in LOOPBACK else (args.address,)
     host = HostApp(TargetLink(args.link_port, args.link_address, args.link_token),

@@ -87,8 +87,8 @@ def register(sub) -> None:
             r.add_argument("--token", default=None, help="shared token of the control port")
             r.add_argument("--inject", action="append", default=[], metavar="KIND@TICK[:CH]",
                            help="--backend mock: the in-process bench injects a fault "
-                                "(wire_break, nan or stall, as ehss bench serve --inject); "
-                                "repeatable")
+                                "(wire_break, over_range, nan or stall, as ehss bench serve "
+                                "--inject); repeatable")
             r.add_argument("--allow-inject", action="store_true",
                            help="--backend mock: accept the host link's inject request (a "
                                 "fault from the bench's next tick; rehearsals and tests)")
@@ -132,8 +132,10 @@ def register(sub) -> None:
     s.add_argument("--cpu", type=int, default=None, metavar="N",
                    help="run the bench on CPU N (affinity; refused CPUs are reported)")
     s.add_argument("--inject", action="append", default=[], metavar="KIND@TICK[:CH]",
-                   help="inject a fault: wire_break, nan or stall from tick TICK (channel CH "
-                        "0 displacement, 1 p1, 2 p2); repeatable")
+                   help="inject a fault from tick TICK: wire_break or over_range of channel CH "
+                        "(0 displacement, 1 pressure_1 = p1, 2 pressure_2 = p2; default 0), "
+                        "nan (the reply's float fields) or stall (no more replies); "
+                        "checked before the bench starts; repeatable")
     s.set_defaults(func=cmd_bench_serve)
     b.set_defaults(func=lambda args: _usage(b))
 
@@ -224,8 +226,10 @@ def _injections(specs) -> tuple:
         raise ConfigError(str(exc), path="inject") from None
 
 
-def _bind_error(option: str, what: str, host: str, port: int, exc: OSError):
-    """A port that cannot be bound as one line naming it (ConfigError: exit 2)."""
+def bind_error(option: str, what: str, host: str, port: int, exc: OSError):
+    """The ConfigError (exit 2, one line) for a port that cannot be bound: it names the option,
+    the address and port, the system's reason and what to do (``ehss bench serve --port``,
+    ``ehss rt run --host-link``, ``ehss host --port``)."""
     import errno
 
     from ehss.errors import ConfigError
@@ -250,7 +254,7 @@ def _open_host_link(target, args):
     try:
         return HostLink(target, args.link_address, args.host_link, args.token).start()
     except OSError as exc:
-        raise _bind_error("--host-link", "the TCP control", args.link_address, args.host_link,
+        raise bind_error("--host-link", "the TCP control", args.link_address, args.host_link,
                           exc) from None
 
 
@@ -471,7 +475,7 @@ def cmd_bench_serve(args) -> int:
         server = BenchServer(core, args.host, port, idle_timeout=args.idle_timeout,
                              spin=args.spin)
     except OSError as exc:
-        raise _bind_error("--port", "the bench's UDP", args.host, port, exc) from None
+        raise bind_error("--port", "the bench's UDP", args.host, port, exc) from None
     if args.cpu is not None:
         from ehss.realtime.runtime import request_realtime
 

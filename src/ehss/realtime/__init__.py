@@ -276,7 +276,8 @@ class RealtimeLoop:
                  "Delta_hat2", "alpha1", "alpha2", "barrier", "compute_time", "lateness",
                  "u_cmd", "state", "fault_cause")
         log = {k: np.zeros(n) for k in names}
-        units = {"compute_time": "s", "lateness": "s", "u_cmd": "V"}
+        units = {"compute_time": "s", "lateness": "s", "u_cmd": "V", "state": "",
+                 "fault_cause": ""}
         plant0 = getattr(self.bench, "plant_signals", None) or {}
         for key, (_v, unit) in plant0.items():
             log[key] = np.zeros(n)

@@ -13,7 +13,8 @@ One tick k (deadline t_k = start + k T_s)
 2. apply what the host link queued (state requests, a parameter change): tick boundaries are
    the only place the law's parameters change;
 3. take the readings of tick k (the reply to the command of tick k-1), waiting at most
-   ``reply_wait`` past the deadline (paced) or ``reply_timeout`` (unpaced); count link errors;
+   ``reply_wait`` past the deadline (paced) or ``reply_timeout`` (unpaced); count link errors
+   (a read that raises is FAULT ``io_error``); check the host's heartbeat;
 4. one compiled call (:func:`ehss.realtime.tick.rt_tick`): in RUN the checks (transmitter
    currents and status, codes in range, finite readings, the stroke), the law, the command's
    checks (finite, |z1| against k_b); the command to write (clamped and slew-limited; 0 V in
@@ -21,9 +22,18 @@ One tick k (deadline t_k = start + k T_s)
    reply the previous command is held) and its D/A code; the log row (the simulator's
    columns, with the plant's true state when the bench is simulated, and the timing); it
    returns the check that tripped, recorded by the safety layer's method of that check;
-5. write the command (then record a fault the compiled call found);
-6. the heartbeat check and the leaky counters; the row's state, cause and timing, and the
-   row is committed to the ring.
+   a law that raises (a plug-in's ``raise``) is FAULT ``law_error``, its tick written at 0 V
+   by the same compiled :func:`~ehss.realtime.tick.tick_post`;
+5. write the command (then record a fault the compiled call found); a write that raises is
+   FAULT ``io_error`` and is followed at once by a safe 0 V write;
+6. the leaky counters; the row's state, cause and timing, and the row is committed to the
+   ring.
+
+So every check of a tick precedes its write, and the tick that detects a fault, whatever its
+cause, writes 0 V (:mod:`ehss.realtime.safety`; ``tests/test_rt_fault_matrix.py`` drives
+each cause). Ctrl-C (or SIGTERM under the CLI) stops the loop between two instructions of the
+tick: 0 V is written, the log flushed, the summary written, and
+:class:`~ehss.errors.RunInterrupted` carries the result of the ticks run.
 
 ``compute_time`` is the tick's own work: from the end of the wait for the deadline (step 1)
 to the last clock read of step 6, everything the Python loop does in a tick included (the host
@@ -573,8 +583,21 @@ class Target:
 
     def run(self, duration: float | None = None, *, ticks: int | None = None,
             stop_on_fault: bool = True, start: bool = True) -> Result:
-        """Arm, start and run for ``duration`` seconds (or ``ticks``), then stop (0 V);
-        returns the log as a Result (status 'interrupted' when a fault stopped it)."""
+        """Arm, start and run for ``duration`` seconds (or ``ticks``), then stop (0 V).
+
+        Returns
+        -------
+        Result
+            The log (status ``'interrupted'`` when a fault stopped it; the faults in
+            ``stats['faults']``).
+
+        Raises
+        ------
+        RunInterrupted
+            On Ctrl-C (SIGTERM in the CLI): the loop writes 0 V and stops at once, the log is
+            flushed and the summary written; ``.result`` holds the ticks run (status
+            ``'interrupted'``).
+        """
         if ticks is None:
             dur = self.scenario.sim.duration if duration is None else duration
             if not dur > 0:

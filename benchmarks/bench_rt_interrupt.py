@@ -8,6 +8,7 @@ that the folder verifies and loads with status 'interrupted'. The overrun limit 
 paced run on a shared machine must still be running when it is signalled)::
 
     python benchmarks/bench_rt_interrupt.py --after 1 5 20 --repeat 3
+    python benchmarks/bench_rt_interrupt.py --after 30 --repeat 2 --process
 """
 
 from __future__ import annotations
@@ -22,14 +23,22 @@ from pathlib import Path
 CONFIG = Path(__file__).resolve().parents[1] / "examples" / "bench_rt.toml"
 
 
-def one(cfg: str, out: Path, after_s: float, sig: int) -> tuple[float, int, int]:
+def one(cfg: str, out: Path, after_s: float, sig: int, process: bool = False):
     from ehss.cli.main import main
     from ehss.outputs import verify_output
     from ehss.realtime.runtime import load_rt_log
 
     argv = ["rt", "run", cfg, "--backend", "mock", "--duration", str(after_s + 60), "--out",
             str(out), "-q"]
-    pid = os.fork()
+    if process:  # a whole `python -m ehss` process: its interpreter's exit counted too
+        import subprocess
+        import sys
+
+        proc = subprocess.Popen([sys.executable, "-m", "ehss", *argv],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        pid = proc.pid
+    else:
+        pid = os.fork()
     if pid == 0:  # pragma: no cover
         code = 3
         try:
@@ -58,6 +67,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--after", type=float, nargs="+", default=[1.0, 5.0, 20.0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--process", action="store_true",
+                    help="run each target as its own python -m ehss process (interpreter "
+                         "start-up before, teardown in the figure) instead of a fork")
     args = ap.parse_args()
     from ehss.cli.main import main as ehss
 
@@ -76,7 +88,7 @@ def main() -> None:
             for r in range(args.repeat):
                 for sig in (signal.SIGINT, signal.SIGTERM):
                     out = Path(tmp) / f"run_{after:g}_{r}_{int(sig)}"
-                    dt, code, ticks = one(str(cfg), out, after, sig)
+                    dt, code, ticks = one(str(cfg), out, after, sig, args.process)
                     print(f"{signal.Signals(sig).name:7s} after {after:5.1f} s: exit {code} "
                           f"{dt:.3f} s after the signal, {ticks} ticks written", flush=True)
 

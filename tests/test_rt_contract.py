@@ -224,6 +224,11 @@ def test_an_interrupt_ends_the_run_with_the_ticks_run_written(sig, code, tmp_pat
     res = load_rt_log(out)
     assert res.status == "interrupted" and len(res) == summary["ticks"] >= 500
     assert res["u_cmd"][-1] == res["u_cmd"][-1]  # a whole last row
+    from ehss.simulation.result import load_result
+
+    saved = load_result(out / "result.npz")  # (stored uncompressed: written at once)
+    assert saved.status == "interrupted" and len(saved) == len(res)
+    np.testing.assert_array_equal(saved["u_cmd"], res["u_cmd"])
     print(f"exited {after:.3f} s after {signal.Signals(sig).name}")
 
 

@@ -281,10 +281,13 @@ def _score(res, window, faults) -> dict:
     if idx.size < 3:
         return {"not_scored": f"{idx.size} tick(s) in RUN before the first FAULT: scoring "
                               "needs at least 3"}
-    t = res["t"]
-    part = res.window(float(t[idx[0]]), float(t[idx[-1]]))
+    from ehss.constraint import bound_of
+    from ehss.metrics import compute_metrics
+
+    a, b = int(idx[0]), int(idx[-1]) + 1  # (slices: no copy of the whole log)
     try:
-        metrics = part.metrics(window=window) if window else part.metrics()
+        metrics = compute_metrics(res["t"][a:b], res["y"][a:b], res["y_d"][a:b],
+                                  kb=bound_of(res.config), window=window or None)
     except ValueError as exc:  # (a ParameterError or ConfigError too)
         return {"not_scored": " ".join(str(exc).split())}
     metrics = dict(metrics)
@@ -295,11 +298,29 @@ def _score(res, window, faults) -> dict:
     return metrics
 
 
-def _write_outputs(out: Path, res, faults, window) -> None:
-    """result.npz, faults.json and metrics.json, each atomically and through the journal."""
+def _save_fast(res, path: Path) -> None:
+    """``res`` as the npz of :meth:`Result.save` (the same entries and metadata, read by
+    :func:`ehss.simulation.result.load_result`), stored without compression: after Ctrl-C the
+    result must be out at once (compressing 20 000 ticks took 0.5 s of the 0.5 s budget on the
+    2-core VM, uncompressed 0.01-0.03 s; the log chunks are uncompressed too)."""
+    import numpy as np
+
+    from ehss.outputs import atomic_file
+    from ehss.simulation.result_io import META_KEY, meta_json
+
+    with atomic_file(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **res.signals, **{META_KEY: np.array(meta_json(res))})
+
+
+def _write_outputs(out: Path, res, faults, window, fast: bool = False) -> None:
+    """result.npz (uncompressed when ``fast``: an interrupted run), faults.json and
+    metrics.json, each atomically and through the journal."""
     from ehss.outputs import write_text_atomic
 
-    res.save(out / "result.npz")
+    if fast:
+        _save_fast(res, out / "result.npz")
+    else:
+        res.save(out / "result.npz")
     write_text_atomic(out / "faults.json", json.dumps(faults, indent=1, default=str))
     write_text_atomic(out / "metrics.json", json.dumps(_score(res, window, faults), indent=1,
                                                        default=str))
@@ -403,7 +424,7 @@ def cmd_rt_run(args) -> int:
         backend.close()
         if link is not None:
             link.close()
-    _write_outputs(out, res, target.safety.faults, cfg.window)
+    _write_outputs(out, res, target.safety.faults, cfg.window, fast=interrupted is not None)
     txn.commit()
     for line in _report(target, res):
         _say(args, line)

@@ -431,6 +431,11 @@ def cmd_rt_run(args) -> int:
     print(f"wrote the log and result.npz into {out}")
     if interrupted is not None:
         warn(f"{res.message}: {out} holds the ticks run (result status 'interrupted')")
+        # the process ends now: with the heap frozen, the interpreter's exit does not scan it
+        # for cycles (that took 0.2-0.6 s after an rt run on the 2-core VM, 0.04-0.09 s so)
+        import gc
+
+        gc.freeze()
         return 143 if interrupted.signal_number == 15 else 130
     return 0 if target.safety.state == STOPPED else 1
 

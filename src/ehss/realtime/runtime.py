@@ -233,6 +233,9 @@ class RingLog:
     take in time (the ring full) are counted in :attr:`dropped`, never waited for. The loop wakes
     the writer once a chunk is due (not a polling timer, so it takes the GIL only then)."""
 
+    #: at most this many bytes of drained rows are also kept in memory (see :meth:`all_rows`)
+    KEEP_BYTES = 64 * 2**20
+
     def __init__(self, rows: int, cols: int, folder: Path | None, chunk_rows: int):
         self.buf = np.zeros((rows, cols))
         self.rows = rows
@@ -247,7 +250,11 @@ class RingLog:
         self._ready = threading.Event()  # set by the loop once per chunk of rows committed
         self._next_signal = chunk_rows
         self._thread = None
-        self.kept: list[np.ndarray] = []  # without a folder: the drained rows, in memory
+        # the drained rows, in memory: all of them without a folder; with one, also while they
+        # take at most KEEP_BYTES (the result is then assembled without reading the chunks
+        # back, which after Ctrl-C is time the operator waits for)
+        self.kept: list[np.ndarray] = []
+        self._kept_bytes = 0
         self.error = ""  # what stopped the writer (the rows not written are then dropped)
         if self.folder is not None:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -292,6 +299,12 @@ class RingLog:
         if self.folder is None:
             self.kept.append(rows)
         else:
+            if self.kept is not None:
+                self._kept_bytes += rows.nbytes
+                if self._kept_bytes <= self.KEEP_BYTES:
+                    self.kept.append(rows)
+                else:  # too long a run: the result is read back from the chunks
+                    self.kept = None
             path = self.folder / f"chunk_{self.chunks:06d}.npy"
             # written atomically (temporary name, fsync, rename) and, under an open output
             # run, named in its journal before and recorded (size, SHA-256) after: a killed
@@ -311,7 +324,8 @@ class RingLog:
             self._work()
 
     def all_rows(self) -> np.ndarray:
-        if self.folder is None:
+        """Every row drained (the chunks on disk, or their copies kept in memory)."""
+        if self.kept is not None and (self.folder is None or len(self.kept) == self.chunks):
             return np.concatenate(self.kept) if self.kept else np.zeros((0, self.buf.shape[1]))
         return read_chunks(self.folder)
 

@@ -383,3 +383,51 @@ def test_every_compiled_function_of_ehss_is_made_by_ehss_njit():
     from ehss.simulation import lanes
 
     assert isinstance(mix64, _jit.Dispatcher) and isinstance(lanes._sine_row, _jit.Dispatcher)
+
+
+@pytest.mark.parametrize("in_thread", [False, True])
+def test_an_ehss_compile_runs_in_the_stack_room_once(in_thread):
+    """A cold compile (in the main thread and in a worker, as the simulator's) runs below one
+    frame of ehss.core.jit.in_stack_room, its nested compiles below the same one."""
+    import threading
+
+    from numba.core import event
+
+    seen = []
+
+    class Probe(event.Listener):
+        def on_start(self, ev):
+            py = ev.data["dispatcher"].py_func
+            rooms = sum(f.f_code is _jit._stack_room.__code__ for f in _walk(sys._getframe()))
+            seen.append((py.__name__, rooms))
+
+        def on_end(self, ev):
+            pass
+
+    inner = _jit.njit(lambda x: x + 1.0)
+
+    def outer(x):
+        return inner(x) * 2.0
+
+    f = _jit.njit(outer)
+    out = []
+    with event.install_listener("numba:compile", Probe()):
+        if in_thread:
+            t = threading.Thread(target=lambda: out.append(f(1.5)))
+            t.start()
+            t.join()
+        else:
+            out.append(f(1.5))
+    assert out == [5.0]
+    # the outer compile and the nested one run inside one room (not one room each)
+    assert [s[0] for s in seen] == ["outer", "<lambda>"]
+    assert [s[1] for s in seen] == [1, 1]
+    assert not getattr(_jit._room, "busy", False)
+    assert _jit.in_stack_room(len, (1, 2)) == 2
+    assert _jit._stack_room.__code__.co_stacksize == _jit.STACK_ROOM_SLOTS
+
+
+def _walk(f):
+    while f is not None:
+        yield f
+        f = f.f_back

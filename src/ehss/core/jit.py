@@ -27,6 +27,17 @@ identity when it inlines a fresh callee of ehss, and only on the numba sources i
 against (their hash, :data:`_AUDITED_INLINER`); the golden outputs are bit-identical either way.
 ``EHSS_FAST_INLINE=0`` keeps numba's own copies.
 
+Compiling without thrashing the interpreter's frame stack: numba's compiler is deeply
+recursive Python, and CPython (3.11 on) keeps a thread's frames in 16 KiB chunks that it maps
+when a call crosses the end of one and unmaps as soon as that call returns. Where the
+compiler's hot loops call across such a boundary, every call maps and unmaps a page range: a
+cold compile of the sampled-data loop in the simulator's worker thread made 1.2 million such
+pairs (12 s of system time and about as much again of user time on a 2-core AMD EPYC), and
+whether a boundary falls in a hot spot depends only on how deep the compile starts. An ehss
+compile that starts outside any other in its thread therefore runs inside a frame
+(:func:`in_stack_room`) so large that the interpreter gives it a 2 MiB chunk of its own,
+whose free half holds the compiler's whole recursion; the compiled code is the same.
+
 numba's private names used here (``numba.core.inline_closurecall``, ``numba.core.compiler_lock``,
 ``numba.np.arrayobj.make_array``, the ``_nrt`` option; ``numba.core.caching`` in
 :mod:`ehss.core.cache`) are each imported behind a guard with a slower but equal fallback (no fast
@@ -39,6 +50,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import os
+import threading
 import types
 import weakref
 
@@ -144,10 +156,33 @@ def _numba_dispatcher_class() -> type:
     return type(numba.njit(probe))
 
 
+def _stack_room(fn, arg):
+    return fn(arg)
+
+
+#: value-stack slots of :func:`in_stack_room`'s frame: 1.1 MiB of 8-byte slots, more than half of
+#: the 2 MiB chunk the interpreter then allocates (its chunks grow by doubling from 16 KiB), so
+#: the other 0.9 MiB (several thousand frames) is free for the calls below it. The slots are
+#: never initialised: only the pages the nested frames use are ever touched.
+STACK_ROOM_SLOTS = 140_000
+_stack_room.__code__ = _stack_room.__code__.replace(co_stacksize=STACK_ROOM_SLOTS)
+
+
+def in_stack_room(fn, arg):
+    """``fn(arg)`` called from a frame that has a 2 MiB chunk of the interpreter's frame stack
+    to itself, so that the frames of the call (numba's compiler) never cross a chunk boundary
+    (module docstring: a thrash of map/unmap pairs otherwise). The result is ``fn(arg)``'s."""
+    return _stack_room(fn, arg)
+
+
+_room = threading.local()  # per thread: whether an ehss compile is under way in it
+
+
 class Dispatcher(_numba_dispatcher_class()):
     """numba's dispatcher for ehss's compiled functions: its disk cache in ehss's folder
     (:func:`ehss.core.cache.function_cache`) and its compilations with the fast inliner (module
-    docstring), which it installs on numba's ``InlineWorker`` only while it compiles."""
+    docstring), which it installs on numba's ``InlineWorker`` only while it compiles, in the
+    room of :func:`in_stack_room`."""
 
     def enable_caching(self):
         cache = _cache.function_cache(self.py_func)
@@ -157,6 +192,15 @@ class Dispatcher(_numba_dispatcher_class()):
             self._cache = cache
 
     def compile(self, sig):
+        if getattr(_room, "busy", False):  # a nested compile: already in the room
+            return self._compile(sig)
+        _room.busy = True
+        try:
+            return in_stack_room(self._compile, sig)
+        finally:
+            _room.busy = False
+
+    def _compile(self, sig):
         if not FAST_INLINING:
             return super().compile(sig)
         global _depth

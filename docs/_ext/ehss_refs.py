@@ -30,6 +30,7 @@ def _canon():
         _CANON = generate.canonical()
         _DOCUMENTED_MODULES.update(generate.API_MODULES)
         _DOCUMENTED_MODULES.update(m for _t, m in generate.FORMAT_MODULES)
+        _DOCUMENTED_MODULES.update(generate.IMPL_MODULES)
         _DOCUMENTED_MODULES.add("ehss.cli.study")
     return _CANON
 

@@ -59,6 +59,19 @@ TITLES = {
     "ehss.host": "ehss.host: the bench host in a browser",
 }
 
+#: The modules that implement the paper's equations and the loop's machinery, documented with
+#: their module-level functions (the compiled laws included), so that the explanation pages'
+#: equation numbers link to the function that implements each; an object a public module
+#: above already documents is not documented twice (the reference links there).
+IMPL_MODULES = (
+    "ehss.plant.model", "ehss.plant.dynamics", "ehss.plant.valve", "ehss.plant.realistic",
+    "ehss.observers.esmo", "ehss.observers.esmo_sign", "ehss.controllers.bc",
+    "ehss.controllers.backstepping", "ehss.controllers.ocncs", "ehss.controllers.rabc",
+    "ehss.constraint", "ehss.simulation.family", "ehss.simulation.pyengine",
+    "ehss.core.units", "ehss.core.notice", "ehss.metrics.display", "ehss.paper.bench_setup",
+    "ehss.study.report",
+)
+
 
 def public_names(modname: str) -> list[str]:
     """The public names of module ``modname``: its ``__all__`` or, without one, the classes,
@@ -201,6 +214,7 @@ def _api_pages(out: Path) -> list[str]:
             lines.append("")
         (api / f"{modname}.rst").write_text("\n".join(lines))
         pages.append(f"api/{modname}")
+    impl = _impl_pages(api, where)
     title = "Python API"
     index = [".. _api:", "", title, "=" * len(title), "",
              "Generated from the numpydoc docstrings of the public modules: the names each "
@@ -209,7 +223,36 @@ def _api_pages(out: Path) -> list[str]:
              "paper's.", "",
              ".. toctree::", "   :maxdepth: 1", ""]
     index += [f"   {p}" for p in pages]
+    index += ["", "The modules that implement the paper's equations and the loop's machinery, "
+              "with their functions (the compiled laws among them):", "",
+              ".. toctree::", "   :maxdepth: 1", ""]
+    index += [f"   {p}" for p in impl]
     (out / "api.rst").write_text("\n".join(index) + "\n")
+    return pages + impl
+
+
+def _impl_pages(api: Path, where: dict) -> list[str]:
+    """One page per :data:`IMPL_MODULES` entry: the module's docstring and its own documented
+    functions and classes (``automodule :members:``), less those a public module documents."""
+    pages = []
+    for modname in IMPL_MODULES:
+        mod = importlib.import_module(modname)
+        documented_elsewhere = sorted(
+            n for n, v in vars(mod).items()
+            if not n.startswith("_") and not _is_constant(v) and _key(v) in where
+            and (getattr(v, "__module__", None) == modname or n in getattr(mod, "__all__", ())))
+        title = f"{modname} (implementation)"
+        lines = [f".. _api-{modname}:", "", title, "=" * len(title), "",
+                 f".. automodule:: {modname}", "   :members:"]
+        if documented_elsewhere:
+            lines.append(f"   :exclude-members: {', '.join(documented_elsewhere)}")
+        lines.append("")
+        if documented_elsewhere:
+            lines += ["Also defined here (documented in the public API): " + ", ".join(
+                f":py:obj:`{n} <{where[_key(getattr(mod, n))]}>`" for n in documented_elsewhere)
+                + ".", ""]
+        (api / f"impl.{modname}.rst").write_text("\n".join(lines))
+        pages.append(f"api/impl.{modname}")
     return pages
 
 
@@ -313,6 +356,11 @@ EXIT_MEANINGS = {
                         "'interrupted', the remaining runs are skipped; ``--resume`` "
                         "continues later",
     "EXIT_TERMINATED": "terminated by SIGTERM, as for SIGINT",
+    "EXIT_INTERNAL": "an internal error (a bug in ehss or an unforeseen failure): one line on "
+                     "stderr naming the exception and the path of a saved report with its "
+                     "traceback (``~/.cache/ehss/reports/``, or ``EHSS_REPORT_DIR``), never a "
+                     "traceback on the terminal; a folder being written keeps its journal, so "
+                     "it is visibly incomplete",
 }
 
 

@@ -1,7 +1,7 @@
 """Scenario files for the command line: TOML with SI numbers or quantities with units.
 
 A number is taken in the field's SI unit (``dt = 1e-6`` is 1e-6 s). A string with a unit is
-converted to SI by :mod:`ehss.units` (pint) when its dimension is the field's (``dt = "1 us"``,
+converted to SI by :mod:`ehss.core.units` (pint) when its dimension is the field's (``dt = "1 us"``,
 ``p_s = "3000 psi"``, ``Q_r = "10 gpm"``, ``kb = "2 in"``); a string of another dimension
 (``dt = "1 mm"``) or with an unknown unit is refused with a :class:`~ehss.errors.ConfigError`
 naming the dotted field. Every error of a file is reported at once (the error's ``errors``).

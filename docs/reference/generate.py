@@ -243,10 +243,20 @@ def _impl_pages(api: Path, where: dict) -> list[str]:
             and (getattr(v, "__module__", None) == modname or n in getattr(mod, "__all__", ())))
         title = f"{modname} (implementation)"
         lines = [f".. _api-{modname}:", "", title, "=" * len(title), "",
-                 f".. automodule:: {modname}", "   :members:"]
-        if documented_elsewhere:
-            lines.append(f"   :exclude-members: {', '.join(documented_elsewhere)}")
-        lines.append("")
+                 f".. automodule:: {modname}", "   :no-members:", ""]
+        # each member by its own directive (``conf.autodoc_default_options`` turns automodule's
+        # ``:members:`` off): the module's documented functions (its compiled laws among them,
+        # numba dispatchers that unwrap to their Python function) and classes, in source order
+        exported = getattr(mod, "__all__", ())
+        for n, v in vars(mod).items():
+            if (n.startswith("_") or n in documented_elsewhere or _is_constant(v)
+                    or inspect.ismodule(v) or not inspect.getdoc(v)
+                    or not (getattr(v, "__module__", None) == modname or n in exported)):
+                continue
+            if inspect.isclass(v):
+                lines += [f".. autoclass:: {modname}.{n}", ""]
+            elif inspect.isroutine(v) or inspect.isfunction(inspect.unwrap(v)):
+                lines += [f".. autofunction:: {modname}.{n}", ""]
         if documented_elsewhere:
             lines += ["Also defined here (documented in the public API): " + ", ".join(
                 f":py:obj:`{n} <{where[_key(getattr(mod, n))]}>`" for n in documented_elsewhere)

@@ -9,10 +9,11 @@ question answers it with :func:`at_barrier`:
 * the kernel's post-step check (``ST_BARRIER`` and the violation counters,
   :func:`ehss.simulation.step.check`), the lane kernel's vectorised screen and the stiff
   integrator's barrier event (:mod:`ehss.simulation.radau`), compiled and inlined;
-* the start-up refusal of a barrier law (:func:`ehss.simulation.simulator.
-  check_initial_constraint`) and the metrics' violation counts (:func:`ehss.metrics.
-  bound_violations`), on Python floats or numpy arrays (:func:`at_barrier_array`, the same
-  expression: ``abs`` and ``&`` are numpy's element-wise operations on arrays);
+* the start-up refusal of a barrier law
+  (:func:`ehss.simulation.simulator.check_initial_constraint`) and the metrics' violation
+  counts (:func:`ehss.metrics.bound_violations`), on Python floats or numpy arrays
+  (:func:`at_barrier_array`, the same expression: ``abs`` and ``&`` are numpy's element-wise
+  operations on arrays);
 * the real-time safety layer's ``barrier`` fault (:mod:`ehss.realtime.safety`).
 
 ``>=`` and not ``>``: a run that reaches the bound exactly is at the barrier (what the kernel

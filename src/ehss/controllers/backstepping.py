@@ -42,7 +42,7 @@ Virtual-control derivatives (``I[COMMON_I.derivative]``)
     backstepping law.
 
 Sign corrections (``signs='corrected'``, the default)
-----------------------------------------------------
+-----------------------------------------------------
 The BC of Sect. 4 i is printed as alpha_2 = (k2 z2 + z1 + theta_2 x2 + alpha_1-dot)/theta_1 and
 Q_L = (theta_1 z2 + k3 z3 + alpha_2-dot + theta_3 x2 + theta_4 x3)/theta_5. With V = (z1^2 + z2^2 +
 z3^2)/2 these signs give z2-dot = +k2 z2 + ... and z3-dot = +k3 z3 + 2 theta_1 z2 + ..., an

@@ -244,9 +244,9 @@ def _impl_pages(api: Path, where: dict) -> list[str]:
         title = f"{modname} (implementation)"
         lines = [f".. _api-{modname}:", "", title, "=" * len(title), "",
                  f".. automodule:: {modname}", "   :no-members:", ""]
-        # each member by its own directive (``conf.autodoc_default_options`` turns automodule's
-        # ``:members:`` off): the module's documented functions (its compiled laws among them,
-        # numba dispatchers that unwrap to their Python function) and classes, in source order
+        # each member by its own directive, so that exactly these are documented: the module's
+        # documented functions (its compiled laws among them, numba dispatchers that unwrap to
+        # their Python function) and classes, in source order, less the public API's
         exported = getattr(mod, "__all__", ())
         for n, v in vars(mod).items():
             if (n.startswith("_") or n in documented_elsewhere or _is_constant(v)

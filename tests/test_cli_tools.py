@@ -98,14 +98,14 @@ def test_simulate_json_prints_the_metrics_document(tmp_path, capsys):
     cfg = tmp_path / "s.toml"
     cfg.write_text(SHORT)
     out = tmp_path / "o"
-    assert main(["simulate", str(cfg), "--out", str(out), "--no-figures", "-q", "--json",
+    assert main(["simulate", str(cfg), "--out", str(out), "--no-figures", "--json",
                  "--seed", "7"]) == 0
     captured = capsys.readouterr()
     doc = json.loads(captured.out)  # stdout is JSON only
     assert doc == json.loads((out / "metrics.json").read_text())
     assert doc["metrics"]["pe"] > 0 and doc["status"] == "ok"
     assert doc["scenario"]["seed"] == 7  # --seed overrides the scenario's
-    assert "status" in captured.err  # the human table went to stderr
+    assert "status" in captured.err  # the human table went to stderr (-q: nowhere)
 
 
 def test_compare_json_and_seed(tmp_path, capsys):

@@ -177,7 +177,7 @@ def test_every_field_is_described(documented):
 
 def test_exit_codes_are_all_described():
     assert set(generate.exit_codes()) == set(generate.EXIT_MEANINGS)
-    assert sorted(generate.exit_codes().values()) == [0, 1, 2, 130, 143]
+    assert sorted(generate.exit_codes().values()) == [0, 1, 2, 3, 130, 143]
 
 
 def test_every_cli_command_is_generated():

@@ -313,6 +313,9 @@ EXIT_MEANINGS = {
                         "'interrupted', the remaining runs are skipped; ``--resume`` "
                         "continues later",
     "EXIT_TERMINATED": "terminated by SIGTERM, as for SIGINT",
+    "EXIT_INTERNAL": "an internal error (a bug in ehss or an unforeseen failure): one line on "
+                     "stderr naming the exception and the path of a saved report with its "
+                     "traceback, never a traceback on the terminal",
 }
 
 

@@ -4,14 +4,74 @@ writes into (:func:`open_run`), and what is refused before anything runs (:func:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import shlex
 import sys
 from pathlib import Path
 
 from ehss.errors import ConfigError, ParameterError
 
-__all__ = ["fit_window", "one_line", "open_run", "precheck", "warn"]
+__all__ = ["SHARED_OPTIONS", "add_verbosity", "chatter", "fit_window", "one_line", "open_run",
+           "precheck", "warn"]
+
+#: The options every command that runs something takes, with one meaning each (issue 24,
+#: "One CLI grammar"; the table is tested by ``tests/test_cli_grammar.py``):
+SHARED_OPTIONS = {
+    "--out DIR": "the folder the command writes its files into (a transaction: manifest last)",
+    "--json": "one JSON document on stdout (the command's main output file, or its answer); "
+              "tables and progress go to stderr",
+    "--seed N": "the seed of the run's random parts (sensor noise, a study's draws), "
+                "recorded in the output's configuration",
+    "--duration S": "the simulated (or measured) time of each run [s]",
+    "-q, --quiet": "nothing on stdout or stderr but errors (with --json: the document only)",
+    "-v, --verbose": "also the debug messages of logger 'ehss' on stderr",
+}
+
+
+def add_verbosity(parser, quiet: str = "nothing on stdout or stderr but errors") -> None:
+    """Add ``-q/--quiet`` and ``-v/--verbose`` (mutually exclusive) to ``parser``, with the
+    meanings of :data:`SHARED_OPTIONS`."""
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("-q", "--quiet", action="store_true", help=quiet)
+    g.add_argument("-v", "--verbose", action="store_true",
+                   help="also the debug messages of logger 'ehss' on stderr")
+
+
+@contextlib.contextmanager
+def chatter(args: argparse.Namespace):
+    """Where a command's human-readable output (tables, "wrote ..." lines) goes while the
+    block runs: stdout normally, stderr with ``--json`` (stdout then holds the document
+    alone), nowhere with ``-q`` (errors still reach stderr). ``sys.stdout`` is the process's:
+    a command run from another thread (``main`` called in a thread, beside other work) keeps
+    its output on stdout rather than silencing every thread's."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+    elif getattr(args, "quiet", False):
+        with open(os.devnull, "w", encoding="utf-8") as sink, \
+                contextlib.redirect_stdout(sink):
+            yield
+    elif getattr(args, "json", False):
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    else:
+        yield
+
+
+class DeprecatedAlias(argparse.Action):
+    """An old spelling of an option (``rt check --seconds``): stored where the new one is
+    (``dest``), with a warning on stderr naming the new spelling."""
+
+    def __init__(self, option_strings, dest, new: str = "", **kw):
+        self.new = new
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        warn(f"{option_string} is deprecated: use {self.new} (the same meaning)")
+        setattr(namespace, self.dest, values)
 
 
 def one_line(text: str) -> str:

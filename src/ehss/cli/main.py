@@ -23,7 +23,18 @@ exception and the path of a saved report with its traceback (``~/.cache/ehss/rep
 journal, so it is visibly incomplete.
 
 The same table holds for every command: ``simulate``, ``compare``, ``reproduce``, ``explain``,
-``validate``, ``study`` (and ``study merge``), ``cache``, ``rt``, ``bench`` and ``host``. A
+``validate``, ``study run|merge|report``, ``cache``, ``config``, ``rt``, ``bench`` and ``host``.
+
+One grammar: every command that runs something (``simulate``, ``compare``, ``reproduce``,
+``study run``, ``rt run``, ``rt check``) takes ``--out DIR``, ``--json``, ``--seed N``,
+``--duration S``, ``-q/--quiet`` and ``-v/--verbose``, each with the one meaning of
+:data:`ehss.cli.common.SHARED_OPTIONS` (``reproduce --seed`` applies with ``--experiment``,
+the simulation study having no randomness: exit 2 otherwise). Commands with subcommands take
+them as real subcommands (``study run|merge|report``, ``rt run|check|monitor``, ``bench
+serve``, ``cache info|clear|warm``, ``config schema|validate``), each with its own ``--help``;
+an option typo prints that subcommand's usage and the closest option. ``ehss study FILE`` is
+kept as short for ``ehss study run FILE``, ``rt check --seconds`` as a deprecated alias of
+``--duration``. A
 damaged or incomplete input folder (a study, batch or result whose files no longer match their
 manifest, :class:`ehss.errors.IntegrityError`) is bad input: exit 2.
 The table is tested for every command (``tests/test_exit_codes.py``).
@@ -40,7 +51,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ehss._version import __version__
-from ehss.cli.common import fit_window, one_line, open_run, precheck, warn
+from ehss.cli.common import add_verbosity, fit_window, one_line, open_run, precheck, warn
 from ehss.errors import ConfigError, EhssError, IntegrityError, ParameterError
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
@@ -219,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true",
                    help="continue an unfinished run of the same options in --out, keeping "
                         "the controller runs and sensitivity rows it finished")
-    r.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    add_verbosity(r)
     r.set_defaults(func=cmd_reproduce)
 
     for name, helptext, func in (
@@ -247,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--resume", action="store_true",
                        help="continue an unfinished run of the same scenario in --out, "
                             "keeping the runs it finished")
-        s.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+        add_verbosity(s)
         s.set_defaults(func=func)
     e = sub.add_parser("explain", help="print the compiled dispatch a scenario file runs",
                        description="Print the Python source of the dispatch from the compiled "
@@ -715,8 +726,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def _cache_dir() -> str:
+    from ehss.core import cache as _cache
+
+    try:
+        return str(_cache.current_dir())
+    except OSError as exc:  # pragma: no cover - an unreadable cache is said, not raised
+        return f"unavailable ({exc})"
+
+
 def _main(argv: Sequence[str] | None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    from ehss.cli.study import study_argv
+
+    argv = study_argv(list(sys.argv[1:] if argv is None else argv))
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -732,7 +754,23 @@ def _main(argv: Sequence[str] | None) -> int:
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    from ehss.cli.tools import log_to_stderr
+
+    verbose = getattr(args, "verbose", False)
+    if verbose:  # -v: the debug records of logger 'ehss' on stderr, from this one on
+        import logging
+        import platform
+
+        log_to_stderr(True, verbose=True)
+        logging.getLogger("ehss.cli").debug(
+            "debug: ehss %s, Python %s, numba cache %s; command: ehss %s", __version__,
+            platform.python_version(), _cache_dir(), " ".join(shlex.quote(a) for a in argv))
     try:
+        if getattr(args, "quiet", False) and not getattr(args, "json", False):
+            from ehss.cli.common import chatter
+
+            with chatter(args):  # -q: nothing on stdout; errors still reach stderr
+                return args.func(args)
         return args.func(args)
     except (ConfigError, ParameterError, IntegrityError) as exc:
         where = getattr(args, "config", None)
@@ -762,6 +800,8 @@ def _main(argv: Sequence[str] | None) -> int:
                "please report it with that file)")
         return EXIT_INTERNAL
     finally:
+        if verbose:
+            log_to_stderr(False)
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 

@@ -4,7 +4,7 @@
 
     ehss bench serve examples/bench.toml --port 47010            # terminal 1: the bench
     ehss rt run examples/bench.toml --backend udp --port 47010 --out out/rt   # terminal 2
-    ehss rt check examples/bench.toml --seconds 10               # timing of this machine
+    ehss rt check examples/bench.toml --duration 10              # timing of this machine
     ehss rt run examples/bench.toml --host-link 47011 ...         # wait for a host's start
     ehss rt monitor --port 47011                                  # watch it live
 
@@ -33,7 +33,7 @@ import json
 import sys
 from pathlib import Path
 
-from ehss.cli.common import port_number, positive_seconds
+from ehss.cli.common import DeprecatedAlias, add_verbosity, port_number, positive_seconds
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
@@ -64,12 +64,18 @@ def register(sub) -> None:
                        help="request SCHED_FIFO at priority P (reported when refused)")
         r.add_argument("--cpu", type=int, default=None, metavar="N",
                        help="request affinity to CPU N (reported when refused)")
-        r.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
+        add_verbosity(r)
+        r.add_argument("--seed", type=_seed, default=None, metavar="N",
+                       help="override the scenario's seed (the bench's sensor noise), "
+                            "recorded in the output's configuration")
         if name == "run":
             r.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
                            help="run time [s] (default: sim.duration)")
             r.add_argument("--out", type=Path, default=None, metavar="DIR",
                            help="output folder (default: out/rt_<config name>)")
+            r.add_argument("--json", action="store_true",
+                           help="print the metrics as JSON on stdout (the content of "
+                                "metrics.json); the summary goes to stderr")
             r.add_argument("--overwrite", action="store_true",
                            help="replace the previous ehss run in --out (also one a killed "
                                 "target left unfinished)")
@@ -94,8 +100,17 @@ def register(sub) -> None:
                                 "fault from the bench's next tick; rehearsals and tests)")
             r.set_defaults(func=cmd_rt_run)
         else:
-            r.add_argument("--seconds", type=positive_seconds, default=10.0, metavar="S",
+            r.add_argument("--duration", type=positive_seconds, default=10.0, metavar="S",
                            help="how long to measure [s] (default: 10)")
+            r.add_argument("--seconds", type=positive_seconds, action=DeprecatedAlias,
+                           dest="duration", new="--duration", metavar="S",
+                           help="deprecated spelling of --duration (warns)")
+            r.add_argument("--out", type=Path, default=None, metavar="DIR",
+                           help="also write the figures into DIR/rt_check.json (default: "
+                                "nothing is written)")
+            r.add_argument("--overwrite", action="store_true",
+                           help="replace the previous ehss run in --out (only its files are "
+                                "removed)")
             r.add_argument("--json", action="store_true", help="print the figures as JSON")
             r.set_defaults(func=cmd_rt_check)
     m = rsub.add_parser("monitor", help="watch a target's state, tracking error, command, "
@@ -140,6 +155,12 @@ def register(sub) -> None:
     b.set_defaults(func=lambda args: _usage(b))
 
 
+def _seed(text: str) -> int:
+    from ehss.cli.tools import _seed as parse
+
+    return parse(text)
+
+
 def _usage(parser) -> int:
     parser.print_help()
     return 2
@@ -149,7 +170,8 @@ def _load(args):
     from ehss.cli.config import load_scenario, load_toml
     from ehss.realtime.runtime import RtSettings
 
-    cfg = load_scenario(args.config, {"duration": getattr(args, "duration", None)})
+    cfg = load_scenario(args.config, {"duration": getattr(args, "duration", None),
+                                      "seed": getattr(args, "seed", None)})
     table = load_toml(args.config).get("rt")
     over = {"backend": getattr(args, "backend", None), "host": getattr(args, "host", None),
             "port": getattr(args, "port", None), "priority": getattr(args, "priority", None),
@@ -377,7 +399,7 @@ def _finish_from_log(args, cfg, out: Path, txn) -> int:
 
 
 def cmd_rt_run(args) -> int:
-    from ehss.cli.common import open_run, warn
+    from ehss.cli.common import chatter, open_run, warn
     from ehss.errors import ConfigError, RunInterrupted
     from ehss.realtime.runtime import Target
     from ehss.realtime.safety import STOPPED
@@ -414,7 +436,8 @@ def cmd_rt_run(args) -> int:
         raise
     target.folder = out
     if link is not None:
-        print(f"host link on {args.link_address}:{link.port}", flush=True)
+        print(f"host link on {args.link_address}:{link.port}", flush=True,
+              file=sys.stderr if args.json else sys.stdout)
     interrupted = None
     try:
         res = target.run(start=link is None, stop_on_fault=link is None)
@@ -428,7 +451,10 @@ def cmd_rt_run(args) -> int:
     txn.commit()
     for line in _report(target, res):
         _say(args, line)
-    print(f"wrote the log and result.npz into {out}")
+    with chatter(args):
+        print(f"wrote the log and result.npz into {out}")
+    if args.json:
+        sys.stdout.write((out / "metrics.json").read_text(encoding="utf-8").rstrip("\n") + "\n")
     if interrupted is not None:
         warn(f"{res.message}: {out} holds the ticks run (result status 'interrupted')")
         # the process ends now: with the heap frozen, the interpreter's exit does not scan it
@@ -457,7 +483,7 @@ def cmd_rt_check(args) -> int:
     target = Target(sc, settings, backend)
     try:
         rtt = None if settings.backend == "comedi" else measure_round_trip(backend, 2000)
-        target.run(args.seconds, stop_on_fault=False)
+        target.run(args.duration, stop_on_fault=False)
     finally:
         backend.close()
     if rtt is not None:
@@ -465,9 +491,18 @@ def cmd_rt_check(args) -> int:
         target.stats["round_trip_p50_s"] = float(np.percentile(ok, 50)) if ok.size else None
         target.stats["round_trip_p99_s"] = float(np.percentile(ok, 99)) if ok.size else None
         target.stats["round_trip_lost"] = int(rtt.size - ok.size)
+    doc = {**target.stats, **{k: v for k, v in target.safety.summary().items()
+                              if k != "faults"}, "duration_s": args.duration, "seed": sc.seed}
+    if args.out is not None:
+        from ehss.cli.common import open_run
+        from ehss.outputs import write_text_atomic
+
+        txn = open_run(args, args.out, {"scenario": sc.to_dict(), "rt": str(settings),
+                                        "duration": args.duration})
+        write_text_atomic(args.out / "rt_check.json", json.dumps(doc, indent=1, default=str))
+        txn.commit()
     if args.json:
-        print(json.dumps({**target.stats, **{k: v for k, v in target.safety.summary().items()
-                                             if k != "faults"}}, indent=1, default=str))
+        print(json.dumps(doc, indent=1, default=str))
     else:
         import os
         import platform

@@ -2,11 +2,14 @@
 
 ::
 
-    ehss study examples/studies/montecarlo.toml --out out/mc          # run (local cores)
-    ehss study examples/studies/montecarlo.toml --out out/mc --resume # continue a killed run
-    ehss study STUDY.toml --out out/mc --dask tcp://10.0.0.5:8786   # on a dask cluster
-    ehss study STUDY.toml --out out/s1 --shard 1/4                  # one of 4 batch jobs
+    ehss study run examples/studies/montecarlo.toml --out out/mc      # run (local cores)
+    ehss study run examples/studies/montecarlo.toml --out out/mc --resume  # continue
+    ehss study run STUDY.toml --out out/mc --dask tcp://10.0.0.5:8786   # on a dask cluster
+    ehss study run STUDY.toml --out out/s1 --shard 1/4                  # one of 4 batch jobs
     ehss study merge out/s1 out/s2 out/s3 out/s4 --out out/mc       # join the shards
+    ehss study report out/mc --out out/mc_report                    # its report again
+
+``ehss study FILE ...`` (the older spelling) is short for ``ehss study run FILE ...``.
 
 A study file has a ``[study]`` table next to the scenario it varies::
 
@@ -137,10 +140,12 @@ def _parameter(entry, i: int, kind: str):
 
 
 def load_study_config(path: str | Path, *, n: int | None = None, duration: float | None = None,
-                      threads: int | None = None, shard: tuple[int, int] | None = None):
+                      threads: int | None = None, shard: tuple[int, int] | None = None,
+                      seed: int | None = None):
     """Read a study file (module docstring) into a checked
     :class:`~ehss.study.spec.StudySpec`; ``n`` and ``duration`` override ``study.n`` and the
-    simulated time. Raises a one-line ConfigError (or ParameterError) for any fault, before
+    simulated time, ``seed`` ``study.seed``. Raises a one-line ConfigError (or
+    ParameterError) for any fault, before
     anything runs or is written: every field, and the study's size
     (:meth:`~ehss.study.spec.StudySpec.check_size`, with ``threads`` and ``shard`` as the run
     will have them)."""
@@ -236,6 +241,8 @@ def load_study_config(path: str | Path, *, n: int | None = None, duration: float
             opts[key] = v
     if n is not None:
         opts["n"] = n
+    if seed is not None:
+        opts["seed"] = seed
     if "n" not in opts and kind not in ("sweep", "tune"):
         raise ConfigError("study.n: missing; the number of draws", path="study.n")
     opts.setdefault("name", path.stem)
@@ -274,39 +281,129 @@ def _positive_int(text: str) -> int:
     return v
 
 
+#: The subcommands of ``ehss study``; any other first word is a study file (``ehss study
+#: FILE`` is kept as short for ``ehss study run FILE``: :func:`study_argv`).
+SUBCOMMANDS = ("run", "merge", "report")
+
+
+def study_argv(argv: list[str]) -> list[str]:
+    """``argv`` with the older spelling ``ehss study FILE ...`` (and ``ehss study --out DIR
+    FILE``) rewritten as ``ehss study run FILE ...``; any other command line unchanged."""
+    if len(argv) >= 2 and argv[0] == "study" and argv[1] not in (*SUBCOMMANDS, "-h",
+                                                                 "--help"):
+        return [argv[0], "run", *argv[1:]]
+    return argv
+
+
 def register(sub) -> None:
-    """Add ``ehss study`` to the subcommands ``sub``."""
+    """Add ``ehss study run|merge|report`` to the subcommands ``sub``."""
+    from ehss.cli.common import add_verbosity
+    from ehss.cli.tools import _seed
+
     s = sub.add_parser(
         "study", help="Monte Carlo, LHS, Sobol, sweep or tuning study from a TOML file",
-        description="Run a study file (see ehss.cli.study): every draw for every controller "
+        description="Studies (see ehss.cli.study): 'run' every draw for every controller "
                     "through simulate_batch, chunk by chunk, into one Parquet table "
-                    "(ehss.load_study), worst cases as scenario files and a report. "
-                    "'ehss study merge SHARD_DIR... --out DIR' joins the folders of --shard "
-                    "runs.")
-    s.add_argument("config", metavar="CONFIG.toml", help="study file (or 'merge')")
-    s.add_argument("shards", nargs="*", type=Path, metavar="SHARD_DIR",
-                   help="with 'merge': the shards' folders")
-    s.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    s.add_argument("--resume", action="store_true",
+                    "(ehss.load_study), worst cases as scenario files and a report; 'merge' "
+                    "the folders of --shard runs into one; 'report' a finished study's "
+                    "report again. 'ehss study FILE ...' is short for 'ehss study run FILE "
+                    "...'.")
+    ssub = s.add_subparsers(dest="study_command", metavar="STUDY_COMMAND")
+    r = ssub.add_parser(
+        "run", help="run a study file into --out",
+        description="Run a study file: every draw for every controller through "
+                    "simulate_batch, chunk by chunk, into one Parquet table (ehss.load_study), "
+                    "worst cases as scenario files and a report. ('ehss study FILE' is short "
+                    "for 'ehss study run FILE'.)")
+    r.add_argument("config", type=Path, metavar="CONFIG.toml", help="study file")
+    r.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: out/<study file name>)")
+    r.add_argument("--resume", action="store_true",
                    help="continue the interrupted study in --out (nothing lost or repeated)")
-    s.add_argument("--overwrite", action="store_true",
+    r.add_argument("--overwrite", action="store_true",
                    help="replace the previous ehss run in --out (only its files are removed)")
-    s.add_argument("--dask", metavar="tcp://HOST:PORT", default=None,
+    r.add_argument("--dask", metavar="tcp://HOST:PORT", default=None,
                    help="run the chunks on this dask.distributed scheduler's workers")
-    s.add_argument("--shard", type=_shard, default=None, metavar="K/N",
+    r.add_argument("--shard", type=_shard, default=None, metavar="K/N",
                    help="run only the K-th of N interleaved parts of the chunks")
-    s.add_argument("--threads", type=_positive_int, default=None, metavar="N",
+    r.add_argument("--threads", type=_positive_int, default=None, metavar="N",
                    help="threads per local simulate_batch call (default: numba's)")
-    s.add_argument("-n", "--draws", type=_positive_int, default=None, metavar="N",
+    r.add_argument("-n", "--draws", type=_positive_int, default=None, metavar="N",
                    help="override study.n")
-    s.add_argument("--duration", type=float, default=None, metavar="S",
+    r.add_argument("--seed", type=_seed, default=None, metavar="N",
+                   help="override study.seed (the draws and the runs' noise seeds), recorded "
+                        "in study.json")
+    r.add_argument("--duration", type=_positive_float, default=None, metavar="S",
                    help="override the simulated time [s] of every run (a metrics window "
                         "past it is scaled to the same fraction of the shorter run)")
-    s.add_argument("--signals", action="store_true",
+    r.add_argument("--json", action="store_true",
+                   help="print study.json (the spec, its hash, the chunks) on stdout; "
+                        "progress goes to stderr")
+    r.add_argument("--signals", action="store_true",
                    help="also write the full results (signals) of the worst runs")
-    s.add_argument("--no-report", action="store_true", help="skip the report")
-    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    s.set_defaults(func=cmd_study)
+    r.add_argument("--no-report", action="store_true", help="skip the report")
+    add_verbosity(r, quiet="no progress bar: nothing on stdout or stderr but errors")
+    r.set_defaults(func=cmd_study)
+
+    m = ssub.add_parser(
+        "merge", help="join the folders of --shard runs into one study",
+        description="Join the folders of the shards of one study (--shard K/N, each "
+                    "complete) into --out, as if the study had run in one piece: its table "
+                    "(identical, row for row), worst cases and report.")
+    m.add_argument("shards", nargs="+", type=Path, metavar="SHARD_DIR",
+                   help="the shards' folders")
+    m.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    m.add_argument("--overwrite", action="store_true",
+                   help="replace the previous ehss run in --out (only its files are removed)")
+    m.add_argument("--signals", action="store_true",
+                   help="also write the full results (signals) of the worst runs")
+    m.add_argument("--no-report", action="store_true", help="skip the report")
+    m.add_argument("--json", action="store_true",
+                   help="print the merged study.json on stdout; progress goes to stderr")
+    add_verbosity(m)
+    m.set_defaults(func=cmd_study_merge)
+
+    p = ssub.add_parser(
+        "report", help="write a finished study's report (HTML, Markdown, figures) again",
+        description="Read a finished study folder (verified against its manifest) and write "
+                    "its report (report.html, report.md, the figures) into --out; the study "
+                    "folder itself is not changed.")
+    p.add_argument("study", type=Path, metavar="STUDY_DIR", help="a finished study's folder")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: out/<study folder name>_report)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the previous ehss run in --out (only its files are removed)")
+    p.add_argument("--json", action="store_true",
+                   help="print the files written as JSON on stdout")
+    add_verbosity(p)
+    p.set_defaults(func=cmd_study_report)
+    s.set_defaults(func=lambda args: _usage(s))
+
+
+def _usage(parser) -> int:
+    parser.print_help()
+    return 2
+
+
+def _positive_float(text: str) -> float:
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, got {text!r}")
+    return v
+
+
+def _say(args, text: str) -> None:
+    if not getattr(args, "quiet", False):
+        print(f"ehss: {text}", file=sys.stderr, flush=True)
+
+
+def _print_json(path: Path) -> None:
+    sys.stdout.write(path.read_text(encoding="utf-8").rstrip("\n") + "\n")
 
 
 def _exit_now_if_abandoned(code: int) -> None:
@@ -326,37 +423,94 @@ def _exit_now_if_abandoned(code: int) -> None:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from ehss.study import StudyInterrupted, merge_studies, run_study
+    """``ehss study run``."""
+    from ehss.cli.common import chatter
+    from ehss.study import StudyInterrupted, run_study
 
-    if args.config == "merge":
-        args.config = None  # errors name no config file
-        merge_studies(args.shards, args.out, overwrite=args.overwrite, signals=args.signals,
-                      report=not args.no_report)
-        print(f"merged {len(args.shards)} shards into {args.out}")
-        return 0
-    if args.shards:
-        raise ConfigError(f"unexpected argument {str(args.shards[0])!r} (folders go after "
-                          "'ehss study merge')", path="argv")
-    args.config = Path(args.config)
     spec = load_study_config(args.config, n=args.draws, duration=args.duration,
-                             threads=args.threads, shard=args.shard)
+                             threads=args.threads, shard=args.shard, seed=args.seed)
+    out = args.out if args.out is not None else Path("out") / args.config.stem
+    cmd = "ehss " + " ".join(getattr(args, "argv", None) or ["study", "run", str(args.config)])
+    quiet = args.quiet
     if spec.kind == "tune":
         from ehss.study.tune import run_tune
 
-        best = run_tune(spec, args.out, overwrite=args.overwrite, quiet=args.quiet,
-                        command="ehss " + " ".join(getattr(args, "argv", None) or ["study"]))
-        print(f"best gains written to {best}")
+        with chatter(args):
+            best = run_tune(spec, out, overwrite=args.overwrite, quiet=quiet, command=cmd)
+            print(f"best gains written to {best}")
+        if args.json:
+            import json
+
+            print(json.dumps({"out": str(out), "best": str(best)}))
         return 0
-    cmd = "ehss " + " ".join(getattr(args, "argv", None) or ["study", str(args.config)])
     try:
-        run_study(spec, args.out, resume=args.resume, overwrite=args.overwrite,
-                  shard=args.shard, dask=args.dask, threads=args.threads, signals=args.signals,
-                  report=not args.no_report, quiet=args.quiet, command=cmd.strip())
+        with chatter(args):
+            run_study(spec, out, resume=args.resume, overwrite=args.overwrite,
+                      shard=args.shard, dask=args.dask, threads=args.threads,
+                      signals=args.signals, report=not args.no_report, quiet=args.quiet,
+                      command=cmd.strip())
     except StudyInterrupted as exc:
         print(f"ehss: interrupted: {exc}", file=sys.stderr)
         code = 143 if exc.signal_number == signal.SIGTERM else 130
         _exit_now_if_abandoned(code)
         return code
     where = f"shard {args.shard[0]}/{args.shard[1]} " if args.shard else ""
-    print(f"study {where}written into {args.out}", file=sys.stdout)
+    with chatter(args):
+        print(f"study {where}written into {out}", file=sys.stdout)
+    if args.json:
+        from ehss.study.run import STUDY_FILE
+
+        _print_json(out / STUDY_FILE)
+    return 0
+
+
+def cmd_study_merge(args: argparse.Namespace) -> int:
+    """``ehss study merge``: progress on stderr (the merge, then the worst cases and report,
+    take seconds to minutes for a large study)."""
+    import time
+
+    from ehss.cli.common import chatter
+    from ehss.study import merge_studies
+    from ehss.study.run import STUDY_FILE
+
+    t0 = time.perf_counter()
+    _say(args, f"merging {len(args.shards)} shards into {args.out}"
+         + ("" if args.no_report else " (table, worst cases, report) ..."))
+    cmd = "ehss " + " ".join(getattr(args, "argv", None) or ["study", "merge"])
+    merge_studies(args.shards, args.out, overwrite=args.overwrite, signals=args.signals,
+                  report=not args.no_report, command=cmd)
+    with chatter(args):
+        print(f"merged {len(args.shards)} shards into {args.out} "
+              f"({time.perf_counter() - t0:.1f} s)")
+    if args.json:
+        _print_json(args.out / STUDY_FILE)
+    return 0
+
+
+def cmd_study_report(args: argparse.Namespace) -> int:
+    """``ehss study report``: the report of a finished study, written into ``--out``."""
+    import json
+    import time
+
+    from ehss.cli.common import chatter, open_run
+    from ehss.study import load_study
+    from ehss.study.report import write_report
+    from ehss.study.run import _study_doc
+    from ehss.study.spec import StudySpec
+
+    t0 = time.perf_counter()
+    out = args.out if args.out is not None else Path("out") / f"{args.study.name}_report"
+    df = load_study(args.study)  # verified against the study's manifest
+    spec = StudySpec.from_dict(_study_doc(args.study)["spec"])
+    txn = open_run(args, out, {"study": str(args.study), "spec": spec.to_dict()})
+    _say(args, f"writing the report of {args.study} ({len(df)} runs) into {out} ...")
+    files = write_report(spec, df, out)
+    txn.commit()
+    with chatter(args):
+        print(f"wrote {len(files)} files into {out} in {time.perf_counter() - t0:.1f} s "
+              f"(report: {out / 'report.html'})")
+    if args.json:
+        print(json.dumps({"study": str(args.study), "out": str(out),
+                          "files": [Path(f).relative_to(out).as_posix() for f in files]},
+                         indent=2))
     return 0

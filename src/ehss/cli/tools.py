@@ -16,13 +16,14 @@ info|clear``, "did you mean" on a mistyped command or option, ``--json`` machine
 from __future__ import annotations
 
 import argparse
-import contextlib
 import difflib
 import json
 import logging
 import re
 import sys
 from pathlib import Path
+
+from ehss.cli.common import add_verbosity
 
 __all__ = ["SuggestingParser", "register"]
 
@@ -41,7 +42,24 @@ class SuggestingParser(argparse.ArgumentParser):
 
     def parse_known_args(self, args=None, namespace=None):
         self._argv = list(sys.argv[1:] if args is None else args)
-        return super().parse_known_args(args, namespace)
+        ns, extras = super().parse_known_args(args, namespace)
+        # the innermost (sub)command parser that ran: the first to return sets it, and
+        # argparse copies a subcommand's namespace into its parent's
+        if not hasattr(ns, "_ehss_parser"):
+            ns._ehss_parser = self
+        return ns, extras
+
+    def parse_args(self, args=None, namespace=None):
+        """Parse as :class:`argparse.ArgumentParser` does, except that arguments no parser
+        took are reported by the subcommand they were given to: its usage line and the
+        closest of its options (``ehss rt check CONFIG --duraton 1`` -> the usage of
+        ``ehss rt check``, did you mean '--duration'?)."""
+        ns, extras = self.parse_known_args(args, namespace)
+        owner = vars(ns).pop("_ehss_parser", self)
+        if extras:
+            owner._argv = getattr(self, "_argv", [])
+            owner.error("unrecognized arguments: " + " ".join(extras))
+        return ns
 
     def error(self, message):
         super().error(message + self._suggestion(message))
@@ -129,12 +147,19 @@ def register(sub) -> None:
                     "image): the continuous-time loop that simulate and compare run, with "
                     "--all also the sampled-data loop, the command filters' start and the "
                     "stiff integrator (what reproduce and the studies need).")
-    c.add_argument("action", choices=("info", "clear", "warm"))
-    c.add_argument("--all", action="store_true",
-                   help="warm: every loop, not only the continuous-time one")
-    c.add_argument("--json", action="store_true", help="the answer as JSON on stdout")
-    c.add_argument("-q", "--quiet", action="store_true", help="warm: no notice on stderr")
-    c.set_defaults(func=cmd_cache)
+    csub = c.add_subparsers(dest="action", metavar="CACHE_COMMAND")
+    for action, helptext in (
+            ("info", "where the compiled kernels are, how many, how much space"),
+            ("clear", "remove ehss's compiled kernels only (the next run compiles again)"),
+            ("warm", "compile on purpose: the continuous-time loop, with --all every loop")):
+        a = csub.add_parser(action, help=helptext, description=helptext + ".")
+        if action == "warm":
+            a.add_argument("--all", action="store_true",
+                           help="every loop, not only the continuous-time one")
+        a.add_argument("--json", action="store_true", help="the answer as JSON on stdout")
+        add_verbosity(a)
+        a.set_defaults(func=cmd_cache, all=getattr(a, "all", False))
+    c.set_defaults(func=lambda args: _usage(c))
 
     g = sub.add_parser(
         "config", help="scenario files: 'schema' (JSON Schema) or 'validate CONFIG.toml'",
@@ -143,12 +168,17 @@ def register(sub) -> None:
                     "a string with a unit) for editors that complete and check TOML files "
                     "(e.g. Taplo / Even Better TOML: #:schema ehss-scenario.json); "
                     "'validate' is 'ehss validate'.")
-    g.add_argument("action", choices=("schema", "validate"))
-    g.add_argument("config", type=Path, nargs="?", metavar="CONFIG.toml",
-                   help="validate: the scenario file")
-    g.add_argument("--json", action="store_true",
-                   help="validate: the summary as JSON (schema is always JSON)")
-    g.set_defaults(func=cmd_config)
+    gsub = g.add_subparsers(dest="action", metavar="CONFIG_COMMAND")
+    gs = gsub.add_parser("schema", help="print the JSON Schema of a scenario file",
+                         description="Print the JSON Schema of a scenario file on stdout "
+                                     "('ehss config schema > ehss-scenario.json').")
+    gs.set_defaults(func=cmd_config, config=None, json=True)
+    gv = gsub.add_parser("validate", help="check a scenario file without running it",
+                         description="As 'ehss validate CONFIG.toml'.")
+    gv.add_argument("config", type=Path, metavar="CONFIG.toml", help="the scenario file")
+    gv.add_argument("--json", action="store_true", help="the summary as JSON on stdout")
+    gv.set_defaults(func=cmd_config)
+    g.set_defaults(func=lambda args: _usage(g))
 
     for name, parser in sub.choices.items():
         if name not in ("simulate", "compare", "reproduce"):
@@ -193,10 +223,12 @@ def _running(func, name: str):
             if not args.quiet:
                 first_run_notice(kind)
         else:  # simulate, compare: the run says when it compiles, once its inputs are read
-            log_to_stderr(not args.quiet)
+            log_to_stderr(not args.quiet, getattr(args, "verbose", False))
         if not args.json:
             return func(args)
-        with contextlib.redirect_stdout(sys.stderr):
+        from ehss.cli.common import chatter
+
+        with chatter(args):  # stdout holds the document alone; -q: nothing else at all
             code = func(args)
         out = args.out
         if name == "reproduce" and args.experiment and out == Path("results/paper"):
@@ -221,16 +253,23 @@ _HANDLER = _StderrHandler()
 _HANDLER.setFormatter(logging.Formatter("ehss: %(message)s"))
 
 
-def log_to_stderr(on: bool = True) -> None:
+def log_to_stderr(on: bool = True, verbose: bool = False) -> None:
     """Show the INFO records of logger ``'ehss'`` (the compile notice,
-    :mod:`ehss.core.notice`) on stderr (``on``), or stop showing them (``-q``)."""
+    :mod:`ehss.core.notice`) on stderr (``on``), with ``verbose`` (``-v``) its DEBUG records
+    too, or stop showing them (``-q``)."""
     log = logging.getLogger("ehss")
     if on:
         if _HANDLER not in log.handlers:
             log.addHandler(_HANDLER)
-        log.setLevel(logging.INFO)
-    elif _HANDLER in log.handlers:
-        log.removeHandler(_HANDLER)
+        if verbose:
+            log.setLevel(logging.DEBUG)
+        elif log.level == logging.NOTSET or log.level > logging.INFO:
+            log.setLevel(logging.INFO)  # keeps DEBUG when -v set it
+    else:
+        if _HANDLER in log.handlers:
+            log.removeHandler(_HANDLER)
+        if log.level == logging.DEBUG:  # what -v set, not left for the next command
+            log.setLevel(logging.INFO)
 
 
 def first_run_notice(kind: str) -> bool:
@@ -250,6 +289,12 @@ def first_run_notice(kind: str) -> bool:
 
 
 # ----------------------------------------------------------------------------- commands
+def _usage(parser) -> int:
+    """A command named without its subcommand: its help, exit 2."""
+    parser.print_help()
+    return 2
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from ehss.cli.common import precheck
     from ehss.cli.config import load_compare, load_scenario, load_toml

@@ -143,7 +143,7 @@ def test_simulate_writes_result_and_metrics(tmp_path, capsys, fmt):
     cfg = tmp_path / "short.toml"
     cfg.write_text(SHORT)
     out = tmp_path / "out"
-    rc = main(["simulate", str(cfg), "--out", str(out), "--format", fmt, "-q",
+    rc = main(["simulate", str(cfg), "--out", str(out), "--format", fmt,  # no -q: the table
                *(["--no-figures"] if fmt != "npz" else [])])
     assert rc == 0, capsys.readouterr().err
     res = ehss.load_result(out / f"result.{fmt}")
@@ -189,7 +189,7 @@ def test_compare_writes_tables_and_figures(tmp_path, capsys):
     cfg = tmp_path / "cmp.toml"
     cfg.write_text(COMPARE)
     out = tmp_path / "cmp"
-    assert main(["compare", str(cfg), "--out", str(out), "-q"]) == 0
+    assert main(["compare", str(cfg), "--out", str(out)]) == 0  # no -q: the table on stdout
     data = json.loads((out / "metrics.json").read_text())
     assert list(data["runs"]) == ["BC", "ESMO-OCNCS"]
     for entry in data["runs"].values():

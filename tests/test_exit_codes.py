@@ -135,8 +135,8 @@ def test_resume_of_a_complete_folder_exits_0_and_changes_nothing(tmp_path, capsy
     out = tmp_path / "o"
     assert main(["simulate", cfg, "--out", str(out), "-q", "--no-figures"]) == 0
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
-    assert main(["simulate", cfg, "--out", str(out), "-q", "--no-figures", "--resume"]) == 0
-    assert "nothing to resume" in capsys.readouterr().out
+    assert main(["simulate", cfg, "--out", str(out), "--no-figures", "--resume"]) == 0
+    assert "nothing to resume" in capsys.readouterr().out  # (-q would say nothing)
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
 
 

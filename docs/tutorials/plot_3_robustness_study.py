@@ -67,7 +67,7 @@ print(summary)
 # ----------------------
 # Each chunk is one task. A local cluster of two workers stands in for a real one (on a
 # cluster: ``dask scheduler`` on the head node, ``dask worker tcp://HEAD:8786`` on each
-# compute node, then ``ehss study FILE.toml --dask tcp://HEAD:8786``). Threads in this
+# compute node, then ``ehss study run FILE.toml --dask tcp://HEAD:8786``). Threads in this
 # process (``processes=False``) share the compiled kernels, which keeps this page quick.
 from distributed import Client, LocalCluster  # noqa: E402
 

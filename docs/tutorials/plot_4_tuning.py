@@ -9,7 +9,7 @@ within +-u_max. Infeasible trials are penalised and never chosen. The result is 
 file with the best gains that ``ehss simulate`` runs.
 
 Tiny here (two draws, a few trials, 0.3 s runs); ``examples/studies/tune.toml`` is the file
-form (``ehss study examples/studies/tune.toml --out DIR``).
+form (``ehss study run examples/studies/tune.toml --out DIR``).
 """
 
 # %%

@@ -55,7 +55,7 @@ print(f"{len(rt)} ticks, status {rt.status}; largest |u| difference to simulate:
 # %%
 # Commissioning step 2: this machine's timing
 # -------------------------------------------
-# Paced at 1 kHz on absolute deadlines. ``ehss rt check CONFIG.toml --seconds 10`` does this
+# Paced at 1 kHz on absolute deadlines. ``ehss rt check CONFIG.toml --duration 10`` does this
 # from a file and prints the same figures; a shared machine without a real-time kernel will
 # show overruns (they are counted, and persistent ones trip FAULT ``overrun``; the limits are
 # raised here so that the tutorial runs anywhere).

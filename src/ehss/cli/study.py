@@ -474,11 +474,10 @@ def cmd_study_merge(args: argparse.Namespace) -> int:
     from ehss.study.run import STUDY_FILE
 
     t0 = time.perf_counter()
-    _say(args, f"merging {len(args.shards)} shards into {args.out}"
-         + ("" if args.no_report else " (table, worst cases, report) ..."))
     cmd = "ehss " + " ".join(getattr(args, "argv", None) or ["study", "merge"])
     merge_studies(args.shards, args.out, overwrite=args.overwrite, signals=args.signals,
-                  report=not args.no_report, command=cmd)
+                  report=not args.no_report, command=cmd,
+                  progress=lambda message: _say(args, message))
     with chatter(args):
         print(f"merged {len(args.shards)} shards into {args.out} "
               f"({time.perf_counter() - t0:.1f} s)")

@@ -653,10 +653,12 @@ def _check_study_file(folder: Path, entry: dict | None) -> None:
 
 def merge_studies(shards: Sequence[str | os.PathLike], out: str | os.PathLike, *,
                   overwrite: bool = False, signals: bool = False, report: bool = True,
-                  command: str = "ehss study merge") -> Path:
+                  command: str = "ehss study merge", progress=None) -> Path:
     """Join the folders of the shards of one study (``--shard K/N``, each complete) into
     folder ``out``, as if the study had run in one piece: its table (identical, row for
-    row), worst cases and report."""
+    row), worst cases and report. ``progress`` (a callable taking one line, e.g. ``print``)
+    is told each step once the shards are checked (``ehss study merge`` shows them)."""
+    say = progress if progress is not None else (lambda message: None)
     import pandas as pd
     import pyarrow as pa
 
@@ -683,12 +685,14 @@ def merge_studies(shards: Sequence[str | os.PathLike], out: str | os.PathLike, *
         raise EhssError("ehss study merge: the shards' rows do not make the whole study once")
     folder = Path(out)
     run = open_output(folder, command=command, config=spec.to_dict(), overwrite=overwrite)
+    say(f"merging {len(shards)} shards ({len(df)} runs) into {folder}: the table ...")
     journal = _Journal(run, folder)
     write_json_atomic(folder / STUDY_FILE, {**docs[0], "shard": None})
     journal.set_files([STUDY_FILE])
     _write_parquet_atomic(folder / RESULTS, pa.Table.from_pandas(df, preserve_index=False))
     journal.set_files([RESULTS])
-    written = _after(spec, folder, signals=signals, report=report, say=lambda m: None)
+    say("worst cases" + (" and the report ..." if report else " ..."))
+    written = _after(spec, folder, signals=signals, report=report, say=say)
     journal.set_files(written)
     run.commit()
     return folder

@@ -342,3 +342,34 @@ def test_an_option_typo_prints_the_subcommands_usage_and_a_suggestion(words, cap
 def test_a_command_without_its_subcommand_prints_its_help(words, capsys):
     assert main([words]) == 2
     assert capsys.readouterr().out.startswith(f"usage: ehss {words} ")
+
+
+# ------------------------------------------------------------------------ study merge, report
+def test_study_merge_and_report_take_out_json_and_quiet(work, capsys):
+    """The study's other subcommands: ``merge`` of two shards and ``report`` of the merged
+    folder, each with --out, --json (one document) and -q (nothing on success)."""
+    shards = []
+    for k in (1, 2):
+        shards.append(work / f"shard{k}")
+        assert main(["study", "run", str(work / "study.toml"), "-n", "4", "--shard", f"{k}/2",
+                     "--out", str(shards[-1]), "--duration", "0.02", "--overwrite", "-q"]) == 0
+    capsys.readouterr()
+    merged = work / "merged"
+    assert main(["study", "merge", *map(str, shards), "--out", str(merged), "--no-report",
+                 "--json"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out) == json.loads((merged / "study.json").read_text())
+    assert "merging 2 shards" in cap.err  # progress of the long step, on stderr
+    assert main(["study", "merge", *map(str, shards), "--out", str(merged), "--overwrite",
+                 "--no-report", "-q"]) == 0
+    assert capsys.readouterr() == ("", "")
+    report = work / "report"
+    assert main(["study", "report", str(merged), "--out", str(report), "--json"]) == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)
+    assert "report.html" in doc["files"] and (report / "report.html").is_file()
+    assert "writing the report" in cap.err
+    assert main(["study", "report", str(merged), "--out", str(report), "--overwrite",
+                 "-q"]) == 0
+    assert capsys.readouterr() == ("", "")
+    assert (report / "manifest.json").is_file()

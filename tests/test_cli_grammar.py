@@ -373,3 +373,14 @@ def test_study_merge_and_report_take_out_json_and_quiet(work, capsys):
                  "-q"]) == 0
     assert capsys.readouterr() == ("", "")
     assert (report / "manifest.json").is_file()
+
+
+def test_a_shard_with_no_chunks_is_refused_before_anything_runs(work, capsys):
+    """--shard 2/2 of a one-chunk study would run nothing (it ended in an internal error,
+    the table of no chunks having no schema): refused, exit 2, nothing written."""
+    out = work / "empty_shard"
+    assert main(["study", "run", str(work / "study.toml"), "--shard", "2/2", "--out",
+                 str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--shard 2/2: the study has 1 chunk(s)" in err and len(err.splitlines()) == 1
+    assert not out.exists()

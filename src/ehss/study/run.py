@@ -293,6 +293,12 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
         k, n = shard
         if not (isinstance(k, int) and isinstance(n, int) and 1 <= k <= n):
             raise ConfigError(f"--shard K/N needs 1 <= K <= N, got {k}/{n}", path="shard")
+        chunks = len(chunk_bounds(spec))
+        if k > chunks:  # it would run nothing, and its folder could hold no table
+            raise ConfigError(f"--shard {k}/{n}: the study has {chunks} chunk(s) of "
+                              f"{spec.chunk_draws} draws, so shard {k} would have none: use "
+                              f"at most {chunks} shards (or a smaller study.chunk_draws)",
+                              path="shard")
     spec.check_size(threads=threads, shard=shard)
     from ehss.simulation.scenario import Scenario
     from ehss.simulation.simulator import check_compiles

@@ -384,3 +384,17 @@ def test_a_shard_with_no_chunks_is_refused_before_anything_runs(work, capsys):
     err = capsys.readouterr().err
     assert "--shard 2/2: the study has 1 chunk(s)" in err and len(err.splitlines()) == 1
     assert not out.exists()
+
+
+def test_quiet_keeps_the_line_a_caller_must_read(capsys):
+    """-q silences the chatter, not the answer a caller waits for (``rt run --host-link 0
+    -q`` still says which port it opened); --json moves the chatter to stderr."""
+    from ehss.cli.common import answer, chatter
+
+    with chatter(argparse.Namespace(quiet=True, json=False)):
+        print("a table")
+        answer("host link on 127.0.0.1:4711")
+    assert capsys.readouterr() == ("host link on 127.0.0.1:4711\n", "")
+    with chatter(argparse.Namespace(quiet=False, json=True)):
+        print("a table")
+    assert capsys.readouterr() == ("", "a table\n")

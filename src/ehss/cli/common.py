@@ -13,8 +13,8 @@ from pathlib import Path
 
 from ehss.errors import ConfigError, ParameterError
 
-__all__ = ["SHARED_OPTIONS", "add_verbosity", "chatter", "fit_window", "one_line", "open_run",
-           "precheck", "warn"]
+__all__ = ["SHARED_OPTIONS", "add_verbosity", "answer", "chatter", "fit_window", "one_line",
+           "open_run", "precheck", "warn"]
 
 #: The options every command that runs something takes, with one meaning each (issue 24,
 #: "One CLI grammar"; the table is tested by ``tests/test_cli_grammar.py``):
@@ -39,6 +39,18 @@ def add_verbosity(parser, quiet: str = "nothing on stdout or stderr but errors")
                    help="also the debug messages of logger 'ehss' on stderr")
 
 
+#: The stdout each :func:`chatter` block found (the outermost first): where :func:`answer`
+#: writes.
+_STDOUT: list = []
+
+
+def answer(text: str) -> None:
+    """Print ``text`` on the command's own stdout even inside :func:`chatter` (with ``-q``
+    too): a line a caller must read to go on, such as the port a target's host link opened
+    (``host link on 127.0.0.1:PORT``)."""
+    print(text, file=_STDOUT[0] if _STDOUT else sys.stdout, flush=True)
+
+
 @contextlib.contextmanager
 def chatter(args: argparse.Namespace):
     """Where a command's human-readable output (tables, "wrote ..." lines) goes while the
@@ -50,15 +62,20 @@ def chatter(args: argparse.Namespace):
 
     if threading.current_thread() is not threading.main_thread():
         yield
-    elif getattr(args, "quiet", False):
-        with open(os.devnull, "w", encoding="utf-8") as sink, \
-                contextlib.redirect_stdout(sink):
+        return
+    _STDOUT.append(sys.stdout)
+    try:
+        if getattr(args, "quiet", False):
+            with open(os.devnull, "w", encoding="utf-8") as sink, \
+                    contextlib.redirect_stdout(sink):
+                yield
+        elif getattr(args, "json", False):
+            with contextlib.redirect_stdout(sys.stderr):
+                yield
+        else:
             yield
-    elif getattr(args, "json", False):
-        with contextlib.redirect_stdout(sys.stderr):
-            yield
-    else:
-        yield
+    finally:
+        _STDOUT.pop()
 
 
 class DeprecatedAlias(argparse.Action):

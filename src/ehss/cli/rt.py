@@ -436,8 +436,13 @@ def cmd_rt_run(args) -> int:
         raise
     target.folder = out
     if link is not None:
-        print(f"host link on {args.link_address}:{link.port}", flush=True,
-              file=sys.stderr if args.json else sys.stdout)
+        line = f"host link on {args.link_address}:{link.port}"
+        if args.json:  # stdout holds the document alone
+            print(line, file=sys.stderr, flush=True)
+        else:  # what a caller reads to connect: on stdout even with -q
+            from ehss.cli.common import answer
+
+            answer(line)
     interrupted = None
     try:
         res = target.run(start=link is None, stop_on_fault=link is None)

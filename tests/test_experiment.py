@@ -150,7 +150,7 @@ def test_cli_reproduce_experiment_writes_the_study(tmp_path, capsys):
 
     out = tmp_path / "exp"
     rc = main(["reproduce", "--experiment", "--out", str(out), "--duration", "1.0",
-               "--no-figures", "-q"])
+               "--no-figures"])  # no -q: it would silence the tables read here
     assert rc == 0
     text = capsys.readouterr().out
     assert "Table 4 (simulated bench)" in text and "Table 5 (simulated bench)" in text

@@ -202,7 +202,8 @@ def test_resume_finishes_a_killed_run_from_its_log(tmp_path, capsys):
     assert (np.diff(res["tick"]) == 1).all()
     summary = json.loads((out / "rt_summary.json").read_text())
     assert summary["finished_from_log"] and summary["ticks"] == len(res)
-    assert main([*argv, "--resume"]) == 0  # complete now: nothing to do
+    # complete now: nothing to do (said on stdout, which -q would silence)
+    assert main([*(a for a in argv if a != "-q"), "--resume"]) == 0
     assert "nothing to resume" in capsys.readouterr().out
 
 

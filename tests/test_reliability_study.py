@@ -293,5 +293,7 @@ def test_fuzz_study_file_never_ends_in_a_traceback(tmp_path_factory, study_edits
     try:
         load_study_config(f)
     except EhssError as exc:
-        text = str(exc)
-        assert text and "\n" not in text.strip(), text
+        # one line per error (a ConfigError may stand for several: ConfigError.errors)
+        lines = str(exc).strip().split("\n")
+        assert all(line.strip() for line in lines), str(exc)
+        assert len(lines) == len(getattr(exc, "errors", None) or [exc]), str(exc)

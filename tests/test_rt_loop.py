@@ -307,7 +307,7 @@ def test_the_default_stroke_fault_is_the_end_stop_of_the_cylinder():
     stop is (half its stroke), and at the simulator's limit for the load-pressure model."""
     from ehss.paper.bench_setup import experiment_setup
     from ehss.paper.scenarios import paper_setup
-    from ehss.realtime.runtime import default_limits
+    from ehss.realtime.safety import default_limits
 
     sc = experiment_setup("BC", duration=0.01)
     assert default_limits(sc)["stroke"] == pytest.approx(sc.plant.stroke / 2)

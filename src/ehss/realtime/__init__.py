@@ -222,7 +222,7 @@ class RealtimeLoop:
         Wait for the wall clock (``False``: as fast as possible).
     limits : SafetyLimits, optional
         The safety layer's thresholds; default the scenario's, as ``ehss rt run`` derives
-        them (:func:`ehss.realtime.runtime.default_limits`).
+        them (:func:`ehss.realtime.safety.default_limits`).
 
     Notes
     -----
@@ -261,8 +261,7 @@ class RealtimeLoop:
             On Ctrl-C, after 0 V is written; ``.result`` holds the samples run.
         """
         from ehss.errors import RunInterrupted
-        from ehss.realtime.runtime import default_limits
-        from ehss.realtime.safety import FAULT, RUN, STOPPED, Safety, SafetyLimits
+        from ehss.realtime.safety import FAULT, RUN, STOPPED, Safety, SafetyLimits, default_limits
 
         if not duration > 0:
             raise ParameterError(f"duration must be > 0 s, got {duration!r}", field="duration")

@@ -96,6 +96,7 @@ from ehss.realtime.safety import (
     STOPPED,
     Safety,
     SafetyLimits,
+    default_limits,
 )
 from ehss.realtime.tick import (
     E_CAUSE,
@@ -231,31 +232,6 @@ class RtSettings:
                 raise ConfigError(f"scenario.rt.{name} must be >= 0 s, got {v!r}",
                                   path=f"rt.{name}")
         return s
-
-
-def default_limits(scenario: Scenario) -> dict:
-    c = scenario.controller
-    plant = scenario.plant
-    # the stroke fault: |x1| past the configured limit, else past the cylinder's end stop
-    # (half its stroke) for the two-chamber plant, else the simulator's limit
-    if plant.limits.stroke is None and plant.stroke is not None:
-        stroke = plant.stroke / 2
-    else:
-        stroke = plant.resolved_stroke_limit
-    lim = {"stroke": float(stroke)}
-    kb = float(getattr(c, "kb", 0.0) or 0.0)
-    lim["kb"] = kb
-    barrier = bool(getattr(c, "barrier", False))
-    lim["on_barrier"] = ("fault" if barrier and getattr(c, "on_violation", "raise") == "raise"
-                         else "record")
-    bench = scenario.bench
-    if bench is not None and getattr(bench, "actuator", None) is not None:
-        lo, hi = bench.actuator.dac_range
-        lim["u_min"], lim["u_max"] = float(min(lo, 0.0)), float(max(hi, 0.0))
-    else:
-        um = float(scenario.plant.params.u_max) if hasattr(scenario.plant, "params") else 10.0
-        lim["u_min"], lim["u_max"] = -um, um
-    return lim
 
 
 # ----------------------------------------------------------------------------- logging

@@ -461,3 +461,32 @@ def _jsonable(v):
 
 __all__ = ["ARMED", "CAUSES", "C_IO_ERROR", "C_LAW_ERROR", "NV", "FAULT", "INIT", "RUN",
            "STATE_NAMES", "STOPPED", "Safety", "SafetyLimits"]
+
+
+def default_limits(scenario) -> dict:
+    """The safety limits of ``scenario`` as :class:`SafetyLimits` keywords: the stroke fault
+    (the configured limit, else half the two-chamber cylinder's stroke, else the simulator's),
+    the barrier ``kb`` of a barrier law (a fault with ``on_violation='raise'``, else recorded) and
+    the command range (the bench actuator's D/A range, else +-u_max)."""
+    c = scenario.controller
+    plant = scenario.plant
+    # the stroke fault: |x1| past the configured limit, else past the cylinder's end stop
+    # (half its stroke) for the two-chamber plant, else the simulator's limit
+    if plant.limits.stroke is None and plant.stroke is not None:
+        stroke = plant.stroke / 2
+    else:
+        stroke = plant.resolved_stroke_limit
+    lim = {"stroke": float(stroke)}
+    kb = float(getattr(c, "kb", 0.0) or 0.0)
+    lim["kb"] = kb
+    barrier = bool(getattr(c, "barrier", False))
+    lim["on_barrier"] = ("fault" if barrier and getattr(c, "on_violation", "raise") == "raise"
+                         else "record")
+    bench = scenario.bench
+    if bench is not None and getattr(bench, "actuator", None) is not None:
+        lo, hi = bench.actuator.dac_range
+        lim["u_min"], lim["u_max"] = float(min(lo, 0.0)), float(max(hi, 0.0))
+    else:
+        um = float(scenario.plant.params.u_max) if hasattr(scenario.plant, "params") else 10.0
+        lim["u_min"], lim["u_max"] = -um, um
+    return lim

@@ -102,6 +102,7 @@ from ehss.realtime.tick import (
     E_COMPUTE,
     E_IO,
     E_STATE,
+    E_TICK,
     E_UCMD,
     EXTRA_COLUMNS,
     IN_RUN,
@@ -394,27 +395,170 @@ def rows_to_result(rows: np.ndarray, scenario_config: dict, status="ok", message
                                message=message, stats=stats or {})
 
 
-def load_rt_log(folder: str | os.PathLike) -> Result:
-    """The Result of a target's output folder, from its chunks (also for a run that was killed:
-    everything up to the last chunk written)."""
+def load_rt_log(folder: str | os.PathLike, *, partial: bool = False) -> Result:
+    """The Result of a target's output folder, from its log chunks (also for a run that was
+    killed: everything up to the last chunk written), every file read checked first.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder ``ehss rt run --out`` (or a :class:`Target` with a folder) wrote.
+    partial : bool
+        Read what verifies instead of refusing a folder that does not match its records.
+
+    Returns
+    -------
+    Result
+        Status ``'ok'`` for a run that ended in STOPPED, ``'interrupted'`` otherwise (a fault,
+        Ctrl-C, a killed target, or anything ``partial=True`` let through).
+
+    Raises
+    ------
+    IntegrityError
+        (:class:`~ehss.errors.IntegrityError`, an EhssError; one line naming the file) when
+        the folder does not match what the writer recorded: a chunk (``log/chunk_NNNNNN.npy``),
+        ``rt_meta.json`` or ``rt_summary.json`` whose size or SHA-256 differs from the
+        folder's ``manifest.json`` (a finished run) or journal (a killed one), a recorded chunk
+        missing, a chunk the records do not list, chunk numbers with a gap, tick numbers that
+        are not contiguous from chunk to chunk (a deleted chunk, beyond the rows the summary
+        reports dropped), or a chunk that cannot be read as the writer's array (cut short,
+        damaged). With ``partial=True`` these warn (:class:`~ehss.errors.IncompleteWarning`)
+        instead and the Result holds the rows up to the first chunk that does not verify,
+        status ``'interrupted'``, its ``message`` saying what did not match; a folder without
+        a readable ``rt_meta.json`` is refused even then. A folder a :class:`Target` wrote
+        outside an output transaction (no manifest, no journal) has no checksums to check:
+        its chunk and tick numbers are checked all the same.
+    """
+    import warnings
+
+    from ehss.errors import IncompleteWarning, IntegrityError
+    from ehss.outputs import JOURNAL, MANIFEST, sha256_file
+
     folder = Path(folder)
+    problems: list[str] = []
+    notes: list[str] = []
+
+    def bad(msg: str, path: Path) -> None:
+        if not partial:
+            raise IntegrityError(f"{path}: {msg}; load_rt_log(..., partial=True) reads what "
+                                 "verifies", path=str(path))
+        problems.append(f"{path}: {msg}")
+
+    def read_doc(path: Path) -> dict | None:
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        return doc if isinstance(doc, dict) and isinstance(doc.get("files"), dict) else None
+
+    journal = read_doc(folder / JOURNAL) if (folder / JOURNAL).exists() else None
+    records = journal if (folder / JOURNAL).exists() else read_doc(folder / MANIFEST)
+    which = JOURNAL if (folder / JOURNAL).exists() else MANIFEST
+    if records is None and ((folder / JOURNAL).exists() or (folder / MANIFEST).exists()):
+        bad(f"damaged {which}: its records cannot be read", folder / which)
+    files = {} if records is None else records["files"]
+
+    def verified(path: Path) -> bool:
+        """Whether ``path`` matches its record (no records: nothing to check)."""
+        if records is None:
+            return True
+        rel = path.relative_to(folder).as_posix()
+        entry = files.get(rel)
+        if rel not in files:
+            bad(f"not listed in the folder's {which}", path)
+        elif not isinstance(entry, dict):
+            bad(f"its writer had not finished it ({which} does not record it whole)", path)
+        elif path.stat().st_size != entry.get("bytes") or sha256_file(path) != \
+                entry.get("sha256"):
+            bad(f"changed since it was written (size or SHA-256 differs from {which})", path)
+        else:
+            return True
+        return False
+
+    meta_path = folder / "rt_meta.json"
     try:
-        meta = json.loads((folder / "rt_meta.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise EhssError(f"{folder}: not a real-time run folder (rt_meta.json: {exc})") from None
-    rows = read_chunks(folder / "log")
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        scenario_config = meta["scenario"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise EhssError(f"{folder}: not a real-time run folder (rt_meta.json: "
+                        f"{type(exc).__name__}: {exc})") from None
+    verified(meta_path)
+    summ_path = folder / "rt_summary.json"
     summ = {}
     try:
-        summ = json.loads((folder / "rt_summary.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        summ = json.loads(summ_path.read_text(encoding="utf-8"))
+        if not isinstance(summ, dict):
+            raise ValueError("not a JSON object")
+    except FileNotFoundError:
         summ = {"state": "unknown (the run did not finish)"}
+    except (OSError, ValueError) as exc:
+        bad(f"cannot be read ({type(exc).__name__}: {exc})", summ_path)
+        summ = {"state": "unknown (rt_summary.json damaged)"}
+    else:
+        if not verified(summ_path):
+            summ = {"state": "unknown (rt_summary.json did not verify)"}
+    # the chunks: those on disk and those the records list, numbered 0, 1, ... without a gap
+    log = folder / "log"
+    on_disk = {p.name for p in log.glob("chunk_*.npy")} if log.is_dir() else set()
+    listed = {rel.split("/", 1)[1] for rel in files if rel.startswith("log/chunk_")}
+    names = sorted(on_disk | listed)
+    dropped = summ.get("log_rows_dropped", 0)
+    allowance = dropped if isinstance(dropped, int) and dropped > 0 else 0
+    parts: list[np.ndarray] = []
+    next_tick = 0
+    for i, name in enumerate(names):
+        p = log / name
+        if name != f"chunk_{i:06d}.npy":
+            bad(f"missing: the log has a gap (chunk {i} of {len(names)})",
+                log / f"chunk_{i:06d}.npy")
+            break
+        if (journal is not None and i == len(names) - 1
+                and files.get(f"log/{name}", ()) is None):
+            # the chunk the writer was writing (a live run, or a target killed meanwhile):
+            # not recorded whole, so not read
+            notes.append(f"log/{name} was being written: left out")
+            break
+        if name not in on_disk:
+            bad(f"missing: {which} records it (a deleted chunk is a gap in the log)", p)
+            break
+        if not verified(p):
+            break
+        try:
+            a = np.load(p, allow_pickle=False)
+            if a.ndim != 2 or a.shape[1] != NCOLS or a.shape[0] == 0 or a.dtype != np.float64:
+                raise ValueError(f"holds a {a.dtype} array of shape {a.shape}, not rows of "
+                                 f"{NCOLS} float64 columns")
+        except Exception as exc:  # noqa: BLE001 (a cut or damaged file: one ehss error)
+            bad(f"damaged chunk ({type(exc).__name__}: {exc})", p)
+            break
+        ticks = a[:, L.NL + E_TICK]
+        gaps = np.diff(np.concatenate(([next_tick - 1], ticks)))
+        if not np.all(gaps >= 1) or not np.all(ticks == np.round(ticks)):
+            bad(f"tick numbers out of order (from tick {next_tick - 1:.0f})", p)
+            break
+        skipped = int((gaps - 1).sum())
+        if skipped > allowance:
+            bad(f"tick numbers not contiguous: {skipped} tick(s) missing before tick "
+                f"{ticks[np.flatnonzero(gaps > 1)[0]]:.0f} (a deleted or foreign chunk)", p)
+            break
+        allowance -= skipped
+        next_tick = int(ticks[-1]) + 1
+        parts.append(a)
+    rows = np.concatenate(parts) if parts else np.zeros((0, NCOLS))
     # (a run stopped by Ctrl-C or SIGTERM ends in STOPPED too: its summary says so)
     status = "ok" if summ.get("state") == "STOPPED" and not summ.get("interrupted_by") \
-        else "interrupted"
-    msg = "" if status == "ok" else f"target state {summ.get('state')}: {summ.get('faults')}"
+        and not problems else "interrupted"
+    msg = "" if summ.get("state") == "STOPPED" and not summ.get("interrupted_by") \
+        else f"target state {summ.get('state')}: {summ.get('faults')}"
     if summ.get("interrupted_by"):
         msg += f"; interrupted by {summ['interrupted_by']}"
-    return rows_to_result(rows, meta["scenario"], status=status, message=msg,
+    if notes and status != "ok":
+        msg += " (" + "; ".join(notes) + ")"
+    if problems:
+        warnings.warn(f"{folder}: read partially: " + "; ".join(problems), IncompleteWarning,
+                      stacklevel=2)
+        msg = (msg + " " if msg else "") + "[not verified: " + "; ".join(problems) + "]"
+    return rows_to_result(rows, scenario_config, status=status, message=msg,
                           stats={"target": {k: v for k, v in summ.items() if k != "faults"}})
 
 

@@ -8,8 +8,9 @@
 | 130 | Ctrl-C (SIGINT): the run in progress stops, its partial result is written |
 | 143 | SIGTERM, as Ctrl-C |
 
-130 and 143 are tested by ``tests/test_interrupt.py`` (they need a signal to a process); every
-other row, for every command, here.
+130 and 143 are tested by ``tests/test_interrupt.py`` and, for ``rt run``,
+``tests/test_rt_contract.py`` (they need a signal to a process); every other row, for every
+command, here.
 """
 
 from __future__ import annotations
@@ -128,6 +129,52 @@ def test_exit_code(tmp_path, capsys, argv, code, says):
     if code == 2 and "--out" in args:
         out = Path(args[args.index("--out") + 1])
         assert not out.is_dir() or not any(out.iterdir()), "a refusal wrote something"
+
+
+RT = "examples/bench_rt.toml"
+
+
+def test_the_table_names_the_rt_codes():
+    doc = " ".join(cli.__doc__.split())
+    for says in ("``rt run`` exits 0 when the run ended in STOPPED",
+                 "on ``--resume`` of a folder that already holds the complete run",
+                 "1 when it ended in FAULT", "after ``rt run --resume`` of a killed target's",
+                 "2 for a bad ``--inject`` spec", "a port that cannot be bound",
+                 "130 on Ctrl-C, 143 on SIGTERM, with the result written"):
+        assert says in doc, says
+
+
+def _rt(out, *extra):
+    return ["rt", "run", RT, "--backend", "mock", "--unpaced", "--duration", "0.6", "--out",
+            str(out), "-q", *extra]
+
+
+def test_rt_run_exit_codes_0_2_and_the_resumes(tmp_path, capsys):
+    import json
+    import socket
+
+    from ehss.outputs import JOURNAL, MANIFEST
+
+    out = tmp_path / "rt"
+    assert main(_rt(tmp_path / "bad", "--inject", "wire_break@300:7")) == 2
+    assert not (tmp_path / "bad").exists()
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen(1)
+        port = held.getsockname()[1]
+        assert main(_rt(tmp_path / "busy", "--host-link", str(port))) == 2
+    assert not (tmp_path / "busy").exists()
+    assert main(_rt(out)) == 0
+    assert main(_rt(out, "--resume")) == 0  # complete: nothing to do
+    assert "nothing to resume" in capsys.readouterr().out
+    # as a killed target leaves it: the journal lists rt_meta.json and the chunks, no summary
+    man = json.loads((out / MANIFEST).read_text())
+    for name in ("rt_summary.json", "result.npz", "faults.json", "metrics.json"):
+        (out / name).unlink()
+        man["files"].pop(name)
+    (out / JOURNAL).write_text(json.dumps(man))
+    (out / MANIFEST).unlink()
+    assert main(_rt(out, "--resume")) == 1  # finished from its log
 
 
 def test_resume_of_a_complete_folder_exits_0_and_changes_nothing(tmp_path, capsys):

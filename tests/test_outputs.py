@@ -126,3 +126,105 @@ def test_compare_overwrite_leaves_nothing_of_the_other_run(tmp_path, capsys):
     doc = verify_output(out)
     on_disk = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
     assert on_disk == set(doc["files"]) | {MANIFEST} == {MANIFEST, "result.npz", "metrics.json"}
+
+
+# ---------------------------------------------------------------- the commit's hashes (issue 27)
+def _hashes(monkeypatch):
+    """Count the files ehss.outputs hashes from here on."""
+    import ehss.outputs as O
+
+    seen: list[str] = []
+    real = O.sha256_file
+
+    def counting(p):
+        seen.append(Path(p).name)
+        return real(p)
+
+    monkeypatch.setattr(O, "sha256_file", counting)
+    return seen
+
+
+def test_commit_reuses_the_hash_of_a_file_unchanged_since_written(tmp_path, monkeypatch):
+    from ehss.outputs import open_output, sha256_file, write_bytes_atomic
+
+    run = open_output(tmp_path / "o", command="t")
+    write_bytes_atomic(tmp_path / "o" / "a.bin", b"x" * 5000)
+    seen = _hashes(monkeypatch)
+    run.commit()
+    assert seen == []  # the journal's SHA-256 of a.bin, not a second read
+    doc = verify_output(tmp_path / "o")
+    assert doc["files"]["a.bin"] == {"bytes": 5000,
+                                     "sha256": sha256_file(tmp_path / "o" / "a.bin")}
+
+
+def test_commit_rehashes_a_file_changed_since_written_even_with_its_mtime_set_back(
+        tmp_path, monkeypatch):
+    from ehss.outputs import open_output, write_bytes_atomic
+
+    run = open_output(tmp_path / "o", command="t")
+    p = tmp_path / "o" / "a.bin"
+    write_bytes_atomic(p, b"x" * 5000)
+    st = p.stat()
+    with open(p, "r+b") as fh:  # the same size, edited in place, the mtime put back
+        fh.write(b"y")
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns))
+    seen = _hashes(monkeypatch)
+    run.commit()
+    assert seen == ["a.bin"]
+    verify_output(tmp_path / "o")  # the manifest describes the bytes on disk
+
+
+def test_commit_hashes_a_file_not_written_through_the_journal(tmp_path, monkeypatch):
+    from ehss.outputs import open_output
+
+    run = open_output(tmp_path / "o", command="t")
+    (tmp_path / "o" / "b.txt").write_text("plain")
+    seen = _hashes(monkeypatch)
+    run.commit()
+    assert seen == ["b.txt"]
+    verify_output(tmp_path / "o")
+
+
+def test_held_records_leave_a_killed_folder_visibly_unfinished(tmp_path):
+    from ehss.outputs import open_output, write_bytes_atomic
+
+    out = tmp_path / "o"
+    run = open_output(out, command="t")
+    write_bytes_atomic(out / "early.bin", b"1")
+    run.reserve(out / "late.bin")
+    run.hold()
+    write_bytes_atomic(out / "late.bin", b"2")
+    files = json.loads((out / JOURNAL).read_text())["files"]
+    assert files["early.bin"]["bytes"] == 1
+    assert files["late.bin"] is None  # named, not yet recorded: no journal write of its own
+    named = []
+    import ehss.outputs as O
+
+    real = O.OutputRun._write_journal
+
+    def spy(self):
+        named.append(json.loads(json.dumps(self._files)))
+        real(self)
+
+    O.OutputRun._write_journal = spy
+    try:
+        write_bytes_atomic(out / "new.bin", b"3")  # not reserved: named before its write
+    finally:
+        O.OutputRun._write_journal = real
+    assert len(named) == 1 and named[0]["new.bin"] is None
+    run.close()  # as if killed here: --overwrite removes every file of the run
+    open_output(out, command="t", overwrite=True).commit()
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST]
+
+
+def test_flush_writes_the_held_records(tmp_path):
+    from ehss.outputs import open_output, write_bytes_atomic
+
+    out = tmp_path / "o"
+    run = open_output(out, command="t")
+    run.hold()
+    write_bytes_atomic(out / "a.bin", b"12")
+    run.flush()
+    assert json.loads((out / JOURNAL).read_text())["files"]["a.bin"]["bytes"] == 2
+    run.commit()
+    verify_output(out)

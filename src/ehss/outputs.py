@@ -16,7 +16,11 @@ A command that writes a folder (``ehss simulate``, ``compare``, ``reproduce``) o
   ``--resume``); temporary files are removed on errors and signals;
 * :meth:`OutputRun.commit` writes ``manifest.json`` last, atomically (temporary name, fsync,
   rename): the run id, the command, the configuration hash, the ehss version, and every file
-  with its size and SHA-256; then it removes the journal;
+  with its size and SHA-256; then it removes the journal. A file the journal recorded (its
+  SHA-256 read back from disk once it was in place) keeps that SHA-256 when its size, inode,
+  modification and change times are still those taken before it was hashed; any other file,
+  or one touched since, is hashed again, so the manifest always describes the bytes on disk
+  (the commit after Ctrl-C does not re-read a long log);
 * ``resume=True`` continues an unfinished run of the same configuration (same command
   options, same ehss version and compiled sources): the files the journal records as whole and
   that still verify are kept (:meth:`OutputRun.finished` tells a command what it need not do
@@ -69,6 +73,48 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+def _signature(st: os.stat_result) -> list[int]:
+    """What says a file is the one that was hashed: its size, inode, modification and change
+    times. A write, a truncation, a rename over it or a ``touch`` changes one of them (the
+    change time cannot be set back from user space), so a file whose signature is unchanged
+    still holds the bytes that were hashed."""
+    return [st.st_size, st.st_ino, st.st_mtime_ns, st.st_ctime_ns]
+
+
+_COARSE = getattr(time, "CLOCK_REALTIME_COARSE", None)  # the clock file times are taken on
+
+
+def _clock_ns() -> int:
+    return time.clock_gettime_ns(_COARSE) if _COARSE is not None else time.time_ns()
+
+
+def _recorded(path: Path) -> dict:
+    """The journal's entry of a file written whole: its size and SHA-256, and the signature
+    (:func:`_signature`, taken before the hash) that lets the commit reuse the hash.
+
+    A file changed again within the file system's time step of the moment it was hashed
+    would keep its signature (the "racy git" problem), so the hash starts only once the clock
+    file times are taken on has passed the file's change time (at most a few ms; the writers
+    call this off the critical path or once per file). Where that cannot be established (a
+    file system with whole-second times) the entry has no signature and the commit hashes the
+    file again."""
+    st = path.stat()
+    sig: list[int] | None = _signature(st)
+    if st.st_ctime_ns % 1_000_000_000 == 0 and st.st_mtime_ns % 1_000_000_000 == 0:
+        sig = None  # (most likely) whole-second file times: a signature proves nothing
+    else:
+        give_up = time.monotonic() + 0.05
+        while _clock_ns() <= st.st_ctime_ns:
+            if time.monotonic() > give_up:  # a clock behind the file times: no signature
+                sig = None
+                break
+            time.sleep(0.0005)
+    entry = {"bytes": st.st_size, "sha256": sha256_file(path)}
+    if sig is not None:
+        entry["stat"] = sig
+    return entry
+
+
 def _fsync(path: Path) -> None:
     with open(path, "rb+") as fh:
         os.fsync(fh.fileno())
@@ -104,7 +150,7 @@ def atomic_file(path: str | os.PathLike, *, durable: bool = True) -> Iterator[Pa
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     if run is not None:
-        run._note(path, {"bytes": path.stat().st_size, "sha256": sha256_file(path)})
+        run._note(path, _recorded(path))
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
@@ -182,6 +228,7 @@ class OutputRun:
     #: a command's own entries in the journal (e.g. a study's finished chunks); kept by a resume
     extra: dict = field(default_factory=dict)
     _files: dict = field(default_factory=dict)
+    _held: bool = False
 
     @property
     def root(self) -> Path:
@@ -209,7 +256,7 @@ class OutputRun:
         path = Path(path)
         with _lock:
             self.extra.update(extra)
-            self._note(path, {"bytes": path.stat().st_size, "sha256": sha256_file(path)})
+            self._note(path, _recorded(path))
 
     def update_journal(self, **extra) -> None:
         """Set the command's own journal entries (kept across a resume)."""
@@ -217,10 +264,46 @@ class OutputRun:
             self.extra.update(extra)
             self._write_journal()
 
+    def reserve(self, *paths: str | os.PathLike) -> None:
+        """Name ``paths`` (inside the folder, not yet written by this run) in the journal as
+        not finished, in one journal write: their own writes then need no write-ahead
+        journal write of their own (see :meth:`hold`). A killed run's journal names them, so
+        ``--overwrite`` and ``--resume`` remove whichever exist; a file it already records
+        whole is left recorded."""
+        with _lock:
+            for p in paths:
+                self._files.setdefault(Path(p).resolve().relative_to(self.root).as_posix(),
+                                       None)
+            self._write_journal()
+
+    def hold(self) -> None:
+        """From now on until the commit, record the files written whole in memory only, not
+        each in a journal write of its own: the end of a run writes several files and then
+        commits, and each journal write is an fsync (some 10-50 ms on a loaded machine). A
+        file not yet named in the journal is still named before it is written (write-ahead);
+        a kill before the commit leaves the held files named as not finished, which
+        ``--overwrite`` and ``--resume`` remove (never a file the folder's records do not
+        list). :meth:`flush` writes the held records; the commit's manifest records every
+        file, rehashed unless unchanged since written."""
+        with _lock:
+            self._held = True
+
+    def flush(self) -> None:
+        """Write the records :meth:`hold` kept in memory to the journal (and stop holding)."""
+        with _lock:
+            self._held = False
+            if self in _active:
+                self._write_journal()
+
     def _note(self, path: Path, entry: dict | None) -> None:
         rel = path.resolve().relative_to(self.root).as_posix()
         with _lock:
+            named = rel in self._files and self._files[rel] is None
             self._files[rel] = entry
+            if entry is None and named:
+                return  # already named as not finished: the journal says so
+            if entry is not None and self._held:
+                return  # recorded at the flush or the commit
             self._write_journal()
 
     def _write_journal(self) -> None:
@@ -249,7 +332,15 @@ class OutputRun:
         for f in files:
             p = Path(f)
             rel = p.resolve().relative_to(self.root).as_posix()
-            entries[rel] = {"bytes": p.stat().st_size, "sha256": sha256_file(p)}
+            st = p.stat()
+            with _lock:
+                known = self._files.get(rel)
+            if isinstance(known, dict) and known.get("stat") == _signature(st):
+                # written by this run (or kept by its resume, which hashed it again) and not
+                # touched since: the SHA-256 the journal recorded is that of these bytes
+                entries[rel] = {"bytes": st.st_size, "sha256": known["sha256"]}
+            else:
+                entries[rel] = {"bytes": st.st_size, "sha256": sha256_file(p)}
         doc = {"format": _FORMAT, "run_id": self.run_id, "command": self.command,
                "config_sha256": self.config_hash, "version": __version__,
                "started": self.started, "finished": time.time(), "files": entries}
@@ -342,9 +433,11 @@ def open_output(folder: str | os.PathLike, *, command: str, config: object = Non
             extra = {k: v for k, v in previous.items() if k not in _JOURNAL_KEYS}
             for rel, entry in previous["files"].items():
                 p = folder / rel
-                if (entry is not None and p.is_file() and p.stat().st_size == entry["bytes"]
-                        and sha256_file(p) == entry["sha256"]):
-                    kept[rel] = entry
+                if entry is None or not p.is_file():
+                    continue
+                fresh = _recorded(p)
+                if fresh["bytes"] == entry["bytes"] and fresh["sha256"] == entry["sha256"]:
+                    kept[rel] = fresh
             _remove(folder, [p for p in listed if p.relative_to(folder.resolve()).as_posix()
                              not in kept])
         else:

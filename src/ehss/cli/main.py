@@ -23,7 +23,17 @@ exception and the path of a saved report with its traceback (``~/.cache/ehss/rep
 journal, so it is visibly incomplete.
 
 The same table holds for every command: ``simulate``, ``compare``, ``reproduce``, ``explain``,
-``validate``, ``study`` (and ``study merge``), ``cache``, ``rt``, ``bench`` and ``host``. A
+``validate``, ``study`` (and ``study merge``), ``cache``, ``rt``, ``bench`` and ``host``. For
+the real-time target (:mod:`ehss.cli.rt`): ``rt run`` exits 0 when the run ended in STOPPED,
+and on ``--resume`` of a folder that already holds the complete run (nothing to do); 1 when it
+ended in FAULT (the log, faults.json, result.npz and metrics.json still written), and after
+``rt run --resume`` of a killed target's folder (a real-time run cannot be continued: it is
+finished from its log, result status 'interrupted'); 2 for a bad ``--inject`` spec (a kind,
+tick or channel that does not exist; also ``bench serve --inject``) or a port that cannot be
+bound (busy or privileged: ``rt run --host-link``, ``bench serve --port``, ``host --port``),
+refused before the folder is touched; 130 on Ctrl-C, 143 on SIGTERM, with the result written:
+the loop writes 0 V, then the log, rt_summary.json, result.npz, faults.json and metrics.json of
+the ticks run are written and the folder committed (result status 'interrupted'). A
 damaged or incomplete input folder (a study, batch or result whose files no longer match their
 manifest, :class:`ehss.errors.IntegrityError`) is bad input: exit 2.
 The table is tested for every command (``tests/test_exit_codes.py``).

@@ -312,6 +312,9 @@ def _save_fast(res, path: Path) -> None:
         np.savez(fh, **res.signals, **{META_KEY: np.array(meta_json(res))})
 
 
+_OUTPUTS = ("result.npz", "faults.json", "metrics.json")  # written by _write_outputs
+
+
 def _write_outputs(out: Path, res, faults, window, fast: bool = False) -> None:
     """result.npz (uncompressed when ``fast``: an interrupted run), faults.json and
     metrics.json, each atomically and through the journal."""
@@ -413,6 +416,11 @@ def cmd_rt_run(args) -> int:
             link.close()
         raise
     target.folder = out
+    # the files written after the loop, named in the journal now (one journal write), and
+    # recorded by the commit's manifest rather than each in a journal write (an fsync) of its
+    # own: after Ctrl-C the operator waits for them (ehss.outputs.OutputRun.hold)
+    txn.reserve(*(out / n for n in ("rt_summary.json", *_OUTPUTS)))
+    target.after_loop = txn.hold
     if link is not None:
         print(f"host link on {args.link_address}:{link.port}", flush=True)
     interrupted = None

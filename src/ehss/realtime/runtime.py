@@ -613,6 +613,10 @@ class Target:
         self._lock = threading.Lock()
         self.epoch = 0
         self.param_log: list[dict] = []
+        #: called once the loop has ended and the log is flushed, before the summary is
+        #: written (``ehss rt run`` holds its output run's journal records there:
+        #: :meth:`ehss.outputs.OutputRun.hold`)
+        self.after_loop = None
         self.realtime = {}
         self.stats = {}
 
@@ -976,6 +980,8 @@ class Target:
             # the safe command once more (a real D/A holds its last value after the loop)
             self._safe_write(k, safe_code, pr.Q_SAFE)
             ring.close()
+            if self.after_loop is not None:
+                self.after_loop()
         n = k + 1 if ring.count + ring.dropped > k else k  # (an interrupt after the commit)
         self.stats = _timing_stats(compute[:n], lateness[:n], rtts[:n], paced, io_time[:n])
         self.stats.update({"ticks": n, "overruns": overruns, "periods_skipped": skipped,

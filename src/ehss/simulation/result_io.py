@@ -251,7 +251,8 @@ def _digest(meta: Mapping[str, Any], signals: Mapping[str, np.ndarray]) -> str:
     h.update(json.dumps(body, sort_keys=True, allow_nan=True, ensure_ascii=True).encode())
     for k in meta.get("names", []):
         h.update(k.encode() + b"\0")
-        h.update(np.ascontiguousarray(signals[k], dtype="<f8").tobytes())
+        # the array's own buffer (no copy of a long signal); the same bytes as tobytes()
+        h.update(memoryview(np.ascontiguousarray(signals[k], dtype="<f8")).cast("B"))
     return h.hexdigest()
 
 

@@ -5,6 +5,10 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= results/paper
+# make test: the suite on TEST_WORKERS pytest-xdist workers (0: one process, as plain pytest);
+# each test file runs whole in one worker, long files first (tests/conftest.py, which also
+# fills the kernel cache once before the workers start)
+TEST_WORKERS ?= 2
 
 .PHONY: venv reproduce test lint bench docs docs-check clean
 
@@ -20,7 +24,7 @@ reproduce: venv
 	$(BIN)/ehss reproduce --out $(OUT) --overwrite
 
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 lint: venv
 	$(BIN)/ruff check src tests benchmarks

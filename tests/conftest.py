@@ -5,10 +5,11 @@ disk cache (:mod:`ehss.core.cache`) is shared by processes, so before the worker
 controlling process fills it (:func:`pytest_configure`, ``tests/_warm_kernels.py``): the
 continuous-time loop (``ehss cache warm``) and the real-time tick in one process, the
 sampled-data loop, the command filters' start and the stiff integrator in another
-(:func:`ehss.paper.warmup.compile_later_kernels`), at the same time on two cores; each worker then loads them instead of both compiling the same kernel. Only when
-the cache is cold (:func:`ehss.core.cache.is_cold`) and the run has workers; ``EHSS_TEST_WARMUP=0``
-turns it off. The warm-up only fills the cache: a failed one is reported and the tests compile
-what they need themselves, as they do in a serial run.
+(:func:`ehss.paper.warmup.compile_later_kernels`), at the same time on two cores; each worker
+then loads them instead of both compiling the same kernel. Only when the cache is cold
+(:func:`ehss.core.cache.is_cold`) and the run has workers; ``EHSS_TEST_WARMUP=0`` turns it off.
+The warm-up only fills the cache: a failed one is reported and the tests compile what they need
+themselves, as they do in a serial run.
 
 Distribution (:func:`pytest_collection_modifyitems`): each test file is one ``xdist_group``,
 so the tests of a file, which share module fixtures and the plug-in families they compile, run
@@ -151,3 +152,11 @@ def pytest_runtest_protocol(item, nextitem):
         return
     with _turn(item.path.name in EXCLUSIVE):
         yield
+
+
+def pytest_unconfigure(config):
+    if _is_controller(config) and "EHSS_TEST_LOCK" in os.environ:
+        base = os.environ.pop("EHSS_TEST_LOCK")
+        for path in (base, base + ".turn"):
+            with contextlib.suppress(OSError):
+                os.remove(path)

@@ -77,9 +77,27 @@ def _scenario(cn, on, use_estimates):
                     sim=SIM, seed=3, name=f"{cn}+{on}")
 
 
+def _shipped(registry: dict) -> set[str]:
+    """The registered types defined in ehss or in examples/: a test's own plug-ins (another test
+    file's, registered earlier in the same worker process) are not the contract's to cover."""
+    import inspect
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    shipped = (root / "src" / "ehss", root / "examples")
+    out = set()
+    for name, cls in registry.items():
+        f = Path(inspect.getfile(cls)).resolve()
+        if any(f.is_relative_to(d) for d in shipped) or cls.__module__.startswith("ehss."):
+            out.add(name)
+    return out
+
+
 def test_every_registered_type_is_covered():
-    assert set(Controller.registry()) == {type(c).type_name for c in CONTROLLERS.values()}
-    assert set(Observer.registry()) == {type(o).type_name for o in OBSERVERS.values() if o}
+    for base, covered in ((Controller, {type(c).type_name for c in CONTROLLERS.values()}),
+                          (Observer, {type(o).type_name for o in OBSERVERS.values() if o})):
+        registry = base.registry()
+        assert _shipped(registry) <= covered <= set(registry)
 
 
 @pytest.mark.parametrize("cn, on, est", _combos(),

@@ -165,7 +165,9 @@ def test_rt_run_exit_codes_0_2_and_the_resumes(tmp_path, capsys):
         assert main(_rt(tmp_path / "busy", "--host-link", str(port))) == 2
     assert not (tmp_path / "busy").exists()
     assert main(_rt(out)) == 0
-    assert main(_rt(out, "--resume")) == 0  # complete: nothing to do
+    capsys.readouterr()
+    loud = [a for a in _rt(out, "--resume") if a != "-q"]  # (-q would say nothing)
+    assert main(loud) == 0  # complete: nothing to do
     assert "nothing to resume" in capsys.readouterr().out
     # as a killed target leaves it: the journal lists rt_meta.json and the chunks, no summary
     man = json.loads((out / MANIFEST).read_text())

@@ -35,11 +35,14 @@ bench: venv
 # make docs: the site into docs/_build/html (Sphinx, -W: a warning fails the build; -n: every
 # cross-reference into ehss must resolve; the gallery and tutorials run); then its internal
 # links and images are checked (docs/_ext/checklinks.py). Installs the 'docs' extra on first use.
-$(BIN)/sphinx-build: pyproject.toml | $(BIN)/ehss
+# (a stamp of its own: sphinx itself also comes with the test extras, through numpydoc)
+DOCS_STAMP := $(VENV)/.docs-extra
+
+$(DOCS_STAMP): pyproject.toml | $(BIN)/ehss
 	$(BIN)/python -m pip install --quiet -e '.[dev,docs]'
 	@touch $@
 
-docs: $(BIN)/sphinx-build
+docs: $(DOCS_STAMP)
 	$(BIN)/sphinx-build -W --keep-going -n -b html docs docs/_build/html
 	$(BIN)/python docs/_ext/checklinks.py docs/_build/html
 

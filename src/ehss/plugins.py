@@ -56,8 +56,13 @@ observer ``injections(o)``, ``o`` an :class:`ObserverContext`
     optional (forward Euler otherwise); after it, the law's Delta_hat_1 rate is the one the
     step applied, (Delta_hat_1 after - before)/T.
 
-Limits: a controller has at most 12 parameters, 8 states and 7 terms of its own, an observer 10
-parameters and 4 extra states (:data:`ehss.core.slots.REGIONS`); a declaration past them raises.
+Limits: a controller has at most 40 parameters, 16 states, 16 terms and 4 switches of its own,
+an observer 24 parameters, 8 extra states, 8 extra injections and 4 switches
+(:data:`ehss.core.slots.REGIONS`; a declaration past them raises, naming the region and its
+capacity); a run logs at most :data:`ehss.core.layout.NLC` (32) terms, injections and logged
+states, 12 of them those every run logs (``TERMS``, ``INJ``). The
+offsets follow from these fixed capacities alone, so a plug-in's are the same in every process
+(what lets its compiled code be cached), whatever else is imported.
 The compiled copy is keyed on the file that defines the law: a helper it calls from another
 file of yours is not tracked (edit the law's file, or clear the cache, when you change it).
 """

@@ -17,7 +17,7 @@ the same name (upper-cased, with the block's prefix); nothing here is an offset 
 
 from __future__ import annotations
 
-from ehss.core.slots import SIZE, Slot, codes, declare
+from ehss.core.slots import SIZE, Slot, codes, declare, region
 
 # the blocks declared where they are defined, and their codes, re-exported for the laws
 from ehss.plant import (  # noqa: F401
@@ -174,7 +174,7 @@ NL_CORE = len(LOG_CORE)
 LOG_I = declare("I", "log", "log", tuple(
     Slot(f"logmap{i}", "", f"source of log column NL_CORE + {i}: LOG_SRC * vector + offset, "
          "vector 1 = A (terms), 2 = O (injections), 3 = X (states); -1: none")
-    for i in range(20)))
+    for i in range(region("I", "log")[1])))
 I_LOGMAP = LOG_I["logmap0"]
 NLC = len(LOG_I)
 #: a logged column's source code is LOG_SRC * vector + offset: LOG_SRC the least power of two

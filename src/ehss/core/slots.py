@@ -66,15 +66,20 @@ def slot(name: str, unit: str = "-", doc: str = "", default: float | None = None
 
 
 #: vector -> ((region, capacity, kind), ...) in offset order; kind 'shared' or 'component'.
+#: Every component region comes after the shared regions of its vector (in X all but the
+#: plant's extra rows, kept last so that a run without them integrates only its first rows):
+#: every offset, the shared ones the laws compile as constants and a plug-in's own (its
+#: region's base plus its position), follows from these constants alone, the same in every
+#: process whatever is imported.
 REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
     "P": (
         ("sim", 2, "shared"),
         ("plant", 38, "shared"),
         ("design", 5, "shared"),
         ("controller.common", 4, "shared"),
-        ("controller", 12, "component"),
-        ("observer", 10, "component"),
         ("bench", 29, "shared"),
+        ("controller", 40, "component"),
+        ("observer", 24, "component"),
     ),
     "I": (
         ("sim", 8, "shared"),
@@ -82,30 +87,38 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("plant", 7, "shared"),
         ("controller.common", 9, "shared"),
         ("observer.common", 1, "shared"),
-        ("observer", 2, "component"),
-        ("controller", 2, "component"),
-        ("log", 20, "shared"),
+        ("log", 32, "shared"),
+        ("observer", 4, "component"),
+        ("controller", 4, "component"),
     ),
-    # plant and observer first: the plain RK4 loop of the kernel integrates only these
+    # plant and observer first: the plain RK4 loop of the kernel integrates only these. (The
+    # plant's extra rows stay last, after the component regions, so that a run without them
+    # integrates only its first rows; their offsets are fixed by the capacities, constants.)
     "X": (
         ("plant", 3, "shared"),
         ("observer.common", 5, "shared"),
-        ("controller", 8, "component"),
-        ("observer", 4, "component"),
+        ("controller", 16, "component"),
+        ("observer", 8, "component"),
         ("plant.extra", 6, "shared"),
     ),
     "A": (
         ("controller.common", 9, "shared"),
-        ("controller", 7, "component"),
+        ("controller", 16, "component"),
     ),
     "O": (
         ("observer.common", 5, "shared"),
-        ("observer", 3, "component"),
+        ("observer", 8, "component"),
     ),
 }
-"""Shared regions are exactly as large as the core's declarations; component regions hold the
-largest built-in block plus room for a plug-in's (controllers: 12 parameters, 8 states, 7
-terms; observers: 10 parameters, 4 extra states, 3 extra terms)."""
+"""Shared regions are exactly as large as the core's declarations; component regions are sized
+for realistic user laws, well beyond the largest built-in block (RABC: 7 gains, 7 states):
+controllers 40 parameters, 16 states, 16 terms, 4 switches (a fourth-order adaptive
+backstepping law has some 30 gains and 12 states); observers 24 parameters, 8 states beyond the
+five estimates, 8 injections beyond the five shared, 4 switches. A run pays only for the slots
+its blocks use: unused parameters are never read, a scenario whose blocks declare no states
+integrates only the rows before the controller's, and the log holds only the declared signals
+(:data:`ehss.core.layout.NLC` columns at most: 32, room for the 12 logged terms and
+injections every run has, a controller's 16 own terms and 4 logged states or plant signals)."""
 
 
 class _Region:

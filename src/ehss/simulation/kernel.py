@@ -691,10 +691,11 @@ def workspace() -> np.ndarray:
 @inline_law
 def _stage_input(Xt, X, h, k, full):
     """Xt = X + h k (:func:`ehss.simulation.rk4.stage_input`) over the plant and observer
-    blocks, or all of X when ``full``. Fixed loop bounds let LLVM unroll and vectorise; entries
-    of absent blocks have k = 0."""
+    blocks (a fixed loop bound: LLVM unrolls and vectorises it), or the first ``full`` rows
+    of X when ``full`` (I[I_NXA], the rows the scenario's blocks use: the other rows of X,
+    the unused capacity of the component regions, have k = 0 and are not touched)."""
     if full:
-        for i in range(L.NX):
+        for i in range(full):
             Xt[i] = rk4.stage_input(X[i], h, k[i])
     else:
         for i in range(X_CTRL):
@@ -704,7 +705,7 @@ def _stage_input(Xt, X, h, k, full):
 @inline_law
 def _rk4_update(X, dt, k1, k2, k3, k4, full):
     if full:
-        for i in range(L.NX):
+        for i in range(full):
             X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
     else:
         for i in range(X_CTRL):
@@ -716,9 +717,9 @@ def _rk4_update(X, dt, k1, k2, k3, k4, full):
 #: the signal table S, the state X, the stage input Xt, the stage derivatives k1..k4, the
 #: signals at t, t + dt/2, t + dt, the parameter and switch vectors (P, I), the closed loop's
 #: :class:`Loop` record (over the tuples of P and I, what the inlined loop reads: see
-#: :func:`ehss.core.jit.as_tuple`; the memory, terms, injections and I/O block), whether all of
-#: X is integrated (``full``), the log, the workspace (its stop request), the step count, the
-#: log interval.
+#: :func:`ehss.core.jit.as_tuple`; the memory, terms, injections and I/O block), how many rows
+#: of X are integrated beyond the plain loop's (``full``: 0, or the count), the log, the
+#: workspace (its stop request), the step count, the log interval.
 ContinuousLoop = namedtuple("ContinuousLoop", (
     "S", "X", "Xt", "k1", "k2", "k3", "k4", "sv0", "svh", "sv1", "P", "I", "lp", "full", "log",
     "W", "n", "every"))
@@ -808,7 +809,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
     stats[L.S_FIRSTVIOL] = -1.0
 
     nxa = I[L.I_NXA]
-    full = nxa > X_CTRL
+    full = nxa if nxa > X_CTRL else 0  # (0: the plain loop's fixed rows)
     for r in range(WS.ctl):  # (not the control row: a stop request may already be there)
         for c in range(W.shape[1]):
             W[r, c] = 0.0

@@ -621,12 +621,12 @@ def config_fields() -> list[Field]:
         units = {k.replace(kind, f"{kind}:{name}", 1): v for k, v in FIELD_UNITS.items()
                  if k.startswith(kind + ".")}
         rows += [r for r in _dataclass_fields(cls, table, "scenario", units, set())]
-    from ehss.cli.config import _TERM_FIELD_UNITS
+    from ehss.signals import LEVEL_FIELDS, TERM_UNITS
 
     for cls in _terms(Term):
         table = f"term:{cls.__name__}"
-        units = {f"{table}.{k}": v for k, v in _TERM_FIELD_UNITS.items()}
-        units.update({f"{table}.{k}": "channel's" for k in ("amplitude", "value", "rms")})
+        units = {f"{table}.{k}": v for k, v in TERM_UNITS.items()}
+        units.update({f"{table}.{k}": "channel's" for k in LEVEL_FIELDS if k != "slope"})
         units[f"{table}.slope"] = "channel's/s"
         rows += _dataclass_fields(cls, table, "scenario", units, set())
     rows.append(Field("scenario", "metrics", "window", "array", "the whole run", "s",

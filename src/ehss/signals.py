@@ -6,10 +6,22 @@ signal table the compiled kernel evaluates (:func:`eval_signals`), so the Python
 kernel share one definition. The reference needs derivatives up to third order (Assumption 1);
 every term provides them analytically (a step's derivatives are zero away from its jump, so a
 step is allowed for disturbances but rejected as a reference).
+
+Every field of a term takes a number in SI or a string with any compatible unit, read by the one
+unit layer of TOML files and the Python API (:mod:`ehss.core.units`): times, frequencies and
+phases have their own units (:data:`TERM_UNITS`); a term's level (``value``, ``amplitude``,
+``rms``, and ``slope`` per second: :data:`LEVEL_FIELDS`) is in the unit of the channel it is
+placed on (:data:`CHANNEL_UNITS`), so a quantity string there is converted, its dimension
+checked against the channel's, when the term is placed: ``Scenario(reference=Sine("2 mm",
+"0.5 Hz"))`` holds ``Sine(0.002, 0.5)``, ``Uncertainty(load_force=Step("2 kN", "50 ms"))``
+``Step(2000.0, 0.05)``, and ``Uncertainty(delta2=Sine("2 mm", 1))`` is refused in one line
+naming ``delta2[0].amplitude``. (Until then such a term keeps its string; :meth:`Signal.to_si`
+converts one by hand.)
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -21,6 +33,41 @@ from ehss.core.validate import finite, nonnegative, positive
 from ehss.errors import ParameterError
 
 TWO_PI = 2.0 * math.pi
+
+#: SI unit of each signal term field whose unit is the same on every channel.
+TERM_UNITS: dict[str, str] = {"frequency": "Hz", "f0": "Hz", "f1": "Hz", "bandwidth": "Hz",
+                              "phase": "rad", "time": "s", "start": "s", "duration": "s"}
+#: The term fields in the unit of the channel the term is on (``slope``: that unit per second).
+LEVEL_FIELDS: tuple[str, ...] = ("value", "amplitude", "rms", "slope")
+#: SI unit of each channel's signal: the reference y_d and the uncertainties of (5).
+CHANNEL_UNITS: dict[str, str] = {"reference": "m", "delta1": "m/s^2", "delta2": "Pa/s",
+                                 "load_force": "N", "mu": "m/s^2"}
+
+
+def field_unit(channel_unit: str, key: str) -> str | None:
+    """The SI unit of term field ``key`` on a channel in ``channel_unit`` (None: the field
+    has no unit, e.g. a seed).
+
+    >>> field_unit("N", "slope"), field_unit("N", "start")
+    ('(N)/s', 's')
+    """
+    if key in TERM_UNITS:
+        return TERM_UNITS[key]
+    if key in LEVEL_FIELDS:
+        return f"({channel_unit})/s" if key == "slope" else channel_unit
+    return None
+
+
+def _level(name: str, value, check=finite):
+    """A level field (:data:`LEVEL_FIELDS`): a number, checked by ``check``; or a quantity
+    string, read and its number checked now, kept as given until the term is placed on a
+    channel (:meth:`Term.to_si`), whose unit it then takes."""
+    if isinstance(value, str):
+        from ehss.core.units import parse
+
+        check(name, parse(value, name)[0])
+        return value
+    return check(name, value)
 
 # ----------------------------------------------------------------------------- the signal table
 # Each row of the signal table S is one term added to a channel, its columns named by
@@ -247,6 +294,28 @@ class Term:
         d.update(self.__dict__)
         return d
 
+    def to_si(self, unit: str, where: str = "signal") -> Term:
+        """This term with its level fields (:data:`LEVEL_FIELDS`) given as quantity strings
+        converted to SI for a channel in ``unit``, their dimension checked; ``where`` names
+        the term in a refusal (``'reference[0]'``: ``reference[0].amplitude: '2 N' is a
+        force, but amplitude is a length [m]; ...``)."""
+        from ehss.core.units import convert
+
+        changes = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name in LEVEL_FIELDS and isinstance(v, str):
+                changes[f.name] = convert(v, field_unit(unit, f.name), f"{where}.{f.name}")
+        return dataclasses.replace(self, **changes) if changes else self
+
+    def _unplaced(self) -> str | None:
+        """The first level field still a quantity string (None: all SI numbers)."""
+        for name in LEVEL_FIELDS:
+            v = getattr(self, name, None)
+            if isinstance(v, str):
+                return name
+        return None
+
 
 @dataclass(frozen=True)
 class Constant(Term):
@@ -262,7 +331,7 @@ class Constant(Term):
     value: float
 
     def __post_init__(self):
-        object.__setattr__(self, "value", finite("Constant.value", self.value))
+        object.__setattr__(self, "value", _level("Constant.value", self.value))
 
     def rows(self):
         return [[SK_CONST, self.value, 0, 0, 0, 0, 0]]
@@ -290,9 +359,9 @@ class Sine(Term):
     phase: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "amplitude", finite("Sine.amplitude", self.amplitude))
+        object.__setattr__(self, "amplitude", _level("Sine.amplitude", self.amplitude))
         object.__setattr__(self, "frequency", nonnegative("Sine.frequency", self.frequency, "Hz"))
-        object.__setattr__(self, "phase", finite("Sine.phase", self.phase))
+        object.__setattr__(self, "phase", finite("Sine.phase", self.phase, "rad"))
 
     def rows(self):
         return [[SK_SINE, self.amplitude, self.frequency, self.phase, 0, 0, 0]]
@@ -315,8 +384,8 @@ class Step(Term):
     smooth = False
 
     def __post_init__(self):
-        object.__setattr__(self, "amplitude", finite("Step.amplitude", self.amplitude))
-        object.__setattr__(self, "time", finite("Step.time", self.time))
+        object.__setattr__(self, "amplitude", _level("Step.amplitude", self.amplitude))
+        object.__setattr__(self, "time", finite("Step.time", self.time, "s"))
 
     def rows(self):
         return [[SK_STEP, self.amplitude, self.time, 0, 0, 0, 0]]
@@ -339,8 +408,8 @@ class Ramp(Term):
     smooth = False
 
     def __post_init__(self):
-        object.__setattr__(self, "slope", finite("Ramp.slope", self.slope))
-        object.__setattr__(self, "start", finite("Ramp.start", self.start))
+        object.__setattr__(self, "slope", _level("Ramp.slope", self.slope))
+        object.__setattr__(self, "start", finite("Ramp.start", self.start, "s"))
 
     def rows(self):
         return [[SK_RAMP, self.slope, self.start, 0, 0, 0, 0]]
@@ -373,11 +442,11 @@ class Chirp(Term):
     smooth = False
 
     def __post_init__(self):
-        object.__setattr__(self, "amplitude", finite("Chirp.amplitude", self.amplitude))
+        object.__setattr__(self, "amplitude", _level("Chirp.amplitude", self.amplitude))
         object.__setattr__(self, "f0", nonnegative("Chirp.f0", self.f0, "Hz"))
         object.__setattr__(self, "f1", nonnegative("Chirp.f1", self.f1, "Hz"))
         object.__setattr__(self, "duration", positive("Chirp.duration", self.duration, "s"))
-        object.__setattr__(self, "start", finite("Chirp.start", self.start))
+        object.__setattr__(self, "start", finite("Chirp.start", self.start, "s"))
 
     def rows(self):
         return [[SK_CHIRP, self.amplitude, self.f0, self.f1, self.start, self.duration, 0]]
@@ -409,7 +478,7 @@ class BandLimitedNoise(Term):
     components: int = 64
 
     def __post_init__(self):
-        object.__setattr__(self, "rms", nonnegative("BandLimitedNoise.rms", self.rms))
+        object.__setattr__(self, "rms", _level("BandLimitedNoise.rms", self.rms, nonnegative))
         object.__setattr__(
             self, "bandwidth", positive("BandLimitedNoise.bandwidth", self.bandwidth, "Hz")
         )
@@ -455,7 +524,20 @@ class Signal:
         return all(t.smooth for t in self.terms)
 
     def rows(self, channel: int) -> list[list[float]]:
+        for term in self.terms:
+            name = term._unplaced()
+            if name is not None:
+                raise ParameterError(
+                    f"{type(term).__name__}.{name} = {getattr(term, name)!r}: a level with a "
+                    "unit takes the unit of the channel the signal is placed on; place it "
+                    "(Scenario(reference=...), Uncertainty(delta1=...)) or convert it first "
+                    "(signal.to_si('m'))", field=name, value=getattr(term, name))
         return [[channel, *r] for term in self.terms for r in term.rows()]
+
+    def to_si(self, unit: str, where: str = "signal") -> Signal:
+        """This signal for a channel in SI ``unit``: each term's level fields given with a
+        unit converted (:meth:`Term.to_si`; term ``i`` is named ``f"{where}[{i}]"``)."""
+        return Signal(tuple(t.to_si(unit, f"{where}[{i}]") for i, t in enumerate(self.terms)))
 
     def table(self, channel: int = SIG_REF) -> np.ndarray:
         rows = self.rows(channel)
@@ -509,19 +591,25 @@ class Signal:
         return cls(tuple(terms))
 
 
-def as_signal(x) -> Signal:
-    """Accept a Signal, a term, a list of term tables, one term table, a number (constant) or
-    None (zero)."""
+def as_signal(x, unit: str | None = None, where: str = "signal") -> Signal:
+    """Accept a Signal, a term, a list of term tables, one term table, a number or a quantity
+    string (a constant) or None (zero). With ``unit`` (the SI unit of the channel it goes to),
+    every level given as a quantity string is converted to it (:meth:`Signal.to_si`; ``where``
+    names the signal in a refusal)."""
     if x is None:
         return Signal(())
     if isinstance(x, Signal):
-        return x
-    if isinstance(x, Term):
-        return Signal((x,))
-    if isinstance(x, int | float):
+        sig = x
+    elif isinstance(x, Term):
+        sig = Signal((x,))
+    elif isinstance(x, int | float) and not isinstance(x, bool):
         return Signal((Constant(float(x)),)) if x != 0 else Signal(())
-    if isinstance(x, list | tuple):
-        return Signal.from_list(x)
-    if isinstance(x, dict):  # one term written as a table: {type = "Sine", ...}
-        return Signal.from_list([x])
-    raise ParameterError(f"cannot interpret {x!r} as a time signal", value=x)
+    elif isinstance(x, str):
+        sig = Signal((Constant(x),))
+    elif isinstance(x, list | tuple):
+        sig = Signal.from_list(x)
+    elif isinstance(x, dict):  # one term written as a table: {type = "Sine", ...}
+        sig = Signal.from_list([x])
+    else:
+        raise ParameterError(f"cannot interpret {x!r} as a time signal", value=x)
+    return sig.to_si(unit, where) if unit is not None else sig

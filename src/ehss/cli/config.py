@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ehss.errors import ConfigError, ParameterError, did_you_mean
+from ehss.signals import CHANNEL_UNITS, field_unit
 from ehss.simulation import Scenario
 
 __all__ = [
@@ -60,11 +61,9 @@ FIELD_UNITS: dict[str, str] = {
     "observer.omega": "rad/s", "observer.omega_p": "rad/s",
     "metrics.window": "s",
 }
-_CHANNEL_UNITS = {"reference": "m", "uncertainty.delta1": "m/s^2",
-                  "uncertainty.delta2": "Pa/s", "uncertainty.load_force": "N",
-                  "uncertainty.mu": "m/s^2"}
-_TERM_FIELD_UNITS = {"frequency": "Hz", "f0": "Hz", "f1": "Hz", "bandwidth": "Hz",
-                     "phase": "rad", "time": "s", "start": "s", "duration": "s"}
+# the signal channels by their place in a scenario file, in ehss.signals's units (one table)
+_CHANNEL_UNITS = {("reference" if k == "reference" else f"uncertainty.{k}"): u
+                  for k, u in CHANNEL_UNITS.items()}
 
 def parse_quantity(text: str) -> tuple[float, str]:
     """``'1 us'`` -> (1.0, 'us'); raises ValueError without a leading number.
@@ -101,16 +100,11 @@ def to_si(value: Any, unit: str, path: str) -> Any:
 
 
 def signal_unit(channel: str, key: str) -> str | None:
+    """The SI unit of key ``key`` of a term of the signal at ``channel`` (``'reference'``,
+    ``'uncertainty.delta1'``, ...), as the Python API reads it
+    (:func:`ehss.signals.field_unit`); None: no unit, or not a signal."""
     base = _CHANNEL_UNITS.get(channel)
-    if base is None:
-        return None
-    if key in _TERM_FIELD_UNITS:
-        return _TERM_FIELD_UNITS[key]
-    if key in ("amplitude", "value", "rms"):
-        return base
-    if key == "slope":
-        return f"({base})/s"
-    return None
+    return None if base is None else field_unit(base, key)
 
 
 _DROP = object()  # a field whose conversion failed (reported once, left out of the mapping)

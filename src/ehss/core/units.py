@@ -34,7 +34,7 @@ from typing import Any
 
 from ehss.errors import ParameterError
 
-__all__ = ["DEFINITIONS", "convert", "dimension_name", "registry", "to_si_fields"]
+__all__ = ["DEFINITIONS", "convert", "dimension_name", "parse", "registry", "to_si_fields"]
 
 #: Definitions ehss adds to pint's defaults (``UnitRegistry.define`` syntax).
 DEFINITIONS: tuple[str, ...] = (
@@ -112,28 +112,30 @@ def _name_of(unit) -> str:
     return f"a quantity in {unit:~}" if str(unit) else "dimensionless"
 
 
-def convert(value: Any, unit: str, name: str) -> Any:
-    """``value`` in the SI ``unit`` of field ``name``: a number is returned as given (it is
-    already SI); a string ``'<number> <unit>'`` is converted by pint to ``unit``.
+def parse(value: str, name: str, unit: str | None = None):
+    """(number, pint unit) of the quantity string ``value`` of field ``name``, its dimension
+    not checked: what :func:`convert` reads, for a field whose SI unit is known only later
+    (a signal term's amplitude takes its channel's unit). ``unit``: the field's SI unit where
+    known (for the messages).
 
     Raises
     ------
     ParameterError
-        One line naming ``name``: not a number followed by a unit, an unknown unit, or a unit
-        of another dimension than ``unit``'s.
+        One line naming ``name``: not a number followed by a unit, or an unknown unit.
     """
-    if not isinstance(value, str):
-        return value
+    shown = unit if unit is not None else "SI"
     m = _NUMBER.match(value)
     if not m:
+        example = f"'1 {unit}'" if unit is not None else "'2 mm'"
         raise ParameterError(
-            f"{name}: expected a number [{unit}] or a quantity such as '1 {unit}', got "
+            f"{name}: expected a number [{shown}] or a quantity such as {example}, got "
             f"{value!r}", field=name, value=value)
     number, text = float(m.group(1)), m.group(2)
     if not text:
+        hint = f"'{number!r} {unit}'" if unit is not None else "a quantity with its unit"
         raise ParameterError(
             f"{name}: {value!r} is a string without a unit; write {number!r} (a number in "
-            f"{unit}) or '{number!r} {unit}'", field=name, value=value)
+            f"{shown}) or {hint}", field=name, value=value)
     if not math.isfinite(number):  # pragma: no cover - the pattern reads finite numbers only
         raise ParameterError(f"{name} must be finite, got {value!r}", field=name, value=value)
     import pint
@@ -149,6 +151,23 @@ def convert(value: Any, unit: str, name: str) -> Any:
     except Exception:  # noqa: BLE001 - pint's parser raises several kinds on bad syntax
         raise ParameterError(f"{name}: {value!r}: cannot read the unit {text!r}", field=name,
                              value=value) from None
+    return number, got
+
+
+def convert(value: Any, unit: str, name: str) -> Any:
+    """``value`` in the SI ``unit`` of field ``name``: a number is returned as given (it is
+    already SI); a string ``'<number> <unit>'`` is converted by pint to ``unit``.
+
+    Raises
+    ------
+    ParameterError
+        One line naming ``name``: not a number followed by a unit, an unknown unit, or a unit
+        of another dimension than ``unit``'s.
+    """
+    if not isinstance(value, str):
+        return value
+    number, got = parse(value, name, unit)
+    ureg = registry()
     want, want_dim, want_ang = _target(unit)
     if got.dimensionality != want_dim or _angle_power(got) != want_ang:
         field = name.rsplit(".", 1)[-1]

@@ -32,7 +32,15 @@ from ehss.plant.signal_chain import (
     Sensor,
 )
 from ehss.plant.valve import valve_flow, valve_voltage
-from ehss.signals import SIG_DELTA1, SIG_DELTA2, SIG_FL, SIG_MU, Signal, as_signal
+from ehss.signals import (
+    CHANNEL_UNITS,
+    SIG_DELTA1,
+    SIG_DELTA2,
+    SIG_FL,
+    SIG_MU,
+    Signal,
+    as_signal,
+)
 
 # ----------------------------------------------------------------------------- slots
 #: The true plant's parameters, as :meth:`Plant.pack` writes them (the laws read them at the
@@ -195,8 +203,8 @@ class Uncertainty:
     mu: Signal = field(default_factory=Signal)
 
     def __post_init__(self):
-        for n in ("delta1", "delta2", "load_force", "mu"):
-            object.__setattr__(self, n, as_signal(getattr(self, n)))
+        for n in ("delta1", "delta2", "load_force", "mu"):  # levels with units: to SI
+            object.__setattr__(self, n, as_signal(getattr(self, n), CHANNEL_UNITS[n], n))
 
     def rows(self):
         return (

@@ -278,7 +278,7 @@ class Scenario:
     name: str = ""
 
     def __post_init__(self):
-        object.__setattr__(self, "reference", as_signal(self.reference))
+        object.__setattr__(self, "reference", as_signal(self.reference, "m", "reference"))
         if not self.reference.smooth:
             raise ParameterError(
                 "reference must be smooth with bounded derivatives up to third order "

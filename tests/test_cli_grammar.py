@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from _study_files import beta_e, comparison, study_head
 from ehss.cli.main import build_parser, main
 from ehss.cli.study import study_argv
 
@@ -32,35 +33,8 @@ dt = "20 us"
 type = "OCNCS"
 """
 
-COMPARE = """
-reference = [{ type = "Sine", amplitude = 0.01, frequency = 1.0 }]
-[sim]
-duration = 0.04
-dt = 2e-5
-log_rate = 1000.0
-[[controllers]]
-label = "OCNCS"
-controller = { type = "OCNCS", k1 = 200.0, k2 = 2000.0, k3 = 200.0, kb = 0.001 }
-[[controllers]]
-label = "BC"
-controller = { type = "BC", k1 = 319.0, k2 = 300.0, k3 = 300.0, kb = 0.001 }
-"""
-
-STUDY = """
-[study]
-kind = "montecarlo"
-scenario = "compare.toml"
-n = 2
-seed = 7
-chunk_draws = 2
-worst = 1
-[[study.parameters]]
-path = "plant.mismatch.beta_e"
-name = "beta_e"
-dist = "uniform"
-low = 0.8
-high = 1.2
-"""
+COMPARE = comparison(0.04, delta1=False)
+STUDY = study_head(scenario="compare.toml", n=2) + beta_e()
 
 #: The commands that run something, and what each writes: its main output file (what --json
 #: prints) and where --seed is recorded; argv without the shared options.

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from ehss.host.browser import Browser, CdpError, find_chromium
+from ehss.host.browser import Browser, find_chromium
 
 SITE = Path(__file__).resolve().parents[1] / "docs" / "_build" / "html"
 REQUIRED = os.environ.get("EHSS_DOCS_BUILT") == "1"
@@ -49,25 +49,7 @@ class _Reader(Browser):
         self.call("Log.enable", session=True)
         self.call("Network.enable", session=True)
 
-    def call(self, method, params=None, session=False):
-        self._id += 1
-        msg = {"id": self._id, "method": method, "params": params or {}}
-        if session:
-            msg["sessionId"] = self.session
-        self.ws.send(json.dumps(msg))
-        deadline = time.monotonic() + self.timeout
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise CdpError(f"{method}: no answer")
-            m = json.loads(self.ws.recv(timeout=left))
-            if m.get("id") == self._id:
-                if "error" in m:
-                    raise CdpError(f"{method}: {m['error']}")
-                return m.get("result", {})
-            self._event(m)
-
-    def _event(self, m: dict) -> None:
+    def on_event(self, m: dict) -> None:  # (Browser.call hands it every event)
         method, p = m.get("method"), m.get("params", {})
         if method == "Log.entryAdded":
             self.log.append(p["entry"])

@@ -20,39 +20,15 @@ pd = pytest.importorskip("pandas")
 pq = pytest.importorskip("pyarrow.parquet")
 pa = pytest.importorskip("pyarrow")
 
+from _study_files import beta_e, comparison, study_head  # noqa: E402
 from ehss.cli.main import main  # noqa: E402
 from ehss.cli.study import load_study_config  # noqa: E402
 from ehss.errors import EhssError, IncompleteWarning, IntegrityError  # noqa: E402
 from ehss.outputs import JOURNAL, MANIFEST  # noqa: E402
 from ehss.study import load_study, run_study  # noqa: E402
 
-SCENARIO = """
-reference = [{ type = "Sine", amplitude = 0.01, frequency = 1.0 }]
-[sim]
-duration = 0.02
-dt = 2e-5
-log_rate = 1000.0
-[[controllers]]
-label = "OCNCS"
-controller = { type = "OCNCS", k1 = 200.0, k2 = 2000.0, k3 = 200.0, kb = 0.001 }
-[[controllers]]
-label = "BC"
-controller = { type = "BC", k1 = 319.0, k2 = 300.0, k3 = 300.0, kb = 0.001 }
-"""
-STUDY = """
-[study]
-kind = "montecarlo"
-scenario = "scenario.toml"
-n = 4
-seed = 3
-chunk_draws = 2
-worst = 1
-[[study.parameters]]
-path = "plant.mismatch.beta_e"
-name = "beta_e"
-low = 0.8
-high = 1.2
-"""
+SCENARIO = comparison(delta1=False)
+STUDY = study_head(n=4, seed=3) + beta_e(dist=None)
 
 
 @pytest.fixture(scope="module")

@@ -16,44 +16,13 @@ pytest.importorskip("pandas")
 from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
+from _study_files import beta_e, comparison, study_head  # noqa: E402
 from ehss.cli.main import main  # noqa: E402
 from ehss.cli.study import load_study_config  # noqa: E402
 from ehss.errors import EhssError  # noqa: E402
 
-SCENARIO = """
-reference = [{ type = "Sine", amplitude = 0.01, frequency = 1.0 }]
-[sim]
-duration = 0.02
-dt = 2e-5
-log_rate = 1000.0
-[uncertainty]
-delta1 = [{ type = "Sine", amplitude = 2.0, frequency = 1.0 }]
-[[controllers]]
-label = "OCNCS"
-controller = { type = "OCNCS", k1 = 200.0, k2 = 2000.0, k3 = 200.0, kb = 0.001 }
-[[controllers]]
-label = "BC"
-controller = { type = "BC", k1 = 319.0, k2 = 300.0, k3 = 300.0, kb = 0.001 }
-"""
-
-HEAD = """
-[study]
-kind = "montecarlo"
-scenario = "scenario.toml"
-n = 6
-seed = 7
-chunk_draws = 2
-worst = 1
-"""
-
-BETA = """
-[[study.parameters]]
-path = "plant.mismatch.beta_e"
-name = "{name}"
-dist = "uniform"
-low = {low}
-high = {high}
-"""
+SCENARIO = comparison()
+HEAD = study_head()
 
 
 def _study(tmp_path, body: str, head: str = HEAD):
@@ -76,8 +45,8 @@ def _refused(tmp_path, capsys, f, *extra, fragment: str):
 
 # ----------------------------------------------------------------------------- one field twice
 def test_a_path_varied_twice_is_refused_in_one_line(tmp_path, capsys):
-    f = _study(tmp_path, BETA.format(name="beta_e", low=0.9, high=1.1)
-               + BETA.format(name="beta_e_low", low=0.5, high=0.6))
+    f = _study(tmp_path, beta_e(0.9, 1.1)
+               + beta_e(0.5, 0.6, name="beta_e_low"))
     err = _refused(tmp_path, capsys, f, fragment="plant.mismatch.beta_e")
     assert "twice" in err and "beta_e_low" in err
 
@@ -113,7 +82,7 @@ high = 2.0
 ])
 def test_every_study_field_is_checked(tmp_path, capsys, head_edit, fragment):
     head = HEAD.replace(*head_edit)
-    f = _study(tmp_path, BETA.format(name="beta_e", low=0.9, high=1.1), head)
+    f = _study(tmp_path, beta_e(0.9, 1.1), head)
     _refused(tmp_path, capsys, f, fragment=fragment)
 
 
@@ -146,7 +115,7 @@ def test_parameter_field_types_are_one_line_errors(tmp_path, capsys, body, fragm
 
 # ----------------------------------------------------------------------------- size up front
 def test_a_billion_draws_is_refused_before_the_design_is_built(tmp_path, capsys):
-    f = _study(tmp_path, BETA.format(name="beta_e", low=0.9, high=1.1))
+    f = _study(tmp_path, beta_e(0.9, 1.1))
     tracemalloc.start()
     try:
         err = _refused(tmp_path, capsys, f, "-n", "1000000000", "--duration", "0.05",
@@ -164,19 +133,19 @@ def test_the_memory_limit_is_the_one_simulate_uses(tmp_path, capsys, monkeypatch
     monkeypatch.setenv("EHSS_MAX_RUN_SECONDS", "1e12")
     monkeypatch.setenv("EHSS_MAX_LOG_BYTES", "1e6")
     head = HEAD.replace('"montecarlo"', '"lhs"')
-    f = _study(tmp_path, BETA.format(name="beta_e", low=0.9, high=1.1), head)
+    f = _study(tmp_path, beta_e(0.9, 1.1), head)
     _refused(tmp_path, capsys, f, "-n", "100000", fragment="EHSS_MAX_LOG_BYTES")
     monkeypatch.setenv("EHSS_MAX_LOG_BYTES", "lots")
     _refused(tmp_path, capsys, f, fragment="EHSS_MAX_LOG_BYTES")
 
 
 def test_a_run_too_long_for_simulate_is_too_long_for_a_study(tmp_path, capsys):
-    f = _study(tmp_path, BETA.format(name="beta_e", low=0.9, high=1.1))
+    f = _study(tmp_path, beta_e(0.9, 1.1))
     _refused(tmp_path, capsys, f, "--duration", "1e9", fragment="sim.duration")
 
 
 def test_the_design_streams_chunk_by_chunk_equal_to_the_whole(tmp_path, monkeypatch):
-    f = _study(tmp_path, BETA.format(name="beta_e", low=0.9, high=1.1) + """
+    f = _study(tmp_path, beta_e(0.9, 1.1) + """
 [[study.parameters]]
 path = "plant.mismatch.B_p"
 name = "B_p"

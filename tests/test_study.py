@@ -18,6 +18,7 @@ pytest.importorskip("SALib")
 pytest.importorskip("tqdm")
 pd = pytest.importorskip("pandas")
 
+from _study_files import beta_e, comparison, study_head  # noqa: E402
 from ehss.cli.main import main  # noqa: E402
 from ehss.cli.study import load_study_config  # noqa: E402
 from ehss.errors import ConfigError  # noqa: E402
@@ -26,37 +27,7 @@ from ehss.study import Parameter, load_study, merge_studies, run_study  # noqa: 
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-SCENARIO = """
-reference = [{ type = "Sine", amplitude = 0.01, frequency = 1.0 }]
-[sim]
-duration = 0.02
-dt = 2e-5
-log_rate = 1000.0
-[uncertainty]
-delta1 = [{ type = "Sine", amplitude = 2.0, frequency = 1.0 }]
-[[controllers]]
-label = "OCNCS"
-controller = { type = "OCNCS", k1 = 200.0, k2 = 2000.0, k3 = 200.0, kb = 0.001 }
-[[controllers]]
-label = "BC"
-controller = { type = "BC", k1 = 319.0, k2 = 300.0, k3 = 300.0, kb = 0.001 }
-"""
-
-STUDY = """
-[study]
-kind = "{kind}"
-scenario = "scenario.toml"
-n = {n}
-seed = 7
-chunk_draws = {chunk}
-worst = 1
-[[study.parameters]]
-path = "plant.mismatch.beta_e"
-name = "beta_e"
-dist = "uniform"
-low = 0.7
-high = 1.3
-[[study.parameters]]
+P_S = """[[study.parameters]]
 path = "plant.params.p_s"
 name = "p_s"
 dist = "truncnormal"
@@ -64,8 +35,12 @@ mean = "8 MPa"
 sd = "0.5 MPa"
 low = "6 MPa"
 high = "10 MPa"
-{extra}
 """
+SCENARIO = comparison()
+
+#: the [study] file of these tests: kind, n, chunk_draws and extra lines to fill in
+STUDY = (study_head(kind="{kind}", n="{n}", chunk_draws="{chunk}") + beta_e(0.7, 1.3)
+         + P_S + "{extra}\n")
 
 
 def _files(tmp_path, *, kind="montecarlo", n=6, chunk=2, extra="", scenario=SCENARIO):
@@ -226,7 +201,7 @@ def _wait_chunks(out: Path, k: int, proc, limit=120.0) -> int:
 
 def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path):
     cfg = _files(tmp_path, n=24, chunk=1,
-                 scenario=SCENARIO.replace("duration = 0.02", "duration = 0.2"))
+                 scenario=comparison(0.2))
     spec = load_study_config(cfg)
     out = tmp_path / "killed"
     proc = _spawn(cfg, out)
@@ -246,7 +221,7 @@ def test_sigkill_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path):
 
 def test_ctrl_c_stops_after_the_chunk_in_flight(tmp_path):
     cfg = _files(tmp_path, n=24, chunk=1,
-                 scenario=SCENARIO.replace("duration = 0.02", "duration = 0.2"))
+                 scenario=comparison(0.2))
     out = tmp_path / "int"
     proc = _spawn(cfg, out)
     n = _wait_chunks(out, 1, proc)

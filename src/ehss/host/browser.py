@@ -68,6 +68,7 @@ class Browser:
         self.ws = connect(url, max_size=None, open_timeout=timeout, proxy=None).__enter__()
         self._id = 0
         self.timeout = timeout
+        self.console: list[str] = []  # (on_event may add to it from the first call on)
         target = self.call("Target.createTarget", {"url": "about:blank"})["targetId"]
         self.target_id = target
         self.session = self.call("Target.attachToTarget", {"targetId": target,
@@ -77,7 +78,6 @@ class Browser:
         self.call("Emulation.setDeviceMetricsOverride", {"width": width, "height": height,
                                                          "deviceScaleFactor": 1,
                                                          "mobile": False}, session=True)
-        self.console: list[str] = []
 
     def _drain_stderr(self) -> None:
         import threading
@@ -104,12 +104,25 @@ class Browser:
                 if "error" in m:
                     raise CdpError(f"{method}: {m['error']}")
                 return m.get("result", {})
-            if m.get("method") == "Runtime.consoleAPICalled":
-                self.console.append(" ".join(str(a.get("value", a.get("description", "")))
-                                             for a in m["params"].get("args", [])))
-            elif m.get("method") == "Runtime.exceptionThrown":
-                self.console.append("exception: " + json.dumps(
-                    m["params"]["exceptionDetails"])[:500])
+            self.on_event(m)
+
+    def on_event(self, message: dict) -> None:
+        """Handle a CDP event (a message that answers no call) that arrived while
+        :meth:`call` waited for its answer: here the page's console messages and uncaught
+        exceptions go into :attr:`console`. A subclass overrides it to record other events
+        (those of the domains it enables, e.g. ``Log`` or ``Network``).
+
+        Parameters
+        ----------
+        message : dict
+            The event as CDP sent it: ``method`` and ``params``.
+        """
+        if message.get("method") == "Runtime.consoleAPICalled":
+            self.console.append(" ".join(str(a.get("value", a.get("description", "")))
+                                         for a in message["params"].get("args", [])))
+        elif message.get("method") == "Runtime.exceptionThrown":
+            self.console.append("exception: " + json.dumps(
+                message["params"]["exceptionDetails"])[:500])
 
     def open(self, url: str) -> None:
         self.call("Page.navigate", {"url": url}, session=True)

@@ -425,8 +425,11 @@ def _exit_now_if_abandoned(code: int) -> None:
 def cmd_study(args: argparse.Namespace) -> int:
     """``ehss study run``."""
     from ehss.cli.common import chatter
+    from ehss.cli.tools import log_to_stderr
     from ehss.study import StudyInterrupted, run_study
 
+    # the compile notice (ehss.core.notice) on stderr once the config is read; -q: nothing
+    log_to_stderr(not args.quiet, getattr(args, "verbose", False))
     spec = load_study_config(args.config, n=args.draws, duration=args.duration,
                              threads=args.threads, shard=args.shard, seed=args.seed)
     out = args.out if args.out is not None else Path("out") / args.config.stem

@@ -242,11 +242,17 @@ def _running(func, name: str):
 
 
 class _StderrHandler(logging.StreamHandler):
-    """Log records on the current ``sys.stderr`` as ``ehss: message``."""
+    """Log records on the current ``sys.stderr`` as ``ehss: message``; above a progress bar
+    (a study's tqdm bar) the bar is cleared first and drawn again below the line."""
 
     def emit(self, record):
         self.stream = sys.stderr
-        super().emit(record)
+        tqdm = sys.modules.get("tqdm")
+        if tqdm is None or not hasattr(tqdm, "tqdm"):
+            super().emit(record)
+            return
+        with tqdm.tqdm.external_write_mode(file=sys.stderr):
+            super().emit(record)
 
 
 _HANDLER = _StderrHandler()

@@ -9,7 +9,12 @@ and process, after its inputs are validated and before the compilation starts:
 * on a terminal or in Jupyter (stderr a TTY, or an IPython kernel), a progress line on stderr
   that counts the seconds while it compiles (the message itself when no logging handler shows
   it). ``EHSS_PROGRESS=0`` turns the progress line off, ``EHSS_PROGRESS=1`` turns it on
-  elsewhere too.
+  elsewhere too. A caller with a progress display of its own (a study's bar) shows it there
+  instead (:func:`display`).
+
+:func:`ehss.simulate`, :func:`ehss.simulate_batch` and a study (:func:`ehss.study.run_study`,
+``ehss study run``) announce each loop they are about to compile: the single-run loops, the
+stiff integrator, a batch's lane-group kernel.
 
 ``ehss cache warm`` compiles on purpose (a bench PC before a session, a cluster image).
 """
@@ -23,7 +28,7 @@ import sys
 import threading
 import time
 
-__all__ = ["compiling", "will_compile"]
+__all__ = ["compiling", "display", "will_compile"]
 
 logger = logging.getLogger("ehss")
 
@@ -31,21 +36,51 @@ logger = logging.getLogger("ehss")
 _announced: set[str] = set()
 
 
+def _index(fn) -> str | None:
+    """The path of the disk-cache index of dispatcher ``fn`` (None: not cached on disk)."""
+    try:
+        return fn._cache._cache_file._index_path  # private numba API, guarded
+    except AttributeError:
+        return None
+
+
+def _cached_inner(fn, seen: set) -> list[str]:
+    """The disk-cache indexes of the dispatchers that ``fn`` (one that is not cached on disk
+    itself, e.g. a generated caller) reaches through its closure, depth first."""
+    out: list[str] = []
+    for cell in getattr(getattr(fn, "py_func", None), "__closure__", None) or ():
+        try:
+            inner = cell.cell_contents
+        except ValueError:  # an empty cell
+            continue
+        if id(inner) in seen or not hasattr(inner, "py_func"):
+            continue
+        seen.add(id(inner))
+        index = _index(inner)
+        out += [index] if index is not None else _cached_inner(inner, seen)
+    return out
+
+
 def will_compile(fn) -> bool:
     """Whether calling the compiled function ``fn`` (a numba dispatcher) compiles it: not yet
-    compiled in this process, and no index of it in its disk cache."""
+    compiled in this process, and no index of it in its disk cache. For a function that is
+    not cached on disk itself (the lane kernel's generated callers, which compile in a moment
+    in every process), whether one of the cached functions its closure reaches has no index;
+    without either, whether ehss's cache is cold (:func:`ehss.core.cache.is_cold`)."""
     if getattr(fn, "signatures", None):
         return False
-    try:
-        index = fn._cache._cache_file._index_path  # private numba API, guarded
-    except AttributeError:
-        from ehss.core.cache import is_cold
+    index = _index(fn)
+    if index is not None:
+        return not os.path.exists(index)
+    inner = _cached_inner(fn, set())
+    if inner:
+        return not all(os.path.exists(i) for i in inner)
+    from ehss.core.cache import is_cold
 
-        try:
-            return is_cold()
-        except OSError:
-            return False
-    return not os.path.exists(index)
+    try:
+        return is_cold()
+    except OSError:
+        return False
 
 
 def _interactive() -> bool:
@@ -58,6 +93,36 @@ def _interactive() -> bool:
         return sys.stderr is not None and sys.stderr.isatty()
     except (AttributeError, ValueError):
         return False
+
+
+#: Where the progress of a compile is shown instead of the notice's own line (:func:`display`):
+#: a callable taking the text to show, or None when the compile is over.
+_display = None
+
+
+@contextlib.contextmanager
+def display(show):
+    """Show the compile notice's progress through ``show(text)`` (``show(None)`` once the
+    compile is over) while the body runs, instead of the notice's own progress line: for a
+    caller that already draws a progress display, e.g. the bar of :func:`ehss.study.run_study`,
+    which a second line on stderr would garble."""
+    global _display
+    old, _display = _display, show
+    try:
+        yield
+    finally:
+        _display = old
+
+
+class _Hook:
+    """:class:`_Indicator`'s interface over a :func:`display` hook."""
+
+    def __init__(self, show, text: str):
+        self.show, self.t0 = show, time.perf_counter()
+        show(text)
+
+    def stop(self) -> None:
+        self.show(None)
 
 
 class _Indicator:
@@ -110,7 +175,9 @@ def compiling(fn, what: str, seconds: float):
     logger.info(message)
     shown = logger.isEnabledFor(logging.INFO) and logger.hasHandlers()
     indicator = None
-    if _interactive():
+    if _display is not None:
+        indicator = _Hook(_display, f"compiling {what} (about {seconds:.0f} s)")
+    elif _interactive():
         indicator = _Indicator("ehss: compiling" if shown else f"ehss: {message}")
     t0 = time.perf_counter()
     try:

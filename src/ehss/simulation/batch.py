@@ -54,6 +54,7 @@ import numpy as np
 import ehss.simulation.lanes as _lanes
 from ehss.controllers.base import COMMON_I, DERIV
 from ehss.core import layout as L
+from ehss.core.notice import compiling, will_compile
 from ehss.errors import ParameterError
 from ehss.metrics import compute_metrics
 from ehss.simulation.batch_store import (
@@ -79,6 +80,7 @@ from ehss.simulation.simulator import (
     STATUS_NAMES,
     build_result,
     check_initial_constraint,
+    compiled_loop,
     failure_message,
 )
 
@@ -315,7 +317,13 @@ class Chunk:
 
             one = dict(groups)  # a group of each structure: its arguments type the kernel
             for key, idx in one.items():  # compile (or load) before the threads start
-                kernels[key].compile(tuple(numba.typeof(a) for a in args(key, idx)))
+                what = f"the lane-group kernel ({_lanes.LANES} scenarios in SIMD lanes)"
+                seconds = 20 + max(0, len(key[1]) - 3)  # benchmarks/README.md
+                if key[4] != "builtin":
+                    what += f" of the plug-in laws (family {key[4]})"
+                    seconds += 12
+                with compiling(kernels[key], what, seconds):  # the one-time notice
+                    kernels[key].compile(tuple(numba.typeof(a) for a in args(key, idx)))
 
             def work(g: int) -> None:
                 key, idx = groups[g]
@@ -352,15 +360,25 @@ class Chunk:
         cache lines, :func:`_padded_zeros`; the loop clears it at the start of a run)."""
         local = threading.local()
 
+        def args(k: int, W) -> tuple:
+            a, b = self.offsets[k], self.offsets[k + 1]
+            return (self.t0[k], self.X[k], self.S[k], self.P[k], self.I[k], self.rows[a:b],
+                    self.stats[k], W)
+
+        sc = self.scenarios[ks[0]]
+        _fn, what, seconds = compiled_loop(kernels_for(sc), sc)
+        if will_compile(loop):  # compile (or load) before the threads start, announced once
+            with compiling(loop, what, seconds):
+                loop.compile(tuple(numba.typeof(a) for a in args(ks[0], _padded_zeros(
+                    (NW, WCOLS)))))
+
         def work(k: int) -> int:
             W = getattr(local, "W", None)
             if W is None:
                 W = local.W = _padded_zeros((NW, WCOLS))
-            a, b = self.offsets[k], self.offsets[k + 1]
             t0 = time.perf_counter()
             try:
-                loop(self.t0[k], self.X[k], self.S[k], self.P[k], self.I[k], self.rows[a:b],
-                     self.stats[k], W)
+                loop(*args(k, W))
             except Exception as exc:  # a raise inside a (plug-in's) compiled law
                 self._law_raised(k, exc)
             self.walls[k] = time.perf_counter() - t0
@@ -388,6 +406,14 @@ class Chunk:
             return k
 
         order = sorted(self.solvers, key=lambda k: -self.cost[k])
+        sc = self.scenarios[order[0]]
+        fn, what, seconds = compiled_loop(kernels_for(sc), sc)
+        if will_compile(fn):  # the first run compiles it, announced once, before the others
+            with compiling(fn, what, seconds):
+                work(order[0])
+            if finished is not None:
+                finished([order[0]])
+            order = order[1:]
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for fut in as_completed([pool.submit(work, k) for k in order]):
                 k = fut.result()

@@ -36,6 +36,7 @@ an interruption and resume: every run equals its single run bit for bit.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -49,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from ehss._version import __version__
+from ehss.core.notice import display
 from ehss.errors import ConfigError, EhssError, IncompleteWarning, IntegrityError
 from ehss.outputs import (
     JOURNAL,
@@ -282,7 +284,10 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
         Write the report. A shard writes neither the report nor the worst cases: ``ehss
         study merge`` does, from the whole table.
     quiet : bool
-        No progress bar.
+        No progress bar. On a cold cache the loops the study compiles are announced either
+        way, once, after the spec is validated and before they compile, through
+        :mod:`logging` (logger ``'ehss'``, INFO; :mod:`ehss.core.notice`), and shown in the
+        bar while they compile.
     max_chunks : int or None
         Stop (as if interrupted) after this many chunks: for tests and trial runs.
     """
@@ -334,7 +339,11 @@ def run_study(spec: StudySpec, out: str | os.PathLike, *, resume: bool = False,
 
     ran = 0
     _unless_stopped.abandoned = False
-    with _StopFlag(say) as stop:
+    # a loop the first chunk compiles is announced through logging (logger 'ehss') by
+    # simulate_batch, once, and shown in the study's bar rather than on a line of its own
+    show = contextlib.nullcontext() if quiet else display(
+        lambda text: bar.set_postfix_str(text or "", refresh=True))
+    with _StopFlag(say) as stop, show:
         try:
             if dask is None:
                 for c in todo:

@@ -27,9 +27,9 @@ SIM = SimSettings(duration="10 ms", dt="10 us", log_rate="100 kHz")  # every ste
 
 
 def test_the_plug_in_is_past_the_old_caps_and_sits_at_the_region_bases():
-    assert len(big_plugin.GAINS) == 36 > 12
-    assert len(big_plugin.STATES) == 14 > 8
-    assert len(big_plugin.TERMS) == 12 > 7
+    assert len(big_plugin.GAINS) == 30 > 12
+    assert len(big_plugin.STATES) == 11 > 8
+    assert len(big_plugin.TERMS) == 10 > 7
     for block, vec in ((big_plugin.GAINS, "P"), (big_plugin.STATES, "X"),
                        (big_plugin.TERMS, "A")):
         base, cap = region(vec, "controller")
@@ -54,7 +54,7 @@ def test_a_large_plug_in_runs_and_the_python_engine_agrees():
     a = ehss.simulate(sc)
     b = ehss.simulate(sc, engine="python")
     assert a.status == b.status == "ok"
-    assert {f"t{j}" for j in range(12)} <= set(a.signals)
+    assert {f"t{j}" for j in range(10)} <= set(a.signals)
     assert set(a.signals) == set(b.signals)
     for k in a.signals:
         x, y = np.asarray(a.signals[k]), np.asarray(b.signals[k])
@@ -63,12 +63,12 @@ def test_a_large_plug_in_runs_and_the_python_engine_agrees():
         assert np.max(np.abs(x - y)) <= 1e-12 * scale, (k, np.max(np.abs(x - y)) / scale)
     # the law did its work: it tracks, and the filter terms move
     assert np.max(np.abs(a.signals["x1"] - a.signals["y_d"])) < 1e-3
-    assert np.ptp(a.signals["t11"]) > 0.0
+    assert np.ptp(a.signals["t9"]) > 0.0
 
 
 @pytest.mark.parametrize(("vec", "name", "cap"), [
-    ("P", "controller", 40), ("X", "controller", 16), ("A", "controller", 16),
-    ("I", "controller", 4), ("P", "observer", 24), ("X", "observer", 8),
+    ("P", "controller", 32), ("X", "controller", 12), ("A", "controller", 12),
+    ("I", "controller", 4), ("P", "observer", 16), ("X", "observer", 4),
     ("O", "observer", 8), ("I", "observer", 4),
 ])
 def test_a_declaration_that_does_not_fit_names_the_region_and_its_capacity(vec, name, cap):

@@ -56,8 +56,8 @@ observer ``injections(o)``, ``o`` an :class:`ObserverContext`
     optional (forward Euler otherwise); after it, the law's Delta_hat_1 rate is the one the
     step applied, (Delta_hat_1 after - before)/T.
 
-Limits: a controller has at most 40 parameters, 16 states, 16 terms and 4 switches of its own,
-an observer 24 parameters, 8 extra states, 8 extra injections and 4 switches
+Limits: a controller has at most 32 parameters, 12 states, 12 terms and 4 switches of its own,
+an observer 16 parameters, 4 extra states, 8 extra injections and 4 switches
 (:data:`ehss.core.slots.REGIONS`; a declaration past them raises, naming the region and its
 capacity); a run logs at most :data:`ehss.core.layout.NLC` (32) terms, injections and logged
 states, 12 of them those every run logs (``TERMS``, ``INJ``). The

@@ -1,13 +1,13 @@
 """A plug-in controller far past the component caps of issue 9 (12 parameters, 8 states,
-7 terms): 36 gains, 14 states and 12 terms, the size of a fourth-order adaptive backstepping
-law. A PI law with a feed-forward, plus thirteen first-order filters of the error, each
-weighted into the command and logged as a term (tests/test_plugin_capacity.py)."""
+7 terms): 30 gains, 11 states and 10 terms, the size of a fourth-order adaptive backstepping
+law. A PI law with a feed-forward, plus ten first-order filters of the error, each weighted
+into the command and logged as a term (tests/test_plugin_capacity.py)."""
 
 import dataclasses
 
 import ehss.plugins as pl
 
-NF, NW = 8, 13  # feed-forward shares, error filters
+NF, NW = 8, 10  # feed-forward shares, error filters
 GAINS = pl.controller_params("BigPlugin", [
     pl.Slot("kp", "m^2/s", "proportional gain", default=0.0188, check="nonnegative"),
     pl.Slot("ki", "m^2/s^2", "integral gain", default=1.0, check="nonnegative"),
@@ -23,7 +23,7 @@ STATES = pl.controller_states("BigPlugin", [
     *[pl.Slot(f"e{j}", "m", f"error filtered at w{j}") for j in range(NW)],
 ])
 TERMS = pl.controller_terms("BigPlugin", [
-    pl.Slot(f"t{j}", "m", f"filtered error {j} less the error") for j in range(12)])
+    pl.Slot(f"t{j}", "m", f"filtered error {j} less the error") for j in range(NW)])
 
 G, S, A, D, R, T = GAINS.at, STATES.at, TERMS.at, pl.DESIGN, pl.REF, pl.TERMS
 F0, W0, C0, E0, T0 = G.f0, G.w0, G.c0, S.e0, A.t0  # first offsets (the blocks are consecutive)
@@ -43,7 +43,7 @@ def big_law(c):
     for j in range(NF):
         ff += P[F0 + j]
     q += ff * P[D.m_th3] / P[D.m_th5] * sv[R.dyd]
-    for j in range(12):
+    for j in range(NW):
         aux[T0 + j] = X[E0 + j] - e
     aux[T.z1] = -e
     aux[T.z2] = c.x.x2 - sv[R.dyd]

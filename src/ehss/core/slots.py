@@ -78,8 +78,8 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("design", 5, "shared"),
         ("controller.common", 4, "shared"),
         ("bench", 29, "shared"),
-        ("controller", 40, "component"),
-        ("observer", 24, "component"),
+        ("controller", 32, "component"),
+        ("observer", 16, "component"),
     ),
     "I": (
         ("sim", 8, "shared"),
@@ -97,13 +97,13 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
     "X": (
         ("plant", 3, "shared"),
         ("observer.common", 5, "shared"),
-        ("controller", 16, "component"),
-        ("observer", 8, "component"),
+        ("controller", 12, "component"),
+        ("observer", 4, "component"),
         ("plant.extra", 6, "shared"),
     ),
     "A": (
         ("controller.common", 9, "shared"),
-        ("controller", 16, "component"),
+        ("controller", 12, "component"),
     ),
     "O": (
         ("observer.common", 5, "shared"),
@@ -112,13 +112,16 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
 }
 """Shared regions are exactly as large as the core's declarations; component regions are sized
 for realistic user laws, well beyond the largest built-in block (RABC: 7 gains, 7 states):
-controllers 40 parameters, 16 states, 16 terms, 4 switches (a fourth-order adaptive
-backstepping law has some 30 gains and 12 states); observers 24 parameters, 8 states beyond the
-five estimates, 8 injections beyond the five shared, 4 switches. A run pays only for the slots
-its blocks use: unused parameters are never read, a scenario whose blocks declare no states
-integrates only the rows before the controller's, and the log holds only the declared signals
+controllers 32 parameters, 12 states, 12 terms, 4 switches (a fourth-order adaptive
+backstepping law has some 30 gains and 12 states); observers 16 parameters, 4 states beyond the
+five estimates, 8 injections beyond the five shared, 4 switches. A run pays little for the slots
+its blocks leave unused: unused parameters are never read, the continuous loop integrates only
+the rows of X its blocks use (I[I_NXA]), and the log holds only the declared signals
 (:data:`ehss.core.layout.NLC` columns at most: 32, room for the 12 logged terms and
-injections every run has, a controller's 16 own terms and 4 logged states or plant signals)."""
+injections every run has, a controller's 12 own terms and 8 logged states or plant signals).
+What the capacity of X does cost: the two-chamber plant's rows come after the component
+regions, so its runs integrate all of X (RK4 and Radau), and a lane group's buffer holds every
+row of X and P (``benchmarks/README.md`` has the figures)."""
 
 
 class _Region:

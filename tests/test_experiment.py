@@ -30,7 +30,8 @@ def test_setup_unknown_name():
 
 
 def test_study_writes_everything(tmp_path):
-    data = run_experiment_study(tmp_path, duration=1.0, window=(0.5, None))
+    # (the converged rows, 64 more runs: tests/test_radau_sampled.py)
+    data = run_experiment_study(tmp_path, duration=1.0, window=(0.5, None), converged=False)
     for f in ("results.json", "table4.csv", "table5.csv", "report.md", "report.html",
               "fig13_esmo.png", "fig13_esmo.svg"):
         assert (tmp_path / f).is_file(), f
@@ -150,7 +151,8 @@ def test_cli_reproduce_experiment_writes_the_study(tmp_path, capsys):
 
     out = tmp_path / "exp"
     rc = main(["reproduce", "--experiment", "--out", str(out), "--duration", "1.0",
-               "--no-figures"])  # no -q: it would silence the tables read here
+               "--no-figures", "--no-converged"])  # no -q: it would silence the tables read
+    # here; the converged rows: tests/test_radau_sampled.py
     assert rc == 0
     text = capsys.readouterr().out
     assert "Table 4 (simulated bench)" in text and "Table 5 (simulated bench)" in text

@@ -54,8 +54,8 @@ def _open_loop_radau(h=None, rtol=1e-10):
         opts[R.RO.fixed] = 1.0
     atol = R.default_atol(sc, opts[R.RO.rtol])
     rs = np.zeros(R.NRS)
-    R.radau_run(0.0, X, log, stats, R.RadauLoop(S, P, I, workspace()), R.work_arrays(),
-                R.RadauControl(opts, atol, rs))
+    R.radau_run(0.0, X, log, stats, R.RadauLoop(S, P, I, workspace(), R.hold_arrays()),
+                R.work_arrays(), R.RadauControl(opts, atol, rs))
     assert stats[L.S_STATUS] == L.ST_OK
     assert rs[R.RS.t_stop] == T_END
     return X[:3].copy(), log[: int(stats[L.S_NLOG])], rs
@@ -194,9 +194,9 @@ def test_what_is_not_an_ode_is_refused_with_the_reason(change, words):
                    sim=SimSettings(duration=0.01, method="radau"))
 
 
-def test_sampled_mode_refuses_radau():  # (batches run it: tests/test_batch.py)
-    with pytest.raises(ParameterError, match="continuous"):
-        SimSettings(duration=0.01, mode="sampled", Ts=1e-3, dt=1e-5, method="radau")
+def test_sampled_mode_takes_radau_and_rtol_is_checked():  # (tests/test_radau_sampled.py)
+    s = SimSettings(duration=0.01, mode="sampled", Ts=1e-3, dt=1e-5, method="radau")
+    assert s.method == "radau"
     with pytest.raises(ParameterError, match="rtol"):
         SimSettings(rtol=1.0)
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from ehss.errors import ConfigError, ParameterError
 
-__all__ = ["SHARED_OPTIONS", "add_verbosity", "answer", "chatter", "fit_window", "one_line",
-           "open_run", "precheck", "warn"]
+__all__ = ["NO_CONVERGED_HELP", "SHARED_OPTIONS", "add_verbosity", "answer", "chatter",
+           "fit_window", "one_line", "open_run", "precheck", "warn"]
 
 #: The options every command that runs something takes, with one meaning each (issue 24,
 #: "One CLI grammar"; the table is tested by ``tests/test_cli_grammar.py``):
@@ -28,6 +28,17 @@ SHARED_OPTIONS = {
     "-q, --quiet": "nothing on stdout or stderr but errors (with --json: the document only)",
     "-v, --verbose": "also the debug messages of logger 'ehss' on stderr",
 }
+
+
+#: ``reproduce --no-converged``, one meaning for the simulation study and ``--experiment``:
+#: each row of the study is also run with its continuous parts converged by the stiff
+#: integrator (Radau IIA, :mod:`ehss.simulation.radau`) and reported beside it with the
+#: difference; the flag skips those runs.
+NO_CONVERGED_HELP = (
+    "skip the converged rows: each row again by the stiff integrator (Radau IIA at rtol "
+    "1e-9), reported beside it with the difference. Tables 2-3: the continuous-time closed "
+    "loop; --experiment: the bench's plant between the samples, the same sampled controller "
+    "and sensor noise")
 
 
 def add_verbosity(parser, quiet: str = "nothing on stdout or stderr but errors") -> None:

@@ -62,7 +62,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ehss._version import __version__
-from ehss.cli.common import add_verbosity, fit_window, one_line, open_run, precheck, warn
+from ehss.cli.common import (
+    NO_CONVERGED_HELP,
+    add_verbosity,
+    fit_window,
+    one_line,
+    open_run,
+    precheck,
+    warn,
+)
 from ehss.errors import ConfigError, EhssError, IntegrityError, ParameterError
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
@@ -232,9 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=int, default=16, metavar="N",
                    help="--experiment: noise seeds per controller (default: 16; the "
                         "sensitivity rows use half as many)")
-    r.add_argument("--no-converged", action="store_true",
-                   help="skip the converged continuous-time rows (each controller by the "
-                        "stiff integrator, reported beside its RK4 row with the difference)")
+    r.add_argument("--no-converged", action="store_true", help=NO_CONVERGED_HELP)
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the previous ehss run in --out (only its files are removed)")
@@ -298,10 +304,11 @@ EXPERIMENT_REFUSES = {
     "initial": "the bench starts at rest on the reference",
     "log_rate": "the bench logs every 1 ms control sample",
     "format": "the experiment writes results.json and tables, not result files",
-    "method": "the bench is a sampled-data loop, whose plant runs by RK4 between samples",
-    "rtol": "the bench is a sampled-data loop, whose plant runs by RK4 between samples",
-    "no_converged": "the converged rows are those of the continuous-time simulation study; "
-                    "the bench is a sampled-data loop",
+    "method": "the bench's rows run their plant by RK4 at dt between the samples; their "
+              "converged rows (the plant by Radau at rtol 1e-9) come beside them unless "
+              "--no-converged",
+    "rtol": "the bench's converged rows run at the converged rows' rtol (1e-9); change it "
+            "from Python: bench_study.converged_rows(..., rtol=...)",
 }
 
 
@@ -344,7 +351,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     txn = open_run(args, out, {"controllers": list(args.controllers), "duration": args.duration,
                             "window": list(window), "seeds": args.seeds,
                             "seed": getattr(args, "seed", None) or 0,
-                            "sensitivity": args.sensitivity != "none"})
+                            "sensitivity": args.sensitivity != "none",
+                            "converged": not args.no_converged})
     if _already_complete(txn, out):
         return EXIT_OK
     say(f"simulated bench: {', '.join(args.controllers)} for {args.duration} s at T_s = 1 ms, "
@@ -354,7 +362,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                                 window=window, figures=not args.no_figures, seeds=args.seeds,
                                 seed=getattr(args, "seed", None) or 0,
                                 sensitivity=args.sensitivity != "none",
-                                sensitivity_seeds=max(1, args.seeds // 2))
+                                sensitivity_seeds=max(1, args.seeds // 2),
+                                converged=not args.no_converged)
     txn.commit()
     print(table_text(data), end="")
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s (report: {out / 'report.html'})")

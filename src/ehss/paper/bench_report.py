@@ -85,18 +85,55 @@ def _table(rows: dict, keys) -> tuple[list[str], list[list[str]]]:
 
 
 def _write_table(path: Path, rows: dict, keys) -> Path:
+    """One row per controller: per metric ours (the median), the paper's, their ratio, the
+    quartiles and range over the seeds and, where the converged rows were run, the converged
+    median and ours - converged (empty with --no-converged)."""
     header = ["controller"] + [c for k in keys for c in (k, f"{k}_paper", f"{k}_ratio",
                                                           f"{k}_q25", f"{k}_q75", f"{k}_min",
-                                                          f"{k}_max")]
+                                                          f"{k}_max", f"{k}_converged",
+                                                          f"{k}_minus_converged")]
     lines = []
     for name, r in rows.items():
         line = [name]
+        conv = r.get("converged")
         for k in keys:
             o, p = r["metrics"].get(k), r["paper"].get(k)
             sm = r["summary"].get(k, {})
             line += [o, p, ratio(o, p)] + [sm.get(q) for q in ("q25", "q75", "min", "max")]
+            line += ([conv["metrics"].get(k), conv["difference"].get(k)] if conv else
+                     [None, None])
         lines.append(line)
     return write_csv(path, header, lines)
+
+
+def _converged_section(rows: dict, data: dict) -> tuple:
+    """The converged counterpart of each row beside it: per controller and metric of Tables
+    4-5, the RK4 median, the converged median, their difference and its size against the
+    converged value, and the largest per-seed |difference| (from
+    :func:`ehss.paper.bench_study.converged_rows`)."""
+    header = ["controller", "metric", "RK4 (median)", "converged (median)",
+              "RK4 - converged", "relative", "largest per-seed |RK4 - converged|",
+              "Radau steps (median)"]
+    cells = []
+    for name, r in rows.items():
+        conv = r.get("converged")
+        if not conv:
+            continue
+        steps = sorted(conv["steps"])
+        for k in TABLE4_KEYS + TABLE5_KEYS:
+            d, rel = conv["difference"].get(k), conv["relative_difference"].get(k)
+            cells.append([name, KEY_LABELS.get(k, k), fmt(r["metrics"].get(k), k),
+                          fmt(conv["metrics"].get(k), k), fmt(d, k),
+                          "-" if rel is None else f"{rel * 100:+.3g} %",
+                          fmt(conv["max_abs_per_seed_difference"].get(k), k),
+                          str(steps[len(steps) // 2]) if steps else "-"])
+    text = ("The converged rows: " + data["assumptions"]["converged_rows"] + ". The difference "
+            "RK4 - converged is the bench's integration error of the plant at dt (its "
+            "controller and sensors are discrete either way). The closed loop chatters, so "
+            "two integrations of one seed part after a while (as the numerical scatter "
+            "section shows for 1e-9 m start perturbations): read the per-seed differences "
+            "against that scatter, and the difference of the medians as the row's.")
+    return ("Converged rows: the plant by Radau between the samples", text, (header, cells))
 
 
 def _uncertainty_lines() -> list[str]:
@@ -213,6 +250,8 @@ def report_sections(rows, data, sens, duration, window, seeds) -> list:
                         ("Table 5: statistics of the tracking error z1 = y - y_d", TABLE5_KEYS)):
         sec.append((title, f"Each cell: ours / paper (ours / paper), ours the median over "
                            f"{n} noise seeds. Window {window}.", _table(rows, keys)))
+    if any(r.get("converged") for r in rows.values()):
+        sec.append(_converged_section(rows, data))
     oe = data.get("observer_error")
     if oe:
         sec.append(_observer_error_section(oe))
@@ -329,6 +368,11 @@ def _findings(rows: dict, data: dict) -> str:
     return text
 
 
+def _in_order(data: dict) -> list:
+    """The controllers of ``data`` in the order of :data:`CONTROLLERS`."""
+    return [n for n in CONTROLLERS if n in data]
+
+
 def table_text(data: dict) -> str:
     """Tables 4 and 5 as text: each cell 'ours / paper (ratio)', plus whether |z1| < k_b held
     (on the sensor reading) over the window."""
@@ -348,6 +392,15 @@ def table_text(data: dict) -> str:
                 cells.append(f"{k}={fmt(m.get(k))} / {fmt(p.get(k))} ({rtxt})")
             held = m.get("kb_violations") == 0
             lines.append(f"  {name:11s} " + "  ".join(cells) + f"  |z1|<kb held: {held}")
+        lines.append("")
+    conv = {n: data[n]["converged"] for n in _in_order(data) if data[n].get("converged")}
+    if conv:
+        lines.append("Converged rows (the plant by Radau between the samples, the same sampled "
+                     "controller and noise): converged median (RK4 - converged)")
+        for name, c in conv.items():
+            cells = [f"{k}={fmt(c['metrics'].get(k))} ({fmt(c['difference'].get(k))})"
+                     for k in TABLE4_KEYS + TABLE5_KEYS]
+            lines.append(f"  {name:11s} " + "  ".join(cells))
         lines.append("")
     oe = data.get("observer_error")
     if oe:

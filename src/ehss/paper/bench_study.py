@@ -49,7 +49,8 @@ from ehss.paper.published import (
 from ehss.plant import Fluid, TwoChamberParameters
 
 __all__ = [
-    "OBSERVER_REFERENCE_SUBSTEPS", "SENSITIVITY_VARIANTS", "median_ci", "observer_error",
+    "CONVERGED_TEXT", "OBSERVER_REFERENCE_SUBSTEPS", "SENSITIVITY_VARIANTS", "converged_rows",
+    "median_ci", "observer_error",
     "run_experiment_study", "run_metrics", "sensitivity_study", "summarise",
 ]
 
@@ -313,11 +314,79 @@ def sensitivity_study(*, controllers=CONTROLLERS, seeds=range(8), duration: floa
     return out
 
 
+#: What the converged rows of the bench study are (the assumptions record and the report).
+CONVERGED_TEXT = ("each row again with the plant integrated between the samples by the stiff "
+                  "integrator (Radau IIA(5), SimSettings(method='radau'), rtol {rtol:g}, atol "
+                  "per state: rtol x its unit's typical magnitude) instead of RK4 at dt = "
+                  "{dt:g} s; the same sampled controller and observer (one "
+                  "kernel.control_sample per T_s), the same seeded sensor noise (sample n of "
+                  "each seed's streams), A/D, D/A, delay and held command; the same seeds")
+
+
+def converged_rows(controllers, seeds, duration: float, window, rk4: dict, *,
+                   rtol: float | None = None, threads: int | None = None) -> dict:
+    """The converged counterpart of each bench-study row: every (controller, seed) run of the
+    study again with its plant integrated by Radau IIA between the samples
+    (``SimSettings(method='radau')`` in mode 'sampled',
+    :func:`ehss.simulation.radau.radau_sampled_run`) at ``rtol`` (default
+    :data:`~ehss.paper.settings.CONVERGED_RTOL`), everything sampled unchanged; ``rk4`` the
+    study's rows (their ``metrics``: medians over the seeds).
+
+    Nothing of the bench is left to RK4: between two samples the plant (two chambers,
+    entrained-air oil with its cavitation floor, friction, end stops, the spool) is an ODE
+    under the held command, and the sensor chain (noise, 4-20 mA, A/D), the D/A and the
+    delay act at the sample instants, which the integrator hits exactly. Its switches (the
+    cavitation floor, the end stops' clip, the spool's stop) are steps of the right-hand side
+    that the error control steps through by rejections (they are not located as events).
+
+    Returns ``{name: {"method", "rtol", "seeds", "status" per seed, "per_seed": {metric:
+    [per seed]}, "metrics": medians, "difference": RK4 median - converged median,
+    "relative_difference": that over |converged median|, "per_seed_difference": RK4 -
+    converged per seed, "max_abs_per_seed_difference", "steps" (accepted Radau steps) and
+    "rhs_evaluations" per seed}}``."""
+    import dataclasses
+
+    from ehss.paper.settings import CONVERGED_RTOL
+
+    rtol = CONVERGED_RTOL if rtol is None else rtol
+    seeds = list(seeds)
+    setups = [(n, sd, sc.replace(sim=dataclasses.replace(sc.sim, method="radau", rtol=rtol)))
+              for n, sd, sc in _setups(controllers, seeds, duration)]
+    results = _batch(setups, threads)
+    keys = TABLE4_KEYS + TABLE5_KEYS + EXTRA_KEYS
+    out = {}
+    for i, name in enumerate(controllers):
+        res = results[i * len(seeds):(i + 1) * len(seeds)]
+        per = [run_metrics(r, window) for r in res]
+        ps = {k: [m.get(k) for m in per] for k in keys}
+        med = {k: summarise(ps[k]).get("median") for k in keys}
+        ours = rk4[name]["metrics"]
+        diff, rel, dseed = {}, {}, {}
+        for k in TABLE4_KEYS + TABLE5_KEYS:
+            a, b = ours.get(k), med.get(k)
+            diff[k] = None if a is None or b is None else a - b
+            rel[k] = (None if diff[k] is None or not b else diff[k] / abs(b))
+            ra = rk4[name]["per_seed"][k]
+            dseed[k] = [None if x is None or y is None else x - y
+                        for x, y in zip(ra, ps[k], strict=True)]
+        out[name] = {
+            "method": "radau", "rtol": rtol, "seeds": seeds,
+            "status": [m["status"] for m in per], "per_seed": ps, "metrics": med,
+            "difference": diff, "relative_difference": rel, "per_seed_difference": dseed,
+            "steps": [int(r.stats.get("accepted_steps", 0)) for r in res],
+            "rhs_evaluations": [int(r.stats.get("rhs_evaluations", 0)) for r in res],
+        }
+        out[name]["max_abs_per_seed_difference"] = {
+            k: (max(abs(x) for x in v if x is not None) if any(x is not None for x in v)
+                else None) for k, v in dseed.items()}
+    return out
+
+
 def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 5.0,
                          window=(0.5, None), seed: int = 0, seeds: int = SEEDS,
                          figures: bool = True, sensitivity: bool = False,
                          sensitivity_seeds: int = 8, threads: int | None = None,
-                         observer_check: bool = True) -> dict:
+                         observer_check: bool = True, converged: bool = True) -> dict:
     """Simulate the four controllers on the simulated bench over ``seeds`` noise seeds
     (``seed .. seed + seeds - 1``) and write ``results.json``, ``table4.csv``, ``table5.csv``,
     ``fig9..fig12_<name>.png/.svg`` (tracking and error with +-k_b, first seed),
@@ -333,7 +402,10 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
     :func:`sensitivity_study` over ``sensitivity_seeds`` seeds. ``observer_check`` (default)
     adds ``observer_error``: the ESMO rows' first seed with the observer at T_s against
     :data:`OBSERVER_REFERENCE_SUBSTEPS` sub-steps per period (:func:`observer_error`), which
-    the report states beside the rows."""
+    the report states beside the rows. ``converged`` (default) adds ``converged``: every run
+    again with its plant integrated by Radau between the samples (:func:`converged_rows`),
+    each row's converged counterpart and the difference beside it (``--no-converged`` skips
+    them)."""
     import time
 
     from ehss.simulation.scenario import InitialState
@@ -429,10 +501,23 @@ def run_experiment_study(out_dir, *, controllers=CONTROLLERS, duration: float = 
     }
     if sens is not None:
         data["sensitivity"] = sens
+    if converged:
+        from ehss.paper.settings import CONVERGED_RTOL
+
+        t_conv = time.perf_counter()
+        conv = converged_rows(controllers, seed_list, duration, window, rows, threads=threads)
+        for name in controllers:
+            rows[name]["converged"] = conv[name]
+        data["assumptions"]["converged_rows"] = CONVERGED_TEXT.format(rtol=CONVERGED_RTOL,
+                                                                      dt=DT)
+        t_conv = time.perf_counter() - t_conv
+    else:
+        data["assumptions"]["converged_rows"] = "off (--no-converged)"
+        t_conv = None
     if observer_check:
         data["observer_error"] = observer_error(controllers, seeds=(seed,), duration=duration,
                                                 window=window, threads=threads)
-    data["timing_s"] = {"runs": t_runs, "total_without_figures": wall,
+    data["timing_s"] = {"runs": t_runs, "total_without_figures": wall, "converged": t_conv,
                         "runs_count": len(setups) + len(pert)}
     data["version"] = __version__
     write_bench_outputs(out, data, rows, sens, first, figures=figures, duration=duration,

@@ -57,7 +57,7 @@ class Family:
 
 
 #: The stiff integrator's functions a family provides (:mod:`ehss.simulation.radau`).
-RADAU_FUNCTIONS = ("radau_run", "loop_rhs")
+RADAU_FUNCTIONS = ("radau_run", "radau_sampled_run", "loop_rhs")
 
 
 def _own_laws(module) -> list[str]:
@@ -103,7 +103,8 @@ def family(key: tuple) -> Family:
     names = [n for n, v in vars(_k).items() if hasattr(v, "py_func")]
     fns = rebind_all(vars(_k), names, overrides, tag)
     # the stiff integrator calls the loop through the kernel's callable closed loop
-    rover = {n: fns[n] for n in ("closed_loop_rhs_call", "controller_project") if n in fns}
+    rover = {n: fns[n] for n in ("closed_loop_rhs_call", "controller_project", "control_sample")
+             if n in fns}
     rfns = rebind_all(vars(_r), _own_laws(_r), rover, tag)
     fam = Family(tag, {n: fns.get(n, getattr(_k, n)) for n in KERNEL_FUNCTIONS}
                  | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d)
@@ -143,7 +144,7 @@ def closed_loop_function(scenario):
     W[:_k.WS.ctl] = 0.0
     n = int(I[L.I_NXA])
     rhs = fam.fns["loop_rhs"]
-    lp = _r.RadauLoop(S, P, I, W)
+    lp = _r.RadauLoop(S, P, I, W, _r.hold_arrays())
     full = X.copy()
     dX = np.zeros(L.NX)
 

@@ -61,21 +61,24 @@ import numpy as np
 from ehss.constraint import at_barrier
 from ehss.controllers.base import COMMON_I, COMMON_P
 from ehss.core import layout as L
-from ehss.core.jit import law
+from ehss.core.jit import inline_law, law
 from ehss.core.slots import codes
-from ehss.plant.dynamics import lumped_uncertainty
+from ehss.plant.dynamics import lumped_uncertainty, plant_deriv_call
 from ehss.signals import eval_signals as _eval_signals_call
 from ehss.simulation.kernel import (
     WS,
+    X_OBS,
     LoopVectors,
     closed_loop_rhs_call,
+    control_sample,
     controller_project,
     init_command_filters,
     loop_of,
+    sample_sensors,
     workspace,
     write_log,
 )
-from ehss.simulation.step import state_fault
+from ehss.simulation.step import check, state_fault
 
 CI = COMMON_I.at
 CP = COMMON_P.at
@@ -130,15 +133,30 @@ RV = codes("radau_vectors", ("y", "ynew", "f", "z1", "z2", "z3", "w1", "w2", "w3
                              "f3", "xs", "fx", "scale", "err", "ze", "q1", "q2", "q3", "yold",
                              "b1", "b2", "b3", "jf"))
 NRV = len(RV)
+#: The integrator's scalar state between its pieces (``w.q``, float64; flags as 0/1): the time
+#: and the next trial step; the step attempted ([t, tn] of length hh); the last accepted step
+#: (t_old, hs: its collocation polynomial in rows q1..q3, yold of V) and its error (h_acc,
+#: err_acc: Gustafsson's predictor); the LU factors' step (lu_h) and validity (lu_ok); whether
+#: J is fresh at y (cur_jac); whether a polynomial exists (have_poly); the first step (first);
+#: the last Newton iteration count and rate; the error norm and the step-size safety factor
+#: of the step accepted; its step factor (fac) and whether J is stale (recompute_jac); and the
+#: barrier event's state (at_prev, inside, t_in).
+RQ = codes("radau_state", ("t", "h", "hh", "tn", "t_old", "hs", "h_acc", "err_acc", "lu_h",
+                           "lu_ok", "cur_jac", "have_poly", "first", "niter", "rate", "en",
+                           "safety", "fac", "recompute_jac", "at_prev", "inside", "t_in"))
+NRQ = len(RQ)
 NX2 = 2 * L.NX
 
 
-#: The closed loop the integrator integrates: the signal table, the parameter and switch
-#: vectors and the kernel workspace (:func:`loop_rhs`).
-RadauLoop = namedtuple("RadauLoop", ("S", "P", "I", "Wk"))
+#: The loop the integrator integrates: the signal table, the parameter and switch vectors, the
+#: kernel workspace (:func:`loop_rhs`) and, for the plant of sampled mode (:func:`plant_rhs`),
+#: the held rows ``H`` (:data:`RH`, :func:`hold_arrays`; passed in both modes, so that the
+#: loop has one type).
+RadauLoop = namedtuple("RadauLoop", ("S", "P", "I", "Wk", "H"))
 #: The integrator's scratch memory (:func:`work_arrays`): the vectors V (rows :data:`RV`), the
-#: Jacobian J, the LU factors of the real (LR) and complex (LC) systems and their pivots.
-RadauWork = namedtuple("RadauWork", ("V", "J", "LR", "LC", "pr", "pc"))
+#: Jacobian J, the LU factors of the real (LR) and complex (LC) systems and their pivots, the
+#: scalar state q of the step (:data:`RQ`).
+RadauWork = namedtuple("RadauWork", ("V", "J", "LR", "LC", "pr", "pc", "q"))
 #: What a run is told and reports: the options (:data:`RO`), the absolute tolerance per row
 #: of X, the statistics (:data:`RS`).
 RadauControl = namedtuple("RadauControl", ("opts", "atol", "rs"))
@@ -149,7 +167,19 @@ def work_arrays() -> RadauWork:
     complex system's right-hand side in its real form)."""
     return RadauWork(np.zeros((NRV, NX2)), np.zeros((L.NX, L.NX)), np.zeros((L.NX, L.NX)),
                      np.zeros((NX2, NX2)), np.zeros(L.NX, dtype=np.int64),
-                     np.zeros(NX2, dtype=np.int64))
+                     np.zeros(NX2, dtype=np.int64), np.zeros(NRQ))
+
+
+#: Rows of the held arrays ``H`` of sampled mode (:func:`plant_rhs`): the held command
+#: (cmd[0] = Q_L [m^3/s], cmd[1] = u [V]), the joint state the plant is evaluated in (its
+#: observer and controller rows as the last sample left them), its derivative (scratch).
+RH = codes("radau_hold", ("cmd", "x", "dx"))
+NRH = len(RH)
+
+
+def hold_arrays() -> np.ndarray:
+    """The held rows of sampled mode (:data:`RH`, NX wide)."""
+    return np.zeros((NRH, L.NX))
 
 
 # ----------------------------------------------------------------------------- linear algebra
@@ -296,7 +326,7 @@ def fd_jacobian(t, y, f, lp, w, n, ctl):
             factor[j] *= JAC_FACTOR_INCREASE
             hj = (yj + factor[j] * ys) - yj
         xs[j] = yj + hj
-        loop_rhs(t, xs, lp, fx)
+        rhs(t, xs, lp, fx)
         rs[RS.fev] += 1.0
         big, size = _column_peak(fx, f, n)
         for i in range(n):
@@ -305,7 +335,7 @@ def fd_jacobian(t, y, f, lp, w, n, ctl):
             fac = JAC_FACTOR_INCREASE * factor[j]
             hn = (yj + fac * ys) - yj
             xs[j] = yj + hn
-            loop_rhs(t, xs, lp, fx)
+            rhs(t, xs, lp, fx)
             rs[RS.fev] += 1.0
             big2, size2 = _column_peak(fx, f, n)
             if big * size2 < big2 * size:
@@ -397,13 +427,13 @@ def newton(t, h, lp, w, n, tol, rs):
     for k in range(NEWTON_MAXITER):
         for i in range(n):
             xs[i] = y[i] + z1[i]
-        loop_rhs(t + C1 * h, xs, lp, f1)
+        rhs(t + C1 * h, xs, lp, f1)
         for i in range(n):
             xs[i] = y[i] + z2[i]
-        loop_rhs(t + C2 * h, xs, lp, f2)
+        rhs(t + C2 * h, xs, lp, f2)
         for i in range(n):
             xs[i] = y[i] + z3[i]
-        loop_rhs(t + h, xs, lp, f3)
+        rhs(t + h, xs, lp, f3)
         rs[RS.fev] += 3.0
         rs[RS.newton] += 1.0
         finite = True
@@ -490,6 +520,395 @@ def log_row(row, t, Xl, lp, fx):
               d1, d2, lp.P, lp.I)
 
 
+
+
+# ----------------------------------------------------------------------------- one step
+@law
+def initial_step(t, t_end, lp, w, n, ctl):
+    """The first trial step from (t, y) with f = f(t, y) in V: opts[h0] when given, else the
+    estimate of Hairer, Norsett & Wanner I, Sect. II.4 (scipy's ``select_initial_step``, order
+    3), at most hmax and t_end - t."""
+    V = w.V
+    y = V[RV.y]
+    f = V[RV.f]
+    xs = V[RV.xs]
+    fx = V[RV.fx]
+    err = V[RV.err]
+    scale = V[RV.scale]
+    opts = ctl.opts
+    atol = ctl.atol
+    rtol = opts[RO.rtol]
+    for i in range(n):
+        scale[i] = atol[i] + rtol * abs(y[i])
+    if opts[RO.h0] > 0.0:
+        h = opts[RO.h0]
+    else:
+        d0 = rms(y, scale, n)
+        d1 = rms(f, scale, n)
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        h0 = min(h0, t_end - t)
+        for i in range(L.NX):
+            xs[i] = y[i]
+        for i in range(n):
+            xs[i] = y[i] + h0 * f[i]
+        rhs(t + h0, xs, lp, fx)
+        ctl.rs[RS.fev] += 1.0
+        for i in range(n):
+            err[i] = fx[i] - f[i]
+        d2 = rms(err, scale, n) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** 0.25
+        h = min(100.0 * h0, h1)
+    return min(h, opts[RO.hmax], t_end - t)
+
+
+@law
+def start(t, t_end, lp, w, n, ctl):
+    """Start the integrator at (t, y = V[RV.y]): f, the first trial step, a fresh Jacobian,
+    no LU factors and no polynomial yet (the state ``w.q``)."""
+    q = w.q
+    rhs(t, w.V[RV.y], lp, w.V[RV.f])
+    ctl.rs[RS.fev] += 1.0
+    for i in range(NRQ):
+        q[i] = 0.0
+    q[RQ.t] = t
+    q[RQ.t_old] = t
+    q[RQ.hs] = 1.0
+    q[RQ.h_acc] = -1.0
+    q[RQ.err_acc] = -1.0
+    q[RQ.first] = 1.0
+    q[RQ.rate] = -1.0
+    q[RQ.h] = initial_step(t, t_end, lp, w, n, ctl)
+    fd_jacobian(t, w.V[RV.y], w.V[RV.f], lp, w, n, ctl)
+    q[RQ.cur_jac] = 1.0
+
+
+@law
+def solve_stages(t, hh, tn, lp, w, n, ctl, tol):
+    """The stage equations of the step [t, tn] (hh = tn - t) from the starting values in
+    rows z1..z3 of V: LU factors for hh (kept while hh and J are unchanged), then
+    :func:`newton`; where it fails on a Jacobian that is not fresh, a fresh one and again.
+    Returns whether the iteration converged (its count and rate into w.q)."""
+    q = w.q
+    V = w.V
+    rs = ctl.rs
+    converged = False
+    while True:
+        if q[RQ.lu_ok] == 0.0 or q[RQ.lu_h] != hh:
+            q[RQ.lu_ok] = 1.0 if factor_pair(w.J, w.LR, w.LC, w.pr, w.pc, hh, n) else 0.0
+            q[RQ.lu_h] = hh
+            rs[RS.lu] += 1.0
+        if q[RQ.lu_ok] != 0.0:
+            converged, niter, rate = newton(t, hh, lp, w, n, tol, rs)
+            q[RQ.niter] = niter
+            q[RQ.rate] = rate
+        if converged or q[RQ.cur_jac] != 0.0:
+            return converged
+        fd_jacobian(t, V[RV.y], V[RV.f], lp, w, n, ctl)
+        q[RQ.cur_jac] = 1.0
+        q[RQ.lu_ok] = 0.0
+        if q[RQ.have_poly] != 0.0:  # fresh starting values for the new iteration
+            starting_values(V, t, hh, tn, q[RQ.t_old], q[RQ.hs], n)
+
+
+@law
+def error_norm(t, hh, rejected, lp, w, n, ctl):
+    """The embedded error estimate of the solved step (IV.8.19)-(IV.8.20) in the RMS norm of
+    err_i/(atol_i + rtol max(|y_i|, |ynew_i|)), with the extra solve (IV.8.21) after a
+    rejected step or on the first step when it is at least 1; 1e10 where it is not finite."""
+    V = w.V
+    y = V[RV.y]
+    ynew = V[RV.ynew]
+    f = V[RV.f]
+    z1 = V[RV.z1]
+    z2 = V[RV.z2]
+    z3 = V[RV.z3]
+    ze = V[RV.ze]
+    err = V[RV.err]
+    scale = V[RV.scale]
+    xs = V[RV.xs]
+    fx = V[RV.fx]
+    atol = ctl.atol
+    rtol = ctl.opts[RO.rtol]
+    inv = 1.0 / hh
+    for i in range(n):
+        ze[i] = (E1 * z1[i] + E2 * z2[i] + E3 * z3[i]) * inv
+        err[i] = f[i] + ze[i]
+    lu_solve(w.LR, w.pr, err, n)
+    for i in range(n):
+        scale[i] = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
+    en = rms(err, scale, n)
+    if (rejected or w.q[RQ.first] != 0.0) and en >= 1.0:  # (IV.8.21)
+        for i in range(L.NX):
+            xs[i] = y[i]
+        for i in range(n):
+            xs[i] = y[i] + err[i]
+        rhs(t, xs, lp, fx)
+        ctl.rs[RS.fev] += 1.0
+        for i in range(n):
+            err[i] = fx[i] + ze[i]
+        lu_solve(w.LR, w.pr, err, n)
+        en = rms(err, scale, n)
+    if not math.isfinite(en):
+        en = 1e10
+    return en
+
+
+@law
+def predicted_factor(e, hh, h_acc, err_acc):
+    """Gustafsson's predictive step factor (IV.8.25) before the safety factor and bounds:
+    min(e^-1/4, (hh/h_acc) err_acc^1/4 / e^1/2), the second term only after an accepted step
+    (h_acc > 0)."""
+    fac = e ** -0.25
+    if h_acc > 0.0:
+        fac = min(fac, hh / h_acc * err_acc ** 0.25 / math.sqrt(e))
+    return fac
+
+
+@law
+def attempt_step(t_end, lp, w, n, ctl, tol):
+    """Try steps from (q[t], y) of the trial length q[h] (the last one cut to end on t_end)
+    until one is accepted: starting values, :func:`solve_stages`, :func:`error_norm`; a
+    failed iteration halves the step, an error above 1 shrinks it by the controller. Leaves
+    the accepted step in ynew and w.q (hh, tn, en, safety); returns ST_OK, or ST_STEPSIZE
+    when the step falls below 10 eps |t| (or a fixed step fails)."""
+    q = w.q
+    V = w.V
+    y = V[RV.y]
+    ynew = V[RV.ynew]
+    z1 = V[RV.z1]
+    z2 = V[RV.z2]
+    z3 = V[RV.z3]
+    scale = V[RV.scale]
+    atol = ctl.atol
+    rs = ctl.rs
+    rtol = ctl.opts[RO.rtol]
+    fixed = ctl.opts[RO.fixed] != 0.0
+    t = q[RQ.t]
+    h = q[RQ.h]
+    min_step = 10.0 * EPS * max(abs(t), abs(t_end))
+    rejected = False
+    safety = 0.9
+    en = 0.0
+    while True:
+        if h < min_step:
+            return L.ST_STEPSIZE
+        tn = t + h
+        if tn >= t_end or (t_end - tn) < min_step:
+            tn = t_end
+        hh = tn - t
+        # starting values: the last step's collocation polynomial, extrapolated
+        if q[RQ.have_poly] != 0.0:
+            starting_values(V, t, hh, tn, q[RQ.t_old], q[RQ.hs], n)
+        else:
+            for i in range(n):
+                z1[i] = 0.0
+                z2[i] = 0.0
+                z3[i] = 0.0
+        for i in range(n):
+            scale[i] = atol[i] + rtol * abs(y[i])
+        if not solve_stages(t, hh, tn, lp, w, n, ctl, tol):
+            if fixed:
+                return L.ST_STEPSIZE
+            h = 0.5 * hh
+            q[RQ.lu_ok] = 0.0
+            rs[RS.rejected] += 1.0
+            rejected = True
+            continue
+        for i in range(n):
+            ynew[i] = y[i] + z3[i]
+        if fixed:
+            en = 0.0
+            break
+        en = error_norm(t, hh, rejected, lp, w, n, ctl)
+        safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + q[RQ.niter])
+        if en > 1.0:
+            if q[RQ.first] != 0.0:
+                h = 0.1 * hh
+            else:
+                h = hh * max(MIN_FACTOR,
+                             safety * predicted_factor(en, hh, q[RQ.h_acc], q[RQ.err_acc]))
+            q[RQ.lu_ok] = 0.0
+            rejected = True
+            rs[RS.rejected] += 1.0
+        else:
+            break
+    q[RQ.hh] = hh
+    q[RQ.tn] = tn
+    q[RQ.en] = en
+    q[RQ.safety] = safety
+    return L.ST_OK
+
+
+@law
+def accept_step(w, n, fixed, rs):
+    """Take the step :func:`attempt_step` left: the next step's factor (Gustafsson's
+    controller, bounded to [0.2, 10], 1 when in [1, 1.2] and J stays), the step's collocation
+    polynomial (Q_j = sum_s Z_s P_sj into rows q1..q3, y_old), y = ynew, t = tn."""
+    q = w.q
+    V = w.V
+    y = V[RV.y]
+    ynew = V[RV.ynew]
+    z1 = V[RV.z1]
+    z2 = V[RV.z2]
+    z3 = V[RV.z3]
+    yold = V[RV.yold]
+    rs[RS.accepted] += 1.0
+    q[RQ.first] = 0.0
+    recompute_jac = q[RQ.niter] > 2 and q[RQ.rate] > 1e-3
+    hh = q[RQ.hh]
+    en = q[RQ.en]
+    if fixed:
+        fac = 1.0
+    else:
+        ev = max(en, 1e-10)
+        fac = predicted_factor(ev, hh, q[RQ.h_acc], q[RQ.err_acc])
+        fac = min(MAX_FACTOR, max(MIN_FACTOR, q[RQ.safety] * fac))
+        q[RQ.h_acc] = hh
+        q[RQ.err_acc] = max(1e-2, en)
+        if not recompute_jac and 1.0 <= fac <= 1.2:
+            fac = 1.0
+    q[RQ.fac] = fac
+    q[RQ.recompute_jac] = 1.0 if recompute_jac else 0.0
+    q1 = V[RV.q1]
+    q2 = V[RV.q2]
+    q3 = V[RV.q3]
+    for i in range(n):
+        q1[i] = P11 * z1[i] + P21 * z2[i] + P31 * z3[i]
+        q2[i] = P12 * z1[i] + P22 * z2[i] + P32 * z3[i]
+        q3[i] = P13 * z1[i] + P23 * z2[i] + P33 * z3[i]
+        yold[i] = y[i]
+    q[RQ.have_poly] = 1.0
+    q[RQ.t_old] = q[RQ.t]
+    q[RQ.hs] = hh
+    for i in range(n):
+        y[i] = ynew[i]
+    q[RQ.t] = q[RQ.tn]
+
+
+@law
+def next_step(lp, w, n, ctl):
+    """Before the step after an accepted one: f at (t, y), a fresh Jacobian where the last
+    iteration was slow (more than two iterations at a rate above 1e-3), the next trial step
+    (hh fac, at most hmax; h0 for fixed steps)."""
+    q = w.q
+    V = w.V
+    t = q[RQ.t]
+    rhs(t, V[RV.y], lp, V[RV.f])
+    ctl.rs[RS.fev] += 1.0
+    recompute = q[RQ.recompute_jac] != 0.0
+    if recompute:
+        fd_jacobian(t, V[RV.y], V[RV.f], lp, w, n, ctl)
+        q[RQ.cur_jac] = 1.0
+    else:
+        q[RQ.cur_jac] = 0.0
+    if ctl.opts[RO.fixed] != 0.0:
+        q[RQ.h] = ctl.opts[RO.h0]
+        return
+    if recompute:
+        q[RQ.lu_ok] = 0.0
+    q[RQ.h] = min(q[RQ.hh] * q[RQ.fac], ctl.opts[RO.hmax])
+
+
+# ----------------------------------------------------------------------------- continuous mode
+@law
+def watch_barrier(lp, w, n, stats, rs, stop_at_barrier):
+    """The barrier as an event over the step just accepted: g = k_b - |x_1 - y_d| at its
+    interior nodes and its end, a sign change located on the collocation polynomial
+    (:func:`locate_crossing`); counts entries, violation time, the first violation and the
+    largest |z_1|. Returns (status, t_cut): ST_BARRIER and the crossing where the run ends on
+    it ('raise' mode), else ST_OK and the step's end."""
+    q = w.q
+    V = w.V
+    y = V[RV.y]
+    xs = V[RV.xs]
+    P = lp.P
+    t_old = q[RQ.t_old]
+    hs = q[RQ.hs]
+    t_cut = q[RQ.t]
+    at_prev = q[RQ.at_prev] != 0.0
+    inside = q[RQ.inside] != 0.0
+    status = L.ST_OK
+    ta = t_old
+    for s in range(3):
+        tb = t_old + (C1 if s == 0 else (C2 if s == 1 else 1.0)) * hs
+        if s < 2:
+            dense_at(V, tb, t_old, hs, n, xs)
+            zb = barrier_z1(tb, xs, lp.S, lp.Wk)
+        else:
+            zb = barrier_z1(tb, y, lp.S, lp.Wk)
+        at_b = at_barrier(zb, P[CP.count_bound])
+        if at_b != at_prev:
+            tc = locate_crossing(ta, tb, at_prev, lp, V, t_old, hs, n)
+            if not at_prev:  # entering |z1| >= k_b
+                inside = True
+                q[RQ.t_in] = tc
+                rs[RS.viol_entries] += 1.0
+                if stats[L.S_FIRSTVIOL] < 0.0:
+                    stats[L.S_FIRSTVIOL] = tc
+                    rs[RS.event] = tc
+                if stop_at_barrier:  # the run ends on the crossing: |z1| = k_b
+                    t_cut = tc
+                    status = L.ST_BARRIER
+                    if P[CP.count_bound] > stats[L.S_MAXZ1]:
+                        stats[L.S_MAXZ1] = P[CP.count_bound]
+                    at_prev = at_b
+                    break
+            else:
+                inside = False
+                rs[RS.viol_time] += tc - q[RQ.t_in]
+        if zb > stats[L.S_MAXZ1]:  # (after the stop: not past the crossing)
+            stats[L.S_MAXZ1] = zb
+        at_prev = at_b
+        ta = tb
+    if inside:
+        stats[L.S_NVIOL] += 1.0
+    q[RQ.at_prev] = 1.0 if at_prev else 0.0
+    q[RQ.inside] = 1.0 if inside else 0.0
+    return status, t_cut
+
+
+@law
+def log_grid(log, nlog, klog, t_cut, t0, lp, w, n, stats, rs):
+    """Log rows on the grid t0 + k dt (every I_LOG_EVERY steps, the last at the end) up to
+    t_cut from the accepted step's dense output; returns (rows logged, next grid index)."""
+    P = lp.P
+    I = lp.I  # noqa: E741
+    V = w.V
+    y = V[RV.y]
+    xs = V[RV.xs]
+    fx = V[RV.fx]
+    q = w.q
+    t = q[RQ.t]
+    dt = P[L.P_DT]
+    nsteps = I[L.I_NSTEPS]
+    every = I[L.I_LOG_EVERY]
+    t_end = t0 + nsteps * dt
+    while nlog < log.shape[0] and klog <= nsteps:
+        tl = t0 + klog * dt
+        if klog == nsteps:
+            tl = t_end
+        if tl > t_cut:
+            break
+        for i in range(L.NX):
+            xs[i] = y[i]
+        if tl != t:
+            dense_at(V, tl, q[RQ.t_old], q[RQ.hs], n, xs)
+        log_row(log[nlog], tl, xs, lp, fx)
+        rs[RS.fev] += 1.0
+        gl = P[CP.count_bound] - abs(xs[L.X_X1] - lp.Wk[WS.sv0][L.SV_YD])
+        if P[CP.count_bound] - gl > stats[L.S_MAXZ1]:
+            stats[L.S_MAXZ1] = P[CP.count_bound] - gl
+        nlog += 1
+        if klog == nsteps:
+            klog = nsteps + 1
+        else:
+            klog = klog + every if klog + every < nsteps else nsteps
+    return nlog, klog
+
+
 @law
 def radau_run(t0, X, log, stats, lp, w, ctl):
     """Integrate the closed loop from (t0, X) to t0 + I[I_NSTEPS] P[P_DT] with Radau IIA (5)
@@ -499,25 +918,94 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
     ``lp`` the closed loop (:data:`RadauLoop`), ``w`` the scratch memory
     (:func:`work_arrays`), ``ctl`` the options (:data:`RO`), atol (per row of X) and the
     statistics (:data:`RS`) (:data:`RadauControl`); ``X`` holds the final (or failing) state on
-    exit; ``stats`` as for the RK4 loop, with stats[S_STEP] the accepted steps."""
+    exit; ``stats`` as for the RK4 loop, with stats[S_STEP] the accepted steps.
+
+    The driver of the pieces: :func:`start`, then per step :func:`attempt_step` (Newton on
+    the stage equations, the error estimate, the step-size control), :func:`accept_step`, the
+    projection and the post-step check, :func:`watch_barrier`, :func:`log_grid` and
+    :func:`next_step`."""
     P = lp.P
     I = lp.I  # noqa: E741 (the switch vector's name throughout ehss)
     Wk = lp.Wk
     V = w.V
-    J = w.J
+    q = w.q
     opts = ctl.opts
-    atol = ctl.atol
     rs = ctl.rs
-    dt = P[L.P_DT]
-    nsteps = I[L.I_NSTEPS]
-    every = I[L.I_LOG_EVERY]
-    nlog_max = log.shape[0]
     n = I[L.I_NXA]
-    t_end = t0 + nsteps * dt
-    rtol = opts[RO.rtol]
-    hmax = opts[RO.hmax]
+    t_end = t0 + I[L.I_NSTEPS] * P[L.P_DT]
     fixed = opts[RO.fixed] != 0.0
-    max_steps = opts[RO.max_steps]
+    status = reset(X, stats, lp, w, ctl)
+    y = V[RV.y]
+    tol = newton_tolerance(opts[RO.rtol])
+    stop_at_barrier = I[CI.barrier] == 1 and I[CI.on_violation] == 0
+    start(t0, t_end, lp, w, n, ctl)
+    # the first log row, and the barrier function at the start
+    log_row(log[0], t0, y, lp, V[RV.fx])
+    nlog = 1
+    every = I[L.I_LOG_EVERY]
+    klog = every if every < I[L.I_NSTEPS] else I[L.I_NSTEPS]  # grid index of the next row
+    zabs = barrier_z1(t0, y, lp.S, Wk)
+    stats[L.S_MAXZ1] = zabs
+    at_b = at_barrier(zabs, P[CP.count_bound])
+    q[RQ.at_prev] = 1.0 if at_b else 0.0
+    q[RQ.inside] = q[RQ.at_prev]
+    q[RQ.t_in] = t0
+    if at_b:
+        stats[L.S_FIRSTVIOL] = t0
+        rs[RS.event] = t0
+        rs[RS.viol_entries] += 1.0
+    while q[RQ.t] < t_end:
+        if Wk[WS.ctl, 0] != 0.0:
+            status = L.ST_INTERRUPTED
+            break
+        if rs[RS.accepted] >= opts[RO.max_steps]:
+            status = L.ST_STEPSIZE
+            break
+        status = attempt_step(t_end, lp, w, n, ctl, tol)
+        if status != L.ST_OK:
+            break
+        accept_step(w, n, fixed, rs)
+        controller_project(I[CI.kind], y, P, I)
+        # the post-step check's first part (ehss.simulation.step: finite, physical limits);
+        # the constraint is the event below
+        status = state_fault(y, n, P)
+        if status != L.ST_OK:
+            break
+        t_cut = q[RQ.t]  # the run ends here (a located crossing in 'raise' mode)
+        if P[CP.count_bound] > 0.0:
+            status, t_cut = watch_barrier(lp, w, n, stats, rs, stop_at_barrier)
+        nlog, klog = log_grid(log, nlog, klog, t_cut, t0, lp, w, n, stats, rs)
+        if status == L.ST_BARRIER:
+            dense_at(V, t_cut, q[RQ.t_old], q[RQ.hs], n, y)
+            q[RQ.t] = t_cut
+            break
+        if q[RQ.t] >= t_end:
+            break
+        next_step(lp, w, n, ctl)
+    if q[RQ.inside] != 0.0:
+        rs[RS.viol_time] += q[RQ.t] - q[RQ.t_in]
+    for i in range(L.NX):
+        X[i] = y[i]
+    rs[RS.t_stop] = q[RQ.t]
+    stats[L.S_STATUS] = status
+    stats[L.S_STEP] = rs[RS.accepted]
+    stats[L.S_NLOG] = nlog
+
+
+@law
+def newton_tolerance(rtol):
+    """The Newton iteration's stopping tolerance kappa = max(10 eps/rtol, min(0.03, sqrt
+    rtol)) (IV.8.10)."""
+    return max(10.0 * EPS / rtol, min(0.03, math.sqrt(rtol)))
+
+
+@law
+def reset(X, stats, lp, w, ctl):
+    """Clear the statistics, the kernel workspace (not its stop request) and the vectors; y
+    (and ynew, y_old) from X; the Jacobian's increment factors at sqrt(eps). Returns ST_OK."""
+    Wk = lp.Wk
+    V = w.V
+    rs = ctl.rs
     for i in range(L.NS):
         stats[i] = 0.0
     stats[L.S_FIRSTVIOL] = -1.0
@@ -530,310 +1018,249 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
     for r in range(NRV):
         for c in range(L.NX):
             V[r, c] = 0.0
-    y = V[RV.y]
-    ynew = V[RV.ynew]
-    f = V[RV.f]
-    z1 = V[RV.z1]
-    z2 = V[RV.z2]
-    z3 = V[RV.z3]
-    xs = V[RV.xs]
-    fx = V[RV.fx]
-    scale = V[RV.scale]
-    err = V[RV.err]
-    ze = V[RV.ze]
-    yold = V[RV.yold]
     jf = V[RV.jf]  # the Jacobian's increment factors (fd_jacobian), carried step to step
     for i in range(L.NX):
         jf[i] = SQRT_EPS
     for i in range(L.NX):
-        y[i] = X[i]
-        ynew[i] = X[i]
-        yold[i] = X[i]
-    tol = max(10.0 * EPS / rtol, min(0.03, math.sqrt(rtol)))
-    kb_on = P[CP.count_bound] > 0.0
-    stop_at_barrier = I[CI.barrier] == 1 and I[CI.on_violation] == 0
+        V[RV.y][i] = X[i]
+        V[RV.ynew][i] = X[i]
+        V[RV.yold][i] = X[i]
+    return L.ST_OK
 
-    t = t0
-    loop_rhs(t, y, lp, f)
-    rs[RS.fev] += 1.0
-    # the first log row, and the barrier function at the start
-    nlog = 0
-    klog = 0  # grid index of the next log row
-    log_row(log[nlog], t, y, lp, fx)
-    nlog += 1
-    klog = every if every < nsteps else nsteps
-    zabs = barrier_z1(t, y, lp.S, Wk)
-    stats[L.S_MAXZ1] = zabs
-    at_prev = at_barrier(zabs, P[CP.count_bound])
-    inside = at_prev
-    t_in = t0
-    if inside:
-        stats[L.S_FIRSTVIOL] = t0
-        rs[RS.event] = t0
-        rs[RS.viol_entries] += 1.0
 
-    # the first step
-    for i in range(n):
-        scale[i] = atol[i] + rtol * abs(y[i])
-    if opts[RO.h0] > 0.0:
-        h = opts[RO.h0]
-    else:  # Hairer, Norsett & Wanner I, Sect. II.4 (scipy's select_initial_step), order 3
-        d0 = rms(y, scale, n)
-        d1 = rms(f, scale, n)
-        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-        h0 = min(h0, t_end - t)
-        for i in range(L.NX):
-            xs[i] = y[i]
-        for i in range(n):
-            xs[i] = y[i] + h0 * f[i]
-        loop_rhs(t + h0, xs, lp, fx)
-        rs[RS.fev] += 1.0
-        for i in range(n):
-            err[i] = fx[i] - f[i]
-        d2 = rms(err, scale, n) / h0
-        if d1 <= 1e-15 and d2 <= 1e-15:
-            h1 = max(1e-6, h0 * 1e-3)
-        else:
-            h1 = (0.01 / max(d1, d2)) ** 0.25
-        h = min(100.0 * h0, h1)
-    h = min(h, hmax, t_end - t0)
-    fd_jacobian(t, y, f, lp, w, n, ctl)
-    current_jac = True
-    lu_ok = False
-    lu_h = 0.0
-    have_poly = False
-    t_old = t0
-    hs = 1.0
-    h_acc = -1.0
-    err_acc = -1.0
-    first = True
+# ----------------------------------------------------------------------------- sampled mode
+@law
+def plant_rows(nxa):
+    """How many states the plant has among the first ``nxa`` rows of X: x1..x3 and the plant
+    extras from row X_PLANT_EXTRA (the compact plant state of sampled mode, :func:`plant_row`)."""
+    return X_OBS + (nxa - L.X_PLANT_EXTRA if nxa > L.X_PLANT_EXTRA else 0)
+
+
+@inline_law
+def plant_row(i):
+    """The row of X of entry i of the compact plant state (x1..x3, then the plant extras)."""
+    return i if i < X_OBS else L.X_PLANT_EXTRA + i - X_OBS
+
+
+@law
+def plant_rhs(t, ys, lp, dy):
+    """The plant alone between two samples: the compact plant state ``ys`` (:func:`plant_row`)
+    into the held state lp.H[RH.x] (the observer and controller rows stay as the last sample
+    left them), the signals at t, then :func:`~ehss.plant.dynamics.plant_deriv` under the held
+    command lp.H[RH.cmd] = (Q_L [m^3/s], u [V]), the one definition the RK4 plant step uses;
+    its plant rows into ``dy``."""
+    H = lp.H
+    Xh = H[RH.x]
+    dXh = H[RH.dx]
+    nc = plant_rows(lp.I[L.I_NXA])
+    for i in range(nc):
+        Xh[plant_row(i)] = ys[i]
+    sv = lp.Wk[WS.sv1]
+    _eval_signals_call(lp.S, t, sv, lp.Wk[WS.tmp])
+    plant_deriv_call(Xh, H[RH.cmd, 0], H[RH.cmd, 1], sv, lp.P, lp.I, dXh)
+    for i in range(nc):
+        dy[i] = dXh[plant_row(i)]
+
+
+@law
+def rhs(t, Xs, lp, dX):
+    """What the integrator integrates: the closed loop (:func:`loop_rhs`, continuous mode) or
+    the plant under the held command (:func:`plant_rhs`, sampled mode, ``I_SAMPLED = 1``)."""
+    if lp.I[L.I_SAMPLED] == 1:
+        plant_rhs(t, Xs, lp, dX)
+    else:
+        loop_rhs(t, Xs, lp, dX)
+
+
+@law
+def sampled_log_row(row, t, X, qh, uh, lp):
+    """One log row of sampled mode at t, as the RK4 sampled loop writes it: the plant
+    derivative under the held command (qh, uh) at X, the applied flow and the held voltage into
+    the I/O block, the lumped uncertainties, then the kernel's write_log (signals at t into
+    Wk[WS.sv0])."""
+    Wk = lp.Wk
+    P = lp.P
+    sv0 = Wk[WS.sv0]
+    _eval_signals_call(lp.S, t, sv0, Wk[WS.tmp])
+    k1 = Wk[WS.k1]
+    Qa = plant_deriv_call(X, qh, uh, sv0, P, lp.I, k1)
+    io = Wk[WS.io]
+    io[L.IO_Q_APPLIED] = Qa
+    io[L.IO_U] = uh
+    d1, d2 = lumped_uncertainty(X, k1, Qa, P)
+    write_log(row, t, X, LoopVectors(sv0, Wk[WS.mem], Wk[WS.aux], Wk[WS.inj], io), d1, d2, P,
+              lp.I)
+
+
+@law
+def plant_segment(t0, ka, kb, X, log, stats, lp, w, ctl, tol, g):
+    """Integrate the plant from grid step ``ka`` to ``kb`` (times t0 + k dt) under the held
+    command lp.H[RH.cmd], the integrator continuing from w.q. At every grid step in (ka, kb]
+    the plant rows of X take the dense output and the RK4 loop's post-step check runs there
+    (:func:`ehss.simulation.step.check`: the same violation counts); a log row is written at
+    each grid step in (ka, kb) the log grid holds. ``g`` = (rows logged, step of the next log
+    row); returns (status, rows logged, step of the next log row)."""
+    P = lp.P
+    I = lp.I  # noqa: E741
+    Wk = lp.Wk
+    V = w.V
+    q = w.q
+    y = V[RV.y]
+    xs = V[RV.xs]
+    rs = ctl.rs
+    nlog, next_log = g
+    dt = P[L.P_DT]
+    n = I[L.I_NSTEPS]
+    every = I[L.I_LOG_EVERY]
+    nxa = I[L.I_NXA]
+    nc = plant_rows(nxa)
+    qh = lp.H[RH.cmd, 0]
+    uh = lp.H[RH.cmd, 1]
+    fixed = ctl.opts[RO.fixed] != 0.0
+    t_end = t0 + kb * dt
+    kc = ka + 1  # the next grid step to check
     status = L.ST_OK
-    niter = 0
-    rate = -1.0
-    en = 0.0
-    while t < t_end:
-        if Wk[WS.ctl, 0] != 0.0:
-            status = L.ST_INTERRUPTED
-            break
-        if rs[RS.accepted] >= max_steps:
-            status = L.ST_STEPSIZE
-            break
-        min_step = 10.0 * EPS * max(abs(t), abs(t_end))
-        rejected = False
-        accepted = False
-        safety = 0.9
-        while not accepted:
-            if h < min_step:
-                status = L.ST_STEPSIZE
-                break
-            tn = t + h
-            if tn >= t_end or (t_end - tn) < min_step:
-                tn = t_end
-            hh = tn - t
-            # starting values: the last step's collocation polynomial, extrapolated
-            if have_poly:
-                starting_values(V, t, hh, tn, t_old, hs, n)
-            else:
-                for i in range(n):
-                    z1[i] = 0.0
-                    z2[i] = 0.0
-                    z3[i] = 0.0
-            for i in range(n):
-                scale[i] = atol[i] + rtol * abs(y[i])
-            converged = False
-            while True:
-                if not lu_ok or lu_h != hh:
-                    lu_ok = factor_pair(J, w.LR, w.LC, w.pr, w.pc, hh, n)
-                    lu_h = hh
-                    rs[RS.lu] += 1.0
-                if lu_ok:
-                    converged, niter, rate = newton(t, hh, lp, w, n, tol, rs)
-                if converged or current_jac:
-                    break
-                fd_jacobian(t, y, f, lp, w, n, ctl)
-                current_jac = True
-                lu_ok = False
-                if have_poly:  # fresh starting values for the new iteration
-                    starting_values(V, t, hh, tn, t_old, hs, n)
-            if not converged:
-                if fixed:
-                    status = L.ST_STEPSIZE
-                    break
-                h = 0.5 * hh
-                lu_ok = False
-                rs[RS.rejected] += 1.0
-                rejected = True
-                continue
-            for i in range(n):
-                ynew[i] = y[i] + z3[i]
-            if fixed:
-                accepted = True
-                en = 0.0
-                break
-            inv = 1.0 / hh
-            for i in range(n):
-                ze[i] = (E1 * z1[i] + E2 * z2[i] + E3 * z3[i]) * inv
-                err[i] = f[i] + ze[i]
-            lu_solve(w.LR, w.pr, err, n)
-            for i in range(n):
-                scale[i] = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
-            en = rms(err, scale, n)
-            safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + niter)
-            if (rejected or first) and en >= 1.0:  # (IV.8.21)
-                for i in range(L.NX):
-                    xs[i] = y[i]
-                for i in range(n):
-                    xs[i] = y[i] + err[i]
-                loop_rhs(t, xs, lp, fx)
-                rs[RS.fev] += 1.0
-                for i in range(n):
-                    err[i] = fx[i] + ze[i]
-                lu_solve(w.LR, w.pr, err, n)
-                en = rms(err, scale, n)
-            if not math.isfinite(en):
-                en = 1e10
-            if en > 1.0:
-                if first:
-                    h = 0.1 * hh
-                else:
-                    fac = en ** -0.25
-                    if h_acc > 0.0:
-                        fac = min(fac, hh / h_acc * err_acc ** 0.25 / math.sqrt(en))
-                    h = hh * max(MIN_FACTOR, safety * fac)
-                lu_ok = False
-                rejected = True
-                rs[RS.rejected] += 1.0
-            else:
-                accepted = True
+    while q[RQ.t] < t_end:
+        if rs[RS.accepted] >= ctl.opts[RO.max_steps]:
+            return L.ST_STEPSIZE, nlog, next_log
+        status = attempt_step(t_end, lp, w, nc, ctl, tol)
         if status != L.ST_OK:
-            break
-        # ---- the step [t, tn] is accepted
-        rs[RS.accepted] += 1.0
-        first = False
-        recompute_jac = niter > 2 and rate > 1e-3
-        if fixed:
-            fac = 1.0
-        else:
-            ev = max(en, 1e-10)
-            fac = ev ** -0.25
-            if h_acc > 0.0:  # Gustafsson's predictive controller (IV.8.25)
-                fac = min(fac, hh / h_acc * err_acc ** 0.25 / math.sqrt(ev))
-            fac = min(MAX_FACTOR, max(MIN_FACTOR, safety * fac))
-            h_acc = hh
-            err_acc = max(1e-2, en)
-            if not recompute_jac and 1.0 <= fac <= 1.2:
-                fac = 1.0
-        # the collocation polynomial of this step
-        q1 = V[RV.q1]
-        q2 = V[RV.q2]
-        q3 = V[RV.q3]
-        for i in range(n):
-            q1[i] = P11 * z1[i] + P21 * z2[i] + P31 * z3[i]
-            q2[i] = P12 * z1[i] + P22 * z2[i] + P32 * z3[i]
-            q3[i] = P13 * z1[i] + P23 * z2[i] + P33 * z3[i]
-            yold[i] = y[i]
-        have_poly = True
-        t_old = t
-        hs = hh
-        for i in range(n):
-            y[i] = ynew[i]
-        t = tn
-        controller_project(I[CI.kind], y, P, I)
-        # the post-step check's first part (ehss.simulation.step: finite, physical limits);
-        # the constraint is the event below
-        status = state_fault(y, n, P)
-        if status != L.ST_OK:
-            break
-        # the barrier as an event: g at the interior nodes and the end of the step
-        t_cut = t  # the run ends here (a located crossing in 'raise' mode)
-        if kb_on:
-            ta = t_old
-            for s in range(3):
-                tb = t_old + (C1 if s == 0 else (C2 if s == 1 else 1.0)) * hs
-                if s < 2:
-                    dense_at(V, tb, t_old, hs, n, xs)
-                    zb = barrier_z1(tb, xs, lp.S, Wk)
-                else:
-                    zb = barrier_z1(tb, y, lp.S, Wk)
-                at_b = at_barrier(zb, P[CP.count_bound])
-                if at_b != at_prev:
-                    tc = locate_crossing(ta, tb, at_prev, lp, V, t_old, hs, n)
-                    if not at_prev:  # entering |z1| >= k_b
-                        inside = True
-                        t_in = tc
-                        rs[RS.viol_entries] += 1.0
-                        if stats[L.S_FIRSTVIOL] < 0.0:
-                            stats[L.S_FIRSTVIOL] = tc
-                            rs[RS.event] = tc
-                        if stop_at_barrier:  # the run ends on the crossing: |z1| = k_b
-                            t_cut = tc
-                            status = L.ST_BARRIER
-                            if P[CP.count_bound] > stats[L.S_MAXZ1]:
-                                stats[L.S_MAXZ1] = P[CP.count_bound]
-                            at_prev = at_b
-                            break
-                    else:
-                        inside = False
-                        rs[RS.viol_time] += tc - t_in
-                if zb > stats[L.S_MAXZ1]:  # (after the stop: not past the crossing)
-                    stats[L.S_MAXZ1] = zb
-                at_prev = at_b
-                ta = tb
-            if inside:
-                stats[L.S_NVIOL] += 1.0
-        # log rows on the grid up to t_cut, from the dense output
-        while nlog < nlog_max and klog <= nsteps:
-            tl = t0 + klog * dt
-            if klog == nsteps:
-                tl = t_end
-            if tl > t_cut:
+            return status, nlog, next_log
+        accept_step(w, nc, fixed, rs)
+        t = q[RQ.t]
+        while kc <= kb:
+            tk = t0 + kc * dt
+            if kc == kb:
+                tk = t_end
+            if tk > t:
                 break
-            if tl == t:
-                for i in range(L.NX):
+            if tk == t:
+                for i in range(nc):
                     xs[i] = y[i]
             else:
-                for i in range(L.NX):
-                    xs[i] = y[i]
-                dense_at(V, tl, t_old, hs, n, xs)
-            log_row(log[nlog], tl, xs, lp, fx)
-            rs[RS.fev] += 1.0
-            gl = P[CP.count_bound] - abs(xs[L.X_X1] - Wk[WS.sv0][L.SV_YD])
-            if P[CP.count_bound] - gl > stats[L.S_MAXZ1]:
-                stats[L.S_MAXZ1] = P[CP.count_bound] - gl
-            nlog += 1
-            if klog == nsteps:
-                klog = nsteps + 1
-            else:
-                klog = klog + every if klog + every < nsteps else nsteps
-        if status == L.ST_BARRIER:
-            dense_at(V, t_cut, t_old, hs, n, y)
-            t = t_cut
-            break
-        # the next step
+                dense_at(V, tk, q[RQ.t_old], q[RQ.hs], nc, xs)
+            for i in range(nc):
+                X[plant_row(i)] = xs[i]
+            sv = Wk[WS.sv0]
+            _eval_signals_call(lp.S, tk, sv, Wk[WS.tmp])
+            status = check(X, tk, sv, P, I, stats, nxa)
+            if status != L.ST_OK:
+                return status, nlog, next_log
+            if kc < kb and (kc == next_log or kc == n):
+                next_log += every
+                if nlog < log.shape[0]:
+                    sampled_log_row(log[nlog], tk, X, qh, uh, lp)
+                    nlog += 1
+            kc += 1
         if t >= t_end:
             break
-        loop_rhs(t, y, lp, f)
-        rs[RS.fev] += 1.0
-        if fixed:
-            h = opts[RO.h0]
-            if recompute_jac:
-                fd_jacobian(t, y, f, lp, w, n, ctl)
-                current_jac = True
-            else:
-                current_jac = False
-            continue
-        if recompute_jac:
-            fd_jacobian(t, y, f, lp, w, n, ctl)
-            current_jac = True
-            lu_ok = False
-        else:
-            current_jac = False
-        h = min(hh * fac, hmax)
-    if inside:
-        rs[RS.viol_time] += t - t_in
+        next_step(lp, w, nc, ctl)
+    return status, nlog, next_log
+
+
+@law
+def radau_sampled_run(t0, X, log, stats, lp, w, ctl):
+    """The sampled-data loop of :func:`ehss.simulation.kernel.run_template` (mode 'sampled')
+    with its plant integrated by Radau IIA (5) between the samples instead of RK4 at dt: at
+    each sample instant the sensors are read at the exact state
+    (:func:`~ehss.simulation.kernel.sample_sensors`, the same seeded noise sample n) and the
+    kernel's :func:`~ehss.simulation.kernel.control_sample` steps the controller and the
+    observer; the command is held (after the computation delay, exactly as the RK4 loop
+    switches it at step ``I_DELAY`` of the period) while the plant alone (:func:`plant_rhs`)
+    is integrated to the next sample or switch (:func:`plant_segment`), where the integrator
+    restarts without its polynomial (the right-hand side jumps). Log rows, the post-step
+    check and the stop request on the RK4 loop's grid of dt; stats[S_STEP] the accepted
+    steps, rstats[t_stop] the time reached. ``lp``, ``w``, ``ctl`` as :func:`radau_run`, with
+    ``ctl.atol`` per entry of the compact plant state."""
+    P = lp.P
+    I = lp.I  # noqa: E741
+    Wk = lp.Wk
+    V = w.V
+    q = w.q
+    H = lp.H
+    rs = ctl.rs
+    dt = P[L.P_DT]
+    n = I[L.I_NSTEPS]
+    every = I[L.I_LOG_EVERY]
+    m = I[L.I_M]
+    delay = I[L.I_DELAY]
+    mem = Wk[WS.mem]
+    nc = plant_rows(I[L.I_NXA])
+    status = reset(X, stats, lp, w, ctl)
+    for r in range(NRH):
+        for c in range(L.NX):
+            H[r, c] = 0.0
     for i in range(L.NX):
-        X[i] = y[i]
-    rs[RS.t_stop] = t
+        H[RH.x, i] = X[i]
+    y = V[RV.y]
+    for i in range(L.NX):
+        y[i] = 0.0
+    for i in range(nc):
+        y[i] = X[plant_row(i)]
+    tol = newton_tolerance(ctl.opts[RO.rtol])
+    klp = loop_of(P, I, Wk)
+    qh = 0.0
+    uh = 0.0
+    k = 0
+    n_sample = 0
+    nlog = 0
+    next_log = 0
+    stop = False
+    while True:
+        t = t0 + k * dt
+        j = k % m
+        changed = k == 0
+        if j == 0:
+            if Wk[WS.ctl, 0] != 0.0:  # a stop request: log this instant and stop
+                next_log = k
+            if delay == m:  # a whole period's delay: the last instant's command now
+                qh = mem[L.M_QP]
+                uh = mem[L.M_UP]
+                changed = True
+            if I[L.I_SENSORS] == 1:
+                sample_sensors(X, P, I, mem, stats, n_sample)
+            tc = t0 + n_sample * P[L.P_TS]
+            n_sample += 1
+            _eval_signals_call(lp.S, tc, Wk[WS.svc], Wk[WS.tmp])
+            control_sample(tc, X, Wk[WS.svc], Wk[WS.dxs], klp)
+            for i in range(L.NX):  # the observer and controller rows the sample left
+                H[RH.x, i] = X[i]
+        if j == delay:  # the new command reaches the valve after the computation delay
+            qh = mem[L.M_QP]
+            uh = mem[L.M_UP]
+            changed = True
+        if k == next_log or k == n:
+            next_log += every
+            if nlog < log.shape[0]:
+                sampled_log_row(log[nlog], t, X, qh, uh, lp)
+                nlog += 1
+            stop = Wk[WS.ctl, 0] != 0.0
+        if k == n or stop:
+            break
+        # the next instant: a sample, the command's switch, or the end
+        kb = (k // m + 1) * m
+        if delay < m:
+            kd = (k // m) * m + delay
+            if kd <= k:
+                kd += m
+            kb = min(kb, kd)
+        kb = min(kb, n)
+        H[RH.cmd, 0] = qh
+        H[RH.cmd, 1] = uh
+        if k == 0:
+            start(t, t0 + n * dt, lp, w, nc, ctl)
+        else:  # on from the last step: f under this command, J where stale, the step
+            next_step(lp, w, nc, ctl)
+            if changed:  # the right-hand side jumped: no extrapolation across it
+                q[RQ.have_poly] = 0.0
+        status, nlog, next_log = plant_segment(t0, k, kb, X, log, stats, lp, w, ctl, tol,
+                                               (nlog, next_log))
+        if status != L.ST_OK:
+            break
+        k = kb
+    if stop and k < n:
+        status = L.ST_INTERRUPTED
+    rs[RS.t_stop] = q[RQ.t]
     stats[L.S_STATUS] = status
     stats[L.S_STEP] = rs[RS.accepted]
     stats[L.S_NLOG] = nlog
@@ -841,21 +1268,26 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
 
 # ----------------------------------------------------------------------------- Python side
 def refusal(scenario) -> str | None:
-    """Why ``scenario`` cannot be integrated by the adaptive method (None: it can)."""
+    """Why ``scenario`` cannot be integrated by the adaptive method (None: it can).
+
+    Mode 'sampled' always can: the integrator runs the plant alone between the samples
+    (:func:`radau_sampled_run`), and what differences the loop (mode 'numeric', the measured
+    velocity) does so at the sample instants, which it hits exactly. In mode 'continuous' the
+    closed loop must be a pure ODE."""
     c = scenario.controller
-    if scenario.sim.mode != "continuous":
-        return ("method 'radau' integrates the continuous-time closed loop (mode "
-                "'continuous'); a sampled-data loop holds its command over fixed steps")
+    if scenario.sim.mode == "sampled":
+        return None
     if c.derivative in ("numeric", "simulink"):
         return (f"derivative={c.derivative!r} differences each virtual control against its "
                 "value at a control instant of a fixed-step solver (the last major step), so "
                 "the loop is not an ODE and its result depends on the step itself: it needs "
                 "method='rk4'. Use derivative='analytic' or 'filter' (pure ODEs) with "
-                "method='radau'")
+                "method='radau', or mode 'sampled' (the plant by Radau between the samples)")
     if c.feed == "measured":
         return ("feed='measured' differentiates the measured position over the last fixed "
                 "step (velocity by backward difference), which an adaptive step does not "
-                "have: it needs method='rk4'")
+                "have: it needs method='rk4' (or mode 'sampled', where it differences the "
+                "samples)")
     return None
 
 
@@ -930,14 +1362,21 @@ def boundary_layer_hint(scenario, rtol: float, atol) -> str | None:
             "Tighten rtol (1e-8 holds the paper's layers) or widen the layer")
 
 
+def plant_state_rows(nxa: int) -> list[int]:
+    """The rows of X of the compact plant state sampled mode integrates (:func:`plant_row`)."""
+    return list(range(X_OBS)) + list(range(L.X_PLANT_EXTRA, max(nxa, L.X_PLANT_EXTRA)))
+
+
 class RadauRun:
     """What :func:`ehss.simulation.simulator.simulate` runs for ``method='radau'``: the
-    command filters' start (mode 'filter'), then :func:`radau_run` of the scenario's compiled
-    family; ``rstats`` holds the statistics after the run."""
+    command filters' start (mode 'filter'), then :func:`radau_run` (mode 'continuous') or
+    :func:`radau_sampled_run` (mode 'sampled': the plant between the samples) of the
+    scenario's compiled family; ``rstats`` holds the statistics after the run."""
 
     def __init__(self, family, scenario):
         sim = scenario.sim
         self.family = family
+        self.sampled = sim.mode == "sampled"
         self.opts = np.zeros(NRO)
         self.opts[RO.rtol] = sim.rtol
         self.opts[RO.hmax] = sim.duration
@@ -946,8 +1385,15 @@ class RadauRun:
             self.atol = default_atol(scenario, sim.rtol)
         else:
             self.atol = np.full(L.NX, float(sim.atol))
+        if self.sampled:  # per entry of the compact plant state
+            rows = plant_state_rows(int(scenario.pack()[1][L.I_NXA]))
+            full = self.atol
+            self.atol = np.zeros(L.NX)
+            self.atol[: len(rows)] = full[rows]
         self.rstats = np.zeros(NRS)
-        self.hint = boundary_layer_hint(scenario, sim.rtol, self.atol)
+        # (the observer's layers bind the integrator in mode 'continuous' only: in mode
+        # 'sampled' the observer steps at the samples)
+        self.hint = None if self.sampled else boundary_layer_hint(scenario, sim.rtol, self.atol)
         if self.hint is not None:
             import warnings
 
@@ -960,8 +1406,9 @@ class RadauRun:
         fns = self.family.fns
         if I[CI.derivative] == DERIV.filter:
             fns["init_command_filters"](t0, X, S, P, I, W)
-        fns["radau_run"](t0, X, log, stats, RadauLoop(S, P, I, W), work_arrays(),
-                         RadauControl(self.opts, self.atol, self.rstats))
+        run = fns["radau_sampled_run"] if self.sampled else fns["radau_run"]
+        run(t0, X, log, stats, RadauLoop(S, P, I, W, hold_arrays()), work_arrays(),
+            RadauControl(self.opts, self.atol, self.rstats))
 
     def stats(self) -> dict:
         r = self.rstats
@@ -980,5 +1427,5 @@ class RadauRun:
 
 
 # exported so the family mechanism rebinds them (a plug-in's loop gets its own copy)
-__all__ = ["radau_run", "loop_rhs", "RadauRun", "ToleranceWarning", "boundary_layer_hint",
-           "refusal", "workspace", "init_command_filters"]
+__all__ = ["radau_run", "radau_sampled_run", "loop_rhs", "RadauRun", "ToleranceWarning",
+           "boundary_layer_hint", "refusal", "workspace", "init_command_filters"]

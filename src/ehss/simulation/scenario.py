@@ -65,12 +65,16 @@ class SimSettings:
         samples (:func:`ehss.simulation.kernel.command_filter_exact`), stable for any
         omega_f T_s and second order.
     method : {'rk4', 'radau'}
-        Continuous mode only: the integrator. 'rk4' (default) is the fixed-step classical RK4
-        at ``dt`` (the paper's Simulink ode4 study); 'radau' the adaptive stiff integrator
-        Radau IIA of order 5 (:mod:`ehss.simulation.radau`) with error control at ``rtol``,
-        ``atol``, which converges to the continuous-time ODE. With 'radau', ``dt`` only sets
-        the grid of the log and of ``duration``; the derivative mode 'numeric' and the
-        measured-velocity feed need a fixed step and are refused.
+        The integrator. 'rk4' (default) is the fixed-step classical RK4 at ``dt`` (the
+        paper's Simulink ode4 study); 'radau' the adaptive stiff integrator Radau IIA of order
+        5 (:mod:`ehss.simulation.radau`) with error control at ``rtol``, ``atol``, which
+        converges to the continuous-time ODE. With 'radau', ``dt`` only sets the grid of the
+        log, of the post-step check and of ``duration``. In mode 'continuous' it integrates
+        the closed loop, and the derivative mode 'numeric' and the measured-velocity feed
+        (which need a fixed step) are refused; in mode 'sampled' it integrates the plant
+        between the samples under the held command, the sampled controller and observer
+        stepping at each sample exactly as with 'rk4' (the converged counterpart of a
+        sampled run; every derivative mode and feed).
     rtol : float
         Relative tolerance of 'radau' (default 1e-8).
     atol : float or None
@@ -124,11 +128,6 @@ class SimSettings:
                 or self.max_steps < 1):
             raise ParameterError(f"max_steps must be a positive integer, got "
                                  f"{self.max_steps!r}", field="max_steps", value=self.max_steps)
-        if self.method == "radau" and self.mode != "continuous":
-            raise ParameterError(
-                "method 'radau' integrates the continuous-time closed loop (mode "
-                "'continuous'); a sampled-data loop runs its plant by RK4 between the samples",
-                field="method", value=self.method)
         if self.log_rate is not None:
             positive("log_rate", self.log_rate, "Hz")
         if self.mode == "sampled":

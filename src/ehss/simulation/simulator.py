@@ -225,7 +225,8 @@ def compiled_loop(family, scenario: Scenario) -> tuple:
     compile time [s] on two quiet cores, from benchmarks/README.md): what the first-run notice
     says (:func:`ehss.core.notice.compiling`)."""
     if scenario.sim.method == "radau":
-        fn, what, seconds = family.fns["radau_run"], "the stiff integrator (Radau IIA)", 15
+        fn = family.fns["radau_sampled_run" if scenario.sim.mode == "sampled" else "radau_run"]
+        what, seconds = "the stiff integrator (Radau IIA)", 15
     elif scenario.sim.mode == "sampled":
         fn, what, seconds = family.fns["simulate_sampled"], "the sampled-data loop", 20
     else:

@@ -54,8 +54,8 @@ def _open_loop_radau(h=None, rtol=1e-10):
         opts[R.RO.fixed] = 1.0
     atol = R.default_atol(sc, opts[R.RO.rtol])
     rs = np.zeros(R.NRS)
-    R.radau_run(0.0, X, log, stats, R.RadauLoop(S, P, I, workspace(), R.hold_arrays()),
-                R.work_arrays(), R.RadauControl(opts, atol, rs))
+    R.radau_run(0.0, X, log, stats, R.RadauLoop(S, P, I, workspace()), R.work_arrays(),
+                R.RadauControl(opts, atol, rs))
     assert stats[L.S_STATUS] == L.ST_OK
     assert rs[R.RS.t_stop] == T_END
     return X[:3].copy(), log[: int(stats[L.S_NLOG])], rs

@@ -120,10 +120,12 @@ def _converged_section(rows: dict, data: dict) -> tuple:
         if not conv:
             continue
         steps = sorted(conv["steps"])
+        n = len(conv["seeds"])
+        part = "" if conv["finished"] == n else f" ({conv['finished']}/{n} seeds)"
         for k in TABLE4_KEYS + TABLE5_KEYS:
             d, rel = conv["difference"].get(k), conv["relative_difference"].get(k)
             cells.append([name, KEY_LABELS.get(k, k), fmt(r["metrics"].get(k), k),
-                          fmt(conv["metrics"].get(k), k), fmt(d, k),
+                          fmt(conv["metrics"].get(k), k) + part, fmt(d, k),
                           "-" if rel is None else f"{rel * 100:+.3g} %",
                           fmt(conv["max_abs_per_seed_difference"].get(k), k),
                           str(steps[len(steps) // 2]) if steps else "-"])
@@ -133,6 +135,19 @@ def _converged_section(rows: dict, data: dict) -> tuple:
             "two integrations of one seed part after a while (as the numerical scatter "
             "section shows for 1e-9 m start perturbations): read the per-seed differences "
             "against that scatter, and the difference of the medians as the row's.")
+    failed = {nm: r["converged"]["failures"] for nm, r in rows.items()
+              if r.get("converged") and r["converged"]["failures"]}
+    if failed:
+        text += (" Not every converged run finished: "
+                 + "; ".join(f"{nm} seeds {', '.join(str(sd) for sd, _m in f)}"
+                             for nm, f in failed.items())
+                 + " (results.json: converged.failures). Their step collapsed where the "
+                 "spool sat on its hard stop: a saturated command drives it there, and the "
+                 "outward rate the stop zeroes makes the vector field jump across the state "
+                 "it slides on, where the implicit stage equations have no solution (RK4 steps "
+                 "over it explicitly; with the stop out of reach the runs finish). Their "
+                 "converged medians are over the seeds that finished and no difference of the "
+                 "medians is given; the per-seed differences pair the seeds that ran through.")
     return ("Converged rows: the plant by Radau between the samples", text, (header, cells))
 
 
@@ -400,7 +415,10 @@ def table_text(data: dict) -> str:
         for name, c in conv.items():
             cells = [f"{k}={fmt(c['metrics'].get(k))} ({fmt(c['difference'].get(k))})"
                      for k in TABLE4_KEYS + TABLE5_KEYS]
-            lines.append(f"  {name:11s} " + "  ".join(cells))
+            n = len(c["seeds"])
+            tail = "" if c["finished"] == n else (f"  [{c['finished']}/{n} seeds finished: the "
+                                                  "spool's stop, see the report]")
+            lines.append(f"  {name:11s} " + "  ".join(cells) + tail)
         lines.append("")
     oe = data.get("observer_error")
     if oe:

@@ -332,18 +332,33 @@ def converged_rows(controllers, seeds, duration: float, window, rk4: dict, *,
     :data:`~ehss.paper.settings.CONVERGED_RTOL`), everything sampled unchanged; ``rk4`` the
     study's rows (their ``metrics``: medians over the seeds).
 
-    Nothing of the bench is left to RK4: between two samples the plant (two chambers,
-    entrained-air oil with its cavitation floor, friction, end stops, the spool) is an ODE
-    under the held command, and the sensor chain (noise, 4-20 mA, A/D), the D/A and the
-    delay act at the sample instants, which the integrator hits exactly. Its switches (the
-    cavitation floor, the end stops' clip, the spool's stop) are steps of the right-hand side
-    that the error control steps through by rejections (they are not located as events).
+    The sensor chain (noise, 4-20 mA, A/D), the D/A and the delay act at the sample
+    instants, which the integrator hits exactly, and between two samples the plant (two
+    chambers, entrained-air oil with its cavitation floor, friction, end stops, the spool)
+    is an ODE under the held command; its switches are steps of the right-hand side that the
+    error control steps through by rejections (they are not located as events). One of them
+    it cannot always step through: the spool's hard stop
+    (:func:`ehss.plant.realistic.spool_second_order_deriv` zeroes the outward rate of u_eff
+    at +-u_max). A saturated command (the OCNCS laws: about 96 % of the samples at +-10 V)
+    drives the spool onto its stop, where it then slides on the discontinuity of its vector
+    field (the position rate jumps from ~1e4 V/s inside to 0 on the stop); the stage
+    equations of an implicit step across it have no solution near the iterates, the Newton
+    iteration fails at every step size, and the step collapses (status 'diverged', "step
+    size fell below its floor"). RK4 steps over it explicitly. Measured (5 s, rtol 1e-9):
+    the OCNCS, seed 0, stops at t = 2.648 s with u_eff = -10 V on the stop (and 11 of its 16
+    seeds, 9 of the ESMO-OCNCS's, none of the BC's or the ESMO-RABC's); with the spool's stop
+    moved out of reach (u_max = 11 V, beyond the D/A's 10 V) the failing OCNCS seed 0 runs
+    past that time (to 3 s) and OCNCS seed 2 and ESMO-OCNCS seed 0 run through. Such a run is
+    kept as it stopped and counted: its metrics are None, the converged median is over the
+    seeds that finished (``finished``), and the difference of the medians is given only where
+    every seed finished (per-seed differences are paired and always given where both ran).
 
-    Returns ``{name: {"method", "rtol", "seeds", "status" per seed, "per_seed": {metric:
-    [per seed]}, "metrics": medians, "difference": RK4 median - converged median,
-    "relative_difference": that over |converged median|, "per_seed_difference": RK4 -
-    converged per seed, "max_abs_per_seed_difference", "steps" (accepted Radau steps) and
-    "rhs_evaluations" per seed}}``."""
+    Returns ``{name: {"method", "rtol", "seeds", "status" per seed, "finished" (seeds that
+    ran through), "failures" ([seed, message] of the others), "per_seed": {metric: [per
+    seed]}, "metrics": medians over the finished seeds, "difference": RK4 median - converged
+    median (None unless every seed finished), "relative_difference": that over |converged
+    median|, "per_seed_difference": RK4 - converged per seed, "max_abs_per_seed_difference",
+    "steps" (accepted Radau steps) and "rhs_evaluations" per seed}}``."""
     import dataclasses
 
     from ehss.paper.settings import CONVERGED_RTOL
@@ -361,17 +376,21 @@ def converged_rows(controllers, seeds, duration: float, window, rk4: dict, *,
         ps = {k: [m.get(k) for m in per] for k in keys}
         med = {k: summarise(ps[k]).get("median") for k in keys}
         ours = rk4[name]["metrics"]
+        finished = sum(m["status"] == "ok" for m in per)
         diff, rel, dseed = {}, {}, {}
         for k in TABLE4_KEYS + TABLE5_KEYS:
             a, b = ours.get(k), med.get(k)
-            diff[k] = None if a is None or b is None else a - b
+            diff[k] = None if a is None or b is None or finished < len(per) else a - b
             rel[k] = (None if diff[k] is None or not b else diff[k] / abs(b))
             ra = rk4[name]["per_seed"][k]
             dseed[k] = [None if x is None or y is None else x - y
                         for x, y in zip(ra, ps[k], strict=True)]
         out[name] = {
             "method": "radau", "rtol": rtol, "seeds": seeds,
-            "status": [m["status"] for m in per], "per_seed": ps, "metrics": med,
+            "status": [m["status"] for m in per], "finished": finished,
+            "failures": [[sd, r.message] for sd, r in zip(seeds, res, strict=True)
+                         if r.status != "ok"],
+            "per_seed": ps, "metrics": med,
             "difference": diff, "relative_difference": rel, "per_seed_difference": dseed,
             "steps": [int(r.stats.get("accepted_steps", 0)) for r in res],
             "rhs_evaluations": [int(r.stats.get("rhs_evaluations", 0)) for r in res],

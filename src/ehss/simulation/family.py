@@ -144,7 +144,7 @@ def closed_loop_function(scenario):
     W[:_k.WS.ctl] = 0.0
     n = int(I[L.I_NXA])
     rhs = fam.fns["loop_rhs"]
-    lp = _r.RadauLoop(S, P, I, W, _r.hold_arrays())
+    lp = _r.RadauLoop(S, P, I, W)
     full = X.copy()
     dX = np.zeros(L.NX)
 

@@ -1,5 +1,6 @@
-"""The stiff integrator of continuous mode: Radau IIA of order 5 with error control and dense
-output, compiled over the kernel's closed-loop right-hand side (``SimSettings(method='radau')``).
+"""The stiff integrator: Radau IIA of order 5 with error control and dense output, compiled
+over the kernel's closed-loop right-hand side in mode 'continuous', and over the plant between
+the samples in mode 'sampled' (``SimSettings(method='radau')``).
 
 Why. The saturation injections of the ESMO (29) give the observer a boundary layer whose rate
 is L_3/delta_3 (1.8e11 1/s with the simulation gains), and the hydraulic plant itself is stiff
@@ -46,9 +47,33 @@ What a run reports (``Result.stats``): ``method``, ``rtol``, ``atol`` (per state
 accepted and rejected steps, Jacobian evaluations, LU factorisations (each of the real and
 complex pair counts one), right-hand-side evaluations and Newton iterations.
 
-Only pure ODEs can be integrated this way: the derivative mode 'numeric' and the measured-
-velocity feed difference the loop against its value at the last major step of a fixed-step
-solver, a memory that does not exist between adaptive steps (:func:`refusal`).
+The pieces, each compiled on its own (the driver :func:`radau_run` calls them once per step):
+:func:`start` (f, :func:`initial_step`, the first Jacobian), :func:`attempt_step` (the
+starting values, :func:`solve_stages`: the LU factors :func:`factor_pair` and the Newton
+iteration :func:`newton`, a fresh Jacobian :func:`fd_jacobian` where it fails; the error
+estimate :func:`error_norm`; the step-size control :func:`predicted_factor`),
+:func:`accept_step` (the next step's factor, the collocation polynomial), :func:`next_step`
+(f, a stale Jacobian renewed, the next trial step), and in continuous mode
+:func:`watch_barrier` and :func:`log_grid`. Their scalar state between calls is the vector
+``w.q`` (:data:`RQ`).
+
+In mode 'continuous' only pure ODEs can be integrated this way: the derivative mode 'numeric'
+and the measured-velocity feed difference the loop against its value at the last major step of
+a fixed-step solver, a memory that does not exist between adaptive steps (:func:`refusal`).
+
+Mode 'sampled' (:func:`radau_sampled_run`): the sampled-data loop of
+:func:`ehss.simulation.kernel.run_template` with its plant integrated by Radau between the
+samples instead of RK4 at dt, everything discrete unchanged: the sensors read at the sample
+instants (hit exactly, the same seeded noise sample n), the kernel's
+:func:`~ehss.simulation.kernel.control_sample` (the one definition of the controller's and
+the observer's sampled step), the command held and switched after the computation delay at
+the same grid step as the RK4 loop. The integrator runs the plant alone (:func:`plant_rhs`,
+the compact plant state x1..x3 and the plant extras, :func:`plant_row`) and restarts without
+its polynomial where the held command jumps; the log, the post-step check and its violation
+counts are taken on the RK4 loop's grid of dt from the dense output. Its difference to the
+RK4 run is the plant's integration error at dt (the converged rows of the bench study,
+:func:`ehss.paper.bench_study.converged_rows`); ``atol`` in the statistics is then per entry
+of the compact plant state.
 """
 
 from __future__ import annotations
@@ -150,9 +175,9 @@ NX2 = 2 * L.NX
 
 #: The loop the integrator integrates: the signal table, the parameter and switch vectors, the
 #: kernel workspace (:func:`loop_rhs`) and, for the plant of sampled mode (:func:`plant_rhs`),
-#: the held rows ``H`` (:data:`RH`, :func:`hold_arrays`; passed in both modes, so that the
-#: loop has one type).
-RadauLoop = namedtuple("RadauLoop", ("S", "P", "I", "Wk", "H"))
+#: the held rows ``H`` (:data:`RH`, :func:`hold_arrays`); None in continuous mode, where
+#: :func:`rhs` then compiles the closed loop alone (numba prunes the plant's branch by type).
+RadauLoop = namedtuple("RadauLoop", ("S", "P", "I", "Wk", "H"), defaults=(None,))
 #: The integrator's scratch memory (:func:`work_arrays`): the vectors V (rows :data:`RV`), the
 #: Jacobian J, the LU factors of the real (LR) and complex (LC) systems and their pivots, the
 #: scalar state q of the step (:data:`RQ`).
@@ -523,7 +548,7 @@ def log_row(row, t, Xl, lp, fx):
 
 
 # ----------------------------------------------------------------------------- one step
-@law
+@inline_law
 def initial_step(t, t_end, lp, w, n, ctl):
     """The first trial step from (t, y) with f = f(t, y) in V: opts[h0] when given, else the
     estimate of Hairer, Norsett & Wanner I, Sect. II.4 (scipy's ``select_initial_step``, order
@@ -564,7 +589,7 @@ def initial_step(t, t_end, lp, w, n, ctl):
     return min(h, opts[RO.hmax], t_end - t)
 
 
-@law
+@inline_law
 def start(t, t_end, lp, w, n, ctl):
     """Start the integrator at (t, y = V[RV.y]): f, the first trial step, a fresh Jacobian,
     no LU factors and no polynomial yet (the state ``w.q``)."""
@@ -585,7 +610,7 @@ def start(t, t_end, lp, w, n, ctl):
     q[RQ.cur_jac] = 1.0
 
 
-@law
+@inline_law
 def solve_stages(t, hh, tn, lp, w, n, ctl, tol):
     """The stage equations of the step [t, tn] (hh = tn - t) from the starting values in
     rows z1..z3 of V: LU factors for hh (kept while hh and J are unchanged), then
@@ -613,7 +638,7 @@ def solve_stages(t, hh, tn, lp, w, n, ctl, tol):
             starting_values(V, t, hh, tn, q[RQ.t_old], q[RQ.hs], n)
 
 
-@law
+@inline_law
 def error_norm(t, hh, rejected, lp, w, n, ctl):
     """The embedded error estimate of the solved step (IV.8.19)-(IV.8.20) in the RMS norm of
     err_i/(atol_i + rtol max(|y_i|, |ynew_i|)), with the extra solve (IV.8.21) after a
@@ -656,7 +681,7 @@ def error_norm(t, hh, rejected, lp, w, n, ctl):
     return en
 
 
-@law
+@inline_law
 def predicted_factor(e, hh, h_acc, err_acc):
     """Gustafsson's predictive step factor (IV.8.25) before the safety factor and bounds:
     min(e^-1/4, (hh/h_acc) err_acc^1/4 / e^1/2), the second term only after an accepted step
@@ -667,7 +692,7 @@ def predicted_factor(e, hh, h_acc, err_acc):
     return fac
 
 
-@law
+@inline_law
 def attempt_step(t_end, lp, w, n, ctl, tol):
     """Try steps from (q[t], y) of the trial length q[h] (the last one cut to end on t_end)
     until one is accepted: starting values, :func:`solve_stages`, :func:`error_norm`; a
@@ -788,7 +813,7 @@ def accept_step(w, n, fixed, rs):
     q[RQ.t] = q[RQ.tn]
 
 
-@law
+@inline_law
 def next_step(lp, w, n, ctl):
     """Before the step after an accepted one: f at (t, y), a fresh Jacobian where the last
     iteration was slow (more than two iterations at a rate above 1e-3), the next trial step
@@ -870,7 +895,7 @@ def watch_barrier(lp, w, n, stats, rs, stop_at_barrier):
     return status, t_cut
 
 
-@law
+@inline_law
 def log_grid(log, nlog, klog, t_cut, t0, lp, w, n, stats, rs):
     """Log rows on the grid t0 + k dt (every I_LOG_EVERY steps, the last at the end) up to
     t_cut from the accepted step's dense output; returns (rows logged, next grid index)."""
@@ -992,14 +1017,14 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
     stats[L.S_NLOG] = nlog
 
 
-@law
+@inline_law
 def newton_tolerance(rtol):
     """The Newton iteration's stopping tolerance kappa = max(10 eps/rtol, min(0.03, sqrt
     rtol)) (IV.8.10)."""
     return max(10.0 * EPS / rtol, min(0.03, math.sqrt(rtol)))
 
 
-@law
+@inline_law
 def reset(X, stats, lp, w, ctl):
     """Clear the statistics, the kernel workspace (not its stop request) and the vectors; y
     (and ynew, y_old) from X; the Jacobian's increment factors at sqrt(eps). Returns ST_OK."""
@@ -1029,7 +1054,7 @@ def reset(X, stats, lp, w, ctl):
 
 
 # ----------------------------------------------------------------------------- sampled mode
-@law
+@inline_law
 def plant_rows(nxa):
     """How many states the plant has among the first ``nxa`` rows of X: x1..x3 and the plant
     extras from row X_PLANT_EXTRA (the compact plant state of sampled mode, :func:`plant_row`)."""
@@ -1062,14 +1087,20 @@ def plant_rhs(t, ys, lp, dy):
         dy[i] = dXh[plant_row(i)]
 
 
-@law
+@inline_law
 def rhs(t, Xs, lp, dX):
-    """What the integrator integrates: the closed loop (:func:`loop_rhs`, continuous mode) or
-    the plant under the held command (:func:`plant_rhs`, sampled mode, ``I_SAMPLED = 1``)."""
-    if lp.I[L.I_SAMPLED] == 1:
-        plant_rhs(t, Xs, lp, dX)
-    else:
+    """What the integrator integrates: the closed loop (:func:`loop_rhs`, continuous mode,
+    lp.H None) or the plant under the held command (:func:`plant_rhs`, sampled mode)."""
+    _rhs(t, Xs, lp, dX, lp.H)
+
+
+@law
+def _rhs(t, Xs, lp, dX, H):
+    # a branch on the type of an argument: numba compiles only the taken one
+    if H is None:
         loop_rhs(t, Xs, lp, dX)
+    else:
+        plant_rhs(t, Xs, lp, dX)
 
 
 @law
@@ -1407,8 +1438,8 @@ class RadauRun:
         if I[CI.derivative] == DERIV.filter:
             fns["init_command_filters"](t0, X, S, P, I, W)
         run = fns["radau_sampled_run"] if self.sampled else fns["radau_run"]
-        run(t0, X, log, stats, RadauLoop(S, P, I, W, hold_arrays()), work_arrays(),
-            RadauControl(self.opts, self.atol, self.rstats))
+        run(t0, X, log, stats, RadauLoop(S, P, I, W, hold_arrays() if self.sampled else None),
+            work_arrays(), RadauControl(self.opts, self.atol, self.rstats))
 
     def stats(self) -> dict:
         r = self.rstats

@@ -118,3 +118,22 @@ def test_no_converged_skips_the_bench_rows(tmp_path):
     assert "converged" not in js["BC"]
     assert js["assumptions"]["converged_rows"] == "off (--no-converged)"
     assert "Converged rows" not in (out / "report.md").read_text()
+
+
+def test_a_plugin_law_samples_through_its_own_family():
+    """The sampled Radau run of a plug-in law calls its family's control_sample (the plug-in's
+    law), not the built-in one: the plug-in PID gives the built-in PID's numbers."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "plugins"))
+    from pid_plugin import PIDPlugin
+
+    base = ehss.paper_setup("OCNCS", derivative="analytic", sim=SimSettings(
+        duration=0.02, dt=1e-5, mode="sampled", Ts=1e-4, method="radau", rtol=1e-9))
+    gains = dict(kp=2.0, ki=10.0, kd=0.01, kff=1.0)
+    a = ehss.simulate(base.replace(controller=PID(**gains)))
+    b = ehss.simulate(base.replace(controller=PIDPlugin(**gains)))
+    assert a.status == b.status == "ok" and a.stats["accepted_steps"] > 0
+    np.testing.assert_allclose(b["x1"], a["x1"], rtol=0, atol=1e-15)
+    assert np.max(np.abs(a["u"])) > 0

@@ -345,8 +345,8 @@ def converged_rows(controllers, seeds, duration: float, window, rk4: dict, *,
     equations of an implicit step across it have no solution near the iterates, the Newton
     iteration fails at every step size, and the step collapses (status 'diverged', "step
     size fell below its floor"). RK4 steps over it explicitly. Measured (5 s, rtol 1e-9):
-    the OCNCS, seed 0, stops at t = 2.648 s with u_eff = -10 V on the stop (and 11 of its 16
-    seeds, 9 of the ESMO-OCNCS's, none of the BC's or the ESMO-RABC's); with the spool's stop
+    the OCNCS, seed 0, stops at t = 2.648 s with u_eff = -10 V on the stop (so do 12 of its 16
+    seeds, 8 of the ESMO-OCNCS's, none of the BC's or the ESMO-RABC's); with the spool's stop
     moved out of reach (u_max = 11 V, beyond the D/A's 10 V) the failing OCNCS seed 0 runs
     past that time (to 3 s) and OCNCS seed 2 and ESMO-OCNCS seed 0 run through. Such a run is
     kept as it stopped and counted: its metrics are None, the converged median is over the

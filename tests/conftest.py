@@ -32,6 +32,12 @@ import time
 
 import pytest
 
+#: The suite runs many built-in (controller, observer) pairs: in the shared built-in loop
+#: (:mod:`ehss.simulation.family`) it compiles each mode once, as the warm-up fills it, instead of a
+#: loop per pair. The tests of the default (a loop per scenario) set ``EHSS_LOOPS`` themselves
+#: (``tests/test_family.py``); ``EHSS_LOOPS=scenario pytest ...`` runs the whole suite on it.
+os.environ.setdefault("EHSS_LOOPS", "shared")
+
 #: Files that must not run beside each other: real-time loops and host links with deadlines,
 #: signals sent to subprocesses at set times, cold-compile subprocesses, a headless browser
 #: (one group: one worker runs them in turn).

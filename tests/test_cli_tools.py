@@ -172,6 +172,27 @@ def test_cache_info_and_clear_in_numba_cache_dir(tmp_path, monkeypatch, capsys):
     assert _cache.is_cold()
 
 
+def test_cache_info_verbose_lists_the_compiled_functions(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    sub = _fake_cache(tmp_path)
+    (sub / "kernel.f-1.py311.2.nbc").write_bytes(b"d" * 50)  # a second signature
+    (sub / "kernel.g__0123abcd-9.py311.nbi").write_bytes(b"i" * 5)
+    (sub / "kernel.g__0123abcd-9.py311.1.nbc").write_bytes(b"d" * 5)
+    folder = sub.name.rsplit("_", 1)[0]
+    entries = _cache.cache_entries()
+    assert [(e.name, e.signatures, e.bytes) for e in entries] == [
+        (f"{folder}/kernel.f", 2, 150), (f"{folder}/kernel.g__0123abcd", 1, 10)]
+    assert main(["cache", "info", "--verbose"]) == 0
+    text = capsys.readouterr().out
+    assert f"150 B  2 sig.  {folder}/kernel.f\n" in text and f"{folder}/kernel.g__0123abcd" in text
+    assert main(["cache", "info"]) == 0
+    assert "kernel.f" not in capsys.readouterr().out  # only with --verbose
+    assert main(["cache", "info", "-v", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)["entries"]
+    assert [(e["name"], e["signatures"]) for e in got] == [(f"{folder}/kernel.f", 2),
+                                                         (f"{folder}/kernel.g__0123abcd", 1)]
+
+
 def test_cache_info_and_clear_in_the_default_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))

@@ -431,3 +431,20 @@ def _walk(f):
     while f is not None:
         yield f
         f = f.f_back
+
+
+def test_each_compile_logs_what_and_how_long(caplog):
+    import logging
+
+    def twice_plus_one(x):
+        return 2.0 * x + 1.0
+
+    f = _jit.njit(twice_plus_one)
+    with caplog.at_level(logging.DEBUG, logger="ehss"):
+        assert f(1.5) == 4.0
+        assert f(2.5) == 6.0  # compiled already: no second record
+    lines = [r.getMessage() for r in caplog.records if "twice_plus_one" in r.getMessage()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("compiled ") and lines[0].endswith(" CPU-s)")
+    assert f"{__name__}.test_each_compile_logs_what_and_how_long.<locals>.twice_plus_one in " \
+        in lines[0]

@@ -403,8 +403,13 @@ def cmd_cache(args: argparse.Namespace) -> int:
             print(f"removed {files} files ({_size(size)}) of ehss's compiled kernels")
         return 0
     info = _cache.cache_info()
+    verbose = getattr(args, "verbose", False)
+    entries = _cache.cache_entries() if verbose else []
     if args.json:
-        print(json.dumps(info.to_json(), indent=2))
+        out = info.to_json()
+        if verbose:
+            out["entries"] = [e.to_json() for e in entries]
+        print(json.dumps(out, indent=2))
         return 0
     print(f"location:  {info.location} ({info.chosen_by})")
     print(f"entries:   {info.functions} compiled functions, {info.files} files, "
@@ -412,4 +417,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
     if info.stale:
         print(f"stale:     {len(info.stale)} caches of other ehss sources, "
               f"{_size(info.stale_bytes)} ('ehss cache clear' removes them)")
+    if verbose:  # what is compiled: one line per function, largest first
+        for e in entries:
+            print(f"  {_size(e.bytes):>9}  {e.signatures} sig.  {e.name}")
     return 0

@@ -29,8 +29,8 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["CacheInfo", "cache_info", "clear_cache", "function_cache", "is_cold",
-           "own_location", "source_hash"]
+__all__ = ["CacheEntry", "CacheInfo", "cache_entries", "cache_info", "clear_cache",
+           "function_cache", "is_cold", "own_location", "source_hash"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]  # the ehss package
 
@@ -179,6 +179,37 @@ class CacheInfo:
                 "functions": self.functions, "files": self.files, "bytes": self.bytes,
                 "cold": self.cold, "stale_folders": [str(p) for p in self.stale],
                 "stale_bytes": self.stale_bytes}
+
+
+@dataclass
+class CacheEntry:
+    """One compiled function of ehss in the cache (:func:`cache_entries`)."""
+
+    name: str  #: ``<package folder>/<module>.<qualified name>`` (a specialised copy's name ends
+    #: in its tag, ``__<hash>``)
+    signatures: int  #: compiled signatures (data files)
+    bytes: int  #: size of its index and data files
+    modified: float  #: when it was last written (POSIX time)
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "signatures": self.signatures, "bytes": self.bytes,
+                "modified": self.modified}
+
+
+def cache_entries() -> list[CacheEntry]:
+    """The compiled functions of this installation's cache, one entry per index file (numba's
+    ``<module>.<qualified name>-<line>.py<version>.nbi``), largest first."""
+    out = []
+    for d in _package_subdirs(current_dir()):
+        files = _files(d)
+        folder = d.name.rsplit("_", 1)[0] if d.name != "__pycache__" else d.parent.name
+        for index in (f for f in files if f.suffix == ".nbi"):
+            base = index.name[: -len(".nbi")]
+            data = [f for f in files if f.suffix == ".nbc" and f.name.startswith(base + ".")]
+            size = index.stat().st_size + sum(f.stat().st_size for f in data)
+            stamp = max(f.stat().st_mtime for f in [index, *data])
+            out.append(CacheEntry(f"{folder}/{base.rsplit('-', 1)[0]}", len(data), size, stamp))
+    return sorted(out, key=lambda e: (-e.bytes, e.name))
 
 
 def cache_info() -> CacheInfo:

@@ -43,14 +43,22 @@ numba's private names used here (``numba.core.inline_closurecall``, ``numba.core
 :mod:`ehss.core.cache`) are each imported behind a guard with a slower but equal fallback (no fast
 inliner, :func:`as_tuple` returning the array, numba's runtime on, numba's cache location);
 ``tests/test_jit.py`` hides each one and runs the fallback.
+
+What was compiled, and for how long: every compilation of an ehss function logs one DEBUG
+record on the ``ehss`` logger (``ehss -v ...`` prints them): its qualified name, whether it was
+compiled or loaded from the disk cache, its wall and CPU seconds (those of the functions it
+compiled on the way included; they log lines of their own first). ``ehss cache info --verbose``
+lists what is cached.
 """
 
 from __future__ import annotations
 
 import copy
 import hashlib
+import logging
 import os
 import threading
+import time
 import types
 import weakref
 
@@ -175,6 +183,8 @@ def in_stack_room(fn, arg):
     return _stack_room(fn, arg)
 
 
+_log = logging.getLogger("ehss")
+
 _room = threading.local()  # per thread: whether an ehss compile is under way in it
 
 
@@ -192,6 +202,20 @@ class Dispatcher(_numba_dispatcher_class()):
             self._cache = cache
 
     def compile(self, sig):
+        if not _log.isEnabledFor(logging.DEBUG):
+            return self._compile_in_room(sig)
+        hits = sum(self._cache_hits.values())
+        w0, c0 = time.perf_counter(), time.thread_time()
+        out = self._compile_in_room(sig)
+        wall, cpu = time.perf_counter() - w0, time.thread_time() - c0
+        if wall > 1e-3:  # (not an overload numba had compiled already)
+            how = "loaded from the cache" if sum(self._cache_hits.values()) > hits else "compiled"
+            py = self.py_func
+            _log.debug("%s %s.%s in %.2f s (%.2f CPU-s)", how, py.__module__, py.__qualname__,
+                       wall, cpu)
+        return out
+
+    def _compile_in_room(self, sig):
         if getattr(_room, "busy", False):  # a nested compile: already in the room
             return self._compile(sig)
         _room.busy = True

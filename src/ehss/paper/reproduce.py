@@ -34,6 +34,7 @@ from ehss.paper.reproduction_outputs import make_figures, write_results_json, wr
 from ehss.paper.reproduction_report import write_report
 from ehss.paper.runs import Run, RunStore, run_controller, run_from_file, score
 from ehss.paper.settings import CONVERGED_RTOL, ReproduceSettings, converged_settings
+from ehss.simulation.family import shared_loops
 from ehss.simulation.result_io import csv_sidecar
 
 __all__ = ["converged_runs", "reproduce"]
@@ -65,6 +66,7 @@ def converged_runs(settings: ReproduceSettings, window: tuple[float, float],
 
 
 
+@shared_loops()  # four controllers and their variants: one loop per mode for them all
 def reproduce(
     settings: ReproduceSettings | None = None,
     out: str | Path = "results/paper",

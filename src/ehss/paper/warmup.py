@@ -30,6 +30,7 @@ from ehss.paper.runs import run_controller
 from ehss.paper.settings import ReproduceSettings, converged_settings
 from ehss.paper.unstated_choices.variants import apply_changes
 from ehss.simulation import batch
+from ehss.simulation.family import shared_loops
 
 __all__ = ["READY", "compile_later_kernels", "start", "wait", "wait_ready"]
 
@@ -37,6 +38,7 @@ __all__ = ["READY", "compile_later_kernels", "start", "wait", "wait_ready"]
 READY = "sensitivity kernels compiled"
 
 
+@shared_loops()  # the loops reproduce runs (ehss.simulation.family)
 def compile_later_kernels(ready=None) -> None:
     """Compile (and cache) the sampled-data loop, the command filters' start-up and the stiff
     integrator by running tiny scenarios of those kinds; nothing is written but the cache.

@@ -13,9 +13,10 @@ source into a namespace of its own and compiles each function with
 ``ehss.simulation.explain(scenario)`` and ``ehss explain CONFIG`` print the source a scenario
 runs.
 
-Two kinds of dispatch: the built-in family's (every built-in law, chosen by its code, the
-registration order; 0 is none), and a plug-in family's (:mod:`ehss.simulation.family`), where a
-user's controller or observer is the only one of its role and is called whatever the code.
+Two kinds of dispatch: the shared built-in loop's (every built-in law, chosen by its code, the
+registration order; 0 is none), and a specialised one's (:mod:`ehss.simulation.family`: by
+default a scenario's own controller and observer, built-in or plug-in), where each law is the
+only one of its role and is called whatever the code, so no other law is compiled.
 
 Caching: numba keys its disk cache on a function's file, qualified name and argument types, not
 on its globals. The generated functions are therefore compiled under this file's name with the
@@ -155,7 +156,9 @@ def _observer_part(observers, name) -> dict[str, list[str]]:
     """Bodies of the three observer functions."""
     from ehss.observers.base import observer_deriv
 
-    design = name(observer_deriv)
+    def design():  # the design model (5), imported only where a branch calls it
+        return name(observer_deriv)
+
     inj_args = "o"
     der_args = "o, Q_L, dX"
     step_args = "o, Q_L, T"
@@ -165,7 +168,7 @@ def _observer_part(observers, name) -> dict[str, list[str]]:
                "observer"]
         der = ([f"{name(cls.deriv)}({der_args})  # {cls.type_name}'s own"]
                if cls.deriv is not None
-               else [f"{design}({der_args})  # {cls.type_name}: the design model (5)"])
+               else [f"{design()}({der_args})  # {cls.type_name}: the design model (5)"])
         step = ([f"{name(cls.discrete_step)}({step_args})  # {cls.type_name}", "return True"]
                 if cls.discrete_step is not None else ["return False  # (forward Euler)"])
         return {"observer_injections": inj, "observer_derivative": der,
@@ -184,11 +187,13 @@ def _observer_part(observers, name) -> dict[str, list[str]]:
                      f"    {name(cls.discrete_step)}({step_args})", "    return True"]
     inj += (["else:", f"    {name(no_injections)}({inj_args})  # kind 0: no observer"] if inj
             else [f"{name(no_injections)}({inj_args})  # no observer"])
-    design_line = f"{design}({der_args})"
-    if der:
+    if not _by_code(observers):  # a loop without an observer: nothing to integrate
+        der = ["return  # (no observer)"]
+    elif der:
+        design_line = f"{design()}({der_args})"
         der += ["else:  # " + ", ".join(plain) + ": the design model (5)", "    " + design_line]
     else:
-        der = [design_line + "  # " + ", ".join(plain or ["every observer"])
+        der = [f"{design()}({der_args})" + "  # " + ", ".join(plain or ["every observer"])
                + ": the design model (5)"]
     step.append("return False  # (forward Euler)")
     return {"observer_injections": inj, "observer_derivative": der,
@@ -197,13 +202,16 @@ def _observer_part(observers, name) -> dict[str, list[str]]:
 
 def generate(controllers, observers) -> str:
     """The dispatch's Python source: ``controllers`` (``observers``) is either the classes by
-    code (index 0 unused, e.g. the built-ins) or one class (a plug-in family's)."""
+    code (index 0 unused: the built-ins; ``(None,)``: none) or one class (a loop specialised
+    to that law: a scenario's own, :func:`ehss.simulation.family.loop_key`, or a plug-in's)."""
     name = _Names()
     bodies = _controller_part(controllers, name) | _observer_part(observers, name)
 
     def what(x, role):
         if isinstance(x, type):
             return f"the {role} {_label(x)} alone"
+        if not _by_code(x):
+            return f"no {role}"
         return f"the {role}s " + ", ".join(f"{c.type_name} ({k})" for k, c in _by_code(x))
 
     out = [

@@ -1,18 +1,36 @@
-"""The compiled loop for a scenario's laws: the built-in family (every registered built-in law,
-dispatched by code) or a plug-in family (a user's controller and/or observer compiled into a
-copy of the same loop).
+"""The compiled loop for a scenario's laws: by default the loop of the scenario's own controller
+and observer alone (compile what the scenario uses), or the shared built-in loop (every
+registered built-in law, dispatched by code), or a plug-in family (a user's controller and/or
+observer compiled into a copy of the same loop).
 
-A plug-in family's dispatch is generated for its laws (:func:`ehss.simulation.dispatch.build`:
-the plug-in's law called whatever the code, the built-ins for the other role), and the kernel's
-functions that reach the dispatch are compiled again with it (:func:`ehss.core.jit.rebind_all`),
-named by the dispatch's tag (a hash of its source and of the laws' files), so the copy is cached
-on disk like the built-in loop and an edited plug-in compiles afresh. Nothing of the loop is
-written twice: the copy has the kernel's code. :func:`explain` prints the dispatch a scenario
-runs.
+Which loop a scenario runs (:func:`loop_key`):
+
+``scenario`` (the default)
+    one loop per (controller class, observer class) pair: its dispatch calls that controller's
+    and that observer's laws whatever the code, so nothing else is typed or optimised. A cold
+    first ``ehss.simulate`` compiles only what it runs (about 30 % less compile time for the
+    paper's ESMO-OCNCS than the shared loop, ``benchmarks/README.md``); each further pair a
+    process runs compiles a loop of its own.
+``shared``
+    one loop for every built-in law (:data:`BUILTIN`), so a process that runs many built-in
+    pairs (``ehss reproduce``, the paper's sensitivity study, the test suite) compiles each
+    mode once. Chosen by ``EHSS_LOOPS=shared`` or, for a block of code, by
+    :func:`shared_loops`; a plug-in law still gets a family of its own.
+
+A specialised family's dispatch is generated for its laws (:func:`ehss.simulation.dispatch.build`),
+and the kernel's functions that reach the dispatch are compiled again with it
+(:func:`ehss.core.jit.rebind_all`), named by the dispatch's tag (a hash of its source and of the
+laws' files), so the copy is cached on disk like the built-in loop and an edited plug-in compiles
+afresh. Nothing of the loop is written twice: the copy has the kernel's code, and the results
+are the shared loop's bit for bit (``tests/test_family.py``). :func:`explain` prints the dispatch
+a scenario runs.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import threading
 from dataclasses import dataclass
 from functools import cache
 
@@ -44,6 +62,7 @@ class Family:
     fns: dict
     overrides: dict
     dispatch: Dispatch
+    plugin: bool = False  #: whether a law of the family is a plug-in's (not a built-in)
 
     def __getattr__(self, name):
         try:
@@ -90,9 +109,54 @@ def family_key(scenario) -> tuple:
     return (None if is_builtin_controller(c) else c, None if is_builtin_observer(o) else o)
 
 
+#: The observer part of a loop without an observer (no law to dispatch to).
+NO_OBSERVER = (None,)
+
+#: ``EHSS_LOOPS``: 'scenario' (the default) or 'shared' (module docstring).
+LOOPS = ("scenario", "shared")
+
+_shared = 0  # blocks inside shared_loops(), all threads together
+_shared_lock = threading.Lock()
+
+
+def loops() -> str:
+    """Which loop built-in laws run in now: 'shared' inside :func:`shared_loops` or with
+    ``EHSS_LOOPS=shared``, else 'scenario' (module docstring)."""
+    if _shared > 0:
+        return "shared"
+    value = os.environ.get("EHSS_LOOPS", "scenario").strip().lower()
+    return "shared" if value == "shared" else "scenario"
+
+
+@contextlib.contextmanager
+def shared_loops():
+    """Within this block (in every thread), built-in laws run in the shared built-in loop
+    (:data:`BUILTIN`) instead of a loop per (controller, observer) pair: for code that runs
+    several built-in pairs, which then compile each mode once."""
+    global _shared
+    with _shared_lock:
+        _shared += 1
+    try:
+        yield
+    finally:
+        with _shared_lock:
+            _shared -= 1
+
+
+def loop_key(scenario) -> tuple:
+    """The key of the loop ``scenario`` runs (:func:`family`): (controller part, observer
+    part), each a class (its laws alone), or None (the built-ins, dispatched by code), or
+    :data:`NO_OBSERVER`. In the 'shared' mode (:func:`loops`), :func:`family_key`."""
+    if loops() == "shared":
+        return family_key(scenario)
+    c = type(scenario.controller)
+    o = type(scenario.observer) if scenario.observer is not None else NO_OBSERVER
+    return (c, o)
+
+
 @cache
 def family(key: tuple) -> Family:
-    """The compiled loop of :func:`family_key` ``key``."""
+    """The compiled loop of ``key`` (:func:`loop_key`, :func:`family_key`)."""
     ctrl, obs = key
     if ctrl is None and obs is None:
         return BUILTIN
@@ -105,14 +169,23 @@ def family(key: tuple) -> Family:
     # the stiff integrator calls the loop through the kernel's callable closed loop
     rover = {n: fns[n] for n in ("closed_loop_rhs_call", "controller_project") if n in fns}
     rfns = rebind_all(vars(_r), _own_laws(_r), rover, tag)
+    plugin = not (all(map(is_builtin_controller, _classes(ctrl)))
+                  and all(map(is_builtin_observer, _classes(obs))))
     fam = Family(tag, {n: fns.get(n, getattr(_k, n)) for n in KERNEL_FUNCTIONS}
-                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d)
+                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d, plugin)
     _BY_TAG[tag] = fam
     return fam
 
 
+def _classes(part) -> tuple:
+    if part is None:
+        return ()
+    return (part,) if isinstance(part, type) else tuple(part)
+
+
 def kernels_for(scenario) -> Family:
-    return family(family_key(scenario))
+    """The compiled loop ``scenario`` runs (:func:`loop_key`)."""
+    return family(loop_key(scenario))
 
 
 def explain(scenario) -> str:

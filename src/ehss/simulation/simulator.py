@@ -230,7 +230,7 @@ def compiled_loop(family, scenario: Scenario) -> tuple:
         fn, what, seconds = family.fns["simulate_sampled"], "the sampled-data loop", 20
     else:
         fn, what, seconds = family.fns["simulate_continuous"], "the continuous-time loop", 12
-    if family.tag != "builtin":
+    if family.plugin:
         what += f" of the plug-in laws (family {family.tag})"
         seconds += 12
     return fn, what, seconds

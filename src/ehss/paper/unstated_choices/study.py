@@ -25,6 +25,7 @@ from ehss.paper.unstated_choices.variants import (
     Variant,
     apply_changes,
 )
+from ehss.simulation.family import shared_loops
 
 __all__ = ["needs_only_the_continuous_loop", "run_sensitivity"]
 
@@ -73,6 +74,7 @@ def needs_only_the_continuous_loop(scenario) -> bool:
             and family_key(scenario) == (None, None))
 
 
+@shared_loops()  # many controllers and variants: one loop per mode for them all
 def run_sensitivity(settings, level: str = "quick", main=None,
                     progress: Callable[[str], None] | None = None,
                     store=None, before_others: Callable[[], None] | None = None

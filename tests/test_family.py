@@ -100,3 +100,31 @@ def test_the_scenarios_loop_computes_the_shared_loops_result_bit_for_bit(scenari
     for name in own.names:
         assert np.array_equal(own[name], shared[name]), name
     assert np.array_equal(own.t, shared.t)
+
+
+def test_several_builtin_pairs_share_the_builtin_loop(scenario_loops):
+    one = [ehss.paper_setup("OCNCS"), ehss.paper_setup("OCNCS")]
+    mixed = [ehss.paper_setup("OCNCS"), ehss.paper_setup("BC")]
+    with family.loops_for(one):
+        assert family.loops() == "scenario"
+    with family.loops_for(mixed):
+        assert family.loops() == "shared"
+        assert all(family.kernels_for(s) is family.BUILTIN for s in mixed)
+    assert family.loops() == "scenario"
+
+
+def test_a_batch_in_lanes_runs_the_scenarios_loop_bit_for_bit(scenario_loops):
+    from dataclasses import replace
+
+    base = ehss.paper_setup("OCNCS", sim=ehss.SimSettings(duration=0.002, dt=1e-5,
+                                                          log_rate=1e4))
+    scs = [replace(base, controller=replace(base.controller, k1=base.controller.k1 * g))
+           for g in np.linspace(0.8, 1.2, 16)]
+    single = [ehss.simulate(s) for s in scs]
+    assert family.kernels_for(scs[0]) is not family.BUILTIN
+    lanes = ehss.simulate_batch(scs, lanes=True)
+    with family.shared_loops():
+        shared = ehss.simulate_batch(scs, lanes=True)
+    for a, b, c in zip(lanes, shared, single, strict=True):
+        for name in c.names:
+            assert np.array_equal(a[name], c[name]) and np.array_equal(b[name], c[name]), name

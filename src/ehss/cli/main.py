@@ -707,7 +707,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
                             "format": args.format})
     if _already_complete(txn, out):
         return EXIT_OK
-    runs = _run_all(cfg.scenarios, say, txn, out, args.format)
+    from ehss.simulation.family import loops_for
+
+    with loops_for(cfg.scenarios.values()):  # several built-in pairs: one shared loop
+        runs = _run_all(cfg.scenarios, say, txn, out, args.format)
     files = _write_outputs(runs, args.window or cfg.window, out, _figures_wanted(args), say)
     _finish(txn, out)
     print(f"wrote {len(files)} files into {out}")

@@ -71,7 +71,7 @@ from ehss.simulation.batch_store import (
     write_metrics_chunk,
     write_results_chunk,
 )
-from ehss.simulation.family import by_tag, kernels_for
+from ehss.simulation.family import by_tag, kernels_for, loops_for
 from ehss.simulation.kernel import NW, WCOLS, workspace
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
@@ -619,6 +619,15 @@ def simulate_batch(
         )
     win = _check_window(window)
     items = _check_scenarios(scenarios, win)
+    with loops_for(items):  # several built-in pairs: the shared loop, compiled once
+        return _simulate_items(items, win, metrics_only=metrics_only, out=out,
+                               chunk_size=chunk_size, threads=threads, progress=progress,
+                               lanes=lanes, as_frame=as_frame, resume=resume)
+
+
+def _simulate_items(items, win, *, metrics_only, out, chunk_size, threads, progress, lanes,
+                    as_frame, resume):
+    """:func:`simulate_batch` of the checked ``items`` and window ``win``."""
     nthreads = _check_threads(threads)
     if chunk_size is not None and (
         isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer)

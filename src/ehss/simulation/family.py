@@ -143,6 +143,15 @@ def shared_loops():
             _shared -= 1
 
 
+def loops_for(scenarios):
+    """A context in which ``scenarios`` run: :func:`shared_loops` when they run more than one
+    built-in (controller, observer) pair (one shared loop then compiles once for them all,
+    where a loop per pair would compile as many times), else nothing changes."""
+    pairs = {(type(s.controller), type(s.observer) if s.observer is not None else None)
+             for s in scenarios if hasattr(s, "controller") and family_key(s) == (None, None)}
+    return shared_loops() if len(pairs) > 1 else contextlib.nullcontext()
+
+
 def loop_key(scenario) -> tuple:
     """The key of the loop ``scenario`` runs (:func:`family`): (controller part, observer
     part), each a class (its laws alone), or None (the built-ins, dispatched by code), or

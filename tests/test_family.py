@@ -29,9 +29,10 @@ def _others(names_of, classes, mine) -> list[str]:
 def test_a_scenarios_loop_holds_its_laws_alone(scenario_loops):
     sc = ehss.paper_setup("ESMO-OCNCS")
     assert family.loops() == "scenario"
-    assert family.loop_key(sc) == (type(sc.controller), type(sc.observer))
+    assert family.loop_key(sc) == (type(sc.controller), type(sc.observer), True)
     fam = family.kernels_for(sc)
     assert fam is not family.BUILTIN and fam.tag != "builtin" and not fam.plugin
+    assert fam.plain_plant and "plant: the load-pressure model (5) alone" in explain(sc)
     src = fam.dispatch.source
     assert "return ocncs_law(c)  # OCNCS: this family's only controller" in src
     assert "esmo_injections(o)  # ESMO: this family's only observer" in src
@@ -47,7 +48,7 @@ def test_a_scenarios_loop_holds_its_laws_alone(scenario_loops):
 def test_a_scenario_without_an_observer_compiles_none(scenario_loops):
     sc = ehss.paper_setup("OCNCS")
     assert sc.observer is None
-    assert family.loop_key(sc) == (type(sc.controller), family.NO_OBSERVER)
+    assert family.loop_key(sc) == (type(sc.controller), family.NO_OBSERVER, True)
     src = family.kernels_for(sc).dispatch.source
     assert "# no observer (code in parentheses; 0: none)." in src
     assert "no_injections(o)  # no observer" in src and "return  # (no observer)" in src
@@ -128,3 +129,20 @@ def test_a_batch_in_lanes_runs_the_scenarios_loop_bit_for_bit(scenario_loops):
     for a, b, c in zip(lanes, shared, single, strict=True):
         for name in c.names:
             assert np.array_equal(a[name], c[name]) and np.array_equal(b[name], c[name]), name
+
+
+def test_a_realistic_plant_keeps_its_terms_a_plain_one_prunes_them(scenario_loops):
+    from dataclasses import replace
+
+    from ehss.plant import dynamics
+
+    sc = ehss.paper_setup("OCNCS")
+    two = replace(sc, plant=replace(sc.plant, model="two_chamber", input="valve"))
+    assert family.plain_plant(sc) and not family.plain_plant(two)
+    plain, full = family.kernels_for(sc), family.kernels_for(two)
+    assert plain.dispatch is full.dispatch and plain.tag != full.tag
+    assert plain.plain_plant and not full.plain_plant and int(plain.tag, 16) >= 0
+    # the plain loop's plant derivative is a copy compiled with REALISTIC = 0
+    assert plain.overrides["REALISTIC"] == 0 and "REALISTIC" not in full.overrides
+    assert plain.overrides["plant_deriv"].py_func.__globals__["REALISTIC"] == 0
+    assert dynamics.REALISTIC == 1 and "plant_deriv" not in full.overrides

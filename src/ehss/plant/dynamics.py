@@ -45,6 +45,38 @@ PA, IA, DA = PLANT_P.at, PLANT_I.at, DESIGN_P.at  # offsets (numba folds them to
 XA, XE = PLANT_X.at, PLANT_EXTRA_X.at
 
 
+#: 1: :func:`plant_deriv` holds the terms of :mod:`ehss.plant.realistic` (spool, friction, end
+#: stops, the two-chamber model), each taken where the switches I say; 0: the load-pressure
+#: model (5) alone. A constant of each compiled copy: the loop of a scenario that uses none of
+#: them is compiled with 0 (:mod:`ehss.simulation.family`), so numba prunes those branches and
+#: compiles nothing of :mod:`ehss.plant.realistic` (the results are the same: the switches
+#: would skip them).
+REALISTIC = 1
+
+
+@inline_law
+def spool_and_forces(X, u_cmd, F, P, I, dX):
+    """(u_eff, F): the valve opening after the spool's dynamics (their derivatives into dX) and
+    the force F [N] with friction and end stops added, as the switches I say."""
+    x1 = X[XA.x1]
+    x2 = X[XA.x2]
+    u_eff = u_cmd
+    spool = I[IA.spool]
+    if spool == 1:
+        u_eff = X[XE.sp]
+        dX[XE.sp] = spool_first_order_deriv(u_eff, u_cmd, P[PA.sp_tau], P[PA.sp_umax])
+    elif spool == 2:
+        u_eff = X[XE.sp]
+        dX[XE.sp], dX[XE.dsp] = spool_second_order_deriv(
+            u_eff, X[XE.dsp], u_cmd, P[PA.sp_w], P[PA.sp_z], P[PA.sp_umax]
+        )
+    if I[IA.friction] == 1:
+        F += friction_force(x2, P[PA.fc], P[PA.fs], P[PA.fsv], P[PA.fv], P[PA.fvs])
+    if I[IA.endstop] == 1:
+        F += end_stop_force(x1, x2, P[PA.xmin], P[PA.xmax], P[PA.kstop], P[PA.cstop])
+    return u_eff, F
+
+
 @inline_law
 def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     """Derivative of the plant states for the commanded load flow Q_cmd [m^3/s] (input 'flow')
@@ -65,29 +97,17 @@ def plant_deriv(X, Q_cmd, u_cmd, sv, P, I, dX):
     x1 = X[XA.x1]
     x2 = X[XA.x2]
     x3 = X[XA.x3]
-    # valve opening
+    # valve opening and the forces beyond (5): load, friction, end stops
     u_eff = u_cmd
-    spool = I[IA.spool]
-    if spool == 1:
-        u_eff = X[XE.sp]
-        dX[XE.sp] = spool_first_order_deriv(u_eff, u_cmd, P[PA.sp_tau], P[PA.sp_umax])
-    elif spool == 2:
-        u_eff = X[XE.sp]
-        dX[XE.sp], dX[XE.dsp] = spool_second_order_deriv(
-            u_eff, X[XE.dsp], u_cmd, P[PA.sp_w], P[PA.sp_z], P[PA.sp_umax]
-        )
-    # forces beyond (5): load, friction, end stops
     F = sv[SV_FL]
-    if I[IA.friction] == 1:
-        F += friction_force(x2, P[PA.fc], P[PA.fs], P[PA.fsv], P[PA.fv], P[PA.fvs])
-    if I[IA.endstop] == 1:
-        F += end_stop_force(x1, x2, P[PA.xmin], P[PA.xmax], P[PA.kstop], P[PA.cstop])
+    if REALISTIC == 1:
+        u_eff, F = spool_and_forces(X, u_cmd, F, P, I, dX)
     dX[XA.x1] = x2
     a = accel(P[PA.th1], P[PA.th2], x2, x3) + sv[SV_DELTA1] + sv[SV_MU]  # (5)
     if F != 0.0:  # skips a division per stage in the paper's study (no force terms)
         a -= F / P[PA.mass]
     dX[XA.x2] = a
-    if I[IA.plant] == PLANT_TWO_CHAMBER:
+    if REALISTIC == 1 and I[IA.plant] == PLANT_TWO_CHAMBER:
         p1 = X[XE.p1]
         p2 = X[XE.p2]
         Q1, Q2 = valve_flows(u_eff, p1, p2, Valve(P[PA.ps], P[PA.pr], P[PA.kq], P[PA.umax],

@@ -7,10 +7,13 @@ Which loop a scenario runs (:func:`loop_key`):
 
 ``scenario`` (the default)
     one loop per (controller class, observer class) pair: its dispatch calls that controller's
-    and that observer's laws whatever the code, so nothing else is typed or optimised. A cold
-    first ``ehss.simulate`` compiles only what it runs (about 30 % less compile time for the
-    paper's ESMO-OCNCS than the shared loop, ``benchmarks/README.md``); each further pair a
-    process runs compiles a loop of its own.
+    and that observer's laws whatever the code, so nothing else is typed or optimised; and where
+    the plant is the load-pressure model (5) alone (:func:`plain_plant`), without the terms of
+    :mod:`ehss.plant.realistic` (:data:`ehss.plant.dynamics.REALISTIC`). A cold first
+    ``ehss.simulate`` compiles only what it runs (for the paper's ESMO-OCNCS about half the
+    CPU time of the shared loop's compile, ``benchmarks/README.md``); each further pair a
+    process runs compiles a loop of its own, and several pairs in one call
+    (``simulate_batch``, ``ehss compare``) share the built-in loop (:func:`loops_for`).
 ``shared``
     one loop for every built-in law (:data:`BUILTIN`), so a process that runs many built-in
     pairs (``ehss reproduce``, the paper's sensitivity study, the test suite) compiles each
@@ -29,6 +32,7 @@ a scenario runs.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import threading
 from dataclasses import dataclass
@@ -63,6 +67,7 @@ class Family:
     overrides: dict
     dispatch: Dispatch
     plugin: bool = False  #: whether a law of the family is a plug-in's (not a built-in)
+    plain_plant: bool = False  #: whether it holds the load-pressure model (5) alone
 
     def __getattr__(self, name):
         try:
@@ -152,27 +157,41 @@ def loops_for(scenarios):
     return shared_loops() if len(pairs) > 1 else contextlib.nullcontext()
 
 
+def plain_plant(scenario) -> bool:
+    """Whether ``scenario``'s plant is the load-pressure model (5) alone: none of the terms of
+    :mod:`ehss.plant.realistic` (two-chamber model, spool, friction, end stops)."""
+    pl = scenario.plant
+    return (getattr(pl, "model", None) == "load_pressure" and pl.friction is None
+            and pl.spool is None and pl.resolved_end_stops is None)
+
+
 def loop_key(scenario) -> tuple:
     """The key of the loop ``scenario`` runs (:func:`family`): (controller part, observer
-    part), each a class (its laws alone), or None (the built-ins, dispatched by code), or
-    :data:`NO_OBSERVER`. In the 'shared' mode (:func:`loops`), :func:`family_key`."""
+    part, plain plant), the parts each a class (its laws alone), or None (the built-ins,
+    dispatched by code), or :data:`NO_OBSERVER`; the third whether the loop holds the
+    load-pressure model (5) alone (:func:`plain_plant`). In the 'shared' mode
+    (:func:`loops`), :func:`family_key`."""
     if loops() == "shared":
         return family_key(scenario)
     c = type(scenario.controller)
     o = type(scenario.observer) if scenario.observer is not None else NO_OBSERVER
-    return (c, o)
+    return (c, o, plain_plant(scenario))
 
 
 @cache
 def family(key: tuple) -> Family:
     """The compiled loop of ``key`` (:func:`loop_key`, :func:`family_key`)."""
-    ctrl, obs = key
-    if ctrl is None and obs is None:
+    ctrl, obs, *rest = key
+    plain = bool(rest and rest[0])
+    if ctrl is None and obs is None and not plain:
         return BUILTIN
     d = build(ctrl if ctrl is not None else BUILTIN_CONTROLLERS,
               obs if obs is not None else BUILTIN_OBSERVERS)
     overrides = {n: d.functions[n] for n in FUNCTIONS}
     tag = d.tag
+    if plain:  # the plant's realistic terms pruned (ehss.plant.dynamics.REALISTIC)
+        overrides["REALISTIC"] = 0
+        tag = hashlib.sha256(f"{tag}:load-pressure".encode()).hexdigest()[:12]
     names = [n for n, v in vars(_k).items() if hasattr(v, "py_func")]
     fns = rebind_all(vars(_k), names, overrides, tag)
     # the stiff integrator calls the loop through the kernel's callable closed loop
@@ -181,7 +200,8 @@ def family(key: tuple) -> Family:
     plugin = not (all(map(is_builtin_controller, _classes(ctrl)))
                   and all(map(is_builtin_observer, _classes(obs))))
     fam = Family(tag, {n: fns.get(n, getattr(_k, n)) for n in KERNEL_FUNCTIONS}
-                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d, plugin)
+                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d, plugin,
+                 plain)
     _BY_TAG[tag] = fam
     return fam
 
@@ -205,7 +225,8 @@ def explain(scenario) -> str:
     o = scenario.observer
     head = [f"# scenario: controller {type(c).type_name} (code {type(c).kind}), observer "
             + (f"{type(o).type_name} (code {type(o).kind})" if o is not None else "none (code 0)")
-            + f"; compiled family {fam.tag!r}", ""]
+            + f"; compiled family {fam.tag!r}"
+            + ("; plant: the load-pressure model (5) alone" if fam.plain_plant else ""), ""]
     return "\n".join(head) + fam.dispatch.source
 
 

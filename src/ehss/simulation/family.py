@@ -10,8 +10,9 @@ Which loop a scenario runs (:func:`loop_key`):
     and that observer's laws whatever the code, so nothing else is typed or optimised; and where
     the plant is the load-pressure model (5) alone (:func:`plain_plant`), without the terms of
     :mod:`ehss.plant.realistic` (:data:`ehss.plant.dynamics.REALISTIC`). A cold first
-    ``ehss.simulate`` compiles only what it runs (for the paper's ESMO-OCNCS about half the
-    CPU time of the shared loop's compile, ``benchmarks/README.md``); each further pair a
+    ``ehss.simulate`` compiles only what it runs (for the paper's ESMO-OCNCS 9 compiled
+    functions instead of 20, about 0.6x the CPU time of a cold first run on the shared loop,
+    ``benchmarks/README.md``); each further pair a
     process runs compiles a loop of its own, and several pairs in one call
     (``simulate_batch``, ``ehss compare``) share the built-in loop (:func:`loops_for`).
 ``shared``

@@ -1,18 +1,41 @@
-"""The compiled loop for a scenario's laws: the built-in family (every registered built-in law,
-dispatched by code) or a plug-in family (a user's controller and/or observer compiled into a
-copy of the same loop).
+"""The compiled loop for a scenario's laws: by default the loop of the scenario's own controller
+and observer alone (compile what the scenario uses), or the shared built-in loop (every
+registered built-in law, dispatched by code), or a plug-in family (a user's controller and/or
+observer compiled into a copy of the same loop).
 
-A plug-in family's dispatch is generated for its laws (:func:`ehss.simulation.dispatch.build`:
-the plug-in's law called whatever the code, the built-ins for the other role), and the kernel's
-functions that reach the dispatch are compiled again with it (:func:`ehss.core.jit.rebind_all`),
-named by the dispatch's tag (a hash of its source and of the laws' files), so the copy is cached
-on disk like the built-in loop and an edited plug-in compiles afresh. Nothing of the loop is
-written twice: the copy has the kernel's code. :func:`explain` prints the dispatch a scenario
-runs.
+Which loop a scenario runs (:func:`loop_key`):
+
+``scenario`` (the default)
+    one loop per (controller class, observer class) pair: its dispatch calls that controller's
+    and that observer's laws whatever the code, so nothing else is typed or optimised; and where
+    the plant is the load-pressure model (5) alone (:func:`plain_plant`), without the terms of
+    :mod:`ehss.plant.realistic` (:data:`ehss.plant.dynamics.REALISTIC`). A cold first
+    ``ehss.simulate`` compiles only what it runs (for the paper's ESMO-OCNCS 9 compiled
+    functions instead of 20, about 0.6x the CPU time of a cold first run on the shared loop,
+    ``benchmarks/README.md``); each further pair a
+    process runs compiles a loop of its own, and several pairs in one call
+    (``simulate_batch``, ``ehss compare``) share the built-in loop (:func:`loops_for`).
+``shared``
+    one loop for every built-in law (:data:`BUILTIN`), so a process that runs many built-in
+    pairs (``ehss reproduce``, the paper's sensitivity study, the test suite) compiles each
+    mode once. Chosen by ``EHSS_LOOPS=shared`` or, for a block of code, by
+    :func:`shared_loops`; a plug-in law still gets a family of its own.
+
+A specialised family's dispatch is generated for its laws (:func:`ehss.simulation.dispatch.build`),
+and the kernel's functions that reach the dispatch are compiled again with it
+(:func:`ehss.core.jit.rebind_all`), named by the dispatch's tag (a hash of its source and of the
+laws' files), so the copy is cached on disk like the built-in loop and an edited plug-in compiles
+afresh. Nothing of the loop is written twice: the copy has the kernel's code, and the results
+are the shared loop's bit for bit (``tests/test_family.py``). :func:`explain` prints the dispatch
+a scenario runs.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import os
+import threading
 from dataclasses import dataclass
 from functools import cache
 
@@ -44,6 +67,8 @@ class Family:
     fns: dict
     overrides: dict
     dispatch: Dispatch
+    plugin: bool = False  #: whether a law of the family is a plug-in's (not a built-in)
+    plain_plant: bool = False  #: whether it holds the load-pressure model (5) alone
 
     def __getattr__(self, name):
         try:
@@ -90,30 +115,108 @@ def family_key(scenario) -> tuple:
     return (None if is_builtin_controller(c) else c, None if is_builtin_observer(o) else o)
 
 
+#: The observer part of a loop without an observer (no law to dispatch to).
+NO_OBSERVER = (None,)
+
+#: ``EHSS_LOOPS``: 'scenario' (the default) or 'shared' (module docstring).
+LOOPS = ("scenario", "shared")
+
+_shared = 0  # blocks inside shared_loops(), all threads together
+_shared_lock = threading.Lock()
+
+
+def loops() -> str:
+    """Which loop built-in laws run in now: 'shared' inside :func:`shared_loops` or with
+    ``EHSS_LOOPS=shared``, else 'scenario' (module docstring)."""
+    if _shared > 0:
+        return "shared"
+    value = os.environ.get("EHSS_LOOPS", "scenario").strip().lower()
+    return "shared" if value == "shared" else "scenario"
+
+
+@contextlib.contextmanager
+def shared_loops():
+    """Within this block (in every thread), built-in laws run in the shared built-in loop
+    (:data:`BUILTIN`) instead of a loop per (controller, observer) pair: for code that runs
+    several built-in pairs, which then compile each mode once."""
+    global _shared
+    with _shared_lock:
+        _shared += 1
+    try:
+        yield
+    finally:
+        with _shared_lock:
+            _shared -= 1
+
+
+def loops_for(scenarios):
+    """A context in which ``scenarios`` run: :func:`shared_loops` when they run more than one
+    built-in (controller, observer) pair (one shared loop then compiles once for them all,
+    where a loop per pair would compile as many times), else nothing changes."""
+    pairs = {(type(s.controller), type(s.observer) if s.observer is not None else None)
+             for s in scenarios if hasattr(s, "controller") and family_key(s) == (None, None)}
+    return shared_loops() if len(pairs) > 1 else contextlib.nullcontext()
+
+
+def plain_plant(scenario) -> bool:
+    """Whether ``scenario``'s plant is the load-pressure model (5) alone: none of the terms of
+    :mod:`ehss.plant.realistic` (two-chamber model, spool, friction, end stops)."""
+    pl = scenario.plant
+    return (getattr(pl, "model", None) == "load_pressure" and pl.friction is None
+            and pl.spool is None and pl.resolved_end_stops is None)
+
+
+def loop_key(scenario) -> tuple:
+    """The key of the loop ``scenario`` runs (:func:`family`): (controller part, observer
+    part, plain plant), the parts each a class (its laws alone), or None (the built-ins,
+    dispatched by code), or :data:`NO_OBSERVER`; the third whether the loop holds the
+    load-pressure model (5) alone (:func:`plain_plant`). In the 'shared' mode
+    (:func:`loops`), :func:`family_key`."""
+    if loops() == "shared":
+        return family_key(scenario)
+    c = type(scenario.controller)
+    o = type(scenario.observer) if scenario.observer is not None else NO_OBSERVER
+    return (c, o, plain_plant(scenario))
+
+
 @cache
 def family(key: tuple) -> Family:
-    """The compiled loop of :func:`family_key` ``key``."""
-    ctrl, obs = key
-    if ctrl is None and obs is None:
+    """The compiled loop of ``key`` (:func:`loop_key`, :func:`family_key`)."""
+    ctrl, obs, *rest = key
+    plain = bool(rest and rest[0])
+    if ctrl is None and obs is None and not plain:
         return BUILTIN
     d = build(ctrl if ctrl is not None else BUILTIN_CONTROLLERS,
               obs if obs is not None else BUILTIN_OBSERVERS)
     overrides = {n: d.functions[n] for n in FUNCTIONS}
     tag = d.tag
+    if plain:  # the plant's realistic terms pruned (ehss.plant.dynamics.REALISTIC)
+        overrides["REALISTIC"] = 0
+        tag = hashlib.sha256(f"{tag}:load-pressure".encode()).hexdigest()[:12]
     names = [n for n, v in vars(_k).items() if hasattr(v, "py_func")]
     fns = rebind_all(vars(_k), names, overrides, tag)
     # the stiff integrator calls the loop through the kernel's callable closed loop
     rover = {n: fns[n] for n in ("closed_loop_rhs_call", "controller_project", "control_sample")
              if n in fns}
     rfns = rebind_all(vars(_r), _own_laws(_r), rover, tag)
+    plugin = not (all(map(is_builtin_controller, _classes(ctrl)))
+                  and all(map(is_builtin_observer, _classes(obs))))
     fam = Family(tag, {n: fns.get(n, getattr(_k, n)) for n in KERNEL_FUNCTIONS}
-                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d)
+                 | {n: rfns.get(n, getattr(_r, n)) for n in RADAU_FUNCTIONS}, fns, d, plugin,
+                 plain)
     _BY_TAG[tag] = fam
     return fam
 
 
+def _classes(part) -> tuple:
+    if part is None:
+        return ()
+    return (part,) if isinstance(part, type) else tuple(part)
+
+
 def kernels_for(scenario) -> Family:
-    return family(family_key(scenario))
+    """The compiled loop ``scenario`` runs (:func:`loop_key`)."""
+    return family(loop_key(scenario))
 
 
 def explain(scenario) -> str:
@@ -124,7 +227,8 @@ def explain(scenario) -> str:
     o = scenario.observer
     head = [f"# scenario: controller {type(c).type_name} (code {type(c).kind}), observer "
             + (f"{type(o).type_name} (code {type(o).kind})" if o is not None else "none (code 0)")
-            + f"; compiled family {fam.tag!r}", ""]
+            + f"; compiled family {fam.tag!r}"
+            + ("; plant: the load-pressure model (5) alone" if fam.plain_plant else ""), ""]
     return "\n".join(head) + fam.dispatch.source
 
 

@@ -33,6 +33,7 @@ from ehss.simulation import (
     Scenario,
     SimSettings,
     debug,
+    dev_laws,
     load_batch,
     load_metrics,
     load_result,
@@ -49,5 +50,5 @@ __all__ = [
     "Scenario", "Signal", "SimSettings", "simulate", "Sine", "SimulationError", "Step",
     "Uncertainty", "__version__", "compute_metrics", "load_batch", "load_metrics", "load_result",
     "load_study",
-    "debug", "paper_setup", "simulate_batch",
+    "debug", "dev_laws", "paper_setup", "simulate_batch",
 ]

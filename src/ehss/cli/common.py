@@ -13,8 +13,8 @@ from pathlib import Path
 
 from ehss.errors import ConfigError, ParameterError
 
-__all__ = ["SHARED_OPTIONS", "add_verbosity", "answer", "chatter", "fit_window", "one_line",
-           "open_run", "precheck", "warn"]
+__all__ = ["SHARED_OPTIONS", "add_dev", "add_verbosity", "answer", "chatter", "dev_scope",
+           "fit_window", "one_line", "open_run", "precheck", "warn"]
 
 #: The options every command that runs something takes, with one meaning each (issue 24,
 #: "One CLI grammar"; the table is tested by ``tests/test_cli_grammar.py``):
@@ -28,6 +28,24 @@ SHARED_OPTIONS = {
     "-q, --quiet": "nothing on stdout or stderr but errors (with --json: the document only)",
     "-v, --verbose": "also the debug messages of logger 'ehss' on stderr",
 }
+
+
+def add_dev(parser) -> None:
+    """``--dev``: the development mode of plug-in laws (:func:`ehss.dev_laws`)."""
+    parser.add_argument("--dev", action="store_true",
+                        help="development mode for plug-in laws: the loop calls them through "
+                             "their compiled address, so an edit of a law recompiles the law "
+                             "alone (about a second) instead of the whole loop; a little slower "
+                             "per step, the same results (EHSS_DEV_LAWS=1 does the same)")
+
+
+def dev_scope(args: argparse.Namespace):
+    """The scope a command runs in: :func:`ehss.dev_laws` with ``--dev``, else nothing."""
+    if getattr(args, "dev", False):
+        from ehss.simulation.law_pointer import dev_laws
+
+        return dev_laws()
+    return contextlib.nullcontext()
 
 
 def add_verbosity(parser, quiet: str = "nothing on stdout or stderr but errors") -> None:

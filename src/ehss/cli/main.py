@@ -62,7 +62,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ehss._version import __version__
-from ehss.cli.common import add_verbosity, fit_window, one_line, open_run, precheck, warn
+from ehss.cli.common import (
+    add_dev,
+    add_verbosity,
+    dev_scope,
+    fit_window,
+    one_line,
+    open_run,
+    precheck,
+    warn,
+)
 from ehss.errors import ConfigError, EhssError, IntegrityError, ParameterError
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
@@ -269,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--resume", action="store_true",
                        help="continue an unfinished run of the same scenario in --out, "
                             "keeping the runs it finished")
+        add_dev(s)
         add_verbosity(s)
         s.set_defaults(func=func)
     e = sub.add_parser("explain", help="print the compiled dispatch a scenario file runs",
@@ -628,6 +638,11 @@ def _overrides(args) -> dict:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    with dev_scope(args):  # --dev: plug-in laws linked by address (ehss.dev_laws)
+        return _simulate(args)
+
+
+def _simulate(args: argparse.Namespace) -> int:
     from ehss.cli.config import load_scenario
 
     cfg = load_scenario(args.config, _overrides(args))
@@ -697,6 +712,11 @@ def _interrupted_code() -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    with dev_scope(args):  # --dev: plug-in laws linked by address (ehss.dev_laws)
+        return _compare(args)
+
+
+def _compare(args: argparse.Namespace) -> int:
     from ehss.cli.config import load_compare
 
     cfg = load_compare(args.config, _overrides(args))

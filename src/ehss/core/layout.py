@@ -177,6 +177,15 @@ LOG_I = declare("I", "log", "log", tuple(
     for i in range(20)))
 I_LOGMAP = LOG_I["logmap0"]
 NLC = len(LOG_I)
+#: The addresses of a plug-in's compiled laws in the development mode (0 otherwise): the loop of
+#: a linked family calls them through these (:mod:`ehss.simulation.law_pointer`); set for the
+#: run in this process only, never packed (:meth:`ehss.simulation.scenario.Scenario.pack`).
+LINK_I = declare("I", "link", "link", (
+    Slot("link_controller", "", "address of the plug-in controller's compiled entry (0: none)"),
+    Slot("link_observer", "", "address of the plug-in observer's compiled entry (0: none)"),
+))
+I_LINK_CONTROLLER = LINK_I["link_controller"]
+I_LINK_OBSERVER = LINK_I["link_observer"]
 #: a logged column's source code is LOG_SRC * vector + offset: LOG_SRC the least power of two
 #: above every offset of A, O and X
 LOG_SRC = 1 << max(NA, NO, NX).bit_length()

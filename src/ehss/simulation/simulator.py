@@ -24,6 +24,7 @@ from ehss.errors import (
 from ehss.observers.base import EST
 from ehss.simulation.family import kernels_for
 from ehss.simulation.kernel import workspace
+from ehss.simulation.law_pointer import resolve as resolve_link
 from ehss.simulation.result import Result
 from ehss.simulation.scenario import Scenario
 
@@ -230,7 +231,11 @@ def compiled_loop(family, scenario: Scenario) -> tuple:
         fn, what, seconds = family.fns["simulate_sampled"], "the sampled-data loop", 20
     else:
         fn, what, seconds = family.fns["simulate_continuous"], "the continuous-time loop", 12
-    if family.tag != "builtin":
+    if family.dispatch.source.count("law_pointer import"):
+        what += (f" of linked plug-in laws (family {family.tag}: development mode, compiled "
+                 "once for any law of this shape)")
+        seconds += 12
+    elif family.tag != "builtin":
         what += f" of the plug-in laws (family {family.tag})"
         seconds += 12
     return fn, what, seconds
@@ -454,9 +459,30 @@ def check_compiles(scenario: Scenario) -> None:
         pass  # the real run reports those
 
 
+def _linked(scenario, I):
+    """The linked family of a development-mode run
+    (:mod:`ehss.simulation.law_pointer`): each entry compiled (only the law: the notice says
+    so) or loaded, its address written into ``I``; numba's failure to compile a law is the
+    one-line ConfigError of :func:`compile_error`."""
+    from ehss.simulation import law_pointer
+
+    family = law_pointer.linked_family(scenario)
+    entries = law_pointer.entries(scenario)
+    try:
+        for e in entries:
+            with compiling(e.cfunc, e.what, 1):
+                e.address  # noqa: B018 - compiles or loads it
+    except Exception as exc:
+        if _is_compile_error(exc):
+            raise compile_error(scenario, exc) from None
+        raise
+    law_pointer.bind(scenario, I)
+    return family
+
+
 def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
              max_log_bytes: int | None = None, max_run_seconds: float | None = None,
-             engine: str | None = None) -> Result:
+             engine: str | None = None, link: str | None = None) -> Result:
     """Simulate one scenario.
 
     ``engine='python'`` runs the same loop with the laws as plain Python (nothing compiles;
@@ -464,6 +490,15 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     :mod:`ehss.simulation.pyengine`); the default is ``'compiled'``, or ``'python'`` when the
     environment sets ``EHSS_DEBUG_LAWS=1``. The Python engine runs the RK4 loops (not
     ``method='radau'``) and does not catch Ctrl-C into a partial result.
+
+    ``link`` says how the compiled loop reaches a plug-in controller's or observer's laws:
+    ``'inline'`` (the default) compiles them into a copy of the loop (the fastest steps; an
+    edit of the law recompiles the whole loop), ``'pointer'`` (the development mode, also
+    ``with ehss.dev_laws():``, ``EHSS_DEV_LAWS=1`` or ``ehss simulate --dev``) calls them
+    through their compiled address from a loop compiled once for any law, so an edit
+    recompiles the law alone (about a second) at a cost per step; the results are the same
+    bits (:mod:`ehss.simulation.law_pointer`). Built-in laws, and the Python engine, run the
+    same either way.
 
     Raises
     ------
@@ -495,6 +530,8 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
     log = np.zeros((n_log, L.NL))
     stats = np.zeros(L.NS)
     kernels = kernels_for(scenario)
+    if engine == "compiled" and resolve_link(link) == "pointer":
+        kernels = _linked(scenario, I)
     first, what, seconds = compiled_loop(kernels, scenario)
     solver = None
     if scenario.sim.method == "radau":

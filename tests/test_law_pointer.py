@@ -57,6 +57,12 @@ def test_a_linked_controller_gives_the_inlined_bits(ctrl, sim):
     assert np.any(r["Q_L"] != 0.0)
 
 
+@pytest.mark.slow
+def test_the_stiff_integrator_runs_a_linked_law_to_the_inlined_bits():
+    sim = SimSettings(duration=0.01, dt=1e-5, log_rate=1000.0, method="radau")
+    _same_bits(_paper(sim=sim, controller=PIDPlugin()))
+
+
 def test_a_linked_observer_gives_the_inlined_bits():
     r = _same_bits(_paper("ESMO-OCNCS", observer=ESOPlugin()))
     assert np.any(r["x_hat1"] != 0.0) and np.all(np.isfinite(r["Delta_hat1"]))

@@ -67,7 +67,8 @@ IMPL_MODULES = (
     "ehss.plant.model", "ehss.plant.dynamics", "ehss.plant.valve", "ehss.plant.realistic",
     "ehss.observers.esmo", "ehss.observers.esmo_sign", "ehss.controllers.bc",
     "ehss.controllers.backstepping", "ehss.controllers.ocncs", "ehss.controllers.rabc",
-    "ehss.constraint", "ehss.simulation.family", "ehss.simulation.pyengine",
+    "ehss.constraint", "ehss.simulation.family", "ehss.simulation.law_pointer",
+    "ehss.simulation.pyengine",
     "ehss.core.units", "ehss.core.notice", "ehss.metrics.display", "ehss.paper.bench_setup",
     "ehss.study.report",
 )

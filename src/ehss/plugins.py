@@ -31,7 +31,11 @@ one per thread), :class:`ehss.realtime.SampledController` and a TOML file
 (``[controller] law = "my_module:MyLaw"``) run it through a copy of the kernel's loop compiled
 with your law inlined (:mod:`ehss.simulation.family`), cached on disk like the built-ins;
 ``ehss.simulation.explain(scenario)`` (``ehss explain CONFIG``) prints the dispatch that calls
-it.
+it. While you edit the law, the development mode (``simulate(..., link="pointer")``,
+``with ehss.dev_laws():``, ``EHSS_DEV_LAWS=1``, ``ehss simulate --dev``) calls it through its
+compiled address from a loop compiled once, so an edit recompiles the law alone (a fraction of
+a second) at a cost per step; the results are the same bits
+(:mod:`ehss.simulation.law_pointer`).
 
 The contract (what the built-in laws get):
 

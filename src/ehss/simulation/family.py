@@ -99,6 +99,8 @@ def family(key: tuple) -> Family:
     d = build(ctrl if ctrl is not None else BUILTIN_CONTROLLERS,
               obs if obs is not None else BUILTIN_OBSERVERS)
     overrides = {n: d.functions[n] for n in FUNCTIONS}
+    for part in key:  # a stand-in's globals of the loop (ehss.simulation.law_pointer)
+        overrides.update(getattr(part, "loop_globals", {}))
     tag = d.tag
     names = [n for n, v in vars(_k).items() if hasattr(v, "py_func")]
     fns = rebind_all(vars(_k), names, overrides, tag)

@@ -50,7 +50,7 @@ from numba.extending import intrinsic
 
 from ehss.controllers.base import Context, Estimates, Fed
 from ehss.core import layout as L
-from ehss.core.jit import NO_NRT, in_stack_room, inline_law, make_array
+from ehss.core.jit import NO_NRT, _as_array, in_stack_room, inline_law, make_array
 
 try:  # private numba API (as make_array): an array over foreign memory, without the runtime
     from numba.np.arrayobj import populate_array
@@ -364,12 +364,20 @@ def entry(cls) -> Entry:
 
 
 # ----------------------------------------------------------------------------- the family
+#: The globals a linked family's loop takes in place of the kernel's
+#: (:func:`ehss.simulation.family.family`): the continuous loop hands the laws P and I as the
+#: arrays themselves, not as tuples (:func:`ehss.core.jit.as_tuple`), so that a linked law gets
+#: their addresses instead of a copy of 160 values at every call (the loop's parameter reads
+#: are then repeated after stores, the cheaper of the two).
+LOOP_GLOBALS = {"as_tuple": _as_array}
+
+
 @cache
 def linked_controller(has_project: bool) -> type:
     """The stand-in controller of a linked family: its law (and projection, when the plug-in
     has one) called through the address in I."""
     return type("LinkedController", (), {
-        "type_name": "linked controller", "__module__": __name__,
+        "type_name": "linked controller", "__module__": __name__, "loop_globals": LOOP_GLOBALS,
         "law": linked_law, "project": linked_project if has_project else None})
 
 
@@ -379,7 +387,7 @@ def linked_observer(has_deriv: bool, has_step: bool) -> type:
     when the plug-in has them; else the design model (5) and forward Euler, inlined) called
     through the address in I."""
     return type("LinkedObserver", (), {
-        "type_name": "linked observer", "__module__": __name__,
+        "type_name": "linked observer", "__module__": __name__, "loop_globals": LOOP_GLOBALS,
         "injections": linked_injections, "deriv": linked_deriv if has_deriv else None,
         "discrete_step": linked_discrete_step if has_step else None})
 

@@ -243,3 +243,33 @@ def test_an_edited_law_takes_effect_on_rerun_and_compiles_alone(tmp_path):
     assert "compiling the continuous-time loop" not in log  # ... and not the loop
     assert np.allclose(second["Q_L"][1:], 2.0 * first["Q_L"][1:], rtol=0.2)
     assert not np.array_equal(second["Q_L"], first["Q_L"])
+
+
+def test_a_raise_inside_a_linked_law_stops_the_run_like_a_divergence():
+    import ehss.plugins as pl
+    from ehss.errors import DivergenceError
+
+    @pl.law
+    def raising(c):
+        e = c.ref[pl.REF.yd] - c.x.x1
+        if c.x.x1 > 0.005:
+            raise ValueError("the position went too far")
+        return 0.02 * e
+
+    @pl.register_controller
+    @dataclass(frozen=True)
+    class DevRaising(pl.Controller):
+        type_name: ClassVar[str] = "DevRaising"
+        law: ClassVar = raising
+
+    sc = _paper(sim=SimSettings(duration=0.2, dt=1e-5, log_rate=1000.0),
+                controller=DevRaising())
+    with pytest.raises(DivergenceError) as inline:
+        simulate(sc, link="inline")
+    with pytest.raises(DivergenceError, match=r"the law raised LawRaised: .*link='inline'.* "
+                                              r"\(at .*test_law_pointer\.py:\d+\)") as linked:
+        simulate(sc, link="pointer")
+    a, b = inline.value.result, linked.value.result
+    assert b.status == "diverged" and 10 < len(b) <= len(a) + 1
+    n = len(a) - 1  # the samples before the raise are the same bits
+    assert np.array_equal(a["x1"][:n], b["x1"][:n])

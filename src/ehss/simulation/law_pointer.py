@@ -17,7 +17,9 @@ link='pointer')``, ``with ehss.dev_laws():``, ``EHSS_DEV_LAWS=1``, ``ehss simula
   projection; observer with or without its own derivative and discrete step);
 * the law is compiled alone into an *entry* (:func:`entry`): a C-callable function
   (``numba.cfunc``) that rebuilds the same record from the buffers (arrays over the loop's own
-  memory, as ``numba.carray`` makes them) and calls the user's law inlined. It is cached on
+  memory, as ``numba.carray`` makes them) and calls the user's law (compiled with it, in
+  ``try``: a C function cannot raise, so a raise is flagged in ``I[I_LINK_RAISED]`` and NaN
+  stops the run, which :func:`ehss.simulate` reports as the law's raise). It is cached on
   disk under a hash of the law's file (:func:`ehss.simulation.dispatch.source_tag`), so an
   edit compiles only it (about a second), and an unchanged law loads.
 
@@ -50,7 +52,7 @@ from numba.extending import intrinsic
 
 from ehss.controllers.base import Context, Estimates, Fed
 from ehss.core import layout as L
-from ehss.core.jit import NO_NRT, _as_array, in_stack_room, inline_law, make_array
+from ehss.core.jit import NO_NRT, _as_array, in_stack_room, inline_law, make_array, njit
 
 try:  # private numba API (as make_array): an array over foreign memory, without the runtime
     from numba.np.arrayobj import populate_array
@@ -275,23 +277,32 @@ def _controller_entry(op, w, f):
     X = _f64(w, W_X)
     P = _f64(w, W_P)
     I = _i64(w, W_I)
-    if op == OP_LAW:
-        c = Context(Fed(f[0], f[1], f[2]), Estimates(f[3], f[4], f[5]), _f64(w, W_REF), X,
-                    _f64(w, W_DX), P, I, _f64(w, W_MEM), f[6], f[7] != 0.0, _f64(w, W_AUX))
-        return _LAW(c)  # noqa: F821 - bound by entry()
-    _PROJECT(X, P, I)  # noqa: F821 - bound by entry()
+    try:
+        if op == OP_LAW:
+            c = Context(Fed(f[0], f[1], f[2]), Estimates(f[3], f[4], f[5]), _f64(w, W_REF), X,
+                        _f64(w, W_DX), P, I, _f64(w, W_MEM), f[6], f[7] != 0.0, _f64(w, W_AUX))
+            return _LAW(c)  # noqa: F821 - bound by entry()
+        _PROJECT(X, P, I)  # noqa: F821 - bound by entry()
+    except Exception:  # (a C function cannot raise: flag it, and NaN stops the run)
+        I[L.I_LINK_RAISED] = 1
+        X[L.X_X1] = math.nan
+        return math.nan
     return 0.0
 
 
 def _observer_entry(op, w, f):
     o = ObserverContext(_f64(w, W_OX), Readings(f[0], f[1], f[2]), _f64(w, W_OP),
                         _i64(w, W_OI), _f64(w, W_OINJ))
-    if op == OP_INJECTIONS:
-        _INJECTIONS(o)  # noqa: F821 - bound by entry()
-    elif op == OP_DERIV:
-        _DERIV(o, f[3], _f64(w, W_ODX))  # noqa: F821 - bound by entry()
-    else:
-        _STEP(o, f[3], f[4])  # noqa: F821 - bound by entry()
+    try:
+        if op == OP_INJECTIONS:
+            _INJECTIONS(o)  # noqa: F821 - bound by entry()
+        elif op == OP_DERIV:
+            _DERIV(o, f[3], _f64(w, W_ODX))  # noqa: F821 - bound by entry()
+        else:
+            _STEP(o, f[3], f[4])  # noqa: F821 - bound by entry()
+    except Exception:  # (as the controller's entry: flagged, and NaN stops the run)
+        o.I[L.I_LINK_RAISED] = 1
+        o.X[L.X_X1] = math.nan
     return 0.0
 
 
@@ -322,6 +333,13 @@ def _bound(template, tag: str, names: dict):
     return fn
 
 
+class LawRaised(Exception):
+    """A plug-in's law raised inside its development-mode entry, which, being a C function,
+    cannot hand the exception on: it flags ``I[I_LINK_RAISED]`` and returns NaN, the run stops
+    like a divergence, and :func:`ehss.simulate` reports this (rerun with ``link='inline'`` for
+    the exception's type and message)."""
+
+
 class Entry:
     """A plug-in's laws compiled alone (:func:`entry`): ``cfunc`` the C-callable function (not
     compiled until :meth:`address` or :func:`ehss.core.notice.compiling` asks), ``what`` its
@@ -340,6 +358,14 @@ class Entry:
         return self._address
 
 
+def _called(fn, default=None):
+    """The user's law ``fn`` compiled as a function the entry calls (numba's ``try`` catches
+    what a called function raises, not a raise inlined into its own body), or ``default``."""
+    if fn is None:
+        return default
+    return njit(nogil=True, **NO_NRT)(fn.py_func)
+
+
 @cache
 def entry(cls) -> Entry:
     """The compiled entry of the plug-in class ``cls`` (a controller or an observer): its laws
@@ -350,12 +376,13 @@ def entry(cls) -> Entry:
 
     if issubclass(cls, Controller):
         laws = (cls.law, cls.project)
-        names = {"_LAW": cls.law, "_PROJECT": cls.project or _no_project}
+        names = {"_LAW": _called(cls.law), "_PROJECT": _called(cls.project, _no_project)}
         template = _controller_entry
     else:
         laws = (cls.injections, cls.deriv, cls.discrete_step)
-        names = {"_INJECTIONS": cls.injections, "_DERIV": cls.deriv or observer_deriv,
-                 "_STEP": cls.discrete_step or _no_step}
+        names = {"_INJECTIONS": _called(cls.injections),
+                 "_DERIV": _called(cls.deriv, observer_deriv),
+                 "_STEP": _called(cls.discrete_step, _no_step)}
         template = _observer_entry
     tag = source_tag(*laws)
     return Entry(_cfunc(_bound(template, tag, names)),
@@ -426,6 +453,7 @@ def bind(scenario, I) -> None:
     ctrl, obs = family_key(scenario)
     I[L.I_LINK_CONTROLLER] = entry(ctrl).address if ctrl is not None else 0
     I[L.I_LINK_OBSERVER] = entry(obs).address if obs is not None else 0
+    I[L.I_LINK_RAISED] = 0
 
 
 def resolve(link: str | None) -> str:
@@ -470,5 +498,5 @@ def dev_laws():
     return scope()
 
 
-__all__ = ["ENTRY_SIGNATURE", "LINKS", "Entry", "bind", "dev_laws", "entries", "entry",
+__all__ = ["ENTRY_SIGNATURE", "LINKS", "Entry", "LawRaised", "bind", "dev_laws", "entries", "entry",
            "linked_controller", "linked_family", "linked_key", "linked_observer", "resolve"]

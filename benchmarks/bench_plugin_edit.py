@@ -9,8 +9,9 @@ A 20-line PD law (written to a temporary folder with its TOML file) is run by
 ``python -m ehss simulate CONFIG --out DIR --overwrite -q`` (``--no-figures`` unless
 ``--figures``: drawing costs both modes the same); each "edit" rewrites one constant of the law
 (a value not run before, so its compiled code is not in the cache: what a user's edit is).
-Both modes are warmed first (their loops compiled or loaded). Rows are interleaved (warm
-default, warm dev, edited dev, edited default, ...) and each figure is the best of
+Both modes are warmed first (their loops compiled or loaded); each mode has its own copy of
+the law (a folder of its own), so a warm rerun runs the law that mode ran last. Rows are
+interleaved (warm default, warm dev, edited dev, edited default, ...) and each figure is the best of
 ``--repeat``; the target is edited dev - warm dev <= 1 s. The per-step cost is measured in
 one fresh process for the PD law, tests/plugins/pid_plugin.py and examples/custom_controller.py
 (continuous loop, dt = 1 us; sampled loop, T_s = 1 ms), interleaved, their results compared bit
@@ -124,9 +125,10 @@ def write_law(folder: Path, edit: float) -> None:
         pyc.unlink()  # a fresh import, as after an edit (the .py's mtime may not have moved)
 
 
-def run(folder: Path, dev: bool, figures: bool) -> float:
+def run(root: Path, dev: bool, figures: bool) -> float:
+    folder = root / ("dev" if dev else "default")  # each mode edits its own copy of the law
     cmd = [sys.executable, "-m", "ehss", "simulate", str(folder / "bench.toml"), "--out",
-           str(folder / ("out_dev" if dev else "out")), "--overwrite", "-q"]
+           str(folder / "out"), "--overwrite", "-q"]
     cmd += [] if figures else ["--no-figures"]
     cmd += ["--dev"] if dev else []
     env = {k: v for k, v in os.environ.items() if k != "EHSS_DEV_LAWS"}
@@ -153,13 +155,15 @@ def main(argv=None) -> None:
 
     def edited(folder, dev):
         edit[0] += 1e-6 * (1 + (time.time_ns() % 997))  # a value not compiled before
-        write_law(folder, edit[0])
+        write_law(folder / ("dev" if dev else "default"), edit[0])
         return run(folder, dev, args.figures)
 
     with tempfile.TemporaryDirectory(prefix="ehss_bench_edit_") as tmp:
         folder = Path(tmp)
-        (folder / "bench.toml").write_text(CONFIG)
-        write_law(folder, edit[0])
+        for mode in ("dev", "default"):
+            (folder / mode).mkdir()
+            (folder / mode / "bench.toml").write_text(CONFIG)
+            write_law(folder / mode, edit[0])
         t_first = {"dev": run(folder, True, args.figures),
                    "default": run(folder, False, args.figures)}
         print(f"warm-up (loops compiled or loaded): dev {t_first['dev']:.1f} s, default "
@@ -186,7 +190,7 @@ def main(argv=None) -> None:
               "| same bits |")
         print("|---|---|---|---|---|---|---|---|")
         env = {k: v for k, v in os.environ.items() if k != "EHSS_DEV_LAWS"}
-        subprocess.run([sys.executable, __file__, "--per-step", str(folder), "--steps",
+        subprocess.run([sys.executable, __file__, "--per-step", str(folder / "dev"), "--steps",
                         str(args.steps), "--repeat", str(args.repeat)], check=True, env=env)
 
 

@@ -266,10 +266,12 @@ def test_a_raise_inside_a_linked_law_stops_the_run_like_a_divergence():
                 controller=DevRaising())
     with pytest.raises(DivergenceError) as inline:
         simulate(sc, link="inline")
-    with pytest.raises(DivergenceError, match=r"the law raised LawRaised: .*link='inline'.* "
-                                              r"\(at .*test_law_pointer\.py:\d+\)") as linked:
+    site = r"too far \(at .*test_law_pointer\.py:\d+\)"
+    with pytest.raises(DivergenceError, match=r"the law raised ValueError: the position went "
+                                              + site) as linked:
         simulate(sc, link="pointer")
+    assert str(linked.value) == str(inline.value)  # the same message, time and site
     a, b = inline.value.result, linked.value.result
-    assert b.status == "diverged" and 10 < len(b) <= len(a) + 1
-    n = len(a) - 1  # the samples before the raise are the same bits
-    assert np.array_equal(a["x1"][:n], b["x1"][:n])
+    assert b.status == "diverged" and len(b) == len(a) > 10
+    for name in a.names:  # the samples before the raise are the same bits
+        assert np.array_equal(a[name], b[name]), name

@@ -183,11 +183,9 @@ NLC = len(LOG_I)
 LINK_I = declare("I", "link", "link", (
     Slot("link_controller", "", "address of the plug-in controller's compiled entry (0: none)"),
     Slot("link_observer", "", "address of the plug-in observer's compiled entry (0: none)"),
-    Slot("link_raised", "", "set by an entry whose law raised (it returns NaN: the run stops)"),
 ))
 I_LINK_CONTROLLER = LINK_I["link_controller"]
 I_LINK_OBSERVER = LINK_I["link_observer"]
-I_LINK_RAISED = LINK_I["link_raised"]
 #: a logged column's source code is LOG_SRC * vector + offset: LOG_SRC the least power of two
 #: above every offset of A, O and X
 LOG_SRC = 1 << max(NA, NO, NX).bit_length()

@@ -85,7 +85,7 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("observer", 2, "component"),
         ("controller", 2, "component"),
         ("log", 20, "shared"),
-        ("link", 3, "shared"),
+        ("link", 2, "shared"),
     ),
     # plant and observer first: the plain RK4 loop of the kernel integrates only these
     "X": (

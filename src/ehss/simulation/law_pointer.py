@@ -15,21 +15,21 @@ link='pointer')``, ``with ehss.dev_laws():``, ``EHSS_DEV_LAWS=1``, ``ehss simula
   address is runtime data, so this loop's code and its disk cache do not depend on the law: it
   compiles once per installation and *shape* of plug-in (controller with or without a
   projection; observer with or without its own derivative and discrete step);
-* the law is compiled alone into an *entry* (:func:`entry`): a C-callable function
-  (``numba.cfunc``) that rebuilds the same record from the buffers (arrays over the loop's own
-  memory, as ``numba.carray`` makes them) and calls the user's law (compiled with it, in
-  ``try``: a C function cannot raise, so a raise is flagged in ``I[I_LINK_RAISED]`` and NaN
-  stops the run, which :func:`ehss.simulate` reports as the law's raise). It is cached on
+* the law is compiled alone into an *entry* (:func:`entry`), a numba function of (op, words,
+  floats) that rebuilds the same record from the buffers (arrays over the loop's own memory, as
+  ``numba.carray`` makes them) and calls the user's law inlined; the loop calls it in numba's
+  own calling convention, so an exception the law raises stops the run as it does inlined
+  (its type, message and the line of the ``raise``). It is cached on
   disk under a hash of the law's file (:func:`ehss.simulation.dispatch.source_tag`), so an
-  edit compiles only it (about a second), and an unchanged law loads.
+  edit compiles only it (a fraction of a second), and an unchanged law loads.
 
 The law sees the same arrays (the loop's own memory: what it writes goes where the inlined law
 writes it) and the same values in the same order, so the results are bit-identical to the
-inlined mode's (``tests/test_law_pointer.py``); the parameters and switches, which the
-continuous loop holds as tuples (:func:`ehss.core.jit.as_tuple`), reach the law as arrays of
-the same values. What it costs is a call the compiler cannot see through at every law
-evaluation (four per RK4 step in the continuous loop, one per sample in the sampled one), the
-packing of the record and the copy of those tuples, and the optimisations lost across the call
+inlined mode's (``tests/test_law_pointer.py``); the linked continuous loop holds the
+parameters and switches as the arrays themselves, not as tuples (:data:`LOOP_GLOBALS`). What
+it costs is a call the compiler cannot see through at every law evaluation (four per RK4 step
+in the continuous loop, one per sample in the sampled one), the packing of the record, the
+parameter reads the loop repeats after stores, and the optimisations lost across the call
 (``benchmarks/bench_plugin_edit.py`` measures it in ns per step).
 
 The development mode runs the single-run paths (:func:`ehss.simulate`, the RK4 loops and
@@ -44,7 +44,6 @@ import math
 import os
 from functools import cache
 
-import numba
 from llvmlite import ir
 from numba import types as nt
 from numba.core import cgutils
@@ -52,12 +51,14 @@ from numba.extending import intrinsic
 
 from ehss.controllers.base import Context, Estimates, Fed
 from ehss.core import layout as L
-from ehss.core.jit import NO_NRT, _as_array, in_stack_room, inline_law, make_array, njit
+from ehss.core.jit import NO_NRT, _as_array, inline_law, make_array, njit
 
-try:  # private numba API (as make_array): an array over foreign memory, without the runtime
+try:  # private numba API (as make_array): an array over foreign memory without the runtime,
+    # and the exception record of numba's calling convention
+    from numba.core.callconv import excinfo_t
     from numba.np.arrayobj import populate_array
-except ImportError:  # pragma: no cover - the development mode is then unavailable
-    populate_array = None
+except ImportError:  # pragma: no cover - the development mode is then unavailable (resolve)
+    excinfo_t = populate_array = None
 from ehss.observers.base import ObserverContext, Readings, observer_deriv
 
 #: The two ways the loop reaches a plug-in's laws: compiled into it, or through an address.
@@ -110,19 +111,31 @@ def _address(typingctx, x):
 
 
 _ENTRY_ARGS = (nt.int64, nt.CPointer(nt.int64), nt.CPointer(nt.float64))
-#: The C signature of an entry: (op, words, floats) -> float64.
+#: The signature of an entry: (op, words, floats) -> float64.
 ENTRY_SIGNATURE = nt.float64(*_ENTRY_ARGS)
 
 
 @intrinsic
 def _call(typingctx, addr, op, wp, fp):
-    """``(*addr)(op, wp, fp)``: a call of the entry at address ``addr`` (C calling convention,
-    :data:`ENTRY_SIGNATURE`)."""
+    """``(*addr)(op, wp, fp)``: a call of the compiled entry at address ``addr`` in numba's own
+    calling convention (:data:`ENTRY_SIGNATURE`), so that an exception the law raises comes
+    back through the loop exactly as from an inlined law (its type, message and the run's
+    stop)."""
 
     def codegen(context, builder, sig, args):
-        fnty = ir.FunctionType(ir.DoubleType(), [_I64, _I64.as_pointer(),
-                                                 ir.DoubleType().as_pointer()])
-        return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), args[1:])
+        cc = context.call_conv
+        argtys = list(_ENTRY_ARGS)
+        fnty = cc.get_function_type(nt.float64, argtys)
+        retty = cc.get_return_type(nt.float64).pointee
+        ret = cgutils.alloca_once(builder, retty)
+        builder.store(cgutils.get_null_value(retty), ret)
+        exc = cgutils.alloca_once(builder, ir.PointerType(excinfo_t))
+        packed = list(cc._get_arg_packer(argtys).as_arguments(builder, list(args[1:])))
+        code = builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [ret, exc] + packed)
+        status = cc._get_return_status(builder, code, builder.load(exc))
+        with cgutils.if_unlikely(builder, status.is_error):
+            cc.return_status_propagate(builder, status)
+        return context.get_returned_value(builder, nt.float64, builder.load(ret))
 
     return nt.float64(nt.int64, *_ENTRY_ARGS), codegen
 
@@ -277,49 +290,24 @@ def _controller_entry(op, w, f):
     X = _f64(w, W_X)
     P = _f64(w, W_P)
     I = _i64(w, W_I)
-    try:
-        if op == OP_LAW:
-            c = Context(Fed(f[0], f[1], f[2]), Estimates(f[3], f[4], f[5]), _f64(w, W_REF), X,
-                        _f64(w, W_DX), P, I, _f64(w, W_MEM), f[6], f[7] != 0.0, _f64(w, W_AUX))
-            return _LAW(c)  # noqa: F821 - bound by entry()
-        _PROJECT(X, P, I)  # noqa: F821 - bound by entry()
-    except Exception:  # (a C function cannot raise: flag it, and NaN stops the run)
-        I[L.I_LINK_RAISED] = 1
-        X[L.X_X1] = math.nan
-        return math.nan
+    if op == OP_LAW:
+        c = Context(Fed(f[0], f[1], f[2]), Estimates(f[3], f[4], f[5]), _f64(w, W_REF), X,
+                    _f64(w, W_DX), P, I, _f64(w, W_MEM), f[6], f[7] != 0.0, _f64(w, W_AUX))
+        return _LAW(c)  # noqa: F821 - bound by entry()
+    _PROJECT(X, P, I)  # noqa: F821 - bound by entry()
     return 0.0
 
 
 def _observer_entry(op, w, f):
     o = ObserverContext(_f64(w, W_OX), Readings(f[0], f[1], f[2]), _f64(w, W_OP),
                         _i64(w, W_OI), _f64(w, W_OINJ))
-    try:
-        if op == OP_INJECTIONS:
-            _INJECTIONS(o)  # noqa: F821 - bound by entry()
-        elif op == OP_DERIV:
-            _DERIV(o, f[3], _f64(w, W_ODX))  # noqa: F821 - bound by entry()
-        else:
-            _STEP(o, f[3], f[4])  # noqa: F821 - bound by entry()
-    except Exception:  # (as the controller's entry: flagged, and NaN stops the run)
-        o.I[L.I_LINK_RAISED] = 1
-        o.X[L.X_X1] = math.nan
+    if op == OP_INJECTIONS:
+        _INJECTIONS(o)  # noqa: F821 - bound by entry()
+    elif op == OP_DERIV:
+        _DERIV(o, f[3], _f64(w, W_ODX))  # noqa: F821 - bound by entry()
+    else:
+        _STEP(o, f[3], f[4])  # noqa: F821 - bound by entry()
     return 0.0
-
-
-def _cfunc(py):
-    """The C-callable compiled ``py`` (:data:`ENTRY_SIGNATURE`), cached on disk in ehss's
-    folder; numba's public ``cfunc`` (its own cache folder) where its private class moved."""
-    from ehss.core.cache import function_cache
-
-    options = {"nopython": True, "nogil": True, **NO_NRT}
-    try:
-        from numba.core.caching import FunctionCache
-        from numba.core.ccallback import CFunc
-    except ImportError:  # pragma: no cover - numba moved them
-        return numba.cfunc(ENTRY_SIGNATURE, cache=True, **options)(py)
-    cf = CFunc(py, (_ENTRY_ARGS, nt.float64), locals={}, options=options)
-    cf._cache = function_cache(py) or FunctionCache(py)
-    return cf
 
 
 def _bound(template, tag: str, names: dict):
@@ -333,59 +321,46 @@ def _bound(template, tag: str, names: dict):
     return fn
 
 
-class LawRaised(Exception):
-    """A plug-in's law raised inside its development-mode entry, which, being a C function,
-    cannot hand the exception on: it flags ``I[I_LINK_RAISED]`` and returns NaN, the run stops
-    like a divergence, and :func:`ehss.simulate` reports this (rerun with ``link='inline'`` for
-    the exception's type and message)."""
-
-
 class Entry:
-    """A plug-in's laws compiled alone (:func:`entry`): ``cfunc`` the C-callable function (not
-    compiled until :meth:`address` or :func:`ehss.core.notice.compiling` asks), ``what`` its
-    description, ``tag`` the hash of the law's file it is cached under."""
+    """A plug-in's laws compiled alone (:func:`entry`): ``dispatcher`` the compiled function
+    (an ehss numba dispatcher, cached on disk; compiled, or loaded, when :attr:`address` is
+    first read), ``what`` its description, ``tag`` the hash of the law's file it is cached
+    under."""
 
-    def __init__(self, cfunc, what: str, tag: str):
-        self.cfunc, self.what, self.tag = cfunc, what, tag
+    def __init__(self, dispatcher, what: str, tag: str):
+        self.dispatcher, self.what, self.tag = dispatcher, what, tag
         self._address = None
 
     @property
     def address(self) -> int:
-        """The entry's address (compiled, or loaded from the disk cache, on first use)."""
+        """The address of the entry's compiled code (numba's calling convention)."""
         if self._address is None:
-            in_stack_room(lambda _: self.cfunc.compile(), None)
-            self._address = int(self.cfunc.address)
+            self.dispatcher.compile(ENTRY_SIGNATURE)
+            cres = self.dispatcher.overloads[ENTRY_SIGNATURE.args]
+            self._address = int(cres.library.get_pointer_to_function(cres.fndesc.mangled_name))
         return self._address
-
-
-def _called(fn, default=None):
-    """The user's law ``fn`` compiled as a function the entry calls (numba's ``try`` catches
-    what a called function raises, not a raise inlined into its own body), or ``default``."""
-    if fn is None:
-        return default
-    return njit(nogil=True, **NO_NRT)(fn.py_func)
 
 
 @cache
 def entry(cls) -> Entry:
     """The compiled entry of the plug-in class ``cls`` (a controller or an observer): its laws
-    inlined into one C-callable function of (op, words, floats) (:data:`ENTRY_SIGNATURE`),
-    named and cached under a hash of the files that define them."""
+    inlined into one function of (op, words, floats) (:data:`ENTRY_SIGNATURE`), named and
+    cached under a hash of the files that define them."""
     from ehss.controllers.base import Controller
     from ehss.simulation.dispatch import source_tag
 
     if issubclass(cls, Controller):
         laws = (cls.law, cls.project)
-        names = {"_LAW": _called(cls.law), "_PROJECT": _called(cls.project, _no_project)}
+        names = {"_LAW": cls.law, "_PROJECT": cls.project or _no_project}
         template = _controller_entry
     else:
         laws = (cls.injections, cls.deriv, cls.discrete_step)
-        names = {"_INJECTIONS": _called(cls.injections),
-                 "_DERIV": _called(cls.deriv, observer_deriv),
-                 "_STEP": _called(cls.discrete_step, _no_step)}
+        names = {"_INJECTIONS": cls.injections, "_DERIV": cls.deriv or observer_deriv,
+                 "_STEP": cls.discrete_step or _no_step}
         template = _observer_entry
     tag = source_tag(*laws)
-    return Entry(_cfunc(_bound(template, tag, names)),
+    fn = _bound(template, tag, names)
+    return Entry(njit(cache=True, nogil=True, **NO_NRT)(fn),
                  f"the plug-in {cls.type_name}'s laws alone (development mode, link='pointer')",
                  tag)
 
@@ -453,7 +428,6 @@ def bind(scenario, I) -> None:
     ctrl, obs = family_key(scenario)
     I[L.I_LINK_CONTROLLER] = entry(ctrl).address if ctrl is not None else 0
     I[L.I_LINK_OBSERVER] = entry(obs).address if obs is not None else 0
-    I[L.I_LINK_RAISED] = 0
 
 
 def resolve(link: str | None) -> str:
@@ -467,6 +441,10 @@ def resolve(link: str | None) -> str:
         link = "pointer" if os.environ.get("EHSS_DEV_LAWS", "") not in ("", "0") else "inline"
     if link not in LINKS:
         raise ParameterError(f"link must be one of {', '.join(map(repr, LINKS))}, got {link!r}",
+                             field="link", value=link)
+    if link == "pointer" and (populate_array is None or make_array is None):  # pragma: no cover
+        raise ParameterError("link='pointer' needs numba internals this numba lacks "
+                             "(numba.np.arrayobj, numba.core.callconv): use link='inline'",
                              field="link", value=link)
     return link
 
@@ -498,5 +476,5 @@ def dev_laws():
     return scope()
 
 
-__all__ = ["ENTRY_SIGNATURE", "LINKS", "Entry", "LawRaised", "bind", "dev_laws", "entries", "entry",
+__all__ = ["ENTRY_SIGNATURE", "LINKS", "Entry", "bind", "dev_laws", "entries", "entry",
            "linked_controller", "linked_family", "linked_key", "linked_observer", "resolve"]

@@ -470,7 +470,7 @@ def _linked(scenario, I):
     entries = law_pointer.entries(scenario)
     try:
         for e in entries:
-            with compiling(e.cfunc, e.what, 1):
+            with compiling(e.dispatcher, e.what, 1):
                 e.address  # noqa: B018 - compiles or loads it
     except Exception as exc:
         if _is_compile_error(exc):
@@ -551,13 +551,6 @@ def simulate(scenario: Scenario, *, raise_on_failure: bool = True,
             return _law_raised(scenario, exc, log, stats, X, time.perf_counter() - t_start,
                                raise_on_failure)
     wall = time.perf_counter() - t_start
-    if I[L.I_LINK_RAISED] != 0:  # a linked law raised (its entry flagged it and stopped the run)
-        from ehss.simulation.law_pointer import LawRaised
-
-        return _law_raised(scenario, LawRaised(
-            "an exception (the development mode stops the run there but cannot carry the "
-            "exception: rerun with link='inline', or without --dev, for its type and message)"),
-            log, stats, X, wall, raise_on_failure)
     result = build_result(scenario, log, stats, wall, solver)
     status = int(stats[L.S_STATUS])
     t_stop = scenario.sim.t0 + stats[L.S_STEP] * scenario.sim.dt

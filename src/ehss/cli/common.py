@@ -13,7 +13,8 @@ from pathlib import Path
 
 from ehss.errors import ConfigError, ParameterError
 
-__all__ = ["NO_CONVERGED_HELP", "SHARED_OPTIONS", "add_verbosity", "answer", "chatter",
+__all__ = ["NO_CONVERGED_HELP", "SHARED_OPTIONS", "add_dev", "add_verbosity", "answer",
+           "chatter", "dev_scope",
            "fit_window", "one_line", "open_run", "precheck", "warn"]
 
 #: The options every command that runs something takes, with one meaning each (issue 24,
@@ -39,6 +40,24 @@ NO_CONVERGED_HELP = (
     "1e-9), reported beside it with the difference. Tables 2-3: the continuous-time closed "
     "loop; --experiment: the bench's plant between the samples, the same sampled controller "
     "and sensor noise")
+
+
+def add_dev(parser) -> None:
+    """``--dev``: the development mode of plug-in laws (:func:`ehss.dev_laws`)."""
+    parser.add_argument("--dev", action="store_true",
+                        help="development mode for plug-in laws: the loop calls them through "
+                             "their compiled address, so an edit of a law recompiles the law "
+                             "alone (about a second) instead of the whole loop; a little slower "
+                             "per step, the same results (EHSS_DEV_LAWS=1 does the same)")
+
+
+def dev_scope(args: argparse.Namespace):
+    """The scope a command runs in: :func:`ehss.dev_laws` with ``--dev``, else nothing."""
+    if getattr(args, "dev", False):
+        from ehss.simulation.law_pointer import dev_laws
+
+        return dev_laws()
+    return contextlib.nullcontext()
 
 
 def add_verbosity(parser, quiet: str = "nothing on stdout or stderr but errors") -> None:

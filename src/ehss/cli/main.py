@@ -64,7 +64,9 @@ from pathlib import Path
 from ehss._version import __version__
 from ehss.cli.common import (
     NO_CONVERGED_HELP,
+    add_dev,
     add_verbosity,
+    dev_scope,
     fit_window,
     one_line,
     open_run,
@@ -275,6 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--resume", action="store_true",
                        help="continue an unfinished run of the same scenario in --out, "
                             "keeping the runs it finished")
+        add_dev(s)
         add_verbosity(s)
         s.set_defaults(func=func)
     e = sub.add_parser("explain", help="print the compiled dispatch a scenario file runs",
@@ -637,6 +640,11 @@ def _overrides(args) -> dict:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    with dev_scope(args):  # --dev: plug-in laws linked by address (ehss.dev_laws)
+        return _simulate(args)
+
+
+def _simulate(args: argparse.Namespace) -> int:
     from ehss.cli.config import load_scenario
 
     cfg = load_scenario(args.config, _overrides(args))
@@ -706,6 +714,11 @@ def _interrupted_code() -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    with dev_scope(args):  # --dev: plug-in laws linked by address (ehss.dev_laws)
+        return _compare(args)
+
+
+def _compare(args: argparse.Namespace) -> int:
     from ehss.cli.config import load_compare
 
     cfg = load_compare(args.config, _overrides(args))

@@ -88,6 +88,7 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("controller.common", 9, "shared"),
         ("observer.common", 1, "shared"),
         ("log", 32, "shared"),
+        ("link", 2, "shared"),
         ("observer", 4, "component"),
         ("controller", 4, "component"),
     ),

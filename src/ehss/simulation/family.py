@@ -189,6 +189,8 @@ def family(key: tuple) -> Family:
     d = build(ctrl if ctrl is not None else BUILTIN_CONTROLLERS,
               obs if obs is not None else BUILTIN_OBSERVERS)
     overrides = {n: d.functions[n] for n in FUNCTIONS}
+    for part in key:  # a stand-in's globals of the loop (ehss.simulation.law_pointer)
+        overrides.update(getattr(part, "loop_globals", {}))
     tag = d.tag
     if plain:  # the plant's realistic terms pruned (ehss.plant.dynamics.REALISTIC)
         overrides["REALISTIC"] = 0

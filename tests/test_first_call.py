@@ -87,8 +87,32 @@ def test_a_warm_cache_says_nothing_and_cache_warm_compiles_on_purpose(cache_dir)
                        check=False)
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)
-    assert doc["warmed"][0]["what"] == "continuous-time loop" and doc["cold"] is False
+    assert doc["warmed"][0]["what"] == "loops of the paper's ESMO-OCNCS example"
+    assert doc["cold"] is False
     assert "compiling" not in p.stderr  # already warm
+
+
+@pytest.mark.slow
+def test_cache_warm_of_a_scenario_file_compiles_what_its_run_needs(tmp_path):
+    """``ehss cache warm CONFIG`` (a bench PC before a session) compiles the loop of that
+    scenario (here a plug-in controller's, in the default loop per scenario); the run of the
+    file afterwards, in a new process, compiles nothing."""
+    cache = tmp_path / "cache"
+    env = {**_env(cache), "EHSS_LOOPS": "scenario"}
+    config = str(ROOT / "examples" / "custom_controller.toml")
+    p = subprocess.run([sys.executable, "-m", "ehss", "cache", "warm", config, "--json"],
+                       capture_output=True, text=True, env=env, timeout=600, check=False,
+                       cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-3000:]
+    doc = json.loads(p.stdout)
+    assert [w["what"] for w in doc["warmed"]] == [f"loops of {config}"]
+    assert "compiling" in p.stderr  # it compiled, and said so
+    p = subprocess.run([sys.executable, "-m", "ehss", "simulate", config, "--duration", "0.01",
+                        "--out", str(tmp_path / "run"), "--no-figures"],
+                       capture_output=True, text=True, env=env, timeout=600, check=False,
+                       cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "compiling" not in p.stderr, p.stderr
 
 
 def test_a_missing_file_is_refused_before_any_compile_notice(tmp_path):

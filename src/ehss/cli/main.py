@@ -790,11 +790,16 @@ def _main(argv: Sequence[str] | None) -> int:
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    import logging
+
     from ehss.cli.tools import log_to_stderr
 
+    # a command shows logger 'ehss' on stderr for its own duration only: called from Python
+    # (a notebook, a test), it leaves the logger's level and handlers as it found them
+    log = logging.getLogger("ehss")
+    saved_level, saved_handlers = log.level, list(log.handlers)
     verbose = getattr(args, "verbose", False)
     if verbose:  # -v: the debug records of logger 'ehss' on stderr, from this one on
-        import logging
         import platform
 
         log_to_stderr(True, verbose=True)
@@ -836,8 +841,11 @@ def _main(argv: Sequence[str] | None) -> int:
                "please report it with that file)")
         return EXIT_INTERNAL
     finally:
-        if verbose:
-            log_to_stderr(False)
+        log_to_stderr(False)
+        log.setLevel(saved_level)
+        for h in saved_handlers:
+            if h not in log.handlers:
+                log.addHandler(h)
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 

@@ -144,21 +144,29 @@ def register(sub) -> None:
                     "'info' says where, how many compiled functions and how much space; "
                     "'clear' removes ehss's compiled code only (the next run compiles again); "
                     "'warm' compiles on purpose (a bench PC before a session, a cluster "
-                    "image): the continuous-time loop that simulate and compare run, with "
-                    "--all also the sampled-data loop, the command filters' start and the "
-                    "stiff integrator (what reproduce and the studies need).")
+                    "image): the loops of the scenario files given (each scenario's own "
+                    "controller, observer, mode and integrator), else the loop of the paper's "
+                    "ESMO-OCNCS example; --all also the shared loop of every built-in law "
+                    "(what reproduce, compare and the studies run), the sampled-data loop, "
+                    "the command filters' start and the stiff integrator.")
     csub = c.add_subparsers(dest="action", metavar="CACHE_COMMAND")
     for action, helptext in (
             ("info", "where the compiled kernels are, how many, how much space"),
             ("clear", "remove ehss's compiled kernels only (the next run compiles again)"),
-            ("warm", "compile on purpose: the continuous-time loop, with --all every loop")):
+            ("warm", "compile on purpose: the loops of the scenario files given (else the "
+                     "paper's ESMO-OCNCS example), with --all every shared loop")):
         a = csub.add_parser(action, help=helptext, description=helptext + ".")
         if action == "warm":
+            a.add_argument("configs", nargs="*", type=Path, metavar="CONFIG.toml",
+                           help="scenario or comparison files whose loops to compile (a "
+                                "run of a few steps of each; nothing is written but the "
+                                "cache)")
             a.add_argument("--all", action="store_true",
-                           help="every loop, not only the continuous-time one")
+                           help="also the shared loop of every built-in law, the sampled-data "
+                                "loop, the command filters' start and the stiff integrator")
         a.add_argument("--json", action="store_true", help="the answer as JSON on stdout")
         add_verbosity(a)
-        a.set_defaults(func=cmd_cache, all=getattr(a, "all", False))
+        a.set_defaults(func=cmd_cache, all=False, configs=[])
     c.set_defaults(func=lambda args: _usage(c))
 
     g = sub.add_parser(
@@ -358,26 +366,67 @@ def cmd_config(args: argparse.Namespace) -> int:
     return cmd_validate(args)
 
 
-def cache_warm(everything: bool = False) -> list[tuple[str, float]]:
-    """Compile (and cache) the loops runs need: the continuous-time loop, and with
-    ``everything`` the sampled-data loop, the command filters' start and the stiff integrator
-    (:func:`ehss.paper.warmup.compile_later_kernels`). Returns (what, seconds) of each."""
+def _few_steps(scenario):
+    """``scenario`` shortened to a few steps (a few samples in sampled mode): a run that
+    compiles what the whole run compiles."""
+    import dataclasses
+
+    sim = scenario.sim
+    ts = sim.Ts if sim.mode == "sampled" and sim.Ts else sim.dt
+    short = min(sim.duration, max(3 * ts, 20 * sim.dt))
+    return dataclasses.replace(scenario, sim=dataclasses.replace(sim, duration=short))
+
+
+def _scenarios_of(path: Path) -> list:
+    from ehss.cli.config import load_compare, load_scenario, load_toml
+
+    if "controllers" in load_toml(path):
+        return list(load_compare(path).scenarios.values())
+    return [load_scenario(path).scenario]
+
+
+def cache_warm(everything: bool = False, configs=()) -> list[tuple[str, float]]:
+    """Compile (and cache) the loops runs need; returns (what, seconds) of each.
+
+    Parameters
+    ----------
+    everything : bool
+        Also the shared loop of every built-in law (what ``ehss reproduce``, ``ehss compare``
+        of several controllers and the studies run, :func:`ehss.simulation.family.shared_loops`),
+        the sampled-data loop, the command filters' start and the stiff integrator
+        (:func:`ehss.paper.warmup.compile_later_kernels`).
+    configs : sequence of path
+        Scenario or comparison files: each scenario runs a few steps, in the loop the whole run
+        would use (its controller and observer, mode and integrator; a comparison's scenarios
+        together, as ``ehss compare`` runs them). Without files, the paper's ESMO-OCNCS
+        example (what ``ehss.simulate(ehss.paper_setup("ESMO-OCNCS"))`` runs).
+    """
     import time
 
     from ehss.paper.scenarios import paper_setup
     from ehss.simulation import SimSettings, simulate
+    from ehss.simulation.family import loops_for, shared_loops
 
     done = []
-    t0 = time.perf_counter()
-    simulate(paper_setup("ESMO-OCNCS", sim=SimSettings(duration=0.002, dt=1e-5)))
-    done.append(("continuous-time loop", time.perf_counter() - t0))
+    groups = [(str(p), [_few_steps(s) for s in _scenarios_of(Path(p))]) for p in configs]
+    if not groups:
+        groups = [("the paper's ESMO-OCNCS example",
+                   [paper_setup("ESMO-OCNCS", sim=SimSettings(duration=0.002, dt=1e-5))])]
+    for what, scenarios in groups:  # all files read (and checked) before anything compiles
+        t0 = time.perf_counter()
+        with loops_for(scenarios):
+            for sc in scenarios:
+                simulate(sc, raise_on_failure=False)
+        done.append((f"loops of {what}", time.perf_counter() - t0))
     if everything:
         from ehss.paper.warmup import compile_later_kernels
 
         t0 = time.perf_counter()
+        with shared_loops():
+            simulate(paper_setup("ESMO-OCNCS", sim=SimSettings(duration=0.002, dt=1e-5)))
         compile_later_kernels()
-        done.append(("sampled-data loop, command filters, stiff integrator",
-                     time.perf_counter() - t0))
+        done.append(("shared loops: continuous-time, sampled-data, command filters, stiff "
+                     "integrator", time.perf_counter() - t0))
     return done
 
 
@@ -386,7 +435,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
 
     if args.action == "warm":
         log_to_stderr(not args.quiet)
-        done = cache_warm(args.all)
+        done = cache_warm(args.all, args.configs)
         info = _cache.cache_info()
         if args.json:
             print(json.dumps({"warmed": [{"what": w, "seconds": round(s, 3)} for w, s in done],

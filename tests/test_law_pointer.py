@@ -130,6 +130,31 @@ def test_the_default_mode_is_inline_and_the_environment_or_a_scope_selects_point
         simulate(_paper(controller=PIDPlugin()), link="address")
 
 
+@pytest.mark.parametrize("hide", ["populate_array", "make_array", "excinfo_t", "CPUCallConv",
+                                  "_get_arg_packer"])
+def test_without_numbas_internals_the_development_mode_falls_back_to_inline(monkeypatch, hide):
+    """Each private numba name the mode stands on, hidden: ``link='pointer'`` warns and runs
+    the inlined mode (the same bits as asked for inline), instead of failing."""
+    monkeypatch.delenv("EHSS_DEV_LAWS", raising=False)
+    if hide == "_get_arg_packer":
+        class Bare:  # a calling convention without the packer
+            _get_return_status = None
+
+        monkeypatch.setattr(law_pointer, "CPUCallConv", Bare)
+    else:
+        monkeypatch.setattr(law_pointer, hide, None)
+    assert not law_pointer.available()
+    with pytest.warns(RuntimeWarning, match="compiled into the loop instead"):
+        assert law_pointer.resolve("pointer") == "inline"
+    sc = _paper(controller=PIDPlugin(), sim=dataclasses.replace(CONT, duration=0.002))
+    with pytest.warns(RuntimeWarning, match="compiled into the loop instead"):
+        linked = simulate(sc, link="pointer")
+    inline = simulate(sc, link="inline")
+    assert linked.names == inline.names and linked.status == inline.status == "ok"
+    for name in inline.names:
+        assert np.array_equal(linked[name], inline[name]), name
+
+
 def test_the_linked_family_is_one_loop_for_any_law_of_a_shape():
     a = law_pointer.linked_family(_paper(controller=PIDPlugin()))
     b = law_pointer.linked_family(_paper(controller=SlidingMode()))

@@ -44,6 +44,7 @@ import math
 import os
 from functools import cache
 
+import numba
 from llvmlite import ir
 from numba import types as nt
 from numba.core import cgutils
@@ -52,14 +53,24 @@ from numba.extending import intrinsic
 from ehss.controllers.base import Context, Estimates, Fed
 from ehss.core import layout as L
 from ehss.core.jit import NO_NRT, _as_array, inline_law, make_array, njit
+from ehss.observers.base import ObserverContext, Readings, observer_deriv
 
 try:  # private numba API (as make_array): an array over foreign memory without the runtime,
-    # and the exception record of numba's calling convention
-    from numba.core.callconv import excinfo_t
+    # and the exception record and argument packing of numba's calling convention
+    from numba.core.callconv import CPUCallConv, excinfo_t
     from numba.np.arrayobj import populate_array
-except ImportError:  # pragma: no cover - the development mode is then unavailable (resolve)
-    excinfo_t = populate_array = None
-from ehss.observers.base import ObserverContext, Readings, observer_deriv
+except ImportError:  # the development mode then falls back to the inlined one (resolve)
+    CPUCallConv = excinfo_t = populate_array = None
+
+
+def available() -> bool:
+    """Whether this numba has the internals the development mode is built on
+    (``numba.np.arrayobj.populate_array`` and ``make_array``, ``numba.core.callconv``'s
+    ``excinfo_t`` and its argument packer and return status); without them
+    :func:`resolve` falls back to ``'inline'`` (the same results, a recompile per edit)."""
+    return (populate_array is not None and make_array is not None and excinfo_t is not None
+            and CPUCallConv is not None
+            and all(hasattr(CPUCallConv, m) for m in ("_get_arg_packer", "_get_return_status")))
 
 #: The two ways the loop reaches a plug-in's laws: compiled into it, or through an address.
 LINKS = ("inline", "pointer")
@@ -442,10 +453,14 @@ def resolve(link: str | None) -> str:
     if link not in LINKS:
         raise ParameterError(f"link must be one of {', '.join(map(repr, LINKS))}, got {link!r}",
                              field="link", value=link)
-    if link == "pointer" and (populate_array is None or make_array is None):  # pragma: no cover
-        raise ParameterError("link='pointer' needs numba internals this numba lacks "
-                             "(numba.np.arrayobj, numba.core.callconv): use link='inline'",
-                             field="link", value=link)
+    if link == "pointer" and not available():
+        import warnings
+
+        warnings.warn("the development mode (link='pointer') needs numba internals this numba "
+                      f"{numba.__version__} lacks (numba.np.arrayobj, numba.core.callconv): the "
+                      "plug-in laws are compiled into the loop instead (link='inline': the same "
+                      "results, each edit recompiles the loop)", RuntimeWarning, stacklevel=3)
+        return "inline"
     return link
 
 
@@ -476,5 +491,5 @@ def dev_laws():
     return scope()
 
 
-__all__ = ["ENTRY_SIGNATURE", "LINKS", "Entry", "bind", "dev_laws", "entries", "entry",
+__all__ = ["ENTRY_SIGNATURE", "LINKS", "Entry", "available", "bind", "dev_laws", "entries", "entry",
            "linked_controller", "linked_family", "linked_key", "linked_observer", "resolve"]

@@ -280,7 +280,7 @@ _HIDE = """
     HIDDEN = {("numba.np.arrayobj", "make_array"), ("numba.np.arrayobj", "populate_array"),
               ("numba.core", "cgutils"), ("numba.core", "inline_closurecall"),
               ("numba.core.compiler_lock", None), ("numba.core.caching", None),
-              ("numba.core.cpu", None)}
+              ("numba.core.cpu", None), ("numba.core.callconv", None)}
     _import = builtins.__import__
 
     def _hiding(name, globals=None, locals=None, fromlist=(), level=0):
@@ -308,7 +308,9 @@ def test_every_private_numba_name_hidden_the_fallbacks_run_bit_identical(tmp_pat
                  "lane_view": lanes.lane_view is lanes._lane_slice,
                  "inliner": not _jit.FAST_INLINING and _jit._ic is None,
                  "nrt": _jit.NO_NRT == {} and "_nrt" not in lanes._sine_row.targetoptions,
-                 "locator": not _cache.own_location()}
+                 "locator": not _cache.own_location(),
+                 "dev_mode": not __import__("ehss.simulation.law_pointer",
+                                            fromlist=["available"]).available()}
         from cases import cases, fingerprint, run
         got = fingerprint(run(cases()["law:PID"]))
         info = _cache.cache_info()

@@ -131,7 +131,7 @@ def test_the_default_mode_is_inline_and_the_environment_or_a_scope_selects_point
 
 
 @pytest.mark.parametrize("hide", ["populate_array", "make_array", "excinfo_t", "CPUCallConv",
-                                  "_get_arg_packer"])
+                                  "cgutils", "_get_arg_packer"])
 def test_without_numbas_internals_the_development_mode_falls_back_to_inline(monkeypatch, hide):
     """Each private numba name the mode stands on, hidden: ``link='pointer'`` warns and runs
     the inlined mode (the same bits as asked for inline), instead of failing."""

@@ -47,7 +47,6 @@ from functools import cache
 import numba
 from llvmlite import ir
 from numba import types as nt
-from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ehss.controllers.base import Context, Estimates, Fed
@@ -57,19 +56,21 @@ from ehss.observers.base import ObserverContext, Readings, observer_deriv
 
 try:  # private numba API (as make_array): an array over foreign memory without the runtime,
     # and the exception record and argument packing of numba's calling convention
+    from numba.core import cgutils
     from numba.core.callconv import CPUCallConv, excinfo_t
     from numba.np.arrayobj import populate_array
 except ImportError:  # the development mode then falls back to the inlined one (resolve)
-    CPUCallConv = excinfo_t = populate_array = None
+    CPUCallConv = cgutils = excinfo_t = populate_array = None
 
 
 def available() -> bool:
     """Whether this numba has the internals the development mode is built on
-    (``numba.np.arrayobj.populate_array`` and ``make_array``, ``numba.core.callconv``'s
+    (``numba.np.arrayobj.populate_array`` and ``make_array``, ``numba.core.cgutils``,
+    ``numba.core.callconv``'s
     ``excinfo_t`` and its argument packer and return status); without them
     :func:`resolve` falls back to ``'inline'`` (the same results, a recompile per edit)."""
     return (populate_array is not None and make_array is not None and excinfo_t is not None
-            and CPUCallConv is not None
+            and CPUCallConv is not None and cgutils is not None
             and all(hasattr(CPUCallConv, m) for m in ("_get_arg_packer", "_get_return_status")))
 
 #: The two ways the loop reaches a plug-in's laws: compiled into it, or through an address.

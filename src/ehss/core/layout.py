@@ -92,9 +92,14 @@ SIM_I = declare("I", "sim", "sim", (
     Slot("log_every", "", "log every n-th step"),
     Slot("nsteps", "", "number of integration steps"),
     Slot("obs_disc", "", "sampled mode: 0 forward Euler; 1 the observer's own discrete step"),
-    Slot("active", "", "rows of X the configured loop integrates (derived from the blocks)"),
+    Slot("active", "", "rows of X the configured loop integrates (derived from the blocks): "
+         "every row below it, but those in [live_front, X_PLANT_EXTRA)"),
     Slot("obs_sub", "", "sampled mode: observer sub-steps per control period (each T_s/N)"),
     Slot("filt_disc", "", "sampled mode, 'filter': 0 backward Euler; 1 exact for the ramp"),
+    Slot("live_front", "", "end of the leading rows of X the loop integrates (the plant, the "
+         "observer and the blocks' own states); equals 'active' unless the plant's extra rows "
+         "[X_PLANT_EXTRA, active) are integrated too, with the unused capacity between them "
+         "left out"),
 ))
 _export("I_", SIM_I)
 I_NXA = I_ACTIVE  # noqa: F821 (generated above)

@@ -82,7 +82,7 @@ REGIONS: dict[str, tuple[tuple[str, int, str], ...]] = {
         ("observer", 16, "component"),
     ),
     "I": (
-        ("sim", 8, "shared"),
+        ("sim", 9, "shared"),
         ("bench", 6, "shared"),
         ("plant", 7, "shared"),
         ("controller.common", 9, "shared"),
@@ -119,9 +119,10 @@ its blocks leave unused: unused parameters are never read, the continuous loop i
 the rows of X its blocks use (I[I_NXA]), and the log holds only the declared signals
 (:data:`ehss.core.layout.NLC` columns at most: 32, room for the 12 logged terms and
 injections every run has, a controller's 12 own terms and 8 logged states or plant signals).
-What the capacity of X does cost: the two-chamber plant's rows come after the component
-regions, so its runs integrate all of X (RK4 and Radau), and a lane group's buffer holds every
-row of X and P (``benchmarks/README.md`` has the figures)."""
+The two-chamber plant's rows come after the component regions: its runs integrate two ranges,
+the leading rows [0, I[I_LIVE_FRONT]) and the plant's extra rows [X_PLANT_EXTRA, I[I_NXA])
+(RK4 and Radau), not the unused capacity between them. What the capacity of X still costs: a
+lane group's buffer holds every row of X and P (``benchmarks/README.md`` has the figures)."""
 
 
 class _Region:

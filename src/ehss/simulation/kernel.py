@@ -689,13 +689,17 @@ def workspace() -> np.ndarray:
 
 
 @inline_law
-def _stage_input(Xt, X, h, k, full):
+def _stage_input(Xt, X, h, k, full, front):
     """Xt = X + h k (:func:`ehss.simulation.rk4.stage_input`) over the plant and observer
-    blocks (a fixed loop bound: LLVM unrolls and vectorises it), or the first ``full`` rows
-    of X when ``full`` (I[I_NXA], the rows the scenario's blocks use: the other rows of X,
-    the unused capacity of the component regions, have k = 0 and are not touched)."""
+    blocks (a fixed loop bound: LLVM unrolls and vectorises it), or, when ``full`` (I[I_NXA]),
+    over the rows the scenario's blocks use: [0, ``front``) (I[I_LIVE_FRONT]) and the plant's
+    extra rows [X_PLANT_EXTRA, ``full``) when it has them (the rows between, the unused
+    capacity of the component regions, have k = 0: they are not touched, and Xt holds their
+    value from the start of the run)."""
     if full:
-        for i in range(full):
+        for i in range(front):
+            Xt[i] = rk4.stage_input(X[i], h, k[i])
+        for i in range(L.X_PLANT_EXTRA, full):
             Xt[i] = rk4.stage_input(X[i], h, k[i])
     else:
         for i in range(X_CTRL):
@@ -703,9 +707,12 @@ def _stage_input(Xt, X, h, k, full):
 
 
 @inline_law
-def _rk4_update(X, dt, k1, k2, k3, k4, full):
+def _rk4_update(X, dt, k1, k2, k3, k4, full, front):
+    """X += the RK4 increment over the rows of :func:`_stage_input`."""
     if full:
-        for i in range(full):
+        for i in range(front):
+            X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
+        for i in range(L.X_PLANT_EXTRA, full):
             X[i] += rk4.increment(dt, k1[i], k2[i], k3[i], k4[i])
     else:
         for i in range(X_CTRL):
@@ -718,11 +725,12 @@ def _rk4_update(X, dt, k1, k2, k3, k4, full):
 #: signals at t, t + dt/2, t + dt, the parameter and switch vectors (P, I), the closed loop's
 #: :class:`Loop` record (over the tuples of P and I, what the inlined loop reads: see
 #: :func:`ehss.core.jit.as_tuple`; the memory, terms, injections and I/O block), how many rows
-#: of X are integrated beyond the plain loop's (``full``: 0, or the count), the log, the
-#: workspace (its stop request), the step count, the log interval.
+#: of X are integrated beyond the plain loop's (``full``: 0, or I[I_NXA]; ``front``:
+#: I[I_LIVE_FRONT], :func:`_stage_input`), the log, the workspace (its stop request), the step
+#: count, the log interval.
 ContinuousLoop = namedtuple("ContinuousLoop", (
-    "S", "X", "Xt", "k1", "k2", "k3", "k4", "sv0", "svh", "sv1", "P", "I", "lp", "full", "log",
-    "W", "n", "every"))
+    "S", "X", "Xt", "k1", "k2", "k3", "k4", "sv0", "svh", "sv1", "P", "I", "lp", "full", "front",
+    "log", "W", "n", "every"))
 
 
 @inline_law
@@ -740,12 +748,12 @@ def _loop_stage(c, s, t, dt):
     elif s == 1:
         eval_signals_pair(c.S, t + rk4.stage_offset(1, dt), t + rk4.stage_offset(3, dt), c.svh,
                           c.sv1)
-        _stage_input(c.Xt, c.X, rk4.stage_offset(1, dt), c.k1, c.full)
+        _stage_input(c.Xt, c.X, rk4.stage_offset(1, dt), c.k1, c.full, c.front)
     elif s == 2:
-        _stage_input(c.Xt, c.X, rk4.stage_offset(2, dt), c.k2, c.full)
+        _stage_input(c.Xt, c.X, rk4.stage_offset(2, dt), c.k2, c.full, c.front)
         ks = c.k3
     else:
-        _stage_input(c.Xt, c.X, rk4.stage_offset(3, dt), c.k3, c.full)
+        _stage_input(c.Xt, c.X, rk4.stage_offset(3, dt), c.k3, c.full, c.front)
         svs = c.sv1
         ks = c.k4
     closed_loop_rhs(rk4.stage_time(s, t, dt), Xs, svs, ks, c.lp)
@@ -775,7 +783,7 @@ def _loop_major(c, t, m):
 
 @inline_law
 def _loop_update(c, dt):
-    _rk4_update(c.X, dt, c.k1, c.k2, c.k3, c.k4, c.full)
+    _rk4_update(c.X, dt, c.k1, c.k2, c.k3, c.k4, c.full, c.front)
 
 
 #: What a compiled copy of :func:`run_template` runs: SAMPLED_MODE = 0 the continuous loop,
@@ -810,6 +818,7 @@ def run_template(t0, X, S, P, I, log, stats, W):
 
     nxa = I[L.I_NXA]
     full = nxa if nxa > X_CTRL else 0  # (0: the plain loop's fixed rows)
+    front = I[L.I_LIVE_FRONT]
     for r in range(WS.ctl):  # (not the control row: a stop request may already be there)
         for c in range(W.shape[1]):
             W[r, c] = 0.0
@@ -828,12 +837,15 @@ def run_template(t0, X, S, P, I, log, stats, W):
     inj = W[WS.inj]
     io = W[WS.io]
     dXs = W[WS.dxs]
+    if full:  # the rows _stage_input leaves out keep their value in the stage input
+        for i in range(L.NX):
+            Xt[i] = X[i]
     _eval_signals_call(S, t0, sv0, tmp)
     if SAMPLED_MODE == 0:  # (the sampled loop passes the arrays to functions it calls)
         # see ehss.core.jit.as_tuple: parameter reads hoisted out of the loop
         lp = Loop(as_tuple(P, NP), as_tuple(I, NI), mem, aux, inj, io)
-        c = ContinuousLoop(S, X, Xt, k1, k2, k3, k4, sv0, svh, sv1, P, I, lp, full, log, W, n,
-                           every)
+        c = ContinuousLoop(S, X, Xt, k1, k2, k3, k4, sv0, svh, sv1, P, I, lp, full, front, log,
+                           W, n, every)
     else:
         lp = Loop(P, I, mem, aux, inj, io)
     nlog = 0

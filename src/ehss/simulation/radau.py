@@ -44,8 +44,21 @@ port in scipy's ``scipy/integrate/_ivp/radau.py``):
   and not at the end of the step that overshot it.
 
 What a run reports (``Result.stats``): ``method``, ``rtol``, ``atol`` (per state or scalar),
-accepted and rejected steps, Jacobian evaluations, LU factorisations (each of the real and
-complex pair counts one), right-hand-side evaluations and Newton iterations.
+``integrated_rows`` (n: the Jacobian is n x n), accepted and rejected steps, Jacobian
+evaluations, LU factorisations (each of the real and complex pair counts one), right-hand-side
+evaluations and Newton iterations.
+
+The rows integrated (mode 'continuous'): the rows of X the scenario's blocks use,
+:meth:`ehss.simulation.scenario.Scenario.live_rows`, the leading rows [0, I[I_LIVE_FRONT])
+and, on the two-chamber plant or with a spool, the plant's extra rows [X_PLANT_EXTRA,
+I[I_NXA]), gathered into a compact state of n = :func:`live_count` entries (:func:`live_row`,
+:func:`live_rhs` scatters it into the full X the loop reads). The unused component capacity
+between the two ranges (derivative zero) is not integrated: the Jacobian, the LU factors, the
+Newton iteration and the error norm are over the n integrated rows, and the RMS norms divide
+by n, so a row that is not integrated does not count (before, the two-chamber runs integrated
+all NX = 30 rows and their norms divided by 30, which made a step's error look sqrt(30/n)
+smaller). Without the plant's extra rows the compact state is the first I[I_NXA] rows of X
+itself, as before.
 
 The pieces, each compiled on its own (the driver :func:`radau_run` calls them once per step):
 :func:`start` (f, :func:`initial_step`, the first Jacobian), :func:`attempt_step` (the
@@ -289,6 +302,57 @@ def loop_rhs(t, Xs, lp, dX):
     sv = Wk[WS.sv0]
     _eval_signals_call(lp.S, t, sv, Wk[WS.tmp])
     closed_loop_rhs_call(t, Xs, sv, dX, loop_of(lp.P, lp.I, Wk))
+
+
+@inline_law
+def live_count(nxa, front):
+    """How many rows of X the closed loop integrates (the integrator's n): [0, ``front``)
+    (I[I_LIVE_FRONT]) and the plant's extra rows [X_PLANT_EXTRA, ``nxa``) (I[I_NXA]) when it
+    has them."""
+    return front + (nxa - L.X_PLANT_EXTRA if nxa > L.X_PLANT_EXTRA else 0)
+
+
+@inline_law
+def live_row(i, front):
+    """The row of X of entry i of the integrated state (:func:`live_count`): row i in the
+    leading rows, then the plant's extra rows (the identity when it has none)."""
+    return i if i < front else L.X_PLANT_EXTRA + i - front
+
+
+@law
+def gather_live(X, y, n, front):
+    """y[i] = X[live_row(i)] for the n integrated rows."""
+    for i in range(n):
+        y[i] = X[live_row(i, front)]
+
+
+@law
+def scatter_live(y, X, n, front):
+    """X[live_row(i)] = y[i] for the n integrated rows (the other rows of X as they are)."""
+    for i in range(n):
+        X[live_row(i, front)] = y[i]
+
+
+@law
+def live_rhs(t, ys, lp, dy):
+    """The closed loop over the rows it integrates (continuous mode): where they are the
+    leading rows of X (I[I_NXA] <= I[I_LIVE_FRONT]), :func:`loop_rhs` at ys itself, as the
+    rows of X; else ys is compact (:func:`live_row`): scattered into the full state Wk[WS.xt]
+    (whose other rows, the unused component capacity, hold their values from the start of the
+    run), :func:`loop_rhs` there into Wk[WS.k4], and the integrated rows of it into dy."""
+    I = lp.I  # noqa: E741
+    front = I[L.I_LIVE_FRONT]
+    nxa = I[L.I_NXA]
+    if nxa <= front:
+        loop_rhs(t, ys, lp, dy)
+        return
+    Wk = lp.Wk
+    Xf = Wk[WS.xt]
+    dXf = Wk[WS.k4]
+    n = live_count(nxa, front)
+    scatter_live(ys, Xf, n, front)
+    loop_rhs(t, Xf, lp, dXf)
+    gather_live(dXf, dy, n, front)
 
 
 @law
@@ -641,8 +705,10 @@ def solve_stages(t, hh, tn, lp, w, n, ctl, tol):
 @inline_law
 def error_norm(t, hh, rejected, lp, w, n, ctl):
     """The embedded error estimate of the solved step (IV.8.19)-(IV.8.20) in the RMS norm of
-    err_i/(atol_i + rtol max(|y_i|, |ynew_i|)), with the extra solve (IV.8.21) after a
-    rejected step or on the first step when it is at least 1; 1e10 where it is not finite."""
+    err_i/(atol_i + rtol max(|y_i|, |ynew_i|)) over the n integrated rows (the mean over n:
+    rows that are not integrated do not count, module docstring), with the extra solve
+    (IV.8.21) after a rejected step or on the first step when it is at least 1; 1e10 where it
+    is not finite."""
     V = w.V
     y = V[RV.y]
     ynew = V[RV.ynew]
@@ -921,9 +987,11 @@ def log_grid(log, nlog, klog, t_cut, t0, lp, w, n, stats, rs):
             xs[i] = y[i]
         if tl != t:
             dense_at(V, tl, q[RQ.t_old], q[RQ.hs], n, xs)
-        log_row(log[nlog], tl, xs, lp, fx)
+        Xl = lp.Wk[WS.xt]  # the full state (radau_run: its other rows as at the start)
+        scatter_live(xs, Xl, n, I[L.I_LIVE_FRONT])
+        log_row(log[nlog], tl, Xl, lp, fx)
         rs[RS.fev] += 1.0
-        gl = P[CP.count_bound] - abs(xs[L.X_X1] - lp.Wk[WS.sv0][L.SV_YD])
+        gl = P[CP.count_bound] - abs(Xl[L.X_X1] - lp.Wk[WS.sv0][L.SV_YD])
         if P[CP.count_bound] - gl > stats[L.S_MAXZ1]:
             stats[L.S_MAXZ1] = P[CP.count_bound] - gl
         nlog += 1
@@ -941,9 +1009,11 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
     I[I_LOG_EVERY] steps of P[P_DT], the last at the final time) from the dense output.
 
     ``lp`` the closed loop (:data:`RadauLoop`), ``w`` the scratch memory
-    (:func:`work_arrays`), ``ctl`` the options (:data:`RO`), atol (per row of X) and the
-    statistics (:data:`RS`) (:data:`RadauControl`); ``X`` holds the final (or failing) state on
-    exit; ``stats`` as for the RK4 loop, with stats[S_STEP] the accepted steps.
+    (:func:`work_arrays`), ``ctl`` the options (:data:`RO`), atol (per integrated row, in the
+    order of :func:`live_row`: the rows of X themselves without the plant's extra rows) and
+    the statistics (:data:`RS`) (:data:`RadauControl`); ``X`` holds the final (or failing)
+    state on exit (the rows not integrated as they were); ``stats`` as for the RK4 loop, with
+    stats[S_STEP] the accepted steps.
 
     The driver of the pieces: :func:`start`, then per step :func:`attempt_step` (Newton on
     the stage equations, the error estimate, the step-size control), :func:`accept_step`, the
@@ -956,16 +1026,24 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
     q = w.q
     opts = ctl.opts
     rs = ctl.rs
-    n = I[L.I_NXA]
+    nxa = I[L.I_NXA]
+    front = I[L.I_LIVE_FRONT]
+    n = live_count(nxa, front)
     t_end = t0 + I[L.I_NSTEPS] * P[L.P_DT]
     fixed = opts[RO.fixed] != 0.0
     status = reset(X, stats, lp, w, ctl)
     y = V[RV.y]
+    Xf = Wk[WS.xt]  # the full state: the rows not integrated keep their start values
+    for i in range(L.NX):
+        Xf[i] = X[i]
+    gather_live(X, y, n, front)  # y: the integrated rows (live_rhs)
+    gather_live(X, V[RV.ynew], n, front)
+    gather_live(X, V[RV.yold], n, front)
     tol = newton_tolerance(opts[RO.rtol])
     stop_at_barrier = I[CI.barrier] == 1 and I[CI.on_violation] == 0
     start(t0, t_end, lp, w, n, ctl)
-    # the first log row, and the barrier function at the start
-    log_row(log[0], t0, y, lp, V[RV.fx])
+    # the first log row, and the barrier function at the start (x1 is row 0 of y)
+    log_row(log[0], t0, Xf, lp, V[RV.fx])
     nlog = 1
     every = I[L.I_LOG_EVERY]
     klog = every if every < I[L.I_NSTEPS] else I[L.I_NSTEPS]  # grid index of the next row
@@ -990,10 +1068,12 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
         if status != L.ST_OK:
             break
         accept_step(w, n, fixed, rs)
-        controller_project(I[CI.kind], y, P, I)
+        scatter_live(y, Xf, n, front)
+        controller_project(I[CI.kind], Xf, P, I)
+        gather_live(Xf, y, n, front)
         # the post-step check's first part (ehss.simulation.step: finite, physical limits);
         # the constraint is the event below
-        status = state_fault(y, n, P)
+        status = state_fault(Xf, nxa, P)
         if status != L.ST_OK:
             break
         t_cut = q[RQ.t]  # the run ends here (a located crossing in 'raise' mode)
@@ -1009,8 +1089,7 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
         next_step(lp, w, n, ctl)
     if q[RQ.inside] != 0.0:
         rs[RS.viol_time] += q[RQ.t] - q[RQ.t_in]
-    for i in range(L.NX):
-        X[i] = y[i]
+    scatter_live(y, X, n, front)
     rs[RS.t_stop] = q[RQ.t]
     stats[L.S_STATUS] = status
     stats[L.S_STEP] = rs[RS.accepted]
@@ -1098,7 +1177,7 @@ def rhs(t, Xs, lp, dX):
 def _rhs(t, Xs, lp, dX, H):
     # a branch on the type of an argument: numba compiles only the taken one
     if H is None:
-        loop_rhs(t, Xs, lp, dX)
+        live_rhs(t, Xs, lp, dX)
     else:
         plant_rhs(t, Xs, lp, dX)
 
@@ -1421,6 +1500,13 @@ class RadauRun:
             full = self.atol
             self.atol = np.zeros(L.NX)
             self.atol[: len(rows)] = full[rows]
+            self.run_atol = self.atol
+        else:  # per integrated row (live_row), as the integrator reads it
+            rows = scenario.live_rows()
+            self.run_atol = np.zeros(L.NX)
+            self.run_atol[: len(rows)] = self.atol[rows]
+        #: how many states the integrator integrates: its Jacobian is rows x rows
+        self.rows = len(rows)
         self.rstats = np.zeros(NRS)
         # (the observer's layers bind the integrator in mode 'continuous' only: in mode
         # 'sampled' the observer steps at the samples)
@@ -1439,7 +1525,7 @@ class RadauRun:
             fns["init_command_filters"](t0, X, S, P, I, W)
         run = fns["radau_sampled_run"] if self.sampled else fns["radau_run"]
         run(t0, X, log, stats, RadauLoop(S, P, I, W, hold_arrays() if self.sampled else None),
-            work_arrays(), RadauControl(self.opts, self.atol, self.rstats))
+            work_arrays(), RadauControl(self.opts, self.run_atol, self.rstats))
 
     def stats(self) -> dict:
         r = self.rstats
@@ -1447,6 +1533,7 @@ class RadauRun:
             "method": "radau",
             "rtol": float(self.opts[RO.rtol]),
             "atol": [float(v) for v in self.atol],
+            "integrated_rows": self.rows,
             "accepted_steps": int(r[RS.accepted]),
             "rejected_steps": int(r[RS.rejected]),
             "jacobian_evaluations": int(r[RS.jac]),

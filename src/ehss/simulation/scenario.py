@@ -405,15 +405,30 @@ class Scenario:
 
     def active_rows(self) -> int:
         """How many leading rows of X the loop integrates: the plant and observer rows, and
-        every row a block of this scenario declares (the rest keep derivative zero)."""
-        from ehss.simulation.kernel import X_CTRL
-
+        every row a block of this scenario declares (the rest keep derivative zero); all of X
+        when the plant has its extra rows (the two-chamber model or a spool), of which the
+        rows from :meth:`live_front` to ``X_PLANT_EXTRA`` are then left out."""
         if self.plant.model == "two_chamber" or self.plant.spool is not None:
             return L.NX
+        return self.live_front()
+
+    def live_front(self) -> int:
+        """The end of the leading rows of X the loop integrates (``I[I_LIVE_FRONT]``): the
+        plant and observer rows and every row the controller and observer declare. With the
+        plant's extra rows the loop integrates [0, live_front) and [X_PLANT_EXTRA,
+        :meth:`active_rows`), not the unused component capacity between them."""
+        from ehss.simulation.kernel import X_CTRL
+
         rows = list(self.controller.state_rows())
         if self.observer is not None:
             rows += list(self.observer.state_rows())
         return max([X_CTRL] + [r + 1 for r in rows])
+
+    def live_rows(self) -> list[int]:
+        """The rows of X the loop integrates, in order: [0, :meth:`live_front`) and, when the
+        plant has them, its extra rows [X_PLANT_EXTRA, :meth:`active_rows`)."""
+        front, nxa = self.live_front(), self.active_rows()
+        return list(range(front)) + list(range(L.X_PLANT_EXTRA, max(nxa, L.X_PLANT_EXTRA)))
 
     def pack(self):
         """(P, I, S, X0): the parameter vector, switches, signal table and initial state."""
@@ -436,6 +451,7 @@ class Scenario:
         I[L.I_NSTEPS] = sim.steps
         I[L.I_LOG_EVERY] = sim.log_every
         I[L.I_NXA] = self.active_rows()
+        I[L.I_LIVE_FRONT] = self.live_front()
         I[L.I_LOGMAP : L.I_LOGMAP + L.NLC] = -1
         srcs = sources(self.controller, self.observer, self.plant)
         for k, (_name, _unit, code) in enumerate(srcs):

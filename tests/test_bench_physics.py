@@ -349,8 +349,9 @@ def test_stiff_integrator_runs_the_two_chamber_plant_with_its_cavitation_floor()
     the default) equals fixed-step RK4 at 1 us. Before the floor was continuous in the cavity
     volume this run stopped at t = 1.5 ms (the step fell below its floor), and without a spool
     it took 1416 steps against 201 with the floor off. No cavity forms: the cavity volumes
-    stay at roundoff (the implicit stages' linear solves couple them to the pressures; with
-    the adaptive Jacobian increments they read up to 5e-25 m^3, 1e-21 of V0)."""
+    stay at roundoff, below eps V0 (the implicit stages' linear solves couple them to the
+    pressures; with the adaptive Jacobian increments they read up to 3e-22 m^3, 1.4e-18 of V0,
+    since the error norm counts the 14 rows integrated and not all 30 of X: 3e-23 then)."""
     from ehss import simulate
     from ehss.signals import Sine
 
@@ -365,7 +366,7 @@ def test_stiff_integrator_runs_the_two_chamber_plant_with_its_cavitation_floor()
     ra, rk = run("radau", 1e-5), run("rk4", 1e-6)
     v0 = HP.V_t / 2.0
     assert ra.status == "ok"
-    assert np.abs(ra["V_cav1"]).max() < 1e-18 * v0 and np.abs(ra["V_cav2"]).max() < 1e-18 * v0
+    assert np.abs(ra["V_cav1"]).max() < 1e-17 * v0 and np.abs(ra["V_cav2"]).max() < 1e-17 * v0
     assert np.abs(ra["x1"] - rk["x1"]).max() < 1e-9 * np.abs(rk["x1"]).max()
     assert np.abs(ra["p1"] - rk["p1"]).max() < 1e-6 * HP.p_s
     assert ra.stats["accepted_steps"] < 2000

@@ -84,6 +84,12 @@ def test_two_chamber_radau_integrates_the_live_rows_and_keeps_its_trajectory():
     assert np.max(np.abs(log[:, L.L_X1] - log0[:, L.L_X1])) <= 10 * atol[L.X_X1]
     assert np.all(np.abs(log[:, L.L_X3] - log0[:, L.L_X3])
                   <= 10 * (atol[L.X_X3] + RTOL * np.abs(log0[:, L.L_X3])))
+    # the first row logs the start (the plant's extra rows too: not a Jacobian's difference
+    # point), as the RK4 loop logs it
+    X_start = sc.initial_state()
+    cols = {name: col for name, _unit, col in sc.log_columns()}
+    for name, row in (("p1", L.X_P1), ("p2", L.X_P2), ("V_cav1", L.X_VC1), ("V_cav2", L.X_VC2)):
+        assert log[0, cols[name]] == X_start[row], name
     # the rows not integrated keep their start values
     unused = [i for i in range(L.NX) if i not in sc.live_rows()]
     assert np.array_equal(X[unused], sc.initial_state()[unused])

@@ -1042,7 +1042,9 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
     tol = newton_tolerance(opts[RO.rtol])
     stop_at_barrier = I[CI.barrier] == 1 and I[CI.on_violation] == 0
     start(t0, t_end, lp, w, n, ctl)
-    # the first log row, and the barrier function at the start (x1 is row 0 of y)
+    # the first log row, and the barrier function at the start (x1 is row 0 of y); Xf anew
+    # from y (live_rhs left the Jacobian's last difference point in it)
+    scatter_live(y, Xf, n, front)
     log_row(log[0], t0, Xf, lp, V[RV.fx])
     nlog = 1
     every = I[L.I_LOG_EVERY]

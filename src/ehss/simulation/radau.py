@@ -962,9 +962,12 @@ def watch_barrier(lp, w, n, stats, rs, stop_at_barrier):
 
 
 @inline_law
-def log_grid(log, nlog, klog, t_cut, t0, lp, w, n, stats, rs):
+def log_grid(log, g, span, lp, w, n, stats, rs):
     """Log rows on the grid t0 + k dt (every I_LOG_EVERY steps, the last at the end) up to
-    t_cut from the accepted step's dense output; returns (rows logged, next grid index)."""
+    t_cut from the accepted step's dense output, ``g`` = (rows logged, next grid index) and
+    ``span`` = (t_cut, t0); returns (rows logged, next grid index)."""
+    nlog, klog = g
+    t_cut, t0 = span
     P = lp.P
     I = lp.I  # noqa: E741
     V = w.V
@@ -1081,7 +1084,7 @@ def radau_run(t0, X, log, stats, lp, w, ctl):
         t_cut = q[RQ.t]  # the run ends here (a located crossing in 'raise' mode)
         if P[CP.count_bound] > 0.0:
             status, t_cut = watch_barrier(lp, w, n, stats, rs, stop_at_barrier)
-        nlog, klog = log_grid(log, nlog, klog, t_cut, t0, lp, w, n, stats, rs)
+        nlog, klog = log_grid(log, (nlog, klog), (t_cut, t0), lp, w, n, stats, rs)
         if status == L.ST_BARRIER:
             dense_at(V, t_cut, q[RQ.t_old], q[RQ.hs], n, y)
             q[RQ.t] = t_cut
@@ -1205,8 +1208,9 @@ def sampled_log_row(row, t, X, qh, uh, lp):
 
 
 @law
-def plant_segment(t0, ka, kb, X, log, stats, lp, w, ctl, tol, g):
-    """Integrate the plant from grid step ``ka`` to ``kb`` (times t0 + k dt) under the held
+def plant_segment(seg, X, out, lp, w, ctl, tol, g):
+    """Integrate the plant from grid step ``ka`` to ``kb`` (times t0 + k dt; ``seg`` = (t0, ka,
+    kb)) into ``out`` = (log, stats) under the held
     command lp.H[RH.cmd], the integrator continuing from w.q. At every grid step in (ka, kb]
     the plant rows of X take the dense output and the RK4 loop's post-step check runs there
     (:func:`ehss.simulation.step.check`: the same violation counts); a log row is written at
@@ -1220,6 +1224,8 @@ def plant_segment(t0, ka, kb, X, log, stats, lp, w, ctl, tol, g):
     y = V[RV.y]
     xs = V[RV.xs]
     rs = ctl.rs
+    t0, ka, kb = seg
+    log, stats = out
     nlog, next_log = g
     dt = P[L.P_DT]
     n = I[L.I_NSTEPS]
@@ -1365,7 +1371,7 @@ def radau_sampled_run(t0, X, log, stats, lp, w, ctl):
             next_step(lp, w, nc, ctl)
             if changed:  # the right-hand side jumped: no extrapolation across it
                 q[RQ.have_poly] = 0.0
-        status, nlog, next_log = plant_segment(t0, k, kb, X, log, stats, lp, w, ctl, tol,
+        status, nlog, next_log = plant_segment((t0, k, kb), X, (log, stats), lp, w, ctl, tol,
                                                (nlog, next_log))
         if status != L.ST_OK:
             break

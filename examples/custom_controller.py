@@ -1,10 +1,7 @@
-"""
-Your own controller: sliding-mode position control
-==================================================
+"""Your own controller: sliding-mode position control
+=====================================================
 
-Sliding-mode position control with a boundary layer on the public API (ehss.plugins) only:
-e = x1 - y_d, s = e'' + 2 lam e' + lam^2 e (e'' on the design model (5) with Delta_hat_1), and Q_L
-makes s' = -K sat(s/phi) on (5) with Delta_hat_2. README: "Your own controller in 30 lines"."""
+Public API only (ehss.plugins): s = e'' + 2 lam e' + lam^2 e on (5); s' = -K sat(s/phi)."""
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -30,7 +27,6 @@ def sliding_mode(c):  # c: the loop's record, pl.Context
          + th2 * a) / (th1 * P[D.m_th5])
     c.aux[pl.TERMS.z1], c.aux[pl.TERMS.Q_cmd], c.aux[T.s] = e, Q, s
     return Q
-
 
 @pl.register_controller
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import os
 import time
 from pathlib import Path
 
@@ -367,8 +368,11 @@ def compile_error(scenario, exc: BaseException) -> ConfigError:
     pkg = str(Path(__file__).resolve().parents[1])
     where = None
     for m in re.finditer(r'File "([^"]+)", line (\d+)', text):
-        if not m.group(1).startswith(pkg):
-            where = f"{m.group(1)}:{m.group(2)}"
+        # numba writes a file below the working directory's parent relative to it: absolute
+        # here, so the message names the file wherever the command was run from
+        path = os.path.abspath(m.group(1))
+        if not path.startswith(pkg):
+            where = f"{path}:{m.group(2)}"
             break
     if where is None:
         import inspect
